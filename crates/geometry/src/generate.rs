@@ -1,0 +1,438 @@
+//! Procedural meshes: grids, spheres, cylinders, a capsule arm with a bone chain, tet
+//! boxes and beams. All are right-handed, Y up, in metres, with counter-clockwise
+//! (outward-facing) triangles and positively oriented tetrahedra.
+
+use std::collections::HashMap;
+
+use glam::DVec3;
+
+use crate::error::{Error, Result};
+use crate::mesh::{TetMesh, TriMesh};
+
+fn at_least(name: &'static str, value: usize, min: usize) -> Result<()> {
+    if value < min {
+        return Err(Error::invalid_parameter(
+            name,
+            format!("must be at least {min}, got {value}"),
+        ));
+    }
+    Ok(())
+}
+
+fn positive(name: &'static str, value: f64) -> Result<()> {
+    if !(value.is_finite() && value > 0.0) {
+        return Err(Error::invalid_parameter(
+            name,
+            format!("must be positive and finite, got {value}"),
+        ));
+    }
+    Ok(())
+}
+
+/// A grid of `columns x rows` vertices in the x-y plane, starting at the origin, columns
+/// along +x and rows along -y, spanning `width x height`; vertex index
+/// `row * columns + column`. Triangles face +z. This is the cloth layout of the
+/// simulation scenes (`top-left` = vertex 0).
+pub fn grid(columns: usize, rows: usize, width: f64, height: f64) -> Result<TriMesh> {
+    at_least("columns", columns, 2)?;
+    at_least("rows", rows, 2)?;
+    positive("width", width)?;
+    positive("height", height)?;
+    let mut positions = Vec::with_capacity(columns * rows);
+    for r in 0..rows {
+        for c in 0..columns {
+            positions.push(DVec3::new(
+                width * c as f64 / (columns - 1) as f64,
+                -height * r as f64 / (rows - 1) as f64,
+                0.0,
+            ));
+        }
+    }
+    let mut triangles = Vec::with_capacity(2 * (columns - 1) * (rows - 1));
+    for r in 0..rows - 1 {
+        for c in 0..columns - 1 {
+            let i = (r * columns + c) as u32;
+            let right = i + 1;
+            let below = i + columns as u32;
+            let diag = below + 1;
+            // Alternate the diagonal so the grid has no preferred shear direction.
+            if (r + c) % 2 == 0 {
+                triangles.push([i, below, diag]);
+                triangles.push([i, diag, right]);
+            } else {
+                triangles.push([i, below, right]);
+                triangles.push([right, below, diag]);
+            }
+        }
+    }
+    TriMesh::new(positions, triangles)
+}
+
+/// A UV sphere of `radius` with `segments` around the Y axis and `rings` from pole to pole
+/// (two pole vertices, `segments * (rings - 1)` others).
+pub fn uv_sphere(radius: f64, segments: usize, rings: usize) -> Result<TriMesh> {
+    positive("radius", radius)?;
+    at_least("segments", segments, 3)?;
+    at_least("rings", rings, 2)?;
+    let mut positions = vec![DVec3::new(0.0, radius, 0.0)];
+    for r in 1..rings {
+        let theta = std::f64::consts::PI * r as f64 / rings as f64;
+        for s in 0..segments {
+            let phi = std::f64::consts::TAU * s as f64 / segments as f64;
+            positions.push(radius * DVec3::new(theta.sin() * phi.cos(), theta.cos(), -theta.sin() * phi.sin()));
+        }
+    }
+    positions.push(DVec3::new(0.0, -radius, 0.0));
+    let south = (positions.len() - 1) as u32;
+    let ring = |r: usize, s: usize| (1 + (r - 1) * segments + s % segments) as u32;
+    let mut triangles = Vec::new();
+    for s in 0..segments {
+        triangles.push([0, ring(1, s), ring(1, s + 1)]);
+        triangles.push([south, ring(rings - 1, s + 1), ring(rings - 1, s)]);
+    }
+    for r in 1..rings - 1 {
+        for s in 0..segments {
+            let (a, b) = (ring(r, s), ring(r, s + 1));
+            let (c, d) = (ring(r + 1, s), ring(r + 1, s + 1));
+            triangles.push([a, c, d]);
+            triangles.push([a, d, b]);
+        }
+    }
+    TriMesh::new(positions, triangles)
+}
+
+/// An icosphere: the icosahedron subdivided `subdivisions` times (each triangle into four,
+/// new vertices projected onto the sphere). It has `10 * 4^k + 2` vertices: k = 5 gives
+/// 10,242, k = 7 gives 163,842 and k = 8 gives 655,362.
+pub fn icosphere(radius: f64, subdivisions: u32) -> Result<TriMesh> {
+    positive("radius", radius)?;
+    if subdivisions > 10 {
+        return Err(Error::invalid_parameter(
+            "subdivisions",
+            format!("at most 10 (10.5M vertices), got {subdivisions}"),
+        ));
+    }
+    let t = (1.0 + 5f64.sqrt()) / 2.0;
+    let mut positions: Vec<DVec3> = [
+        (-1.0, t, 0.0),
+        (1.0, t, 0.0),
+        (-1.0, -t, 0.0),
+        (1.0, -t, 0.0),
+        (0.0, -1.0, t),
+        (0.0, 1.0, t),
+        (0.0, -1.0, -t),
+        (0.0, 1.0, -t),
+        (t, 0.0, -1.0),
+        (t, 0.0, 1.0),
+        (-t, 0.0, -1.0),
+        (-t, 0.0, 1.0),
+    ]
+    .iter()
+    .map(|&(x, y, z)| DVec3::new(x, y, z).normalize())
+    .collect();
+    let mut triangles: Vec<[u32; 3]> = vec![
+        [0, 11, 5],
+        [0, 5, 1],
+        [0, 1, 7],
+        [0, 7, 10],
+        [0, 10, 11],
+        [1, 5, 9],
+        [5, 11, 4],
+        [11, 10, 2],
+        [10, 7, 6],
+        [7, 1, 8],
+        [3, 9, 4],
+        [3, 4, 2],
+        [3, 2, 6],
+        [3, 6, 8],
+        [3, 8, 9],
+        [4, 9, 5],
+        [2, 4, 11],
+        [6, 2, 10],
+        [8, 6, 7],
+        [9, 8, 1],
+    ];
+    for _ in 0..subdivisions {
+        let mut midpoint: HashMap<(u32, u32), u32> = HashMap::with_capacity(triangles.len() * 3 / 2);
+        let mut next = Vec::with_capacity(triangles.len() * 4);
+        let mut mid = |a: u32, b: u32, positions: &mut Vec<DVec3>| {
+            let key = (a.min(b), a.max(b));
+            *midpoint.entry(key).or_insert_with(|| {
+                let p = (positions[a as usize] + positions[b as usize]).normalize();
+                positions.push(p);
+                (positions.len() - 1) as u32
+            })
+        };
+        for &[a, b, c] in &triangles {
+            let ab = mid(a, b, &mut positions);
+            let bc = mid(b, c, &mut positions);
+            let ca = mid(c, a, &mut positions);
+            next.extend_from_slice(&[[a, ab, ca], [b, bc, ab], [c, ca, bc], [ab, bc, ca]]);
+        }
+        triangles = next;
+    }
+    for p in &mut positions {
+        *p *= radius;
+    }
+    TriMesh::new(positions, triangles)
+}
+
+/// An open or capped cylinder around the Y axis from `y = 0` to `y = height`, with
+/// `segments` around and `stacks` bands along its length.
+pub fn cylinder(
+    radius: f64,
+    height: f64,
+    segments: usize,
+    stacks: usize,
+    capped: bool,
+) -> Result<TriMesh> {
+    positive("radius", radius)?;
+    positive("height", height)?;
+    at_least("segments", segments, 3)?;
+    at_least("stacks", stacks, 1)?;
+    let mut positions = Vec::with_capacity(segments * (stacks + 1) + 2);
+    for k in 0..=stacks {
+        let y = height * k as f64 / stacks as f64;
+        for s in 0..segments {
+            let phi = std::f64::consts::TAU * s as f64 / segments as f64;
+            positions.push(DVec3::new(radius * phi.cos(), y, -radius * phi.sin()));
+        }
+    }
+    let at = |k: usize, s: usize| (k * segments + s % segments) as u32;
+    let mut triangles = Vec::new();
+    for k in 0..stacks {
+        for s in 0..segments {
+            triangles.push([at(k, s), at(k, s + 1), at(k + 1, s + 1)]);
+            triangles.push([at(k, s), at(k + 1, s + 1), at(k + 1, s)]);
+        }
+    }
+    if capped {
+        let bottom = positions.len() as u32;
+        positions.push(DVec3::ZERO);
+        let top = positions.len() as u32;
+        positions.push(DVec3::new(0.0, height, 0.0));
+        for s in 0..segments {
+            triangles.push([bottom, at(0, s + 1), at(0, s)]);
+            triangles.push([top, at(stacks, s), at(stacks, s + 1)]);
+        }
+    }
+    TriMesh::new(positions, triangles)
+}
+
+/// A capsule-shaped arm along +x with a chain of bones, for skinning demos.
+#[derive(Clone, Debug)]
+pub struct Arm {
+    /// The skin: a capsule of the arm's length and radius.
+    pub mesh: TriMesh,
+    /// Joint positions along the x axis, from the shoulder (`x = 0`) to the tip.
+    pub joints: Vec<DVec3>,
+    /// Bones as `[parent joint, child joint]`, a chain `0 -> 1 -> ... -> n`.
+    pub bones: Vec<[usize; 2]>,
+}
+
+/// A capsule arm of `length` and `radius` along +x, with `bones` equal bones and
+/// `rings_per_bone` rings of `segments` vertices along each bone (fine rings make the
+/// candy-wrapper artefact of linear blend skinning visible), plus hemispherical caps.
+pub fn capsule_arm(
+    length: f64,
+    radius: f64,
+    bones: usize,
+    rings_per_bone: usize,
+    segments: usize,
+) -> Result<Arm> {
+    positive("length", length)?;
+    positive("radius", radius)?;
+    at_least("bones", bones, 1)?;
+    at_least("rings_per_bone", rings_per_bone, 1)?;
+    at_least("segments", segments, 3)?;
+    let cap_rings = (segments / 4).max(2);
+    // Profile: (x, r) pairs from the left pole to the right pole.
+    let mut profile = Vec::new();
+    for i in 1..cap_rings {
+        let a = std::f64::consts::FRAC_PI_2 * (1.0 - i as f64 / cap_rings as f64);
+        profile.push((-radius * a.sin(), radius * a.cos()));
+    }
+    let rings = bones * rings_per_bone;
+    for i in 0..=rings {
+        profile.push((length * i as f64 / rings as f64, radius));
+    }
+    for i in 1..cap_rings {
+        let a = std::f64::consts::FRAC_PI_2 * i as f64 / cap_rings as f64;
+        profile.push((length + radius * a.sin(), radius * a.cos()));
+    }
+    let mut positions = vec![DVec3::new(-radius, 0.0, 0.0)];
+    for &(x, r) in &profile {
+        for s in 0..segments {
+            let phi = std::f64::consts::TAU * s as f64 / segments as f64;
+            positions.push(DVec3::new(x, r * phi.cos(), r * phi.sin()));
+        }
+    }
+    positions.push(DVec3::new(length + radius, 0.0, 0.0));
+    let last = (positions.len() - 1) as u32;
+    let at = |k: usize, s: usize| (1 + k * segments + s % segments) as u32;
+    let n = profile.len();
+    let mut triangles = Vec::new();
+    for s in 0..segments {
+        triangles.push([0, at(0, s + 1), at(0, s)]);
+        triangles.push([last, at(n - 1, s), at(n - 1, s + 1)]);
+    }
+    for k in 0..n - 1 {
+        for s in 0..segments {
+            triangles.push([at(k, s), at(k, s + 1), at(k + 1, s + 1)]);
+            triangles.push([at(k, s), at(k + 1, s + 1), at(k + 1, s)]);
+        }
+    }
+    let mesh = TriMesh::new(positions, triangles)?;
+    let joints = (0..=bones)
+        .map(|j| DVec3::new(length * j as f64 / bones as f64, 0.0, 0.0))
+        .collect();
+    let bones = (0..bones).map(|b| [b, b + 1]).collect();
+    Ok(Arm {
+        mesh,
+        joints,
+        bones,
+    })
+}
+
+/// A box `[0, size.x] x [0, size.y] x [0, size.z]` cut into `resolution` cubes per axis,
+/// each split into six positively oriented tetrahedra along its main diagonal (the Kuhn
+/// subdivision, which is conforming: neighbouring cubes share face diagonals).
+pub fn tet_box(size: DVec3, resolution: [usize; 3]) -> Result<TetMesh> {
+    positive("size.x", size.x)?;
+    positive("size.y", size.y)?;
+    positive("size.z", size.z)?;
+    for (name, r) in ["resolution.x", "resolution.y", "resolution.z"]
+        .into_iter()
+        .zip(resolution)
+    {
+        at_least(name, r, 1)?;
+    }
+    let [nx, ny, nz] = resolution;
+    let index = |i: usize, j: usize, k: usize| (i + (nx + 1) * (j + (ny + 1) * k)) as u32;
+    let mut positions = Vec::with_capacity((nx + 1) * (ny + 1) * (nz + 1));
+    for k in 0..=nz {
+        for j in 0..=ny {
+            for i in 0..=nx {
+                positions.push(DVec3::new(
+                    size.x * i as f64 / nx as f64,
+                    size.y * j as f64 / ny as f64,
+                    size.z * k as f64 / nz as f64,
+                ));
+            }
+        }
+    }
+    // The six monotone paths from corner 000 to 111, one tet each.
+    const PATHS: [[usize; 3]; 6] = [
+        [0, 1, 2],
+        [0, 2, 1],
+        [1, 0, 2],
+        [1, 2, 0],
+        [2, 0, 1],
+        [2, 1, 0],
+    ];
+    let mut tets = Vec::with_capacity(6 * nx * ny * nz);
+    for k in 0..nz {
+        for j in 0..ny {
+            for i in 0..nx {
+                for path in PATHS {
+                    let mut corner = [i, j, k];
+                    let mut tet = [index(i, j, k); 4];
+                    for (step, &axis) in path.iter().enumerate() {
+                        corner[axis] += 1;
+                        tet[step + 1] = index(corner[0], corner[1], corner[2]);
+                    }
+                    let p = |v: u32| positions[v as usize];
+                    let volume = (p(tet[1]) - p(tet[0])).dot((p(tet[2]) - p(tet[0])).cross(p(tet[3]) - p(tet[0])));
+                    if volume < 0.0 {
+                        tet.swap(2, 3);
+                    }
+                    tets.push(tet);
+                }
+            }
+        }
+    }
+    TetMesh::new(positions, tets)
+}
+
+/// A cantilever beam along +x: `tet_box` of `length x height x depth` with `cells_along`
+/// cubes along the length and as many across as keeps the cells about cubic.
+pub fn tet_beam(length: f64, height: f64, depth: f64, cells_along: usize) -> Result<TetMesh> {
+    positive("length", length)?;
+    at_least("cells_along", cells_along, 1)?;
+    let h = length / cells_along as f64;
+    let across = |d: f64| ((d / h).round() as usize).max(1);
+    tet_box(
+        DVec3::new(length, height, depth),
+        [cells_along, across(height), across(depth)],
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::topology::{boundary_loops, mesh_components};
+
+    fn closed_and_outward(mesh: &TriMesh) {
+        assert!(boundary_loops(mesh).is_empty(), "mesh has a boundary");
+        assert!(mesh.validate().is_clean(), "{:?}", mesh.validate().warnings());
+        // Divergence theorem: volume = (1/3) sum (centroid . n) area > 0 for outward normals.
+        let mut volume = 0.0;
+        for t in 0..mesh.triangle_count() {
+            let [a, b, c] = mesh.corners(t);
+            volume += a.dot(b.cross(c)) / 6.0;
+        }
+        assert!(volume > 0.0, "normals point inwards");
+    }
+
+    #[test]
+    fn icosphere_counts_and_shape() {
+        for k in 0..4 {
+            let m = icosphere(2.0, k).unwrap();
+            assert_eq!(m.vertex_count(), 10 * 4usize.pow(k) + 2);
+            assert_eq!(m.triangle_count(), 20 * 4usize.pow(k));
+            closed_and_outward(&m);
+            for p in m.positions() {
+                assert!((p.length() - 2.0).abs() < 1e-12);
+            }
+        }
+    }
+
+    #[test]
+    fn spheres_cylinders_and_arm_are_closed() {
+        closed_and_outward(&uv_sphere(1.0, 16, 8).unwrap());
+        closed_and_outward(&cylinder(0.5, 2.0, 12, 3, true).unwrap());
+        let arm = capsule_arm(2.0, 0.25, 3, 6, 16).unwrap();
+        closed_and_outward(&arm.mesh);
+        assert_eq!(arm.joints.len(), 4);
+        assert_eq!(arm.bones, vec![[0, 1], [1, 2], [2, 3]]);
+        assert_eq!(mesh_components(&arm.mesh).1, 1);
+    }
+
+    #[test]
+    fn grid_layout_matches_cloth_convention() {
+        let g = grid(4, 3, 3.0, 2.0).unwrap();
+        assert_eq!(g.vertex_count(), 12);
+        assert_eq!(g.positions()[0], DVec3::ZERO);
+        assert_eq!(g.positions()[3], DVec3::new(3.0, 0.0, 0.0));
+        assert_eq!(g.positions()[11], DVec3::new(3.0, -2.0, 0.0));
+        for n in g.face_normals() {
+            assert!((n - DVec3::Z).length() < 1e-12);
+        }
+        assert!((g.area() - 6.0).abs() < 1e-12);
+        assert!(grid(1, 3, 1.0, 1.0).is_err());
+    }
+
+    #[test]
+    fn tet_box_is_conforming_and_positive() {
+        let t = tet_box(DVec3::new(2.0, 1.0, 1.0), [4, 2, 3]).unwrap();
+        assert_eq!(t.tet_count(), 6 * 24);
+        let report = t.validate();
+        assert!(report.is_clean(), "{:?}", report.warnings());
+        let volume: f64 = t.signed_volumes().iter().sum();
+        assert!((volume - 2.0).abs() < 1e-12);
+        // A conforming mesh's boundary is exactly the box surface: 2 triangles per face cell.
+        assert_eq!(t.boundary_triangles().len(), 2 * 2 * (4 * 2 + 2 * 3 + 4 * 3));
+        let b = tet_beam(10.0, 1.0, 1.0, 20).unwrap();
+        assert_eq!(b.tet_count(), 6 * 20 * 2 * 2);
+    }
+}

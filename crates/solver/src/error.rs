@@ -1,0 +1,67 @@
+//! The error type of `sinew-solver`.
+
+/// Errors from the solvers.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// A matrix that must be symmetric positive definite is not: the Cholesky
+    /// factorization met a non-positive pivot.
+    #[error("matrix is not positive definite (non-positive pivot at elimination step {pivot})")]
+    NotPositiveDefinite {
+        /// Index of the failing pivot in the (fill-reducing) elimination order.
+        pivot: usize,
+    },
+    /// A matrix or vector has the wrong shape.
+    #[error("dimension mismatch in {what}: expected {expected}, got {got}")]
+    DimensionMismatch {
+        /// Which argument.
+        what: &'static str,
+        /// Expected size.
+        expected: usize,
+        /// Actual size.
+        got: usize,
+    },
+    /// A new matrix does not have the sparsity pattern the factorization was built for.
+    #[error("sparsity pattern differs from the one the factorization was analysed for")]
+    PatternMismatch,
+    /// A value is NaN or infinite.
+    #[error("non-finite value in {what} at index {index}")]
+    NonFinite {
+        /// Which argument.
+        what: &'static str,
+        /// Where.
+        index: usize,
+    },
+    /// A parameter is outside its valid range.
+    #[error("invalid parameter `{name}`: {message}")]
+    InvalidParameter {
+        /// The parameter's name.
+        name: &'static str,
+        /// What is wrong with it.
+        message: String,
+    },
+    /// The underlying linear-algebra library failed (out of memory, index overflow).
+    #[error("linear algebra: {0}")]
+    LinearAlgebra(String),
+    /// No GPU adapter was found (or the one found lacks compute shaders).
+    #[error("no suitable GPU adapter: {0}")]
+    NoAdapter(String),
+    /// The GPU device failed (device lost, mapping failed, validation error).
+    #[error("GPU: {0}")]
+    Gpu(String),
+    /// An error from `sinew-geometry` (mesh validation, operators).
+    #[error(transparent)]
+    Geometry(#[from] sinew_geometry::Error),
+}
+
+/// Result with [`Error`].
+pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+impl Error {
+    /// Convenience constructor for [`Error::InvalidParameter`].
+    pub fn invalid_parameter(name: &'static str, message: impl Into<String>) -> Self {
+        Error::InvalidParameter {
+            name,
+            message: message.into(),
+        }
+    }
+}

@@ -1,0 +1,29 @@
+//! WGSL compute kernels and their CPU twins.
+//!
+//! Each kernel lives in one file of the repository's `shaders/` folder and has, here, a
+//! pipeline type, `#[repr(C)]` bytemuck mirrors of its uniform structs (whose sizes are
+//! tested against naga's layout of the WGSL), and a CPU function computing the same thing,
+//! which is the oracle of the GPU tests. Binding order is the same in the WGSL, in the
+//! bind-group layout and in the CPU function's arguments.
+//!
+//! Kernels are dispatched on a [`GpuContext`], made headless (tests, the CLI) or taken
+//! from the app's device. Compute needs WebGPU or a native backend: on WebGL2
+//! [`GpuContext::supports_compute`] is false and callers use the CPU twin.
+
+mod context;
+pub mod transform;
+
+pub use context::GpuContext;
+
+/// Every WGSL source of the project, by file name, for validation and for pipelines.
+pub const SHADERS: &[(&str, &str)] = &[
+    (
+        "transform_points.wgsl",
+        include_str!("../../../../shaders/transform_points.wgsl"),
+    ),
+];
+
+/// Number of workgroups to cover `count` invocations at `workgroup_size` per group.
+pub fn workgroup_count(count: u32, workgroup_size: u32) -> u32 {
+    count.div_ceil(workgroup_size)
+}

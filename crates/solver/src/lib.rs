@@ -1,0 +1,16 @@
+//! # sinew-solver
+//!
+//! Solvers over `sinew-geometry`'s meshes: sparse linear algebra now; deformation,
+//! skinning, inverse kinematics, mass-spring systems and FEM as they land. Each solver is
+//! a struct built by a fallible constructor that does the expensive, topology-dependent
+//! work once; per-frame calls reuse it without allocating. GPU kernels (WGSL compute) sit
+//! in [`gpu`], each beside the CPU twin it is tested against.
+
+#![warn(missing_docs)]
+
+pub mod error;
+pub mod gpu;
+pub mod linalg;
+
+pub use error::{Error, Result};
+pub use sinew_geometry as geometry;
