@@ -33,6 +33,7 @@
 
 use glam::DVec3;
 use nalgebra_sparse::CsrMatrix;
+use rayon::prelude::*;
 
 use crate::error::{Error, Result};
 use crate::mesh::{TetMesh, TriMesh};
@@ -46,6 +47,9 @@ pub enum MassKind {
     Voronoi,
 }
 
+/// Rows per parallel task when sorting and merging assembled rows.
+const ROWS_PER_TASK: usize = 8192;
+
 /// Relative threshold under which an element counts as degenerate.
 const DEGENERATE: f64 = 1e-14;
 
@@ -55,6 +59,7 @@ const DEGENERATE: f64 = 1e-14;
 pub fn corner_cotangents(mesh: &TriMesh) -> Result<Vec<[f64; 3]>> {
     mesh.check_finite()?;
     Ok((0..mesh.triangle_count())
+        .into_par_iter()
         .map(|t| triangle_cotangents(mesh.corners(t)))
         .collect())
 }
@@ -74,116 +79,144 @@ fn triangle_cotangents(p: [DVec3; 3]) -> [f64; 3] {
     })
 }
 
-/// Assembles an `n x n` symmetric matrix from off-diagonal contributions `(i, j, w)`,
-/// each added at `(i, j)` and `(j, i)`, with duplicates summed and the diagonal set to
-/// minus the off-diagonal row sum. Rows come out with sorted columns.
+/// Assembles the `n x n` symmetric Laplacian-like matrix
+/// `L_ij = sum_{elements e containing i, j} w_e(i, j)` for `i != j`, `L_ii = -sum_j L_ij`,
+/// from elements of `N` vertices and a weight per element edge: `weights[e][k]` is the
+/// weight of the `k`-th pair `(a, b)`, `a < b`, of local corners in [`local_pairs`] order.
 ///
-/// This is a counting sort by row followed by a sort of each (short) row: linear in the
-/// number of contributions, with no hashing.
-pub(crate) fn assemble_laplacian(n: usize, pairs: &[(u32, u32, f64)]) -> CsrMatrix<f64> {
-    let mut counts = vec![0usize; n + 1];
-    for &(i, j, _) in pairs {
-        counts[i as usize + 1] += 1;
-        counts[j as usize + 1] += 1;
-    }
-    for i in 0..n {
-        counts[i + 1] += counts[i] + 1; // + 1 for the diagonal
-    }
-    // counts[i] is now where row i starts, room for its diagonal entry included.
-    let row_start = counts;
-    let mut fill: Vec<usize> = row_start[..n].to_vec();
-    let total = pairs.len() * 2 + n;
-    let mut entries: Vec<(u32, f64)> = vec![(0, 0.0); total];
-    for i in 0..n {
-        entries[fill[i]] = (i as u32, 0.0);
-        fill[i] += 1;
-    }
-    for &(i, j, w) in pairs {
-        entries[fill[i as usize]] = (j, w);
-        fill[i as usize] += 1;
-        entries[fill[j as usize]] = (i, w);
-        fill[j as usize] += 1;
-    }
-    let mut offsets = Vec::with_capacity(n + 1);
-    let mut columns = Vec::with_capacity(total);
-    let mut values = Vec::with_capacity(total);
-    offsets.push(0);
-    for i in 0..n {
-        let row = &mut entries[row_start[i]..row_start[i + 1]];
-        row.sort_unstable_by_key(|&(c, _)| c);
-        let mut diagonal_at = usize::MAX;
-        let mut off_sum = 0.0;
-        let mut k = 0;
-        while k < row.len() {
-            let c = row[k].0;
-            let mut w = 0.0;
-            while k < row.len() && row[k].0 == c {
-                w += row[k].1;
-                k += 1;
-            }
-            if c as usize == i {
-                diagonal_at = columns.len();
-            } else {
-                off_sum += w;
-            }
-            columns.push(c as usize);
-            values.push(w);
+/// Each row is gathered independently from the elements around its vertex (a
+/// counting-sort incidence list), merged after a sort of its few columns, in parallel
+/// over blocks of rows: linear in the mesh size, no hashing and no large scatter.
+/// With `unit_weights` every off-diagonal entry is 1 (the graph Laplacian).
+fn assemble_laplacian<const N: usize, const P: usize>(
+    n: usize,
+    elements: &[[u32; N]],
+    weights: &[[f64; P]],
+    unit_weights: bool,
+) -> CsrMatrix<f64> {
+    let pairs = local_pairs::<N, P>();
+    // Incidence: for every vertex, the (element, local corner) slots touching it.
+    let mut start = vec![0u32; n + 1];
+    for e in elements {
+        for &v in e {
+            start[v as usize + 1] += 1;
         }
-        values[diagonal_at] = -off_sum;
-        offsets.push(columns.len());
+    }
+    for i in 0..n {
+        start[i + 1] += start[i];
+    }
+    let mut fill = start.clone();
+    let mut slots = vec![0u32; elements.len() * N];
+    for (e, element) in elements.iter().enumerate() {
+        for (k, &v) in element.iter().enumerate() {
+            slots[fill[v as usize] as usize] = (e * N + k) as u32;
+            fill[v as usize] += 1;
+        }
+    }
+    drop(fill);
+    let rows: Vec<(Vec<usize>, Vec<f64>, Vec<usize>)> = (0..n.div_ceil(ROWS_PER_TASK))
+        .into_par_iter()
+        .map(|block| {
+            let rows = block * ROWS_PER_TASK..((block + 1) * ROWS_PER_TASK).min(n);
+            let mut columns = Vec::with_capacity(rows.len() * 8);
+            let mut values = Vec::with_capacity(rows.len() * 8);
+            let mut lengths = Vec::with_capacity(rows.len());
+            let mut row: Vec<(u32, f64)> = Vec::with_capacity(64);
+            for i in rows {
+                row.clear();
+                row.push((i as u32, 0.0));
+                for &slot in &slots[start[i] as usize..start[i + 1] as usize] {
+                    let (e, k) = (slot as usize / N, slot as usize % N);
+                    for (p, &(a, b)) in pairs.iter().enumerate() {
+                        if a == k {
+                            row.push((elements[e][b], weights[e][p]));
+                        } else if b == k {
+                            row.push((elements[e][a], weights[e][p]));
+                        }
+                    }
+                }
+                row.sort_unstable_by_key(|&(c, _)| c);
+                let first = columns.len();
+                let (mut diagonal_at, mut off_sum) = (first, 0.0);
+                let mut k = 0;
+                while k < row.len() {
+                    let c = row[k].0;
+                    let mut w = 0.0;
+                    while k < row.len() && row[k].0 == c {
+                        w += row[k].1;
+                        k += 1;
+                    }
+                    if c as usize == i {
+                        diagonal_at = columns.len();
+                    } else {
+                        if unit_weights {
+                            w = 1.0;
+                        }
+                        off_sum += w;
+                    }
+                    columns.push(c as usize);
+                    values.push(w);
+                }
+                values[diagonal_at] = -off_sum;
+                lengths.push(columns.len() - first);
+            }
+            (columns, values, lengths)
+        })
+        .collect();
+    let nnz = rows.iter().map(|(c, _, _)| c.len()).sum();
+    let mut offsets = Vec::with_capacity(n + 1);
+    let mut columns = Vec::with_capacity(nnz);
+    let mut values = Vec::with_capacity(nnz);
+    offsets.push(0);
+    for (c, v, lengths) in rows {
+        columns.extend_from_slice(&c);
+        values.extend_from_slice(&v);
+        for len in lengths {
+            offsets.push(offsets[offsets.len() - 1] + len);
+        }
     }
     CsrMatrix::try_from_csr_data(n, n, offsets, columns, values)
         .expect("internal invariant: assembled CSR data is consistent")
 }
 
-/// The graph Laplacian of the edges in `pairs` (each listed once or more): `L_ij = 1` per
-/// edge, `L_ii = -deg(i)`.
-fn graph_laplacian(n: usize, pairs: &[(u32, u32, f64)]) -> CsrMatrix<f64> {
-    let mut l = assemble_laplacian(n, pairs);
-    // Shared edges were listed more than once: an edge weighs 1 however often it appears.
-    let (offsets, columns, values) = l.csr_data_mut();
-    for i in 0..offsets.len() - 1 {
-        let range = offsets[i]..offsets[i + 1];
-        let degree = (range.len() - 1) as f64;
-        for k in range {
-            values[k] = if columns[k] == i { -degree } else { 1.0 };
+/// The `P = N (N - 1) / 2` pairs `(a, b)`, `a < b`, of an element's local corners, in
+/// lexicographic order: for a triangle `(0,1), (0,2), (1,2)`; for a tet six pairs.
+const fn local_pairs<const N: usize, const P: usize>() -> [(usize, usize); P] {
+    assert!(P == N * (N - 1) / 2, "P must be N (N - 1) / 2");
+    let mut out = [(0, 0); P];
+    let (mut a, mut p) = (0, 0);
+    while a < N {
+        let mut b = a + 1;
+        while b < N {
+            out[p] = (a, b);
+            p += 1;
+            b += 1;
         }
+        a += 1;
     }
-    l
+    out
 }
 
 /// The uniform (graph) Laplacian of a triangle mesh: `L_ij = 1` per edge, `L_ii = -deg(i)`.
 pub fn uniform_laplacian(mesh: &TriMesh) -> CsrMatrix<f64> {
-    let pairs: Vec<(u32, u32, f64)> = mesh
-        .triangles()
-        .iter()
-        .flat_map(|&[a, b, c]| [(a, b, 1.0), (b, c, 1.0), (c, a, 1.0)])
-        .collect();
-    graph_laplacian(mesh.vertex_count(), &pairs)
+    let weights = vec![[1.0; 3]; mesh.triangle_count()];
+    assemble_laplacian(mesh.vertex_count(), mesh.triangles(), &weights, true)
 }
 
 /// The uniform (graph) Laplacian of a tet mesh's edge graph.
 pub fn tet_uniform_laplacian(mesh: &TetMesh) -> CsrMatrix<f64> {
-    let pairs: Vec<(u32, u32, f64)> = mesh
-        .tets()
-        .iter()
-        .flat_map(|t| {
-            [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)].map(|(a, b)| (t[a], t[b], 1.0))
-        })
-        .collect();
-    graph_laplacian(mesh.vertex_count(), &pairs)
+    let weights = vec![[1.0; 6]; mesh.tet_count()];
+    assemble_laplacian(mesh.vertex_count(), mesh.tets(), &weights, true)
 }
 
 /// The cotangent Laplacian of a triangle mesh, `L_ij = (cot a_ij + cot b_ij) / 2`.
 pub fn cotangent_laplacian(mesh: &TriMesh) -> Result<CsrMatrix<f64>> {
-    let cot = corner_cotangents(mesh)?;
-    let mut pairs = Vec::with_capacity(3 * mesh.triangle_count());
-    for (tri, c) in mesh.triangles().iter().zip(&cot) {
-        for k in 0..3 {
-            pairs.push((tri[(k + 1) % 3], tri[(k + 2) % 3], 0.5 * c[k]));
-        }
-    }
-    Ok(assemble_laplacian(mesh.vertex_count(), &pairs))
+    // Local pairs (0,1), (0,2), (1,2) are opposite corners 2, 1, 0.
+    let weights: Vec<[f64; 3]> = corner_cotangents(mesh)?
+        .iter()
+        .map(|c| [0.5 * c[2], 0.5 * c[1], 0.5 * c[0]])
+        .collect();
+    Ok(assemble_laplacian(mesh.vertex_count(), mesh.triangles(), &weights, false))
 }
 
 /// Gradients of the four linear shape functions of a tet and its (unsigned) volume;
@@ -208,17 +241,15 @@ fn tet_gradients(p: [DVec3; 4]) -> Option<([DVec3; 4], f64)> {
 /// The cotangent Laplacian of a tet mesh, `L_ij = -sum_t V_t grad phi_i . grad phi_j`.
 pub fn tet_cotangent_laplacian(mesh: &TetMesh) -> Result<CsrMatrix<f64>> {
     mesh.check_finite()?;
-    let mut pairs = Vec::with_capacity(6 * mesh.tet_count());
-    for (t, tet) in mesh.tets().iter().enumerate() {
-        if let Some((g, volume)) = tet_gradients(mesh.corners(t)) {
-            for a in 0..4 {
-                for b in a + 1..4 {
-                    pairs.push((tet[a], tet[b], -volume * g[a].dot(g[b])));
-                }
-            }
-        }
-    }
-    Ok(assemble_laplacian(mesh.vertex_count(), &pairs))
+    let pairs = local_pairs::<4, 6>();
+    let weights: Vec<[f64; 6]> = (0..mesh.tet_count())
+        .into_par_iter()
+        .map(|t| match tet_gradients(mesh.corners(t)) {
+            Some((g, volume)) => pairs.map(|(a, b)| -volume * g[a].dot(g[b])),
+            None => [0.0; 6],
+        })
+        .collect();
+    Ok(assemble_laplacian(mesh.vertex_count(), mesh.tets(), &weights, false))
 }
 
 /// Per-corner Voronoi areas of one triangle with Meyer's obtuse-triangle rule.
