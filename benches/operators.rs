@@ -19,7 +19,11 @@ use std::time::Duration;
 
 fn subdivisions() -> Vec<u32> {
     let large = std::env::var("SINEW_BENCH_LARGE").map_or(true, |v| v != "0");
-    if large { vec![5, 6, 7, 8] } else { vec![5, 6, 7] }
+    if large {
+        vec![5, 6, 7, 8]
+    } else {
+        vec![5, 6, 7]
+    }
 }
 
 /// `-L + M` (cotangent Laplacian, Voronoi mass): the SPD system of harmonic editing
@@ -31,24 +35,32 @@ fn system(mesh: &TriMesh) -> CsrMatrix<f64> {
 }
 
 fn to_faer(a: &CsrMatrix<f64>) -> SparseColMat<usize, f64> {
-    let triplets: Vec<Triplet<usize, usize, f64>> =
-        a.triplet_iter().map(|(i, j, &v)| Triplet::new(i, j, v)).collect();
+    let triplets: Vec<Triplet<usize, usize, f64>> = a
+        .triplet_iter()
+        .map(|(i, j, &v)| Triplet::new(i, j, v))
+        .collect();
     SparseColMat::try_new_from_triplets(a.nrows(), a.ncols(), &triplets).unwrap()
 }
 
 fn bench_operators(c: &mut Criterion) {
     let mut group = c.benchmark_group("cotangent_laplacian");
-    group.sample_size(10).measurement_time(Duration::from_secs(4));
+    group
+        .sample_size(10)
+        .measurement_time(Duration::from_secs(4));
     for k in subdivisions() {
         let mesh = generate::icosphere(1.0, k).unwrap();
-        group.bench_with_input(BenchmarkId::from_parameter(mesh.vertex_count()), &mesh, |b, m| {
-            b.iter(|| black_box(operators::cotangent_laplacian(m).unwrap()))
-        });
+        group.bench_with_input(
+            BenchmarkId::from_parameter(mesh.vertex_count()),
+            &mesh,
+            |b, m| b.iter(|| black_box(operators::cotangent_laplacian(m).unwrap())),
+        );
     }
     group.finish();
 
     let mut group = c.benchmark_group("cholesky_numeric");
-    group.sample_size(10).measurement_time(Duration::from_secs(6));
+    group
+        .sample_size(10)
+        .measurement_time(Duration::from_secs(6));
     for k in subdivisions().into_iter().filter(|&k| k != 6) {
         let mesh = generate::icosphere(1.0, k).unwrap();
         let n = mesh.vertex_count();
@@ -69,7 +81,14 @@ fn bench_operators(c: &mut Criterion) {
         let adjacency = sinew::geometry::topology::vertex_neighbors(&mesh);
         let nd = Ordering::Custom(nested_dissection(mesh.positions(), &adjacency));
         let amd = SparseCholesky::new(&a).unwrap();
-        let mut chol = SparseCholesky::with_options(&a, &CholeskyOptions { ordering: nd, threads: 1 }).unwrap();
+        let mut chol = SparseCholesky::with_options(
+            &a,
+            &CholeskyOptions {
+                ordering: nd,
+                threads: 1,
+            },
+        )
+        .unwrap();
         eprintln!(
             "n = {n}: factor nonzeros AMD {} / nested dissection {}",
             amd.factor_nnz(),
@@ -83,14 +102,20 @@ fn bench_operators(c: &mut Criterion) {
         let af = to_faer(&a);
         let symbolic = SymbolicLlt::try_new(af.symbolic(), Side::Lower).unwrap();
         group.bench_with_input(BenchmarkId::new("faer_raw_1t", n), &af, |b, af| {
-            b.iter(|| black_box(Llt::try_new_with_symbolic(symbolic.clone(), af.as_ref(), Side::Lower).unwrap()))
+            b.iter(|| {
+                black_box(
+                    Llt::try_new_with_symbolic(symbolic.clone(), af.as_ref(), Side::Lower).unwrap(),
+                )
+            })
         });
         faer::set_global_parallelism(faer::Par::rayon(0));
     }
     group.finish();
 
     let mut group = c.benchmark_group("cholesky_solve_3rhs");
-    group.sample_size(20).measurement_time(Duration::from_secs(4));
+    group
+        .sample_size(20)
+        .measurement_time(Duration::from_secs(4));
     for k in subdivisions().into_iter().filter(|&k| k != 6) {
         let mesh = generate::icosphere(1.0, k).unwrap();
         let n = mesh.vertex_count();

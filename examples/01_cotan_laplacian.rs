@@ -29,13 +29,21 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let l = operators::cotangent_laplacian(&mesh)?;
     let assembly = start.elapsed();
     let uniform = operators::uniform_laplacian(&mesh);
-    let off_diagonal: Vec<f64> = l.triplet_iter().filter(|(i, j, _)| i != j).map(|(_, _, &v)| v).collect();
+    let off_diagonal: Vec<f64> = l
+        .triplet_iter()
+        .filter(|(i, j, _)| i != j)
+        .map(|(_, _, &v)| v)
+        .collect();
     let negative = off_diagonal.iter().filter(|&&v| v < 0.0).count();
     let (min, max) = off_diagonal
         .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| (lo.min(v), hi.max(v)));
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| {
+            (lo.min(v), hi.max(v))
+        });
     let ones = vec![1.0; mesh.vertex_count()];
-    let row_sum = operators::multiply(&l, &ones)?.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let row_sum = operators::multiply(&l, &ones)?
+        .iter()
+        .fold(0.0f64, |m, v| m.max(v.abs()));
     let transpose = l.transpose();
     let asymmetry = l
         .triplet_iter()
@@ -47,7 +55,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         l.nnz(),
         assembly.as_secs_f64() * 1e3
     );
-    println!("  off-diagonal weights in [{min:.4}, {max:.4}], {negative} negative (edges opposite obtuse angles)");
+    println!(
+        "  off-diagonal weights in [{min:.4}, {max:.4}], {negative} negative (edges opposite obtuse angles)"
+    );
     println!("  max |L 1| = {row_sum:.3e}, max |L - L^T| = {asymmetry:.3e}");
     println!("uniform Laplacian: {} nonzeros", uniform.nnz());
 
@@ -58,13 +68,21 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let lx = operators::multiply(&l, &x)?;
         dirichlet -= x.iter().zip(&lx).map(|(a, b)| a * b).sum::<f64>();
     }
-    println!("  Dirichlet energy of the coordinates {dirichlet:.6} = 2 x area {:.6}", 2.0 * mesh.area());
+    println!(
+        "  Dirichlet energy of the coordinates {dirichlet:.6} = 2 x area {:.6}",
+        2.0 * mesh.area()
+    );
 
     for kind in [MassKind::Barycentric, MassKind::Voronoi] {
         let m = operators::mass_diagonal(&mesh, kind)?;
         let total: f64 = m.iter().sum();
-        let (lo, hi) = m.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &v| (lo.min(v), hi.max(v)));
-        println!("{kind:?} mass: total {total:.6} (area {:.6}), per vertex in [{lo:.3e}, {hi:.3e}]", mesh.area());
+        let (lo, hi) = m.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &v| {
+            (lo.min(v), hi.max(v))
+        });
+        println!(
+            "{kind:?} mass: total {total:.6} (area {:.6}), per vertex in [{lo:.3e}, {hi:.3e}]",
+            mesh.area()
+        );
     }
     Ok(())
 }

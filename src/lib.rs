@@ -22,5 +22,5 @@ pub mod prelude {
     pub use sinew_geometry::glam::{DVec3, Vec3};
     pub use sinew_geometry::operators::{self, MassKind};
     pub use sinew_geometry::{Aabb, TetMesh, TriMesh, generate, io};
-    pub use sinew_solver::linalg::{SparseCholesky, Pcg, PcgOptions};
+    pub use sinew_solver::linalg::{Pcg, PcgOptions, SparseCholesky};
 }

@@ -31,8 +31,17 @@ fn sphere_file(dir: &std::path::Path) -> (TriMesh, PathBuf) {
 fn info_reports_counts_and_bounds_as_json() {
     let dir = scratch("info");
     let (mesh, path) = sphere_file(&dir);
-    let out = sinew().arg("info").arg(&path).arg("--json").output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = sinew()
+        .arg("info")
+        .arg(&path)
+        .arg("--json")
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let json: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(json["format"], "off");
     assert_eq!(json["vertices"], mesh.vertex_count());
@@ -53,8 +62,17 @@ fn info_on_a_tet_mesh_and_on_real_files() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains("line"), "{stderr}");
     if let Some(node) = testdata::file("assets/tet/armadillo_4k.node") {
-        let out = sinew().arg("info").arg(&node).arg("--json").output().unwrap();
-        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let out = sinew()
+            .arg("info")
+            .arg(&node)
+            .arg("--json")
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
         let json: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
         assert_eq!(json["mesh"], "tetrahedral");
         assert_eq!(json["vertices"], 1180);
@@ -77,7 +95,11 @@ fn laplacian_writes_matrix_market_that_reads_back() {
         .arg(&m_path)
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let text = std::fs::read_to_string(&l_path).unwrap();
     assert!(text.starts_with("%%MatrixMarket matrix coordinate real general"));
     let l = io::mtx::read(&l_path).unwrap();
@@ -85,7 +107,10 @@ fn laplacian_writes_matrix_market_that_reads_back() {
     assert_eq!(l.nnz(), expected.nnz());
     for ((i, j, a), (p, q, b)) in l.triplet_iter().zip(expected.triplet_iter()) {
         assert_eq!((i, j), (p, q));
-        assert!((a - b).abs() <= 1e-15 * b.abs().max(1.0), "({i}, {j}): {a} vs {b}");
+        assert!(
+            (a - b).abs() <= 1e-15 * b.abs().max(1.0),
+            "({i}, {j}): {a} vs {b}"
+        );
     }
     let m = io::mtx::read(&m_path).unwrap();
     let mass = operators::mass_diagonal(&mesh, MassKind::Voronoi).unwrap();
@@ -103,16 +128,26 @@ fn laplacian_writes_matrix_market_that_reads_back() {
         .output()
         .unwrap();
     assert!(out.status.success());
-    assert!(std::fs::read_to_string(&sym_path).unwrap().contains("symmetric"));
+    assert!(
+        std::fs::read_to_string(&sym_path)
+            .unwrap()
+            .contains("symmetric")
+    );
     let ls = io::mtx::read(&sym_path).unwrap();
     assert_eq!(ls.nnz(), operators::uniform_laplacian(&mesh).nnz());
 }
 
 #[test]
 fn unknown_options_and_files_fail_cleanly() {
-    let out = sinew().args(["laplacian", "nope.off", "--kind", "fancy", "--out", "x.mtx"]).output().unwrap();
+    let out = sinew()
+        .args(["laplacian", "nope.off", "--kind", "fancy", "--out", "x.mtx"])
+        .output()
+        .unwrap();
     assert!(!out.status.success());
-    let out = sinew().args(["info", "does-not-exist.off"]).output().unwrap();
+    let out = sinew()
+        .args(["info", "does-not-exist.off"])
+        .output()
+        .unwrap();
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("does-not-exist.off"));
 }

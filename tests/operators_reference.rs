@@ -29,7 +29,11 @@ fn read_triplets(path: &Path) -> (usize, usize, BTreeMap<(usize, usize), f64>) {
     let mut entries = BTreeMap::new();
     for line in lines.filter(|l| !l.trim().is_empty()) {
         let t: Vec<&str> = line.split_whitespace().collect();
-        let (i, j, v) = (t[0].parse().unwrap(), t[1].parse().unwrap(), t[2].parse::<f64>().unwrap());
+        let (i, j, v) = (
+            t[0].parse().unwrap(),
+            t[1].parse().unwrap(),
+            t[2].parse::<f64>().unwrap(),
+        );
         *entries.entry((i, j)).or_insert(0.0) += v;
     }
     assert_eq!(entries.len(), header[2], "{}: nnz", path.display());
@@ -51,16 +55,26 @@ fn assert_matches(name: &str, ours: &CsrMatrix<f64>, reference: &Path) {
     }
     // Every reference entry must appear in our pattern.
     for &(i, j) in expected.keys() {
-        assert!(ours.get_entry(i, j).is_some(), "{name}: entry ({i}, {j}) missing");
+        assert!(
+            ours.get_entry(i, j).is_some(),
+            "{name}: entry ({i}, {j}) missing"
+        );
     }
     assert_eq!(seen, expected.len(), "{name}: pattern size");
     eprintln!("{name}: max |ours - libigl| = {worst:.3e} (largest entry {scale:.3e})");
-    assert!(worst <= TOLERANCE * scale, "{name}: {worst:e} > {TOLERANCE:e} x {scale:e}");
+    assert!(
+        worst <= TOLERANCE * scale,
+        "{name}: {worst:e} > {TOLERANCE:e} x {scale:e}"
+    );
 }
 
 fn assert_diagonal_matches(name: &str, ours: &[f64], reference: &Path) {
     let expected = io::dmat::read(reference).unwrap();
-    assert_eq!(expected.rows() * expected.cols(), ours.len(), "{name}: size");
+    assert_eq!(
+        expected.rows() * expected.cols(),
+        ours.len(),
+        "{name}: size"
+    );
     let scale = expected.data().iter().fold(0.0f64, |m, v| m.max(v.abs()));
     let worst = ours
         .iter()

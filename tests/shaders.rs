@@ -5,9 +5,12 @@ use std::path::Path;
 
 fn validate(name: &str, source: &str) -> Result<(), String> {
     let module = naga::front::wgsl::parse_str(source).map_err(|e| e.emit_to_string(source))?;
-    naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::default())
-        .validate(&module)
-        .map_err(|e| e.emit_to_string(source))?;
+    naga::valid::Validator::new(
+        naga::valid::ValidationFlags::all(),
+        naga::valid::Capabilities::default(),
+    )
+    .validate(&module)
+    .map_err(|e| e.emit_to_string(source))?;
     if module.entry_points.is_empty() && !name.starts_with("shared") {
         return Err("no entry point".into());
     }
@@ -23,13 +26,21 @@ fn every_wgsl_file_validates() {
     let mut failures = Vec::new();
     for path in &files {
         let source = std::fs::read_to_string(path).unwrap();
-        let name = path.strip_prefix(&dir).unwrap().to_string_lossy().into_owned();
+        let name = path
+            .strip_prefix(&dir)
+            .unwrap()
+            .to_string_lossy()
+            .into_owned();
         match validate(&name, &source) {
             Ok(()) => eprintln!("valid: {name}"),
             Err(e) => failures.push(format!("{name}:\n{e}")),
         }
     }
-    assert!(failures.is_empty(), "invalid WGSL:\n{}", failures.join("\n"));
+    assert!(
+        failures.is_empty(),
+        "invalid WGSL:\n{}",
+        failures.join("\n")
+    );
 }
 
 #[test]

@@ -13,7 +13,11 @@ use sinew::geometry::operators::{self, MassKind};
 use sinew::geometry::{Aabb, ValidationReport};
 
 #[derive(Parser)]
-#[command(name = "sinew", version, about = "Sinew: animation and simulation toolkit")]
+#[command(
+    name = "sinew",
+    version,
+    about = "Sinew: animation and simulation toolkit"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -103,20 +107,37 @@ fn format_name(path: &Path) -> String {
 
 fn info(file: &Path, json: bool) -> Result<(), Failure> {
     let mesh = io::read_mesh(file)?;
-    let (kind, vertices, elements, bounds, report, extra): (&str, usize, usize, Option<Aabb>, ValidationReport, Option<usize>) =
-        match &mesh {
-            Mesh::Tri(m) => ("triangle", m.vertex_count(), m.triangle_count(), m.bounds(), m.validate(), None),
-            Mesh::Tet(m) => (
-                "tetrahedral",
-                m.vertex_count(),
-                m.tet_count(),
-                m.bounds(),
-                m.validate(),
-                Some(m.boundary_triangles().len()),
-            ),
-        };
+    let (kind, vertices, elements, bounds, report, extra): (
+        &str,
+        usize,
+        usize,
+        Option<Aabb>,
+        ValidationReport,
+        Option<usize>,
+    ) = match &mesh {
+        Mesh::Tri(m) => (
+            "triangle",
+            m.vertex_count(),
+            m.triangle_count(),
+            m.bounds(),
+            m.validate(),
+            None,
+        ),
+        Mesh::Tet(m) => (
+            "tetrahedral",
+            m.vertex_count(),
+            m.tet_count(),
+            m.bounds(),
+            m.validate(),
+            Some(m.boundary_triangles().len()),
+        ),
+    };
     let warnings = report.warnings();
-    let element_name = if kind == "triangle" { "triangles" } else { "tetrahedra" };
+    let element_name = if kind == "triangle" {
+        "triangles"
+    } else {
+        "tetrahedra"
+    };
     if json {
         let bounds_json = bounds.map(|b| {
             serde_json::json!({"min": [b.min.x, b.min.y, b.min.z], "max": [b.max.x, b.max.y, b.max.z], "diagonal": b.diagonal()})
@@ -146,7 +167,13 @@ fn info(file: &Path, json: bool) -> Result<(), Failure> {
         match bounds {
             Some(b) => println!(
                 "bounds: [{}, {}, {}] .. [{}, {}, {}] (diagonal {})",
-                b.min.x, b.min.y, b.min.z, b.max.x, b.max.y, b.max.z, b.diagonal()
+                b.min.x,
+                b.min.y,
+                b.min.z,
+                b.max.x,
+                b.max.y,
+                b.max.z,
+                b.diagonal()
             ),
             None => println!("bounds: none (no vertices)"),
         }
@@ -175,7 +202,13 @@ fn laplacian(
         (Mesh::Tet(m), LaplacianKind::Uniform) => operators::tet_uniform_laplacian(m),
     };
     io::mtx::write_file(out, &l, symmetry(symmetric))?;
-    eprintln!("wrote {} ({}x{}, {} nonzeros)", out.display(), l.nrows(), l.ncols(), l.nnz());
+    eprintln!(
+        "wrote {} ({}x{}, {} nonzeros)",
+        out.display(),
+        l.nrows(),
+        l.ncols(),
+        l.nnz()
+    );
     if let Some((mass_kind, mass_out)) = mass {
         let kind = match mass_kind {
             MassArg::Voronoi => MassKind::Voronoi,
@@ -186,7 +219,11 @@ fn laplacian(
             Mesh::Tet(m) => operators::tet_mass_matrix(m, kind)?,
         };
         io::mtx::write_file(&mass_out, &m, symmetry(symmetric))?;
-        eprintln!("wrote {} ({} diagonal entries)", mass_out.display(), m.nnz());
+        eprintln!(
+            "wrote {} ({} diagonal entries)",
+            mass_out.display(),
+            m.nnz()
+        );
     }
     Ok(())
 }

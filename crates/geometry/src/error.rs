@@ -9,7 +9,9 @@ use std::path::PathBuf;
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
     /// An element refers to a vertex that does not exist.
-    #[error("{kind} {element} refers to vertex {index}, but there are only {vertex_count} vertices")]
+    #[error(
+        "{kind} {element} refers to vertex {index}, but there are only {vertex_count} vertices"
+    )]
     InvalidIndex {
         /// `"triangle"` or `"tetrahedron"`.
         kind: &'static str,

@@ -79,7 +79,14 @@ pub fn uv_sphere(radius: f64, segments: usize, rings: usize) -> Result<TriMesh> 
         let theta = std::f64::consts::PI * r as f64 / rings as f64;
         for s in 0..segments {
             let phi = std::f64::consts::TAU * s as f64 / segments as f64;
-            positions.push(radius * DVec3::new(theta.sin() * phi.cos(), theta.cos(), -theta.sin() * phi.sin()));
+            positions.push(
+                radius
+                    * DVec3::new(
+                        theta.sin() * phi.cos(),
+                        theta.cos(),
+                        -theta.sin() * phi.sin(),
+                    ),
+            );
         }
     }
     positions.push(DVec3::new(0.0, -radius, 0.0));
@@ -153,7 +160,8 @@ pub fn icosphere(radius: f64, subdivisions: u32) -> Result<TriMesh> {
         [9, 8, 1],
     ];
     for _ in 0..subdivisions {
-        let mut midpoint: HashMap<(u32, u32), u32> = HashMap::with_capacity(triangles.len() * 3 / 2);
+        let mut midpoint: HashMap<(u32, u32), u32> =
+            HashMap::with_capacity(triangles.len() * 3 / 2);
         let mut next = Vec::with_capacity(triangles.len() * 4);
         let mut mid = |a: u32, b: u32, positions: &mut Vec<DVec3>| {
             let key = (a.min(b), a.max(b));
@@ -342,7 +350,8 @@ pub fn tet_box(size: DVec3, resolution: [usize; 3]) -> Result<TetMesh> {
                         tet[step + 1] = index(corner[0], corner[1], corner[2]);
                     }
                     let p = |v: u32| positions[v as usize];
-                    let volume = (p(tet[1]) - p(tet[0])).dot((p(tet[2]) - p(tet[0])).cross(p(tet[3]) - p(tet[0])));
+                    let volume = (p(tet[1]) - p(tet[0]))
+                        .dot((p(tet[2]) - p(tet[0])).cross(p(tet[3]) - p(tet[0])));
                     if volume < 0.0 {
                         tet.swap(2, 3);
                     }
@@ -374,7 +383,11 @@ mod tests {
 
     fn closed_and_outward(mesh: &TriMesh) {
         assert!(boundary_loops(mesh).is_empty(), "mesh has a boundary");
-        assert!(mesh.validate().is_clean(), "{:?}", mesh.validate().warnings());
+        assert!(
+            mesh.validate().is_clean(),
+            "{:?}",
+            mesh.validate().warnings()
+        );
         // Divergence theorem: volume = (1/3) sum (centroid . n) area > 0 for outward normals.
         let mut volume = 0.0;
         for t in 0..mesh.triangle_count() {
@@ -431,7 +444,10 @@ mod tests {
         let volume: f64 = t.signed_volumes().iter().sum();
         assert!((volume - 2.0).abs() < 1e-12);
         // A conforming mesh's boundary is exactly the box surface: 2 triangles per face cell.
-        assert_eq!(t.boundary_triangles().len(), 2 * 2 * (4 * 2 + 2 * 3 + 4 * 3));
+        assert_eq!(
+            t.boundary_triangles().len(),
+            2 * 2 * (4 * 2 + 2 * 3 + 4 * 3)
+        );
         let b = tet_beam(10.0, 1.0, 1.0, 20).unwrap();
         assert_eq!(b.tet_count(), 6 * 20 * 2 * 2);
     }

@@ -10,6 +10,8 @@
 //! - [`io`]: OBJ, OFF, glTF/GLB, Medit, Gmsh, TetGen, Matrix Market, DMAT.
 
 #![warn(missing_docs)]
+// Index loops over several parallel arrays read like the formulas they implement.
+#![allow(clippy::needless_range_loop)]
 
 pub mod error;
 pub mod generate;

@@ -512,8 +512,7 @@ mod tests {
             let fc = (c[0] + c[1] + c[2]) / 3.0;
             assert!(n.dot(fc - centroid) > 0.0, "face {f} points inwards");
         }
-        let inverted =
-            TetMesh::new(t.positions().to_vec(), vec![[0, 2, 1, 3]]).unwrap();
+        let inverted = TetMesh::new(t.positions().to_vec(), vec![[0, 2, 1, 3]]).unwrap();
         assert_eq!(inverted.validate().inverted_elements, vec![0]);
     }
 

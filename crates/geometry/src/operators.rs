@@ -68,7 +68,8 @@ fn triangle_cotangents(p: [DVec3; 3]) -> [f64; 3] {
     let e = [p[2] - p[1], p[0] - p[2], p[1] - p[0]]; // e[k] is opposite corner k
     let double_area = e[1].cross(e[2]).length();
     let longest = e.iter().map(|v| v.length_squared()).fold(0.0, f64::max);
-    if !(double_area > DEGENERATE * longest) {
+    // `partial_cmp` so that a NaN area also counts as degenerate.
+    if double_area.partial_cmp(&(DEGENERATE * longest)) != Some(std::cmp::Ordering::Greater) {
         return [0.0; 3];
     }
     // cot at corner k = (u . v) / |u x v|, with u, v the edges leaving corner k.
@@ -216,7 +217,12 @@ pub fn cotangent_laplacian(mesh: &TriMesh) -> Result<CsrMatrix<f64>> {
         .iter()
         .map(|c| [0.5 * c[2], 0.5 * c[1], 0.5 * c[0]])
         .collect();
-    Ok(assemble_laplacian(mesh.vertex_count(), mesh.triangles(), &weights, false))
+    Ok(assemble_laplacian(
+        mesh.vertex_count(),
+        mesh.triangles(),
+        &weights,
+        false,
+    ))
 }
 
 /// Gradients of the four linear shape functions of a tet and its (unsigned) volume;
@@ -228,7 +234,7 @@ fn tet_gradients(p: [DVec3; 4]) -> Option<([DVec3; 4], f64)> {
         .iter()
         .map(|v| v.length())
         .fold(0.0, f64::max);
-    if !(det.abs() > DEGENERATE * longest.powi(3)) {
+    if det.abs().partial_cmp(&(DEGENERATE * longest.powi(3))) != Some(std::cmp::Ordering::Greater) {
         return None;
     }
     // Rows of the inverse of [e1 e2 e3] are the gradients of phi_1..phi_3.
@@ -249,7 +255,12 @@ pub fn tet_cotangent_laplacian(mesh: &TetMesh) -> Result<CsrMatrix<f64>> {
             None => [0.0; 6],
         })
         .collect();
-    Ok(assemble_laplacian(mesh.vertex_count(), mesh.tets(), &weights, false))
+    Ok(assemble_laplacian(
+        mesh.vertex_count(),
+        mesh.tets(),
+        &weights,
+        false,
+    ))
 }
 
 /// Per-corner Voronoi areas of one triangle with Meyer's obtuse-triangle rule.
@@ -294,7 +305,8 @@ pub fn mass_diagonal(mesh: &TriMesh, kind: MassKind) -> Result<Vec<f64>> {
 fn circumcenter3(a: DVec3, b: DVec3, c: DVec3) -> DVec3 {
     let (u, v) = (b - a, c - a);
     let n = u.cross(v);
-    a + (u.length_squared() * v.cross(n) + v.length_squared() * n.cross(u)) / (2.0 * n.length_squared())
+    a + (u.length_squared() * v.cross(n) + v.length_squared() * n.cross(u))
+        / (2.0 * n.length_squared())
 }
 
 /// Barycentric coordinates of `x` in triangle `abc` (projected onto its plane).
@@ -310,7 +322,10 @@ fn triangle_barycentric(x: DVec3, a: DVec3, b: DVec3, c: DVec3) -> [f64; 3] {
 fn tet_voronoi_volumes(p: [DVec3; 4], gradients: &[DVec3; 4]) -> Option<[f64; 4]> {
     // Tet circumcentre: solves 2 (p_i - p_0) . c = |p_i|^2 - |p_0|^2; via the gradients,
     // c = p0 + sum_i (|p_i - p0|^2 / 2) grad phi_i  (grad phi_i . (p_j - p0) = delta_ij).
-    let c = p[0] + (1..4).map(|i| 0.5 * (p[i] - p[0]).length_squared() * gradients[i]).sum::<DVec3>();
+    let c = p[0]
+        + (1..4)
+            .map(|i| 0.5 * (p[i] - p[0]).length_squared() * gradients[i])
+            .sum::<DVec3>();
     // Inside the tet: every barycentric coordinate phi_i(c) >= 0.
     for i in 0..4 {
         let phi = if i == 0 {
@@ -324,13 +339,16 @@ fn tet_voronoi_volumes(p: [DVec3; 4], gradients: &[DVec3; 4]) -> Option<[f64; 4]
     }
     // Face circumcentres, faces named by the vertex they omit.
     let mut face_center = [DVec3::ZERO; 4];
-    for omit in 0..4 {
+    for (omit, center) in face_center.iter_mut().enumerate() {
         let f: Vec<usize> = (0..4).filter(|&k| k != omit).collect();
         let cc = circumcenter3(p[f[0]], p[f[1]], p[f[2]]);
-        if triangle_barycentric(cc, p[f[0]], p[f[1]], p[f[2]]).iter().any(|&l| l < 0.0) {
+        if triangle_barycentric(cc, p[f[0]], p[f[1]], p[f[2]])
+            .iter()
+            .any(|&l| l < 0.0)
+        {
             return None;
         }
-        face_center[omit] = cc;
+        *center = cc;
     }
     let mut volume = [0.0; 4];
     for i in 0..4 {
@@ -449,7 +467,10 @@ mod tests {
             generate::capsule_arm(2.0, 0.3, 2, 4, 12).unwrap().mesh,
         ] {
             let ones = vec![1.0; mesh.vertex_count()];
-            for l in [cotangent_laplacian(&mesh).unwrap(), uniform_laplacian(&mesh)] {
+            for l in [
+                cotangent_laplacian(&mesh).unwrap(),
+                uniform_laplacian(&mesh),
+            ] {
                 let scale = max_abs(l.values());
                 assert!(max_abs(&multiply(&l, &ones).unwrap()) <= 1e-13 * scale);
                 assert!(is_symmetric(&l, 1e-14 * scale));
@@ -484,7 +505,10 @@ mod tests {
                 .zip(reference.values())
                 .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
             assert!(diff <= 1e-12 * scale, "scale {s}: {diff}");
-            let mass: f64 = mass_diagonal(&scaled, MassKind::Voronoi).unwrap().iter().sum();
+            let mass: f64 = mass_diagonal(&scaled, MassKind::Voronoi)
+                .unwrap()
+                .iter()
+                .sum();
             assert!((mass / (s * s) - mesh.area()).abs() < 1e-10 * mesh.area());
         }
     }
@@ -502,7 +526,12 @@ mod tests {
         let l = cotangent_laplacian(&m).unwrap();
         assert!(l.values().iter().all(|v| v.is_finite()));
         for kind in [MassKind::Barycentric, MassKind::Voronoi] {
-            assert!(mass_diagonal(&m, kind).unwrap().iter().all(|v| v.is_finite()));
+            assert!(
+                mass_diagonal(&m, kind)
+                    .unwrap()
+                    .iter()
+                    .all(|v| v.is_finite())
+            );
         }
     }
 

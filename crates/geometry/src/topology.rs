@@ -238,13 +238,13 @@ pub fn connected_components(vertex_count: usize, edges: &[[u32; 2]]) -> (Vec<u32
     let mut label = vec![u32::MAX; vertex_count];
     let mut component = vec![0u32; vertex_count];
     let mut count = 0usize;
-    for v in 0..vertex_count {
+    for (v, c) in component.iter_mut().enumerate() {
         let r = find(&mut parent, v as u32) as usize;
         if label[r] == u32::MAX {
             label[r] = count as u32;
             count += 1;
         }
-        component[v] = label[r];
+        *c = label[r];
     }
     (component, count)
 }
@@ -260,12 +260,7 @@ mod tests {
     use glam::DVec3;
 
     fn two_triangles() -> TriMesh {
-        let p = vec![
-            DVec3::ZERO,
-            DVec3::X,
-            DVec3::new(1.0, 1.0, 0.0),
-            DVec3::Y,
-        ];
+        let p = vec![DVec3::ZERO, DVec3::X, DVec3::new(1.0, 1.0, 0.0), DVec3::Y];
         TriMesh::new(p, vec![[0, 1, 2], [0, 2, 3]]).unwrap()
     }
 

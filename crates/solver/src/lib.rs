@@ -7,6 +7,8 @@
 //! in [`gpu`], each beside the CPU twin it is tested against.
 
 #![warn(missing_docs)]
+// Index loops over several parallel arrays read like the formulas they implement.
+#![allow(clippy::needless_range_loop)]
 
 pub mod error;
 pub mod gpu;

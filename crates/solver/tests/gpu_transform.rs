@@ -12,14 +12,19 @@ use sinew_solver::gpu::transform::{
 fn context() -> Option<GpuContext> {
     match GpuContext::headless() {
         Ok(ctx) => {
-            eprintln!("GPU adapter: {} ({:?})", ctx.adapter_info.name, ctx.adapter_info.backend);
+            eprintln!(
+                "GPU adapter: {} ({:?})",
+                ctx.adapter_info.name, ctx.adapter_info.backend
+            );
             Some(ctx)
         }
         Err(e) if std::env::var("SINEW_REQUIRE_GPU").is_ok_and(|v| v == "1") => {
             panic!("SINEW_REQUIRE_GPU=1 but no GPU adapter: {e}")
         }
         Err(e) => {
-            eprintln!("skipped: no GPU adapter ({e}); set SINEW_REQUIRE_GPU=1 to make this a failure");
+            eprintln!(
+                "skipped: no GPU adapter ({e}); set SINEW_REQUIRE_GPU=1 to make this a failure"
+            );
             None
         }
     }
@@ -63,7 +68,10 @@ fn uniform_mirror_matches_wgsl_layout() {
         .iter()
         .find(|(_, t)| t.name.as_deref() == Some("TransformParams"))
         .expect("TransformParams in the WGSL");
-    assert_eq!(layouter[handle].size as usize, std::mem::size_of::<TransformParams>());
+    assert_eq!(
+        layouter[handle].size as usize,
+        std::mem::size_of::<TransformParams>()
+    );
     let wgsl_workgroup = module
         .constants
         .iter()

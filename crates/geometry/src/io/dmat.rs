@@ -172,7 +172,7 @@ pub fn write(w: &mut impl Write, matrix: &DenseMatrix) -> Result<()> {
     io(w).map_err(stream_error)
 }
 
-/// Writes `matrix` to a DMAT file (see [`write`]); I/O errors name the path.
+/// Writes `matrix` to a DMAT file (see [`write()`]); I/O errors name the path.
 pub fn write_file(path: &Path, matrix: &DenseMatrix) -> Result<()> {
     with_path(path, |w| write(w, matrix))
 }

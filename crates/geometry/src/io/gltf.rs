@@ -30,7 +30,7 @@
 //!
 //! # Writing
 //!
-//! [`write`] emits one mesh, one node and one scene, with an embedded base64 buffer
+//! [`write()`] emits one mesh, one node and one scene, with an embedded base64 buffer
 //! holding f32 `POSITION` (with `min`/`max`), f32 unit `NORMAL` (angle-weighted vertex
 //! normals; `+Y` where a vertex has no face) and u32 indices.
 
@@ -865,7 +865,7 @@ pub fn write(w: &mut impl Write, mesh: &TriMesh) -> Result<()> {
     w.write_all(json.as_bytes()).map_err(stream_error)
 }
 
-/// Writes `mesh` to a `.gltf` file (see [`write`]); I/O errors name the path.
+/// Writes `mesh` to a `.gltf` file (see [`write()`]); I/O errors name the path.
 pub fn write_file(path: &Path, mesh: &TriMesh) -> Result<()> {
     with_path(path, |w| write(w, mesh))
 }

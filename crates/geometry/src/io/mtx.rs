@@ -210,7 +210,7 @@ pub fn write(w: &mut impl Write, matrix: &CsrMatrix<f64>, symmetry: Symmetry) ->
     io(w).map_err(stream_error)
 }
 
-/// Writes `matrix` to a Matrix Market file (see [`write`]); I/O errors name the path.
+/// Writes `matrix` to a Matrix Market file (see [`write()`]); I/O errors name the path.
 pub fn write_file(path: &Path, matrix: &CsrMatrix<f64>, symmetry: Symmetry) -> Result<()> {
     with_path(path, |w| write(w, matrix, symmetry))
 }

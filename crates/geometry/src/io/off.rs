@@ -133,7 +133,7 @@ fn write_io(w: &mut impl Write, mesh: &TriMesh) -> std::io::Result<()> {
     Ok(())
 }
 
-/// Writes `mesh` to an OFF file (see [`write`]); I/O errors name the path.
+/// Writes `mesh` to an OFF file (see [`write()`]); I/O errors name the path.
 pub fn write_file(path: &Path, mesh: &TriMesh) -> Result<()> {
     with_path(path, |w| write(w, mesh))
 }

@@ -50,10 +50,11 @@ pub(crate) fn decode<'a>(format: &'static str, bytes: &'a [u8]) -> Result<&'a st
 }
 
 /// How many elements to preallocate for `count` items announced by a header when the
-/// input has `input_len` bytes: an item takes at least two bytes of text, so more than
-/// `input_len / 2` cannot be present.
+/// input has `input_len` bytes: every record these readers preallocate for (a vertex, an
+/// element, a matrix entry) holds at least three numbers and their separators, six bytes,
+/// so more than `input_len / 6` cannot be present.
 pub(crate) fn capacity(count: usize, input_len: usize) -> usize {
-    count.min(input_len / 2 + 1)
+    count.min(input_len / 6 + 1)
 }
 
 /// Formats an f64 so that `str::parse::<f64>` gives back exactly the same value: plain

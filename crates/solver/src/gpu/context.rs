@@ -15,7 +15,11 @@ pub struct GpuContext {
 
 impl GpuContext {
     /// Wraps a device that already exists (the app's).
-    pub fn from_device(device: wgpu::Device, queue: wgpu::Queue, adapter_info: wgpu::AdapterInfo) -> Self {
+    pub fn from_device(
+        device: wgpu::Device,
+        queue: wgpu::Queue,
+        adapter_info: wgpu::AdapterInfo,
+    ) -> Self {
         GpuContext {
             device,
             queue,
@@ -26,7 +30,8 @@ impl GpuContext {
     /// Creates a device without a window on any adapter wgpu finds (the software Vulkan
     /// driver counts). `WGPU_BACKEND` and `WGPU_ADAPTER_NAME` are honoured.
     pub async fn headless_async() -> Result<Self> {
-        let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+        let instance =
+            wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
         let adapter = wgpu::util::initialize_adapter_from_env_or_default(&instance, None)
             .await
             .map_err(|e| Error::NoAdapter(e.to_string()))?;
@@ -68,7 +73,11 @@ impl GpuContext {
 
     /// Copies `count` elements of `source` back to the CPU (blocking; native only).
     #[cfg(not(target_arch = "wasm32"))]
-    pub fn read_buffer<T: bytemuck::Pod>(&self, source: &wgpu::Buffer, count: usize) -> Result<Vec<T>> {
+    pub fn read_buffer<T: bytemuck::Pod>(
+        &self,
+        source: &wgpu::Buffer,
+        count: usize,
+    ) -> Result<Vec<T>> {
         let size = (count * std::mem::size_of::<T>()) as wgpu::BufferAddress;
         let staging = self.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("sinew readback"),
@@ -78,7 +87,9 @@ impl GpuContext {
         });
         let mut encoder = self
             .device
-            .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("sinew readback") });
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("sinew readback"),
+            });
         encoder.copy_buffer_to_buffer(source, 0, &staging, 0, size);
         self.queue.submit([encoder.finish()]);
         let (sender, receiver) = std::sync::mpsc::channel();
@@ -93,7 +104,9 @@ impl GpuContext {
             .map_err(|e| Error::Gpu(e.to_string()))?
             .map_err(|e| Error::Gpu(e.to_string()))?;
         let data = {
-            let view = staging.get_mapped_range(..).map_err(|e| Error::Gpu(e.to_string()))?;
+            let view = staging
+                .get_mapped_range(..)
+                .map_err(|e| Error::Gpu(e.to_string()))?;
             bytemuck::cast_slice::<u8, T>(&view).to_vec()
         };
         staging.unmap();

@@ -16,12 +16,10 @@ pub mod transform;
 pub use context::GpuContext;
 
 /// Every WGSL source of the project, by file name, for validation and for pipelines.
-pub const SHADERS: &[(&str, &str)] = &[
-    (
-        "transform_points.wgsl",
-        include_str!("../../../../shaders/transform_points.wgsl"),
-    ),
-];
+pub const SHADERS: &[(&str, &str)] = &[(
+    "transform_points.wgsl",
+    include_str!("../../../../shaders/transform_points.wgsl"),
+)];
 
 /// Number of workgroups to cover `count` invocations at `workgroup_size` per group.
 pub fn workgroup_count(count: u32, workgroup_size: u32) -> u32 {

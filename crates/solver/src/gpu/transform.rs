@@ -71,7 +71,9 @@ impl TransformPipeline {
                     ty: wgpu::BindingType::Buffer {
                         ty: wgpu::BufferBindingType::Uniform,
                         has_dynamic_offset: false,
-                        min_binding_size: wgpu::BufferSize::new(std::mem::size_of::<TransformParams>() as u64),
+                        min_binding_size: wgpu::BufferSize::new(
+                            std::mem::size_of::<TransformParams>() as u64,
+                        ),
                     },
                     count: None,
                 },
@@ -100,6 +102,16 @@ impl TransformPipeline {
     pub fn run(&self, ctx: &GpuContext, matrix: Mat4, input: &[Vec4]) -> Result<Vec<Vec4>> {
         if input.is_empty() {
             return Ok(Vec::new());
+        }
+        let output = self.dispatch(ctx, matrix, input)?;
+        ctx.read_buffer::<Vec4>(&output, input.len())
+    }
+
+    /// Uploads `input`, submits the transform and returns the output storage buffer
+    /// (`COPY_SRC`, one `vec4<f32>` per point), without waiting. `input` must not be empty.
+    pub fn dispatch(&self, ctx: &GpuContext, matrix: Mat4, input: &[Vec4]) -> Result<wgpu::Buffer> {
+        if input.is_empty() {
+            return Err(Error::invalid_parameter("input", "no points to transform"));
         }
         let count = u32::try_from(input.len())
             .map_err(|_| Error::invalid_parameter("input", "more than 2^32 points"))?;
@@ -156,6 +168,6 @@ impl TransformPipeline {
             pass.dispatch_workgroups(workgroup_count(count, WORKGROUP_SIZE), 1, 1);
         }
         ctx.queue.submit([encoder.finish()]);
-        ctx.read_buffer::<Vec4>(&output_buffer, input.len())
+        Ok(output_buffer)
     }
 }

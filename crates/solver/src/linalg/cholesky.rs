@@ -58,7 +58,12 @@ impl Default for CholeskyOptions {
 }
 
 fn parallelism(threads: usize) -> Par {
-    if threads == 1 { Par::Seq } else { Par::rayon(threads) }
+    #[cfg(not(target_arch = "wasm32"))]
+    if threads != 1 {
+        return Par::rayon(threads);
+    }
+    let _ = threads; // the browser build has one thread
+    Par::Seq
 }
 
 /// A sparse symmetric positive definite factorization, analysed once and refactored or
@@ -251,7 +256,8 @@ impl SparseCholesky {
     fn ensure_solve_workspace(&mut self, columns: usize) -> Result<()> {
         if columns > self.solve_columns {
             self.solve_workspace = MemBuffer::try_new(
-                self.symbolic.solve_in_place_scratch::<f64>(columns, self.par),
+                self.symbolic
+                    .solve_in_place_scratch::<f64>(columns, self.par),
             )
             .map_err(faer_error)?;
             self.solve_columns = columns;
@@ -339,14 +345,21 @@ mod tests {
 
     fn residual(a: &CsrMatrix<f64>, x: &[f64], b: &[f64]) -> f64 {
         let ax = sinew_geometry::operators::multiply(a, x).unwrap();
-        ax.iter().zip(b).map(|(p, q)| (p - q).abs()).fold(0.0, f64::max)
+        ax.iter()
+            .zip(b)
+            .map(|(p, q)| (p - q).abs())
+            .fold(0.0, f64::max)
     }
 
     #[test]
     fn solves_and_refactors() {
         let n = 200;
         let a = poisson(n, 0.0);
-        for ordering in [Ordering::Amd, Ordering::Identity, Ordering::Custom((0..n).rev().collect())] {
+        for ordering in [
+            Ordering::Amd,
+            Ordering::Identity,
+            Ordering::Custom((0..n).rev().collect()),
+        ] {
             let mut chol = SparseCholesky::with_options(
                 &a,
                 &CholeskyOptions {
@@ -374,7 +387,9 @@ mod tests {
         let n = 50;
         let a = poisson(n, 0.1);
         let mut chol = SparseCholesky::new(&a).unwrap();
-        let rhs: Vec<DVec3> = (0..n).map(|i| DVec3::new(i as f64, 1.0, -(i as f64).sqrt())).collect();
+        let rhs: Vec<DVec3> = (0..n)
+            .map(|i| DVec3::new(i as f64, 1.0, -(i as f64).sqrt()))
+            .collect();
         let mut out = vec![DVec3::ZERO; n];
         chol.solve_vec3(&rhs, &mut out).unwrap();
         let bx: Vec<f64> = rhs.iter().map(|v| v.x).collect();
@@ -390,7 +405,10 @@ mod tests {
             Err(Error::NotPositiveDefinite { .. })
         ));
         let mut chol = SparseCholesky::new(&poisson(10, 0.0)).unwrap();
-        assert!(matches!(chol.refactor(&poisson(11, 0.0)), Err(Error::PatternMismatch)));
+        assert!(matches!(
+            chol.refactor(&poisson(11, 0.0)),
+            Err(Error::PatternMismatch)
+        ));
         let mut nan = poisson(10, 0.0);
         nan.values_mut()[3] = f64::NAN;
         assert!(matches!(chol.refactor(&nan), Err(Error::NonFinite { .. })));

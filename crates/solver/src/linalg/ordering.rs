@@ -27,7 +27,13 @@ pub fn nested_dissection(positions: &[DVec3], adjacency: &Csr) -> Vec<usize> {
     order
 }
 
-fn dissect(positions: &[DVec3], adjacency: &Csr, subset: &mut [u32], side: &mut [u8], order: &mut Vec<usize>) {
+fn dissect(
+    positions: &[DVec3],
+    adjacency: &Csr,
+    subset: &mut [u32],
+    side: &mut [u8],
+    order: &mut Vec<usize>,
+) {
     if subset.len() <= LEAF {
         order.extend(subset.iter().map(|&v| v as usize));
         return;

@@ -101,7 +101,7 @@ impl Pcg {
                 .zip(row.values())
                 .find_map(|(&j, &v)| (j == i).then_some(v))
                 .unwrap_or(0.0);
-            if !(d > 0.0 && d.is_finite()) {
+            if d.is_nan() || d <= 0.0 || d.is_infinite() {
                 return Err(Error::NotPositiveDefinite { pivot: i });
             }
             inverse_diagonal[i] = 1.0 / d;
@@ -128,7 +128,11 @@ impl Pcg {
             return Err(Error::DimensionMismatch {
                 what: "PCG system",
                 expected: n,
-                got: if a.nrows() != n { a.nrows() } else { b.len().min(x.len()) },
+                got: if a.nrows() != n {
+                    a.nrows()
+                } else {
+                    b.len().min(x.len())
+                },
             });
         }
         if let Some(index) = b.iter().position(|v| !v.is_finite()) {
@@ -151,7 +155,7 @@ impl Pcg {
         while residual > options.tolerance && iterations < options.max_iterations {
             multiply_into(a, &self.p, &mut self.ap);
             let pap = dot(&self.p, &self.ap);
-            if !(pap > 0.0) {
+            if pap.is_nan() || pap <= 0.0 {
                 return Err(Error::NotPositiveDefinite { pivot: iterations });
             }
             let alpha = rz / pap;
@@ -210,7 +214,12 @@ mod tests {
         assert!(report.converged, "{report:?}");
         let mut ax = vec![0.0; n];
         multiply_into(&a, &x, &mut ax);
-        let err = ax.iter().zip(&b).map(|(p, q)| (p - q).powi(2)).sum::<f64>().sqrt();
+        let err = ax
+            .iter()
+            .zip(&b)
+            .map(|(p, q)| (p - q).powi(2))
+            .sum::<f64>()
+            .sqrt();
         assert!(err <= 1e-9 * dot(&b, &b).sqrt());
         // Warm start from the solution: zero iterations.
         let again = pcg.solve(&a, &b, &mut x, &PcgOptions::default()).unwrap();
