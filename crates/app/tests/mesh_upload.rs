@@ -9,8 +9,8 @@ use sinew_app::render::mesh_buffers::{
 use sinew_app::render::{
     OrbitCamera, ViewParameters, ViewUniforms, ViewportPaint, ViewportRenderer,
 };
-use sinew_app::scenes::default_mesh::torus;
 use sinew_geometry::TriMesh;
+use sinew_geometry::generate::torus;
 
 /// Two triangles making the unit square in the XY plane, facing +Z.
 fn square() -> TriMesh {

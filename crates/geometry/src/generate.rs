@@ -227,6 +227,57 @@ pub fn cylinder(
     TriMesh::new(positions, triangles)
 }
 
+/// A torus around the Y axis: `ring_segments` around the ring of radius `major_radius`
+/// and `tube_segments` around the tube of radius `minor_radius < major_radius`; vertex
+/// `i * tube_segments + j` sits at ring angle `i` and tube angle `j`.
+pub fn torus(
+    major_radius: f64,
+    minor_radius: f64,
+    ring_segments: usize,
+    tube_segments: usize,
+) -> Result<TriMesh> {
+    positive("major_radius", major_radius)?;
+    positive("minor_radius", minor_radius)?;
+    if minor_radius >= major_radius {
+        return Err(Error::invalid_parameter(
+            "minor_radius",
+            format!("must be below major_radius ({major_radius}), got {minor_radius}"),
+        ));
+    }
+    at_least("ring_segments", ring_segments, 3)?;
+    at_least("tube_segments", tube_segments, 3)?;
+    let mut positions = Vec::with_capacity(ring_segments * tube_segments);
+    for i in 0..ring_segments {
+        let (sin_u, cos_u) = (std::f64::consts::TAU * i as f64 / ring_segments as f64).sin_cos();
+        for j in 0..tube_segments {
+            let (sin_v, cos_v) =
+                (std::f64::consts::TAU * j as f64 / tube_segments as f64).sin_cos();
+            let radial = major_radius + minor_radius * cos_v;
+            positions.push(DVec3::new(
+                radial * cos_u,
+                minor_radius * sin_v,
+                -radial * sin_u,
+            ));
+        }
+    }
+    let index =
+        |i: usize, j: usize| ((i % ring_segments) * tube_segments + j % tube_segments) as u32;
+    let mut triangles = Vec::with_capacity(2 * ring_segments * tube_segments);
+    for i in 0..ring_segments {
+        for j in 0..tube_segments {
+            let (a, b, c, d) = (
+                index(i, j),
+                index(i + 1, j),
+                index(i + 1, j + 1),
+                index(i, j + 1),
+            );
+            triangles.push([a, b, c]);
+            triangles.push([a, c, d]);
+        }
+    }
+    TriMesh::new(positions, triangles)
+}
+
 /// A capsule-shaped arm along +x with a chain of bones, for skinning demos.
 #[derive(Clone, Debug)]
 pub struct Arm {
@@ -414,6 +465,23 @@ mod tests {
     fn spheres_cylinders_and_arm_are_closed() {
         closed_and_outward(&uv_sphere(1.0, 16, 8).unwrap());
         closed_and_outward(&cylinder(0.5, 2.0, 12, 3, true).unwrap());
+        let t = torus(1.0, 0.3, 24, 12).unwrap();
+        assert_eq!(
+            (t.vertex_count(), t.triangle_count()),
+            (24 * 12, 2 * 24 * 12)
+        );
+        assert!(boundary_loops(&t).is_empty() && t.validate().is_clean());
+        // Every face normal points away from the tube's centre line.
+        for (f, normal) in t.face_normals().iter().enumerate() {
+            let c = t.corners(f);
+            let centroid = (c[0] + c[1] + c[2]) / 3.0;
+            let on_ring = DVec3::new(centroid.x, 0.0, centroid.z).normalize();
+            assert!(
+                normal.dot(centroid - on_ring) > 0.0,
+                "face {f} points inwards"
+            );
+        }
+        assert!(torus(1.0, 1.5, 8, 8).is_err());
         let arm = capsule_arm(2.0, 0.25, 3, 6, 16).unwrap();
         closed_and_outward(&arm.mesh);
         assert_eq!(arm.joints.len(), 4);

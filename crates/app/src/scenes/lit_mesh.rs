@@ -6,7 +6,8 @@ use glam::{DVec3, Mat4};
 use sinew_geometry::TriMesh;
 
 use super::Scene;
-use super::default_mesh::{torus, wavy_sheet};
+use super::default_mesh::wavy_sheet;
+use sinew_geometry::generate::torus;
 
 /// Which procedural mesh the scene shows.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
