@@ -14,6 +14,22 @@ fn sinew() -> Command {
     Command::new(env!("CARGO_BIN_EXE_sinew"))
 }
 
+/// Runs `sinew info PATH --json`, requires success and returns the parsed output.
+fn info_json(path: &std::path::Path) -> serde_json::Value {
+    let out = sinew()
+        .arg("info")
+        .arg(path)
+        .arg("--json")
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
 fn scratch(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("sinew-cli-{}-{name}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
@@ -31,18 +47,7 @@ fn sphere_file(dir: &std::path::Path) -> (TriMesh, PathBuf) {
 fn info_reports_counts_and_bounds_as_json() {
     let dir = scratch("info");
     let (mesh, path) = sphere_file(&dir);
-    let out = sinew()
-        .arg("info")
-        .arg(&path)
-        .arg("--json")
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let json: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let json = info_json(&path);
     assert_eq!(json["format"], "off");
     assert_eq!(json["vertices"], mesh.vertex_count());
     assert_eq!(json["triangles"], mesh.triangle_count());
@@ -62,18 +67,7 @@ fn info_on_a_tet_mesh_and_on_real_files() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains("line"), "{stderr}");
     if let Some(node) = testdata::file("assets/tet/armadillo_4k.node") {
-        let out = sinew()
-            .arg("info")
-            .arg(&node)
-            .arg("--json")
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        let json: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        let json = info_json(&node);
         assert_eq!(json["mesh"], "tetrahedral");
         assert_eq!(json["vertices"], 1180);
         assert_eq!(json["tetrahedra"], 3717);

@@ -2,8 +2,11 @@
 //!
 //! The real files live under `$SINEW_TESTDATA/assets/`. When `SINEW_TESTDATA` is unset
 //! those tests print "skipped: SINEW_TESTDATA is not set" and pass; when it is set, a
-//! missing file is a failure. A relative `SINEW_TESTDATA` is tried from the current
-//! directory and then from the workspace root (CI sets it to `../shared`).
+//! missing file is a failure. The rule lives in `tests/common/testdata.rs`: a relative
+//! `SINEW_TESTDATA` is taken from the workspace root (CI sets it to `../shared`).
+
+#[path = "../../../tests/common/testdata.rs"]
+mod testdata;
 
 use std::path::{Path, PathBuf};
 
@@ -77,30 +80,6 @@ fn temp_dir(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("sinew-io-{}-{name}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     dir
-}
-
-/// The path of a shared test file, or `None` (and a printed reason) when
-/// `SINEW_TESTDATA` is unset. Panics when the variable is set but the file is missing.
-fn testdata(rel: &str) -> Option<PathBuf> {
-    let Some(root) = std::env::var_os("SINEW_TESTDATA") else {
-        println!("skipped: SINEW_TESTDATA is not set");
-        return None;
-    };
-    let root = PathBuf::from(root);
-    let workspace = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-    let candidates = if root.is_relative() {
-        vec![root.join(rel), workspace.join(&root).join(rel)]
-    } else {
-        vec![root.join(rel)]
-    };
-    match candidates.iter().find(|p| p.is_file()) {
-        Some(p) => Some(p.clone()),
-        None => panic!(
-            "SINEW_TESTDATA is set to {} but the test file {rel} is missing (looked at {:?})",
-            root.display(),
-            candidates
-        ),
-    }
 }
 
 // ---------------------------------------------------------------------------------------
@@ -438,7 +417,7 @@ fn read_mesh_picks_the_format_from_the_extension() {
 
 #[test]
 fn knight_and_bunny_off() {
-    let Some(knight) = testdata("assets/mesh/decimated-knight.off") else {
+    let Some(knight) = testdata::file("assets/mesh/decimated-knight.off") else {
         return;
     };
     let m = off::read(&knight).unwrap();
@@ -448,7 +427,7 @@ fn knight_and_bunny_off() {
         m.positions()[0].x.to_bits(),
         "0.603331983089447".parse::<f64>().unwrap().to_bits()
     );
-    let Some(bunny) = testdata("assets/mesh/bunny.off") else {
+    let Some(bunny) = testdata::file("assets/mesh/bunny.off") else {
         return;
     };
     let m = off::read(&bunny).unwrap();
@@ -458,7 +437,7 @@ fn knight_and_bunny_off() {
 
 #[test]
 fn plane_obj_agrees_with_tobj() {
-    let Some(path) = testdata("assets/mesh/plane_30x30.obj") else {
+    let Some(path) = testdata::file("assets/mesh/plane_30x30.obj") else {
         return;
     };
     let m = obj::read(&path).unwrap();
@@ -494,10 +473,10 @@ fn plane_obj_agrees_with_tobj() {
 
 #[test]
 fn armadillo_tetgen() {
-    let Some(node) = testdata("assets/tet/armadillo_4k.node") else {
+    let Some(node) = testdata::file("assets/tet/armadillo_4k.node") else {
         return;
     };
-    let Some(ele) = testdata("assets/tet/armadillo_4k.ele") else {
+    let Some(ele) = testdata::file("assets/tet/armadillo_4k.ele") else {
         return;
     };
     for path in [&node, &ele] {
@@ -521,7 +500,7 @@ fn armadillo_tetgen() {
 
 #[test]
 fn octopus_medit() {
-    let Some(path) = testdata("assets/tet/octopus-low.mesh") else {
+    let Some(path) = testdata::file("assets/tet/octopus-low.mesh") else {
         return;
     };
     let m = medit::read(&path).unwrap();
@@ -537,13 +516,13 @@ fn octopus_medit() {
 
 #[test]
 fn libigl_dmat_files() {
-    let Some(sel) = testdata("assets/mesh/decimated-knight-selection.dmat") else {
+    let Some(sel) = testdata::file("assets/mesh/decimated-knight-selection.dmat") else {
         return;
     };
     let m = dmat::read(&sel).unwrap();
     assert_eq!((m.rows(), m.cols()), (502, 1));
     assert!(m.data().iter().all(|v| [-1.0, 0.0, 1.0, 2.0].contains(v)));
-    let Some(weights) = testdata("assets/skin/arm-weights.dmat") else {
+    let Some(weights) = testdata::file("assets/skin/arm-weights.dmat") else {
         return;
     };
     let w = dmat::read(&weights).unwrap();
@@ -625,7 +604,7 @@ fn gltf_oracle(path: &Path, scene: bool) -> (Vec<DVec3>, usize) {
 }
 
 fn check_gltf(rel: &str, vertices: usize, triangles: usize) -> Option<TriMesh> {
-    let path = testdata(rel)?;
+    let path = testdata::file(rel)?;
     for scene in [false, true] {
         let options = gltf::ReadOptions {
             apply_node_transforms: scene,
@@ -678,7 +657,7 @@ fn khronos_gltf_samples() {
     check_gltf("assets/gltf/SimpleSkin.gltf", 10, 8);
     // Node hierarchy with rotations: two meshes, each used once.
     check_gltf("assets/gltf/BoxAnimated.glb", 96 + 224, 62 + 192);
-    let Some(path) = testdata("assets/gltf/CesiumMan.glb") else {
+    let Some(path) = testdata::file("assets/gltf/CesiumMan.glb") else {
         return;
     };
     assert!(matches!(io::read_mesh(&path).unwrap(), Mesh::Tri(_)));
