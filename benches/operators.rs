@@ -69,6 +69,7 @@ fn bench_operators(c: &mut Criterion) {
             let options = CholeskyOptions {
                 ordering: Ordering::Amd,
                 threads,
+                ..CholeskyOptions::default()
             };
             let mut chol = SparseCholesky::with_options(&a, &options).unwrap();
             group.bench_with_input(
@@ -86,6 +87,7 @@ fn bench_operators(c: &mut Criterion) {
             &CholeskyOptions {
                 ordering: nd,
                 threads: 1,
+                ..CholeskyOptions::default()
             },
         )
         .unwrap();
@@ -119,10 +121,29 @@ fn bench_operators(c: &mut Criterion) {
     for k in subdivisions().into_iter().filter(|&k| k != 6) {
         let mesh = generate::icosphere(1.0, k).unwrap();
         let n = mesh.vertex_count();
-        let mut chol = SparseCholesky::new(&system(&mesh)).unwrap();
+        let a = system(&mesh);
+        let mut chol = SparseCholesky::new(&a).unwrap();
         let rhs = mesh.positions().to_vec();
         let mut out = rhs.clone();
-        group.bench_function(BenchmarkId::from_parameter(n), |b| {
+        group.bench_function(BenchmarkId::new("interleaved_amd", n), |b| {
+            b.iter(|| chol.solve_vec3(black_box(&rhs), &mut out).unwrap())
+        });
+        // The same factor through faer's k-column solve (three separate columns).
+        let mut packed: Vec<f64> = (0..3).flat_map(|c| rhs.iter().map(move |v| v[c])).collect();
+        group.bench_function(BenchmarkId::new("faer_columns_amd", n), |b| {
+            b.iter(|| chol.solve_in_place(black_box(&mut packed), 3).unwrap())
+        });
+        let adjacency = sinew::geometry::topology::vertex_neighbors(&mesh);
+        let nd = Ordering::Custom(nested_dissection(mesh.positions(), &adjacency));
+        let mut chol = SparseCholesky::with_options(
+            &a,
+            &CholeskyOptions {
+                ordering: nd,
+                ..CholeskyOptions::default()
+            },
+        )
+        .unwrap();
+        group.bench_function(BenchmarkId::new("interleaved_nd", n), |b| {
             b.iter(|| chol.solve_vec3(black_box(&rhs), &mut out).unwrap())
         });
     }

@@ -39,6 +39,15 @@ pub enum Error {
         /// What is wrong with it.
         message: String,
     },
+    /// A connected part of the problem has nothing that fixes it (a mesh component with
+    /// no handle): the system is singular there.
+    #[error(
+        "the connected component containing vertex {vertex} has no fixed vertex (handle); the system is singular there"
+    )]
+    Unconstrained {
+        /// A vertex of the unconstrained component.
+        vertex: usize,
+    },
     /// The underlying linear-algebra library failed (out of memory, index overflow).
     #[error("linear algebra: {0}")]
     LinearAlgebra(String),

@@ -14,19 +14,21 @@
 
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt::factor::{LltError, LltParams, LltRegularization};
+use faer::sparse::linalg::SupernodalThreshold;
 use faer::sparse::linalg::cholesky::{
-    CholeskySymbolicParams, LltRef, SymbolicCholesky, SymmetricOrdering,
+    CholeskySymbolicParams, LltRef, SymbolicCholesky, SymbolicCholeskyRaw, SymmetricOrdering,
     factorize_symbolic_cholesky,
 };
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMat};
 use faer::{Conj, MatMut, Par, Side, Spec};
 use glam::DVec3;
 use nalgebra_sparse::CsrMatrix;
+use sinew_geometry::topology::Csr;
 
 use crate::error::{Error, Result};
 
 /// Fill-reducing ordering used by the symbolic analysis.
-#[derive(Clone, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub enum Ordering {
     /// Approximate minimum degree (faer's AMD).
     #[default]
@@ -36,6 +38,11 @@ pub enum Ordering {
     /// A caller-supplied permutation: `permutation[k]` is the original index eliminated
     /// at step `k` (for instance a nested-dissection order).
     Custom(Vec<usize>),
+    /// Geometric nested dissection ([`super::nested_dissection`]) of the matrix's own
+    /// graph, from one position per unknown (mesh vertices): the better order for large
+    /// meshes, and one whose elimination tree forks evenly at the top, which the
+    /// two-thread sweeps of [`SparseCholesky::solve_vec3`] use.
+    Geometric(Vec<DVec3>),
 }
 
 /// Options of [`SparseCholesky::with_options`].
@@ -46,6 +53,12 @@ pub struct CholeskyOptions {
     /// Threads for the numeric factorization and solves: 1 is sequential (fastest for
     /// factors below about a million nonzeros on two cores), 0 uses rayon's pool.
     pub threads: usize,
+    /// Storage of the factor.
+    pub layout: FactorLayout,
+    /// Threads for [`SparseCholesky::solve_vec3`]: 1 is sequential, anything else
+    /// splits the supernodal sweeps over two threads where the elimination tree forks
+    /// (the solve is memory-bound, so two threads pay even on two cores).
+    pub solve_threads: usize,
 }
 
 impl Default for CholeskyOptions {
@@ -53,8 +66,23 @@ impl Default for CholeskyOptions {
         CholeskyOptions {
             ordering: Ordering::Amd,
             threads: 1,
+            layout: FactorLayout::Auto,
+            solve_threads: 2,
         }
     }
+}
+
+/// How the Cholesky factor is stored.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum FactorLayout {
+    /// faer's choice from the estimated flop count per nonzero: simplicial for sparse
+    /// factors, supernodal (dense blocks, BLAS-3 factorization) when there is enough fill.
+    #[default]
+    Auto,
+    /// Always supernodal.
+    Supernodal,
+    /// Always simplicial (one sparse column at a time).
+    Simplicial,
 }
 
 fn parallelism(threads: usize) -> Par {
@@ -85,7 +113,11 @@ pub struct SparseCholesky {
     factor_workspace: MemBuffer,
     solve_workspace: MemBuffer,
     solve_columns: usize,
-    packed: Vec<f64>,
+    /// Interleaved 3-column workspace of [`SparseCholesky::solve_vec3`], permuted order.
+    permuted: Vec<DVec3>,
+    /// The two-thread split of the supernodal sweeps (`None`: sequential).
+    sweep_split: Option<SweepSplit>,
+    sweep_workspace: SweepWorkspace,
 }
 
 impl std::fmt::Debug for SparseCholesky {
@@ -137,8 +169,38 @@ impl SparseCholesky {
         }
         let upper = SymbolicSparseColMat::new_checked(n, n, col_ptr, None, row_idx);
         let permutation;
-        let ordering = match &options.ordering {
-            Ordering::Amd => SymmetricOrdering::Amd,
+        let geometric;
+        let requested = match &options.ordering {
+            Ordering::Geometric(points) => {
+                if points.len() != n {
+                    return Err(Error::DimensionMismatch {
+                        what: "ordering positions",
+                        expected: n,
+                        got: points.len(),
+                    });
+                }
+                // The graph of the matrix itself (off-diagonal pattern, both triangles).
+                let mut adjacency = Csr {
+                    offsets: Vec::with_capacity(n + 1),
+                    indices: Vec::with_capacity(a.nnz()),
+                };
+                adjacency.offsets.push(0);
+                for i in 0..n {
+                    adjacency.indices.extend(
+                        columns[offsets[i]..offsets[i + 1]]
+                            .iter()
+                            .filter(|&&j| j != i)
+                            .map(|&j| j as u32),
+                    );
+                    adjacency.offsets.push(adjacency.indices.len());
+                }
+                geometric = Ordering::Custom(super::nested_dissection(points, &adjacency));
+                &geometric
+            }
+            other => other,
+        };
+        let ordering = match requested {
+            Ordering::Amd | Ordering::Geometric(_) => SymmetricOrdering::Amd,
             Ordering::Identity => SymmetricOrdering::Identity,
             Ordering::Custom(fwd) => {
                 if fwd.len() != n {
@@ -170,7 +232,14 @@ impl SparseCholesky {
             upper.as_ref(),
             Side::Upper,
             ordering,
-            CholeskySymbolicParams::default(),
+            CholeskySymbolicParams {
+                supernodal_flop_ratio_threshold: match options.layout {
+                    FactorLayout::Auto => SupernodalThreshold::AUTO,
+                    FactorLayout::Supernodal => SupernodalThreshold::FORCE_SUPERNODAL,
+                    FactorLayout::Simplicial => SupernodalThreshold::FORCE_SIMPLICIAL,
+                },
+                ..CholeskySymbolicParams::default()
+            },
         )
         .map_err(faer_error)?;
         let par = parallelism(options.threads);
@@ -179,6 +248,16 @@ impl SparseCholesky {
         )
         .map_err(faer_error)?;
         let factor_values = vec![0.0; symbolic.len_val()];
+        // Two threads for the sweeps only when the options ask for more than one and
+        // the tree forks; the browser build has one thread.
+        let sweep_split = match symbolic.raw() {
+            SymbolicCholeskyRaw::Supernodal(sym)
+                if options.solve_threads != 1 && !cfg!(target_arch = "wasm32") =>
+            {
+                SweepSplit::plan(sym)
+            }
+            _ => None,
+        };
         let upper_values = vec![0.0; source_index.len()];
         Ok(SparseCholesky {
             n,
@@ -194,7 +273,9 @@ impl SparseCholesky {
             factor_workspace,
             solve_workspace: MemBuffer::new(faer::dyn_stack::StackReq::EMPTY),
             solve_columns: 0,
-            packed: Vec::new(),
+            permuted: Vec::new(),
+            sweep_split,
+            sweep_workspace: SweepWorkspace::default(),
         })
     }
 
@@ -298,30 +379,348 @@ impl SparseCholesky {
     }
 
     /// Solves `A X = B` for a right-hand side of 3-vectors (the x, y and z columns at
-    /// once), writing `out`. Allocation-free after the first call.
+    /// once), writing `out`. `rhs` and `out` may not alias; allocation-free after the
+    /// first call.
+    ///
+    /// This is the hot call of every prefactored deformer (a Laplacian-editing drag, an
+    /// ARAP global step), so it does not go through faer's general `k`-column solve:
+    /// the three columns are stored interleaved (one `DVec3` per row) and each factor
+    /// value is read once per triangular sweep and applied to all three, which halves
+    /// the memory traffic of the column-at-a-time sweeps. The sweeps read faer's factor
+    /// directly (supernodal blocks or simplicial columns) in the permuted order.
     pub fn solve_vec3(&mut self, rhs: &[DVec3], out: &mut [DVec3]) -> Result<()> {
         if rhs.len() != self.n || out.len() != self.n {
             return Err(Error::DimensionMismatch {
                 what: "3-vector right-hand side",
                 expected: self.n,
-                got: rhs.len().min(out.len()),
+                got: if rhs.len() != self.n {
+                    rhs.len()
+                } else {
+                    out.len()
+                },
             });
         }
-        let mut packed = std::mem::take(&mut self.packed);
-        packed.resize(3 * self.n, 0.0);
-        for (i, v) in rhs.iter().enumerate() {
-            packed[i] = v.x;
-            packed[self.n + i] = v.y;
-            packed[2 * self.n + i] = v.z;
+        if !self.factored {
+            return Err(Error::LinearAlgebra(
+                "solve called without a successful factorization".into(),
+            ));
         }
-        let result = self.solve_in_place(&mut packed, 3);
-        if result.is_ok() {
-            for (i, o) in out.iter_mut().enumerate() {
-                *o = DVec3::new(packed[i], packed[self.n + i], packed[2 * self.n + i]);
+        let mut x = std::mem::take(&mut self.permuted);
+        x.resize(self.n, DVec3::ZERO);
+        match self.symbolic.perm() {
+            Some(perm) => {
+                let (fwd, _) = perm.arrays();
+                for (xi, &f) in x.iter_mut().zip(fwd) {
+                    *xi = rhs[f];
+                }
+            }
+            None => x.copy_from_slice(rhs),
+        }
+        match self.symbolic.raw() {
+            SymbolicCholeskyRaw::Supernodal(sym) => supernodal_solve_vec3(
+                sym,
+                &self.factor_values,
+                &mut x,
+                self.sweep_split,
+                &mut self.sweep_workspace,
+            ),
+            SymbolicCholeskyRaw::Simplicial(sym) => {
+                simplicial_solve_vec3(sym, &self.factor_values, &mut x)
             }
         }
-        self.packed = packed;
-        result
+        match self.symbolic.perm() {
+            Some(perm) => {
+                let (fwd, _) = perm.arrays();
+                for (xi, &f) in x.iter().zip(fwd) {
+                    out[f] = *xi;
+                }
+            }
+            None => out.copy_from_slice(&x),
+        }
+        self.permuted = x;
+        Ok(())
+    }
+}
+
+type SupernodalSymbolic =
+    faer::sparse::linalg::cholesky::supernodal::SymbolicSupernodalCholesky<usize>;
+
+/// How the supernodal sweeps of [`SparseCholesky::solve_vec3`] are split over two
+/// threads. The supernodes come in a postorder of their elimination tree, so a subtree
+/// is a contiguous range that ends at its root. Below the first tree node with two or
+/// more children (the top separator of a nested-dissection order), its children's
+/// subtrees are cut into two groups of about equal work, `a = 0..split` and
+/// `b = split..top`; the chain `top..` above them is swept alone. Columns of `a` and
+/// `b` only update their own subtree and the top chain, so the two groups run
+/// concurrently: in the forward sweep each adds its updates to the top chain into a
+/// private buffer, in the backward sweep both only read the finished top chain.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct SweepSplit {
+    /// First supernode of group `b`.
+    split: usize,
+    /// First supernode of the top chain.
+    top: usize,
+}
+
+impl SweepSplit {
+    /// The split for `sym`, or `None` when the tree has no useful fork (or is not in
+    /// postorder, which the sweeps would then not rely on).
+    fn plan(sym: &SupernodalSymbolic) -> Option<SweepSplit> {
+        let ns = sym.n_supernodes();
+        if ns < 2 {
+            return None;
+        }
+        let begin = sym.supernode_begin();
+        let end = sym.supernode_end();
+        let n = sym.nrows();
+        let mut supernode_of_column = vec![0usize; n];
+        for s in 0..ns {
+            supernode_of_column[begin[s]..end[s]].fill(s);
+        }
+        let val_ptr = sym.col_ptr_for_val();
+        let mut parent = vec![usize::MAX; ns];
+        let mut first = (0..ns).collect::<Vec<_>>();
+        let mut work = vec![0usize; ns];
+        let mut children: Vec<Vec<usize>> = vec![Vec::new(); ns + 1];
+        for s in 0..ns {
+            work[s] += val_ptr[s + 1] - val_ptr[s];
+            let p = sym
+                .supernode(s)
+                .pattern()
+                .first()
+                .map_or(ns, |&row| supernode_of_column[row]);
+            if p <= s {
+                return None;
+            }
+            if p < ns {
+                parent[s] = p;
+                first[p] = first[p].min(first[s]);
+                work[p] += work[s];
+            }
+            children[p].push(s);
+        }
+        // Walk down from the (virtual) root while the node has a single child.
+        let mut node = ns;
+        while children[node].len() == 1 {
+            node = children[node][0];
+        }
+        let kids = &children[node];
+        if kids.len() < 2 {
+            return None;
+        }
+        // Postorder: the children's subtrees tile 0..node (or 0..ns for a forest).
+        let mut expected = 0;
+        for &c in kids {
+            if first[c] != expected {
+                return None;
+            }
+            expected = c + 1;
+        }
+        let total: usize = kids.iter().map(|&c| work[c]).sum();
+        let mut best = (usize::MAX, 0);
+        let mut acc = 0;
+        for (k, &c) in kids.iter().enumerate().take(kids.len() - 1) {
+            acc += work[c];
+            let imbalance = acc.abs_diff(total - acc);
+            if imbalance < best.0 {
+                best = (imbalance, k + 1);
+            }
+        }
+        let split = kids[best.1 - 1] + 1;
+        // Not worth a thread when one side would get under a tenth of the work.
+        let a: usize = kids[..best.1].iter().map(|&c| work[c]).sum();
+        if a.min(total - a) * 10 < total {
+            return None;
+        }
+        Some(SweepSplit {
+            split,
+            top: expected,
+        })
+    }
+}
+
+// The sweep state is passed piece by piece so that the two halves of a split sweep can
+// borrow disjoint parts of `x` and their own buffers.
+#[allow(clippy::too_many_arguments)]
+/// The forward sweep `L y = b` over the supernodes `range`, on the columns held in
+/// `x_local` (column `c` at `x_local[c - local_start]`). Updates to columns at or
+/// after `top_start` go to `top_updates` (subtracted later) instead.
+fn supernodal_forward(
+    sym: &SupernodalSymbolic,
+    values: &[f64],
+    range: std::ops::Range<usize>,
+    x_local: &mut [DVec3],
+    local_start: usize,
+    top_start: usize,
+    top_updates: &mut [DVec3],
+    below: &mut Vec<DVec3>,
+) {
+    let begin = sym.supernode_begin();
+    let end = sym.supernode_end();
+    let val_ptr = sym.col_ptr_for_val();
+    for s in range {
+        let c0 = begin[s] - local_start;
+        let m = end[s] - begin[s];
+        let pattern = sym.supernode(s).pattern();
+        let r = pattern.len();
+        let block = &values[val_ptr[s]..val_ptr[s + 1]];
+        let rows = m + r;
+        below.clear();
+        below.resize(r, DVec3::ZERO);
+        for j in 0..m {
+            let col = &block[j * rows..(j + 1) * rows];
+            let xj = x_local[c0 + j] / col[j];
+            x_local[c0 + j] = xj;
+            for i in j + 1..m {
+                x_local[c0 + i] -= col[i] * xj;
+            }
+            for (acc, &l) in below.iter_mut().zip(&col[m..]) {
+                *acc += l * xj;
+            }
+        }
+        for (&row, &update) in pattern.iter().zip(below.iter()) {
+            if row >= top_start {
+                top_updates[row - top_start] += update;
+            } else {
+                x_local[row - local_start] -= update;
+            }
+        }
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+/// The backward sweep `L^T x = y` over the supernodes `range` (visited in reverse), on
+/// the columns in `x_local`; rows at or after `top_start` are read from `x_top`.
+fn supernodal_backward(
+    sym: &SupernodalSymbolic,
+    values: &[f64],
+    range: std::ops::Range<usize>,
+    x_local: &mut [DVec3],
+    local_start: usize,
+    top_start: usize,
+    x_top: &[DVec3],
+    below: &mut Vec<DVec3>,
+) {
+    let begin = sym.supernode_begin();
+    let end = sym.supernode_end();
+    let val_ptr = sym.col_ptr_for_val();
+    for s in range.rev() {
+        let c0 = begin[s] - local_start;
+        let m = end[s] - begin[s];
+        let pattern = sym.supernode(s).pattern();
+        let block = &values[val_ptr[s]..val_ptr[s + 1]];
+        let rows = m + pattern.len();
+        below.clear();
+        below.extend(pattern.iter().map(|&row| {
+            if row >= top_start {
+                x_top[row - top_start]
+            } else {
+                x_local[row - local_start]
+            }
+        }));
+        for j in (0..m).rev() {
+            let col = &block[j * rows..(j + 1) * rows];
+            let mut acc = x_local[c0 + j];
+            for i in j + 1..m {
+                acc -= col[i] * x_local[c0 + i];
+            }
+            let mut dot = DVec3::ZERO;
+            for (&l, &xb) in col[m..].iter().zip(below.iter()) {
+                dot += l * xb;
+            }
+            x_local[c0 + j] = (acc - dot) / col[j];
+        }
+    }
+}
+
+/// Buffers of the supernodal sweeps: one `below` buffer per thread and the top-chain
+/// updates of the two groups.
+#[derive(Default)]
+struct SweepWorkspace {
+    below: [Vec<DVec3>; 2],
+    top_updates: [Vec<DVec3>; 2],
+}
+
+/// `L L^T x = b` on faer's supernodal factor, three interleaved columns.
+///
+/// Supernode `s` owns the consecutive columns `c0..c0+m`; its values are a column-major
+/// `(m + r) x m` block whose top `m x m` part is the lower-triangular diagonal block and
+/// whose bottom `r` rows belong to the rows listed in its pattern. The off-diagonal part
+/// goes through a contiguous buffer (`r` entries): the forward sweep accumulates
+/// `L_below x_top` there and scatters it once, the backward sweep gathers `x_below` there
+/// once, so each scattered row of `x` is touched once per supernode rather than once per
+/// column. With a [`SweepSplit`] the two halves of the tree run on two threads.
+fn supernodal_solve_vec3(
+    sym: &SupernodalSymbolic,
+    values: &[f64],
+    x: &mut [DVec3],
+    split: Option<SweepSplit>,
+    work: &mut SweepWorkspace,
+) {
+    let ns = sym.n_supernodes();
+    let n = x.len();
+    let Some(SweepSplit { split, top }) = split else {
+        let [below, _] = &mut work.below;
+        supernodal_forward(sym, values, 0..ns, x, 0, n, &mut [], below);
+        supernodal_backward(sym, values, 0..ns, x, 0, n, &[], below);
+        return;
+    };
+    let begin = sym.supernode_begin();
+    let col_b = begin[split];
+    let col_top = if top < ns { begin[top] } else { n };
+    let [below_a, below_b] = &mut work.below;
+    let [top_a, top_b] = &mut work.top_updates;
+    for t in [&mut *top_a, &mut *top_b] {
+        t.clear();
+        t.resize(n - col_top, DVec3::ZERO);
+    }
+    {
+        let (x_sub, x_top) = x.split_at_mut(col_top);
+        let (x_a, x_b) = x_sub.split_at_mut(col_b);
+        rayon::join(
+            || supernodal_forward(sym, values, 0..split, x_a, 0, col_top, top_a, below_a),
+            || supernodal_forward(sym, values, split..top, x_b, col_b, col_top, top_b, below_b),
+        );
+        for ((xt, a), b) in x_top.iter_mut().zip(top_a.iter()).zip(top_b.iter()) {
+            *xt -= *a + *b;
+        }
+        supernodal_forward(sym, values, top..ns, x_top, col_top, n, &mut [], below_a);
+        supernodal_backward(sym, values, top..ns, x_top, col_top, n, &[], below_a);
+    }
+    let (x_sub, x_top) = x.split_at_mut(col_top);
+    let (x_a, x_b) = x_sub.split_at_mut(col_b);
+    let x_top: &[DVec3] = x_top;
+    rayon::join(
+        || supernodal_backward(sym, values, 0..split, x_a, 0, col_top, x_top, below_a),
+        || supernodal_backward(sym, values, split..top, x_b, col_b, col_top, x_top, below_b),
+    );
+}
+
+/// `L L^T x = b` on faer's simplicial factor (CSC, the diagonal first in each column),
+/// three interleaved columns.
+fn simplicial_solve_vec3(
+    sym: &faer::sparse::linalg::cholesky::simplicial::SymbolicSimplicialCholesky<usize>,
+    values: &[f64],
+    x: &mut [DVec3],
+) {
+    let col_ptr = sym.col_ptr();
+    let row_idx = sym.row_idx();
+    let n = sym.nrows();
+    for j in 0..n {
+        let (a, b) = (col_ptr[j], col_ptr[j + 1]);
+        let xj = x[j] / values[a];
+        x[j] = xj;
+        for k in a + 1..b {
+            x[row_idx[k]] -= values[k] * xj;
+        }
+    }
+    for j in (0..n).rev() {
+        let (a, b) = (col_ptr[j], col_ptr[j + 1]);
+        let mut acc = x[j];
+        for k in a + 1..b {
+            acc -= values[k] * x[row_idx[k]];
+        }
+        x[j] = acc / values[a];
     }
 }
 
@@ -365,6 +764,7 @@ mod tests {
                 &CholeskyOptions {
                     ordering,
                     threads: 1,
+                    ..CholeskyOptions::default()
                 },
             )
             .unwrap();
@@ -380,6 +780,68 @@ mod tests {
             chol.solve_vector_in_place(&mut y).unwrap();
             assert!(residual(&a2, &y, &b[..n]) < 1e-12);
         }
+    }
+
+    /// The interleaved sweeps against faer's own solve, on a supernodal and a simplicial
+    /// factor of the same matrix, with and without a permutation.
+    #[test]
+    fn interleaved_vec3_solve_matches_faer_on_both_layouts() {
+        let grid = sinew_geometry::generate::grid(30, 30, 1.0, 1.0).unwrap();
+        let l = sinew_geometry::operators::cotangent_laplacian(&grid).unwrap();
+        let mass = sinew_geometry::operators::mass_matrix(
+            &grid,
+            sinew_geometry::operators::MassKind::Barycentric,
+        )
+        .unwrap();
+        let a = &mass - &l;
+        let n = a.nrows();
+        let rhs: Vec<DVec3> = (0..n)
+            .map(|i| DVec3::new((i as f64).sin(), (0.3 * i as f64).cos(), 1.0))
+            .collect();
+        let adjacency = sinew_geometry::topology::vertex_neighbors(&grid);
+        let nd = Ordering::Custom(super::super::nested_dissection(
+            grid.positions(),
+            &adjacency,
+        ));
+        let mut splits = 0;
+        for layout in [FactorLayout::Supernodal, FactorLayout::Simplicial] {
+            for (ordering, solve_threads) in [
+                (Ordering::Amd, 1),
+                (Ordering::Amd, 2),
+                (Ordering::Identity, 2),
+                (nd.clone(), 1),
+                (nd.clone(), 2),
+                (Ordering::Geometric(grid.positions().to_vec()), 2),
+            ] {
+                let options = CholeskyOptions {
+                    ordering,
+                    layout,
+                    solve_threads,
+                    ..CholeskyOptions::default()
+                };
+                let mut chol = SparseCholesky::with_options(&a, &options).unwrap();
+                splits += usize::from(chol.sweep_split.is_some());
+                let supernodal = matches!(chol.symbolic.raw(), SymbolicCholeskyRaw::Supernodal(_));
+                assert_eq!(supernodal, layout == FactorLayout::Supernodal);
+                let mut out = vec![DVec3::ZERO; n];
+                chol.solve_vec3(&rhs, &mut out).unwrap();
+                let mut packed: Vec<f64> =
+                    (0..3).flat_map(|c| rhs.iter().map(move |v| v[c])).collect();
+                chol.solve_in_place(&mut packed, 3).unwrap();
+                for i in 0..n {
+                    for c in 0..3 {
+                        let reference = packed[c * n + i];
+                        assert!(
+                            (out[i][c] - reference).abs() <= 1e-12 * (1.0 + reference.abs()),
+                            "{layout:?} row {i}: {} vs {reference}",
+                            out[i][c]
+                        );
+                    }
+                }
+            }
+        }
+        // The nested-dissection supernodal factor forks at its top separator.
+        assert!(splits >= 1);
     }
 
     #[test]

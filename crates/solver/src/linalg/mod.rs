@@ -1,10 +1,14 @@
-//! Sparse linear algebra: a prefactored sparse Cholesky solver and preconditioned
-//! conjugate gradients.
+//! Sparse linear algebra: a prefactored sparse Cholesky solver, quadratic minimization
+//! with fixed values, preconditioned conjugate gradients and 3x3 rotation fitting.
 
 mod cholesky;
+mod fixed;
 mod ordering;
 mod pcg;
+pub mod rotation;
 
-pub use cholesky::{CholeskyOptions, Ordering, SparseCholesky};
+pub use cholesky::{CholeskyOptions, FactorLayout, Ordering, SparseCholesky};
+pub use fixed::{FixedSolver, NullSpace};
 pub use ordering::nested_dissection;
 pub use pcg::{Pcg, PcgOptions, PcgReport};
+pub use rotation::{Svd3, closest_rotation, svd3};
