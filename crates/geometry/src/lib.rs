@@ -7,20 +7,31 @@
 //! - [`topology`]: edges, one-rings, face adjacency, boundary loops, components.
 //! - [`generate`]: grids, spheres, cylinders, a capsule arm with a bone chain, tet boxes.
 //! - [`operators`]: uniform and cotangent Laplacians, lumped mass matrices.
-//! - [`io`]: OBJ, OFF, glTF/GLB, Medit, Gmsh, TetGen, Matrix Market, DMAT.
+//! - [`io`]: OBJ, OFF, glTF/GLB, Medit, Gmsh, TetGen, Matrix Market, DMAT; BVH and glTF
+//!   animation.
+//! - [`transform`]: translation-rotation-scale transforms of joints and nodes.
+//! - [`skeleton`]: joint hierarchies, inverse bind matrices, forward kinematics.
+//! - [`curve`]: keyframe tracks, interpolation (step to cubic, easing), extrapolation.
+//! - [`clip`]: animation clips, poses, crossfades, additive layers, masks, root motion.
 
 #![warn(missing_docs)]
 // Index loops over several parallel arrays read like the formulas they implement.
 #![allow(clippy::needless_range_loop)]
 
+pub mod clip;
+pub mod curve;
 pub mod error;
 pub mod generate;
 pub mod io;
 pub mod mesh;
 pub mod operators;
+pub mod skeleton;
 pub mod topology;
+pub mod transform;
 
 pub use error::{Error, Result};
 pub use glam;
 pub use mesh::{Aabb, TetMesh, TriMesh, ValidationReport};
 pub use nalgebra_sparse;
+pub use skeleton::Skeleton;
+pub use transform::Transform;

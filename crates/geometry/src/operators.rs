@@ -26,6 +26,8 @@
 //!   circumcentres and the tet circumcentre); a tet whose circumcentre lies outside it, or
 //!   outside one of its faces, falls back to barycentric quarters (the 3D analogue of
 //!   Meyer's rule). Both mass matrices sum to the total area or volume.
+//! - Per-face gradient `G` (3F x n, libigl's row layout) and integrated divergence
+//!   `Div = -G^T diag(A)`, with `Div G = L` (see [`gradient`], [`divergence`]).
 //!
 //! Degenerate elements (area below `1e-14 l_max^2`, volume below `1e-14 l_max^3`)
 //! contribute nothing, so a zero-area triangle never produces an infinite or NaN weight;
@@ -421,6 +423,128 @@ pub fn multiply(a: &CsrMatrix<f64>, x: &[f64]) -> Result<Vec<f64>> {
                 .sum()
         })
         .collect())
+}
+
+/// True when a triangle counts as degenerate for the operators of this module: twice its
+/// area is at most `1e-14` times its longest squared edge (a NaN area counts too). This is
+/// the test under which the cotangent Laplacian and the mass matrices give a triangle no
+/// weight.
+fn triangle_is_degenerate(p: [DVec3; 3]) -> bool {
+    let e = [p[2] - p[1], p[0] - p[2], p[1] - p[0]];
+    let double_area = e[1].cross(e[2]).length();
+    let longest = e.iter().map(|v| v.length_squared()).fold(0.0, f64::max);
+    double_area.partial_cmp(&(DEGENERATE * longest)) != Some(std::cmp::Ordering::Greater)
+}
+
+/// For every triangle, whether it is degenerate in the sense the Laplacian, the mass
+/// matrices and [`gradient`] use (twice its area at most `1e-14` times its longest squared
+/// edge). Degenerate triangles contribute nothing to any of these operators.
+pub fn degenerate_triangles(mesh: &TriMesh) -> Result<Vec<bool>> {
+    mesh.check_finite()?;
+    Ok((0..mesh.triangle_count())
+        .into_par_iter()
+        .map(|t| triangle_is_degenerate(mesh.corners(t)))
+        .collect())
+}
+
+/// Gradients of the three hat functions of a triangle: `grad phi_k = N x e_k / |N|^2`,
+/// with `N = (x_1 - x_0) x (x_2 - x_0)` (`|N|` is twice the area) and `e_k` the edge
+/// opposite corner `k`, oriented `x_{k+1} -> x_{k+2}`. `None` for a degenerate triangle.
+fn hat_gradients(p: [DVec3; 3]) -> Option<[DVec3; 3]> {
+    if triangle_is_degenerate(p) {
+        return None;
+    }
+    let n = (p[1] - p[0]).cross(p[2] - p[0]);
+    let nn = n.length_squared();
+    Some(std::array::from_fn(|k| {
+        n.cross(p[(k + 2) % 3] - p[(k + 1) % 3]) / nn
+    }))
+}
+
+/// The per-face gradient of piecewise-linear functions on a triangle mesh: a
+/// `3F x n` matrix `G` with `(G f)` the constant gradient of `f` on each face.
+///
+/// **Layout** (libigl's `grad`): row `d * F + t` holds component `d` (0 = x, 1 = y,
+/// 2 = z) of the gradient on triangle `t`, so the x components of all faces come first,
+/// then the y, then the z components. On triangle `t = (i, j, k)`,
+/// `grad phi_i = N x (x_k - x_j) / |N|^2` (cyclically), `N = (x_j - x_i) x (x_k - x_i)`:
+/// the in-plane perpendicular of the opposite edge, of length `1 / height`. Each row has
+/// the three vertex columns of its face, sorted, and sums to zero (`G 1 = 0`).
+/// Degenerate triangles (see [`degenerate_triangles`]) get empty rows: a zero gradient,
+/// never an infinite or NaN one.
+///
+/// With `A` the face areas, `-G^T diag(A, A, A) G` is the cotangent Laplacian (the
+/// linear-FEM stiffness matrix); see [`divergence`].
+pub fn gradient(mesh: &TriMesh) -> Result<CsrMatrix<f64>> {
+    mesh.check_finite()?;
+    let f = mesh.triangle_count();
+    let per_face: Vec<Option<[DVec3; 3]>> = (0..f)
+        .into_par_iter()
+        .map(|t| hat_gradients(mesh.corners(t)))
+        .collect();
+    let mut offsets = Vec::with_capacity(3 * f + 1);
+    let mut columns = Vec::with_capacity(9 * f);
+    let mut values = Vec::with_capacity(9 * f);
+    offsets.push(0);
+    for d in 0..3 {
+        for (t, g) in per_face.iter().enumerate() {
+            if let Some(g) = g {
+                let tri = mesh.triangles()[t];
+                let mut entries: [(u32, f64); 3] = std::array::from_fn(|k| (tri[k], g[k][d]));
+                entries.sort_unstable_by_key(|e| e.0);
+                for (c, v) in entries {
+                    columns.push(c as usize);
+                    values.push(v);
+                }
+            }
+            offsets.push(columns.len());
+        }
+    }
+    Ok(
+        CsrMatrix::try_from_csr_data(3 * f, mesh.vertex_count(), offsets, columns, values)
+            .expect("internal invariant: gradient CSR data is consistent"),
+    )
+}
+
+/// The integrated divergence of per-face vector fields: the `n x 3F` matrix
+/// `Div = -G^T diag(A, A, A)`, with `G` the [`gradient`] (same row layout for the field)
+/// and `A` the face areas, i.e. `(Div X)_i = -sum_t A_t grad phi_i|_t . X_t`.
+///
+/// This is the divergence of Crane, Weischedel and Wardetzky 2013 (eq. 7,
+/// `(1/2) sum_j cot th_1 (e_1 . X_j) + cot th_2 (e_2 . X_j)`), the adjoint of the gradient
+/// under the L2 inner products, and it makes `Div G` exactly the cotangent Laplacian of
+/// [`cotangent_laplacian`] (negative semi-definite). libigl's `heat_geodesics` stores
+/// half of this matrix as its `Div` (and halves `L` to match).
+pub fn divergence(mesh: &TriMesh) -> Result<CsrMatrix<f64>> {
+    let g = gradient(mesh)?;
+    let f = mesh.triangle_count();
+    let areas = mesh.triangle_areas();
+    let mut div = g.transpose();
+    let (_, columns, values) = div.csr_data_mut();
+    for (c, v) in columns.iter().zip(values.iter_mut()) {
+        *v *= -areas[c % f];
+    }
+    Ok(div)
+}
+
+/// The mean length of the mesh's unique (undirected) edges. On a closed mesh every edge
+/// is shared by two triangles, so this equals the mean over triangle sides that libigl's
+/// `avg_edge_length` takes; with a boundary, libigl counts interior edges twice.
+pub fn mean_edge_length(mesh: &TriMesh) -> Result<f64> {
+    mesh.check_finite()?;
+    let edges = crate::topology::EdgeMap::new(mesh);
+    let edges = edges.edges();
+    if edges.is_empty() {
+        return Err(Error::Empty(
+            "the mean edge length needs at least one triangle",
+        ));
+    }
+    let p = mesh.positions();
+    let total: f64 = edges
+        .iter()
+        .map(|&[a, b]| (p[a as usize] - p[b as usize]).length())
+        .sum();
+    Ok(total / edges.len() as f64)
 }
 
 #[cfg(test)]

@@ -4,13 +4,15 @@
 //!
 //! Corpus file names say what is broken: `<format>_<what>.<ext>`, e.g.
 //! `off_truncated_faces.off`, `glb_json_chunk_too_long.glb`. `.ele` files are read against
-//! a valid 0-based four-point `.node` file. Run with `--nocapture` to see every message.
+//! a valid 0-based four-point `.node` file. Files named `gltf_animation_*` are valid meshes
+//! (or have none) with broken animations or skins: the glTF animation reader must reject
+//! them. Run with `--nocapture` to see every message.
 
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::{Path, PathBuf};
 
 use sinew_geometry::Error;
-use sinew_geometry::io::{dmat, gltf, gmsh, medit, mtx, obj, off, tetgen};
+use sinew_geometry::io::{bvh, dmat, gltf, gltf_animation, gmsh, medit, mtx, obj, off, tetgen};
 
 /// A reader under test: its name, and a call on the file's bytes that gives the error
 /// message (or `None` when the reader accepted the input).
@@ -45,6 +47,8 @@ fn readers() -> Vec<Reader> {
         }),
         ("mtx", |b| err(mtx::parse(b))),
         ("dmat", |b| err(dmat::parse(b))),
+        ("bvh", |b| err(bvh::parse(b, &bvh::ReadOptions::default()))),
+        ("gltf_animation", |b| err(gltf_animation::parse(b))),
     ]
 }
 
@@ -60,6 +64,7 @@ fn reader_for(extension: &str) -> Option<&'static str> {
         "gltf" | "glb" => "gltf",
         "mtx" => "mtx",
         "dmat" => "dmat",
+        "bvh" => "bvh",
         _ => return None,
     })
 }
@@ -93,7 +98,12 @@ fn no_reader_panics_and_the_matching_reader_rejects() {
             .extension()
             .and_then(|e| e.to_str())
             .unwrap_or_default();
-        let Some(expected) = reader_for(ext) else {
+        let expected = if name.starts_with("gltf_animation_") {
+            Some("gltf_animation")
+        } else {
+            reader_for(ext)
+        };
+        let Some(expected) = expected else {
             failures.push(format!("{name}: no reader for extension '{ext}'"));
             continue;
         };

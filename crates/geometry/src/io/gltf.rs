@@ -72,7 +72,7 @@ const GLB_MAGIC: &[u8; 4] = b"glTF";
 const CHUNK_JSON: u32 = 0x4E4F_534A;
 const CHUNK_BIN: u32 = 0x004E_4942;
 
-fn gltf_error(message: impl Into<String>) -> Error {
+pub(crate) fn gltf_error(message: impl Into<String>) -> Error {
     Error::Gltf(message.into())
 }
 
@@ -280,9 +280,9 @@ fn load_buffers<'a>(
 }
 
 /// Reads accessors out of the loaded buffers.
-struct Data<'a> {
-    root: &'a json::Root,
-    buffers: &'a [Cow<'a, [u8]>],
+pub(crate) struct Data<'a> {
+    pub(crate) root: &'a json::Root,
+    pub(crate) buffers: &'a [Cow<'a, [u8]>],
 }
 
 /// The byte size of a component type.
@@ -362,8 +362,8 @@ impl<'a> Data<'a> {
     }
 
     /// The values of accessor `index` (`count * components` of them, element by element),
-    /// which must have type `ty` (SCALAR or VEC3).
-    fn accessor(&self, index: usize, ty: Type, what: &str) -> Result<Vec<f64>> {
+    /// which must have type `ty` (SCALAR, VEC2, VEC3, VEC4, or MAT4 with float components).
+    pub(crate) fn accessor(&self, index: usize, ty: Type, what: &str) -> Result<Vec<f64>> {
         let acc = self
             .root
             .accessors
@@ -385,8 +385,17 @@ impl<'a> Data<'a> {
         };
         let n = match ty {
             Type::Scalar => 1,
+            Type::Vec2 => 2,
             Type::Vec3 => 3,
-            _ => return Err(gltf_error(format!("{what}: unsupported type {ty:?}"))),
+            Type::Vec4 => 4,
+            // Matrix columns of 1- and 2-byte components are padded to 4 bytes; only float
+            // matrices (as inverse bind matrices must be) are read.
+            Type::Mat4 if comp == ComponentType::F32 => 16,
+            _ => {
+                return Err(gltf_error(format!(
+                    "{what}: unsupported type {ty:?} with {comp:?} components"
+                )));
+            }
         };
         let size = component_size(comp);
         let elem = size * n;
@@ -716,7 +725,13 @@ fn check_position_indices(root: &json::Root) -> Result<()> {
     Ok(())
 }
 
-fn parse_impl(input: &[u8], base: Option<&Path>, options: &ReadOptions) -> Result<TriMesh> {
+/// Splits a GLB (or takes the JSON), deserialises the document, runs `precheck` on it,
+/// validates it and loads its buffers: what every glTF reader of this crate starts with.
+pub(crate) fn open<'a>(
+    input: &'a [u8],
+    base: Option<&Path>,
+    precheck: &dyn Fn(&json::Root) -> Result<()>,
+) -> Result<(json::Root, Vec<Cow<'a, [u8]>>)> {
     let (json_bytes, blob) = if input.starts_with(GLB_MAGIC) {
         split_glb(input)?
     } else {
@@ -725,6 +740,7 @@ fn parse_impl(input: &[u8], base: Option<&Path>, options: &ReadOptions) -> Resul
     let root: json::Root = json::deserialize::from_slice(json_bytes)
         .map_err(|e| gltf_error(format!("invalid JSON: {e}")))?;
     check_position_indices(&root)?;
+    precheck(&root)?;
     let document = ::gltf::Document::from_json(root).map_err(|e| match e {
         ::gltf::Error::Validation(errors) => {
             let shown: Vec<String> = errors
@@ -737,8 +753,14 @@ fn parse_impl(input: &[u8], base: Option<&Path>, options: &ReadOptions) -> Resul
         }
         other => gltf_error(other.to_string()),
     })?;
-    let root = document.as_json();
-    let buffers = load_buffers(root, base, blob)?;
+    let root = document.into_json();
+    let buffers = load_buffers(&root, base, blob)?;
+    Ok((root, buffers))
+}
+
+fn parse_impl(input: &[u8], base: Option<&Path>, options: &ReadOptions) -> Result<TriMesh> {
+    let (root, buffers) = open(input, base, &|_| Ok(()))?;
+    let root = &root;
     let data = Data {
         root,
         buffers: &buffers,

@@ -10,6 +10,8 @@
 //! | [`tetgen`] | TetGen (`.node` + `.ele`) | [`TetMesh`] | no |
 //! | [`mtx`] | Matrix Market coordinate (`.mtx`) | `CsrMatrix<f64>` | yes |
 //! | [`dmat`] | libigl DMAT, ASCII (`.dmat`) | [`dmat::DenseMatrix`] | yes |
+//! | [`bvh`] | Biovision Hierarchy motion (`.bvh`) | [`bvh::Bvh`] (skeleton, clip) | yes |
+//! | [`gltf_animation`] | glTF 2.0 animations and skins | [`gltf_animation::GltfAnimation`] | no |
 //!
 //! Every reader has a byte-slice entry point (`parse`) beside its file entry point
 //! (`read`), returns the crate's [`Result`] and does not panic on any input: text formats
@@ -30,8 +32,10 @@ use glam::DVec3;
 use crate::error::{Error, Result};
 use crate::mesh::{TetMesh, TriMesh};
 
+pub mod bvh;
 pub mod dmat;
 pub mod gltf;
+pub mod gltf_animation;
 pub mod gmsh;
 pub mod medit;
 pub mod mtx;
