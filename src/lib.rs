@@ -21,6 +21,11 @@ pub use sinew_solver as solver;
 pub mod prelude {
     pub use sinew_geometry::glam::{DVec3, Vec3};
     pub use sinew_geometry::operators::{self, MassKind};
-    pub use sinew_geometry::{Aabb, TetMesh, TriMesh, generate, io};
-    pub use sinew_solver::linalg::{Pcg, PcgOptions, SparseCholesky};
+    pub use sinew_geometry::{Aabb, Skeleton, TetMesh, Transform, TriMesh, generate, io};
+    pub use sinew_solver::deform::arap::{ArapDeformer, ArapEnergy, ArapOptions};
+    pub use sinew_solver::deform::cage::MeanValueCage;
+    pub use sinew_solver::deform::harmonic::HarmonicDeformer;
+    pub use sinew_solver::deform::heat::HeatGeodesic;
+    pub use sinew_solver::deform::laplacian::{LaplacianEditor, LaplacianOptions};
+    pub use sinew_solver::linalg::{FixedSolver, Pcg, PcgOptions, SparseCholesky};
 }

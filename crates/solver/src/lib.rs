@@ -10,6 +10,7 @@
 // Index loops over several parallel arrays read like the formulas they implement.
 #![allow(clippy::needless_range_loop)]
 
+pub mod deform;
 pub mod error;
 pub mod gpu;
 pub mod linalg;

@@ -3,12 +3,21 @@
 //! - `sinew info FILE [--json]`: format, counts, bounds and validation warnings.
 //! - `sinew laplacian MESH --kind cotan|uniform --out L.mtx [--mass voronoi|barycentric
 //!   --mass-out M.mtx] [--symmetric]`: Matrix Market files of the operators.
+//! - `sinew deform MESH --method laplacian|laplacian-soft|arap|harmonic|biharmonic|triharmonic
+//!   --handles H.json --out OUT.obj [--weights cotan|uniform] [--iterations N]`.
+//! - `sinew geodesic MESH --source I --out D.txt [--time T]`: heat-method geodesic
+//!   distance from vertex I, one value per line.
+//! - `sinew pose FILE(.bvh|.gltf|.glb) [--clip NAME|INDEX] (--frame N | --time T) [--json]`:
+//!   world position and rotation of every joint at a frame or time.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand, ValueEnum};
+mod deform;
+mod geodesic;
 mod mesh;
+mod pose;
 
 #[derive(Parser)]
 #[command(
@@ -23,6 +32,8 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Deform a surface with handles: Laplacian editing, ARAP or k-harmonic fields.
+    Deform(deform::DeformArgs),
     /// Print a mesh file's format, element counts, bounds and validation warnings.
     Info {
         /// A mesh file: OBJ, OFF, glTF/GLB, Medit .mesh, Gmsh .msh, TetGen .node/.ele.
@@ -51,6 +62,38 @@ enum Command {
         #[arg(long)]
         symmetric: bool,
     },
+    /// Write the heat-method geodesic distance from a vertex, one value per line.
+    Geodesic {
+        /// The mesh (a tet mesh gives its boundary surface).
+        mesh: PathBuf,
+        /// The source vertex (0-based).
+        #[arg(long)]
+        source: usize,
+        /// Output text file: one distance per line, in vertex order.
+        #[arg(long)]
+        out: PathBuf,
+        /// Heat flow time t (squared length units); default: mean edge length squared.
+        #[arg(long)]
+        time: Option<f64>,
+    },
+    /// Print every joint's world position and rotation (quaternion x y z w) at a frame or
+    /// time of a BVH or glTF animation.
+    Pose {
+        /// A .bvh, .gltf or .glb file.
+        file: PathBuf,
+        /// The animation (glTF), by name or index; default the first.
+        #[arg(long)]
+        clip: Option<String>,
+        /// Frame index: BVH motion row, or glTF key time of the clip (0-based).
+        #[arg(long, conflicts_with = "time", required_unless_present = "time")]
+        frame: Option<usize>,
+        /// Time in seconds.
+        #[arg(long)]
+        time: Option<f32>,
+        /// Print one JSON object instead of text.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -71,6 +114,7 @@ pub type Failure = Box<dyn std::error::Error>;
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Deform(args) => deform::run(&args),
         Command::Info { file, json } => mesh::info(&file, json),
         Command::Laplacian {
             mesh,
@@ -80,6 +124,23 @@ fn main() -> ExitCode {
             mass_out,
             symmetric,
         } => mesh::laplacian(&mesh, kind, &out, mass.zip(mass_out), symmetric),
+        Command::Geodesic {
+            mesh,
+            source,
+            out,
+            time,
+        } => geodesic::geodesic(&mesh, source, &out, time),
+        Command::Pose {
+            file,
+            clip,
+            frame,
+            time,
+            json,
+        } => match (frame, time) {
+            (Some(f), _) => pose::pose(&file, clip.as_deref(), pose::At::Frame(f), json),
+            (None, Some(t)) => pose::pose(&file, clip.as_deref(), pose::At::Time(t), json),
+            (None, None) => Err("give --frame N or --time T".into()),
+        },
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -89,4 +150,3 @@ fn main() -> ExitCode {
         }
     }
 }
-

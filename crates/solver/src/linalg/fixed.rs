@@ -230,6 +230,24 @@ impl FixedSolver {
         &self.cholesky
     }
 
+    /// Checks the lengths of the known values, the output and the right-hand side.
+    fn check_lengths(&self, known: usize, out: usize, b: Option<usize>) -> Result<()> {
+        for (what, expected, got) in [
+            ("known values", self.known.len(), known),
+            ("output", self.n, out),
+            ("right-hand side", self.n, b.unwrap_or(self.n)),
+        ] {
+            if got != expected {
+                return Err(Error::DimensionMismatch {
+                    what,
+                    expected,
+                    got,
+                });
+            }
+        }
+        Ok(())
+    }
+
     /// Minimizes `1/2 x^T A x - x^T b` for three independent columns (x, y, z) with
     /// `x[known[i]] = known_values[i]`, writing all `n` rows of `out` (known rows get
     /// their values). `b` has `n` rows (its known rows are ignored); `None` means
@@ -240,40 +258,10 @@ impl FixedSolver {
         known_values: &[DVec3],
         out: &mut [DVec3],
     ) -> Result<()> {
-        if known_values.len() != self.known.len() {
-            return Err(Error::DimensionMismatch {
-                what: "known values",
-                expected: self.known.len(),
-                got: known_values.len(),
-            });
-        }
-        if out.len() != self.n {
-            return Err(Error::DimensionMismatch {
-                what: "output",
-                expected: self.n,
-                got: out.len(),
-            });
-        }
-        if let Some(index) = known_values.iter().position(|v| !v.is_finite()) {
-            return Err(Error::NonFinite {
-                what: "known values",
-                index,
-            });
-        }
+        self.check_lengths(known_values.len(), out.len(), b.map(<[DVec3]>::len))?;
+        check_finite("known values", known_values.iter().map(|v| v.is_finite()))?;
         if let Some(b) = b {
-            if b.len() != self.n {
-                return Err(Error::DimensionMismatch {
-                    what: "right-hand side",
-                    expected: self.n,
-                    got: b.len(),
-                });
-            }
-            if let Some(index) = b.iter().position(|v| !v.is_finite()) {
-                return Err(Error::NonFinite {
-                    what: "right-hand side",
-                    index,
-                });
-            }
+            check_finite("right-hand side", b.iter().map(|v| v.is_finite()))?;
         }
         let (offsets, columns, values) = self.coupling.csr_data();
         for (slot, r) in self.rhs.iter_mut().enumerate() {
@@ -303,34 +291,10 @@ impl FixedSolver {
         known_values: &[f64],
         out: &mut [f64],
     ) -> Result<()> {
-        if known_values.len() != self.known.len() {
-            return Err(Error::DimensionMismatch {
-                what: "known values",
-                expected: self.known.len(),
-                got: known_values.len(),
-            });
-        }
-        if out.len() != self.n {
-            return Err(Error::DimensionMismatch {
-                what: "output",
-                expected: self.n,
-                got: out.len(),
-            });
-        }
-        if let Some(index) = known_values.iter().position(|v| !v.is_finite()) {
-            return Err(Error::NonFinite {
-                what: "known values",
-                index,
-            });
-        }
-        if let Some(b) = b
-            && b.len() != self.n
-        {
-            return Err(Error::DimensionMismatch {
-                what: "right-hand side",
-                expected: self.n,
-                got: b.len(),
-            });
+        self.check_lengths(known_values.len(), out.len(), b.map(<[f64]>::len))?;
+        check_finite("known values", known_values.iter().map(|v| v.is_finite()))?;
+        if let Some(b) = b {
+            check_finite("right-hand side", b.iter().map(|v| v.is_finite()))?;
         }
         let (offsets, columns, values) = self.coupling.csr_data();
         let mut column = std::mem::take(&mut self.scalar);
@@ -353,6 +317,14 @@ impl FixedSolver {
         }
         self.scalar = column;
         result
+    }
+}
+
+/// [`Error::NonFinite`] at the first `false`.
+fn check_finite(what: &'static str, mut finite: impl Iterator<Item = bool>) -> Result<()> {
+    match finite.position(|ok| !ok) {
+        Some(index) => Err(Error::NonFinite { what, index }),
+        None => Ok(()),
     }
 }
 

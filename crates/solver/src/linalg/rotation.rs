@@ -29,41 +29,45 @@ pub struct Svd3 {
     pub v: DMat3,
 }
 
-/// One-sided (Hestenes) Jacobi: rotates pairs of columns of `b` (row-major) until they
-/// are mutually orthogonal, accumulating the rotations in `v`, so that `b_in v = b_out`.
+/// One-sided (Hestenes) Jacobi: rotates pairs of the columns `b` until they are mutually
+/// orthogonal, accumulating the rotations in the columns `v`, so that `b_in v = b_out`.
 /// Working on the columns of `A` rather than on `A^T A` keeps the small singular values
 /// accurate (the normal matrix would square the condition number).
-fn orthogonalize_columns(b: &mut [[f64; 3]; 3], v: &mut [[f64; 3]; 3]) {
+///
+/// Convergence is quadratic: once every pair's cosine `|b_p . b_q| / (|b_p| |b_q|)` is
+/// below 1e-8 at the start of a sweep, that sweep leaves them near 1e-16, so it is the
+/// last one (no extra sweep just to observe convergence).
+fn orthogonalize_columns(b: &mut [DVec3; 3], v: &mut [DVec3; 3]) {
     const PAIRS: [(usize, usize); 3] = [(0, 1), (0, 2), (1, 2)];
     for _sweep in 0..30 {
-        let mut rotated = false;
+        let mut largest_cosine: f64 = 0.0;
         for (p, q) in PAIRS {
-            let (mut alpha, mut beta, mut gamma) = (0.0, 0.0, 0.0);
-            for row in b.iter() {
-                alpha += row[p] * row[p];
-                beta += row[q] * row[q];
-                gamma += row[p] * row[q];
-            }
-            if gamma == 0.0 || gamma.abs() <= 1e-15 * (alpha * beta).sqrt() {
+            let alpha = b[p].length_squared();
+            let beta = b[q].length_squared();
+            let gamma = b[p].dot(b[q]);
+            let scale = (alpha * beta).sqrt();
+            if gamma == 0.0 || gamma.abs() <= 1e-15 * scale {
                 continue;
             }
-            rotated = true;
+            largest_cosine = largest_cosine.max(gamma.abs() / scale);
             // The rotation that makes columns p and q orthogonal:
-            // cot(2 theta) = (beta - alpha) / (2 gamma).
+            // cot(2 theta) = (beta - alpha) / (2 gamma), t = tan(theta).
             let zeta = (beta - alpha) / (2.0 * gamma);
-            let t = zeta.signum() / (zeta.abs() + (1.0 + zeta * zeta).sqrt());
+            let t = if zeta.abs() > 1e150 {
+                0.5 / zeta
+            } else {
+                zeta.signum() / (zeta.abs() + (1.0 + zeta * zeta).sqrt())
+            };
             let c = 1.0 / (1.0 + t * t).sqrt();
             let sn = c * t;
-            for m in [&mut *b, &mut *v] {
-                for row in m.iter_mut() {
-                    let xp = row[p];
-                    let xq = row[q];
-                    row[p] = c * xp - sn * xq;
-                    row[q] = sn * xp + c * xq;
-                }
-            }
+            let (bp, bq) = (b[p], b[q]);
+            b[p] = c * bp - sn * bq;
+            b[q] = sn * bp + c * bq;
+            let (vp, vq) = (v[p], v[q]);
+            v[p] = c * vp - sn * vq;
+            v[q] = sn * vp + c * vq;
         }
-        if !rotated {
+        if largest_cosine < 1e-8 {
             return;
         }
     }
@@ -72,73 +76,51 @@ fn orthogonalize_columns(b: &mut [[f64; 3]; 3], v: &mut [[f64; 3]; 3]) {
 /// Signed SVD of `a`; see the module documentation. Total for finite input: the zero
 /// matrix gives `u = v = I`, `sigma = 0`.
 pub fn svd3(a: DMat3) -> Svd3 {
-    // Row-major copies: m[i][j] = a(i, j).
-    let m: [[f64; 3]; 3] = {
-        let c = a.to_cols_array_2d();
-        [
-            [c[0][0], c[1][0], c[2][0]],
-            [c[0][1], c[1][1], c[2][1]],
-            [c[0][2], c[1][2], c[2][2]],
-        ]
-    };
     // B = A V with orthogonal columns, then sort the columns of B (and V) by
     // decreasing length, keeping det V = 1.
-    let mut b = m;
-    let mut v = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+    let mut b = [a.x_axis, a.y_axis, a.z_axis];
+    let mut v = [DVec3::X, DVec3::Y, DVec3::Z];
     orthogonalize_columns(&mut b, &mut v);
-    let column_norm2 =
-        |b: &[[f64; 3]; 3], j: usize| b[0][j] * b[0][j] + b[1][j] * b[1][j] + b[2][j] * b[2][j];
-    let swap_columns = |b: &mut [[f64; 3]; 3], v: &mut [[f64; 3]; 3], i: usize, j: usize| {
-        for r in 0..3 {
-            b[r].swap(i, j);
-            v[r].swap(i, j);
-            // An odd permutation flips det V; negating one swapped column restores it.
-            b[r][j] = -b[r][j];
-            v[r][j] = -v[r][j];
-        }
+    let swap_columns = |b: &mut [DVec3; 3], v: &mut [DVec3; 3], i: usize, j: usize| {
+        b.swap(i, j);
+        v.swap(i, j);
+        // An odd permutation flips det V; negating one swapped column restores it.
+        b[j] = -b[j];
+        v[j] = -v[j];
     };
-    if column_norm2(&b, 0) < column_norm2(&b, 1) {
+    if b[0].length_squared() < b[1].length_squared() {
         swap_columns(&mut b, &mut v, 0, 1);
     }
-    if column_norm2(&b, 0) < column_norm2(&b, 2) {
+    if b[0].length_squared() < b[2].length_squared() {
         swap_columns(&mut b, &mut v, 0, 2);
     }
-    if column_norm2(&b, 1) < column_norm2(&b, 2) {
+    if b[1].length_squared() < b[2].length_squared() {
         swap_columns(&mut b, &mut v, 1, 2);
     }
 
-    // Givens QR: B = U R. Each rotation G zeroes one subdiagonal entry (B <- G B) and
-    // U accumulates G^T.
-    let mut u = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+    // Givens QR: B = U R. Each rotation G zeroes one subdiagonal entry, acting on rows
+    // i and j of B (component i and j of every column), and U accumulates G^T.
+    let mut u = [DVec3::X, DVec3::Y, DVec3::Z];
     for (i, j, k) in [(0usize, 1usize, 0usize), (0, 2, 0), (1, 2, 1)] {
-        let x = b[i][k];
-        let y = b[j][k];
-        let r = x.hypot(y);
+        let x = b[k][i];
+        let y = b[k][j];
+        // The entries are column entries of A V, far from overflow for finite input
+        // that fits a covariance; hypot's extra care is not needed here.
+        let r = (x * x + y * y).sqrt();
         let (c, sn) = if r == 0.0 { (1.0, 0.0) } else { (x / r, y / r) };
-        for col in 0..3 {
-            let bi = b[i][col];
-            let bj = b[j][col];
-            b[i][col] = c * bi + sn * bj;
-            b[j][col] = -sn * bi + c * bj;
+        for col in b.iter_mut() {
+            let (bi, bj) = (col[i], col[j]);
+            col[i] = c * bi + sn * bj;
+            col[j] = -sn * bi + c * bj;
         }
-        for row in u.iter_mut() {
-            let ui = row[i];
-            let uj = row[j];
-            row[i] = c * ui + sn * uj;
-            row[j] = -sn * ui + c * uj;
-        }
+        let (ui, uj) = (u[i], u[j]);
+        u[i] = c * ui + sn * uj;
+        u[j] = -sn * ui + c * uj;
     }
-    let from_rows = |r: &[[f64; 3]; 3]| {
-        DMat3::from_cols(
-            DVec3::new(r[0][0], r[1][0], r[2][0]),
-            DVec3::new(r[0][1], r[1][1], r[2][1]),
-            DVec3::new(r[0][2], r[1][2], r[2][2]),
-        )
-    };
     Svd3 {
-        u: from_rows(&u),
-        sigma: DVec3::new(b[0][0], b[1][1], b[2][2]),
-        v: from_rows(&v),
+        u: DMat3::from_cols(u[0], u[1], u[2]),
+        sigma: DVec3::new(b[0].x, b[1].y, b[2].z),
+        v: DMat3::from_cols(v[0], v[1], v[2]),
     }
 }
 
