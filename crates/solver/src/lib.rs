@@ -13,6 +13,7 @@
 pub mod deform;
 pub mod error;
 pub mod gpu;
+pub mod ik;
 pub mod linalg;
 
 pub use error::{Error, Result};
