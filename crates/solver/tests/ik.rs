@@ -4,8 +4,10 @@
 //! differences, the skeleton adapter against the skeleton's own forward kinematics, typed
 //! errors, and allocation-free per-frame calls.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
+#[path = "../../../tests/common/allocations.rs"]
+mod allocations;
+
+use allocations::allocations_during;
 
 use glam::{DQuat, DVec3, EulerRot, Quat, Vec3};
 use sinew_geometry::{Skeleton, Transform};
@@ -14,46 +16,6 @@ use sinew_solver::ik::{
     CcdSolver, Chain, DlsParams, DlsSolver, Effector, FabrikSolver, Frame, IkParams, IkStatus,
     JointKind, JointSpec, Limit, Target, TwoBoneIk, two_bone_positions,
 };
-
-// ---------------------------------------------------------------------------------------
-// Allocation counting (per thread, so parallel tests do not disturb each other).
-
-struct Counting;
-
-thread_local! {
-    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
-}
-
-fn bump() {
-    let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        bump();
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        bump();
-        unsafe { System.alloc_zeroed(layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        bump();
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
-
-fn allocations_during(f: impl FnOnce()) -> usize {
-    let before = ALLOCATIONS.with(|c| c.get());
-    f();
-    ALLOCATIONS.with(|c| c.get()) - before
-}
 
 // ---------------------------------------------------------------------------------------
 // Deterministic random numbers (SplitMix64).

@@ -3,44 +3,15 @@
 //! ground clearance, pelvis motion, periodicity, left-right symmetry, smoothness, knee
 //! direction, typed errors and allocation-free frames.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
+#[path = "../../../tests/common/allocations.rs"]
+mod allocations;
+
+use allocations::allocations_during;
 
 use glam::{DVec3, Vec3};
 use sinew_geometry::Transform;
 use sinew_solver::Error;
 use sinew_solver::ik::walk::{Biped, BipedParams, FootContact, WalkCycle, WalkParams};
-
-struct Counting;
-
-thread_local! {
-    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
-}
-
-fn bump() {
-    let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        bump();
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        bump();
-        unsafe { System.alloc_zeroed(layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        bump();
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
 
 /// One sampled frame: world positions of every joint plus each foot's heel, and the
 /// walk's report.
@@ -419,10 +390,10 @@ fn walk_frames_do_not_allocate() {
     let biped = Biped::new(BipedParams::default()).unwrap();
     let mut walk = WalkCycle::new(biped.clone(), WalkParams::default()).unwrap();
     let mut local = vec![Transform::IDENTITY; biped.skeleton.joint_count()];
-    let before = ALLOCATIONS.with(|c| c.get());
-    for i in 0..200 {
-        walk.pose(i as f64 / 60.0, &mut local).unwrap();
-    }
-    let count = ALLOCATIONS.with(|c| c.get()) - before;
+    let count = allocations_during(|| {
+        for i in 0..200 {
+            walk.pose(i as f64 / 60.0, &mut local).unwrap();
+        }
+    });
     assert_eq!(count, 0, "200 walk frames allocated {count} times");
 }

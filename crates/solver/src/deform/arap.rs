@@ -245,6 +245,23 @@ impl ArapDeformer {
         iterations: usize,
         positions: &mut [DVec3],
     ) -> Result<ArapReport> {
+        let mut report = ArapReport {
+            energies: Vec::with_capacity(iterations + 1),
+        };
+        self.solve_into(handle_positions, iterations, positions, &mut report)?;
+        Ok(report)
+    }
+
+    /// [`Self::solve`] writing the energies into a report the caller keeps between
+    /// frames: allocation-free once its capacity has reached `iterations + 1`.
+    pub fn solve_into(
+        &mut self,
+        handle_positions: &[DVec3],
+        iterations: usize,
+        positions: &mut [DVec3],
+        report: &mut ArapReport,
+    ) -> Result<()> {
+        report.energies.clear();
         validate_targets(handle_positions, self.handles.len())?;
         validate_output(positions, self.rest.len())?;
         if let Some(index) = positions.iter().position(|p| !p.is_finite()) {
@@ -257,15 +274,12 @@ impl ArapDeformer {
         for (&h, &t) in self.handles.iter().zip(handle_positions) {
             positions[h] = t;
         }
-        let mut report = ArapReport {
-            energies: Vec::with_capacity(iterations + 1),
-        };
         for _ in 0..iterations {
             report.energies.push(self.local_step(positions));
             self.global_step(positions)?;
         }
         report.energies.push(self.local_step(positions));
-        Ok(report)
+        Ok(())
     }
 
     /// `E*(x)` of the given positions (also updates [`Self::rotations`]).
