@@ -21,9 +21,9 @@
 //! - **local step**: for fixed `x'`, `R_i` is the rotation closest to the covariance
 //!   `S_i = sum w_ab e'_ab e_ab^T` (`e` rest and `e'` deformed edge vectors), `U V^T`
 //!   from its SVD with the reflection fix (`det R_i = +1`), see
-//!   [`crate::linalg::closest_rotation`] (which takes the polar decomposition's Newton
-//!   iteration where `det S_i > 0` and the SVD elsewhere); independent per vertex, run
-//!   in parallel;
+//!   [`crate::linalg::closest_rotation`]; each vertex's SVD starts from its right
+//!   singular vectors of the previous step ([`crate::linalg::svd3_from`]), which saves
+//!   Jacobi sweeps as the iterations settle; independent per vertex, run in parallel;
 //! - **global step**: for fixed `R`, `dE/dx' = 0` is the Poisson system
 //!   `-L x' = b(R)` with the handles eliminated, whose matrix does not depend on `R`: it
 //!   is factorized once in [`ArapDeformer::new`]. For spokes,
@@ -51,7 +51,7 @@ use sinew_geometry::topology::{self, Csr};
 use super::laplacian::outer;
 use super::{factor_options, negated, validate_handles, validate_output, validate_targets};
 use crate::error::{Error, Result};
-use crate::linalg::{FixedSolver, NullSpace, closest_rotation};
+use crate::linalg::{FixedSolver, NullSpace, svd3_from};
 
 /// Which edges enter each vertex's rotation.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -76,11 +76,6 @@ pub struct ArapReport {
     /// `energies[k]` is `E*` of the positions after `k` iterations (`energies[0]`: the
     /// initial guess with the handles moved). Non-increasing up to rounding.
     pub energies: Vec<f64>,
-}
-
-/// `tr(R^T S)`: the maximum of the local step, the sum of the signed singular values.
-fn trace_of_product(r: DMat3, s: DMat3) -> f64 {
-    r.x_axis.dot(s.x_axis) + r.y_axis.dot(s.y_axis) + r.z_axis.dot(s.z_axis)
 }
 
 /// Rows per parallel task in the per-vertex passes.
@@ -109,6 +104,9 @@ pub struct ArapDeformer {
     rest_energy: f64,
     /// Workspaces.
     rotations: Vec<DMat3>,
+    /// The right singular vectors of each covariance at the last local step: the next
+    /// step's SVD starts from them ([`svd3_from`]), which saves Jacobi sweeps.
+    right_vectors: Vec<DMat3>,
     triangle_covariance: Vec<(DMat3, f64)>,
     triangle_rotation_sums: Vec<DMat3>,
     vertex_energy: Vec<f64>,
@@ -217,6 +215,7 @@ impl ArapDeformer {
             incidence_vectors,
             rest_energy,
             rotations: vec![DMat3::IDENTITY; n],
+            right_vectors: vec![DMat3::IDENTITY; n],
             triangle_covariance: vec![(DMat3::ZERO, 0.0); triangle_count],
             triangle_rotation_sums: vec![DMat3::ZERO; triangle_count],
             vertex_energy: vec![0.0; n],
@@ -302,11 +301,17 @@ impl ArapDeformer {
         let weights = &self.spoke_weights;
         self.rotations
             .par_chunks_mut(VERTICES_PER_TASK)
+            .zip(self.right_vectors.par_chunks_mut(VERTICES_PER_TASK))
             .zip(self.vertex_energy.par_chunks_mut(VERTICES_PER_TASK))
             .enumerate()
-            .for_each(|(chunk, (rotations, energies))| {
+            .for_each(|(chunk, ((rotations, right), energies))| {
                 let first = chunk * VERTICES_PER_TASK;
-                for (k, (r, e)) in rotations.iter_mut().zip(energies.iter_mut()).enumerate() {
+                for (k, ((r, v), e)) in rotations
+                    .iter_mut()
+                    .zip(right.iter_mut())
+                    .zip(energies.iter_mut())
+                    .enumerate()
+                {
                     let i = first + k;
                     let mut covariance = DMat3::ZERO;
                     let mut deformed_energy = 0.0;
@@ -317,8 +322,10 @@ impl ArapDeformer {
                         covariance += w * outer(deformed, rest[i] - rest[j]);
                         deformed_energy += w * deformed.length_squared();
                     }
-                    *r = closest_rotation(covariance);
-                    *e = deformed_energy - 2.0 * trace_of_product(*r, covariance);
+                    let svd = svd3_from(covariance, *v);
+                    *v = svd.v;
+                    *r = svd.u * svd.v.transpose();
+                    *e = deformed_energy - 2.0 * svd.sigma.element_sum();
                 }
             });
         self.rest_energy + self.vertex_energy.iter().sum::<f64>()
@@ -349,11 +356,17 @@ impl ArapDeformer {
         let covariances = &self.triangle_covariance;
         self.rotations
             .par_chunks_mut(VERTICES_PER_TASK)
+            .zip(self.right_vectors.par_chunks_mut(VERTICES_PER_TASK))
             .zip(self.vertex_energy.par_chunks_mut(VERTICES_PER_TASK))
             .enumerate()
-            .for_each(|(chunk, (rotations, energies))| {
+            .for_each(|(chunk, ((rotations, right), energies))| {
                 let first = chunk * VERTICES_PER_TASK;
-                for (k, (r, e)) in rotations.iter_mut().zip(energies.iter_mut()).enumerate() {
+                for (k, ((r, v), e)) in rotations
+                    .iter_mut()
+                    .zip(right.iter_mut())
+                    .zip(energies.iter_mut())
+                    .enumerate()
+                {
                     let i = first + k;
                     let mut covariance = DMat3::ZERO;
                     let mut deformed_energy = 0.0;
@@ -362,8 +375,10 @@ impl ArapDeformer {
                         covariance += c;
                         deformed_energy += energy;
                     }
-                    *r = closest_rotation(covariance);
-                    *e = deformed_energy - 2.0 * trace_of_product(*r, covariance);
+                    let svd = svd3_from(covariance, *v);
+                    *v = svd.v;
+                    *r = svd.u * svd.v.transpose();
+                    *e = deformed_energy - 2.0 * svd.sigma.element_sum();
                 }
             });
         self.rest_energy + self.vertex_energy.iter().sum::<f64>()

@@ -11,4 +11,4 @@ pub use cholesky::{CholeskyOptions, FactorLayout, Ordering, SparseCholesky};
 pub use fixed::{FixedSolver, NullSpace};
 pub use ordering::nested_dissection;
 pub use pcg::{Pcg, PcgOptions, PcgReport};
-pub use rotation::{Svd3, closest_rotation, svd3};
+pub use rotation::{Svd3, closest_rotation, svd3, svd3_from};

@@ -76,10 +76,20 @@ fn orthogonalize_columns(b: &mut [DVec3; 3], v: &mut [DVec3; 3]) {
 /// Signed SVD of `a`; see the module documentation. Total for finite input: the zero
 /// matrix gives `u = v = I`, `sigma = 0`.
 pub fn svd3(a: DMat3) -> Svd3 {
+    svd3_from(a, DMat3::IDENTITY)
+}
+
+/// [`svd3`] with the Jacobi rotations started from the rotation `v0` instead of the
+/// identity: `A v0` is rotated until its columns are orthogonal. When `v0` is close to
+/// the answer (the right singular vectors of a nearby matrix, as in the next iteration
+/// of a local/global solver) the columns start nearly orthogonal and fewer sweeps are
+/// needed. The result is the same decomposition, to rounding. `v0` must be a rotation.
+pub fn svd3_from(a: DMat3, v0: DMat3) -> Svd3 {
     // B = A V with orthogonal columns, then sort the columns of B (and V) by
     // decreasing length, keeping det V = 1.
-    let mut b = [a.x_axis, a.y_axis, a.z_axis];
-    let mut v = [DVec3::X, DVec3::Y, DVec3::Z];
+    let start = a * v0;
+    let mut b = [start.x_axis, start.y_axis, start.z_axis];
+    let mut v = [v0.x_axis, v0.y_axis, v0.z_axis];
     orthogonalize_columns(&mut b, &mut v);
     let swap_columns = |b: &mut [DVec3; 3], v: &mut [DVec3; 3], i: usize, j: usize| {
         b.swap(i, j);
@@ -246,6 +256,32 @@ mod tests {
 
     /// The closest rotation beats random rotations at `tr(R^T A)`, and for `det A < 0`
     /// it is not the (improper) orthogonal polar factor.
+    /// Warm-started decompositions equal cold ones (up to the signs and order that the
+    /// sorted signed SVD fixes) in the rotation they give.
+    #[test]
+    fn warm_start_gives_the_same_rotation() {
+        let mut seed = 23;
+        for _ in 0..500 {
+            let a = random_matrix(&mut seed);
+            let near = a + DMat3::from_cols_array(&std::array::from_fn(|_| {
+                1e-3 * pseudo_random(&mut seed)
+            }));
+            let cold = svd3(a);
+            for v0 in [svd3(near).v, closest_rotation(random_matrix(&mut seed))] {
+                let warm = svd3_from(a, v0);
+                let rebuilt = warm.u * DMat3::from_diagonal(warm.sigma) * warm.v.transpose();
+                assert!(max_abs(rebuilt - a) <= 1e-13 * max_abs(a));
+                assert!((warm.sigma - cold.sigma).abs().max_element() <= 1e-13 * max_abs(a));
+                assert!((warm.v.determinant() - 1.0).abs() < 1e-12);
+                if cold.sigma.y - cold.sigma.z.abs() > 1e-6 {
+                    let r_cold = cold.u * cold.v.transpose();
+                    let r_warm = warm.u * warm.v.transpose();
+                    assert!(max_abs(r_cold - r_warm) < 1e-9);
+                }
+            }
+        }
+    }
+
     /// The Newton polar path and the SVD path agree wherever both apply.
     #[test]
     fn polar_newton_matches_the_svd() {
