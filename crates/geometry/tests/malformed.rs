@@ -12,7 +12,9 @@ use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::{Path, PathBuf};
 
 use sinew_geometry::Error;
-use sinew_geometry::io::{bvh, dmat, gltf, gltf_animation, gmsh, medit, mtx, obj, off, tetgen};
+use sinew_geometry::io::{
+    bvh, dmat, gltf, gltf_animation, gmsh, medit, mtx, obj, off, tetgen, tgf,
+};
 
 /// A reader under test: its name, and a call on the file's bytes that gives the error
 /// message (or `None` when the reader accepted the input).
@@ -49,6 +51,7 @@ fn readers() -> Vec<Reader> {
         ("dmat", |b| err(dmat::parse(b))),
         ("bvh", |b| err(bvh::parse(b, &bvh::ReadOptions::default()))),
         ("gltf_animation", |b| err(gltf_animation::parse(b))),
+        ("tgf", |b| err(tgf::parse(b))),
     ]
 }
 
@@ -65,6 +68,7 @@ fn reader_for(extension: &str) -> Option<&'static str> {
         "mtx" => "mtx",
         "dmat" => "dmat",
         "bvh" => "bvh",
+        "tgf" => "tgf",
         _ => return None,
     })
 }

@@ -15,6 +15,7 @@ pub mod error;
 pub mod gpu;
 pub mod ik;
 pub mod linalg;
+pub mod rig;
 
 pub use error::{Error, Result};
 pub use sinew_geometry as geometry;

@@ -43,6 +43,7 @@ pub mod obj;
 pub mod off;
 pub mod tetgen;
 mod text;
+pub mod tgf;
 
 /// A mesh read from a file: a surface or a volume, depending on the file.
 #[derive(Clone, Debug, PartialEq)]
