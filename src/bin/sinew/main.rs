@@ -5,6 +5,8 @@
 //!   --mass-out M.mtx] [--symmetric]`: Matrix Market files of the operators.
 //! - `sinew deform MESH --method laplacian|laplacian-soft|arap|harmonic|biharmonic|triharmonic
 //!   --handles H.json --out OUT.obj [--weights cotan|uniform] [--iterations N]`.
+//! - `sinew skin MESH --skeleton S.tgf --weights W.dmat --pose P.txt [--method lbs|dqs]
+//!   --out OUT.obj`: libigl-style skinning.
 //! - `sinew geodesic MESH --source I --out D.txt [--time T]`: heat-method geodesic
 //!   distance from vertex I, one value per line.
 //! - `sinew pose FILE(.bvh|.gltf|.glb) [--clip NAME|INDEX] (--frame N | --time T) [--json]`:
@@ -18,6 +20,7 @@ mod deform;
 mod geodesic;
 mod mesh;
 mod pose;
+mod skin;
 
 #[derive(Parser)]
 #[command(
@@ -34,6 +37,8 @@ struct Cli {
 enum Command {
     /// Deform a surface with handles: Laplacian editing, ARAP or k-harmonic fields.
     Deform(deform::DeformArgs),
+    /// Skin a mesh with a TGF skeleton, DMAT weights and a pose (LBS or DQS).
+    Skin(skin::SkinArgs),
     /// Print a mesh file's format, element counts, bounds and validation warnings.
     Info {
         /// A mesh file: OBJ, OFF, glTF/GLB, Medit .mesh, Gmsh .msh, TetGen .node/.ele.
@@ -115,6 +120,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Deform(args) => deform::run(&args),
+        Command::Skin(args) => skin::run(&args),
         Command::Info { file, json } => mesh::info(&file, json),
         Command::Laplacian {
             mesh,
