@@ -78,6 +78,39 @@ pub struct ArapReport {
     pub energies: Vec<f64>,
 }
 
+/// The per-vertex half of the local step, in parallel: `covariance_of(i)` gives vertex
+/// `i`'s covariance `S_i` and its deformed energy `sum w |e'|^2`; the rotation is
+/// `U V^T` of `S_i`'s SVD (started from the vertex's previous right singular vectors,
+/// which it then updates) and the energy part `sum w |e'|^2 - 2 tr(R^T S_i)`, where
+/// `tr(R^T S_i)` is the sum of the signed singular values.
+fn fit_vertex_rotations(
+    rotations: &mut [DMat3],
+    right_vectors: &mut [DMat3],
+    vertex_energy: &mut [f64],
+    covariance_of: impl Fn(usize) -> (DMat3, f64) + Sync,
+) {
+    rotations
+        .par_chunks_mut(VERTICES_PER_TASK)
+        .zip(right_vectors.par_chunks_mut(VERTICES_PER_TASK))
+        .zip(vertex_energy.par_chunks_mut(VERTICES_PER_TASK))
+        .enumerate()
+        .for_each(|(chunk, ((rotations, right), energies))| {
+            let first = chunk * VERTICES_PER_TASK;
+            for (k, ((r, v), e)) in rotations
+                .iter_mut()
+                .zip(right.iter_mut())
+                .zip(energies.iter_mut())
+                .enumerate()
+            {
+                let (covariance, deformed_energy) = covariance_of(first + k);
+                let svd = svd3_from(covariance, *v);
+                *v = svd.v;
+                *r = svd.u * svd.v.transpose();
+                *e = deformed_energy - 2.0 * svd.sigma.element_sum();
+            }
+        });
+}
+
 /// Rows per parallel task in the per-vertex passes.
 const VERTICES_PER_TASK: usize = 2048;
 
@@ -299,35 +332,23 @@ impl ArapDeformer {
         let rest = &self.rest;
         let neighbors = &self.neighbors;
         let weights = &self.spoke_weights;
-        self.rotations
-            .par_chunks_mut(VERTICES_PER_TASK)
-            .zip(self.right_vectors.par_chunks_mut(VERTICES_PER_TASK))
-            .zip(self.vertex_energy.par_chunks_mut(VERTICES_PER_TASK))
-            .enumerate()
-            .for_each(|(chunk, ((rotations, right), energies))| {
-                let first = chunk * VERTICES_PER_TASK;
-                for (k, ((r, v), e)) in rotations
-                    .iter_mut()
-                    .zip(right.iter_mut())
-                    .zip(energies.iter_mut())
-                    .enumerate()
-                {
-                    let i = first + k;
-                    let mut covariance = DMat3::ZERO;
-                    let mut deformed_energy = 0.0;
-                    for p in neighbors.offsets[i]..neighbors.offsets[i + 1] {
-                        let j = neighbors.indices[p] as usize;
-                        let w = weights[p];
-                        let deformed = x[i] - x[j];
-                        covariance += w * outer(deformed, rest[i] - rest[j]);
-                        deformed_energy += w * deformed.length_squared();
-                    }
-                    let svd = svd3_from(covariance, *v);
-                    *v = svd.v;
-                    *r = svd.u * svd.v.transpose();
-                    *e = deformed_energy - 2.0 * svd.sigma.element_sum();
+        fit_vertex_rotations(
+            &mut self.rotations,
+            &mut self.right_vectors,
+            &mut self.vertex_energy,
+            |i| {
+                let mut covariance = DMat3::ZERO;
+                let mut deformed_energy = 0.0;
+                for p in neighbors.offsets[i]..neighbors.offsets[i + 1] {
+                    let j = neighbors.indices[p] as usize;
+                    let w = weights[p];
+                    let deformed = x[i] - x[j];
+                    covariance += w * outer(deformed, rest[i] - rest[j]);
+                    deformed_energy += w * deformed.length_squared();
                 }
-            });
+                (covariance, deformed_energy)
+            },
+        );
         self.rest_energy + self.vertex_energy.iter().sum::<f64>()
     }
 
@@ -354,33 +375,21 @@ impl ArapDeformer {
             });
         let faces = &self.vertex_faces;
         let covariances = &self.triangle_covariance;
-        self.rotations
-            .par_chunks_mut(VERTICES_PER_TASK)
-            .zip(self.right_vectors.par_chunks_mut(VERTICES_PER_TASK))
-            .zip(self.vertex_energy.par_chunks_mut(VERTICES_PER_TASK))
-            .enumerate()
-            .for_each(|(chunk, ((rotations, right), energies))| {
-                let first = chunk * VERTICES_PER_TASK;
-                for (k, ((r, v), e)) in rotations
-                    .iter_mut()
-                    .zip(right.iter_mut())
-                    .zip(energies.iter_mut())
-                    .enumerate()
-                {
-                    let i = first + k;
-                    let mut covariance = DMat3::ZERO;
-                    let mut deformed_energy = 0.0;
-                    for &t in faces.row(i) {
-                        let (c, energy) = covariances[t as usize];
-                        covariance += c;
-                        deformed_energy += energy;
-                    }
-                    let svd = svd3_from(covariance, *v);
-                    *v = svd.v;
-                    *r = svd.u * svd.v.transpose();
-                    *e = deformed_energy - 2.0 * svd.sigma.element_sum();
+        fit_vertex_rotations(
+            &mut self.rotations,
+            &mut self.right_vectors,
+            &mut self.vertex_energy,
+            |i| {
+                let mut covariance = DMat3::ZERO;
+                let mut deformed_energy = 0.0;
+                for &t in faces.row(i) {
+                    let (c, energy) = covariances[t as usize];
+                    covariance += c;
+                    deformed_energy += energy;
                 }
-            });
+                (covariance, deformed_energy)
+            },
+        );
         self.rest_energy + self.vertex_energy.iter().sum::<f64>()
     }
 
