@@ -73,17 +73,7 @@ fn every_method_meets_the_handles_and_keeps_the_vertex_order() {
             String::from_utf8_lossy(&status.stderr)
         );
         let text = std::fs::read_to_string(&out_path).unwrap();
-        let vertices: Vec<DVec3> = text
-            .lines()
-            .filter(|l| l.starts_with("v "))
-            .map(|l| {
-                let f: Vec<f64> = l[2..]
-                    .split_whitespace()
-                    .map(|x| x.parse().unwrap())
-                    .collect();
-                DVec3::new(f[0], f[1], f[2])
-            })
-            .collect();
+        let vertices = io::obj::read(&out_path).unwrap().positions().to_vec();
         assert_eq!(vertices.len(), n, "{method}");
         assert_eq!(
             text.lines().filter(|l| l.starts_with("f ")).count(),

@@ -13,21 +13,6 @@ fn sinew() -> Command {
     Command::new(env!("CARGO_BIN_EXE_sinew"))
 }
 
-fn obj_vertices(path: &std::path::Path) -> Vec<DVec3> {
-    std::fs::read_to_string(path)
-        .unwrap()
-        .lines()
-        .filter(|l| l.starts_with("v "))
-        .map(|l| {
-            let f: Vec<f64> = l[2..]
-                .split_whitespace()
-                .map(|x| x.parse().unwrap())
-                .collect();
-            DVec3::new(f[0], f[1], f[2])
-        })
-        .collect()
-}
-
 #[test]
 fn skins_the_arm_like_libigl() {
     let (Some(mesh), Some(tgf), Some(weights), Some(pose), Some(lbs), Some(dqs)) = (
@@ -68,7 +53,7 @@ fn skins_the_arm_like_libigl() {
             .chunks(3)
             .map(|c| DVec3::new(c[0], c[1], c[2]))
             .collect();
-        let got = obj_vertices(&out_path);
+        let got = io::obj::read(&out_path).unwrap().positions().to_vec();
         assert_eq!(got.len(), expected.len());
         let error = got
             .iter()

@@ -323,37 +323,29 @@ pub trait Animatable: Copy + PartialEq + std::fmt::Debug {
     }
 }
 
-impl Animatable for f32 {
-    const NAME: &'static str = "scalar";
-    fn interpolate(a: Self, b: Self, u: f32) -> Self {
-        a + (b - a) * u
-    }
-    fn add(self, other: Self) -> Self {
-        self + other
-    }
-    fn scale(self, s: f32) -> Self {
-        self * s
-    }
-    fn is_finite_value(&self) -> bool {
-        self.is_finite()
-    }
+/// Scalars and vectors interpolate linearly: `a + (b - a) u`.
+macro_rules! linear_animatable {
+    ($type:ty, $name:literal) => {
+        impl Animatable for $type {
+            const NAME: &'static str = $name;
+            fn interpolate(a: Self, b: Self, u: f32) -> Self {
+                a + (b - a) * u
+            }
+            fn add(self, other: Self) -> Self {
+                self + other
+            }
+            fn scale(self, s: f32) -> Self {
+                self * s
+            }
+            fn is_finite_value(&self) -> bool {
+                self.is_finite()
+            }
+        }
+    };
 }
 
-impl Animatable for Vec3 {
-    const NAME: &'static str = "vector";
-    fn interpolate(a: Self, b: Self, u: f32) -> Self {
-        a + (b - a) * u
-    }
-    fn add(self, other: Self) -> Self {
-        self + other
-    }
-    fn scale(self, s: f32) -> Self {
-        self * s
-    }
-    fn is_finite_value(&self) -> bool {
-        self.is_finite()
-    }
-}
+linear_animatable!(f32, "scalar");
+linear_animatable!(Vec3, "vector");
 
 impl Animatable for Quat {
     const NAME: &'static str = "rotation";

@@ -111,6 +111,18 @@ fn fit_vertex_rotations(
         });
 }
 
+/// `out[i] = value_of(i)` for every vertex, in parallel blocks.
+fn fill_per_vertex(out: &mut [DVec3], value_of: impl Fn(usize) -> DVec3 + Sync) {
+    out.par_chunks_mut(VERTICES_PER_TASK)
+        .enumerate()
+        .for_each(|(chunk, block)| {
+            let first = chunk * VERTICES_PER_TASK;
+            for (k, o) in block.iter_mut().enumerate() {
+                *o = value_of(first + k);
+            }
+        });
+}
+
 /// Rows per parallel task in the per-vertex passes.
 const VERTICES_PER_TASK: usize = 2048;
 
@@ -401,22 +413,15 @@ impl ArapDeformer {
             ArapEnergy::Spokes => {
                 let neighbors = &self.neighbors;
                 let weights = &self.spoke_weights;
-                self.rhs
-                    .par_chunks_mut(VERTICES_PER_TASK)
-                    .enumerate()
-                    .for_each(|(chunk, rhs)| {
-                        let first = chunk * VERTICES_PER_TASK;
-                        for (k, b) in rhs.iter_mut().enumerate() {
-                            let i = first + k;
-                            let mut acc = DVec3::ZERO;
-                            for p in neighbors.offsets[i]..neighbors.offsets[i + 1] {
-                                let j = neighbors.indices[p] as usize;
-                                acc += (0.5 * weights[p])
-                                    * ((rotations[i] + rotations[j]) * (rest[i] - rest[j]));
-                            }
-                            *b = acc;
-                        }
-                    });
+                fill_per_vertex(&mut self.rhs, |i| {
+                    let mut acc = DVec3::ZERO;
+                    for p in neighbors.offsets[i]..neighbors.offsets[i + 1] {
+                        let j = neighbors.indices[p] as usize;
+                        acc += (0.5 * weights[p])
+                            * ((rotations[i] + rotations[j]) * (rest[i] - rest[j]));
+                    }
+                    acc
+                });
             }
             ArapEnergy::SpokesAndRims => {
                 let triangles = &self.triangles;
@@ -431,20 +436,13 @@ impl ArapDeformer {
                 let faces = &self.vertex_faces;
                 let sums = &self.triangle_rotation_sums;
                 let vectors = &self.incidence_vectors;
-                self.rhs
-                    .par_chunks_mut(VERTICES_PER_TASK)
-                    .enumerate()
-                    .for_each(|(chunk, rhs)| {
-                        let first = chunk * VERTICES_PER_TASK;
-                        for (k, b) in rhs.iter_mut().enumerate() {
-                            let i = first + k;
-                            let mut acc = DVec3::ZERO;
-                            for p in faces.offsets[i]..faces.offsets[i + 1] {
-                                acc += sums[faces.indices[p] as usize] * vectors[p];
-                            }
-                            *b = acc;
-                        }
-                    });
+                fill_per_vertex(&mut self.rhs, |i| {
+                    let mut acc = DVec3::ZERO;
+                    for p in faces.offsets[i]..faces.offsets[i + 1] {
+                        acc += sums[faces.indices[p] as usize] * vectors[p];
+                    }
+                    acc
+                });
             }
         }
         self.solver.solve_vec3(Some(&self.rhs), &self.targets, x)

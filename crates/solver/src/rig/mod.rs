@@ -167,25 +167,22 @@ pub fn dual_quaternion(
     out: &mut [DVec3],
 ) -> Result<()> {
     check_sizes(rest, weights, bones, out)?;
-    // Dual part of each bone: d = (t, 0) r / 2.
-    let duals: Vec<(DQuat, DQuat)> = bones
-        .iter()
-        .map(|b| {
-            let t = DQuat::from_xyzw(b.translation.x, b.translation.y, b.translation.z, 0.0);
-            (b.rotation, t * b.rotation * 0.5)
-        })
-        .collect();
+    // The unit dual quaternion of a bone: real part r, dual part d = (t, 0) r / 2.
+    let dual_of = |b: &BoneTransform| {
+        let t = DQuat::from_xyzw(b.translation.x, b.translation.y, b.translation.z, 0.0);
+        (b.rotation, t * b.rotation * 0.5)
+    };
     for (v, (o, &x)) in out.iter_mut().zip(rest).enumerate() {
         let (ids, ws) = weights.vertex(v).unwrap_or((&[], &[]));
         let Some(&first) = ids.first() else {
             *o = x;
             continue;
         };
-        let pivot = duals[first as usize].0;
+        let pivot = bones[first as usize].rotation;
         let mut real = DQuat::from_xyzw(0.0, 0.0, 0.0, 0.0);
         let mut dual = DQuat::from_xyzw(0.0, 0.0, 0.0, 0.0);
         for (&b, &w) in ids.iter().zip(ws) {
-            let (r, d) = duals[b as usize];
+            let (r, d) = dual_of(&bones[b as usize]);
             // Shortest path: blend every bone in the hemisphere of the first one.
             let s = if r.dot(pivot) < 0.0 { -w } else { w };
             real += r * s;
