@@ -11,6 +11,8 @@
 //!   distance from vertex I, one value per line.
 //! - `sinew pose FILE(.bvh|.gltf|.glb) [--clip NAME|INDEX] (--frame N | --time T) [--json]`:
 //!   world position and rotation of every joint at a frame or time.
+//! - `sinew simulate SCENE.json --frames N [--out OUT.obj | --out-dir DIR] [--stats S.json]`:
+//!   mass-spring and FEM scenes.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -20,6 +22,9 @@ mod deform;
 mod geodesic;
 mod mesh;
 mod pose;
+mod simulate;
+mod simulate_fem;
+mod simulate_springs;
 mod skin;
 
 #[derive(Parser)]
@@ -39,6 +44,8 @@ enum Command {
     Deform(deform::DeformArgs),
     /// Skin a mesh with a TGF skeleton, DMAT weights and a pose (LBS or DQS).
     Skin(skin::SkinArgs),
+    /// Run a mass-spring or FEM scene (JSON) for some frames.
+    Simulate(simulate::SimulateArgs),
     /// Print a mesh file's format, element counts, bounds and validation warnings.
     Info {
         /// A mesh file: OBJ, OFF, glTF/GLB, Medit .mesh, Gmsh .msh, TetGen .node/.ele.
@@ -121,6 +128,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Deform(args) => deform::run(&args),
         Command::Skin(args) => skin::run(&args),
+        Command::Simulate(args) => simulate::run(&args),
         Command::Info { file, json } => mesh::info(&file, json),
         Command::Laplacian {
             mesh,
