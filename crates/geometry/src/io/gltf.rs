@@ -502,7 +502,7 @@ impl<'a> Data<'a> {
 }
 
 /// Appends the triangles of one primitive, with `transform` applied to its positions.
-fn add_primitive(
+pub(crate) fn add_primitive(
     data: &Data<'_>,
     (m, p): (usize, usize),
     prim: &json::mesh::Primitive,

@@ -585,6 +585,11 @@ pub fn parse(input: &[u8]) -> Result<GltfAnimation> {
     parse_impl(input, None)
 }
 
+/// [`parse`] with external buffers resolved in `base` (when given).
+pub(crate) fn parse_with_base(input: &[u8], base: Option<&Path>) -> Result<GltfAnimation> {
+    parse_impl(input, base)
+}
+
 /// Reads a `.gltf` or `.glb` file; external buffers are resolved next to it.
 pub fn read(path: &Path) -> Result<GltfAnimation> {
     let bytes = read_bytes(path)?;

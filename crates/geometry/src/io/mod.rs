@@ -36,6 +36,7 @@ pub mod bvh;
 pub mod dmat;
 pub mod gltf;
 pub mod gltf_animation;
+pub mod gltf_skin;
 pub mod gmsh;
 pub mod medit;
 pub mod mtx;

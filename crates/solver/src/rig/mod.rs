@@ -1,8 +1,15 @@
-//! Rigging: linear blend and dual quaternion skinning.
+//! Rigging: linear blend and dual quaternion skinning, blendshapes, automatic weights and
+//! glTF characters.
 //!
-//! This is the CPU reference path, in f64: bone transforms as rigid motions (unit
-//! quaternion and translation), per-vertex sparse weights, and the two classic skinning
-//! formulas. [`tgf_forward_kinematics`] poses a libigl-style TGF skeleton.
+//! Two paths compute the same skinning formulas:
+//!
+//! - this module's functions are the CPU reference path, in f64: bone transforms as rigid
+//!   motions (unit quaternion and translation), per-vertex sparse weights
+//!   ([`SkinWeights`]). [`tgf_forward_kinematics`] poses a libigl-style TGF skeleton.
+//! - [`skinning`] is the real-time path in f32 over fixed-width [`Influences`]:
+//!   positions and normals, affine palettes (LBS) and [`DualQuatPalette`]s with the
+//!   two-phase treatment of scale (DQS), parallel, allocation-free. The GPU kernels in
+//!   `crate::gpu` are checked against it.
 //!
 //! - **Linear blend skinning** (Magnenat-Thalmann et al. 1988; Lewis et al. 2000):
 //!   `x' = sum_b w_b (R_b x + t_b)`: exact for one bone, but blending rotation
@@ -16,6 +23,19 @@
 use glam::{DQuat, DVec3};
 
 use crate::error::{Error, Result};
+
+mod blendshape;
+mod character;
+mod influences;
+pub mod skinning;
+
+pub use blendshape::Blendshapes;
+pub use character::{GltfCharacter, PosedPrimitive, SkinningMethod};
+pub use influences::{InfluenceReport, Influences, NORMALIZATION_TOLERANCE};
+pub use skinning::{
+    DualQuatPalette, dual_quaternion_skin, dual_quaternion_skin_normals, linear_blend_skin,
+    linear_blend_skin_normals,
+};
 
 /// A rigid bone motion `x -> rotation * x + translation`.
 #[derive(Clone, Copy, Debug, PartialEq)]

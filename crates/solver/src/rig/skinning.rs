@@ -1,0 +1,598 @@
+//! Real-time skinning in f32: linear blend and dual quaternion skinning over
+//! fixed-width [`Influences`], positions and normals, in parallel blocks.
+//!
+//! # Linear blend skinning
+//!
+//! With the skinning matrices `M_b = [A_b | t_b]` of a palette (for glTF:
+//! `M_b = W(joint b) * IBM_b`), `p' = sum_b w_b M_b p`. Normals transform with the
+//! inverse transpose of the blended 3x3 `A = sum_b w_b A_b`. The cofactor matrix
+//! `cof A = det(A) A^-T` has the same direction for `det A > 0` and needs no division,
+//! so `n' = normalize(cof(A) n)` with `cof(A) = [a1 x a2, a2 x a0, a0 x a1]` (columns
+//! `a_i` of `A`); it stays defined when `A` is singular.
+//!
+//! # Dual quaternion skinning
+//!
+//! Kavan, Collins, Zara and O'Sullivan 2008 ("Geometric skinning with approximate dual
+//! quaternion blending"). Each bone's rigid motion is a unit dual quaternion
+//! `q_b = r_b + eps d_b`, `d_b = (t_b, 0) r_b / 2`; a vertex blends
+//! `q = sum_b s_b w_b q_b` with `s_b = sign(r_b . r_0)` (the hemisphere of its strongest
+//! joint), divides by `|r|` and applies the rigid motion of the result:
+//! `p' = p + 2 r_v x (r_v x p + r_w p) + 2 (r_w d_v - d_w r_v + r_v x d_v)`.
+//!
+//! Bone matrices with scale or shear are handled by the paper's two-phase method: the
+//! 3x3 part is split by the polar decomposition `A_b = R_b S_b` (`S_b` symmetric), the
+//! vertex first goes through the linearly blended `S = sum_b w_b S_b`, then through the
+//! blended dual quaternion of the rigid parts `(R_b, t_b)`. For rigid palettes `S_b = I`
+//! and the first phase is skipped. A bone matrix with a reflection (`det A_b < 0`) has no
+//! dual quaternion and is refused.
+
+use glam::{Affine3A, Mat3A, Mat4, Quat, Vec3, Vec3A, Vec4};
+use rayon::prelude::*;
+
+use super::Influences;
+use crate::error::{Error, Result};
+use crate::linalg::rotation::closest_rotation;
+
+/// Vertices per parallel task.
+const VERTICES_PER_TASK: usize = 4096;
+
+/// `|S - I|` (largest entry) above which a bone counts as scaled.
+const SCALE_TOLERANCE: f32 = 1e-6;
+
+fn check(what: &'static str, expected: usize, got: usize) -> Result<()> {
+    if expected == got {
+        Ok(())
+    } else {
+        Err(Error::DimensionMismatch {
+            what,
+            expected,
+            got,
+        })
+    }
+}
+
+fn check_common(rest: usize, influences: &Influences, joints: usize, out: usize) -> Result<()> {
+    check(
+        "rest positions (one per influenced vertex)",
+        influences.vertex_count(),
+        rest,
+    )?;
+    check(
+        "palette (one entry per joint)",
+        influences.joint_count(),
+        joints,
+    )?;
+    check("output positions", rest, out)
+}
+
+/// Runs `kernel(first_vertex, out_block, out_normal_block)` over parallel blocks.
+fn for_blocks(
+    out: &mut [Vec3],
+    normals: Option<&mut [Vec3]>,
+    kernel: impl Fn(usize, &mut [Vec3], Option<&mut [Vec3]>) + Sync,
+) {
+    match normals {
+        Some(n) => out
+            .par_chunks_mut(VERTICES_PER_TASK)
+            .zip(n.par_chunks_mut(VERTICES_PER_TASK))
+            .enumerate()
+            .for_each(|(c, (o, n))| kernel(c * VERTICES_PER_TASK, o, Some(n))),
+        None => out
+            .par_chunks_mut(VERTICES_PER_TASK)
+            .enumerate()
+            .for_each(|(c, o)| kernel(c * VERTICES_PER_TASK, o, None)),
+    }
+}
+
+/// Linear blend skinning of positions: `out[v] = sum_b w_vb M_b rest[v]`.
+pub fn linear_blend_skin(
+    rest: &[Vec3],
+    influences: &Influences,
+    palette: &[Affine3A],
+    out: &mut [Vec3],
+) -> Result<()> {
+    check_common(rest.len(), influences, palette.len(), out.len())?;
+    let width = influences.width();
+    let (joints, weights) = (influences.joints(), influences.weights());
+    for_blocks(out, None, |first, out, _| match width {
+        4 => lbs_positions::<4>(first, rest, joints, weights, palette, out),
+        8 => lbs_positions::<8>(first, rest, joints, weights, palette, out),
+        _ => lbs_positions_any(width, first, rest, joints, weights, palette, out),
+    });
+    Ok(())
+}
+
+/// One block of LBS positions with `K` slots per vertex (the compiler unrolls `K`).
+fn lbs_positions<const K: usize>(
+    first: usize,
+    rest: &[Vec3],
+    joints: &[u32],
+    weights: &[f32],
+    palette: &[Affine3A],
+    out: &mut [Vec3],
+) {
+    let rest = &rest[first..first + out.len()];
+    let joints = joints[first * K..(first + out.len()) * K].chunks_exact(K);
+    let weights = weights[first * K..(first + out.len()) * K].chunks_exact(K);
+    for (((o, &p), js), ws) in out.iter_mut().zip(rest).zip(joints).zip(weights) {
+        let mut acc = Vec3A::ZERO;
+        for k in 0..K {
+            let m = &palette[js[k] as usize];
+            let moved = m.matrix3.x_axis * p.x
+                + m.matrix3.y_axis * p.y
+                + m.matrix3.z_axis * p.z
+                + m.translation;
+            acc += moved * ws[k];
+        }
+        *o = acc.into();
+    }
+}
+
+fn lbs_positions_any(
+    width: usize,
+    first: usize,
+    rest: &[Vec3],
+    joints: &[u32],
+    weights: &[f32],
+    palette: &[Affine3A],
+    out: &mut [Vec3],
+) {
+    for (i, o) in out.iter_mut().enumerate() {
+        let v = first + i;
+        let p = Vec3A::from(rest[v]);
+        let mut acc = Vec3A::ZERO;
+        for k in v * width..(v + 1) * width {
+            acc += palette[joints[k] as usize].transform_point3a(p) * weights[k];
+        }
+        *o = acc.into();
+    }
+}
+
+/// The cofactor matrix `det(A) A^-T` of a 3x3 (see the module documentation).
+#[inline]
+pub(crate) fn cofactor(a: &Mat3A) -> Mat3A {
+    Mat3A::from_cols(
+        a.y_axis.cross(a.z_axis),
+        a.z_axis.cross(a.x_axis),
+        a.x_axis.cross(a.y_axis),
+    )
+}
+
+/// Linear blend skinning of positions and normals (normals by the cofactor of the
+/// blended matrix, normalized; a zero normal stays zero).
+pub fn linear_blend_skin_normals(
+    rest: &[Vec3],
+    rest_normals: &[Vec3],
+    influences: &Influences,
+    palette: &[Affine3A],
+    out: &mut [Vec3],
+    out_normals: &mut [Vec3],
+) -> Result<()> {
+    check_common(rest.len(), influences, palette.len(), out.len())?;
+    check("rest normals", rest.len(), rest_normals.len())?;
+    check("output normals", rest.len(), out_normals.len())?;
+    let width = influences.width();
+    let (joints, weights) = (influences.joints(), influences.weights());
+    for_blocks(out, Some(out_normals), |first, out, normals| {
+        let Some(normals) = normals else { return };
+        for (i, (o, on)) in out.iter_mut().zip(normals.iter_mut()).enumerate() {
+            let v = first + i;
+            let mut m = Affine3A::ZERO;
+            for k in v * width..(v + 1) * width {
+                let b = &palette[joints[k] as usize];
+                let w = weights[k];
+                m.matrix3.x_axis += b.matrix3.x_axis * w;
+                m.matrix3.y_axis += b.matrix3.y_axis * w;
+                m.matrix3.z_axis += b.matrix3.z_axis * w;
+                m.translation += b.translation * w;
+            }
+            *o = m.transform_point3(rest[v]);
+            *on = (cofactor(&m.matrix3) * Vec3A::from(rest_normals[v]))
+                .normalize_or_zero()
+                .into();
+        }
+    });
+    Ok(())
+}
+
+/// Per-frame dual quaternion palette: each joint's rigid part as a unit dual quaternion
+/// (real and dual parts as `x y z w`) and, for the two-phase method, its symmetric
+/// scale/shear factor (see the module documentation). Sized once; updating allocates
+/// nothing.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DualQuatPalette {
+    real: Vec<Vec4>,
+    dual: Vec<Vec4>,
+    scale: Vec<Mat3A>,
+    scaled: bool,
+}
+
+impl DualQuatPalette {
+    /// A palette of `joints` identity transforms.
+    pub fn new(joints: usize) -> Self {
+        DualQuatPalette {
+            real: vec![Vec4::W; joints],
+            dual: vec![Vec4::ZERO; joints],
+            scale: vec![Mat3A::IDENTITY; joints],
+            scaled: false,
+        }
+    }
+
+    /// Number of joints.
+    pub fn len(&self) -> usize {
+        self.real.len()
+    }
+
+    /// Whether the palette has no joints.
+    pub fn is_empty(&self) -> bool {
+        self.real.is_empty()
+    }
+
+    /// Whether any joint has scale or shear (the two-phase path runs).
+    pub fn is_scaled(&self) -> bool {
+        self.scaled
+    }
+
+    /// Sets joint `b` to the rigid motion `x -> rotation * x + translation`.
+    pub fn set_rigid(&mut self, b: usize, rotation: Quat, translation: Vec3) -> Result<()> {
+        let len = self.real.len();
+        let (Some(r), Some(d), Some(s)) = (
+            self.real.get_mut(b),
+            self.dual.get_mut(b),
+            self.scale.get_mut(b),
+        ) else {
+            return Err(Error::invalid_parameter(
+                "joint",
+                format!("joint {b} is out of range ({len} joints)"),
+            ));
+        };
+        let q = rotation.normalize();
+        if !q.is_finite() || !translation.is_finite() {
+            return Err(Error::NonFinite {
+                what: "bone transform",
+                index: b,
+            });
+        }
+        let t = Quat::from_xyzw(translation.x, translation.y, translation.z, 0.0);
+        *r = Vec4::from(q);
+        *d = Vec4::from(t * q) * 0.5;
+        *s = Mat3A::IDENTITY;
+        Ok(())
+    }
+
+    /// Sets every joint from its skinning matrix (affine; the last row is ignored),
+    /// splitting off scale and shear for the two-phase method.
+    ///
+    /// Errors: a matrix with a reflection or a singular 3x3 part, or non-finite entries.
+    pub fn set_from_matrices(&mut self, matrices: &[Mat4]) -> Result<()> {
+        check("skinning matrices", self.real.len(), matrices.len())?;
+        self.scaled = false;
+        for (b, m) in matrices.iter().enumerate() {
+            if !m.is_finite() {
+                return Err(Error::NonFinite {
+                    what: "skinning matrix",
+                    index: b,
+                });
+            }
+            let a = glam::Mat3::from_mat4(*m).as_dmat3();
+            let det = a.determinant();
+            if det <= 0.0 || !det.is_finite() {
+                return Err(Error::invalid_parameter(
+                    "skinning matrices",
+                    format!(
+                        "joint {b}: the 3x3 part has determinant {det}; dual quaternions cannot represent a reflection or a collapse (use linear blend skinning)"
+                    ),
+                ));
+            }
+            let rotation = closest_rotation(a);
+            let stretch = rotation.transpose() * a;
+            // Symmetrize: the polar factor is symmetric up to rounding.
+            let stretch = (stretch + stretch.transpose()) * 0.5;
+            let q = glam::DQuat::from_mat3(&rotation).as_quat();
+            self.set_rigid(b, q, m.w_axis.truncate())?;
+            let s = Mat3A::from(stretch.as_mat3());
+            let deviation = (s - Mat3A::IDENTITY)
+                .to_cols_array()
+                .iter()
+                .fold(0.0f32, |acc, x| acc.max(x.abs()));
+            if deviation > SCALE_TOLERANCE {
+                self.scaled = true;
+            }
+            self.scale[b] = s;
+        }
+        Ok(())
+    }
+}
+
+/// The blended, normalized dual quaternion of one vertex and (two-phase) its blended
+/// scale matrix.
+#[inline]
+fn blend_dual(
+    joints: &[u32],
+    weights: &[f32],
+    palette: &DualQuatPalette,
+    scaled: bool,
+) -> (Vec4, Vec4, Mat3A) {
+    let pivot = palette.real[joints[0] as usize];
+    let mut real = Vec4::ZERO;
+    let mut dual = Vec4::ZERO;
+    let mut scale = Mat3A::ZERO;
+    for (&j, &w) in joints.iter().zip(weights) {
+        let j = j as usize;
+        let r = palette.real[j];
+        let s = if r.dot(pivot) < 0.0 { -w } else { w };
+        real += r * s;
+        dual += palette.dual[j] * s;
+        if scaled {
+            let m = &palette.scale[j];
+            scale.x_axis += m.x_axis * w;
+            scale.y_axis += m.y_axis * w;
+            scale.z_axis += m.z_axis * w;
+        }
+    }
+    let inv = real.length_recip();
+    (real * inv, dual * inv, scale)
+}
+
+/// Applies the unit dual quaternion `(r, d)` to a point.
+#[inline]
+fn dual_apply(r: Vec4, d: Vec4, p: Vec3A) -> Vec3A {
+    let rv = Vec3A::from_vec4(r);
+    let dv = Vec3A::from_vec4(d);
+    let rotated = p + 2.0 * rv.cross(rv.cross(p) + r.w * p);
+    rotated + 2.0 * (r.w * dv - d.w * rv + rv.cross(dv))
+}
+
+/// Rotates a vector by the real part `r` of a unit dual quaternion.
+#[inline]
+fn rotate(r: Vec4, n: Vec3A) -> Vec3A {
+    let rv = Vec3A::from_vec4(r);
+    n + 2.0 * rv.cross(rv.cross(n) + r.w * n)
+}
+
+/// Dual quaternion skinning of positions (see the module documentation).
+pub fn dual_quaternion_skin(
+    rest: &[Vec3],
+    influences: &Influences,
+    palette: &DualQuatPalette,
+    out: &mut [Vec3],
+) -> Result<()> {
+    check_common(rest.len(), influences, palette.len(), out.len())?;
+    let width = influences.width();
+    let (joints, weights) = (influences.joints(), influences.weights());
+    let scaled = palette.scaled;
+    for_blocks(out, None, |first, out, _| match (width, scaled) {
+        (4, false) => dqs_positions::<4>(first, rest, joints, weights, palette, out),
+        (8, false) => dqs_positions::<8>(first, rest, joints, weights, palette, out),
+        _ => {
+            for (i, o) in out.iter_mut().enumerate() {
+                let v = first + i;
+                let range = v * width..(v + 1) * width;
+                let (r, d, s) =
+                    blend_dual(&joints[range.clone()], &weights[range], palette, scaled);
+                let p = Vec3A::from(rest[v]);
+                let p = if scaled { s * p } else { p };
+                *o = dual_apply(r, d, p).into();
+            }
+        }
+    });
+    Ok(())
+}
+
+/// One block of rigid DQS positions with `K` slots per vertex.
+fn dqs_positions<const K: usize>(
+    first: usize,
+    rest: &[Vec3],
+    joints: &[u32],
+    weights: &[f32],
+    palette: &DualQuatPalette,
+    out: &mut [Vec3],
+) {
+    let rest = &rest[first..first + out.len()];
+    let joints = joints[first * K..(first + out.len()) * K].chunks_exact(K);
+    let weights = weights[first * K..(first + out.len()) * K].chunks_exact(K);
+    for (((o, &p), js), ws) in out.iter_mut().zip(rest).zip(joints).zip(weights) {
+        let pivot = palette.real[js[0] as usize];
+        let mut real = Vec4::ZERO;
+        let mut dual = Vec4::ZERO;
+        for k in 0..K {
+            let j = js[k] as usize;
+            let r = palette.real[j];
+            let s = if r.dot(pivot) < 0.0 { -ws[k] } else { ws[k] };
+            real += r * s;
+            dual += palette.dual[j] * s;
+        }
+        let inv = real.length_recip();
+        *o = dual_apply(real * inv, dual * inv, Vec3A::from(p)).into();
+    }
+}
+
+/// Dual quaternion skinning of positions and normals (normals: through the cofactor of
+/// the blended scale matrix in the two-phase case, then rotated; normalized).
+pub fn dual_quaternion_skin_normals(
+    rest: &[Vec3],
+    rest_normals: &[Vec3],
+    influences: &Influences,
+    palette: &DualQuatPalette,
+    out: &mut [Vec3],
+    out_normals: &mut [Vec3],
+) -> Result<()> {
+    check_common(rest.len(), influences, palette.len(), out.len())?;
+    check("rest normals", rest.len(), rest_normals.len())?;
+    check("output normals", rest.len(), out_normals.len())?;
+    let width = influences.width();
+    let (joints, weights) = (influences.joints(), influences.weights());
+    let scaled = palette.scaled;
+    for_blocks(out, Some(out_normals), |first, out, normals| {
+        let Some(normals) = normals else { return };
+        for (i, (o, on)) in out.iter_mut().zip(normals.iter_mut()).enumerate() {
+            let v = first + i;
+            let range = v * width..(v + 1) * width;
+            let (r, d, s) = blend_dual(&joints[range.clone()], &weights[range], palette, scaled);
+            let (p, n) = (Vec3A::from(rest[v]), Vec3A::from(rest_normals[v]));
+            let (p, n) = if scaled {
+                (s * p, cofactor(&s) * n)
+            } else {
+                (p, n)
+            };
+            *o = dual_apply(r, d, p).into();
+            *on = rotate(r, n).normalize_or_zero().into();
+        }
+    });
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rig::{self, BoneTransform, SkinWeights};
+    use glam::{DQuat, DVec3};
+
+    /// A deterministic pseudo-random stream in [0, 1).
+    fn stream(seed: u64) -> impl FnMut() -> f64 {
+        let mut s = seed;
+        move || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        }
+    }
+
+    fn fixture(width: usize) -> (Vec<DVec3>, SkinWeights, Vec<BoneTransform>) {
+        let mut rnd = stream(7);
+        let (n, bones) = (300, 70);
+        let rest: Vec<DVec3> = (0..n)
+            .map(|_| DVec3::new(rnd() - 0.5, rnd() - 0.5, rnd() - 0.5))
+            .collect();
+        let mut dense = vec![0.0; n * bones];
+        for v in 0..n {
+            let count = 1 + v % width;
+            for k in 0..count {
+                dense[v * bones + (v * 7 + k * 13) % bones] += rnd() + 0.05;
+            }
+            let sum: f64 = dense[v * bones..(v + 1) * bones].iter().sum();
+            dense[v * bones..(v + 1) * bones]
+                .iter_mut()
+                .for_each(|w| *w /= sum);
+        }
+        let weights = SkinWeights::from_dense(n, bones, &dense).unwrap();
+        let transforms = (0..bones)
+            .map(|_| BoneTransform {
+                rotation: DQuat::from_axis_angle(
+                    DVec3::new(rnd() - 0.5, rnd() - 0.5, rnd() - 0.5).normalize(),
+                    // Below 1.2 rad every pair of bone quaternions has a positive dot
+                    // product, so the hemisphere pivot (strongest joint here, first
+                    // joint in the f64 path) cannot change the blend.
+                    1.2 * rnd(),
+                ),
+                translation: DVec3::new(rnd(), rnd(), rnd()) - 0.5,
+            })
+            .collect();
+        (rest, weights, transforms)
+    }
+
+    fn affine(b: &BoneTransform) -> Affine3A {
+        Affine3A::from_rotation_translation(b.rotation.as_quat(), b.translation.as_vec3())
+    }
+
+    /// The f32 kernels (every width path) agree with the f64 reference path.
+    #[test]
+    fn f32_paths_match_the_f64_reference() {
+        for width in [3, 4, 8] {
+            let (rest, weights, bones) = fixture(width);
+            let influences = Influences::from_sparse(&weights, width).unwrap();
+            let rest32: Vec<Vec3> = rest.iter().map(|p| p.as_vec3()).collect();
+            let palette: Vec<Affine3A> = bones.iter().map(affine).collect();
+            let mut dq = DualQuatPalette::new(bones.len());
+            let matrices: Vec<Mat4> = palette.iter().map(|a| Mat4::from(*a)).collect();
+            dq.set_from_matrices(&matrices).unwrap();
+            assert!(!dq.is_scaled());
+            let mut expected = vec![DVec3::ZERO; rest.len()];
+            let mut out = vec![Vec3::ZERO; rest.len()];
+            let normals = vec![Vec3::Y; rest.len()];
+            let mut out_n = vec![Vec3::ZERO; rest.len()];
+            let mut out2 = vec![Vec3::ZERO; rest.len()];
+            rig::linear_blend(&rest, &weights, &bones, &mut expected).unwrap();
+            linear_blend_skin(&rest32, &influences, &palette, &mut out).unwrap();
+            linear_blend_skin_normals(
+                &rest32,
+                &normals,
+                &influences,
+                &palette,
+                &mut out2,
+                &mut out_n,
+            )
+            .unwrap();
+            for ((e, o), o2) in expected.iter().zip(&out).zip(&out2) {
+                assert!((e.as_vec3() - *o).length() < 2e-6, "LBS width {width}");
+                assert!((*o - *o2).length() < 2e-6);
+            }
+            rig::dual_quaternion(&rest, &weights, &bones, &mut expected).unwrap();
+            dual_quaternion_skin(&rest32, &influences, &dq, &mut out).unwrap();
+            dual_quaternion_skin_normals(
+                &rest32,
+                &normals,
+                &influences,
+                &dq,
+                &mut out2,
+                &mut out_n,
+            )
+            .unwrap();
+            for ((e, o), o2) in expected.iter().zip(&out).zip(&out2) {
+                assert!((e.as_vec3() - *o).length() < 2e-6, "DQS width {width}");
+                assert!((*o - *o2).length() < 2e-6);
+            }
+        }
+    }
+
+    /// One rigid bone: normals rotate exactly; a scaled bone's normals follow the inverse
+    /// transpose; two-phase DQS reproduces a scaled single-bone transform exactly.
+    #[test]
+    fn normals_and_two_phase_scale() {
+        let w = SkinWeights::from_dense(2, 1, &[1.0, 1.0]).unwrap();
+        let influences = Influences::from_sparse(&w, 1).unwrap();
+        let rest = [Vec3::new(0.3, -0.2, 0.5), Vec3::new(-1.0, 0.4, 0.1)];
+        let normals = [Vec3::new(1.0, 1.0, 0.0).normalize(), Vec3::Z];
+        let m = Mat4::from_scale_rotation_translation(
+            Vec3::new(2.0, 0.5, 1.0),
+            Quat::from_rotation_y(0.7),
+            Vec3::new(0.1, 0.2, 0.3),
+        );
+        let palette = [Affine3A::from_mat4(m)];
+        let (mut p, mut n) = ([Vec3::ZERO; 2], [Vec3::ZERO; 2]);
+        linear_blend_skin_normals(&rest, &normals, &influences, &palette, &mut p, &mut n).unwrap();
+        let normal_matrix = glam::Mat3::from_mat4(m).inverse().transpose();
+        for i in 0..2 {
+            assert!((p[i] - m.transform_point3(rest[i])).length() < 1e-6);
+            assert!((n[i] - (normal_matrix * normals[i]).normalize()).length() < 1e-6);
+        }
+        let mut dq = DualQuatPalette::new(1);
+        dq.set_from_matrices(&[m]).unwrap();
+        assert!(dq.is_scaled());
+        let (mut p2, mut n2) = ([Vec3::ZERO; 2], [Vec3::ZERO; 2]);
+        dual_quaternion_skin_normals(&rest, &normals, &influences, &dq, &mut p2, &mut n2).unwrap();
+        for i in 0..2 {
+            assert!((p2[i] - p[i]).length() < 1e-5, "{:?} {:?}", p2[i], p[i]);
+            assert!((n2[i] - n[i]).length() < 1e-5);
+        }
+        // A reflection is refused.
+        let mirror = Mat4::from_scale(Vec3::new(-1.0, 1.0, 1.0));
+        assert!(dq.set_from_matrices(&[mirror]).is_err());
+        assert!(dq.set_from_matrices(&[Mat4::NAN]).is_err());
+    }
+
+    #[test]
+    fn size_mismatches_are_errors() {
+        let w = SkinWeights::from_dense(2, 2, &[1.0, 0.0, 0.5, 0.5]).unwrap();
+        let influences = Influences::from_sparse(&w, 2).unwrap();
+        let rest = [Vec3::ZERO; 2];
+        let mut out = [Vec3::ZERO; 2];
+        assert!(linear_blend_skin(&rest, &influences, &[Affine3A::IDENTITY], &mut out).is_err());
+        assert!(
+            linear_blend_skin(&rest[..1], &influences, &[Affine3A::IDENTITY; 2], &mut out).is_err()
+        );
+        let dq = DualQuatPalette::new(3);
+        assert!(dual_quaternion_skin(&rest, &influences, &dq, &mut out).is_err());
+    }
+}
