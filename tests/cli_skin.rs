@@ -82,3 +82,103 @@ fn skins_the_arm_like_libigl() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("weights are 8311 x 4"));
 }
+
+/// The glTF form on CesiumMan (one skinned primitive) and AnimatedMorphCube (morphs):
+/// the OBJ's vertices equal three.js's world-space positions
+/// (`tests/data/gltf_three_reference.json`) within 1e-4 of the bounding-box diagonal.
+#[test]
+fn poses_gltf_characters_like_three_js() {
+    let reference: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/tests/data/gltf_three_reference.json"
+        ))
+        .unwrap(),
+    )
+    .unwrap();
+    let dir = std::env::temp_dir().join(format!("sinew-cli-skin-gltf-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    for model in ["CesiumMan.glb", "AnimatedMorphCube.glb", "RiggedSimple.glb"] {
+        let Some(file) = testdata::file(&format!("assets/gltf/{model}")) else {
+            return;
+        };
+        let expected = &reference["models"][model];
+        let time = expected["times"][2].as_f64().unwrap();
+        for (label, args, frame) in [
+            ("rest", vec!["--rest".to_string()], &expected["rest"]),
+            (
+                "clip",
+                vec!["--clip".into(), "0".into(), "--time".into(), time.to_string()],
+                &expected["frames"][2],
+            ),
+        ] {
+            let out_path = dir.join(format!("{model}-{label}.obj"));
+            let out = sinew()
+                .arg("skin")
+                .arg(&file)
+                .args(&args)
+                .arg("--out")
+                .arg(&out_path)
+                .output()
+                .unwrap();
+            assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+            let posed = io::obj::read(&out_path).unwrap();
+            let bounds = posed.bounds().unwrap();
+            let tolerance = 1e-4 * bounds.diagonal();
+            let mut first = 0;
+            for primitive in frame.as_array().unwrap() {
+                let stride = primitive["stride"].as_u64().unwrap() as usize;
+                let positions = primitive["positions"].as_array().unwrap();
+                for (k, xyz) in positions.chunks(3).enumerate() {
+                    let e = DVec3::new(
+                        xyz[0].as_f64().unwrap(),
+                        xyz[1].as_f64().unwrap(),
+                        xyz[2].as_f64().unwrap(),
+                    );
+                    let got = posed.positions()[first + k * stride];
+                    assert!(
+                        (got - e).length() <= tolerance,
+                        "{model} {label} vertex {}: {got} vs three.js {e}",
+                        k * stride
+                    );
+                }
+                first += primitive["count"].as_u64().unwrap() as usize;
+            }
+            assert_eq!(first, posed.vertex_count(), "{model}: vertex count");
+        }
+    }
+    // Errors: an unknown clip names the ones there are; libigl options without the rest.
+    let Some(file) = testdata::file("assets/gltf/CesiumMan.glb") else {
+        return;
+    };
+    let out = sinew()
+        .arg("skin")
+        .arg(&file)
+        .args(["--clip", "dance", "--out"])
+        .arg(dir.join("x.obj"))
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let message = String::from_utf8_lossy(&out.stderr);
+    assert!(message.contains("dance") && message.contains("0:"), "{message}");
+    let out = sinew()
+        .arg("skin")
+        .arg(&file)
+        .args(["--rest", "--time", "1", "--out"])
+        .arg(dir.join("x.obj"))
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let plain = generate::grid(3, 3, 1.0, 1.0).unwrap();
+    let plain_path = dir.join("plain.obj");
+    io::obj::write_file(&plain_path, &plain).unwrap();
+    let out = sinew()
+        .arg("skin")
+        .arg(&plain_path)
+        .args(["--out"])
+        .arg(dir.join("x.obj"))
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--skeleton"));
+}

@@ -5,6 +5,8 @@
 //!   --mass-out M.mtx] [--symmetric]`: Matrix Market files of the operators.
 //! - `sinew deform MESH --method laplacian|laplacian-soft|arap|harmonic|biharmonic|triharmonic
 //!   --handles H.json --out OUT.obj [--weights cotan|uniform] [--iterations N]`.
+//! - `sinew skin FILE.glb|.gltf [--clip NAME|INDEX] [--time T | --rest] [--method lbs|dqs]
+//!   [--gpu] --out OUT.obj`: a glTF character posed (morphs, then skinning) in world space.
 //! - `sinew skin MESH --skeleton S.tgf --weights W.dmat --pose P.txt [--method lbs|dqs]
 //!   --out OUT.obj`: libigl-style skinning.
 //! - `sinew geodesic MESH --source I --out D.txt [--time T]`: heat-method geodesic
@@ -26,6 +28,7 @@ mod simulate;
 mod simulate_fem;
 mod simulate_springs;
 mod skin;
+mod skin_gpu;
 
 #[derive(Parser)]
 #[command(
@@ -42,7 +45,8 @@ struct Cli {
 enum Command {
     /// Deform a surface with handles: Laplacian editing, ARAP or k-harmonic fields.
     Deform(deform::DeformArgs),
-    /// Skin a mesh with a TGF skeleton, DMAT weights and a pose (LBS or DQS).
+    /// Pose a glTF character, or skin a mesh with a TGF skeleton, DMAT weights and a pose
+    /// (LBS or DQS).
     Skin(skin::SkinArgs),
     /// Run a mass-spring or FEM scene (JSON) for some frames.
     Simulate(simulate::SimulateArgs),

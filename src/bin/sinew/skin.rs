@@ -1,6 +1,16 @@
-//! `sinew skin MESH --skeleton S.tgf --weights W.dmat --pose P.txt [--method lbs|dqs]
-//! --out OUT.obj`: libigl-style skinning of any mesh the readers take (a tet mesh's
-//! vertices are all skinned; its boundary triangles are written as faces).
+//! `sinew skin`, in two forms.
+//!
+//! - `sinew skin FILE.glb|.gltf [--clip NAME|INDEX] [--time T | --rest] [--method lbs|dqs]
+//!   --out OUT.obj`: poses a glTF character (morphs, then skinning; see
+//!   `sinew_solver::rig::GltfCharacter`) and writes every mesh primitive of the scene in
+//!   world space: nodes in document order, then primitives in order, vertex order kept
+//!   inside each primitive, as OBJ `v` lines, then the faces (offset accordingly).
+//!   Without `--clip` the first clip plays; `--rest` is the pose as loaded (node
+//!   transforms from the file, default morph weights); without `--time` or `--rest`,
+//!   `t = 0`.
+//! - `sinew skin MESH --skeleton S.tgf --weights W.dmat --pose P.txt [--method lbs|dqs]
+//!   --out OUT.obj`: libigl-style skinning of any mesh the readers take (a tet mesh's
+//!   vertices are all skinned; its boundary triangles are written as faces).
 //!
 //! The pose file has one relative bone rotation per line as `x y z w` (lines starting
 //! with `#` are comments); forward kinematics follows libigl's convention (see
@@ -12,24 +22,37 @@ use std::path::{Path, PathBuf};
 use clap::{Args, ValueEnum};
 use sinew::geometry::glam::{DQuat, DVec3};
 use sinew::geometry::{TriMesh, io};
-use sinew::solver::rig::{self, SkinWeights};
+use sinew::solver::rig::{self, GltfCharacter, SkinWeights, SkinningMethod};
 
 use crate::Failure;
 
 /// Arguments of `sinew skin`.
 #[derive(Args)]
 pub struct SkinArgs {
-    /// The mesh whose vertices are skinned (OBJ, OFF, glTF/GLB, Medit, Gmsh, TetGen).
+    /// A glTF character (.gltf, .glb), or a mesh to skin with --skeleton, --weights and
+    /// --pose (OBJ, OFF, Medit, Gmsh, TetGen).
     mesh: PathBuf,
-    /// TGF skeleton (joints and `tail tip` bones).
+    /// TGF skeleton (joints and `tail tip` bones); libigl form only.
+    #[arg(long, requires_all = ["weights", "pose"])]
+    skeleton: Option<PathBuf>,
+    /// DMAT weights, one row per vertex and one column per bone; libigl form only.
+    #[arg(long, requires_all = ["skeleton", "pose"])]
+    weights: Option<PathBuf>,
+    /// Relative bone rotations, one `x y z w` line per bone; libigl form only.
+    #[arg(long, requires_all = ["skeleton", "weights"])]
+    pose: Option<PathBuf>,
+    /// glTF: the animation to play, by name or index (default: the first).
+    #[arg(long, conflicts_with = "rest")]
+    clip: Option<String>,
+    /// glTF: the time in seconds (default 0).
+    #[arg(long, conflicts_with = "rest")]
+    time: Option<f32>,
+    /// glTF: the pose as loaded (node transforms from the file, default morph weights).
     #[arg(long)]
-    skeleton: PathBuf,
-    /// DMAT weights, one row per vertex and one column per bone.
+    rest: bool,
+    /// glTF: skin on the GPU (compute shaders) instead of the CPU.
     #[arg(long)]
-    weights: PathBuf,
-    /// Relative bone rotations, one `x y z w` line per bone.
-    #[arg(long)]
-    pose: PathBuf,
+    gpu: bool,
     /// Skinning method.
     #[arg(long, value_enum, default_value_t = Method::Lbs)]
     method: Method,
@@ -72,11 +95,103 @@ fn read_pose(path: &Path) -> Result<Vec<DQuat>, Failure> {
     Ok(rotations)
 }
 
+fn is_gltf(path: &Path) -> bool {
+    path.extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| e.eq_ignore_ascii_case("gltf") || e.eq_ignore_ascii_case("glb"))
+}
+
 /// Runs `sinew skin`.
 pub fn run(args: &SkinArgs) -> Result<(), Failure> {
+    match (&args.skeleton, &args.weights, &args.pose) {
+        (Some(skeleton), Some(weights), Some(pose)) => {
+            if args.clip.is_some() || args.time.is_some() || args.rest || args.gpu {
+                return Err(
+                    "--clip, --time, --rest and --gpu apply to glTF input, not to --skeleton/--weights/--pose"
+                        .into(),
+                );
+            }
+            run_libigl(args, skeleton, weights, pose)
+        }
+        _ if is_gltf(&args.mesh) => run_gltf(args),
+        _ => Err(format!(
+            "{} is not a glTF file: give --skeleton S.tgf --weights W.dmat --pose P.txt to skin it",
+            args.mesh.display()
+        )
+        .into()),
+    }
+}
+
+/// The glTF form (see the module documentation).
+fn run_gltf(args: &SkinArgs) -> Result<(), Failure> {
+    let scene = io::gltf_skin::read(&args.mesh)?;
+    let clip = match (&args.clip, args.rest) {
+        (_, true) => None,
+        (Some(name), false) => Some(scene.animation.find_clip(name).ok_or_else(|| {
+            let names: Vec<String> = scene
+                .animation
+                .clips
+                .iter()
+                .enumerate()
+                .map(|(i, c)| format!("{i}: {:?}", c.name))
+                .collect();
+            format!(
+                "--clip {name}: no such animation (the file has {})",
+                if names.is_empty() {
+                    "none".to_string()
+                } else {
+                    names.join(", ")
+                }
+            )
+        })?),
+        (None, false) => (!scene.animation.clips.is_empty()).then_some(0),
+    };
+    let method = match args.method {
+        Method::Lbs => SkinningMethod::Linear,
+        Method::Dqs => SkinningMethod::DualQuaternion,
+    };
+    let mut character = GltfCharacter::new(scene)?;
+    for warning in character.warnings() {
+        eprintln!("warning: {warning}");
+    }
+    let time = args.time.unwrap_or(0.0);
+    if args.gpu {
+        crate::skin_gpu::evaluate(&mut character, clip, time, method)?;
+    } else {
+        character.evaluate(clip, time, method)?;
+    }
+    let mut positions = Vec::new();
+    let mut triangles = Vec::new();
+    for p in character.primitives() {
+        let offset = u32::try_from(positions.len())?;
+        positions.extend(p.positions.iter().map(|v| v.as_dvec3()));
+        triangles.extend(p.triangles.iter().map(|t| t.map(|i| i + offset)));
+    }
+    let posed = TriMesh::new(positions, triangles)?;
+    io::obj::write_file(&args.out, &posed)?;
+    eprintln!(
+        "wrote {} ({} primitives, {} vertices, {})",
+        args.out.display(),
+        character.primitives().len(),
+        posed.vertex_count(),
+        match clip {
+            Some(c) => format!("clip {c} at t = {time} s"),
+            None => "rest pose".to_string(),
+        }
+    );
+    Ok(())
+}
+
+/// The libigl form (see the module documentation).
+fn run_libigl(
+    args: &SkinArgs,
+    skeleton: &Path,
+    weights: &Path,
+    pose: &Path,
+) -> Result<(), Failure> {
     let mesh = io::read_tri_mesh(&args.mesh)?;
-    let skeleton = io::tgf::read(&args.skeleton)?;
-    let w = io::dmat::read(&args.weights)?;
+    let skeleton = io::tgf::read(skeleton)?;
+    let w = io::dmat::read(weights)?;
     if w.rows() != mesh.vertex_count() || w.cols() != skeleton.bones.len() {
         return Err(format!(
             "weights are {} x {}, but the mesh has {} vertices and the skeleton {} bones",
@@ -88,7 +203,7 @@ pub fn run(args: &SkinArgs) -> Result<(), Failure> {
         .into());
     }
     let weights = SkinWeights::from_dense(w.rows(), w.cols(), w.data())?;
-    let relative = read_pose(&args.pose)?;
+    let relative = read_pose(pose)?;
     let bones = rig::tgf_forward_kinematics(
         &skeleton.joints,
         &skeleton.bones,
