@@ -18,6 +18,7 @@
 // Index loops over several parallel arrays read like the formulas they implement.
 #![allow(clippy::needless_range_loop)]
 
+pub mod bvh;
 pub mod clip;
 pub mod curve;
 pub mod error;

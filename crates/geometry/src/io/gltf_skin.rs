@@ -192,7 +192,7 @@ fn read_primitive(
 
     // Every JOINTS_n / WEIGHTS_n pair, n = 0, 1, ...
     let mut sets = Vec::new();
-    for (k, _) in &prim.attributes {
+    for k in prim.attributes.keys() {
         if let Checked::Valid(Semantic::Joints(s) | Semantic::Weights(s)) = k
             && !sets.contains(s)
         {

@@ -83,7 +83,10 @@ impl Influences {
     /// skin of `joint_count` joints; see the module documentation for the repairs.
     pub fn from_raw(raw: &RawInfluences, joint_count: usize) -> Result<(Self, InfluenceReport)> {
         let width = raw.slots;
-        if width == 0 || raw.joints.len() != raw.weights.len() || raw.joints.len() % width != 0 {
+        if width == 0
+            || raw.joints.len() != raw.weights.len()
+            || !raw.joints.len().is_multiple_of(width)
+        {
             return Err(Error::invalid_parameter(
                 "influences",
                 format!(

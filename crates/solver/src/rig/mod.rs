@@ -28,6 +28,7 @@ mod blendshape;
 mod character;
 mod influences;
 pub mod skinning;
+pub mod weights;
 
 pub use blendshape::Blendshapes;
 pub use character::{GltfCharacter, PosedPrimitive, SkinningMethod};
@@ -35,6 +36,10 @@ pub use influences::{InfluenceReport, Influences, NORMALIZATION_TOLERANCE};
 pub use skinning::{
     DualQuatPalette, dual_quaternion_skin, dual_quaternion_skin_normals, linear_blend_skin,
     linear_blend_skin_normals,
+};
+pub use weights::{
+    BoneHeatOptions, BoneHeatReport, BoneSegment, InverseDistanceOptions, bone_heat_weights,
+    inverse_distance_weights,
 };
 
 /// A rigid bone motion `x -> rotation * x + translation`.
