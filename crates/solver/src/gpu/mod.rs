@@ -10,16 +10,23 @@
 //! from the app's device. Compute needs WebGPU or a native backend: on WebGL2
 //! [`GpuContext::supports_compute`] is false and callers use the CPU twin.
 
+pub mod blendshape;
 mod context;
+pub mod skinning;
 pub mod transform;
 
 pub use context::GpuContext;
 
 /// Every WGSL source of the project, by file name, for validation and for pipelines.
-pub const SHADERS: &[(&str, &str)] = &[(
-    "transform_points.wgsl",
-    include_str!("../../../../shaders/transform_points.wgsl"),
-)];
+pub const SHADERS: &[(&str, &str)] = &[
+    (
+        "transform_points.wgsl",
+        include_str!("../../../../shaders/transform_points.wgsl"),
+    ),
+    ("skin_lbs.wgsl", skinning::LBS_SOURCE),
+    ("skin_dqs.wgsl", skinning::DQS_SOURCE),
+    ("blendshape.wgsl", blendshape::SOURCE),
+];
 
 /// Number of workgroups to cover `count` invocations at `workgroup_size` per group.
 pub fn workgroup_count(count: u32, workgroup_size: u32) -> u32 {
