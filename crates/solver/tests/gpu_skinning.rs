@@ -111,9 +111,9 @@ fn fixture() -> Fixture {
             .min(BONES - influences);
         let row = &mut dense[v * BONES..(v + 1) * BONES];
         let mut sum = 0.0;
-        for b in first..first + influences {
-            row[b] = rng.range(0.2, 1.0);
-            sum += row[b];
+        for w in &mut row[first..first + influences] {
+            *w = rng.range(0.2, 1.0);
+            sum += *w;
         }
         for w in row.iter_mut() {
             *w /= sum;
@@ -362,6 +362,48 @@ fn one_motion_for_all_bones_is_reproduced() {
             eprintln!("{method:?}, {label}: positions {wp:e}, normals {wn:e}");
             assert!(wp <= TOLERANCE, "{method:?} {label}: positions {wp}");
             assert!(wn <= TOLERANCE, "{method:?} {label}: normals {wn}");
+        }
+    }
+}
+
+/// The candy wrapper (Kavan et al. 2008, figure 1): a near half twist about the bone axis
+/// collapses the LBS mid-ring towards the axis, while DQS keeps its radius (a closed
+/// form: the blended rotation is a rotation about the axis).
+#[test]
+fn dqs_keeps_the_radius_under_a_twist() {
+    let Some(ctx) = context() else { return };
+    let mesh = generate::cylinder(0.2, 1.0, 32, 20, false).unwrap();
+    let positions: Vec<Vec3> = mesh.positions().iter().map(|p| p.as_vec3()).collect();
+    let normals: Vec<Vec3> = mesh.vertex_normals().iter().map(|n| n.as_vec3()).collect();
+    let mut dense = Vec::new();
+    for p in mesh.positions() {
+        let w = ((p.y - 0.25) / 0.5).clamp(0.0, 1.0);
+        dense.extend([1.0 - w, w]);
+    }
+    let weights = SkinWeights::from_dense(positions.len(), 2, &dense).unwrap();
+    let twist = Mat4::from_rotation_y(std::f32::consts::PI * 0.95);
+    let bones = [Mat4::IDENTITY, twist];
+    let mid: Vec<usize> = (0..positions.len())
+        .filter(|&v| (positions[v].y - 0.5).abs() < 1e-6)
+        .collect();
+    assert_eq!(mid.len(), 32);
+    let radius = |v: &SkinnedVertex| (v.position[0].powi(2) + v.position[2].powi(2)).sqrt();
+    for method in [SkinningMethod::LinearBlend, SkinningMethod::DualQuaternion] {
+        let pipeline = SkinningPipeline::new(&ctx, method).unwrap();
+        let mut gpu_mesh =
+            SkinnedMeshGpu::new(&ctx, &pipeline, &positions, &normals, &weights).unwrap();
+        gpu_mesh.set_bones(&ctx, &bones).unwrap();
+        gpu_mesh.run(&ctx).unwrap();
+        let gpu = gpu_mesh.read_vertices(&ctx).unwrap();
+        for &v in &mid {
+            let r = radius(&gpu[v]);
+            match method {
+                // cos(0.95 pi / 2) = 0.078: LBS scales the mid ring by that factor.
+                SkinningMethod::LinearBlend => {
+                    assert!((r - 0.2 * (0.475 * std::f32::consts::PI).cos()).abs() <= 1e-5)
+                }
+                SkinningMethod::DualQuaternion => assert!((r - 0.2).abs() <= 1e-5, "{r}"),
+            }
         }
     }
 }

@@ -487,7 +487,13 @@ mod tests {
             },
         ];
         for target in bad {
-            let result = blend_shapes_cpu(&base, &normals, &[target.clone()], &[1.0], &mut out);
+            let result = blend_shapes_cpu(
+                &base,
+                &normals,
+                std::slice::from_ref(&target),
+                &[1.0],
+                &mut out,
+            );
             assert!(result.is_err(), "{target:?} accepted");
         }
     }

@@ -259,7 +259,7 @@ pub(super) fn storage_buffer(
     bytes: &[u8],
     usage: wgpu::BufferUsages,
 ) -> Result<wgpu::Buffer> {
-    let limit = u64::from(ctx.device.limits().max_storage_buffer_binding_size);
+    let limit = ctx.device.limits().max_storage_buffer_binding_size;
     if bytes.len() as u64 > limit {
         return Err(Error::invalid_parameter(
             name,
@@ -297,7 +297,7 @@ pub(super) fn output_buffer(
     vertex_count: u32,
 ) -> Result<wgpu::Buffer> {
     let size = u64::from(vertex_count) * SkinnedVertex::STRIDE;
-    let limit = u64::from(ctx.device.limits().max_storage_buffer_binding_size);
+    let limit = ctx.device.limits().max_storage_buffer_binding_size;
     if size > limit {
         return Err(Error::invalid_parameter(
             name,
