@@ -9,6 +9,12 @@
 //! Kernels are dispatched on a [`GpuContext`], made headless (tests, the CLI) or taken
 //! from the app's device. Compute needs WebGPU or a native backend: on WebGL2
 //! [`GpuContext::supports_compute`] is false and callers use the CPU twin.
+//!
+//! Kernels: [`transform`] (the template), [`skinning`] (linear blend and dual quaternion
+//! skinning with two-phase scale, `skin_lbs.wgsl`, `skin_dqs.wgsl`) and [`blendshape`]
+//! (sparse morph targets, `blendshape.wgsl`). Skinning and blendshapes share one vertex
+//! layout ([`skinning::SkinnedVertex`], the app's interleaved position + normal), so a
+//! blendshape output feeds skinning on the GPU and a skinning output is drawn as is.
 
 pub mod blendshape;
 mod context;
