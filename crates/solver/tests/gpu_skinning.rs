@@ -565,6 +565,184 @@ fn output_is_a_drawable_vertex_buffer() {
     assert_eq!(gpu[5].position(), f.positions[5]);
 }
 
+/// A minimal render shader for [`skinned_output_draws_as_a_vertex_buffer`]: the vertex's
+/// position goes straight to clip space, its normal to the colour.
+const DRAW_WGSL: &str = "
+struct VertexOut {
+    @builtin(position) clip: vec4<f32>,
+    @location(0) color: vec3<f32>,
+}
+@vertex
+fn vs(@location(0) position: vec3<f32>, @location(1) normal: vec3<f32>) -> VertexOut {
+    var out: VertexOut;
+    out.clip = vec4<f32>(position.xy, 0.5, 1.0);
+    out.color = normal * 0.5 + vec3<f32>(0.5);
+    return out;
+}
+@fragment
+fn fs(input: VertexOut) -> @location(0) vec4<f32> {
+    return vec4<f32>(input.color, 1.0);
+}
+";
+
+/// The skinning output, bound as a vertex buffer with [`SkinnedVertex::buffer_layout`]
+/// (the app's `MeshVertex` layout), draws each skinned vertex as a point at the pixel
+/// of its CPU-skinned position, coloured by its CPU-skinned normal: both attributes are
+/// where a renderer looks for them.
+#[test]
+fn skinned_output_draws_as_a_vertex_buffer() {
+    let Some(ctx) = context() else { return };
+    const SIZE: u32 = 64;
+    // Pixel centres in normalized device coordinates (y up, row 0 at the top).
+    let ndc = |col: u32, row: u32| {
+        Vec3::new(
+            (col as f32 + 0.5) * 2.0 / SIZE as f32 - 1.0,
+            1.0 - (row as f32 + 0.5) * 2.0 / SIZE as f32,
+            0.0,
+        )
+    };
+    let positions = vec![ndc(10, 20), ndc(40, 12), ndc(33, 50), ndc(5, 5)];
+    let normals = vec![
+        Vec3::new(1.0, 2.0, 3.0).normalize(),
+        Vec3::new(-1.0, 0.5, 0.2).normalize(),
+        Vec3::Z,
+        Vec3::new(0.3, -0.9, 0.1).normalize(),
+    ];
+    let weights = SkinWeights::from_dense(4, 1, &[1.0; 4]).unwrap();
+    // A quarter turn about z and a shift by whole pixels keep pixel centres on centres.
+    let bone = Mat4::from_rotation_translation(
+        Quat::from_rotation_z(std::f32::consts::FRAC_PI_2),
+        Vec3::new(8.0 * 2.0 / SIZE as f32, -4.0 * 2.0 / SIZE as f32, 0.0),
+    );
+    let pipeline = SkinningPipeline::new(&ctx, SkinningMethod::LinearBlend).unwrap();
+    let mut mesh = SkinnedMeshGpu::new(&ctx, &pipeline, &positions, &normals, &weights).unwrap();
+    mesh.set_bones(&ctx, &[bone]).unwrap();
+    let mut expected = vec![SkinnedVertex::default(); 4];
+    skin_lbs_cpu(&positions, &normals, &weights, &[bone], &mut expected).unwrap();
+
+    let device = &ctx.device;
+    let format = wgpu::TextureFormat::Rgba8Unorm;
+    let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+        label: Some("draw skinned points"),
+        source: wgpu::ShaderSource::Wgsl(DRAW_WGSL.into()),
+    });
+    let render = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+        label: Some("draw skinned points"),
+        layout: None,
+        vertex: wgpu::VertexState {
+            module: &module,
+            entry_point: Some("vs"),
+            compilation_options: Default::default(),
+            buffers: &[Some(SkinnedVertex::buffer_layout())],
+        },
+        primitive: wgpu::PrimitiveState {
+            topology: wgpu::PrimitiveTopology::PointList,
+            ..Default::default()
+        },
+        depth_stencil: None,
+        multisample: Default::default(),
+        fragment: Some(wgpu::FragmentState {
+            module: &module,
+            entry_point: Some("fs"),
+            compilation_options: Default::default(),
+            targets: &[Some(wgpu::ColorTargetState {
+                format,
+                blend: None,
+                write_mask: wgpu::ColorWrites::ALL,
+            })],
+        }),
+        multiview_mask: None,
+        cache: None,
+    });
+    let texture = device.create_texture(&wgpu::TextureDescriptor {
+        label: Some("points target"),
+        size: wgpu::Extent3d {
+            width: SIZE,
+            height: SIZE,
+            depth_or_array_layers: 1,
+        },
+        mip_level_count: 1,
+        sample_count: 1,
+        dimension: wgpu::TextureDimension::D2,
+        format,
+        usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+        view_formats: &[],
+    });
+    let view = texture.create_view(&Default::default());
+    let row_bytes = 4 * SIZE;
+    let pixels = device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("points pixels"),
+        size: u64::from(row_bytes * SIZE),
+        usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::COPY_SRC,
+        mapped_at_creation: false,
+    });
+    let mut encoder = device.create_command_encoder(&Default::default());
+    mesh.dispatch(&mut encoder);
+    {
+        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some("draw skinned points"),
+            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                view: &view,
+                depth_slice: None,
+                resolve_target: None,
+                ops: wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT),
+                    store: wgpu::StoreOp::Store,
+                },
+            })],
+            depth_stencil_attachment: None,
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
+        });
+        pass.set_pipeline(&render);
+        pass.set_vertex_buffer(0, mesh.output_buffer().slice(..));
+        pass.draw(0..4, 0..1);
+    }
+    encoder.copy_texture_to_buffer(
+        wgpu::TexelCopyTextureInfo {
+            texture: &texture,
+            mip_level: 0,
+            origin: wgpu::Origin3d::ZERO,
+            aspect: wgpu::TextureAspect::All,
+        },
+        wgpu::TexelCopyBufferInfo {
+            buffer: &pixels,
+            layout: wgpu::TexelCopyBufferLayout {
+                offset: 0,
+                bytes_per_row: Some(row_bytes),
+                rows_per_image: Some(SIZE),
+            },
+        },
+        wgpu::Extent3d {
+            width: SIZE,
+            height: SIZE,
+            depth_or_array_layers: 1,
+        },
+    );
+    ctx.queue.submit([encoder.finish()]);
+    let image: Vec<u8> = ctx
+        .read_buffer(&pixels, (row_bytes * SIZE) as usize)
+        .unwrap();
+
+    let lit = image.chunks(4).filter(|p| p[3] != 0).count();
+    assert_eq!(lit, 4, "expected exactly one lit pixel per vertex");
+    for (v, e) in expected.iter().enumerate() {
+        let col = ((e.position[0] + 1.0) * 0.5 * SIZE as f32).floor() as usize;
+        let row = ((1.0 - e.position[1]) * 0.5 * SIZE as f32).floor() as usize;
+        let pixel = &image[4 * (row * SIZE as usize + col)..][..4];
+        assert_eq!(pixel[3], 255, "vertex {v}: pixel ({col}, {row}) not drawn");
+        for c in 0..3 {
+            let want = e.normal[c] * 0.5 + 0.5;
+            let got = f32::from(pixel[c]) / 255.0;
+            assert!(
+                (got - want).abs() <= 1.5 / 255.0,
+                "vertex {v}, channel {c}: {got} vs {want}"
+            );
+        }
+    }
+}
+
 #[test]
 fn bad_input_is_an_error_not_a_panic() {
     let Some(ctx) = context() else { return };
