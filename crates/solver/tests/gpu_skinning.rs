@@ -732,9 +732,9 @@ fn skinned_output_draws_as_a_vertex_buffer() {
         let row = ((1.0 - e.position[1]) * 0.5 * SIZE as f32).floor() as usize;
         let pixel = &image[4 * (row * SIZE as usize + col)..][..4];
         assert_eq!(pixel[3], 255, "vertex {v}: pixel ({col}, {row}) not drawn");
-        for c in 0..3 {
-            let want = e.normal[c] * 0.5 + 0.5;
-            let got = f32::from(pixel[c]) / 255.0;
+        for (c, (&n, &byte)) in e.normal.iter().zip(pixel).enumerate() {
+            let want = n * 0.5 + 0.5;
+            let got = f32::from(byte) / 255.0;
             assert!(
                 (got - want).abs() <= 1.5 / 255.0,
                 "vertex {v}, channel {c}: {got} vs {want}"
