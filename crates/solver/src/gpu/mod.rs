@@ -9,17 +9,30 @@
 //! Kernels are dispatched on a [`GpuContext`], made headless (tests, the CLI) or taken
 //! from the app's device. Compute needs WebGPU or a native backend: on WebGL2
 //! [`GpuContext::supports_compute`] is false and callers use the CPU twin.
+//!
+//! Kernels: [`transform`] (the template), [`skinning`] (linear blend and dual quaternion
+//! skinning with two-phase scale, `skin_lbs.wgsl`, `skin_dqs.wgsl`) and [`blendshape`]
+//! (sparse morph targets, `blendshape.wgsl`). Skinning and blendshapes share one vertex
+//! layout ([`skinning::SkinnedVertex`], the app's interleaved position + normal), so a
+//! blendshape output feeds skinning on the GPU and a skinning output is drawn as is.
 
+pub mod blendshape;
 mod context;
+pub mod skinning;
 pub mod transform;
 
 pub use context::GpuContext;
 
 /// Every WGSL source of the project, by file name, for validation and for pipelines.
-pub const SHADERS: &[(&str, &str)] = &[(
-    "transform_points.wgsl",
-    include_str!("../../../../shaders/transform_points.wgsl"),
-)];
+pub const SHADERS: &[(&str, &str)] = &[
+    (
+        "transform_points.wgsl",
+        include_str!("../../../../shaders/transform_points.wgsl"),
+    ),
+    ("skin_lbs.wgsl", skinning::LBS_SOURCE),
+    ("skin_dqs.wgsl", skinning::DQS_SOURCE),
+    ("blendshape.wgsl", blendshape::SOURCE),
+];
 
 /// Number of workgroups to cover `count` invocations at `workgroup_size` per group.
 pub fn workgroup_count(count: u32, workgroup_size: u32) -> u32 {
