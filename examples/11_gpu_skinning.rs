@@ -83,7 +83,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .collect();
 
     for (method, label) in [
-        (SkinningMethod::LinearBlend, "LBS"),
+        (SkinningMethod::Linear, "LBS"),
         (SkinningMethod::DualQuaternion, "DQS"),
     ] {
         let pipeline = SkinningPipeline::new(&ctx, method)?;
@@ -105,7 +105,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let mut reference = vec![DVec3::ZERO; n];
         let t2 = Instant::now();
         match method {
-            SkinningMethod::LinearBlend => {
+            SkinningMethod::Linear => {
                 rig::linear_blend(&rest64, &weights, &pose, &mut reference)?
             }
             SkinningMethod::DualQuaternion => {

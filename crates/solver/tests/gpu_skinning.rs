@@ -202,7 +202,7 @@ fn skin_gpu(
 fn lbs_matches_the_f64_cpu_path_on_random_poses() {
     let Some(ctx) = context() else { return };
     let f = fixture();
-    let pipeline = SkinningPipeline::new(&ctx, SkinningMethod::LinearBlend).unwrap();
+    let pipeline = SkinningPipeline::new(&ctx, SkinningMethod::Linear).unwrap();
     let mut mesh =
         SkinnedMeshGpu::new(&ctx, &pipeline, &f.positions, &f.normals, &f.weights).unwrap();
     assert_eq!(mesh.bone_count(), BONES);
@@ -239,7 +239,7 @@ fn lbs_with_scaled_bones_and_normals() {
     let Some(ctx) = context() else { return };
     let f = fixture();
     let bones = random_scaled_pose(&mut Rng(11));
-    let gpu = skin_gpu(&ctx, SkinningMethod::LinearBlend, &f, &bones);
+    let gpu = skin_gpu(&ctx, SkinningMethod::Linear, &f, &bones);
     let mut twin = vec![SkinnedVertex::default(); f.positions.len()];
     skin_lbs_cpu(&f.positions, &f.normals, &f.weights, &bones, &mut twin).unwrap();
     let (p, n) = worst_vertex(&gpu, &twin);
@@ -350,7 +350,7 @@ fn one_motion_for_all_bones_is_reproduced() {
     for (label, scale) in [("rigid", 1.0f32), ("uniform scale 1.3", 1.3)] {
         let m = Mat4::from_scale_rotation_translation(Vec3::splat(scale), rotation, translation);
         let bones = vec![m; BONES];
-        for method in [SkinningMethod::LinearBlend, SkinningMethod::DualQuaternion] {
+        for method in [SkinningMethod::Linear, SkinningMethod::DualQuaternion] {
             let gpu = skin_gpu(&ctx, method, &f, &bones);
             let (mut wp, mut wn) = (0.0f32, 0.0f32);
             for (v, g) in gpu.iter().enumerate() {
@@ -388,7 +388,7 @@ fn dqs_keeps_the_radius_under_a_twist() {
         .collect();
     assert_eq!(mid.len(), 32);
     let radius = |v: &SkinnedVertex| (v.position[0].powi(2) + v.position[2].powi(2)).sqrt();
-    for method in [SkinningMethod::LinearBlend, SkinningMethod::DualQuaternion] {
+    for method in [SkinningMethod::Linear, SkinningMethod::DualQuaternion] {
         let pipeline = SkinningPipeline::new(&ctx, method).unwrap();
         let mut gpu_mesh =
             SkinnedMeshGpu::new(&ctx, &pipeline, &positions, &normals, &weights).unwrap();
@@ -399,7 +399,7 @@ fn dqs_keeps_the_radius_under_a_twist() {
             let r = radius(&gpu[v]);
             match method {
                 // cos(0.95 pi / 2) = 0.078: LBS scales the mid ring by that factor.
-                SkinningMethod::LinearBlend => {
+                SkinningMethod::Linear => {
                     assert!((r - 0.2 * (0.475 * std::f32::consts::PI).cos()).abs() <= 1e-5)
                 }
                 SkinningMethod::DualQuaternion => assert!((r - 0.2).abs() <= 1e-5, "{r}"),
@@ -491,7 +491,7 @@ fn morph_then_skin_chains_on_the_gpu() {
     let morphed_p: Vec<Vec3> = morphed.iter().map(|v| v.position()).collect();
     let morphed_n: Vec<Vec3> = morphed.iter().map(|v| v.normal()).collect();
 
-    for method in [SkinningMethod::LinearBlend, SkinningMethod::DualQuaternion] {
+    for method in [SkinningMethod::Linear, SkinningMethod::DualQuaternion] {
         let pipeline = SkinningPipeline::new(&ctx, method).unwrap();
         let mut skin = SkinnedMeshGpu::from_vertex_buffer(
             &ctx,
@@ -513,7 +513,7 @@ fn morph_then_skin_chains_on_the_gpu() {
 
         let mut cpu = vec![SkinnedVertex::default(); f.positions.len()];
         match method {
-            SkinningMethod::LinearBlend => {
+            SkinningMethod::Linear => {
                 skin_lbs_cpu(&morphed_p, &morphed_n, &f.weights, &bones, &mut cpu)
             }
             SkinningMethod::DualQuaternion => {
@@ -529,7 +529,7 @@ fn morph_then_skin_chains_on_the_gpu() {
         let morphed64: Vec<DVec3> = morphed_p.iter().map(|p| p.as_dvec3()).collect();
         let mut reference = vec![DVec3::ZERO; f.positions.len()];
         match method {
-            SkinningMethod::LinearBlend => {
+            SkinningMethod::Linear => {
                 rig::linear_blend(&morphed64, &f.weights, &pose, &mut reference)
             }
             SkinningMethod::DualQuaternion => {
@@ -546,7 +546,7 @@ fn morph_then_skin_chains_on_the_gpu() {
 fn output_is_a_drawable_vertex_buffer() {
     let Some(ctx) = context() else { return };
     let f = fixture();
-    let pipeline = SkinningPipeline::new(&ctx, SkinningMethod::LinearBlend).unwrap();
+    let pipeline = SkinningPipeline::new(&ctx, SkinningMethod::Linear).unwrap();
     let mesh = SkinnedMeshGpu::new(&ctx, &pipeline, &f.positions, &f.normals, &f.weights).unwrap();
     let usage = mesh.output_buffer().usage();
     assert!(usage.contains(
@@ -614,7 +614,7 @@ fn skinned_output_draws_as_a_vertex_buffer() {
         Quat::from_rotation_z(std::f32::consts::FRAC_PI_2),
         Vec3::new(8.0 * 2.0 / SIZE as f32, -4.0 * 2.0 / SIZE as f32, 0.0),
     );
-    let pipeline = SkinningPipeline::new(&ctx, SkinningMethod::LinearBlend).unwrap();
+    let pipeline = SkinningPipeline::new(&ctx, SkinningMethod::Linear).unwrap();
     let mut mesh = SkinnedMeshGpu::new(&ctx, &pipeline, &positions, &normals, &weights).unwrap();
     mesh.set_bones(&ctx, &[bone]).unwrap();
     let mut expected = vec![SkinnedVertex::default(); 4];

@@ -42,8 +42,9 @@ use wgpu::util::DeviceExt;
 
 use super::{GpuContext, workgroup_count};
 use crate::error::{Error, Result};
-use crate::linalg::rotation::closest_rotation;
 use crate::rig::SkinWeights;
+pub use crate::rig::SkinningMethod;
+pub use crate::rig::skinning::BoneSplit;
 
 /// Source of the linear blend skinning kernel.
 pub const LBS_SOURCE: &str = include_str!("../../../../shaders/skin_lbs.wgsl");
@@ -88,60 +89,8 @@ pub struct DqsBone {
     pub scale: [[f32; 4]; 3],
 }
 
-/// The rigid part and the scale/shear of a bone matrix `M = [A | t]`, in f64:
-/// `A = R S` with `R` the rotation nearest to `A` (polar decomposition, via
-/// [`closest_rotation`]) and `S = R^T A`, so `M x = R (S x) + t` exactly.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct BoneSplit {
-    /// Unit quaternion of `R`.
-    pub rotation: DQuat,
-    /// The translation `t`.
-    pub translation: DVec3,
-    /// `S = R^T A` (symmetric positive definite when `det A > 0`).
-    pub scale: DMat3,
-}
-
+/// The DQS kernel's palette entry (f32) of a bone split.
 impl BoneSplit {
-    /// Splits `matrix` (an affine bone matrix; its last row is ignored).
-    ///
-    /// Errors: [`Error::NonFinite`] (`what = "bone matrix"`) for a NaN or infinite entry.
-    pub fn from_matrix(matrix: Mat4) -> Result<Self> {
-        let m = matrix.as_dmat4();
-        if !m.is_finite() {
-            return Err(Error::NonFinite {
-                what: "bone matrix",
-                index: 0,
-            });
-        }
-        Ok(Self::from_dmat4(m))
-    }
-
-    fn from_dmat4(m: DMat4) -> Self {
-        let a = DMat3::from_cols(
-            m.x_axis.truncate(),
-            m.y_axis.truncate(),
-            m.z_axis.truncate(),
-        );
-        let r = closest_rotation(a);
-        BoneSplit {
-            rotation: DQuat::from_mat3(&r).normalize(),
-            translation: m.w_axis.truncate(),
-            scale: r.transpose() * a,
-        }
-    }
-
-    /// The dual part `d = (t, 0) r / 2` of the unit dual quaternion `r + eps d` of the
-    /// rigid part (Kavan et al. 2008).
-    pub fn dual(&self) -> DQuat {
-        let t = DQuat::from_xyzw(
-            self.translation.x,
-            self.translation.y,
-            self.translation.z,
-            0.0,
-        );
-        t * self.rotation * 0.5
-    }
-
     /// The kernel's palette entry (f32).
     pub fn to_gpu(&self) -> DqsBone {
         let q = |q: DQuat| [q.x as f32, q.y as f32, q.z as f32, q.w as f32];
@@ -197,26 +146,17 @@ impl SkinnedVertex {
     }
 }
 
-/// Which skinning formula a [`SkinningPipeline`] runs.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum SkinningMethod {
-    /// Linear blend skinning (`skin_lbs.wgsl`).
-    LinearBlend,
-    /// Dual quaternion skinning with two-phase scale (`skin_dqs.wgsl`).
-    DualQuaternion,
-}
-
 impl SkinningMethod {
     fn source(self) -> (&'static str, &'static str) {
         match self {
-            SkinningMethod::LinearBlend => ("skin_lbs.wgsl", LBS_SOURCE),
+            SkinningMethod::Linear => ("skin_lbs.wgsl", LBS_SOURCE),
             SkinningMethod::DualQuaternion => ("skin_dqs.wgsl", DQS_SOURCE),
         }
     }
 
     fn bone_size(self) -> usize {
         match self {
-            SkinningMethod::LinearBlend => std::mem::size_of::<LbsBone>(),
+            SkinningMethod::Linear => std::mem::size_of::<LbsBone>(),
             SkinningMethod::DualQuaternion => std::mem::size_of::<DqsBone>(),
         }
     }
@@ -612,7 +552,7 @@ impl SkinnedMeshGpu {
         let mut lbs_staging = Vec::new();
         let mut dqs_staging = Vec::new();
         let identity_bytes: Vec<u8> = match method {
-            SkinningMethod::LinearBlend => {
+            SkinningMethod::Linear => {
                 lbs_staging = vec![
                     LbsBone {
                         matrix: Mat4::IDENTITY.to_cols_array_2d(),
@@ -718,7 +658,7 @@ impl SkinnedMeshGpu {
             });
         }
         match self.method {
-            SkinningMethod::LinearBlend => {
+            SkinningMethod::Linear => {
                 for (slot, m) in self.lbs_staging.iter_mut().zip(bones) {
                     slot.matrix = m.to_cols_array_2d();
                 }

@@ -26,7 +26,7 @@
 //! and the first phase is skipped. A bone matrix with a reflection (`det A_b < 0`) has no
 //! dual quaternion and is refused.
 
-use glam::{Affine3A, Mat3A, Mat4, Quat, Vec3, Vec3A, Vec4};
+use glam::{Affine3A, DMat3, DMat4, DQuat, DVec3, Mat3A, Mat4, Quat, Vec3, Vec3A, Vec4};
 use rayon::prelude::*;
 
 use super::Influences;
@@ -195,6 +195,61 @@ pub fn linear_blend_skin_normals(
     Ok(())
 }
 
+/// The rigid part and the scale/shear of a bone matrix `M = [A | t]`, in f64:
+/// `A = R S` with `R` the rotation nearest to `A` (polar decomposition, via
+/// [`closest_rotation`]) and `S = R^T A`, so `M x = R (S x) + t` exactly.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BoneSplit {
+    /// Unit quaternion of `R`.
+    pub rotation: DQuat,
+    /// The translation `t`.
+    pub translation: DVec3,
+    /// `S = R^T A` (symmetric positive definite when `det A > 0`).
+    pub scale: DMat3,
+}
+
+impl BoneSplit {
+    /// Splits `matrix` (an affine bone matrix; its last row is ignored).
+    ///
+    /// Errors: [`Error::NonFinite`] (`what = "bone matrix"`) for a NaN or infinite entry.
+    pub fn from_matrix(matrix: Mat4) -> Result<Self> {
+        let m = matrix.as_dmat4();
+        if !m.is_finite() {
+            return Err(Error::NonFinite {
+                what: "bone matrix",
+                index: 0,
+            });
+        }
+        Ok(Self::from_dmat4(m))
+    }
+
+    pub(crate) fn from_dmat4(m: DMat4) -> Self {
+        let a = DMat3::from_cols(
+            m.x_axis.truncate(),
+            m.y_axis.truncate(),
+            m.z_axis.truncate(),
+        );
+        let r = closest_rotation(a);
+        BoneSplit {
+            rotation: DQuat::from_mat3(&r).normalize(),
+            translation: m.w_axis.truncate(),
+            scale: r.transpose() * a,
+        }
+    }
+
+    /// The dual part `d = (t, 0) r / 2` of the unit dual quaternion `r + eps d` of the
+    /// rigid part (Kavan et al. 2008).
+    pub fn dual(&self) -> DQuat {
+        let t = DQuat::from_xyzw(
+            self.translation.x,
+            self.translation.y,
+            self.translation.z,
+            0.0,
+        );
+        t * self.rotation * 0.5
+    }
+}
+
 /// Per-frame dual quaternion palette: each joint's rigid part as a unit dual quaternion
 /// (real and dual parts as `x y z w`) and, for the two-phase method, its symmetric
 /// scale/shear factor (see the module documentation). Sized once; updating allocates
@@ -274,8 +329,8 @@ impl DualQuatPalette {
                     index: b,
                 });
             }
-            let a = glam::Mat3::from_mat4(*m).as_dmat3();
-            let det = a.determinant();
+            let split = BoneSplit::from_matrix(*m)?;
+            let det = split.scale.determinant();
             if det <= 0.0 || !det.is_finite() {
                 return Err(Error::invalid_parameter(
                     "skinning matrices",
@@ -284,13 +339,9 @@ impl DualQuatPalette {
                     ),
                 ));
             }
-            let rotation = closest_rotation(a);
-            let stretch = rotation.transpose() * a;
+            self.set_rigid(b, split.rotation.as_quat(), split.translation.as_vec3())?;
             // Symmetrize: the polar factor is symmetric up to rounding.
-            let stretch = (stretch + stretch.transpose()) * 0.5;
-            let q = glam::DQuat::from_mat3(&rotation).as_quat();
-            self.set_rigid(b, q, m.w_axis.truncate())?;
-            let s = Mat3A::from(stretch.as_mat3());
+            let s = Mat3A::from(((split.scale + split.scale.transpose()) * 0.5).as_mat3());
             let deviation = (s - Mat3A::IDENTITY)
                 .to_cols_array()
                 .iter()

@@ -1,0 +1,141 @@
+//! Real-time CPU skinning throughput against the memory bandwidth of the same machine.
+//!
+//! For 100k, 1M and 10M vertices, 4 and 8 influences per vertex, a 64-bone palette and
+//! 1 and 2 threads: linear blend skinning and dual quaternion skinning of positions
+//! (vertices per second), and a STREAM-style triad `a = b + s c` over f32 arrays whose
+//! total size equals the skinning working set (`12 + 12 + 8 * influences` bytes per
+//! vertex: rest position in, skinned position out, u32 joint and f32 weight per slot),
+//! with the same threads. `BENCHMARKS.md` divides the two.
+//!
+//! `cargo bench --bench skinning` (all) or e.g. `cargo bench --bench skinning -- 1000000`.
+
+use std::hint::black_box;
+
+use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
+use glam::{Affine3A, Mat4, Quat, Vec3};
+use rayon::prelude::*;
+use sinew::geometry::io::gltf_skin::RawInfluences;
+use sinew::solver::rig::{DualQuatPalette, Influences, dual_quaternion_skin, linear_blend_skin};
+
+const BONES: usize = 64;
+const SIZES: [usize; 3] = [100_000, 1_000_000, 10_000_000];
+
+fn stream(seed: u64) -> impl FnMut() -> f32 {
+    let mut s = seed;
+    move || {
+        s = s
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (s >> 40) as f32 / (1u64 << 24) as f32
+    }
+}
+
+/// Rest positions and influences: each vertex's joints are neighbours in a chain of
+/// bones (as on a real character) with random weights.
+fn fixture(n: usize, width: usize) -> (Vec<Vec3>, Influences) {
+    let mut rnd = stream(n as u64 + width as u64);
+    let rest: Vec<Vec3> = (0..n).map(|_| Vec3::new(rnd(), rnd(), rnd())).collect();
+    let mut joints = Vec::with_capacity(n * width);
+    let mut weights = Vec::with_capacity(n * width);
+    for v in 0..n {
+        let base = (v * BONES / n).min(BONES - 1);
+        let mut w: Vec<f32> = (0..width).map(|_| rnd() + 0.01).collect();
+        let sum: f32 = w.iter().sum();
+        w.iter_mut().for_each(|x| *x /= sum);
+        for (k, x) in w.into_iter().enumerate() {
+            joints.push(((base + k) % BONES) as u32);
+            weights.push(x);
+        }
+    }
+    let raw = RawInfluences {
+        slots: width,
+        joints,
+        weights,
+    };
+    let (influences, _) = Influences::from_raw(&raw, BONES).expect("valid influences");
+    (rest, influences)
+}
+
+fn palette() -> Vec<Mat4> {
+    let mut rnd = stream(99);
+    (0..BONES)
+        .map(|_| {
+            Mat4::from_rotation_translation(
+                Quat::from_axis_angle(Vec3::new(rnd(), rnd(), rnd() + 0.1).normalize(), rnd()),
+                Vec3::new(rnd(), rnd(), rnd()),
+            )
+        })
+        .collect()
+}
+
+fn triad(a: &mut [f32], b: &[f32], c: &[f32], s: f32) {
+    a.par_chunks_mut(1 << 16)
+        .zip(b.par_chunks(1 << 16))
+        .zip(c.par_chunks(1 << 16))
+        .for_each(|((a, b), c)| {
+            for ((a, b), c) in a.iter_mut().zip(b).zip(c) {
+                *a = b + s * c;
+            }
+        });
+}
+
+fn bench(c: &mut Criterion) {
+    let matrices = palette();
+    let affine: Vec<Affine3A> = matrices.iter().map(|m| Affine3A::from_mat4(*m)).collect();
+    let mut dual = DualQuatPalette::new(BONES);
+    dual.set_from_matrices(&matrices).expect("rigid palette");
+    for &n in &SIZES {
+        for width in [4usize, 8] {
+            let (rest, influences) = fixture(n, width);
+            let mut out = vec![Vec3::ZERO; n];
+            let bytes_per_vertex = 24 + 8 * width;
+            let floats = n * bytes_per_vertex / 4 / 3;
+            let (mut a, b, cc) = (
+                vec![0.0f32; floats],
+                vec![1.0f32; floats],
+                vec![2.0f32; floats],
+            );
+            let mut group = c.benchmark_group(format!("skinning/{n}/w{width}"));
+            group.sample_size(10);
+            if n >= 10_000_000 {
+                group.measurement_time(std::time::Duration::from_secs(4));
+            }
+            for threads in [1usize, 2] {
+                let pool = rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .expect("thread pool");
+                group.throughput(Throughput::Elements(n as u64));
+                group.bench_function(BenchmarkId::new("lbs", format!("t{threads}")), |bench| {
+                    pool.install(|| {
+                        bench.iter(|| {
+                            linear_blend_skin(&rest, &influences, &affine, &mut out).unwrap();
+                            black_box(&out);
+                        })
+                    })
+                });
+                group.bench_function(BenchmarkId::new("dqs", format!("t{threads}")), |bench| {
+                    pool.install(|| {
+                        bench.iter(|| {
+                            dual_quaternion_skin(&rest, &influences, &dual, &mut out).unwrap();
+                            black_box(&out);
+                        })
+                    })
+                });
+                group.throughput(Throughput::Bytes((floats * 12) as u64));
+                group.bench_function(BenchmarkId::new("triad", format!("t{threads}")), |bench| {
+                    pool.install(|| {
+                        bench.iter(|| {
+                            triad(&mut a, &b, &cc, 3.0);
+                            black_box(&a);
+                        })
+                    })
+                });
+            }
+            group.finish();
+        }
+    }
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
