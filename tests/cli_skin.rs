@@ -182,3 +182,51 @@ fn poses_gltf_characters_like_three_js() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("--skeleton"));
 }
+
+/// `--gpu` gives the CPU's vertices (1e-5 of the model's size) with LBS and DQS.
+#[test]
+fn gpu_skinning_matches_the_cpu() {
+    let Some(file) = testdata::file("assets/gltf/CesiumMan.glb") else {
+        return;
+    };
+    let dir = std::env::temp_dir().join(format!("sinew-cli-skin-gpu-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    for method in ["lbs", "dqs"] {
+        let run = |gpu: bool| {
+            let path = dir.join(format!("{method}-{gpu}.obj"));
+            let mut command = sinew();
+            command
+                .arg("skin")
+                .arg(&file)
+                .args(["--time", "1.1", "--method", method, "--out"])
+                .arg(&path);
+            if gpu {
+                command.arg("--gpu");
+            }
+            (command.output().unwrap(), path)
+        };
+        let (cpu, cpu_path) = run(false);
+        assert!(cpu.status.success(), "{}", String::from_utf8_lossy(&cpu.stderr));
+        let (gpu, gpu_path) = run(true);
+        let message = String::from_utf8_lossy(&gpu.stderr);
+        if !gpu.status.success() && message.contains("no suitable GPU adapter") {
+            assert!(
+                std::env::var("SINEW_REQUIRE_GPU").as_deref() != Ok("1"),
+                "SINEW_REQUIRE_GPU=1 but: {message}"
+            );
+            eprintln!("skipped: {message}");
+            return;
+        }
+        assert!(gpu.status.success(), "{message}");
+        let (a, b) = (io::obj::read(&cpu_path).unwrap(), io::obj::read(&gpu_path).unwrap());
+        let size = a.bounds().unwrap().diagonal();
+        let worst = a
+            .positions()
+            .iter()
+            .zip(b.positions())
+            .map(|(p, q)| (*p - *q).length())
+            .fold(0.0, f64::max);
+        println!("{method}: max |GPU - CPU| = {worst:.2e} (diagonal {size:.3})");
+        assert!(worst <= 1e-5 * size, "{method}: {worst}");
+    }
+}

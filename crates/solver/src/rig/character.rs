@@ -53,6 +53,26 @@ pub struct PosedPrimitive {
     pub triangles: Vec<[u32; 3]>,
 }
 
+/// One skinned primitive handed to the skinning step of
+/// [`GltfCharacter::evaluate_with`]: the morphed vertices, their influences, the skin's
+/// matrices `M_j = W(joint j) * IBM_j`, and where the world-space result goes.
+pub struct SkinJob<'a> {
+    /// Index of the primitive in [`GltfCharacter::primitives`].
+    pub primitive: usize,
+    /// Morphed positions (skin space).
+    pub positions: &'a [Vec3],
+    /// Morphed normals (zero where the file has none).
+    pub normals: &'a [Vec3],
+    /// The primitive's influences.
+    pub influences: &'a Influences,
+    /// The skin's matrices, one per joint.
+    pub matrices: &'a [Mat4],
+    /// World-space positions to fill.
+    pub out_positions: &'a mut [Vec3],
+    /// World-space unit normals to fill.
+    pub out_normals: &'a mut [Vec3],
+}
+
 /// Per-primitive state: rest data, skinning and morph inputs, scratch.
 #[derive(Clone, Debug)]
 struct PrimitiveState {
@@ -229,8 +249,30 @@ impl GltfCharacter {
     }
 
     /// Poses the character: clip `clip` at time `t` (seconds; clamped to the clip as
-    /// glTF says), or the rest pose for `None`.
+    /// glTF says), or the rest pose for `None`, skinning on the CPU with `method`.
     pub fn evaluate(&mut self, clip: Option<usize>, t: f32, method: SkinningMethod) -> Result<()> {
+        self.evaluate_with(clip, t, method, None)
+    }
+
+    /// [`GltfCharacter::evaluate`] with the skinning step done by `skin` (for example on
+    /// the GPU): morphs and rigid nodes are evaluated here, then `skin` gets one
+    /// [`SkinJob`] per skinned primitive and must fill its outputs.
+    pub fn evaluate_on(
+        &mut self,
+        clip: Option<usize>,
+        t: f32,
+        skin: &mut dyn FnMut(SkinJob<'_>) -> Result<()>,
+    ) -> Result<()> {
+        self.evaluate_with(clip, t, SkinningMethod::Linear, Some(skin))
+    }
+
+    fn evaluate_with(
+        &mut self,
+        clip: Option<usize>,
+        t: f32,
+        method: SkinningMethod,
+        mut external: Option<&mut dyn FnMut(SkinJob<'_>) -> Result<()>>,
+    ) -> Result<()> {
         if !t.is_finite() {
             return Err(Error::invalid_parameter(
                 "t",
@@ -241,6 +283,9 @@ impl GltfCharacter {
         animation.world(clip, t, &mut self.pose, &mut self.world)?;
         for (s, state) in self.skins.iter_mut().enumerate() {
             animation.skinning_matrices(s, &self.world, &mut state.matrices)?;
+            if external.is_some() {
+                continue;
+            }
             match method {
                 SkinningMethod::Linear => {
                     for (a, m) in state.affine.iter_mut().zip(&state.matrices) {
@@ -250,7 +295,12 @@ impl GltfCharacter {
                 SkinningMethod::DualQuaternion => state.dual.set_from_matrices(&state.matrices)?,
             }
         }
-        for (state, out) in self.states.iter_mut().zip(self.posed.iter_mut()) {
+        for (index, (state, out)) in self
+            .states
+            .iter_mut()
+            .zip(self.posed.iter_mut())
+            .enumerate()
+        {
             let instance = &self.scene.instances[state.instance];
             let (positions, normals) = match &state.shapes {
                 Some((shapes, first)) => {
@@ -269,6 +319,18 @@ impl GltfCharacter {
             match (instance.skin, &state.influences) {
                 (Some(s), Some(influences)) => {
                     let skin = &self.skins[s];
+                    if let Some(external) = external.as_mut() {
+                        external(SkinJob {
+                            primitive: index,
+                            positions,
+                            normals,
+                            influences,
+                            matrices: &skin.matrices,
+                            out_positions: &mut out.positions,
+                            out_normals: &mut out.normals,
+                        })?;
+                        continue;
+                    }
                     match method {
                         SkinningMethod::Linear => linear_blend_skin_normals(
                             positions,

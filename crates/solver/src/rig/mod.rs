@@ -31,7 +31,7 @@ pub mod skinning;
 pub mod weights;
 
 pub use blendshape::Blendshapes;
-pub use character::{GltfCharacter, PosedPrimitive, SkinningMethod};
+pub use character::{GltfCharacter, PosedPrimitive, SkinJob, SkinningMethod};
 pub use influences::{InfluenceReport, Influences, NORMALIZATION_TOLERANCE};
 pub use skinning::{
     DualQuatPalette, dual_quaternion_skin, dual_quaternion_skin_normals, linear_blend_skin,
@@ -120,6 +120,35 @@ impl SkinWeights {
             out.offsets.push(out.bones.len());
         }
         Ok(out)
+    }
+
+    /// From fixed-width influences: each vertex's positive-weight slots, repeated joints
+    /// merged.
+    pub fn from_influences(influences: &Influences) -> Self {
+        let mut out = SkinWeights {
+            offsets: vec![0],
+            bones: Vec::new(),
+            weights: Vec::new(),
+            bone_count: influences.joint_count(),
+        };
+        for v in 0..influences.vertex_count() {
+            let (joints, weights) = influences.vertex(v).unwrap_or((&[], &[]));
+            let start = out.bones.len();
+            for (&j, &w) in joints.iter().zip(weights) {
+                if w <= 0.0 {
+                    continue;
+                }
+                match out.bones[start..].iter().position(|&b| b == j) {
+                    Some(k) => out.weights[start + k] += f64::from(w),
+                    None => {
+                        out.bones.push(j);
+                        out.weights.push(f64::from(w));
+                    }
+                }
+            }
+            out.offsets.push(out.bones.len());
+        }
+        out
     }
 
     /// Number of vertices.
