@@ -73,6 +73,9 @@ pub struct SkinJob<'a> {
     pub out_normals: &'a mut [Vec3],
 }
 
+/// A skinning step that replaces the CPU's (see [`GltfCharacter::evaluate_on`]).
+pub type SkinStep<'s> = dyn FnMut(SkinJob<'_>) -> Result<()> + 's;
+
 /// Per-primitive state: rest data, skinning and morph inputs, scratch.
 #[derive(Clone, Debug)]
 struct PrimitiveState {
@@ -261,7 +264,7 @@ impl GltfCharacter {
         &mut self,
         clip: Option<usize>,
         t: f32,
-        skin: &mut dyn FnMut(SkinJob<'_>) -> Result<()>,
+        skin: &mut SkinStep<'_>,
     ) -> Result<()> {
         self.evaluate_with(clip, t, SkinningMethod::Linear, Some(skin))
     }
@@ -271,7 +274,7 @@ impl GltfCharacter {
         clip: Option<usize>,
         t: f32,
         method: SkinningMethod,
-        mut external: Option<&mut dyn FnMut(SkinJob<'_>) -> Result<()>>,
+        mut external: Option<&mut SkinStep<'_>>,
     ) -> Result<()> {
         if !t.is_finite() {
             return Err(Error::invalid_parameter(

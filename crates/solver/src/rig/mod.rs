@@ -27,11 +27,13 @@ use crate::error::{Error, Result};
 mod blendshape;
 mod character;
 mod influences;
+#[cfg(target_arch = "x86_64")]
+mod simd;
 pub mod skinning;
 pub mod weights;
 
 pub use blendshape::Blendshapes;
-pub use character::{GltfCharacter, PosedPrimitive, SkinJob, SkinningMethod};
+pub use character::{GltfCharacter, PosedPrimitive, SkinJob, SkinStep, SkinningMethod};
 pub use influences::{InfluenceReport, Influences, NORMALIZATION_TOLERANCE};
 pub use skinning::{
     DualQuatPalette, dual_quaternion_skin, dual_quaternion_skin_normals, linear_blend_skin,

@@ -94,6 +94,23 @@ pub fn linear_blend_skin(
     check_common(rest.len(), influences, palette.len(), out.len())?;
     let width = influences.width();
     let (joints, weights) = (influences.joints(), influences.weights());
+    #[cfg(target_arch = "x86_64")]
+    if super::simd::available() && (width == 4 || width == 8) {
+        for_blocks(out, None, |first, out, _| {
+            let range = first * width..(first + out.len()) * width;
+            let rest = &rest[first..first + out.len()];
+            let (js, ws) = (&joints[range.clone()], &weights[range]);
+            // SAFETY: AVX2 and FMA were detected just above.
+            unsafe {
+                if width == 4 {
+                    super::simd::lbs_positions::<4>(rest, js, ws, palette, out)
+                } else {
+                    super::simd::lbs_positions::<8>(rest, js, ws, palette, out)
+                }
+            }
+        });
+        return Ok(());
+    }
     for_blocks(out, None, |first, out, _| match width {
         4 => lbs_positions::<4>(first, rest, joints, weights, palette, out),
         8 => lbs_positions::<8>(first, rest, joints, weights, palette, out),
@@ -260,16 +277,32 @@ pub struct DualQuatPalette {
     dual: Vec<Vec4>,
     scale: Vec<Mat3A>,
     scaled: bool,
+    /// `(r, d)` of each bone as eight floats (the SIMD kernels' layout).
+    packed: Vec<[f32; 8]>,
+    /// `signs[i * n + j] = sign(r_i . r_j)`: the hemisphere of bone `j` seen from pivot
+    /// bone `i`, kept for palettes of at most [`SIGN_TABLE_BONES`] bones (empty above).
+    signs: Vec<f32>,
 }
+
+/// Largest palette with a table of hemisphere signs (its size grows as bones^2).
+pub const SIGN_TABLE_BONES: usize = 512;
 
 impl DualQuatPalette {
     /// A palette of `joints` identity transforms.
     pub fn new(joints: usize) -> Self {
+        let mut packed = [0.0f32; 8];
+        packed[3] = 1.0;
         DualQuatPalette {
             real: vec![Vec4::W; joints],
             dual: vec![Vec4::ZERO; joints],
             scale: vec![Mat3A::IDENTITY; joints],
             scaled: false,
+            packed: vec![packed; joints],
+            signs: if joints <= SIGN_TABLE_BONES {
+                vec![1.0; joints * joints]
+            } else {
+                Vec::new()
+            },
         }
     }
 
@@ -312,6 +345,16 @@ impl DualQuatPalette {
         *r = Vec4::from(q);
         *d = Vec4::from(t * q) * 0.5;
         *s = Mat3A::IDENTITY;
+        let (r, d) = (*r, *d);
+        self.packed[b][..4].copy_from_slice(&r.to_array());
+        self.packed[b][4..].copy_from_slice(&d.to_array());
+        if !self.signs.is_empty() {
+            for (j, other) in self.real.iter().enumerate() {
+                let sign = if other.dot(r) < 0.0 { -1.0 } else { 1.0 };
+                self.signs[b * len + j] = sign;
+                self.signs[j * len + b] = sign;
+            }
+        }
         Ok(())
     }
 
@@ -412,6 +455,28 @@ pub fn dual_quaternion_skin(
     let width = influences.width();
     let (joints, weights) = (influences.joints(), influences.weights());
     let scaled = palette.scaled;
+    #[cfg(target_arch = "x86_64")]
+    if super::simd::available()
+        && !scaled
+        && !palette.signs.is_empty()
+        && (width == 4 || width == 8)
+    {
+        for_blocks(out, None, |first, out, _| {
+            let range = first * width..(first + out.len()) * width;
+            let rest = &rest[first..first + out.len()];
+            let (js, ws) = (&joints[range.clone()], &weights[range]);
+            let (packed, signs) = (&palette.packed, &palette.signs);
+            // SAFETY: AVX2 and FMA were detected just above.
+            unsafe {
+                if width == 4 {
+                    super::simd::dqs_positions::<4>(rest, js, ws, packed, signs, out)
+                } else {
+                    super::simd::dqs_positions::<8>(rest, js, ws, packed, signs, out)
+                }
+            }
+        });
+        return Ok(());
+    }
     for_blocks(out, None, |first, out, _| match (width, scaled) {
         (4, false) => dqs_positions::<4>(first, rest, joints, weights, palette, out),
         (8, false) => dqs_positions::<8>(first, rest, joints, weights, palette, out),
@@ -631,6 +696,36 @@ mod tests {
         let mirror = Mat4::from_scale(Vec3::new(-1.0, 1.0, 1.0));
         assert!(dq.set_from_matrices(&[mirror]).is_err());
         assert!(dq.set_from_matrices(&[Mat4::NAN]).is_err());
+    }
+
+    /// The portable loops (used where AVX2/FMA are missing) equal the dispatching entry
+    /// points (which take the SIMD kernels where available).
+    #[test]
+    fn portable_and_dispatched_kernels_agree() {
+        for width in [4, 8] {
+            let (rest, weights, bones) = fixture(width);
+            let influences = Influences::from_sparse(&weights, width).unwrap();
+            let rest: Vec<Vec3> = rest.iter().map(|p| p.as_vec3()).collect();
+            let palette: Vec<Affine3A> = bones.iter().map(affine).collect();
+            let matrices: Vec<Mat4> = palette.iter().map(|a| Mat4::from(*a)).collect();
+            let mut dq = DualQuatPalette::new(bones.len());
+            dq.set_from_matrices(&matrices).unwrap();
+            let (j, w) = (influences.joints(), influences.weights());
+            let n = rest.len();
+            let (mut a, mut b) = (vec![Vec3::ZERO; n], vec![Vec3::ZERO; n]);
+            linear_blend_skin(&rest, &influences, &palette, &mut a).unwrap();
+            match width {
+                4 => lbs_positions::<4>(0, &rest, j, w, &palette, &mut b),
+                _ => lbs_positions::<8>(0, &rest, j, w, &palette, &mut b),
+            }
+            assert!(a.iter().zip(&b).all(|(x, y)| (*x - *y).length() < 1e-6));
+            dual_quaternion_skin(&rest, &influences, &dq, &mut a).unwrap();
+            match width {
+                4 => dqs_positions::<4>(0, &rest, j, w, &dq, &mut b),
+                _ => dqs_positions::<8>(0, &rest, j, w, &dq, &mut b),
+            }
+            assert!(a.iter().zip(&b).all(|(x, y)| (*x - *y).length() < 1e-6));
+        }
     }
 
     #[test]
