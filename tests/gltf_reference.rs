@@ -1,8 +1,9 @@
 //! Skinned and morphed glTF sample models against three.js.
 //!
-//! `tests/data/gltf_three_reference.json` holds world-space vertex positions computed by
-//! three.js r170 (GLTFLoader, AnimationMixer, `getVertexPosition`, which applies morph
-//! targets and skinning on the CPU) with `tools/gltf-reference/three_reference.mjs`: the
+//! Six Khronos sample models and the ten skin edge cases of the glTF Asset Generator
+//! (`Animation_Skin_00`-`09`). `tests/data/gltf_three_reference.json` holds world-space
+//! vertex positions computed by three.js r170 (GLTFLoader, AnimationMixer,
+//! `getVertexPosition`, which applies morph targets and skinning on the CPU) with `tools/gltf-reference/three_reference.mjs`: the
 //! rest pose and four times inside the first clip, a sample of every primitive's
 //! vertices and the bounds of all of them. Sinew's [`GltfCharacter`] must agree within
 //! 1e-4 of the model's bounding-box diagonal (both evaluate in f32; the tolerance leaves
@@ -81,10 +82,19 @@ fn compare(model: &str, label: &str, posed: &[PosedPrimitive], frame: &Value) ->
 fn sample_models_match_three_js() {
     let reference = reference();
     let models = reference["models"].as_object().unwrap();
-    assert_eq!(models.len(), 6);
+    assert_eq!(models.len(), 16);
     for (model, expected) in models {
         let Some(path) = testdata::file(&format!("assets/gltf/{model}")) else {
             return;
+        };
+        // Animation_Skin_03 is model 00 with the joints outside every scene: the asset's
+        // README says it must look like 00, and the specification poses joints from the
+        // node hierarchy whether or not a scene lists them. three.js r170 leaves such
+        // bones at the identity, so 03 is compared with three.js's 00.
+        let expected = if model.ends_with("Animation_Skin_03.gltf") {
+            &models[&model.replace("_03.gltf", "_00.gltf")]
+        } else {
+            expected
         };
         let scene = gltf_skin::read(&path).unwrap();
         let mut character = GltfCharacter::new(scene).unwrap();

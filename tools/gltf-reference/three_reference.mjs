@@ -31,6 +31,10 @@ const MODELS = [
   'SimpleSkin.gltf',
   'AnimatedMorphCube.glb',
   'SimpleMorph.gltf',
+  // Skin edge cases: no inverse bind matrices, joints outside the scene, transforms on
+  // the skinned node that must be ignored, a non-joint node inside the hierarchy, a
+  // mesh attached to a joint.
+  ...Array.from({ length: 10 }, (_, i) => `asset-generator/Animation_Skin/Animation_Skin_0${i}.gltf`),
 ];
 const SAMPLES_PER_PRIMITIVE = 150;
 
@@ -55,6 +59,13 @@ function loadDocument(file) {
   const bytes = fs.readFileSync(file);
   if (bytes.toString('latin1', 0, 4) !== 'glTF') {
     const json = stripTextures(JSON.parse(bytes.toString('utf8')));
+    // Node's fetch cannot read files: inline external buffers as data URIs.
+    for (const buffer of json.buffers ?? []) {
+      if (buffer.uri && !buffer.uri.startsWith('data:')) {
+        const data = fs.readFileSync(path.join(path.dirname(file), decodeURIComponent(buffer.uri)));
+        buffer.uri = 'data:application/octet-stream;base64,' + data.toString('base64');
+      }
+    }
     return new TextEncoder().encode(JSON.stringify(json)).buffer;
   }
   const jsonLength = bytes.readUInt32LE(12);
