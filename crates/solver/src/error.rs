@@ -60,6 +60,50 @@ pub enum Error {
     /// An error from `sinew-geometry` (mesh validation, operators).
     #[error(transparent)]
     Geometry(#[from] sinew_geometry::Error),
+
+    // ---- fem (hyperelastic FEM: materials, tetrahedra, Newton, L-BFGS) ----
+    /// An unknown material model name.
+    #[error(
+        "unknown material model `{name}` in `{field}`; expected linear, fixed-corotated, stvk, neo-hookean, stable-neo-hookean or stable-neo-hookean-simple"
+    )]
+    UnknownMaterial {
+        /// The field that held the name.
+        field: &'static str,
+        /// The name given.
+        name: String,
+    },
+    /// A tetrahedron is inverted in the rest shape.
+    #[error("tetrahedron {element} is inverted in the rest shape (signed volume {volume})")]
+    InvertedRestElement {
+        /// The element's index.
+        element: usize,
+        /// Its signed rest volume.
+        volume: f64,
+    },
+    /// A tetrahedron has (numerically) zero volume in the rest shape.
+    #[error("tetrahedron {element} has zero volume in the rest shape (signed volume {volume})")]
+    DegenerateRestElement {
+        /// The element's index.
+        element: usize,
+        /// Its signed rest volume.
+        volume: f64,
+    },
+    /// The material is undefined at an element's deformation (Neo-Hookean with `J <= 0`).
+    #[error("tetrahedron {element} is inverted (det F = {det}); the material is undefined there")]
+    InvertedElement {
+        /// The element's index.
+        element: usize,
+        /// `det F` of the element.
+        det: f64,
+    },
+    /// A solver produced a non-finite state (it is reported rather than returned).
+    #[error("the {what} became non-finite at node {node}")]
+    NonFiniteState {
+        /// Which quantity (positions, velocities, gradient).
+        what: &'static str,
+        /// The first offending node.
+        node: usize,
+    },
 }
 
 /// Result with [`Error`].

@@ -12,6 +12,7 @@
 
 pub mod deform;
 pub mod error;
+pub mod fem;
 pub mod gpu;
 pub mod ik;
 pub mod linalg;

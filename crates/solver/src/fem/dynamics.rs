@@ -1,0 +1,280 @@
+//! Time integration of the FEM system.
+//!
+//! **Implicit Euler** as an optimization (Martin et al. 2011, "Example-based elastic
+//! materials"; Gast et al. 2015, "Optimization integrator for large time steps"): the
+//! new positions minimize the incremental potential
+//!
+//! ```text
+//! E(x) = 1/(2 h^2) ||x - x_pred||_M^2 + Psi(x),    x_pred = x_n + h v_n,
+//! ```
+//!
+//! (`Psi` includes `-f_ext . x` and the ground), whose stationarity condition
+//! `M (x - x_n - h v_n) / h^2 = -dPsi/dx` is exactly backward Euler; then
+//! `v_{n+1} = (x - x_n) / h`. Mass-proportional Rayleigh damping `-a M v` adds
+//! `a/(2h) ||x - x_n||_M^2`, which merges with the inertia term into one weight
+//! `c = 1/h^2 + a/h` and target `z = (x_pred / h^2 + a x_n / h) / c`. The minimization runs
+//! by Newton ([`Integrator::ImplicitEuler`]) or L-BFGS ([`Integrator::ImplicitEulerLbfgs`]).
+//!
+//! **Symplectic Euler** ([`Integrator::SymplecticEuler`]): `v += h M^-1 f(x)`, `x += h v`,
+//! for comparison (conditionally stable: `h` below about the shortest element's wave
+//! transit time).
+//!
+//! **Static** ([`Integrator::Static`]): every step solves the equilibrium `dPsi/dx = 0`
+//! by Newton, starting from the current positions; velocities stay zero.
+
+use glam::DVec3;
+
+use super::solve::{Lbfgs, LbfgsOptions, Newton, NewtonOptions, SolveReport};
+use super::system::{FemSystem, Inertia};
+use crate::error::{Error, Result};
+
+/// How [`Simulation::step`] advances.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Integrator {
+    /// Static equilibrium by Newton, once per step.
+    Static,
+    /// Implicit Euler, inner solve by Newton.
+    ImplicitEuler,
+    /// Implicit Euler, inner solve by L-BFGS.
+    ImplicitEulerLbfgs,
+    /// Explicit symplectic Euler.
+    SymplecticEuler,
+}
+
+impl Integrator {
+    /// Parses the scene names `static`, `implicit-euler`, `lbfgs`, `explicit`; errors
+    /// name `field`.
+    pub fn parse(name: &str, field: &'static str) -> Result<Self> {
+        match name {
+            "static" => Ok(Integrator::Static),
+            "implicit-euler" | "implicit_euler" => Ok(Integrator::ImplicitEuler),
+            "lbfgs" | "l-bfgs" => Ok(Integrator::ImplicitEulerLbfgs),
+            "explicit" | "symplectic-euler" => Ok(Integrator::SymplecticEuler),
+            other => Err(Error::InvalidParameter {
+                name: field,
+                message: format!(
+                    "unknown integrator `{other}`; expected static, implicit-euler, lbfgs or explicit"
+                ),
+            }),
+        }
+    }
+}
+
+/// Options of [`Simulation::new`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SimulationOptions {
+    /// Time step (s).
+    pub dt: f64,
+    /// Mass-proportional Rayleigh damping `a` (1/s).
+    pub damping: f64,
+    /// Newton options (static and implicit Euler).
+    pub newton: NewtonOptions,
+    /// L-BFGS options.
+    pub lbfgs: LbfgsOptions,
+}
+
+impl Default for SimulationOptions {
+    fn default() -> Self {
+        SimulationOptions {
+            dt: 0.01,
+            damping: 0.0,
+            newton: NewtonOptions::default(),
+            lbfgs: LbfgsOptions::default(),
+        }
+    }
+}
+
+/// What one step did.
+pub type StepReport = SolveReport;
+
+/// A time-stepped FEM body: state, integrator and its solver, all preallocated.
+#[derive(Debug)]
+pub struct Simulation {
+    system: FemSystem,
+    integrator: Integrator,
+    options: SimulationOptions,
+    positions: Vec<DVec3>,
+    velocities: Vec<DVec3>,
+    start: Vec<DVec3>,
+    target: Vec<DVec3>,
+    force: Vec<DVec3>,
+    newton: Option<Newton>,
+    lbfgs: Option<Lbfgs>,
+    time: f64,
+}
+
+impl Simulation {
+    /// A simulation starting at rest in the rest shape (fixed nodes at their prescribed
+    /// positions). Errors name `dt` or `damping`.
+    pub fn new(mut system: FemSystem, integrator: Integrator, options: SimulationOptions) -> Result<Self> {
+        if !(options.dt.is_finite() && options.dt > 0.0) {
+            return Err(Error::invalid_parameter("dt", format!("the time step must be positive, got {}", options.dt)));
+        }
+        if !(options.damping.is_finite() && options.damping >= 0.0) {
+            return Err(Error::invalid_parameter("damping", "damping must be finite and non-negative"));
+        }
+        let n = system.node_count();
+        let weight = 1.0 / (options.dt * options.dt) + options.damping / options.dt;
+        let newton = match integrator {
+            Integrator::Static | Integrator::ImplicitEuler => Some(Newton::new(&system, options.newton)?),
+            _ => None,
+        };
+        let lbfgs = match integrator {
+            Integrator::ImplicitEulerLbfgs => Some(Lbfgs::new(&mut system, Some(weight), options.lbfgs)?),
+            _ => None,
+        };
+        let mut positions = system.rest_positions().to_vec();
+        system.apply_fixed(&mut positions);
+        Ok(Simulation {
+            system,
+            integrator,
+            options,
+            positions,
+            velocities: vec![DVec3::ZERO; n],
+            start: vec![DVec3::ZERO; n],
+            target: vec![DVec3::ZERO; n],
+            force: vec![DVec3::ZERO; n],
+            newton,
+            lbfgs,
+            time: 0.0,
+        })
+    }
+
+    /// The system.
+    pub fn system(&self) -> &FemSystem {
+        &self.system
+    }
+
+    /// The system, mutable (to move Dirichlet targets between steps).
+    pub fn system_mut(&mut self) -> &mut FemSystem {
+        &mut self.system
+    }
+
+    /// Node positions.
+    pub fn positions(&self) -> &[DVec3] {
+        &self.positions
+    }
+
+    /// Node positions, mutable (initial conditions).
+    pub fn positions_mut(&mut self) -> &mut [DVec3] {
+        &mut self.positions
+    }
+
+    /// Node velocities.
+    pub fn velocities(&self) -> &[DVec3] {
+        &self.velocities
+    }
+
+    /// Node velocities, mutable (initial conditions).
+    pub fn velocities_mut(&mut self) -> &mut [DVec3] {
+        &mut self.velocities
+    }
+
+    /// Simulated time (s).
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+
+    /// The integrator.
+    pub fn integrator(&self) -> Integrator {
+        self.integrator
+    }
+
+    /// The Newton solver, when the integrator uses one.
+    pub fn newton_mut(&mut self) -> Option<&mut Newton> {
+        self.newton.as_mut()
+    }
+
+    /// The L-BFGS solver, when the integrator uses one.
+    pub fn lbfgs_mut(&mut self) -> Option<&mut Lbfgs> {
+        self.lbfgs.as_mut()
+    }
+
+    /// Kinetic energy `1/2 sum m |v|^2`.
+    pub fn kinetic_energy(&self) -> f64 {
+        self.velocities
+            .iter()
+            .zip(self.system.masses())
+            .map(|(v, m)| 0.5 * m * v.length_squared())
+            .sum()
+    }
+
+    /// Potential energy: elastic + gravity + ground (`+inf` where undefined).
+    pub fn potential_energy(&self) -> Result<f64> {
+        self.system.objective(&self.positions, None)
+    }
+
+    /// Advances one time step `dt`. A non-finite state is an error
+    /// ([`Error::NonFiniteState`]), never returned silently.
+    pub fn step(&mut self) -> Result<StepReport> {
+        let h = self.options.dt;
+        let a = self.options.damping;
+        let report = match self.integrator {
+            Integrator::Static => {
+                let newton = self.newton.as_mut().ok_or_else(|| Error::LinearAlgebra("no Newton solver".into()))?;
+                let r = newton.minimize(&mut self.system, &mut self.positions, None)?;
+                self.velocities.fill(DVec3::ZERO);
+                r
+            }
+            Integrator::ImplicitEuler | Integrator::ImplicitEulerLbfgs => {
+                self.start.copy_from_slice(&self.positions);
+                let weight = 1.0 / (h * h) + a / h;
+                for v in 0..self.positions.len() {
+                    let predicted = self.start[v] + h * self.velocities[v];
+                    self.target[v] = (predicted / (h * h) + self.start[v] * (a / h)) / weight;
+                }
+                let inertia = Inertia {
+                    target: &self.target,
+                    weight,
+                };
+                let r = match self.integrator {
+                    Integrator::ImplicitEuler => self
+                        .newton
+                        .as_mut()
+                        .ok_or_else(|| Error::LinearAlgebra("no Newton solver".into()))?
+                        .minimize(&mut self.system, &mut self.positions, Some(&inertia))?,
+                    _ => self
+                        .lbfgs
+                        .as_mut()
+                        .ok_or_else(|| Error::LinearAlgebra("no L-BFGS solver".into()))?
+                        .minimize(&mut self.system, &mut self.positions, Some(&inertia))?,
+                };
+                for v in 0..self.positions.len() {
+                    self.velocities[v] = if self.system.is_fixed(v) {
+                        DVec3::ZERO
+                    } else {
+                        (self.positions[v] - self.start[v]) / h
+                    };
+                }
+                r
+            }
+            Integrator::SymplecticEuler => {
+                let energy = self.system.gradient(&self.positions, None, &mut self.force)?;
+                let masses = self.system.masses();
+                for v in 0..self.positions.len() {
+                    if self.system.is_fixed(v) || masses[v] <= 0.0 {
+                        self.velocities[v] = DVec3::ZERO;
+                        continue;
+                    }
+                    self.velocities[v] = (self.velocities[v] - h * self.force[v] / masses[v]) / (1.0 + a * h);
+                    self.positions[v] += h * self.velocities[v];
+                }
+                self.system.apply_fixed(&mut self.positions);
+                SolveReport {
+                    converged: true,
+                    iterations: 0,
+                    residual: 0.0,
+                    initial_residual: 0.0,
+                    energy,
+                }
+            }
+        };
+        for (what, values) in [("positions", &self.positions), ("velocities", &self.velocities)] {
+            if let Some(node) = values.iter().position(|p| !p.is_finite()) {
+                return Err(Error::NonFiniteState { what, node });
+            }
+        }
+        self.time += h;
+        Ok(report)
+    }
+}

@@ -1,0 +1,35 @@
+//! Hyperelastic finite elements on linear tetrahedra.
+//!
+//! - [`material`]: Lamé parameters from Young's modulus and Poisson's ratio, model names.
+//! - [`energy`]: the energy densities `psi(F)` with their stress `P(F)`, tangent `dP/dF`
+//!   and definiteness-fixed tangent (linear, fixed corotated, StVK, Neo-Hookean, Stable
+//!   Neo-Hookean and its simple variant).
+//! - [`element`]: rest data of linear tetrahedra (`Dm^-1`, volumes, shape gradients).
+//! - [`system`]: assembly of energy, forces and the sparse Hessian on a fixed pattern,
+//!   lumped masses, gravity, ground contact, Dirichlet conditions.
+//! - [`solve`]: Newton's method with an Armijo line search and L-BFGS with a prefactored
+//!   initial Hessian (Liu, Bouaziz and Kavan 2017).
+//! - [`dynamics`]: implicit Euler as minimization of the incremental potential, and
+//!   symplectic Euler for comparison.
+//! - [`bar`]: the 1D bar (linear and nonlinear) with its closed-form solutions.
+
+pub mod bar;
+pub mod dynamics;
+pub mod element;
+pub mod energy;
+pub mod material;
+pub mod solve;
+pub mod system;
+
+pub use dynamics::{Integrator, Simulation, SimulationOptions, StepReport};
+pub use element::TetElements;
+pub use energy::{
+    FixedCorotated, Hyperelastic, LinearElastic, Mat9, Material, NeoHookean, StVenantKirchhoff,
+    StableNeoHookean, StableNeoHookeanSimple, Undefined,
+};
+pub use material::{Lame, Model};
+pub use solve::{Lbfgs, LbfgsOptions, Newton, NewtonOptions, SolveReport};
+pub use system::{FemParams, FemSystem, Fixed, Ground, Inertia, StrainStats};
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,475 @@
+//! Minimizers of the FEM objective: Newton's method with a backtracking (Armijo) line
+//! search, and L-BFGS with a prefactored constant initial Hessian.
+//!
+//! Both minimize `E(x) = Psi(x) [+ c/2 ||x - z||_M^2]` over the free nodes (fixed nodes
+//! sit at their prescribed positions), see [`super::system`]. The residual reported is
+//! the Euclidean norm of the free part of the gradient `dE/dx` (a force, N). A solve has
+//! converged when the residual is at most `absolute_tolerance` or at most `tolerance`
+//! times the residual at the initial guess.
+//!
+//! **Newton**: solve `H d = -g` with `H` the definiteness-fixed Hessian (Cholesky on the
+//! pattern analysed once: only the numeric factorization runs per step), then
+//! backtrack `x + a d`, `a = 1, 1/2, ...`, until the Armijo condition
+//! `E(x + a d) <= E(x) + c a g.d` holds (Nocedal and Wright 2006, §3.1). Energies that are
+//! infinite (an inverted Neo-Hookean element) fail the condition, so the line search
+//! never leaves the material's domain.
+//!
+//! **L-BFGS** (Liu, Bouaziz and Kavan 2017, "Quasi-Newton methods for real-time
+//! simulation of hyperelastic materials"): the two-loop recursion (Nocedal and Wright
+//! 2006, Algorithm 7.4) over the last `m` pairs `s = x_{k+1} - x_k`,
+//! `y = g_{k+1} - g_k`, with the initial inverse Hessian applied by solving with a
+//! constant matrix `H0` factorized once: the Hessian of the objective at the rest shape
+//! (`K_rest [+ c M]`), in the spirit of the paper's rest-shape Laplacian initialization.
+//! Each iteration costs one gradient, two triangular solves and the line search, no
+//! Hessian assembly and no factorization.
+
+use glam::DVec3;
+
+use super::system::{FemSystem, Inertia};
+use crate::error::{Error, Result};
+use crate::linalg::{CholeskyOptions, SparseCholesky};
+
+/// What a minimization did.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SolveReport {
+    /// Whether the residual met the tolerance.
+    pub converged: bool,
+    /// Iterations taken (accepted steps).
+    pub iterations: usize,
+    /// Final residual `||g_free||` (N).
+    pub residual: f64,
+    /// Residual at the initial guess.
+    pub initial_residual: f64,
+    /// Final objective value.
+    pub energy: f64,
+}
+
+/// Options of [`Newton`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct NewtonOptions {
+    /// Maximum Newton iterations.
+    pub max_iterations: usize,
+    /// Relative tolerance on the residual (against the initial residual).
+    pub tolerance: f64,
+    /// Absolute tolerance on the residual (N).
+    pub absolute_tolerance: f64,
+    /// Armijo constant `c` of the sufficient-decrease condition.
+    pub armijo: f64,
+    /// Maximum halvings of the step in the line search.
+    pub max_backtracks: usize,
+    /// Use the definiteness-fixed element tangents (otherwise the exact ones, with a
+    /// diagonal shift when the factorization fails).
+    pub projected: bool,
+    /// A constant added to the free diagonal of the Hessian: zero for problems whose
+    /// Dirichlet conditions remove the rigid modes, a small positive value (relative to
+    /// the stiffness) for floating bodies in a static solve.
+    pub regularization: f64,
+}
+
+impl Default for NewtonOptions {
+    fn default() -> Self {
+        NewtonOptions {
+            max_iterations: 50,
+            tolerance: 1e-8,
+            absolute_tolerance: 0.0,
+            armijo: 1e-4,
+            max_backtracks: 40,
+            projected: true,
+            regularization: 0.0,
+        }
+    }
+}
+
+fn dot(a: &[DVec3], b: &[DVec3]) -> f64 {
+    a.iter().zip(b).map(|(p, q)| p.dot(*q)).sum()
+}
+
+fn check_finite(what: &'static str, x: &[DVec3]) -> Result<()> {
+    match x.iter().position(|p| !p.is_finite()) {
+        Some(node) => Err(Error::NonFiniteState { what, node }),
+        None => Ok(()),
+    }
+}
+
+fn flat(v: &mut [DVec3]) -> &mut [f64] {
+    bytemuck::cast_slice_mut(v)
+}
+
+fn converged(r: f64, r0: f64, tolerance: f64, absolute: f64) -> bool {
+    r <= absolute || r <= tolerance * r0
+}
+
+/// Backtracks from `x + direction` (in `trial`) until the Armijo condition holds;
+/// returns the accepted energy, or `None` when no step length passes.
+#[allow(clippy::too_many_arguments)]
+fn line_search(
+    system: &FemSystem,
+    x: &[DVec3],
+    direction: &[DVec3],
+    trial: &mut [DVec3],
+    inertia: Option<&Inertia>,
+    energy: f64,
+    slope: f64,
+    armijo: f64,
+    max_backtracks: usize,
+) -> Result<Option<f64>> {
+    let mut a = 1.0;
+    for _ in 0..=max_backtracks {
+        for ((t, p), d) in trial.iter_mut().zip(x).zip(direction) {
+            *t = *p + a * *d;
+        }
+        let e = system.objective(trial, inertia)?;
+        if e.is_finite() && e <= energy + armijo * a * slope {
+            return Ok(Some(e));
+        }
+        a *= 0.5;
+    }
+    Ok(None)
+}
+
+/// Newton's method; see the module documentation. Owns the Cholesky factorization whose
+/// symbolic analysis is done once for the system's Hessian pattern.
+#[derive(Debug)]
+pub struct Newton {
+    cholesky: SparseCholesky,
+    gradient: Vec<DVec3>,
+    direction: Vec<DVec3>,
+    trial: Vec<DVec3>,
+    /// Options (may be changed between solves).
+    pub options: NewtonOptions,
+}
+
+impl Newton {
+    /// Analyses the Hessian pattern of `system` (fill-reducing ordering, elimination tree)
+    /// and allocates the work vectors.
+    pub fn new(system: &FemSystem, options: NewtonOptions) -> Result<Self> {
+        let n = system.node_count();
+        let cholesky = SparseCholesky::analyse(system.hessian_matrix(), &CholeskyOptions::default())?;
+        Ok(Newton {
+            cholesky,
+            gradient: vec![DVec3::ZERO; n],
+            direction: vec![DVec3::ZERO; n],
+            trial: vec![DVec3::ZERO; n],
+            options,
+        })
+    }
+
+    /// Minimizes the objective from the initial guess `x` (fixed nodes are first moved
+    /// to their prescribed positions), leaving the minimizer in `x`.
+    pub fn minimize(
+        &mut self,
+        system: &mut FemSystem,
+        x: &mut [DVec3],
+        inertia: Option<&Inertia>,
+    ) -> Result<SolveReport> {
+        let o = self.options;
+        system.apply_fixed(x);
+        check_finite("positions", x)?;
+        let mut energy = system.gradient(x, inertia, &mut self.gradient)?;
+        system.zero_fixed(&mut self.gradient);
+        check_finite("gradient", &self.gradient)?;
+        let r0 = dot(&self.gradient, &self.gradient).sqrt();
+        let mut report = SolveReport {
+            converged: false,
+            iterations: 0,
+            residual: r0,
+            initial_residual: r0,
+            energy,
+        };
+        let mut r = r0;
+        while !converged(r, r0, o.tolerance, o.absolute_tolerance) {
+            if report.iterations >= o.max_iterations {
+                report.residual = r;
+                report.energy = energy;
+                return Ok(report);
+            }
+            system.hessian(x, inertia, o.projected)?;
+            if o.regularization > 0.0 {
+                system.shift_diagonal(o.regularization);
+            }
+            self.factor(system)?;
+            for (d, g) in self.direction.iter_mut().zip(&self.gradient) {
+                *d = -*g;
+            }
+            self.cholesky.solve_vector_in_place(flat(&mut self.direction))?;
+            system.zero_fixed(&mut self.direction);
+            let mut slope = dot(&self.gradient, &self.direction);
+            if !(slope < 0.0) {
+                // Not a descent direction (cannot happen for a positive definite H
+                // except by rounding): fall back to steepest descent.
+                for (d, g) in self.direction.iter_mut().zip(&self.gradient) {
+                    *d = -*g;
+                }
+                slope = -r * r;
+            }
+            let Some(e) = line_search(
+                system,
+                x,
+                &self.direction,
+                &mut self.trial,
+                inertia,
+                energy,
+                slope,
+                o.armijo,
+                o.max_backtracks,
+            )?
+            else {
+                // No decrease is measurable any more (rounding of the energy).
+                break;
+            };
+            x.copy_from_slice(&self.trial);
+            check_finite("positions", x)?;
+            energy = system.gradient(x, inertia, &mut self.gradient)?;
+            let _ = e;
+            system.zero_fixed(&mut self.gradient);
+            check_finite("gradient", &self.gradient)?;
+            r = dot(&self.gradient, &self.gradient).sqrt();
+            report.iterations += 1;
+        }
+        report.converged = converged(r, r0, o.tolerance, o.absolute_tolerance);
+        report.residual = r;
+        report.energy = energy;
+        Ok(report)
+    }
+
+    /// Numeric factorization of the assembled Hessian, with growing diagonal shifts
+    /// (Nocedal and Wright 2006, §3.4) if it is not positive definite.
+    fn factor(&mut self, system: &mut FemSystem) -> Result<()> {
+        let mut shift = 0.0;
+        let scale = {
+            let values = system.hessian_matrix().values();
+            system
+                .diagonal_indices()
+                .iter()
+                .map(|&k| values[k].abs())
+                .fold(0.0, f64::max)
+                .max(f64::MIN_POSITIVE)
+        };
+        for _ in 0..12 {
+            match self.cholesky.refactor(system.hessian_matrix()) {
+                Ok(()) => return Ok(()),
+                Err(Error::NotPositiveDefinite { .. }) => {
+                    let next = if shift == 0.0 { 1e-8 * scale } else { shift * 10.0 };
+                    system.shift_diagonal(next - shift);
+                    shift = next;
+                }
+                Err(e) => return Err(e),
+            }
+        }
+        self.cholesky.refactor(system.hessian_matrix())
+    }
+}
+
+/// Options of [`Lbfgs`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LbfgsOptions {
+    /// Number of correction pairs kept (`m`).
+    pub history: usize,
+    /// Maximum iterations.
+    pub max_iterations: usize,
+    /// Relative tolerance on the residual.
+    pub tolerance: f64,
+    /// Absolute tolerance on the residual (N).
+    pub absolute_tolerance: f64,
+    /// Armijo constant.
+    pub armijo: f64,
+    /// Maximum step halvings.
+    pub max_backtracks: usize,
+    /// A constant added to the free diagonal of `H0` (floating bodies in a static solve).
+    pub regularization: f64,
+}
+
+impl Default for LbfgsOptions {
+    fn default() -> Self {
+        LbfgsOptions {
+            history: 8,
+            max_iterations: 500,
+            tolerance: 1e-8,
+            absolute_tolerance: 0.0,
+            armijo: 1e-4,
+            max_backtracks: 40,
+            regularization: 0.0,
+        }
+    }
+}
+
+/// L-BFGS with a prefactored initial Hessian; see the module documentation.
+#[derive(Debug)]
+pub struct Lbfgs {
+    cholesky: SparseCholesky,
+    s: Vec<Vec<DVec3>>,
+    y: Vec<Vec<DVec3>>,
+    rho: Vec<f64>,
+    alpha: Vec<f64>,
+    /// Number of stored pairs and the slot of the newest.
+    stored: usize,
+    newest: usize,
+    gradient: Vec<DVec3>,
+    previous_gradient: Vec<DVec3>,
+    direction: Vec<DVec3>,
+    trial: Vec<DVec3>,
+    options: LbfgsOptions,
+}
+
+impl Lbfgs {
+    /// Factorizes `H0`, the Hessian of the objective at the rest shape with the inertia
+    /// weight `inertia_weight` (`1/h^2` for implicit Euler, `None` for a static solve).
+    /// The weight is fixed for the life of the solver (a changed time step needs a new
+    /// one).
+    pub fn new(system: &mut FemSystem, inertia_weight: Option<f64>, options: LbfgsOptions) -> Result<Self> {
+        if options.history == 0 {
+            return Err(Error::invalid_parameter("history", "L-BFGS needs at least one correction pair"));
+        }
+        let n = system.node_count();
+        let rest = system.rest_positions().to_vec();
+        let inertia = inertia_weight.map(|weight| Inertia {
+            target: &rest,
+            weight,
+        });
+        system.hessian(&rest, inertia.as_ref(), true)?;
+        if options.regularization > 0.0 {
+            system.shift_diagonal(options.regularization);
+        }
+        let cholesky = SparseCholesky::with_options(system.hessian_matrix(), &CholeskyOptions::default())?;
+        let m = options.history;
+        Ok(Lbfgs {
+            cholesky,
+            s: vec![vec![DVec3::ZERO; n]; m],
+            y: vec![vec![DVec3::ZERO; n]; m],
+            rho: vec![0.0; m],
+            alpha: vec![0.0; m],
+            stored: 0,
+            newest: 0,
+            gradient: vec![DVec3::ZERO; n],
+            previous_gradient: vec![DVec3::ZERO; n],
+            direction: vec![DVec3::ZERO; n],
+            trial: vec![DVec3::ZERO; n],
+            options,
+        })
+    }
+
+    /// The options.
+    pub fn options(&self) -> &LbfgsOptions {
+        &self.options
+    }
+
+    /// Changes the iteration limit and tolerances (the history size and `H0` stay).
+    pub fn set_tolerances(&mut self, max_iterations: usize, tolerance: f64, absolute_tolerance: f64) {
+        self.options.max_iterations = max_iterations;
+        self.options.tolerance = tolerance;
+        self.options.absolute_tolerance = absolute_tolerance;
+    }
+
+    /// `direction = -H^-1 gradient` by the two-loop recursion.
+    fn two_loop(&mut self, system: &FemSystem) -> Result<()> {
+        let m = self.s.len();
+        self.direction.copy_from_slice(&self.gradient);
+        for k in 0..self.stored {
+            let i = (self.newest + m - k) % m;
+            let a = self.rho[i] * dot(&self.s[i], &self.direction);
+            self.alpha[i] = a;
+            for (q, y) in self.direction.iter_mut().zip(&self.y[i]) {
+                *q -= a * *y;
+            }
+        }
+        self.cholesky.solve_vector_in_place(flat(&mut self.direction))?;
+        for k in (0..self.stored).rev() {
+            let i = (self.newest + m - k) % m;
+            let b = self.rho[i] * dot(&self.y[i], &self.direction);
+            let c = self.alpha[i] - b;
+            for (r, s) in self.direction.iter_mut().zip(&self.s[i]) {
+                *r += c * *s;
+            }
+        }
+        for d in self.direction.iter_mut() {
+            *d = -*d;
+        }
+        system.zero_fixed(&mut self.direction);
+        Ok(())
+    }
+
+    /// Minimizes the objective from the initial guess `x` (the history starts empty).
+    pub fn minimize(
+        &mut self,
+        system: &mut FemSystem,
+        x: &mut [DVec3],
+        inertia: Option<&Inertia>,
+    ) -> Result<SolveReport> {
+        let o = self.options;
+        let m = self.s.len();
+        self.stored = 0;
+        system.apply_fixed(x);
+        check_finite("positions", x)?;
+        let mut energy = system.gradient(x, inertia, &mut self.gradient)?;
+        system.zero_fixed(&mut self.gradient);
+        check_finite("gradient", &self.gradient)?;
+        let r0 = dot(&self.gradient, &self.gradient).sqrt();
+        let mut r = r0;
+        let mut report = SolveReport {
+            converged: false,
+            iterations: 0,
+            residual: r0,
+            initial_residual: r0,
+            energy,
+        };
+        while !converged(r, r0, o.tolerance, o.absolute_tolerance) && report.iterations < o.max_iterations {
+            self.two_loop(system)?;
+            let mut slope = dot(&self.gradient, &self.direction);
+            if !(slope < 0.0) {
+                self.stored = 0;
+                self.two_loop(system)?;
+                slope = dot(&self.gradient, &self.direction);
+            }
+            let Some(_) = line_search(
+                system,
+                x,
+                &self.direction,
+                &mut self.trial,
+                inertia,
+                energy,
+                slope,
+                o.armijo,
+                o.max_backtracks,
+            )?
+            else {
+                if self.stored == 0 {
+                    break;
+                }
+                // Restart from H0 alone before giving up.
+                self.stored = 0;
+                continue;
+            };
+            self.previous_gradient.copy_from_slice(&self.gradient);
+            let slot = (self.newest + 1) % m;
+            for v in 0..x.len() {
+                self.s[slot][v] = self.trial[v] - x[v];
+            }
+            x.copy_from_slice(&self.trial);
+            check_finite("positions", x)?;
+            energy = system.gradient(x, inertia, &mut self.gradient)?;
+            system.zero_fixed(&mut self.gradient);
+            check_finite("gradient", &self.gradient)?;
+            for v in 0..x.len() {
+                self.y[slot][v] = self.gradient[v] - self.previous_gradient[v];
+            }
+            let sy = dot(&self.s[slot], &self.y[slot]);
+            let ss = dot(&self.s[slot], &self.s[slot]);
+            let yy = dot(&self.y[slot], &self.y[slot]);
+            // Keep the pair only if the curvature condition holds (else H stays PD).
+            if sy > 1e-12 * (ss * yy).sqrt() {
+                self.rho[slot] = 1.0 / sy;
+                self.newest = slot;
+                self.stored = (self.stored + 1).min(m);
+            } else if self.stored == m {
+                // The rejected pair overwrote the oldest one.
+                self.stored = m - 1;
+            }
+            r = dot(&self.gradient, &self.gradient).sqrt();
+            report.iterations += 1;
+        }
+        report.converged = converged(r, r0, o.tolerance, o.absolute_tolerance);
+        report.residual = r;
+        report.energy = energy;
+        Ok(report)
+    }
+}

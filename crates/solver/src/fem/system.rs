@@ -1,0 +1,583 @@
+//! The assembled FEM system of a tet mesh: elastic energy, forces and the sparse Hessian,
+//! lumped masses, gravity, ground contact and Dirichlet constraints.
+//!
+//! The unknowns are the node positions `x` (three per node). The potential is
+//!
+//! ```text
+//! Psi(x) = sum_e W_e psi(F_e(x))  -  f_ext . x  +  sum_v k/2 max(0, h - y_v)^2
+//! ```
+//!
+//! (elasticity, gravity `f_ext = m_v g` with the lumped masses `m_v = rho sum_e W_e / 4`,
+//! and a quadratic penalty against the ground plane `y = h`). Time steppers add an
+//! [`Inertia`] term `c/2 sum_v m_v |x_v - z_v|^2`.
+//!
+//! The Hessian's sparsity pattern (CSR, both triangles, 3x3 blocks per pair of nodes that
+//! share a tet) is built once, with a scatter map per element (for each of its 16 node
+//! pairs the slot of the neighbour in the row node's list), so assembly adds each
+//! element's 12x12 block at precomputed places. Element blocks are computed in parallel
+//! (rayon) into a flat buffer and scattered sequentially, which is race-free. Fixed
+//! (Dirichlet) nodes keep their rows and columns in the pattern; [`FemSystem::hessian`]
+//! replaces them by identity rows and columns, so the matrix stays positive definite and
+//! the symbolic Cholesky analysis of the pattern is reused by every Newton step.
+
+use glam::{DMat3, DVec3};
+use nalgebra_sparse::CsrMatrix;
+use rayon::prelude::*;
+use sinew_geometry::TetMesh;
+
+use super::element::TetElements;
+use super::energy::{Hyperelastic, Material};
+use crate::error::{Error, Result};
+
+/// A ground plane `y = height` pushing nodes up with a quadratic penalty.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Ground {
+    /// Height of the plane (m).
+    pub height: f64,
+    /// Penalty stiffness per node (N/m): energy `k/2 (height - y)^2` below the plane.
+    pub stiffness: f64,
+}
+
+/// Physical parameters of [`FemSystem::new`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FemParams {
+    /// Mass density (kg/m^3), for the lumped masses and gravity.
+    pub density: f64,
+    /// Gravitational acceleration (m/s^2).
+    pub gravity: DVec3,
+    /// Optional ground plane.
+    pub ground: Option<Ground>,
+}
+
+impl Default for FemParams {
+    fn default() -> Self {
+        FemParams {
+            density: 1000.0,
+            gravity: DVec3::ZERO,
+            ground: None,
+        }
+    }
+}
+
+/// A Dirichlet condition: node `vertex` held at `position`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Fixed {
+    /// The node.
+    pub vertex: usize,
+    /// Its prescribed position.
+    pub position: DVec3,
+}
+
+/// The inertia term of an incremental potential, `weight/2 sum_v m_v |x_v - target_v|^2`
+/// (implicit Euler: `weight = 1/h^2`, `target = x_n + h v_n`).
+#[derive(Clone, Copy, Debug)]
+pub struct Inertia<'a> {
+    /// Per node target positions.
+    pub target: &'a [DVec3],
+    /// Weight (1/s^2).
+    pub weight: f64,
+}
+
+/// Per-element quantities of the deformed state, for statistics.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StrainStats {
+    /// Largest Frobenius norm of the Green strain `E = (F^T F - I)/2` over the elements.
+    pub max_strain: f64,
+    /// Smallest `det F`.
+    pub min_det: f64,
+    /// Number of elements with `det F <= 0`.
+    pub inverted: usize,
+}
+
+/// The assembled system; see the module documentation.
+#[derive(Clone, Debug)]
+pub struct FemSystem {
+    elements: TetElements,
+    material: Material,
+    rest: Vec<DVec3>,
+    mass: Vec<f64>,
+    gravity: DVec3,
+    ground: Option<Ground>,
+    fixed: Vec<Fixed>,
+    is_fixed: Vec<bool>,
+    hessian: CsrMatrix<f64>,
+    /// Per element, for node pair `(i, j)` at `4 i + j`: the slot of node `j` in node `i`'s
+    /// neighbour list (its 3x3 block starts at column offset `3 slot` in `i`'s rows).
+    block_slot: Vec<[u32; 16]>,
+    /// Value index of each diagonal entry, per degree of freedom.
+    diagonal: Vec<usize>,
+    /// Value indices of off-diagonal entries in a fixed row or a fixed column.
+    constrained_entries: Vec<usize>,
+    element_energy: Vec<f64>,
+    element_gradient: Vec<[DVec3; 4]>,
+    element_hessian: Vec<[f64; 144]>,
+}
+
+fn fixed_error(message: String) -> Error {
+    Error::InvalidParameter {
+        name: "fixed",
+        message,
+    }
+}
+
+impl FemSystem {
+    /// Builds the system of `mesh` (its positions are the rest shape) for `material`.
+    /// Errors: bad rest elements (see [`TetElements::new`]), a non-positive density,
+    /// non-finite gravity or ground, out-of-range fixed vertices.
+    pub fn new(mesh: &TetMesh, material: Material, params: &FemParams, fixed: &[Fixed]) -> Result<Self> {
+        if !(params.density.is_finite() && params.density > 0.0) {
+            return Err(Error::invalid_parameter(
+                "density",
+                format!("the density must be positive and finite, got {}", params.density),
+            ));
+        }
+        if !params.gravity.is_finite() {
+            return Err(Error::invalid_parameter("gravity", "gravity must be finite"));
+        }
+        if let Some(g) = params.ground
+            && !(g.height.is_finite() && g.stiffness.is_finite() && g.stiffness >= 0.0)
+        {
+            return Err(Error::invalid_parameter(
+                "ground",
+                "the ground height must be finite and its stiffness finite and non-negative",
+            ));
+        }
+        let elements = TetElements::new(mesh)?;
+        let n = mesh.vertex_count();
+        let mut is_fixed = vec![false; n];
+        for (k, f) in fixed.iter().enumerate() {
+            if f.vertex >= n {
+                return Err(fixed_error(format!(
+                    "fixed[{k}]: vertex {} is out of range (the mesh has {n})",
+                    f.vertex
+                )));
+            }
+            if !f.position.is_finite() {
+                return Err(fixed_error(format!("fixed[{k}]: the position is not finite")));
+            }
+            is_fixed[f.vertex] = true;
+        }
+        let mut mass = vec![0.0; n];
+        for (tet, &w) in elements.tets().iter().zip(elements.volumes()) {
+            for &v in tet {
+                mass[v as usize] += params.density * w / 4.0;
+            }
+        }
+
+        // Node adjacency (each node is its own neighbour), sorted.
+        let mut neighbours: Vec<Vec<u32>> = (0..n as u32).map(|v| vec![v]).collect();
+        for tet in elements.tets() {
+            for &a in tet {
+                for &b in tet {
+                    neighbours[a as usize].push(b);
+                }
+            }
+        }
+        for list in &mut neighbours {
+            list.sort_unstable();
+            list.dedup();
+        }
+        let mut offsets = Vec::with_capacity(3 * n + 1);
+        offsets.push(0usize);
+        let mut columns = Vec::new();
+        for list in &neighbours {
+            for _a in 0..3 {
+                for &w in list {
+                    for c in 0..3 {
+                        columns.push(3 * w as usize + c);
+                    }
+                }
+                offsets.push(columns.len());
+            }
+        }
+        let nnz = columns.len();
+        let mut diagonal = vec![0; 3 * n];
+        let mut constrained_entries = Vec::new();
+        for (v, list) in neighbours.iter().enumerate() {
+            for a in 0..3 {
+                let row = 3 * v + a;
+                for (k, &w) in list.iter().enumerate() {
+                    for c in 0..3 {
+                        let index = offsets[row] + 3 * k + c;
+                        let col = 3 * w as usize + c;
+                        if col == row {
+                            diagonal[row] = index;
+                        } else if is_fixed[v] || is_fixed[w as usize] {
+                            constrained_entries.push(index);
+                        }
+                    }
+                }
+            }
+        }
+        let block_slot = elements
+            .tets()
+            .iter()
+            .map(|tet| {
+                let mut slots = [0u32; 16];
+                for i in 0..4 {
+                    let list = &neighbours[tet[i] as usize];
+                    for j in 0..4 {
+                        // Present by construction.
+                        slots[4 * i + j] = list.binary_search(&tet[j]).unwrap_or(0) as u32;
+                    }
+                }
+                slots
+            })
+            .collect();
+        let hessian = CsrMatrix::try_from_csr_data(3 * n, 3 * n, offsets, columns, vec![0.0; nnz])
+            .map_err(|e| Error::LinearAlgebra(format!("Hessian pattern: {e}")))?;
+        let m = elements.len();
+        Ok(FemSystem {
+            elements,
+            material,
+            rest: mesh.positions().to_vec(),
+            mass,
+            gravity: params.gravity,
+            ground: params.ground,
+            fixed: fixed.to_vec(),
+            is_fixed,
+            hessian,
+            block_slot,
+            diagonal,
+            constrained_entries,
+            element_energy: vec![0.0; m],
+            element_gradient: vec![[DVec3::ZERO; 4]; m],
+            element_hessian: vec![[0.0; 144]; m],
+        })
+    }
+
+    /// Number of nodes.
+    pub fn node_count(&self) -> usize {
+        self.rest.len()
+    }
+
+    /// The elements.
+    pub fn elements(&self) -> &TetElements {
+        &self.elements
+    }
+
+    /// The material.
+    pub fn material(&self) -> &Material {
+        &self.material
+    }
+
+    /// Rest positions.
+    pub fn rest_positions(&self) -> &[DVec3] {
+        &self.rest
+    }
+
+    /// Lumped node masses (kg).
+    pub fn masses(&self) -> &[f64] {
+        &self.mass
+    }
+
+    /// The Dirichlet conditions.
+    pub fn fixed(&self) -> &[Fixed] {
+        &self.fixed
+    }
+
+    /// Whether node `v` is fixed.
+    pub fn is_fixed(&self, v: usize) -> bool {
+        self.is_fixed[v]
+    }
+
+    /// Gravity.
+    pub fn gravity(&self) -> DVec3 {
+        self.gravity
+    }
+
+    /// The ground plane, if any.
+    pub fn ground(&self) -> Option<Ground> {
+        self.ground
+    }
+
+    /// The Hessian of the last [`FemSystem::hessian`] call (Dirichlet rows and columns
+    /// replaced by identity), on the fixed pattern.
+    pub fn hessian_matrix(&self) -> &CsrMatrix<f64> {
+        &self.hessian
+    }
+
+    /// Value indices of the diagonal entries per degree of freedom (`3 v + axis`).
+    pub fn diagonal_indices(&self) -> &[usize] {
+        &self.diagonal
+    }
+
+    /// Sets the fixed nodes of `x` to their prescribed positions.
+    pub fn apply_fixed(&self, x: &mut [DVec3]) {
+        for f in &self.fixed {
+            x[f.vertex] = f.position;
+        }
+    }
+
+    /// Changes the prescribed position of the `k`-th Dirichlet condition.
+    pub fn set_fixed_position(&mut self, k: usize, position: DVec3) -> Result<()> {
+        if !position.is_finite() {
+            return Err(fixed_error(format!("fixed[{k}]: the position is not finite")));
+        }
+        let slot = self
+            .fixed
+            .get_mut(k)
+            .ok_or_else(|| fixed_error(format!("fixed[{k}] does not exist")))?;
+        slot.position = position;
+        Ok(())
+    }
+
+    fn check_len(&self, what: &'static str, len: usize) -> Result<()> {
+        if len != self.rest.len() {
+            return Err(Error::DimensionMismatch {
+                what,
+                expected: self.rest.len(),
+                got: len,
+            });
+        }
+        Ok(())
+    }
+
+    /// The elastic energy `sum_e W_e psi(F_e)` alone (`+inf` where a material is
+    /// undefined, e.g. an inverted Neo-Hookean element).
+    pub fn elastic_energy(&self, x: &[DVec3]) -> Result<f64> {
+        self.check_len("positions", x.len())?;
+        let el = &self.elements;
+        let material = &self.material;
+        Ok((0..el.len())
+            .into_par_iter()
+            .map(|e| el.volumes()[e] * material.psi(el.deformation_gradient(e, x)))
+            .sum())
+    }
+
+    /// The external potential: `-f_ext . x` for gravity plus the ground penalty.
+    pub fn external_energy(&self, x: &[DVec3]) -> f64 {
+        let mut e = 0.0;
+        for (v, &p) in x.iter().enumerate() {
+            e -= self.mass[v] * self.gravity.dot(p);
+            if let Some(g) = self.ground {
+                let d = g.height - p.y;
+                if d > 0.0 {
+                    e += 0.5 * g.stiffness * d * d;
+                }
+            }
+        }
+        e
+    }
+
+    fn inertia_energy(&self, x: &[DVec3], inertia: Option<&Inertia>) -> f64 {
+        inertia.map_or(0.0, |i| {
+            x.iter()
+                .zip(i.target)
+                .zip(&self.mass)
+                .map(|((p, t), m)| 0.5 * i.weight * m * (*p - *t).length_squared())
+                .sum()
+        })
+    }
+
+    /// The objective `Psi(x)` plus the inertia term: energy only (line searches).
+    /// `+inf` where the material is undefined; never NaN for finite `x`.
+    pub fn objective(&self, x: &[DVec3], inertia: Option<&Inertia>) -> Result<f64> {
+        let e = self.elastic_energy(x)? + self.external_energy(x) + self.inertia_energy(x, inertia);
+        Ok(if e.is_nan() { f64::INFINITY } else { e })
+    }
+
+    /// The objective and its gradient (written to `gradient`, fixed nodes included;
+    /// solvers ignore those). Fails with [`Error::InvertedElement`] where the material's
+    /// stress is undefined.
+    pub fn gradient(
+        &mut self,
+        x: &[DVec3],
+        inertia: Option<&Inertia>,
+        gradient: &mut [DVec3],
+    ) -> Result<f64> {
+        self.check_len("positions", x.len())?;
+        self.check_len("gradient", gradient.len())?;
+        let el = &self.elements;
+        let material = &self.material;
+        self.element_energy
+            .par_iter_mut()
+            .zip(self.element_gradient.par_iter_mut())
+            .enumerate()
+            .try_for_each(|(e, (energy, grad))| {
+                let f = el.deformation_gradient(e, x);
+                let w = el.volumes()[e];
+                *energy = w * material.psi(f);
+                let p = material.pk1(f).map_err(|u| Error::InvertedElement {
+                    element: e,
+                    det: u.det,
+                })?;
+                let g = el.gradients(e);
+                for i in 0..4 {
+                    grad[i] = p * g[i] * w;
+                }
+                Ok::<(), Error>(())
+            })?;
+        let mut energy: f64 = self.element_energy.iter().sum();
+        for v in 0..gradient.len() {
+            gradient[v] = -self.mass[v] * self.gravity;
+        }
+        for (e, tet) in self.elements.tets().iter().enumerate() {
+            for i in 0..4 {
+                gradient[tet[i] as usize] += self.element_gradient[e][i];
+            }
+        }
+        energy += self.external_energy(x);
+        if let Some(g) = self.ground {
+            for (v, p) in x.iter().enumerate() {
+                let d = g.height - p.y;
+                if d > 0.0 {
+                    gradient[v].y -= g.stiffness * d;
+                }
+            }
+        }
+        if let Some(i) = inertia {
+            for v in 0..x.len() {
+                gradient[v] += i.weight * self.mass[v] * (x[v] - i.target[v]);
+            }
+            energy += self.inertia_energy(x, inertia);
+        }
+        Ok(energy)
+    }
+
+    /// Assembles the Hessian of the objective at `x` into [`FemSystem::hessian_matrix`]:
+    /// element tangents (definiteness-fixed when `projected`), the ground penalty, the
+    /// inertia term, then identity rows and columns for fixed nodes.
+    pub fn hessian(&mut self, x: &[DVec3], inertia: Option<&Inertia>, projected: bool) -> Result<()> {
+        self.check_len("positions", x.len())?;
+        let el = &self.elements;
+        let material = &self.material;
+        self.element_hessian
+            .par_iter_mut()
+            .enumerate()
+            .try_for_each(|(e, block)| {
+                let f = el.deformation_gradient(e, x);
+                let k = if projected {
+                    material.projected_dpdf(f)
+                } else {
+                    material.dpdf(f)
+                }
+                .map_err(|u| Error::InvertedElement {
+                    element: e,
+                    det: u.det,
+                })?;
+                element_stiffness(&k, el.gradients(e), el.volumes()[e], block);
+                Ok::<(), Error>(())
+            })?;
+        let (offsets, _columns, values) = self.hessian.csr_data_mut();
+        values.fill(0.0);
+        for (e, tet) in self.elements.tets().iter().enumerate() {
+            let block = &self.element_hessian[e];
+            let slots = &self.block_slot[e];
+            for i in 0..4 {
+                let v = tet[i] as usize;
+                for a in 0..3 {
+                    let row_start = offsets[3 * v + a];
+                    let local_row = &block[(3 * i + a) * 12..(3 * i + a) * 12 + 12];
+                    for j in 0..4 {
+                        let base = row_start + 3 * slots[4 * i + j] as usize;
+                        values[base] += local_row[3 * j];
+                        values[base + 1] += local_row[3 * j + 1];
+                        values[base + 2] += local_row[3 * j + 2];
+                    }
+                }
+            }
+        }
+        if let Some(g) = self.ground {
+            for (v, p) in x.iter().enumerate() {
+                if g.height - p.y > 0.0 {
+                    values[self.diagonal[3 * v + 1]] += g.stiffness;
+                }
+            }
+        }
+        if let Some(i) = inertia {
+            for v in 0..x.len() {
+                for a in 0..3 {
+                    values[self.diagonal[3 * v + a]] += i.weight * self.mass[v];
+                }
+            }
+        }
+        for &k in &self.constrained_entries {
+            values[k] = 0.0;
+        }
+        for f in &self.fixed {
+            for a in 0..3 {
+                values[self.diagonal[3 * f.vertex + a]] = 1.0;
+            }
+        }
+        Ok(())
+    }
+
+    /// Adds `amount` to the diagonal of the free rows of the assembled Hessian (a
+    /// Levenberg shift, or a regularization of floating rigid modes).
+    pub fn shift_diagonal(&mut self, amount: f64) {
+        let values = self.hessian.values_mut();
+        for (dof, &k) in self.diagonal.iter().enumerate() {
+            if !self.is_fixed[dof / 3] {
+                values[k] += amount;
+            }
+        }
+    }
+
+    /// Sets the gradient of fixed nodes to zero (their positions are not unknowns).
+    pub fn zero_fixed(&self, v: &mut [DVec3]) {
+        for f in &self.fixed {
+            v[f.vertex] = DVec3::ZERO;
+        }
+    }
+
+    /// Green-strain, `det F` and inversion statistics of the state `x`.
+    pub fn strain_stats(&self, x: &[DVec3]) -> Result<StrainStats> {
+        self.check_len("positions", x.len())?;
+        let el = &self.elements;
+        Ok((0..el.len())
+            .into_par_iter()
+            .map(|e| {
+                let f = el.deformation_gradient(e, x);
+                let green = (f.transpose() * f - DMat3::IDENTITY) * 0.5;
+                let det = f.determinant();
+                StrainStats {
+                    max_strain: super::energy::ddot(green, green).sqrt(),
+                    min_det: det,
+                    inverted: usize::from(det <= 0.0),
+                }
+            })
+            .reduce(
+                || StrainStats {
+                    max_strain: 0.0,
+                    min_det: f64::INFINITY,
+                    inverted: 0,
+                },
+                |a, b| StrainStats {
+                    max_strain: a.max_strain.max(b.max_strain),
+                    min_det: a.min_det.min(b.min_det),
+                    inverted: a.inverted + b.inverted,
+                },
+            ))
+    }
+}
+
+/// The element stiffness `W B^T K B` (12x12, row-major into `out`) from the 9x9 tangent
+/// `k` over column-major `vec(F)` and the shape-function gradients `g`: entry
+/// `(3 i + a, 3 j + a')` is `W sum_{b,b'} g_i[b] K[3b + a][3b' + a'] g_j[b']`.
+pub fn element_stiffness(k: &super::energy::Mat9, g: &[DVec3; 4], w: f64, out: &mut [f64; 144]) {
+    // T[(i, a)][c] = sum_b g_i[b] K[3b + a][c], a 12x9 matrix.
+    let mut t = [[0.0f64; 9]; 12];
+    for i in 0..4 {
+        for a in 0..3 {
+            let row = &mut t[3 * i + a];
+            for b in 0..3 {
+                let gb = g[i][b];
+                for c in 0..9 {
+                    row[c] += gb * k[(3 * b + a, c)];
+                }
+            }
+        }
+    }
+    for r in 0..12 {
+        for j in 0..4 {
+            for a2 in 0..3 {
+                let mut s = 0.0;
+                for b2 in 0..3 {
+                    s += t[r][3 * b2 + a2] * g[j][b2];
+                }
+                out[r * 12 + 3 * j + a2] = w * s;
+            }
+        }
+    }
+}
