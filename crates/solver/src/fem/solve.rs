@@ -99,14 +99,20 @@ fn converged(r: f64, r0: f64, tolerance: f64, absolute: f64) -> bool {
     r <= absolute || r <= tolerance * r0
 }
 
-/// Backtracks from `x + direction` (in `trial`) until the Armijo condition holds;
-/// returns the accepted energy, or `None` when no step length passes.
+/// Backtracks from `x + direction` (in `trial`) until the Armijo condition holds, or,
+/// where energy differences are at the rounding level, the approximate Wolfe conditions
+/// of Hager and Zhang (2005): `E(x + a d) <= E(x) + 1e-12 |E(x)|` and
+/// `sigma g.d <= g(x + a d).d <= (2 delta - 1) g.d` with `delta = 0.1`, `sigma = 0.9`.
+/// Writes the gradient at the accepted point to `trial_gradient` and returns its energy,
+/// or `None` when no step length passes. A trial where the material is undefined
+/// (an inverted Neo-Hookean element) is rejected like one of infinite energy.
 #[allow(clippy::too_many_arguments)]
 fn line_search(
-    system: &FemSystem,
+    system: &mut FemSystem,
     x: &[DVec3],
     direction: &[DVec3],
     trial: &mut [DVec3],
+    trial_gradient: &mut [DVec3],
     inertia: Option<&Inertia>,
     energy: f64,
     slope: f64,
@@ -118,9 +124,23 @@ fn line_search(
         for ((t, p), d) in trial.iter_mut().zip(x).zip(direction) {
             *t = *p + a * *d;
         }
+        // Energy first (cheap) so that infinite trials cost no gradient.
         let e = system.objective(trial, inertia)?;
-        if e.is_finite() && e <= energy + armijo * a * slope {
-            return Ok(Some(e));
+        if e.is_finite() && e <= energy + 1e-12 * energy.abs() {
+            match system.gradient(trial, inertia, trial_gradient) {
+                Ok(e) => {
+                    system.zero_fixed(trial_gradient);
+                    if e <= energy + armijo * a * slope {
+                        return Ok(Some(e));
+                    }
+                    let trial_slope = dot(trial_gradient, direction);
+                    if (0.9 * slope..=(2.0 * 0.1 - 1.0) * slope).contains(&trial_slope) {
+                        return Ok(Some(e));
+                    }
+                }
+                Err(Error::InvertedElement { .. }) => {}
+                Err(other) => return Err(other),
+            }
         }
         a *= 0.5;
     }
@@ -133,6 +153,7 @@ fn line_search(
 pub struct Newton {
     cholesky: SparseCholesky,
     gradient: Vec<DVec3>,
+    trial_gradient: Vec<DVec3>,
     direction: Vec<DVec3>,
     trial: Vec<DVec3>,
     /// Options (may be changed between solves).
@@ -148,6 +169,7 @@ impl Newton {
         Ok(Newton {
             cholesky,
             gradient: vec![DVec3::ZERO; n],
+            trial_gradient: vec![DVec3::ZERO; n],
             direction: vec![DVec3::ZERO; n],
             trial: vec![DVec3::ZERO; n],
             options,
@@ -207,6 +229,7 @@ impl Newton {
                 x,
                 &self.direction,
                 &mut self.trial,
+                &mut self.trial_gradient,
                 inertia,
                 energy,
                 slope,
@@ -219,9 +242,8 @@ impl Newton {
             };
             x.copy_from_slice(&self.trial);
             check_finite("positions", x)?;
-            energy = system.gradient(x, inertia, &mut self.gradient)?;
-            let _ = e;
-            system.zero_fixed(&mut self.gradient);
+            energy = e;
+            std::mem::swap(&mut self.gradient, &mut self.trial_gradient);
             check_finite("gradient", &self.gradient)?;
             r = dot(&self.gradient, &self.gradient).sqrt();
             report.iterations += 1;
@@ -420,11 +442,12 @@ impl Lbfgs {
                 self.two_loop(system)?;
                 slope = dot(&self.gradient, &self.direction);
             }
-            let Some(_) = line_search(
+            let Some(e) = line_search(
                 system,
                 x,
                 &self.direction,
                 &mut self.trial,
+                &mut self.previous_gradient,
                 inertia,
                 energy,
                 slope,
@@ -439,15 +462,16 @@ impl Lbfgs {
                 self.stored = 0;
                 continue;
             };
-            self.previous_gradient.copy_from_slice(&self.gradient);
+            // The line search left the new gradient in `previous_gradient`: swap, so
+            // that `previous_gradient` holds the old one.
+            std::mem::swap(&mut self.gradient, &mut self.previous_gradient);
             let slot = (self.newest + 1) % m;
             for v in 0..x.len() {
                 self.s[slot][v] = self.trial[v] - x[v];
             }
             x.copy_from_slice(&self.trial);
             check_finite("positions", x)?;
-            energy = system.gradient(x, inertia, &mut self.gradient)?;
-            system.zero_fixed(&mut self.gradient);
+            energy = e;
             check_finite("gradient", &self.gradient)?;
             for v in 0..x.len() {
                 self.y[slot][v] = self.gradient[v] - self.previous_gradient[v];

@@ -94,9 +94,13 @@ pub struct StrainStats {
 pub struct FemSystem {
     elements: TetElements,
     material: Material,
+    /// `psi(I)`: nonzero for the Stable Neo-Hookean energies.
+    rest_density: f64,
     rest: Vec<DVec3>,
     mass: Vec<f64>,
     gravity: DVec3,
+    /// `f_ext`: gravity `m_v g` plus the nodal loads.
+    external: Vec<DVec3>,
     ground: Option<Ground>,
     fixed: Vec<Fixed>,
     is_fixed: Vec<bool>,
@@ -227,12 +231,15 @@ impl FemSystem {
         let hessian = CsrMatrix::try_from_csr_data(3 * n, 3 * n, offsets, columns, vec![0.0; nnz])
             .map_err(|e| Error::LinearAlgebra(format!("Hessian pattern: {e}")))?;
         let m = elements.len();
+        let external = mass.iter().map(|&m| m * params.gravity).collect();
         Ok(FemSystem {
             elements,
             material,
+            rest_density: material.psi(DMat3::IDENTITY),
             rest: mesh.positions().to_vec(),
             mass,
             gravity: params.gravity,
+            external,
             ground: params.ground,
             fixed: fixed.to_vec(),
             is_fixed,
@@ -284,6 +291,24 @@ impl FemSystem {
     /// Gravity.
     pub fn gravity(&self) -> DVec3 {
         self.gravity
+    }
+
+    /// The external nodal forces `f_ext` (gravity plus loads, N).
+    pub fn external_forces(&self) -> &[DVec3] {
+        &self.external
+    }
+
+    /// Sets nodal loads (N, one per node) in addition to gravity:
+    /// `f_ext = m_v g + loads_v`.
+    pub fn set_loads(&mut self, loads: &[DVec3]) -> Result<()> {
+        self.check_len("loads", loads.len())?;
+        if let Some(node) = loads.iter().position(|f| !f.is_finite()) {
+            return Err(Error::NonFinite { what: "loads", index: node });
+        }
+        for v in 0..loads.len() {
+            self.external[v] = self.mass[v] * self.gravity + loads[v];
+        }
+        Ok(())
     }
 
     /// The ground plane, if any.
@@ -345,11 +370,12 @@ impl FemSystem {
             .sum())
     }
 
-    /// The external potential: `-f_ext . x` for gravity plus the ground penalty.
+    /// The external potential: `-f_ext . (x - X)` (measured from the rest positions `X`)
+    /// plus the ground penalty.
     pub fn external_energy(&self, x: &[DVec3]) -> f64 {
         let mut e = 0.0;
         for (v, &p) in x.iter().enumerate() {
-            e -= self.mass[v] * self.gravity.dot(p);
+            e -= self.external[v].dot(p - self.rest[v]);
             if let Some(g) = self.ground {
                 let d = g.height - p.y;
                 if d > 0.0 {
@@ -372,12 +398,26 @@ impl FemSystem {
 
     /// The objective `Psi(x)` plus the inertia term: energy only (line searches).
     /// `+inf` where the material is undefined; never NaN for finite `x`.
+    ///
+    /// Constants are dropped so that the value is small near rest and line-search
+    /// differences stay above rounding: each element contributes
+    /// `W_e (psi(F_e) - psi(I))` (the Stable Neo-Hookean energies are not zero at rest)
+    /// and the external work is measured from the rest positions. The gradient and
+    /// Hessian are those of [`FemSystem::elastic_energy`] plus the external terms.
     pub fn objective(&self, x: &[DVec3], inertia: Option<&Inertia>) -> Result<f64> {
-        let e = self.elastic_energy(x)? + self.external_energy(x) + self.inertia_energy(x, inertia);
+        self.check_len("positions", x.len())?;
+        let el = &self.elements;
+        let material = &self.material;
+        let rest = self.rest_density;
+        let elastic: f64 = (0..el.len())
+            .into_par_iter()
+            .map(|e| el.volumes()[e] * (material.psi(el.deformation_gradient(e, x)) - rest))
+            .sum();
+        let e = elastic + self.external_energy(x) + self.inertia_energy(x, inertia);
         Ok(if e.is_nan() { f64::INFINITY } else { e })
     }
 
-    /// The objective and its gradient (written to `gradient`, fixed nodes included;
+    /// The objective (as [`FemSystem::objective`]) and its gradient (written to `gradient`, fixed nodes included;
     /// solvers ignore those). Fails with [`Error::InvertedElement`] where the material's
     /// stress is undefined.
     pub fn gradient(
@@ -390,6 +430,7 @@ impl FemSystem {
         self.check_len("gradient", gradient.len())?;
         let el = &self.elements;
         let material = &self.material;
+        let rest = self.rest_density;
         self.element_energy
             .par_iter_mut()
             .zip(self.element_gradient.par_iter_mut())
@@ -397,7 +438,7 @@ impl FemSystem {
             .try_for_each(|(e, (energy, grad))| {
                 let f = el.deformation_gradient(e, x);
                 let w = el.volumes()[e];
-                *energy = w * material.psi(f);
+                *energy = w * (material.psi(f) - rest);
                 let p = material.pk1(f).map_err(|u| Error::InvertedElement {
                     element: e,
                     det: u.det,
@@ -410,7 +451,7 @@ impl FemSystem {
             })?;
         let mut energy: f64 = self.element_energy.iter().sum();
         for v in 0..gradient.len() {
-            gradient[v] = -self.mass[v] * self.gravity;
+            gradient[v] = -self.external[v];
         }
         for (e, tet) in self.elements.tets().iter().enumerate() {
             for i in 0..4 {
