@@ -95,8 +95,8 @@ fn flat(v: &mut [DVec3]) -> &mut [f64] {
     bytemuck::cast_slice_mut(v)
 }
 
-fn converged(r: f64, r0: f64, tolerance: f64, absolute: f64) -> bool {
-    r <= absolute || r <= tolerance * r0
+fn converged(r: f64, reference: f64, tolerance: f64, absolute: f64) -> bool {
+    r <= absolute || r <= tolerance * reference
 }
 
 /// Backtracks from `x + direction` (in `trial`) until the Armijo condition holds, or,
@@ -191,6 +191,7 @@ impl Newton {
         system.zero_fixed(&mut self.gradient);
         check_finite("gradient", &self.gradient)?;
         let r0 = dot(&self.gradient, &self.gradient).sqrt();
+        let reference = r0.max(system.external_force_norm());
         let mut report = SolveReport {
             converged: false,
             iterations: 0,
@@ -199,7 +200,7 @@ impl Newton {
             energy,
         };
         let mut r = r0;
-        while !converged(r, r0, o.tolerance, o.absolute_tolerance) {
+        while !converged(r, reference, o.tolerance, o.absolute_tolerance) {
             if report.iterations >= o.max_iterations {
                 report.residual = r;
                 report.energy = energy;
@@ -248,7 +249,7 @@ impl Newton {
             r = dot(&self.gradient, &self.gradient).sqrt();
             report.iterations += 1;
         }
-        report.converged = converged(r, r0, o.tolerance, o.absolute_tolerance);
+        report.converged = converged(r, reference, o.tolerance, o.absolute_tolerance);
         report.residual = r;
         report.energy = energy;
         Ok(report)
@@ -426,6 +427,7 @@ impl Lbfgs {
         system.zero_fixed(&mut self.gradient);
         check_finite("gradient", &self.gradient)?;
         let r0 = dot(&self.gradient, &self.gradient).sqrt();
+        let reference = r0.max(system.external_force_norm());
         let mut r = r0;
         let mut report = SolveReport {
             converged: false,
@@ -434,7 +436,7 @@ impl Lbfgs {
             initial_residual: r0,
             energy,
         };
-        while !converged(r, r0, o.tolerance, o.absolute_tolerance) && report.iterations < o.max_iterations {
+        while !converged(r, reference, o.tolerance, o.absolute_tolerance) && report.iterations < o.max_iterations {
             self.two_loop(system)?;
             let mut slope = dot(&self.gradient, &self.direction);
             if !(slope < 0.0) {
@@ -491,7 +493,7 @@ impl Lbfgs {
             r = dot(&self.gradient, &self.gradient).sqrt();
             report.iterations += 1;
         }
-        report.converged = converged(r, r0, o.tolerance, o.absolute_tolerance);
+        report.converged = converged(r, reference, o.tolerance, o.absolute_tolerance);
         report.residual = r;
         report.energy = energy;
         Ok(report)

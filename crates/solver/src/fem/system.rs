@@ -298,6 +298,18 @@ impl FemSystem {
         &self.external
     }
 
+    /// Euclidean norm of the external forces on the free nodes (N): the force scale that
+    /// solver tolerances are relative to (with the initial residual).
+    pub fn external_force_norm(&self) -> f64 {
+        self.external
+            .iter()
+            .enumerate()
+            .filter(|(v, _)| !self.is_fixed[*v])
+            .map(|(_, f)| f.length_squared())
+            .sum::<f64>()
+            .sqrt()
+    }
+
     /// Sets nodal loads (N, one per node) in addition to gravity:
     /// `f_ext = m_v g + loads_v`.
     pub fn set_loads(&mut self, loads: &[DVec3]) -> Result<()> {
