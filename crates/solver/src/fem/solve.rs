@@ -320,6 +320,12 @@ impl Default for LbfgsOptions {
 #[derive(Debug)]
 pub struct Lbfgs {
     cholesky: SparseCholesky,
+    /// `H0` as assembled at rest, and the matrix refactored when the contact set changes.
+    base_values: Vec<f64>,
+    h0: nalgebra_sparse::CsrMatrix<f64>,
+    /// The nodes whose ground stiffness is in the current `H0`.
+    contact: Vec<bool>,
+    next_contact: Vec<bool>,
     s: Vec<Vec<DVec3>>,
     y: Vec<Vec<DVec3>>,
     rho: Vec<f64>,
@@ -353,10 +359,15 @@ impl Lbfgs {
         if options.regularization > 0.0 {
             system.shift_diagonal(options.regularization);
         }
-        let cholesky = SparseCholesky::with_options(system.hessian_matrix(), &CholeskyOptions::default())?;
+        let h0 = system.hessian_matrix().clone();
+        let cholesky = SparseCholesky::with_options(&h0, &CholeskyOptions::default())?;
         let m = options.history;
         Ok(Lbfgs {
             cholesky,
+            base_values: h0.values().to_vec(),
+            h0,
+            contact: vec![false; n],
+            next_contact: vec![false; n],
             s: vec![vec![DVec3::ZERO; n]; m],
             y: vec![vec![DVec3::ZERO; n]; m],
             rho: vec![0.0; m],
@@ -381,6 +392,31 @@ impl Lbfgs {
         self.options.max_iterations = max_iterations;
         self.options.tolerance = tolerance;
         self.options.absolute_tolerance = absolute_tolerance;
+    }
+
+    /// Refactors `H0` with the ground stiffness of the nodes in contact when that set
+    /// changed (see the module documentation).
+    fn update_contact(&mut self, system: &FemSystem, x: &[DVec3], inertia: Option<&Inertia>) -> Result<()> {
+        let Some(ground) = system.ground() else {
+            return Ok(());
+        };
+        for v in 0..x.len() {
+            let target_below = inertia.is_some_and(|i| i.target[v].y < ground.height);
+            self.next_contact[v] = !system.is_fixed(v) && (x[v].y < ground.height || target_below);
+        }
+        if self.next_contact == self.contact {
+            return Ok(());
+        }
+        std::mem::swap(&mut self.contact, &mut self.next_contact);
+        let diagonal = system.diagonal_indices();
+        let values = self.h0.values_mut();
+        values.copy_from_slice(&self.base_values);
+        for (v, &c) in self.contact.iter().enumerate() {
+            if c {
+                values[diagonal[3 * v + 1]] += ground.stiffness;
+            }
+        }
+        self.cholesky.refactor(&self.h0)
     }
 
     /// `direction = -H^-1 gradient` by the two-loop recursion.
@@ -422,6 +458,7 @@ impl Lbfgs {
         let m = self.s.len();
         self.stored = 0;
         system.apply_fixed(x);
+        self.update_contact(system, x, inertia)?;
         check_finite("positions", x)?;
         let mut energy = system.gradient(x, inertia, &mut self.gradient)?;
         system.zero_fixed(&mut self.gradient);
