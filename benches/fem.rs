@@ -11,7 +11,8 @@ use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_m
 use sinew::geometry::generate;
 use sinew::geometry::glam::{DQuat, DVec3};
 use sinew::solver::fem::{
-    FemParams, FemSystem, Fixed, Inertia, Lame, Lbfgs, LbfgsOptions, Material, Model, Newton, NewtonOptions,
+    FemParams, FemSystem, Fixed, Inertia, Lame, Lbfgs, LbfgsOptions, Material, Model, Newton,
+    NewtonOptions,
 };
 
 fn resolutions() -> Vec<[usize; 3]> {
@@ -34,7 +35,11 @@ fn setup(res: [usize; 3]) -> (FemSystem, Vec<DVec3>) {
         .filter(|(_, p)| p.x <= 1e-9)
         .map(|(vertex, &position)| Fixed { vertex, position })
         .collect();
-    let material = Material::new(Model::StableNeoHookean, Lame::from_young_poisson(1e5, 0.45).unwrap()).unwrap();
+    let material = Material::new(
+        Model::StableNeoHookean,
+        Lame::from_young_poisson(1e5, 0.45).unwrap(),
+    )
+    .unwrap();
     let params = FemParams {
         gravity: DVec3::new(0.0, -9.81, 0.0),
         ..FemParams::default()
@@ -56,13 +61,23 @@ fn setup(res: [usize; 3]) -> (FemSystem, Vec<DVec3>) {
 fn pools() -> Vec<(usize, rayon::ThreadPool)> {
     [1, 2]
         .into_iter()
-        .map(|n| (n, rayon::ThreadPoolBuilder::new().num_threads(n).build().unwrap()))
+        .map(|n| {
+            (
+                n,
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(n)
+                    .build()
+                    .unwrap(),
+            )
+        })
         .collect()
 }
 
 fn assembly(c: &mut Criterion) {
     let mut group = c.benchmark_group("fem_assembly");
-    group.measurement_time(Duration::from_secs(3)).sample_size(10);
+    group
+        .measurement_time(Duration::from_secs(3))
+        .sample_size(10);
     for res in resolutions() {
         let (mut sys, x) = setup(res);
         let tets = sys.elements().len();
@@ -85,7 +100,9 @@ fn assembly(c: &mut Criterion) {
 
 fn iterations(c: &mut Criterion) {
     let mut group = c.benchmark_group("fem_iteration");
-    group.measurement_time(Duration::from_secs(3)).sample_size(10);
+    group
+        .measurement_time(Duration::from_secs(3))
+        .sample_size(10);
     let dt = 0.01;
     for res in resolutions() {
         let (mut sys, x) = setup(res);
@@ -117,19 +134,30 @@ fn iterations(c: &mut Criterion) {
         };
         let mut state = rest.clone();
         for (threads, pool) in pools() {
-            group.bench_function(BenchmarkId::new(format!("newton_{threads}thr"), tets), |b| {
-                pool.install(|| {
-                    b.iter(|| {
-                        state.copy_from_slice(&rest);
-                        black_box(newton.minimize(&mut sys, &mut state, Some(&inertia)).unwrap())
+            group.bench_function(
+                BenchmarkId::new(format!("newton_{threads}thr"), tets),
+                |b| {
+                    pool.install(|| {
+                        b.iter(|| {
+                            state.copy_from_slice(&rest);
+                            black_box(
+                                newton
+                                    .minimize(&mut sys, &mut state, Some(&inertia))
+                                    .unwrap(),
+                            )
+                        })
                     })
-                })
-            });
+                },
+            );
             group.bench_function(BenchmarkId::new(format!("lbfgs_{threads}thr"), tets), |b| {
                 pool.install(|| {
                     b.iter(|| {
                         state.copy_from_slice(&rest);
-                        black_box(lbfgs.minimize(&mut sys, &mut state, Some(&inertia)).unwrap())
+                        black_box(
+                            lbfgs
+                                .minimize(&mut sys, &mut state, Some(&inertia))
+                                .unwrap(),
+                        )
                     })
                 })
             });

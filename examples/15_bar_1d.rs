@@ -11,7 +11,10 @@ use sinew::solver::fem::bar::{Bar, BarMaterial};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let (length, e, t) = (2.0, 2.0e5, 150.0);
-    println!("linear bar: L = {length} m, E = {e} Pa, t = {t} Pa, u(L) exact = {:.6e} m", t * length / e);
+    println!(
+        "linear bar: L = {length} m, E = {e} Pa, t = {t} Pa, u(L) exact = {:.6e} m",
+        t * length / e
+    );
     println!("{:>9} {:>16} {:>12}", "elements", "u(L)", "max |u - t X/E|");
     for n in [1, 2, 5, 10, 100, 1000] {
         let bar = Bar::uniform(length, n, BarMaterial::Linear { youngs_modulus: e })?;
@@ -27,9 +30,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
 
     let lame = Lame::from_young_poisson(1e4, 0.3)?;
     println!("\nnonlinear bars (20 elements): stretch from Newton vs the closed form P(s) = t");
-    println!("{:>12} {:>10} {:>14} {:>14} {:>10} {:>6}", "material", "t", "s (FEM)", "s (exact)", "|P(s) - t|", "iters");
+    println!(
+        "{:>12} {:>10} {:>14} {:>14} {:>10} {:>6}",
+        "material", "t", "s (FEM)", "s (exact)", "|P(s) - t|", "iters"
+    );
     for (name, material, t) in [
-        ("StVK", BarMaterial::Stvk { youngs_modulus: 1e4 }, 3e3),
+        (
+            "StVK",
+            BarMaterial::Stvk {
+                youngs_modulus: 1e4,
+            },
+            3e3,
+        ),
         ("Neo-Hookean", BarMaterial::NeoHookean { lame }, 4e3),
         ("Neo-Hookean", BarMaterial::NeoHookean { lame }, -2e3),
     ] {

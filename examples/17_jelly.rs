@@ -14,7 +14,11 @@ use sinew::solver::fem::{
     FemParams, FemSystem, Ground, Integrator, Lame, Material, Model, Simulation, SimulationOptions,
 };
 
-fn jelly(cells: usize, integrator: Integrator, tolerance: f64) -> Result<Simulation, Box<dyn std::error::Error>> {
+fn jelly(
+    cells: usize,
+    integrator: Integrator,
+    tolerance: f64,
+) -> Result<Simulation, Box<dyn std::error::Error>> {
     let mut mesh = generate::tet_box(DVec3::splat(0.2), [cells; 3])?;
     for p in mesh.positions_mut() {
         p.y += 0.05;
@@ -22,11 +26,17 @@ fn jelly(cells: usize, integrator: Integrator, tolerance: f64) -> Result<Simulat
     let params = FemParams {
         density: 1000.0,
         gravity: DVec3::new(0.0, -9.81, 0.0),
-        ground: Some(Ground { height: 0.0, stiffness: 1e4 }),
+        ground: Some(Ground {
+            height: 0.0,
+            stiffness: 1e4,
+        }),
     };
     let material = Material::new(Model::StableNeoHookean, Lame::from_young_poisson(1e5, 0.4)?)?;
     let sys = FemSystem::new(&mesh, material, &params, &[])?;
-    let mut options = SimulationOptions { dt: 0.01, ..SimulationOptions::default() };
+    let mut options = SimulationOptions {
+        dt: 0.01,
+        ..SimulationOptions::default()
+    };
     options.newton.tolerance = 0.0;
     options.newton.absolute_tolerance = tolerance;
     options.lbfgs.tolerance = 0.0;
@@ -45,7 +55,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         newton.system().node_count(),
         newton.system().elements().len()
     );
-    println!("{:>5} {:>10} {:>6} {:>9} {:>10} {:>6} {:>9} {:>9}", "frame", "newton ms", "iters", "residual", "lbfgs ms", "iters", "residual", "lowest y");
+    println!(
+        "{:>5} {:>10} {:>6} {:>9} {:>10} {:>6} {:>9} {:>9}",
+        "frame", "newton ms", "iters", "residual", "lbfgs ms", "iters", "residual", "lowest y"
+    );
     let (mut t_newton, mut t_lbfgs) = (0.0, 0.0);
     let frames = 40;
     for frame in 0..frames {
@@ -57,11 +70,20 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let tb = start.elapsed().as_secs_f64();
         t_newton += ta;
         t_lbfgs += tb;
-        let lowest = lbfgs.positions().iter().map(|p| p.y).fold(f64::INFINITY, f64::min);
+        let lowest = lbfgs
+            .positions()
+            .iter()
+            .map(|p| p.y)
+            .fold(f64::INFINITY, f64::min);
         if frame % 4 == 0 || frame == frames - 1 {
             println!(
                 "{frame:>5} {:>10.2} {:>6} {:>9.1e} {:>10.2} {:>6} {:>9.1e} {lowest:>9.4}",
-                1e3 * ta, a.iterations, a.residual, 1e3 * tb, b.iterations, b.residual
+                1e3 * ta,
+                a.iterations,
+                a.residual,
+                1e3 * tb,
+                b.iterations,
+                b.residual
             );
         }
         if !(a.converged && b.converged) {

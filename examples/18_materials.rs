@@ -17,7 +17,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .iter()
         .map(|&m| Material::linearizing_to(m, lame))
         .collect::<Result<_, _>>()?;
-    println!("P_11 (MPa) at F = diag(s, 1, 1); lambda + 2 mu = {:.4} MPa is the slope at s = 1", (lame.lambda + 2.0 * lame.mu) / 1e6);
+    println!(
+        "P_11 (MPa) at F = diag(s, 1, 1); lambda + 2 mu = {:.4} MPa is the slope at s = 1",
+        (lame.lambda + 2.0 * lame.mu) / 1e6
+    );
     print!("{:>6}", "s");
     for m in &materials {
         print!(" {:>14}", m.model().name());

@@ -44,20 +44,44 @@ fn static_beam_sags_and_writes_obj_and_stats() {
     let scene = dir.join("beam.json");
     std::fs::write(&scene, beam_scene("static").to_string()).unwrap();
     let (out, stats) = (dir.join("out.obj"), dir.join("stats.json"));
-    let result = simulate(&scene, 2, &["--out", out.to_str().unwrap(), "--stats", stats.to_str().unwrap()]);
-    assert!(result.status.success(), "{}", String::from_utf8_lossy(&result.stderr));
+    let result = simulate(
+        &scene,
+        2,
+        &[
+            "--out",
+            out.to_str().unwrap(),
+            "--stats",
+            stats.to_str().unwrap(),
+        ],
+    );
+    assert!(
+        result.status.success(),
+        "{}",
+        String::from_utf8_lossy(&result.stderr)
+    );
     let rest = generate::tet_box(DVec3::new(1.0, 0.1, 0.1), [10, 2, 2]).unwrap();
     let obj = io::obj::read(&out).unwrap();
-    assert_eq!(obj.vertex_count(), rest.vertex_count(), "every node, in node order");
+    assert_eq!(
+        obj.vertex_count(),
+        rest.vertex_count(),
+        "every node, in node order"
+    );
     assert_eq!(obj.triangles(), rest.boundary_triangles().as_slice());
     for (p, r) in obj.positions().iter().zip(rest.positions()) {
         if r.x <= 1e-6 {
             assert!((*p - *r).length() < 1e-12, "clamped node moved");
         }
     }
-    let tip = obj.positions().iter().zip(rest.positions()).filter(|(_, r)| r.x > 0.999).map(|(p, r)| p.y - r.y).sum::<f64>();
+    let tip = obj
+        .positions()
+        .iter()
+        .zip(rest.positions())
+        .filter(|(_, r)| r.x > 0.999)
+        .map(|(p, r)| p.y - r.y)
+        .sum::<f64>();
     assert!(tip < 0.0, "the free end sags");
-    let doc: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
+    let doc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
     let frames = doc["frames"].as_array().unwrap();
     assert_eq!(frames.len(), 2);
     for f in frames {
@@ -86,14 +110,34 @@ fn dynamic_integrators_write_one_obj_per_frame() {
         std::fs::write(&scene, doc.to_string()).unwrap();
         let frames = dir.join("frames");
         let stats = dir.join("stats.json");
-        let result = simulate(&scene, 3, &["--out-dir", frames.to_str().unwrap(), "--stats", stats.to_str().unwrap()]);
-        assert!(result.status.success(), "{integrator}: {}", String::from_utf8_lossy(&result.stderr));
+        let result = simulate(
+            &scene,
+            3,
+            &[
+                "--out-dir",
+                frames.to_str().unwrap(),
+                "--stats",
+                stats.to_str().unwrap(),
+            ],
+        );
+        assert!(
+            result.status.success(),
+            "{integrator}: {}",
+            String::from_utf8_lossy(&result.stderr)
+        );
         for k in 0..3 {
-            assert!(frames.join(format!("frame_{k:04}.obj")).exists(), "{integrator}: frame {k}");
+            assert!(
+                frames.join(format!("frame_{k:04}.obj")).exists(),
+                "{integrator}: frame {k}"
+            );
         }
-        let doc: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
+        let doc: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
         let last = &doc["frames"][2];
-        assert!(last["kinetic"].as_f64().unwrap() > 0.0, "{integrator}: it moves");
+        assert!(
+            last["kinetic"].as_f64().unwrap() > 0.0,
+            "{integrator}: it moves"
+        );
         assert!((last["time"].as_f64().unwrap() - 3.0 * doc_dt(integrator)).abs() < 1e-12);
     }
 }
@@ -119,7 +163,9 @@ fn tet_file_relative_to_the_scene_with_prescribed_offsets() {
     std::fs::create_dir_all(dir.join("meshes")).unwrap();
     std::fs::write(dir.join("meshes/cube.node"), node).unwrap();
     std::fs::write(dir.join("meshes/cube.ele"), ele).unwrap();
-    let top: Vec<usize> = (0..mesh.vertex_count()).filter(|&v| mesh.positions()[v].y > 0.199).collect();
+    let top: Vec<usize> = (0..mesh.vertex_count())
+        .filter(|&v| mesh.positions()[v].y > 0.199)
+        .collect();
     let scene = serde_json::json!({
         "object": {"tet_mesh": "meshes/cube.node"},
         "material": {"model": "neo-hookean", "lambda": 4e4, "mu": 2e4},
@@ -130,13 +176,19 @@ fn tet_file_relative_to_the_scene_with_prescribed_offsets() {
     std::fs::write(&path, scene.to_string()).unwrap();
     let out = dir.join("out.obj");
     let result = simulate(&path, 1, &["--out", out.to_str().unwrap()]);
-    assert!(result.status.success(), "{}", String::from_utf8_lossy(&result.stderr));
+    assert!(
+        result.status.success(),
+        "{}",
+        String::from_utf8_lossy(&result.stderr)
+    );
     let x = io::obj::read(&out).unwrap().positions().to_vec();
     for &v in &top {
         assert!((x[v] - (mesh.positions()[v] + DVec3::new(0.0, 0.02, 0.0))).length() < 1e-12);
     }
     // The middle layer is stretched upwards, by less than the top.
-    let mid = (0..x.len()).find(|&v| (mesh.positions()[v].y - 0.1).abs() < 1e-9).unwrap();
+    let mid = (0..x.len())
+        .find(|&v| (mesh.positions()[v].y - 0.1).abs() < 1e-9)
+        .unwrap();
     let dy = x[mid].y - mesh.positions()[mid].y;
     assert!(dy > 0.0 && dy < 0.02, "{dy}");
 }
@@ -145,12 +197,36 @@ fn tet_file_relative_to_the_scene_with_prescribed_offsets() {
 fn errors_name_the_scene_field() {
     let dir = scratch("errors");
     let cases: Vec<(&str, serde_json::Value, &str)> = vec![
-        ("nu", serde_json::json!({"material": {"youngs_modulus": 1e5, "poisson_ratio": 0.5}}), "material.poisson_ratio"),
-        ("young", serde_json::json!({"material": {"youngs_modulus": -1.0, "poisson_ratio": 0.3}}), "material.youngs_modulus"),
-        ("model", serde_json::json!({"material": {"model": "mooney-rivlin", "youngs_modulus": 1e5, "poisson_ratio": 0.3}}), "material.model"),
-        ("axis", serde_json::json!({"fixed": [{"vertices": [0]}, {"below": {"axis": "w", "value": 0.0}}]}), "fixed[1].below.axis"),
-        ("vertex", serde_json::json!({"fixed": [{"vertices": [0, 100000]}]}), "fixed[0].vertices[1]"),
-        ("integrator", serde_json::json!({"integrator": "rk4"}), "integrator"),
+        (
+            "nu",
+            serde_json::json!({"material": {"youngs_modulus": 1e5, "poisson_ratio": 0.5}}),
+            "material.poisson_ratio",
+        ),
+        (
+            "young",
+            serde_json::json!({"material": {"youngs_modulus": -1.0, "poisson_ratio": 0.3}}),
+            "material.youngs_modulus",
+        ),
+        (
+            "model",
+            serde_json::json!({"material": {"model": "mooney-rivlin", "youngs_modulus": 1e5, "poisson_ratio": 0.3}}),
+            "material.model",
+        ),
+        (
+            "axis",
+            serde_json::json!({"fixed": [{"vertices": [0]}, {"below": {"axis": "w", "value": 0.0}}]}),
+            "fixed[1].below.axis",
+        ),
+        (
+            "vertex",
+            serde_json::json!({"fixed": [{"vertices": [0, 100000]}]}),
+            "fixed[0].vertices[1]",
+        ),
+        (
+            "integrator",
+            serde_json::json!({"integrator": "rk4"}),
+            "integrator",
+        ),
         ("dt", serde_json::json!({"dt": -1.0}), "dt"),
     ];
     for (name, patch, expected) in cases {
@@ -163,7 +239,10 @@ fn errors_name_the_scene_field() {
         let result = simulate(&path, 1, &[]);
         assert!(!result.status.success(), "{name} should fail");
         let stderr = String::from_utf8_lossy(&result.stderr);
-        assert!(stderr.contains(expected), "{name}: expected `{expected}` in: {stderr}");
+        assert!(
+            stderr.contains(expected),
+            "{name}: expected `{expected}` in: {stderr}"
+        );
     }
 }
 
@@ -171,7 +250,11 @@ fn errors_name_the_scene_field() {
 #[test]
 fn inverted_rest_tet_is_named() {
     let dir = scratch("inverted");
-    std::fs::write(dir.join("bad.node"), "5 3 0 0\n0 0 0 0\n1 1 0 0\n2 0 1 0\n3 0 0 1\n4 1 1 1\n").unwrap();
+    std::fs::write(
+        dir.join("bad.node"),
+        "5 3 0 0\n0 0 0 0\n1 1 0 0\n2 0 1 0\n3 0 0 1\n4 1 1 1\n",
+    )
+    .unwrap();
     std::fs::write(dir.join("bad.ele"), "2 4 0\n0 0 1 2 3\n1 1 3 2 4\n").unwrap();
     let scene = serde_json::json!({
         "object": {"tet_mesh": "bad.node"},

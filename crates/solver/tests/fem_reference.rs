@@ -32,7 +32,8 @@ fn single_deformation_gradients_match_numpy() {
     let Some(path) = testdata::file("reference/fem_single_F.json") else {
         return;
     };
-    let doc: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    let doc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
     let lame = Lame::new(doc["lambda"].as_f64().unwrap(), doc["mu"].as_f64().unwrap()).unwrap();
     let scale = lame.lambda + lame.mu;
     let mut checked = 0;
@@ -56,8 +57,14 @@ fn single_deformation_gradients_match_numpy() {
             let p = m.pk1(f).unwrap();
             let psi_err = (psi - psi_ref).abs() / psi_ref.abs().max(1e-3 * scale);
             let p_err = frobenius(p - p_ref) / frobenius(p_ref).max(1e-3 * scale);
-            assert!(psi_err <= 1e-10, "{key} at {name}: psi {psi} vs {psi_ref} ({psi_err:.1e})");
-            assert!(p_err <= 1e-10, "{key} at {name}: P {p} vs {p_ref} ({p_err:.1e})");
+            assert!(
+                psi_err <= 1e-10,
+                "{key} at {name}: psi {psi} vs {psi_ref} ({psi_err:.1e})"
+            );
+            assert!(
+                p_err <= 1e-10,
+                "{key} at {name}: P {p} vs {p_ref} ({p_err:.1e})"
+            );
             checked += 1;
         }
     }
@@ -93,30 +100,48 @@ fn armadillo_energies_and_gradients_match_numpy() {
     let mesh = io::read_tet_mesh(&node).unwrap();
     let x = read_vectors(&deformed);
     assert_eq!(x.len(), mesh.vertex_count());
-    let doc: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(energies).unwrap()).unwrap();
-    let lame = Lame::from_young_poisson(doc["Y"].as_f64().unwrap(), doc["nu"].as_f64().unwrap()).unwrap();
+    let doc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(energies).unwrap()).unwrap();
+    let lame =
+        Lame::from_young_poisson(doc["Y"].as_f64().unwrap(), doc["nu"].as_f64().unwrap()).unwrap();
     assert!((lame.mu - doc["mu"].as_f64().unwrap()).abs() <= 1e-12 * lame.mu);
     assert!((lame.lambda - doc["lambda"].as_f64().unwrap()).abs() <= 1e-12 * lame.lambda);
     for (key, value) in doc["materials"].as_object().unwrap() {
         let model = Model::parse(key, "material").unwrap();
-        let mut sys = FemSystem::new(&mesh, Material::new(model, lame).unwrap(), &FemParams::default(), &[]).unwrap();
+        let mut sys = FemSystem::new(
+            &mesh,
+            Material::new(model, lame).unwrap(),
+            &FemParams::default(),
+            &[],
+        )
+        .unwrap();
         let volume: f64 = sys.elements().volumes().iter().sum();
         assert!((volume - doc["rest_volume"].as_f64().unwrap()).abs() <= 1e-12 * volume);
         let at_rest = sys.elastic_energy(mesh.positions()).unwrap();
         let rest_ref = value["energy_at_rest"].as_f64().unwrap();
-        assert!((at_rest - rest_ref).abs() <= 1e-9 * rest_ref.abs().max(1.0), "{key}: rest {at_rest} vs {rest_ref}");
+        assert!(
+            (at_rest - rest_ref).abs() <= 1e-9 * rest_ref.abs().max(1.0),
+            "{key}: rest {at_rest} vs {rest_ref}"
+        );
         let energy = sys.elastic_energy(&x).unwrap();
         let energy_ref = value["energy"].as_f64().unwrap();
         let rel = (energy - energy_ref).abs() / energy_ref.abs();
-        assert!(rel <= 1e-9, "{key}: energy {energy} vs {energy_ref} ({rel:.1e})");
+        assert!(
+            rel <= 1e-9,
+            "{key}: energy {energy} vs {energy_ref} ({rel:.1e})"
+        );
 
-        let gradient_file = testdata::file(&format!("reference/armadillo_4k_{key}_gradient.txt")).unwrap();
+        let gradient_file =
+            testdata::file(&format!("reference/armadillo_4k_{key}_gradient.txt")).unwrap();
         let g_ref = read_vectors(&gradient_file);
         let mut g = vec![DVec3::ZERO; x.len()];
         sys.gradient(&x, None, &mut g).unwrap();
         let norm: f64 = g.iter().map(|v| v.length_squared()).sum::<f64>().sqrt();
         let norm_ref = value["gradient_norm"].as_f64().unwrap();
-        assert!((norm - norm_ref).abs() <= 1e-9 * norm_ref, "{key}: |g| {norm} vs {norm_ref}");
+        assert!(
+            (norm - norm_ref).abs() <= 1e-9 * norm_ref,
+            "{key}: |g| {norm} vs {norm_ref}"
+        );
         let largest = g_ref.iter().map(|v| v.length()).fold(0.0, f64::max);
         let worst = g
             .iter()
@@ -124,7 +149,9 @@ fn armadillo_energies_and_gradients_match_numpy() {
             .map(|(a, b)| (*a - *b).length())
             .fold(0.0, f64::max)
             / largest;
-        println!("{key}: energy rel. error {rel:.1e}, worst node gradient error {worst:.1e} (of the largest)");
+        println!(
+            "{key}: energy rel. error {rel:.1e}, worst node gradient error {worst:.1e} (of the largest)"
+        );
         assert!(worst <= 1e-9, "{key}: node gradient error {worst:.1e}");
     }
 }

@@ -6,14 +6,20 @@ use glam::DVec3;
 use sinew_geometry::generate;
 use sinew_solver::Error;
 use sinew_solver::fem::{
-    FemParams, FemSystem, Fixed, Ground, Integrator, Lame, Material, Model, Newton, NewtonOptions, Simulation,
-    SimulationOptions,
+    FemParams, FemSystem, Fixed, Ground, Integrator, Lame, Material, Model, Newton, NewtonOptions,
+    Simulation, SimulationOptions,
 };
 
 /// Tip deflection of a clamped linear-elastic beam `[0, L] x [0, h] x [0, h]` (clamped
 /// at `x = 0`) under a total downward tip load `p` spread evenly over the nodes of the
 /// end face, by one static Newton solve.
-fn cantilever_tip_deflection(length: f64, height: f64, resolution: [usize; 3], youngs: f64, p: f64) -> f64 {
+fn cantilever_tip_deflection(
+    length: f64,
+    height: f64,
+    resolution: [usize; 3],
+    youngs: f64,
+    p: f64,
+) -> f64 {
     let mesh = generate::tet_box(DVec3::new(length, height, height), resolution).unwrap();
     // nu = 0: no Poisson coupling at the clamp, so Euler-Bernoulli applies as is.
     let lame = Lame::from_young_poisson(youngs, 0.0).unwrap();
@@ -24,8 +30,16 @@ fn cantilever_tip_deflection(length: f64, height: f64, resolution: [usize; 3], y
         .filter(|(_, x)| x.x <= 1e-9)
         .map(|(vertex, &position)| Fixed { vertex, position })
         .collect();
-    let mut sys = FemSystem::new(&mesh, Material::new(Model::Linear, lame).unwrap(), &FemParams::default(), &fixed).unwrap();
-    let tip: Vec<usize> = (0..mesh.vertex_count()).filter(|&v| mesh.positions()[v].x >= length - 1e-9).collect();
+    let mut sys = FemSystem::new(
+        &mesh,
+        Material::new(Model::Linear, lame).unwrap(),
+        &FemParams::default(),
+        &fixed,
+    )
+    .unwrap();
+    let tip: Vec<usize> = (0..mesh.vertex_count())
+        .filter(|&v| mesh.positions()[v].x >= length - 1e-9)
+        .collect();
     let mut loads = vec![DVec3::ZERO; mesh.vertex_count()];
     for &v in &tip {
         loads[v] = DVec3::new(0.0, -p / tip.len() as f64, 0.0);
@@ -43,7 +57,10 @@ fn cantilever_tip_deflection(length: f64, height: f64, resolution: [usize; 3], y
     assert!(report.converged, "{report:?}");
     // Linear elasticity is quadratic: Newton's first step is the answer (later ones refine rounding).
     assert!(report.iterations <= 3, "{report:?}");
-    tip.iter().map(|&v| mesh.positions()[v].y - x[v].y).sum::<f64>() / tip.len() as f64
+    tip.iter()
+        .map(|&v| mesh.positions()[v].y - x[v].y)
+        .sum::<f64>()
+        / tip.len() as f64
 }
 
 /// Euler-Bernoulli `P L^3 / (3 E I)`, `I = h^4 / 12`, on a refinement sequence of a
@@ -61,11 +78,21 @@ fn cantilever_converges_to_euler_bernoulli() {
     for (along, across, deep) in [(25, 5, 2), (50, 10, 2), (100, 20, 2)] {
         let d = cantilever_tip_deflection(length, height, [along, across, deep], youngs, p);
         let error = (d - exact).abs() / exact;
-        println!("{along} x {across} x {deep}: tip deflection {d:.6e}, Euler-Bernoulli {exact:.6e}, error {:.2}%", 100.0 * error);
+        println!(
+            "{along} x {across} x {deep}: tip deflection {d:.6e}, Euler-Bernoulli {exact:.6e}, error {:.2}%",
+            100.0 * error
+        );
         errors.push(error);
     }
-    assert!(errors.windows(2).all(|w| w[1] < w[0]), "error does not shrink: {errors:?}");
-    assert!(*errors.last().unwrap() < 0.02, "finest error {:.2}%", 100.0 * errors.last().unwrap());
+    assert!(
+        errors.windows(2).all(|w| w[1] < w[0]),
+        "error does not shrink: {errors:?}"
+    );
+    assert!(
+        *errors.last().unwrap() < 0.02,
+        "finest error {:.2}%",
+        100.0 * errors.last().unwrap()
+    );
 }
 
 /// A box reflected through the plane y = 0 (every tet inverted, det F = -1) relaxes back
@@ -85,7 +112,11 @@ fn stable_neo_hookean_recovers_a_reflected_mesh() {
         .collect();
     let material = Material::new(Model::StableNeoHookean, lame).unwrap();
     let mut sys = FemSystem::new(&mesh, material, &FemParams::default(), &fixed).unwrap();
-    let mut x: Vec<DVec3> = mesh.positions().iter().map(|p| DVec3::new(p.x, -p.y, p.z)).collect();
+    let mut x: Vec<DVec3> = mesh
+        .positions()
+        .iter()
+        .map(|p| DVec3::new(p.x, -p.y, p.z))
+        .collect();
     let before = sys.strain_stats(&x).unwrap();
     assert_eq!(before.inverted, mesh.tet_count());
     let mut newton = Newton::new(
@@ -115,8 +146,13 @@ fn stable_neo_hookean_recovers_a_reflected_mesh() {
 fn neo_hookean_reports_an_inverted_element() {
     let mesh = generate::tet_box(DVec3::ONE, [1, 1, 1]).unwrap();
     let lame = Lame::from_young_poisson(1e4, 0.3).unwrap();
-    let mut sys =
-        FemSystem::new(&mesh, Material::new(Model::NeoHookean, lame).unwrap(), &FemParams::default(), &[]).unwrap();
+    let mut sys = FemSystem::new(
+        &mesh,
+        Material::new(Model::NeoHookean, lame).unwrap(),
+        &FemParams::default(),
+        &[],
+    )
+    .unwrap();
     let mut x = mesh.positions().to_vec();
     x[0] = DVec3::new(2.0, 2.0, 2.0);
     let energy = sys.objective(&x, None).unwrap();
@@ -142,7 +178,13 @@ fn jelly(integrator: Integrator, tolerance: f64) -> Simulation {
             stiffness: 1e4,
         }),
     };
-    let sys = FemSystem::new(&mesh, Material::new(Model::StableNeoHookean, lame).unwrap(), &params, &[]).unwrap();
+    let sys = FemSystem::new(
+        &mesh,
+        Material::new(Model::StableNeoHookean, lame).unwrap(),
+        &params,
+        &[],
+    )
+    .unwrap();
     let mut options = SimulationOptions {
         dt: 1.0 / 100.0,
         ..SimulationOptions::default()
@@ -165,8 +207,14 @@ fn lbfgs_reaches_the_newton_residual_on_the_jelly() {
     for frame in 0..15 {
         let a = newton.step().unwrap();
         let b = lbfgs.step().unwrap();
-        println!("frame {frame}: newton {} its {:.1e}, lbfgs {} its {:.1e}", a.iterations, a.residual, b.iterations, b.residual);
-        assert!(a.converged && b.converged, "frame {frame}: newton {a:?}, lbfgs {b:?}");
+        println!(
+            "frame {frame}: newton {} its {:.1e}, lbfgs {} its {:.1e}",
+            a.iterations, a.residual, b.iterations, b.residual
+        );
+        assert!(
+            a.converged && b.converged,
+            "frame {frame}: newton {a:?}, lbfgs {b:?}"
+        );
         assert!(b.residual <= tolerance);
     }
     let worst = newton
@@ -177,9 +225,20 @@ fn lbfgs_reaches_the_newton_residual_on_the_jelly() {
         .fold(0.0, f64::max);
     assert!(worst < 1e-6, "trajectories differ by {worst}");
     // It fell and touched the ground, and nothing inverted.
-    let lowest = newton.positions().iter().map(|p| p.y).fold(f64::INFINITY, f64::min);
+    let lowest = newton
+        .positions()
+        .iter()
+        .map(|p| p.y)
+        .fold(f64::INFINITY, f64::min);
     assert!(lowest < 0.01, "lowest node at {lowest}");
-    assert_eq!(newton.system().strain_stats(newton.positions()).unwrap().inverted, 0);
+    assert_eq!(
+        newton
+            .system()
+            .strain_stats(newton.positions())
+            .unwrap()
+            .inverted,
+        0
+    );
 }
 
 /// Symplectic Euler of a free falling body (no ground, no elastic forces at rest):
@@ -192,7 +251,13 @@ fn symplectic_euler_free_fall() {
         gravity: DVec3::new(0.0, -9.81, 0.0),
         ..FemParams::default()
     };
-    let sys = FemSystem::new(&mesh, Material::new(Model::StableNeoHookean, lame).unwrap(), &params, &[]).unwrap();
+    let sys = FemSystem::new(
+        &mesh,
+        Material::new(Model::StableNeoHookean, lame).unwrap(),
+        &params,
+        &[],
+    )
+    .unwrap();
     let h = 1e-3;
     let mut sim = Simulation::new(
         sys,
@@ -209,6 +274,10 @@ fn symplectic_euler_free_fall() {
     }
     let drop = h * h * 9.81 * (n * (n + 1)) as f64 / 2.0;
     for (p, rest) in sim.positions().iter().zip(mesh.positions()) {
-        assert!((rest.y - p.y - drop).abs() < 1e-9, "{} vs {drop}", rest.y - p.y);
+        assert!(
+            (rest.y - p.y - drop).abs() < 1e-9,
+            "{} vs {drop}",
+            rest.y - p.y
+        );
     }
 }

@@ -40,7 +40,8 @@ use sinew::geometry::glam::DVec3;
 use sinew::geometry::{TetMesh, TriMesh, generate, io};
 use sinew::solver::Error as SolverError;
 use sinew::solver::fem::{
-    FemParams, FemSystem, Fixed, Ground, Integrator, Lame, Material, Model, Simulation, SimulationOptions,
+    FemParams, FemSystem, Fixed, Ground, Integrator, Lame, Material, Model, Simulation,
+    SimulationOptions,
 };
 
 use crate::Failure;
@@ -51,7 +52,8 @@ fn field_error(field: &str, message: impl std::fmt::Display) -> Failure {
 }
 
 fn number(v: &Value, field: &str) -> Result<f64, Failure> {
-    v.as_f64().ok_or_else(|| field_error(field, "expected a number"))
+    v.as_f64()
+        .ok_or_else(|| field_error(field, "expected a number"))
 }
 
 fn optional_number(parent: &Value, key: &str, field: &str, default: f64) -> Result<f64, Failure> {
@@ -90,11 +92,12 @@ fn load_mesh(run: &Run) -> Result<TetMesh, Failure> {
             .ok_or_else(|| field_error("object.beam.resolution", "expected three cell counts"))?;
         let mut r = [0usize; 3];
         for (k, v) in res.iter().enumerate() {
-            r[k] = v
-                .as_u64()
-                .filter(|&n| n >= 1)
-                .ok_or_else(|| field_error(&format!("object.beam.resolution[{k}]"), "expected a positive integer"))?
-                as usize;
+            r[k] = v.as_u64().filter(|&n| n >= 1).ok_or_else(|| {
+                field_error(
+                    &format!("object.beam.resolution[{k}]"),
+                    "expected a positive integer",
+                )
+            })? as usize;
         }
         return generate::tet_box(size, r).map_err(|e| field_error("object.beam", e));
     }
@@ -104,7 +107,9 @@ fn load_mesh(run: &Run) -> Result<TetMesh, Failure> {
 /// Prefixes a library error about a parameter with its scene field.
 fn material_error(e: SolverError) -> Failure {
     match e {
-        SolverError::InvalidParameter { name, message } => field_error(&format!("material.{name}"), message),
+        SolverError::InvalidParameter { name, message } => {
+            field_error(&format!("material.{name}"), message)
+        }
         SolverError::UnknownMaterial { .. } => field_error("material.model", e),
         other => other.into(),
     }
@@ -118,7 +123,9 @@ fn load_material(scene: &Value) -> Result<(Material, f64, f64), Failure> {
     let model = match m.get("model") {
         None => Model::StableNeoHookean,
         Some(v) => {
-            let name = v.as_str().ok_or_else(|| field_error("material.model", "expected a name"))?;
+            let name = v
+                .as_str()
+                .ok_or_else(|| field_error("material.model", "expected a name"))?;
             Model::parse(name, "material.model").map_err(material_error)?
         }
     };
@@ -149,7 +156,10 @@ fn load_material(scene: &Value) -> Result<(Material, f64, f64), Failure> {
     .map_err(material_error)?;
     let density = optional_number(m, "density", "material.density", 1000.0)?;
     if !(density.is_finite() && density > 0.0) {
-        return Err(field_error("material.density", format!("must be positive, got {density}")));
+        return Err(field_error(
+            "material.density",
+            format!("must be positive, got {density}"),
+        ));
     }
     Ok((material, density, lame.youngs_modulus()))
 }
@@ -173,7 +183,9 @@ fn load_fixed(scene: &Value, mesh: &TetMesh) -> Result<Vec<Fixed>, Failure> {
         };
         if let Some(vertices) = set.get("vertices") {
             let field = format!("fixed[{k}].vertices");
-            let vertices = vertices.as_array().ok_or_else(|| field_error(&field, "expected an array of vertex indices"))?;
+            let vertices = vertices
+                .as_array()
+                .ok_or_else(|| field_error(&field, "expected an array of vertex indices"))?;
             let offset = match set.get("offset") {
                 Some(o) => vec3(o, &format!("fixed[{k}].offset"))?,
                 None => DVec3::ZERO,
@@ -184,7 +196,10 @@ fn load_fixed(scene: &Value, mesh: &TetMesh) -> Result<Vec<Fixed>, Failure> {
                     .map(|v| v as usize)
                     .filter(|&v| v < rest.len())
                     .ok_or_else(|| {
-                        field_error(&format!("{field}[{i}]"), format!("expected a vertex index below {}", rest.len()))
+                        field_error(
+                            &format!("{field}[{i}]"),
+                            format!("expected a vertex index below {}", rest.len()),
+                        )
                     })?;
                 push(v, rest[v] + offset);
             }
@@ -203,7 +218,10 @@ fn load_fixed(scene: &Value, mesh: &TetMesh) -> Result<Vec<Fixed>, Failure> {
                 }
             }
         } else {
-            return Err(field_error(&format!("fixed[{k}]"), "expected `vertices` or `below`"));
+            return Err(field_error(
+                &format!("fixed[{k}]"),
+                "expected `vertices` or `below`",
+            ));
         }
     }
     Ok(fixed)
@@ -235,13 +253,20 @@ pub fn run(run: &Run) -> Result<(), Failure> {
         None => None,
         Some(g) => Some(Ground {
             height: number(&g["height"], "ground.height")?,
-            stiffness: optional_number(g, "stiffness", "ground.stiffness", 10.0 * youngs * mean_edge_length(&mesh))?,
+            stiffness: optional_number(
+                g,
+                "stiffness",
+                "ground.stiffness",
+                10.0 * youngs * mean_edge_length(&mesh),
+            )?,
         }),
     };
     let integrator = match scene.get("integrator") {
         None => Integrator::ImplicitEuler,
         Some(v) => {
-            let name = v.as_str().ok_or_else(|| field_error("integrator", "expected a name"))?;
+            let name = v
+                .as_str()
+                .ok_or_else(|| field_error("integrator", "expected a name"))?;
             Integrator::parse(name, "integrator").map_err(|e| field_error("integrator", e))?
         }
     };
@@ -249,7 +274,12 @@ pub fn run(run: &Run) -> Result<(), Failure> {
     let tolerance = optional_number(scene, "tolerance", "tolerance", 1e-8)?;
     let iterations = match scene.get("iterations") {
         None => None,
-        Some(v) => Some(v.as_u64().filter(|&n| n >= 1).ok_or_else(|| field_error("iterations", "expected a positive integer"))? as usize),
+        Some(v) => Some(
+            v.as_u64()
+                .filter(|&n| n >= 1)
+                .ok_or_else(|| field_error("iterations", "expected a positive integer"))?
+                as usize,
+        ),
     };
     let damping = optional_number(scene, "damping", "damping", 0.0)?;
     if !(tolerance.is_finite() && tolerance >= 0.0) {
@@ -309,7 +339,11 @@ pub fn run(run: &Run) -> Result<(), Failure> {
             "inverted": strain.inverted,
         }));
         if let Some(dir) = &args.out_dir {
-            write_obj(&dir.join(format!("frame_{frame:04}.obj")), sim.positions(), &faces)?;
+            write_obj(
+                &dir.join(format!("frame_{frame:04}.obj")),
+                sim.positions(),
+                &faces,
+            )?;
         }
         progress.inc(1);
     }
@@ -319,7 +353,8 @@ pub fn run(run: &Run) -> Result<(), Failure> {
     }
     if let Some(stats) = &args.stats {
         let doc = serde_json::json!({ "frames": frames });
-        std::fs::write(stats, serde_json::to_string_pretty(&doc)?).map_err(|e| format!("{}: {e}", stats.display()))?;
+        std::fs::write(stats, serde_json::to_string_pretty(&doc)?)
+            .map_err(|e| format!("{}: {e}", stats.display()))?;
     }
     Ok(())
 }

@@ -129,21 +129,41 @@ impl Bar {
     /// A bar of `elements` equal elements on `[0, length]`.
     pub fn uniform(length: f64, elements: usize, material: BarMaterial) -> Result<Self> {
         if !(length.is_finite() && length > 0.0) {
-            return Err(Error::invalid_parameter("length", "the bar length must be positive"));
+            return Err(Error::invalid_parameter(
+                "length",
+                "the bar length must be positive",
+            ));
         }
         if elements == 0 {
-            return Err(Error::invalid_parameter("elements", "the bar needs at least one element"));
+            return Err(Error::invalid_parameter(
+                "elements",
+                "the bar needs at least one element",
+            ));
         }
-        Self::with_nodes((0..=elements).map(|i| length * i as f64 / elements as f64).collect(), material)
+        Self::with_nodes(
+            (0..=elements)
+                .map(|i| length * i as f64 / elements as f64)
+                .collect(),
+            material,
+        )
     }
 
     /// A bar on the given rest nodes (strictly increasing, starting at 0).
     pub fn with_nodes(nodes: Vec<f64>, material: BarMaterial) -> Result<Self> {
         if nodes.len() < 2 || nodes[0] != 0.0 {
-            return Err(Error::invalid_parameter("nodes", "at least two nodes, the first at 0"));
+            return Err(Error::invalid_parameter(
+                "nodes",
+                "at least two nodes, the first at 0",
+            ));
         }
-        if let Some(e) = nodes.windows(2).position(|w| !(w[1] > w[0] && w[1].is_finite())) {
-            return Err(Error::invalid_parameter("nodes", format!("element {e} has non-positive length")));
+        if let Some(e) = nodes
+            .windows(2)
+            .position(|w| !(w[1] > w[0] && w[1].is_finite()))
+        {
+            return Err(Error::invalid_parameter(
+                "nodes",
+                format!("element {e} has non-positive length"),
+            ));
         }
         Ok(Bar { nodes, material })
     }
@@ -252,9 +272,16 @@ impl Bar {
             iterations += 1;
         }
         if x.iter().any(|v| !v.is_finite()) {
-            return Err(Error::NonFiniteState { what: "bar positions", node: 0 });
+            return Err(Error::NonFiniteState {
+                what: "bar positions",
+                node: 0,
+            });
         }
-        let displacements = x.iter().zip(&self.nodes).map(|(x, rest)| x - rest).collect();
+        let displacements = x
+            .iter()
+            .zip(&self.nodes)
+            .map(|(x, rest)| x - rest)
+            .collect();
         Ok(BarSolution {
             positions: x,
             displacements,

@@ -106,21 +106,35 @@ pub struct Simulation {
 impl Simulation {
     /// A simulation starting at rest in the rest shape (fixed nodes at their prescribed
     /// positions). Errors name `dt` or `damping`.
-    pub fn new(mut system: FemSystem, integrator: Integrator, options: SimulationOptions) -> Result<Self> {
+    pub fn new(
+        mut system: FemSystem,
+        integrator: Integrator,
+        options: SimulationOptions,
+    ) -> Result<Self> {
         if !(options.dt.is_finite() && options.dt > 0.0) {
-            return Err(Error::invalid_parameter("dt", format!("the time step must be positive, got {}", options.dt)));
+            return Err(Error::invalid_parameter(
+                "dt",
+                format!("the time step must be positive, got {}", options.dt),
+            ));
         }
         if !(options.damping.is_finite() && options.damping >= 0.0) {
-            return Err(Error::invalid_parameter("damping", "damping must be finite and non-negative"));
+            return Err(Error::invalid_parameter(
+                "damping",
+                "damping must be finite and non-negative",
+            ));
         }
         let n = system.node_count();
         let weight = 1.0 / (options.dt * options.dt) + options.damping / options.dt;
         let newton = match integrator {
-            Integrator::Static | Integrator::ImplicitEuler => Some(Newton::new(&system, options.newton)?),
+            Integrator::Static | Integrator::ImplicitEuler => {
+                Some(Newton::new(&system, options.newton)?)
+            }
             _ => None,
         };
         let lbfgs = match integrator {
-            Integrator::ImplicitEulerLbfgs => Some(Lbfgs::new(&mut system, Some(weight), options.lbfgs)?),
+            Integrator::ImplicitEulerLbfgs => {
+                Some(Lbfgs::new(&mut system, Some(weight), options.lbfgs)?)
+            }
             _ => None,
         };
         let mut positions = system.rest_positions().to_vec();
@@ -211,7 +225,10 @@ impl Simulation {
         let a = self.options.damping;
         let report = match self.integrator {
             Integrator::Static => {
-                let newton = self.newton.as_mut().ok_or_else(|| Error::LinearAlgebra("no Newton solver".into()))?;
+                let newton = self
+                    .newton
+                    .as_mut()
+                    .ok_or_else(|| Error::LinearAlgebra("no Newton solver".into()))?;
                 let r = newton.minimize(&mut self.system, &mut self.positions, None)?;
                 self.velocities.fill(DVec3::ZERO);
                 r
@@ -249,14 +266,17 @@ impl Simulation {
                 r
             }
             Integrator::SymplecticEuler => {
-                let energy = self.system.gradient(&self.positions, None, &mut self.force)?;
+                let energy = self
+                    .system
+                    .gradient(&self.positions, None, &mut self.force)?;
                 let masses = self.system.masses();
                 for v in 0..self.positions.len() {
                     if self.system.is_fixed(v) || masses[v] <= 0.0 {
                         self.velocities[v] = DVec3::ZERO;
                         continue;
                     }
-                    self.velocities[v] = (self.velocities[v] - h * self.force[v] / masses[v]) / (1.0 + a * h);
+                    self.velocities[v] =
+                        (self.velocities[v] - h * self.force[v] / masses[v]) / (1.0 + a * h);
                     self.positions[v] += h * self.velocities[v];
                 }
                 self.system.apply_fixed(&mut self.positions);
@@ -269,7 +289,10 @@ impl Simulation {
                 }
             }
         };
-        for (what, values) in [("positions", &self.positions), ("velocities", &self.velocities)] {
+        for (what, values) in [
+            ("positions", &self.positions),
+            ("velocities", &self.velocities),
+        ] {
             if let Some(node) = values.iter().position(|p| !p.is_finite()) {
                 return Err(Error::NonFiniteState { what, node });
             }

@@ -153,7 +153,8 @@ impl Hyperelastic for LinearElastic {
     }
     fn pk1(&self, f: DMat3) -> Result<DMat3, Undefined> {
         let eps = (f + f.transpose()) * 0.5 - DMat3::IDENTITY;
-        Ok(eps * (2.0 * self.lame.mu) + DMat3::from_diagonal(DVec3::splat(self.lame.lambda * trace(eps))))
+        Ok(eps * (2.0 * self.lame.mu)
+            + DMat3::from_diagonal(DVec3::splat(self.lame.lambda * trace(eps))))
     }
     fn dpdf(&self, _f: DMat3) -> Result<Mat9, Undefined> {
         let Lame { lambda, mu } = self.lame;
@@ -280,7 +281,8 @@ impl Hyperelastic for NeoHookean {
         }
         let log_j = j.ln();
         let ic = ddot(f, f);
-        0.5 * self.lame.mu * (ic - 3.0) - self.lame.mu * log_j + 0.5 * self.lame.lambda * log_j * log_j
+        0.5 * self.lame.mu * (ic - 3.0) - self.lame.mu * log_j
+            + 0.5 * self.lame.lambda * log_j * log_j
     }
     fn pk1(&self, f: DMat3) -> Result<DMat3, Undefined> {
         let j = f.determinant();
@@ -299,7 +301,9 @@ impl Hyperelastic for NeoHookean {
         let f_inv_t = cofactor(f) * (1.0 / j);
         let c = mu - lambda * j.ln();
         Ok(tangent_from(|df| {
-            df * mu + f_inv_t * df.transpose() * f_inv_t * c + f_inv_t * (lambda * ddot(f_inv_t, df))
+            df * mu
+                + f_inv_t * df.transpose() * f_inv_t * c
+                + f_inv_t * (lambda * ddot(f_inv_t, df))
         }))
     }
     fn modulus_scale(&self) -> f64 {
@@ -326,7 +330,10 @@ impl StableNeoHookean {
         if !(lame.lambda > 0.0) {
             return Err(Error::invalid_parameter(
                 "lambda",
-                format!("Stable Neo-Hookean needs lambda > 0 (poisson_ratio > 0), got {}", lame.lambda),
+                format!(
+                    "Stable Neo-Hookean needs lambda > 0 (poisson_ratio > 0), got {}",
+                    lame.lambda
+                ),
             ));
         }
         Ok(StableNeoHookean {
@@ -384,7 +391,10 @@ impl StableNeoHookeanSimple {
         if !(lame.lambda > 0.0) {
             return Err(Error::invalid_parameter(
                 "lambda",
-                format!("Stable Neo-Hookean needs lambda > 0 (poisson_ratio > 0), got {}", lame.lambda),
+                format!(
+                    "Stable Neo-Hookean needs lambda > 0 (poisson_ratio > 0), got {}",
+                    lame.lambda
+                ),
             ));
         }
         Ok(StableNeoHookeanSimple {

@@ -72,7 +72,9 @@ impl Lame {
         if !(lambda.is_finite() && lambda + 2.0 * mu / 3.0 > 0.0) {
             return Err(Error::invalid_parameter(
                 "lambda",
-                format!("the bulk modulus lambda + 2 mu / 3 must be positive, got lambda = {lambda}"),
+                format!(
+                    "the bulk modulus lambda + 2 mu / 3 must be positive, got lambda = {lambda}"
+                ),
             ));
         }
         Ok(Lame { lambda, mu })
@@ -200,7 +202,10 @@ mod tests {
                 other => panic!("({e}, {nu}) gave {other:?}"),
             }
         }
-        assert!(matches!(Lame::new(1.0, 0.0), Err(Error::InvalidParameter { name: "mu", .. })));
+        assert!(matches!(
+            Lame::new(1.0, 0.0),
+            Err(Error::InvalidParameter { name: "mu", .. })
+        ));
     }
 
     #[test]
@@ -208,7 +213,10 @@ mod tests {
         for m in Model::ALL {
             assert_eq!(Model::parse(m.name(), "model").unwrap(), m);
         }
-        assert_eq!(Model::parse("Stable_Neo_Hookean", "m").unwrap(), Model::StableNeoHookean);
+        assert_eq!(
+            Model::parse("Stable_Neo_Hookean", "m").unwrap(),
+            Model::StableNeoHookean
+        );
         let e = Model::parse("mooney", "material.model").unwrap_err();
         assert!(e.to_string().contains("material.model"), "{e}");
         assert!(e.to_string().contains("mooney"), "{e}");

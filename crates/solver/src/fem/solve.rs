@@ -165,7 +165,8 @@ impl Newton {
     /// and allocates the work vectors.
     pub fn new(system: &FemSystem, options: NewtonOptions) -> Result<Self> {
         let n = system.node_count();
-        let cholesky = SparseCholesky::analyse(system.hessian_matrix(), &CholeskyOptions::default())?;
+        let cholesky =
+            SparseCholesky::analyse(system.hessian_matrix(), &CholeskyOptions::default())?;
         Ok(Newton {
             cholesky,
             gradient: vec![DVec3::ZERO; n],
@@ -214,7 +215,8 @@ impl Newton {
             for (d, g) in self.direction.iter_mut().zip(&self.gradient) {
                 *d = -*g;
             }
-            self.cholesky.solve_vector_in_place(flat(&mut self.direction))?;
+            self.cholesky
+                .solve_vector_in_place(flat(&mut self.direction))?;
             system.zero_fixed(&mut self.direction);
             let mut slope = dot(&self.gradient, &self.direction);
             if !(slope < 0.0) {
@@ -272,7 +274,11 @@ impl Newton {
             match self.cholesky.refactor(system.hessian_matrix()) {
                 Ok(()) => return Ok(()),
                 Err(Error::NotPositiveDefinite { .. }) => {
-                    let next = if shift == 0.0 { 1e-8 * scale } else { shift * 10.0 };
+                    let next = if shift == 0.0 {
+                        1e-8 * scale
+                    } else {
+                        shift * 10.0
+                    };
                     system.shift_diagonal(next - shift);
                     shift = next;
                 }
@@ -345,9 +351,16 @@ impl Lbfgs {
     /// weight `inertia_weight` (`1/h^2` for implicit Euler, `None` for a static solve).
     /// The weight is fixed for the life of the solver (a changed time step needs a new
     /// one).
-    pub fn new(system: &mut FemSystem, inertia_weight: Option<f64>, options: LbfgsOptions) -> Result<Self> {
+    pub fn new(
+        system: &mut FemSystem,
+        inertia_weight: Option<f64>,
+        options: LbfgsOptions,
+    ) -> Result<Self> {
         if options.history == 0 {
-            return Err(Error::invalid_parameter("history", "L-BFGS needs at least one correction pair"));
+            return Err(Error::invalid_parameter(
+                "history",
+                "L-BFGS needs at least one correction pair",
+            ));
         }
         let n = system.node_count();
         let rest = system.rest_positions().to_vec();
@@ -388,7 +401,12 @@ impl Lbfgs {
     }
 
     /// Changes the iteration limit and tolerances (the history size and `H0` stay).
-    pub fn set_tolerances(&mut self, max_iterations: usize, tolerance: f64, absolute_tolerance: f64) {
+    pub fn set_tolerances(
+        &mut self,
+        max_iterations: usize,
+        tolerance: f64,
+        absolute_tolerance: f64,
+    ) {
         self.options.max_iterations = max_iterations;
         self.options.tolerance = tolerance;
         self.options.absolute_tolerance = absolute_tolerance;
@@ -396,7 +414,12 @@ impl Lbfgs {
 
     /// Refactors `H0` with the ground stiffness of the nodes in contact when that set
     /// changed (see the module documentation).
-    fn update_contact(&mut self, system: &FemSystem, x: &[DVec3], inertia: Option<&Inertia>) -> Result<()> {
+    fn update_contact(
+        &mut self,
+        system: &FemSystem,
+        x: &[DVec3],
+        inertia: Option<&Inertia>,
+    ) -> Result<()> {
         let Some(ground) = system.ground() else {
             return Ok(());
         };
@@ -431,7 +454,8 @@ impl Lbfgs {
                 *q -= a * *y;
             }
         }
-        self.cholesky.solve_vector_in_place(flat(&mut self.direction))?;
+        self.cholesky
+            .solve_vector_in_place(flat(&mut self.direction))?;
         for k in (0..self.stored).rev() {
             let i = (self.newest + m - k) % m;
             let b = self.rho[i] * dot(&self.y[i], &self.direction);
@@ -473,7 +497,9 @@ impl Lbfgs {
             initial_residual: r0,
             energy,
         };
-        while !converged(r, reference, o.tolerance, o.absolute_tolerance) && report.iterations < o.max_iterations {
+        while !converged(r, reference, o.tolerance, o.absolute_tolerance)
+            && report.iterations < o.max_iterations
+        {
             self.two_loop(system)?;
             let mut slope = dot(&self.gradient, &self.direction);
             if !(slope < 0.0) {

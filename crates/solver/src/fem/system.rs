@@ -128,15 +128,26 @@ impl FemSystem {
     /// Builds the system of `mesh` (its positions are the rest shape) for `material`.
     /// Errors: bad rest elements (see [`TetElements::new`]), a non-positive density,
     /// non-finite gravity or ground, out-of-range fixed vertices.
-    pub fn new(mesh: &TetMesh, material: Material, params: &FemParams, fixed: &[Fixed]) -> Result<Self> {
+    pub fn new(
+        mesh: &TetMesh,
+        material: Material,
+        params: &FemParams,
+        fixed: &[Fixed],
+    ) -> Result<Self> {
         if !(params.density.is_finite() && params.density > 0.0) {
             return Err(Error::invalid_parameter(
                 "density",
-                format!("the density must be positive and finite, got {}", params.density),
+                format!(
+                    "the density must be positive and finite, got {}",
+                    params.density
+                ),
             ));
         }
         if !params.gravity.is_finite() {
-            return Err(Error::invalid_parameter("gravity", "gravity must be finite"));
+            return Err(Error::invalid_parameter(
+                "gravity",
+                "gravity must be finite",
+            ));
         }
         if let Some(g) = params.ground
             && !(g.height.is_finite() && g.stiffness.is_finite() && g.stiffness >= 0.0)
@@ -157,7 +168,9 @@ impl FemSystem {
                 )));
             }
             if !f.position.is_finite() {
-                return Err(fixed_error(format!("fixed[{k}]: the position is not finite")));
+                return Err(fixed_error(format!(
+                    "fixed[{k}]: the position is not finite"
+                )));
             }
             is_fixed[f.vertex] = true;
         }
@@ -315,7 +328,10 @@ impl FemSystem {
     pub fn set_loads(&mut self, loads: &[DVec3]) -> Result<()> {
         self.check_len("loads", loads.len())?;
         if let Some(node) = loads.iter().position(|f| !f.is_finite()) {
-            return Err(Error::NonFinite { what: "loads", index: node });
+            return Err(Error::NonFinite {
+                what: "loads",
+                index: node,
+            });
         }
         for v in 0..loads.len() {
             self.external[v] = self.mass[v] * self.gravity + loads[v];
@@ -349,7 +365,9 @@ impl FemSystem {
     /// Changes the prescribed position of the `k`-th Dirichlet condition.
     pub fn set_fixed_position(&mut self, k: usize, position: DVec3) -> Result<()> {
         if !position.is_finite() {
-            return Err(fixed_error(format!("fixed[{k}]: the position is not finite")));
+            return Err(fixed_error(format!(
+                "fixed[{k}]: the position is not finite"
+            )));
         }
         let slot = self
             .fixed
@@ -491,7 +509,12 @@ impl FemSystem {
     /// Assembles the Hessian of the objective at `x` into [`FemSystem::hessian_matrix`]:
     /// element tangents (definiteness-fixed when `projected`), the ground penalty, the
     /// inertia term, then identity rows and columns for fixed nodes.
-    pub fn hessian(&mut self, x: &[DVec3], inertia: Option<&Inertia>, projected: bool) -> Result<()> {
+    pub fn hessian(
+        &mut self,
+        x: &[DVec3],
+        inertia: Option<&Inertia>,
+        projected: bool,
+    ) -> Result<()> {
         self.check_len("positions", x.len())?;
         let el = &self.elements;
         let material = &self.material;

@@ -33,7 +33,10 @@ fn lame() -> Lame {
 }
 
 fn all_materials() -> Vec<Material> {
-    Model::ALL.iter().map(|&m| Material::new(m, lame()).unwrap()).collect()
+    Model::ALL
+        .iter()
+        .map(|&m| Material::new(m, lame()).unwrap())
+        .collect()
 }
 
 fn norm(m: DMat3) -> f64 {
@@ -82,7 +85,11 @@ fn fd_tangent(m: &Material, f: DMat3, h: f64) -> Mat9 {
 fn stress_vanishes_at_rest() {
     for m in all_materials() {
         let p = m.pk1(DMat3::IDENTITY).unwrap();
-        assert!(norm(p) <= 1e-14 * m.modulus_scale(), "{:?}: P(I) = {p}", m.model());
+        assert!(
+            norm(p) <= 1e-14 * m.modulus_scale(),
+            "{:?}: P(I) = {p}",
+            m.model()
+        );
     }
 }
 
@@ -103,7 +110,11 @@ fn energies_are_rotation_invariant() {
             };
             let q = rng.rotation();
             let (a, b) = (m.psi(f), m.psi(q * f));
-            assert!((a - b).abs() <= 1e-12 * (1.0 + a.abs()), "{:?}: {a} vs {b}", m.model());
+            assert!(
+                (a - b).abs() <= 1e-12 * (1.0 + a.abs()),
+                "{:?}: {a} vs {b}",
+                m.model()
+            );
         }
     }
 }
@@ -119,7 +130,10 @@ fn stress_and_tangent_match_finite_differences() {
         if m.model() != Model::NeoHookean {
             cases.extend((0..3).map(|_| inverted_f(&mut rng)));
         }
-        if matches!(m.model(), Model::StableNeoHookean | Model::StableNeoHookeanSimple) {
+        if matches!(
+            m.model(),
+            Model::StableNeoHookean | Model::StableNeoHookeanSimple
+        ) {
             // A flat element (det F = 0).
             cases.push(DMat3::from_diagonal(DVec3::new(1.1, 0.9, 0.0)) * rng.rotation());
         }
@@ -140,8 +154,18 @@ fn stress_and_tangent_match_finite_differences() {
                 }
             }
             let (_, ep, ek) = sweep[3]; // h = 1e-5
-            assert!(ep <= 1e-6, "{:?} case {c} (det {}): P error {ep:.2e}", m.model(), f.determinant());
-            assert!(ek <= 1e-6, "{:?} case {c} (det {}): dP/dF error {ek:.2e}", m.model(), f.determinant());
+            assert!(
+                ep <= 1e-6,
+                "{:?} case {c} (det {}): P error {ep:.2e}",
+                m.model(),
+                f.determinant()
+            );
+            assert!(
+                ek <= 1e-6,
+                "{:?} case {c} (det {}): dP/dF error {ek:.2e}",
+                m.model(),
+                f.determinant()
+            );
         }
     }
 }
@@ -160,7 +184,11 @@ fn tangents_are_symmetric_and_projection_is_psd() {
             assert!((k - k.transpose()).norm() <= 1e-12 * k.norm());
             let projected = m.projected_dpdf(f).unwrap();
             let min = projected.symmetric_eigenvalues().min();
-            assert!(min >= -1e-9 * m.modulus_scale(), "{:?}: min eigenvalue {min}", m.model());
+            assert!(
+                min >= -1e-9 * m.modulus_scale(),
+                "{:?}: min eigenvalue {min}",
+                m.model()
+            );
             // Where the tangent is already PSD, the projection leaves it alone.
             if k.symmetric_eigenvalues().min() > 1e-6 {
                 assert!((projected - k).norm() <= 1e-12 * k.norm());
@@ -188,10 +216,16 @@ fn materials_agree_to_first_order_at_rest() {
         };
         let (d3, d4) = (diff(1e-3), diff(1e-4));
         let p_lin = norm(linear.pk1(DMat3::IDENTITY + g * 1e-3).unwrap());
-        assert!(d3 <= 10.0 * 1e-3 * p_lin, "{model}: difference {d3} vs stress {p_lin}");
+        assert!(
+            d3 <= 10.0 * 1e-3 * p_lin,
+            "{model}: difference {d3} vs stress {p_lin}"
+        );
         let ratio = d3 / d4;
         if model != Model::Linear {
-            assert!((70.0..140.0).contains(&ratio), "{model}: difference ratio {ratio} is not O(eps^2)");
+            assert!(
+                (70.0..140.0).contains(&ratio),
+                "{model}: difference ratio {ratio} is not O(eps^2)"
+            );
         }
     }
 }
@@ -214,7 +248,13 @@ fn neo_hookean_reports_inversion_and_snh_handles_it() {
         }
     }
     assert!(matches!(
-        Material::new(Model::StableNeoHookean, Lame { lambda: 0.0, mu: 1.0 }),
+        Material::new(
+            Model::StableNeoHookean,
+            Lame {
+                lambda: 0.0,
+                mu: 1.0
+            }
+        ),
         Err(Error::InvalidParameter { name: "lambda", .. })
     ));
 }
@@ -286,8 +326,14 @@ fn assembled_gradient_and_hessian_match_finite_differences() {
                 }
             }
         }
-        assert!(max_g_err <= 1e-6 * g_scale, "{model}: gradient error {max_g_err} (scale {g_scale})");
-        assert!(max_h_err <= 1e-6 * h_scale, "{model}: Hessian error {max_h_err} (scale {h_scale})");
+        assert!(
+            max_g_err <= 1e-6 * g_scale,
+            "{model}: gradient error {max_g_err} (scale {g_scale})"
+        );
+        assert!(
+            max_h_err <= 1e-6 * h_scale,
+            "{model}: Hessian error {max_h_err} (scale {h_scale})"
+        );
     }
 }
 
@@ -313,11 +359,20 @@ fn fixed_nodes_get_identity_rows_and_columns() {
 
 #[test]
 fn bad_rest_elements_are_named() {
-    let p = vec![DVec3::ZERO, DVec3::X, DVec3::Y, DVec3::Z, DVec3::new(1.0, 1.0, 0.0)];
+    let p = vec![
+        DVec3::ZERO,
+        DVec3::X,
+        DVec3::Y,
+        DVec3::Z,
+        DVec3::new(1.0, 1.0, 0.0),
+    ];
     let material = Material::new(Model::Linear, lame()).unwrap();
-    let inverted = sinew_geometry::TetMesh::new(p.clone(), vec![[0, 1, 2, 3], [0, 2, 1, 3]]).unwrap();
+    let inverted =
+        sinew_geometry::TetMesh::new(p.clone(), vec![[0, 1, 2, 3], [0, 2, 1, 3]]).unwrap();
     match FemSystem::new(&inverted, material, &FemParams::default(), &[]) {
-        Err(e @ Error::InvertedRestElement { element: 1, .. }) => assert!(e.to_string().contains("tetrahedron 1")),
+        Err(e @ Error::InvertedRestElement { element: 1, .. }) => {
+            assert!(e.to_string().contains("tetrahedron 1"))
+        }
         other => panic!("{other:?}"),
     }
     let flat = sinew_geometry::TetMesh::new(p, vec![[0, 1, 2, 3], [0, 1, 2, 4]]).unwrap();
@@ -331,7 +386,9 @@ fn bad_rest_elements_are_named() {
 fn linear_bar_matches_the_exact_solution() {
     let e = 2.0e5;
     let t = 150.0;
-    let graded: Vec<f64> = (0..=13).map(|i| 2.0 * (i as f64 / 13.0).powf(1.7)).collect();
+    let graded: Vec<f64> = (0..=13)
+        .map(|i| 2.0 * (i as f64 / 13.0).powf(1.7))
+        .collect();
     for bar in [
         Bar::uniform(2.0, 10, BarMaterial::Linear { youngs_modulus: e }).unwrap(),
         Bar::with_nodes(graded, BarMaterial::Linear { youngs_modulus: e }).unwrap(),
@@ -340,7 +397,10 @@ fn linear_bar_matches_the_exact_solution() {
         let u_max = t * 2.0 / e;
         for (u, x) in sol.displacements.iter().zip(bar.nodes()) {
             let exact = t * x / e;
-            assert!((u - exact).abs() <= 1e-10 * u_max, "u({x}) = {u}, exact {exact}");
+            assert!(
+                (u - exact).abs() <= 1e-10 * u_max,
+                "u({x}) = {u}, exact {exact}"
+            );
         }
     }
 }
@@ -349,7 +409,12 @@ fn linear_bar_matches_the_exact_solution() {
 fn nonlinear_bars_reach_the_closed_form_stretch() {
     let lame = Lame::from_young_poisson(1e4, 0.3).unwrap();
     for (material, t) in [
-        (BarMaterial::Stvk { youngs_modulus: 1e4 }, 3e3),
+        (
+            BarMaterial::Stvk {
+                youngs_modulus: 1e4,
+            },
+            3e3,
+        ),
         (BarMaterial::NeoHookean { lame }, 4e3),
         (BarMaterial::NeoHookean { lame }, -2e3),
     ] {
@@ -358,12 +423,19 @@ fn nonlinear_bars_reach_the_closed_form_stretch() {
         let s = material.exact_stretch(t).unwrap();
         assert!((material.stress(s) - t).abs() <= 1e-9 * t.abs());
         for (x, rest) in sol.positions.iter().zip(bar.nodes()) {
-            assert!((x - s * rest).abs() <= 1e-10, "x({rest}) = {x}, exact {}", s * rest);
+            assert!(
+                (x - s * rest).abs() <= 1e-10,
+                "x({rest}) = {x}, exact {}",
+                s * rest
+            );
         }
         for w in sol.positions.windows(2) {
             let se = (w[1] - w[0]) / 0.125;
             assert!((material.stress(se) - t).abs() <= 1e-9 * t.abs());
         }
-        assert!(sol.iterations >= 2, "a nonlinear solve needs Newton iterations");
+        assert!(
+            sol.iterations >= 2,
+            "a nonlinear solve needs Newton iterations"
+        );
     }
 }
