@@ -201,6 +201,7 @@ impl Bar {
         };
         let mut gradient = vec![0.0; n];
         let mut step = vec![0.0; n];
+        let mut trial = x.clone();
         let mut cholesky: Option<SparseCholesky> = None;
         let mut iterations = 0;
         let mut residual = f64::INFINITY;
@@ -249,7 +250,6 @@ impl Bar {
             let e0 = energy(&x);
             let slope: f64 = step.iter().zip(&gradient).map(|(s, g)| s * g).sum();
             let mut a = 1.0;
-            let mut trial = x.clone();
             let mut accepted = false;
             for _ in 0..50 {
                 for i in 0..n {

@@ -43,7 +43,7 @@ impl TetElements {
                 .iter()
                 .map(|e| e.length())
                 .fold(0.0, f64::max);
-            if !(det.abs() > 1e-12 * longest.powi(3)) {
+            if det.is_nan() || det.abs() <= 1e-12 * longest.powi(3) {
                 return Err(Error::DegenerateRestElement {
                     element: t,
                     volume: det / 6.0,

@@ -276,7 +276,7 @@ pub struct NeoHookean {
 impl Hyperelastic for NeoHookean {
     fn psi(&self, f: DMat3) -> f64 {
         let j = f.determinant();
-        if !(j > 0.0) {
+        if j.is_nan() || j <= 0.0 {
             return f64::INFINITY;
         }
         let log_j = j.ln();
@@ -286,7 +286,7 @@ impl Hyperelastic for NeoHookean {
     }
     fn pk1(&self, f: DMat3) -> Result<DMat3, Undefined> {
         let j = f.determinant();
-        if !(j > 0.0) {
+        if j.is_nan() || j <= 0.0 {
             return Err(Undefined { det: j });
         }
         let f_inv_t = cofactor(f) * (1.0 / j);
@@ -294,7 +294,7 @@ impl Hyperelastic for NeoHookean {
     }
     fn dpdf(&self, f: DMat3) -> Result<Mat9, Undefined> {
         let j = f.determinant();
-        if !(j > 0.0) {
+        if j.is_nan() || j <= 0.0 {
             return Err(Undefined { det: j });
         }
         let Lame { lambda, mu } = self.lame;
@@ -327,7 +327,7 @@ pub struct StableNeoHookean {
 impl StableNeoHookean {
     /// The energy with the paper's `alpha`; `lambda` must be positive.
     pub fn new(lame: Lame) -> Result<Self> {
-        if !(lame.lambda > 0.0) {
+        if lame.lambda.is_nan() || lame.lambda <= 0.0 {
             return Err(Error::invalid_parameter(
                 "lambda",
                 format!(
@@ -388,7 +388,7 @@ pub struct StableNeoHookeanSimple {
 impl StableNeoHookeanSimple {
     /// The energy with `alpha = 1 + mu / lambda`; `lambda` must be positive.
     pub fn new(lame: Lame) -> Result<Self> {
-        if !(lame.lambda > 0.0) {
+        if lame.lambda.is_nan() || lame.lambda <= 0.0 {
             return Err(Error::invalid_parameter(
                 "lambda",
                 format!(

@@ -219,7 +219,7 @@ impl Newton {
                 .solve_vector_in_place(flat(&mut self.direction))?;
             system.zero_fixed(&mut self.direction);
             let mut slope = dot(&self.gradient, &self.direction);
-            if !(slope < 0.0) {
+            if slope.is_nan() || slope >= 0.0 {
                 // Not a descent direction (cannot happen for a positive definite H
                 // except by rounding): fall back to steepest descent.
                 for (d, g) in self.direction.iter_mut().zip(&self.gradient) {
@@ -502,7 +502,7 @@ impl Lbfgs {
         {
             self.two_loop(system)?;
             let mut slope = dot(&self.gradient, &self.direction);
-            if !(slope < 0.0) {
+            if slope.is_nan() || slope >= 0.0 {
                 self.stored = 0;
                 self.two_loop(system)?;
                 slope = dot(&self.gradient, &self.direction);
