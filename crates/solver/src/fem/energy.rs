@@ -31,9 +31,11 @@
 //! Definiteness fix ([`Hyperelastic::projected_dpdf`]): the tangent is returned unchanged
 //! when it is positive semi-definite (tested by a 9x9 Cholesky factorization of
 //! `dP/dF + delta I` with `delta = 1e-9 (|lambda| + mu)`), otherwise its eigenvalues are
-//! clamped at zero (Teran, Sifakis, Irving and Fedkiw 2005; Smith et al. 2018 §4). The
-//! analytic eigensystems of Smith, de Goes and Kim (2019) are not used: the clamp of the
-//! full 9x9 is the same matrix, computed numerically.
+//! clamped at zero (Teran, Sifakis, Irving and Fedkiw 2005; Smith et al. 2018 §4), in the
+//! singular-value frame where the 9x9 splits into a 3x3 and three 2x2 blocks
+//! ([`project_isotropic`]). The fully analytic eigensystems of Smith, de Goes and Kim
+//! (2019) are not used: the blocks come from the tangent at `diag(sigma)` and are clamped
+//! numerically (closed form for the 2x2 blocks). [`project_psd`] clamps a general 9x9.
 
 use glam::{DMat3, DVec3};
 use nalgebra::{SMatrix, SymmetricEigen};
@@ -64,12 +66,93 @@ pub trait Hyperelastic: Sync {
     fn dpdf(&self, f: DMat3) -> Result<Mat9, Undefined>;
     /// A scale of the moduli, for the definiteness test (`|lambda| + mu`).
     fn modulus_scale(&self) -> f64;
-    /// `dP/dF` made positive semi-definite (see the module documentation).
+    /// `dP/dF` made positive semi-definite (see the module documentation): unchanged
+    /// when a Cholesky factorization of `dP/dF + delta I` succeeds, otherwise clamped in
+    /// the singular-value frame by [`project_isotropic`] (every model here except the
+    /// linear one, whose tangent is PSD, is isotropic).
     fn projected_dpdf(&self, f: DMat3) -> Result<Mat9, Undefined> {
-        let mut k = self.dpdf(f)?;
-        project_psd(&mut k, 1e-9 * self.modulus_scale());
-        Ok(k)
+        let k = self.dpdf(f)?;
+        if is_positive_definite_shifted(&k, 1e-9 * self.modulus_scale()) {
+            return Ok(k);
+        }
+        project_isotropic(self, f)
     }
+}
+
+fn is_positive_definite_shifted(k: &Mat9, delta: f64) -> bool {
+    let mut shifted = *k;
+    for i in 0..9 {
+        shifted[(i, i)] += delta;
+    }
+    nalgebra::Cholesky::new(shifted).is_some()
+}
+
+/// Clamps the symmetric 2x2 matrix `[[a, b], [b, c]]` to its positive part.
+fn clamp2(a: f64, b: f64, c: f64) -> (f64, f64, f64) {
+    let m = 0.5 * (a + c);
+    let r = (0.25 * (a - c) * (a - c) + b * b).sqrt();
+    let (hi, lo) = (m + r, m - r);
+    if lo >= 0.0 {
+        return (a, b, c);
+    }
+    if hi <= 0.0 {
+        return (0.0, 0.0, 0.0);
+    }
+    // Keep hi v v^T, v the unit eigenvector of hi (the better conditioned of two forms).
+    let (v0, v1) = if (hi - c).abs() >= (hi - a).abs() {
+        (hi - c, b)
+    } else {
+        (b, hi - a)
+    };
+    let n2 = v0 * v0 + v1 * v1;
+    if n2 == 0.0 {
+        return (a.max(0.0), 0.0, c.max(0.0));
+    }
+    (hi * v0 * v0 / n2, hi * v0 * v1 / n2, hi * v1 * v1 / n2)
+}
+
+/// The PSD projection of an isotropic energy's tangent in its singular-value frame
+/// (Teran, Sifakis, Irving and Fedkiw 2005, "Robust quasistatic finite elements and
+/// flesh simulation", §5): with the signed SVD `F = U diag(sigma) V^T`,
+/// `dP/dF(F) = T K^ T^T` where `T = V (x) U` (the orthogonal map
+/// `vec(dF^) -> vec(U dF^ V^T)`) and `K^ = dP/dF(diag(sigma))` is block diagonal: a 3x3
+/// block on the diagonal entries `(00, 11, 22)` of `dF^` and 2x2 blocks on the pairs
+/// `(01, 10)`, `(02, 20)`, `(12, 21)`. Clamping the negative eigenvalues of those blocks
+/// (closed form for the 2x2 ones) and rotating back gives the same matrix as clamping the
+/// full 9x9, for a fraction of the work.
+pub fn project_isotropic<E: Hyperelastic + ?Sized>(energy: &E, f: DMat3) -> Result<Mat9, Undefined> {
+    let svd = crate::linalg::svd3(f);
+    let khat = energy.dpdf(DMat3::from_diagonal(svd.sigma))?;
+    let mut reduced = Mat9::zeros();
+    // Column-major vec: entry (a, b) is 3 b + a; diagonal entries 0, 4, 8.
+    let diag = [0usize, 4, 8];
+    let block = nalgebra::Matrix3::from_fn(|i, j| khat[(diag[i], diag[j])]);
+    let eig = nalgebra::SymmetricEigen::new(block);
+    let clamped = eig.eigenvectors
+        * nalgebra::Matrix3::from_diagonal(&eig.eigenvalues.map(|l| l.max(0.0)))
+        * eig.eigenvectors.transpose();
+    for i in 0..3 {
+        for j in 0..3 {
+            reduced[(diag[i], diag[j])] = clamped[(i, j)];
+        }
+    }
+    for (p, q) in [(3usize, 1usize), (6, 2), (7, 5)] {
+        let (a, b, c) = clamp2(khat[(p, p)], 0.5 * (khat[(p, q)] + khat[(q, p)]), khat[(q, q)]);
+        reduced[(p, p)] = a;
+        reduced[(p, q)] = b;
+        reduced[(q, p)] = b;
+        reduced[(q, q)] = c;
+    }
+    // T[(3b + a, 3d + c)] = V[b][d] U[a][c].
+    let u = svd.u;
+    let v = svd.v;
+    let t = Mat9::from_fn(|r, col| {
+        let (a, b) = (r % 3, r / 3);
+        let (c, d) = (col % 3, col / 3);
+        v.col(d)[b] * u.col(c)[a]
+    });
+    let k = t * reduced * t.transpose();
+    Ok((k + k.transpose()) * 0.5)
 }
 
 /// Makes the symmetric `k` positive semi-definite in place: unchanged when `k + delta I`

@@ -439,3 +439,26 @@ fn nonlinear_bars_reach_the_closed_form_stretch() {
         );
     }
 }
+
+/// The singular-value-frame projection equals the eigenvalue clamp of the full 9x9.
+#[test]
+fn isotropic_projection_equals_the_full_clamp() {
+    let mut rng = Rng(21);
+    for m in all_materials() {
+        if m.model() == Model::Linear {
+            continue;
+        }
+        for _ in 0..10 {
+            let f = if m.model() == Model::NeoHookean {
+                random_f(&mut rng) * 1.6
+            } else {
+                inverted_f(&mut rng)
+            };
+            let fast = super::energy::project_isotropic(&m, f).unwrap();
+            let mut full = m.dpdf(f).unwrap();
+            super::energy::project_psd(&mut full, 0.0);
+            let err = (fast - full).norm() / full.norm().max(1e-300);
+            assert!(err <= 1e-9, "{:?} at det {}: {err:.1e}", m.model(), f.determinant());
+        }
+    }
+}
