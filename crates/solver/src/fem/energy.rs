@@ -120,7 +120,10 @@ fn clamp2(a: f64, b: f64, c: f64) -> (f64, f64, f64) {
 /// `(01, 10)`, `(02, 20)`, `(12, 21)`. Clamping the negative eigenvalues of those blocks
 /// (closed form for the 2x2 ones) and rotating back gives the same matrix as clamping the
 /// full 9x9, for a fraction of the work.
-pub fn project_isotropic<E: Hyperelastic + ?Sized>(energy: &E, f: DMat3) -> Result<Mat9, Undefined> {
+pub fn project_isotropic<E: Hyperelastic + ?Sized>(
+    energy: &E,
+    f: DMat3,
+) -> Result<Mat9, Undefined> {
     let svd = crate::linalg::svd3(f);
     let khat = energy.dpdf(DMat3::from_diagonal(svd.sigma))?;
     let mut reduced = Mat9::zeros();
@@ -137,7 +140,11 @@ pub fn project_isotropic<E: Hyperelastic + ?Sized>(energy: &E, f: DMat3) -> Resu
         }
     }
     for (p, q) in [(3usize, 1usize), (6, 2), (7, 5)] {
-        let (a, b, c) = clamp2(khat[(p, p)], 0.5 * (khat[(p, q)] + khat[(q, p)]), khat[(q, q)]);
+        let (a, b, c) = clamp2(
+            khat[(p, p)],
+            0.5 * (khat[(p, q)] + khat[(q, p)]),
+            khat[(q, q)],
+        );
         reduced[(p, p)] = a;
         reduced[(p, q)] = b;
         reduced[(q, p)] = b;

@@ -458,7 +458,12 @@ fn isotropic_projection_equals_the_full_clamp() {
             let mut full = m.dpdf(f).unwrap();
             super::energy::project_psd(&mut full, 0.0);
             let err = (fast - full).norm() / full.norm().max(1e-300);
-            assert!(err <= 1e-9, "{:?} at det {}: {err:.1e}", m.model(), f.determinant());
+            assert!(
+                err <= 1e-9,
+                "{:?} at det {}: {err:.1e}",
+                m.model(),
+                f.determinant()
+            );
         }
     }
 }
