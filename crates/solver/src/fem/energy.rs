@@ -23,7 +23,7 @@
 //! `df1 x f2 + f1 x df2`, ..., `d(F^-T)[dF] = -F^-T dF^T F^-T`, `d log J = F^-T : dF`, and
 //! for the rotation `dR = R [w]x` with `w = (tr(S) I - S)^-1 axial(R^T dF - dF^T R)`
 //! (from `R^T dF - dF^T R = W S + S W`, `W = R^T dR` skew; see e.g. Twigg and Kačić-Alesić
-//! 2010, or Kim and Eberle 2022, "Dynamic deformables", §5).
+//! 2010, or Kim and Eberle 2022, "Dynamic deformables").
 //!
 //! Matrices over `F` are indexed by `vec(F)` in column-major order: entry `F_ab` (row `a`,
 //! column `b`) is component `3 b + a`, the order of `DMat3::to_cols_array`.
@@ -31,7 +31,7 @@
 //! Definiteness fix ([`Hyperelastic::projected_dpdf`]): the tangent is returned unchanged
 //! when it is positive semi-definite (tested by a 9x9 Cholesky factorization of
 //! `dP/dF + delta I` with `delta = 1e-9 (|lambda| + mu)`), otherwise its eigenvalues are
-//! clamped at zero (Teran, Sifakis, Irving and Fedkiw 2005; Smith et al. 2018 §4), in the
+//! clamped at zero (Teran, Sifakis, Irving and Fedkiw 2005; Smith et al. 2018), in the
 //! singular-value frame where the 9x9 splits into a 3x3 and three 2x2 blocks
 //! ([`project_isotropic`]). The fully analytic eigensystems of Smith, de Goes and Kim
 //! (2019) are not used: the blocks come from the tangent at `diag(sigma)` and are clamped
@@ -113,7 +113,7 @@ fn clamp2(a: f64, b: f64, c: f64) -> (f64, f64, f64) {
 
 /// The PSD projection of an isotropic energy's tangent in its singular-value frame
 /// (Teran, Sifakis, Irving and Fedkiw 2005, "Robust quasistatic finite elements and
-/// flesh simulation", §5): with the signed SVD `F = U diag(sigma) V^T`,
+/// flesh simulation"): with the signed SVD `F = U diag(sigma) V^T`,
 /// `dP/dF(F) = T K^ T^T` where `T = V (x) U` (the orthogonal map
 /// `vec(dF^) -> vec(U dF^ V^T)`) and `K^ = dP/dF(diag(sigma))` is block diagonal: a 3x3
 /// block on the diagonal entries `(00, 11, 22)` of `dF^` and 2x2 blocks on the pairs
@@ -221,6 +221,49 @@ fn cofactor_derivative(f: DMat3, df: DMat3) -> DMat3 {
         df.z_axis.cross(f.x_axis) + f.z_axis.cross(df.x_axis),
         df.x_axis.cross(f.y_axis) + f.x_axis.cross(df.y_axis),
     )
+}
+
+/// Adds `scale * d^2 J / dF^2` to `k`. In 3x3 blocks over the columns `f0, f1, f2` of
+/// `F` the Hessian of the determinant is
+/// `[[0, -[f2]x, [f1]x], [[f2]x, 0, -[f0]x], [-[f1]x, [f0]x, 0]]` (`[v]x` the cross
+/// product matrix): the derivative of `cof F` written out, as in Smith, de Goes and Kim
+/// (2018).
+fn add_det_hessian(k: &mut Mat9, f: DMat3, scale: f64) {
+    let cols = [f.x_axis, f.y_axis, f.z_axis];
+    // (block row, block column, column of F in the cross product, sign)
+    const BLOCKS: [(usize, usize, usize, f64); 6] = [
+        (0, 1, 2, -1.0),
+        (0, 2, 1, 1.0),
+        (1, 0, 2, 1.0),
+        (1, 2, 0, -1.0),
+        (2, 0, 1, -1.0),
+        (2, 1, 0, 1.0),
+    ];
+    for (bi, bj, c, sign) in BLOCKS {
+        let v = cols[c] * (sign * scale);
+        let (r0, c0) = (3 * bi, 3 * bj);
+        k[(r0, c0 + 1)] -= v.z;
+        k[(r0, c0 + 2)] += v.y;
+        k[(r0 + 1, c0)] += v.z;
+        k[(r0 + 1, c0 + 2)] -= v.x;
+        k[(r0 + 2, c0)] -= v.y;
+        k[(r0 + 2, c0 + 1)] += v.x;
+    }
+}
+
+/// The tangent of `mu/2 I_C + lambda/2 (J - alpha)^2 + g(I_C)` written out:
+/// `a I + b vec(F) vec(F)^T + lambda vec(cof F) vec(cof F)^T + lambda (J - alpha) d^2J/dF^2`
+/// with the caller's coefficients (Stable Neo-Hookean: `a = mu (1 - 1/(I_C + 1))`,
+/// `b = 2 mu / (I_C + 1)^2`; the simple variant: `a = mu`, `b = 0`).
+fn neo_hookean_like_tangent(f: DMat3, a: f64, b: f64, lambda: f64, dj: f64) -> Mat9 {
+    let fv = f.to_cols_array();
+    let cv = cofactor(f).to_cols_array();
+    let mut k = Mat9::from_fn(|r, c| b * fv[r] * fv[c] + lambda * cv[r] * cv[c]);
+    for i in 0..9 {
+        k[(i, i)] += a;
+    }
+    add_det_hessian(&mut k, f, lambda * dj);
+    k
 }
 
 fn trace(a: DMat3) -> f64 {
@@ -402,7 +445,7 @@ impl Hyperelastic for NeoHookean {
 }
 
 /// Stable Neo-Hookean (Smith, de Goes and Kim 2018, "Stable Neo-Hookean flesh
-/// simulation", eq. 14): `psi = mu/2 (I_C - 3) + lambda/2 (J - alpha)^2 - mu/2 log(I_C + 1)`
+/// simulation"): `psi = mu/2 (I_C - 3) + lambda/2 (J - alpha)^2 - mu/2 log(I_C + 1)`
 /// with `alpha = 1 + 3 mu / (4 lambda)` (requires `lambda > 0`). Defined and smooth for
 /// every `F`, inverted and flat ones included.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -449,22 +492,18 @@ impl Hyperelastic for StableNeoHookean {
         let Lame { lambda, mu } = self.lame;
         let ic = ddot(f, f);
         let dj = f.determinant() - self.alpha;
-        let cof = cofactor(f);
+        // dP[dF] = a dF + b (F:dF) F + lambda (cof:dF) cof + lambda (J - alpha) dcof[dF].
         let a = mu * (1.0 - 1.0 / (ic + 1.0));
         let b = 2.0 * mu / ((ic + 1.0) * (ic + 1.0));
-        Ok(tangent_from(|df| {
-            df * a
-                + f * (b * ddot(f, df))
-                + cof * (lambda * ddot(cof, df))
-                + cofactor_derivative(f, df) * (lambda * dj)
-        }))
+        Ok(neo_hookean_like_tangent(f, a, b, lambda, dj))
     }
     fn modulus_scale(&self) -> f64 {
         self.lame.lambda.abs() + self.lame.mu
     }
 }
 
-/// The simple Stable Neo-Hookean energy (Smith et al. 2018, eq. 13):
+/// The simple Stable Neo-Hookean energy (Smith et al. 2018, the variant without the log
+/// term):
 /// `psi = mu/2 (I_C - 3) + lambda/2 (J - alpha)^2` with `alpha = 1 + mu / lambda`
 /// (requires `lambda > 0`).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -506,10 +545,7 @@ impl Hyperelastic for StableNeoHookeanSimple {
     fn dpdf(&self, f: DMat3) -> Result<Mat9, Undefined> {
         let Lame { lambda, mu } = self.lame;
         let dj = f.determinant() - self.alpha;
-        let cof = cofactor(f);
-        Ok(tangent_from(|df| {
-            df * mu + cof * (lambda * ddot(cof, df)) + cofactor_derivative(f, df) * (lambda * dj)
-        }))
+        Ok(neo_hookean_like_tangent(f, mu, 0.0, lambda, dj))
     }
     fn modulus_scale(&self) -> f64 {
         self.lame.lambda.abs() + self.lame.mu

@@ -90,7 +90,7 @@ impl Lame {
         self.lambda / (2.0 * (self.lambda + self.mu))
     }
 
-    /// The Stable Neo-Hookean reparametrization of Smith, de Goes and Kim (2018), §3.4:
+    /// The Stable Neo-Hookean reparametrization of Smith, de Goes and Kim (2018):
     /// `mu' = 4 mu / 3`, `lambda' = lambda + 5 mu / 6`, so that the energy with
     /// `alpha = 1 + 3 mu' / (4 lambda')` linearizes at rest to linear elasticity with the
     /// original `(lambda, mu)`.
