@@ -60,6 +60,37 @@ pub enum Error {
     /// An error from `sinew-geometry` (mesh validation, operators).
     #[error(transparent)]
     Geometry(#[from] sinew_geometry::Error),
+    // ---- solver::sim (mass-spring systems and cloth) ----
+    /// An explicit integrator blew up: the state became non-finite or its energy grew past
+    /// the blow-up threshold. `dt_critical` is the estimated stability limit
+    /// `2 / omega_max` (Gershgorin bound on the spring system's highest frequency).
+    #[error(
+        "{integrator} became unstable at step {step} (t = {time} s, dt = {dt} s): {reason}; the estimated critical time step is {dt_critical:.4e} s (2 / omega_max); use a smaller dt, more substeps or an implicit integrator"
+    )]
+    Unstable {
+        /// The integrator's scene name.
+        integrator: &'static str,
+        /// The step (1-based) that failed.
+        step: usize,
+        /// Simulated time after that step (s).
+        time: f64,
+        /// The (sub)step used (s).
+        dt: f64,
+        /// Estimated critical time step (s).
+        dt_critical: f64,
+        /// What was detected.
+        reason: &'static str,
+    },
+    /// A particle index (a pin, a handle, a spring end) is out of range.
+    #[error("{what}: particle index {index} is out of range (there are {count} particles)")]
+    ParticleIndex {
+        /// Where the index came from.
+        what: String,
+        /// The index.
+        index: usize,
+        /// Number of particles.
+        count: usize,
+    },
 }
 
 /// Result with [`Error`].

@@ -16,6 +16,7 @@ pub mod gpu;
 pub mod ik;
 pub mod linalg;
 pub mod rig;
+pub mod sim;
 
 pub use error::{Error, Result};
 pub use sinew_geometry as geometry;

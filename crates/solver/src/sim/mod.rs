@@ -1,0 +1,43 @@
+//! Mass-spring systems and cloth: particles, Hooke springs with damping, gravity, drag
+//! and wind, contact with planes, spheres and capsules, pins and animated handles, and
+//! seven time integrators on one system model.
+//!
+//! - [`Particles`]: structure-of-arrays state (`pos`, `prev_pos`, `vel`, `inv_mass`,
+//!   inverse mass 0 = pinned), f64 throughout so convergence orders and equilibria can be
+//!   checked to tight tolerances.
+//! - [`Springs`]: Hooke springs, their forces gathered per particle from a CSR
+//!   incidence list, their energy and analytic Jacobians.
+//! - [`MassSpringSystem`]: particles, springs, [`Environment`] (gravity, drag, wind),
+//!   [`Collider`]s and [`Handle`]s; forces, energies and the critical time step.
+//! - Builders: [`rope`], [`cloth_grid`], [`cloth_from_mesh`], [`tet_springs`].
+//! - [`Simulator`]: steps a system with an [`Integrator`] (explicit Euler, symplectic
+//!   Euler, Verlet, RK4, implicit Euler, XPBD, projective dynamics), reporting energy
+//!   and stopping explicit schemes that blow up with [`crate::Error::Unstable`].
+//!
+//! ```
+//! use sinew_solver::sim::{ClothParams, Integrator, Simulator, StepSettings, cloth_grid};
+//! let mut cloth = cloth_grid(8, 8, 1.0, 1.0, &ClothParams::default()).unwrap();
+//! cloth.particles.pin(0).unwrap();
+//! cloth.particles.pin(7).unwrap();
+//! let settings = StepSettings { dt: 1.0 / 30.0, ..Default::default() };
+//! let mut sim = Simulator::new(cloth, Integrator::ImplicitEuler, settings).unwrap();
+//! let report = sim.step().unwrap();
+//! assert!(report.finite && report.energy.kinetic > 0.0);
+//! ```
+
+mod builders;
+mod contact;
+pub mod implicit;
+mod integrators;
+mod particles;
+pub mod projective;
+mod springs;
+mod system;
+pub mod xpbd;
+
+pub use builders::{ClothParams, cloth_from_mesh, cloth_grid, grid_corner, rope, tet_springs};
+pub use contact::{Collider, Shape};
+pub use integrators::{Integrator, Simulator, StepReport, StepSettings};
+pub use particles::Particles;
+pub use springs::{SpringKind, Springs};
+pub use system::{Energy, Environment, Handle, HandleTarget, MassSpringSystem};

@@ -1,0 +1,322 @@
+//! Hooke springs with damping along the spring, and their analytic Jacobians.
+//!
+//! A spring `s` joins particles `i` and `j` with rest length `L`, stiffness `k` (N/m)
+//! and damping `c` (N s/m). With `x_ij = x_i - x_j`, `l = |x_ij|`, `d = x_ij / l` and
+//! `v_ij = v_i - v_j`, the force on `i` is (the force on `j` is its negative)
+//!
+//! ```text
+//! F_i = -k (l - L) d  -  c (v_ij . d) d
+//! ```
+//!
+//! and the stored energy is `E = 1/2 k (l - L)^2`. The Jacobians used by the implicit
+//! integrator (Baraff and Witkin 1998, "Large steps in cloth simulation", section 4) are
+//!
+//! ```text
+//! dF_i/dx_i = -k [ d d^T + (1 - L/l) (I - d d^T) ]      (= -dF_i/dx_j)
+//! dF_i/dv_i = -c d d^T                                   (= -dF_i/dv_j)
+//! ```
+//!
+//! where `dF/dx` leaves out the derivative of the damping term's direction, as Baraff and
+//! Witkin do. The stiffness block is indefinite for a compressed spring (`l < L`); the
+//! [`Springs::stiffness_block_definite`] variant clamps `1 - L/l` at zero (Choi and Ko
+//! 2002, "Stable but responsive cloth"), which keeps the implicit system positive
+//! definite.
+//!
+//! Forces are gathered per particle from a CSR incidence list (each particle lists its
+//! springs and on which end it sits), so the accumulation needs neither atomics nor
+//! locks and parallelizes over particles: one pass computes the force of every spring
+//! into a buffer, a second sums each particle's incident springs.
+
+use glam::{DMat3, DVec3};
+use rayon::prelude::*;
+
+use crate::error::{Error, Result};
+
+/// What a spring models (its stiffness comes from the matching material parameter).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SpringKind {
+    /// Along a mesh edge or grid line: resists stretching.
+    Structural,
+    /// Across a grid cell's diagonal: resists shearing.
+    Shear,
+    /// Across two cells or across a triangle hinge: resists bending.
+    Bend,
+}
+
+/// A set of springs over `n` particles with its per-particle incidence.
+#[derive(Clone, Debug, Default)]
+pub struct Springs {
+    /// End particles `[i, j]` of each spring.
+    pub ends: Vec<[u32; 2]>,
+    /// Rest lengths (m).
+    pub rest: Vec<f64>,
+    /// Stiffnesses (N/m).
+    pub stiffness: Vec<f64>,
+    /// Damping coefficients along the spring (N s/m).
+    pub damping: Vec<f64>,
+    /// Kind of each spring.
+    pub kind: Vec<SpringKind>,
+    /// CSR offsets of the incidence: particle `p` owns `incident[offsets[p]..offsets[p+1]]`.
+    offsets: Vec<u32>,
+    /// Incident springs `(s, sign)`: `+1` if the particle is end `i` of `s`, `-1` for end `j`.
+    incident: Vec<(u32, f64)>,
+    /// Per-spring force on end `i` (the work buffer of [`Springs::accumulate_forces`]).
+    spring_force: Vec<DVec3>,
+}
+
+/// Springs per parallel task in the force passes; below twice this, serial is faster.
+const SPRINGS_PER_TASK: usize = 8192;
+
+impl Springs {
+    /// Springs between `particle_count` particles. Every spring needs distinct ends in
+    /// range, a positive finite rest length and non-negative finite stiffness and damping.
+    ///
+    /// Errors name the spring: [`Error::InvalidParameter`] with `springs` and the index.
+    pub fn new(
+        particle_count: usize,
+        ends: Vec<[u32; 2]>,
+        rest: Vec<f64>,
+        stiffness: Vec<f64>,
+        damping: Vec<f64>,
+        kind: Vec<SpringKind>,
+    ) -> Result<Self> {
+        let m = ends.len();
+        for (what, len) in [
+            ("rest lengths", rest.len()),
+            ("stiffnesses", stiffness.len()),
+            ("damping coefficients", damping.len()),
+            ("spring kinds", kind.len()),
+        ] {
+            if len != m {
+                return Err(Error::DimensionMismatch {
+                    what,
+                    expected: m,
+                    got: len,
+                });
+            }
+        }
+        for s in 0..m {
+            let [i, j] = ends[s];
+            if i as usize >= particle_count || j as usize >= particle_count || i == j {
+                return Err(Error::invalid_parameter(
+                    "springs",
+                    format!(
+                        "spring {s} joins particles {i} and {j}; they must be distinct and below {particle_count}"
+                    ),
+                ));
+            }
+            if !(rest[s].is_finite() && rest[s] > 0.0) {
+                return Err(Error::invalid_parameter(
+                    "springs",
+                    format!("spring {s}: rest length must be positive, got {}", rest[s]),
+                ));
+            }
+            if !(stiffness[s].is_finite() && stiffness[s] >= 0.0) {
+                return Err(Error::invalid_parameter(
+                    "stiffness",
+                    format!(
+                        "spring {s}: must be non-negative and finite, got {}",
+                        stiffness[s]
+                    ),
+                ));
+            }
+            if !(damping[s].is_finite() && damping[s] >= 0.0) {
+                return Err(Error::invalid_parameter(
+                    "damping",
+                    format!(
+                        "spring {s}: must be non-negative and finite, got {}",
+                        damping[s]
+                    ),
+                ));
+            }
+        }
+        let mut counts = vec![0u32; particle_count + 1];
+        for &[i, j] in &ends {
+            counts[i as usize + 1] += 1;
+            counts[j as usize + 1] += 1;
+        }
+        for p in 0..particle_count {
+            counts[p + 1] += counts[p];
+        }
+        let offsets = counts;
+        let mut fill = offsets.clone();
+        let mut incident = vec![(0u32, 0.0); 2 * m];
+        for (s, &[i, j]) in ends.iter().enumerate() {
+            incident[fill[i as usize] as usize] = (s as u32, 1.0);
+            fill[i as usize] += 1;
+            incident[fill[j as usize] as usize] = (s as u32, -1.0);
+            fill[j as usize] += 1;
+        }
+        Ok(Springs {
+            spring_force: vec![DVec3::ZERO; m],
+            ends,
+            rest,
+            stiffness,
+            damping,
+            kind,
+            offsets,
+            incident,
+        })
+    }
+
+    /// Springs with rest lengths measured at `positions`.
+    pub fn at_rest(
+        positions: &[DVec3],
+        ends: Vec<[u32; 2]>,
+        stiffness: Vec<f64>,
+        damping: Vec<f64>,
+        kind: Vec<SpringKind>,
+    ) -> Result<Self> {
+        let rest = ends
+            .iter()
+            .map(|&[i, j]| {
+                let (a, b) = (positions.get(i as usize), positions.get(j as usize));
+                match (a, b) {
+                    (Some(a), Some(b)) => a.distance(*b),
+                    _ => f64::NAN,
+                }
+            })
+            .collect();
+        Self::new(positions.len(), ends, rest, stiffness, damping, kind)
+    }
+
+    /// Number of springs.
+    pub fn len(&self) -> usize {
+        self.ends.len()
+    }
+
+    /// Whether there are no springs.
+    pub fn is_empty(&self) -> bool {
+        self.ends.is_empty()
+    }
+
+    /// The springs incident to particle `p`: `(spring, sign)` with sign `+1` at end `i`.
+    pub fn incident(&self, p: usize) -> &[(u32, f64)] {
+        &self.incident[self.offsets[p] as usize..self.offsets[p + 1] as usize]
+    }
+
+    /// Number of particles the incidence was built for.
+    pub fn particle_count(&self) -> usize {
+        self.offsets.len() - 1
+    }
+
+    /// The force of spring `s` on its end `i` (see the module documentation).
+    #[inline]
+    pub fn force(&self, s: usize, pos: &[DVec3], vel: &[DVec3]) -> DVec3 {
+        let [i, j] = self.ends[s];
+        let (i, j) = (i as usize, j as usize);
+        let x = pos[i] - pos[j];
+        let l = x.length();
+        if l <= 0.0 {
+            return DVec3::ZERO;
+        }
+        let d = x / l;
+        let v = vel[i] - vel[j];
+        -(self.stiffness[s] * (l - self.rest[s]) + self.damping[s] * v.dot(d)) * d
+    }
+
+    /// Adds every spring's force to `forces` (one entry per particle), gathering per
+    /// particle through the incidence list; parallel for large systems, allocation-free.
+    pub fn accumulate_forces(&mut self, pos: &[DVec3], vel: &[DVec3], forces: &mut [DVec3]) {
+        let mut buffer = std::mem::take(&mut self.spring_force);
+        if buffer.len() >= 2 * SPRINGS_PER_TASK {
+            let this = &*self;
+            buffer
+                .par_chunks_mut(SPRINGS_PER_TASK)
+                .enumerate()
+                .for_each(|(c, chunk)| {
+                    for (k, f) in chunk.iter_mut().enumerate() {
+                        *f = this.force(c * SPRINGS_PER_TASK + k, pos, vel);
+                    }
+                });
+            forces
+                .par_chunks_mut(SPRINGS_PER_TASK)
+                .enumerate()
+                .for_each(|(c, chunk)| {
+                    for (k, f) in chunk.iter_mut().enumerate() {
+                        *f += this.gather(c * SPRINGS_PER_TASK + k, &buffer);
+                    }
+                });
+        } else {
+            for (s, f) in buffer.iter_mut().enumerate() {
+                *f = self.force(s, pos, vel);
+            }
+            for (p, f) in forces.iter_mut().enumerate() {
+                *f += self.gather(p, &buffer);
+            }
+        }
+        self.spring_force = buffer;
+    }
+
+    #[inline]
+    fn gather(&self, p: usize, spring_force: &[DVec3]) -> DVec3 {
+        let mut sum = DVec3::ZERO;
+        for &(s, sign) in self.incident(p) {
+            sum += sign * spring_force[s as usize];
+        }
+        sum
+    }
+
+    /// Elastic energy `sum 1/2 k (l - L)^2` (J).
+    pub fn energy(&self, pos: &[DVec3]) -> f64 {
+        (0..self.len())
+            .map(|s| {
+                let [i, j] = self.ends[s];
+                let stretch = pos[i as usize].distance(pos[j as usize]) - self.rest[s];
+                0.5 * self.stiffness[s] * stretch * stretch
+            })
+            .sum()
+    }
+
+    /// Largest `|l - L| / L` over the springs (0 without springs).
+    pub fn max_strain(&self, pos: &[DVec3]) -> f64 {
+        (0..self.len())
+            .map(|s| {
+                let [i, j] = self.ends[s];
+                ((pos[i as usize].distance(pos[j as usize]) - self.rest[s]) / self.rest[s]).abs()
+            })
+            .fold(0.0, f64::max)
+    }
+
+    /// `dF_i/dx_i` of spring `s` (see the module documentation); `dF_i/dx_j` is its
+    /// negative, `dF_j/dx_j` equals it.
+    pub fn stiffness_block(&self, s: usize, pos: &[DVec3]) -> DMat3 {
+        self.stiffness_block_clamped(s, pos, false)
+    }
+
+    /// [`Springs::stiffness_block`] with `1 - L/l` clamped at zero, so that `-block` is
+    /// positive semi-definite (Choi and Ko 2002).
+    pub fn stiffness_block_definite(&self, s: usize, pos: &[DVec3]) -> DMat3 {
+        self.stiffness_block_clamped(s, pos, true)
+    }
+
+    fn stiffness_block_clamped(&self, s: usize, pos: &[DVec3], clamp: bool) -> DMat3 {
+        let [i, j] = self.ends[s];
+        let x = pos[i as usize] - pos[j as usize];
+        let l = x.length();
+        let k = self.stiffness[s];
+        if l <= 0.0 {
+            return DMat3::from_diagonal(DVec3::splat(-k));
+        }
+        let d = x / l;
+        let ddt = outer(d, d);
+        let mut ratio = 1.0 - self.rest[s] / l;
+        if clamp {
+            ratio = ratio.max(0.0);
+        }
+        -k * (ddt + ratio * (DMat3::IDENTITY - ddt))
+    }
+
+    /// `dF_i/dv_i = -c d d^T` of spring `s`; `dF_i/dv_j` is its negative.
+    pub fn damping_block(&self, s: usize, pos: &[DVec3]) -> DMat3 {
+        let [i, j] = self.ends[s];
+        let d = (pos[i as usize] - pos[j as usize]).normalize_or_zero();
+        -self.damping[s] * outer(d, d)
+    }
+}
+
+/// The outer product `a b^T`.
+#[inline]
+pub(crate) fn outer(a: DVec3, b: DVec3) -> DMat3 {
+    DMat3::from_cols(a * b.x, a * b.y, a * b.z)
+}
