@@ -326,6 +326,11 @@ fn compute_forces(
         };
     }
     springs.accumulate_forces(pos, vel, forces);
+    for (f, &w) in forces.iter_mut().zip(inv_mass) {
+        if w == 0.0 {
+            *f = DVec3::ZERO;
+        }
+    }
 }
 
 /// `acc *= w` per particle; pinned particles (`w = 0`) get zero.
