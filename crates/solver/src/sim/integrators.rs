@@ -373,22 +373,8 @@ impl Simulator {
         let sys = &mut self.system;
         let w = &mut self.work;
         match self.integrator {
-            Integrator::ExplicitEuler => {
-                sys.current_accelerations(&mut w.acc);
-                let p = &mut sys.particles;
-                for i in 0..p.pos.len() {
-                    p.pos[i] += h * p.vel[i];
-                    p.vel[i] += h * w.acc[i];
-                }
-            }
-            Integrator::SymplecticEuler => {
-                sys.current_accelerations(&mut w.acc);
-                let p = &mut sys.particles;
-                for i in 0..p.pos.len() {
-                    p.vel[i] += h * w.acc[i];
-                    p.pos[i] += h * p.vel[i];
-                }
-            }
+            Integrator::ExplicitEuler => sys.euler_substep(h, false),
+            Integrator::SymplecticEuler => sys.euler_substep(h, true),
             Integrator::Verlet => {
                 let p = &sys.particles;
                 for i in 0..p.pos.len() {

@@ -26,6 +26,7 @@
 
 use glam::DVec3;
 use nalgebra_sparse::{CooMatrix, CsrMatrix};
+use rayon::prelude::*;
 
 use super::integrators::StepSettings;
 use super::system::MassSpringSystem;
@@ -42,6 +43,31 @@ pub struct Projective {
     y: Vec<DVec3>,
     rhs: Vec<DVec3>,
     x: Vec<DVec3>,
+    /// `M y / h^2` of the current substep.
+    inertia: Vec<DVec3>,
+    /// Per-spring `k_s d_s + c_s/h (x^n_i - x^n_j)` of the current iteration.
+    terms: Vec<DVec3>,
+}
+
+/// Items per parallel task; below twice this, serial.
+const ITEMS_PER_TASK: usize = 4096;
+
+/// `out[k] = value(k)`, in parallel blocks for long arrays.
+fn fill_parallel(out: &mut [DVec3], value: impl Fn(usize) -> DVec3 + Sync) {
+    if out.len() >= 2 * ITEMS_PER_TASK {
+        out.par_chunks_mut(ITEMS_PER_TASK)
+            .enumerate()
+            .for_each(|(c, chunk)| {
+                let first = c * ITEMS_PER_TASK;
+                for (k, o) in chunk.iter_mut().enumerate() {
+                    *o = value(first + k);
+                }
+            });
+    } else {
+        for (k, o) in out.iter_mut().enumerate() {
+            *o = value(k);
+        }
+    }
 }
 
 impl Projective {
@@ -87,6 +113,8 @@ impl Projective {
             pinned,
             y: zeros.clone(),
             rhs: zeros.clone(),
+            inertia: zeros.clone(),
+            terms: vec![DVec3::ZERO; springs.len()],
             x: zeros,
         })
     }
@@ -123,30 +151,39 @@ impl Projective {
         self.x.copy_from_slice(&self.y);
         let springs = &system.springs;
         let inv_h2 = 1.0 / (h * h);
+        for (i, m) in self.inertia.iter_mut().enumerate() {
+            let w = p.inv_mass[i];
+            *m = if w > 0.0 {
+                self.y[i] * (inv_h2 / w)
+            } else {
+                DVec3::ZERO
+            };
+        }
         for _ in 0..settings.iterations {
-            for i in 0..n {
-                let w = p.inv_mass[i];
-                self.rhs[i] = if w > 0.0 {
-                    self.y[i] * (inv_h2 / w)
-                } else {
-                    DVec3::ZERO
-                };
-            }
-            for s in 0..springs.len() {
+            // Local step per spring (in parallel), then each particle gathers its springs.
+            let x = &self.x;
+            let term = |s: usize| -> DVec3 {
                 let [i, j] = springs.ends[s];
                 let (i, j) = (i as usize, j as usize);
-                let e = self.x[i] - self.x[j];
+                let e = x[i] - x[j];
                 let l = e.length();
                 let d = if l > 0.0 {
                     e * (springs.rest[s] / l)
                 } else {
                     DVec3::ZERO
                 };
-                let term =
-                    springs.stiffness[s] * d + springs.damping[s] / h * (p.pos[i] - p.pos[j]);
-                self.rhs[i] += term;
-                self.rhs[j] -= term;
-            }
+                springs.stiffness[s] * d + springs.damping[s] / h * (p.pos[i] - p.pos[j])
+            };
+            fill_parallel(&mut self.terms, term);
+            let terms = &self.terms;
+            let inertia = &self.inertia;
+            fill_parallel(&mut self.rhs, |i| {
+                let mut sum = inertia[i];
+                for &(s, sign) in springs.incident(i) {
+                    sum += sign * terms[s as usize];
+                }
+                sum
+            });
             self.solver
                 .solve_vec3(Some(&self.rhs), &self.known_values, &mut self.x)?;
         }

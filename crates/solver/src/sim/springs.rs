@@ -218,41 +218,55 @@ impl Springs {
     /// Adds every spring's force to `forces` (one entry per particle), gathering per
     /// particle through the incidence list; parallel for large systems, allocation-free.
     pub fn accumulate_forces(&mut self, pos: &[DVec3], vel: &[DVec3], forces: &mut [DVec3]) {
-        let mut buffer = std::mem::take(&mut self.spring_force);
-        if buffer.len() >= 2 * SPRINGS_PER_TASK {
-            let this = &*self;
-            buffer
-                .par_chunks_mut(SPRINGS_PER_TASK)
-                .enumerate()
-                .for_each(|(c, chunk)| {
-                    for (k, f) in chunk.iter_mut().enumerate() {
-                        *f = this.force(c * SPRINGS_PER_TASK + k, pos, vel);
-                    }
-                });
+        self.compute_spring_forces(pos, vel);
+        let this = &*self;
+        if this.spring_force.len() >= 2 * SPRINGS_PER_TASK {
             forces
                 .par_chunks_mut(SPRINGS_PER_TASK)
                 .enumerate()
                 .for_each(|(c, chunk)| {
                     for (k, f) in chunk.iter_mut().enumerate() {
-                        *f += this.gather(c * SPRINGS_PER_TASK + k, &buffer);
+                        *f += this.gathered(c * SPRINGS_PER_TASK + k);
+                    }
+                });
+        } else {
+            for (p, f) in forces.iter_mut().enumerate() {
+                *f += this.gathered(p);
+            }
+        }
+    }
+
+    /// First pass of the force accumulation: the force of every spring on its end `i`,
+    /// into the internal buffer (parallel over springs for large systems).
+    pub(crate) fn compute_spring_forces(&mut self, pos: &[DVec3], vel: &[DVec3]) {
+        let mut buffer = std::mem::take(&mut self.spring_force);
+        let this = &*self;
+        if buffer.len() >= 2 * SPRINGS_PER_TASK {
+            buffer
+                .par_chunks_mut(SPRINGS_PER_TASK)
+                .enumerate()
+                .for_each(|(c, chunk)| {
+                    let first = c * SPRINGS_PER_TASK;
+                    for (k, f) in chunk.iter_mut().enumerate() {
+                        *f = this.force(first + k, pos, vel);
                     }
                 });
         } else {
             for (s, f) in buffer.iter_mut().enumerate() {
-                *f = self.force(s, pos, vel);
-            }
-            for (p, f) in forces.iter_mut().enumerate() {
-                *f += self.gather(p, &buffer);
+                *f = this.force(s, pos, vel);
             }
         }
         self.spring_force = buffer;
     }
 
+    /// Second pass: the sum of the spring forces on particle `p` computed by the last
+    /// [`Springs::compute_spring_forces`].
     #[inline]
-    fn gather(&self, p: usize, spring_force: &[DVec3]) -> DVec3 {
+    pub(crate) fn gathered(&self, p: usize) -> DVec3 {
         let mut sum = DVec3::ZERO;
-        for &(s, sign) in self.incident(p) {
-            sum += sign * spring_force[s as usize];
+        let (a, b) = (self.offsets[p] as usize, self.offsets[p + 1] as usize);
+        for &(s, sign) in &self.incident[a..b] {
+            sum += sign * self.spring_force[s as usize];
         }
         sum
     }

@@ -12,6 +12,7 @@
 //! kinetic energy is `sum 1/2 m_i |v_i|^2` over free particles.
 
 use glam::DVec3;
+use rayon::prelude::*;
 
 use super::contact::Collider;
 use super::particles::Particles;
@@ -217,6 +218,49 @@ impl MassSpringSystem {
             acc,
         );
         scale_by_inverse_mass(&p.inv_mass, acc);
+    }
+
+    /// One explicit or symplectic Euler substep of `h`, fused into two parallel passes
+    /// (spring forces per spring, then per particle: external force, gathered spring
+    /// forces, `a = w F`, and the update), so the state is read and written once.
+    pub(crate) fn euler_substep(&mut self, h: f64, symplectic: bool) {
+        let p = &mut self.particles;
+        self.springs.compute_spring_forces(&p.pos, &p.vel);
+        let springs = &self.springs;
+        let env = self.environment;
+        let update = |i: usize, x: &mut DVec3, v: &mut DVec3, w: f64| {
+            if w == 0.0 {
+                *x += h * *v;
+                return;
+            }
+            let f = env.gravity / w - env.drag * (*v - env.wind) + springs.gathered(i);
+            let a = w * f;
+            if symplectic {
+                *v += h * a;
+                *x += h * *v;
+            } else {
+                *x += h * *v;
+                *v += h * a;
+            }
+        };
+        const PARTICLES_PER_TASK: usize = 4096;
+        if p.pos.len() >= 2 * PARTICLES_PER_TASK {
+            p.pos
+                .par_chunks_mut(PARTICLES_PER_TASK)
+                .zip(p.vel.par_chunks_mut(PARTICLES_PER_TASK))
+                .zip(p.inv_mass.par_chunks(PARTICLES_PER_TASK))
+                .enumerate()
+                .for_each(|(c, ((xs, vs), ws))| {
+                    let first = c * PARTICLES_PER_TASK;
+                    for k in 0..xs.len() {
+                        update(first + k, &mut xs[k], &mut vs[k], ws[k]);
+                    }
+                });
+        } else {
+            for i in 0..p.pos.len() {
+                update(i, &mut p.pos[i], &mut p.vel[i], p.inv_mass[i]);
+            }
+        }
     }
 
     /// Kinetic, potential and total energy of the current state.

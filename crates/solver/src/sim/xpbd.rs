@@ -37,6 +37,9 @@ use crate::error::Result;
 struct Constraint {
     i: u32,
     j: u32,
+    /// Inverse masses of the ends (fixed once the simulator is built).
+    wi: f64,
+    wj: f64,
     rest: f64,
     compliance: f64,
     damping: f64,
@@ -44,7 +47,7 @@ struct Constraint {
 
 /// Constraints per parallel task inside a colour; colours smaller than twice this run
 /// serially.
-const CONSTRAINTS_PER_TASK: usize = 4096;
+const CONSTRAINTS_PER_TASK: usize = 1024;
 
 /// XPBD's coloured constraints and multipliers.
 #[derive(Debug)]
@@ -65,7 +68,8 @@ unsafe impl Send for SharedPositions {}
 unsafe impl Sync for SharedPositions {}
 
 impl Xpbd {
-    /// Colours `system`'s springs into independent batches.
+    /// Colours `system`'s springs into independent batches (and records the end masses:
+    /// pin particles before building the simulator).
     pub fn new(system: &MassSpringSystem) -> Result<Self> {
         let springs = &system.springs;
         let n = system.len();
@@ -109,6 +113,8 @@ impl Xpbd {
             Constraint {
                 i: 0,
                 j: 0,
+                wi: 0.0,
+                wj: 0.0,
                 rest: 0.0,
                 compliance: 0.0,
                 damping: 0.0,
@@ -118,9 +124,12 @@ impl Xpbd {
         for s in 0..springs.len() {
             let [i, j] = springs.ends[s];
             let k = springs.stiffness[s];
+            let w = &system.particles.inv_mass;
             constraints[fill[colour[s]]] = Constraint {
                 i,
                 j,
+                wi: w[i as usize],
+                wj: w[j as usize],
                 rest: springs.rest[s],
                 compliance: if k > 0.0 { 1.0 / k } else { f64::INFINITY },
                 damping: springs.damping[s],
@@ -158,7 +167,7 @@ impl Xpbd {
         }
         self.lambda.fill(0.0);
         for _ in 0..settings.iterations {
-            self.sweep(&mut p.pos, &p.prev_pos, &p.inv_mass, h);
+            self.sweep(&mut p.pos, &p.prev_pos, h);
         }
         for i in 0..p.len() {
             p.vel[i] = (p.pos[i] - p.prev_pos[i]) / h;
@@ -166,7 +175,7 @@ impl Xpbd {
     }
 
     /// One Gauss-Seidel sweep over all colours.
-    pub(crate) fn sweep(&mut self, pos: &mut [DVec3], prev: &[DVec3], w: &[f64], h: f64) {
+    pub(crate) fn sweep(&mut self, pos: &mut [DVec3], prev: &[DVec3], h: f64) {
         let inv_h2 = 1.0 / (h * h);
         for c in 0..self.colour_count() {
             let range = self.colour_offsets[c]..self.colour_offsets[c + 1];
@@ -185,7 +194,7 @@ impl Xpbd {
                             unsafe {
                                 let pi = &mut *shared.0.add(con.i as usize);
                                 let pj = &mut *shared.0.add(con.j as usize);
-                                project(con, l, pi, pj, prev, w, h, inv_h2);
+                                project(con, l, pi, pj, prev, h, inv_h2);
                             }
                         }
                     });
@@ -193,7 +202,7 @@ impl Xpbd {
                 for (con, l) in constraints.iter().zip(lambda) {
                     let (i, j) = (con.i as usize, con.j as usize);
                     let (pi, pj) = two_mut(pos, i, j);
-                    project(con, l, pi, pj, prev, w, h, inv_h2);
+                    project(con, l, pi, pj, prev, h, inv_h2);
                 }
             }
         }
@@ -221,12 +230,10 @@ fn project(
     pi: &mut DVec3,
     pj: &mut DVec3,
     prev: &[DVec3],
-    w: &[f64],
     h: f64,
     inv_h2: f64,
 ) {
-    let (i, j) = (con.i as usize, con.j as usize);
-    let (wi, wj) = (w[i], w[j]);
+    let (wi, wj) = (con.wi, con.wj);
     let wsum = wi + wj;
     if wsum == 0.0 || con.compliance.is_infinite() {
         return;
@@ -239,9 +246,14 @@ fn project(
     let n = d / l;
     let c = l - con.rest;
     let alpha = con.compliance * inv_h2;
-    let gamma = con.compliance * con.damping / h;
-    let relative = (*pi - prev[i]) - (*pj - prev[j]);
-    let dlambda = (-c - alpha * *lambda - gamma * n.dot(relative)) / ((1.0 + gamma) * wsum + alpha);
+    let (damping, gamma) = if con.damping > 0.0 {
+        let (i, j) = (con.i as usize, con.j as usize);
+        let gamma = con.compliance * con.damping / h;
+        (gamma * n.dot((*pi - prev[i]) - (*pj - prev[j])), gamma)
+    } else {
+        (0.0, 0.0)
+    };
+    let dlambda = (-c - alpha * *lambda - damping) / ((1.0 + gamma) * wsum + alpha);
     *lambda += dlambda;
     *pi += wi * dlambda * n;
     *pj -= wj * dlambda * n;
