@@ -19,7 +19,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     };
     let mut system = rope(segments, length, &params)?;
     system.particles.pin(0)?;
-    system.environment.drag = 0.002;
+    system.environment.drag = 0.02;
     let settings = StepSettings {
         dt: 1.0 / 120.0,
         iterations: 10,

@@ -13,7 +13,8 @@
 //! (M - h dF/dv - h^2 dF/dx) dv = -g(v'),               v' <- v' + dv
 //! ```
 //!
-//! with Jacobi-preconditioned conjugate gradients ([`crate::linalg::Pcg`]). One
+//! with Jacobi-preconditioned conjugate gradients ([`crate::linalg::Pcg`]) to a relative
+//! residual of `1e-4` (an inexact Newton method). One
 //! iteration from `v' = v` is exactly Baraff and Witkin's linearized step; more
 //! iterations converge to the backward Euler solution (first order, dissipative:
 //! numerical damping grows with `h omega`). The stiffness part uses the clamped spring
@@ -33,6 +34,12 @@ use super::integrators::StepSettings;
 use super::system::MassSpringSystem;
 use crate::error::{Error, Result};
 use crate::linalg::{Pcg, PcgOptions};
+
+/// Relative residual the PCG solve inside each Newton iteration stops at.
+const INNER_TOLERANCE: f64 = 1e-4;
+/// Cap on the PCG iterations of one Newton iteration (an unconverged solve still gives a
+/// descent direction; the next Newton iteration continues from it).
+const MAX_PCG_ITERATIONS: usize = 100;
 
 /// The backward Euler solver's matrix pattern and work vectors.
 #[derive(Debug)]
@@ -220,9 +227,12 @@ impl ImplicitEuler {
         settings: &StepSettings,
     ) -> Result<()> {
         self.v_new.copy_from_slice(&system.particles.vel);
+        // Inexact Newton (Dembo, Eisenstat and Steihaug 1982): each linear solve only
+        // needs to cut the residual by a fixed factor; the outer iteration still reaches
+        // `settings.tolerance`, with a few more, far cheaper, iterations.
         let options = PcgOptions {
-            tolerance: settings.tolerance,
-            max_iterations: 10 * self.delta.len().max(10),
+            tolerance: settings.tolerance.max(INNER_TOLERANCE),
+            max_iterations: MAX_PCG_ITERATIONS,
         };
         let mut first = None;
         for _ in 0..settings.iterations {

@@ -172,7 +172,7 @@ pub struct StepReport {
     pub time: f64,
     /// Energy after the step.
     pub energy: Energy,
-    /// Largest `|l - L| / L` over the springs after the step.
+    /// Largest `|l - L| / L` over the structural springs after the step.
     pub max_strain: f64,
     /// Whether every position and velocity is finite.
     pub finite: bool,

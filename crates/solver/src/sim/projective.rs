@@ -103,7 +103,12 @@ impl Projective {
             &a,
             &pinned,
             NullSpace::Definite,
-            &CholeskyOptions::default(),
+            // Sequential sweeps: one global solve is short, and a per-iteration thread
+            // hand-off costs more than it saves on a small, shared machine.
+            &CholeskyOptions {
+                solve_threads: 1,
+                ..CholeskyOptions::default()
+            },
         )?;
         let zeros = vec![DVec3::ZERO; n];
         Ok(Projective {

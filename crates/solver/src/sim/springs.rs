@@ -282,9 +282,12 @@ impl Springs {
             .sum()
     }
 
-    /// Largest `|l - L| / L` over the springs (0 without springs).
+    /// Largest `|l - L| / L` over the structural springs (0 without any): the stretch
+    /// of the material. Shear and bending springs are left out, since folding compresses
+    /// them by design.
     pub fn max_strain(&self, pos: &[DVec3]) -> f64 {
         (0..self.len())
+            .filter(|&s| self.kind[s] == SpringKind::Structural)
             .map(|s| {
                 let [i, j] = self.ends[s];
                 ((pos[i as usize].distance(pos[j as usize]) - self.rest[s]) / self.rest[s]).abs()

@@ -330,7 +330,7 @@ impl MassSpringSystem {
         }
     }
 
-    /// Largest `|l - L| / L` over the springs.
+    /// Largest `|l - L| / L` over the structural springs.
     pub fn max_strain(&self) -> f64 {
         self.springs.max_strain(&self.particles.pos)
     }
