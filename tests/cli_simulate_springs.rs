@@ -245,10 +245,13 @@ fn explicit_blow_up_exits_with_the_critical_time_step() {
     assert!(!out.exists());
 }
 
+/// A change to a valid scene that makes it invalid.
+type SceneEdit = Box<dyn Fn(&mut serde_json::Value)>;
+
 #[test]
 fn bad_input_names_the_field() {
     let dir = scratch("bad");
-    let cases: Vec<(&str, Box<dyn Fn(&mut serde_json::Value)>, &str)> = vec![
+    let cases: Vec<(&str, SceneEdit, &str)> = vec![
         (
             "mass-zero",
             Box::new(|s| s["material"]["mass"] = 0.0.into()),
