@@ -124,6 +124,11 @@ impl Projective {
         })
     }
 
+    /// Nonzeros of the Cholesky factor of the global matrix.
+    pub fn factor_nnz(&self) -> usize {
+        self.solver.cholesky().factor_nnz()
+    }
+
     /// The substep the matrix was factorized for.
     pub fn h(&self) -> f64 {
         self.h
