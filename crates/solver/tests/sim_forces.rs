@@ -429,3 +429,59 @@ fn bad_parameters_name_their_field() {
         assert_eq!(Integrator::from_name(i.name()), Some(i));
     }
 }
+
+#[test]
+fn tet_spring_body_has_one_spring_per_edge_and_lands_on_the_ground() {
+    let mesh = generate::tet_box(DVec3::splat(0.2), [2, 2, 2]).unwrap();
+    let params = ClothParams {
+        stretch: 2000.0,
+        damping: 0.5,
+        mass: 0.01,
+        ..Default::default()
+    };
+    let mut body = sinew_solver::sim::tet_springs(&mesh, &params).unwrap();
+    // Unique tet edges, counted independently.
+    let mut edges = std::collections::HashSet::new();
+    for t in mesh.tets() {
+        for a in 0..4 {
+            for b in a + 1..4 {
+                edges.insert((t[a].min(t[b]), t[a].max(t[b])));
+            }
+        }
+    }
+    assert_eq!(body.springs.len(), edges.len());
+    assert!(body.springs.energy(&body.particles.pos) < 1e-24);
+    let lowest0 = body
+        .particles
+        .pos
+        .iter()
+        .map(|p| p.y)
+        .fold(f64::MAX, f64::min);
+    body.colliders.push(
+        Collider::new(Shape::Plane {
+            point: DVec3::new(0.0, lowest0 - 0.3, 0.0),
+            normal: DVec3::Y,
+        })
+        .unwrap(),
+    );
+    let settings = StepSettings {
+        dt: 1.0 / 60.0,
+        substeps: 10,
+        iterations: 1,
+        ..Default::default()
+    };
+    let mut sim = Simulator::new(body, Integrator::Xpbd, settings).unwrap();
+    for _ in 0..120 {
+        assert!(sim.step().unwrap().finite);
+    }
+    let lowest = sim
+        .system
+        .particles
+        .pos
+        .iter()
+        .map(|p| p.y)
+        .fold(f64::MAX, f64::min);
+    // It fell 0.3 m onto the plane and kept its shape (springs near rest length).
+    assert!((lowest - (lowest0 - 0.3)).abs() < 1e-3, "lowest {lowest}");
+    assert!(sim.system.max_strain() < 0.1);
+}
