@@ -210,7 +210,7 @@ impl Springs {
         if l <= 0.0 {
             return DVec3::ZERO;
         }
-        let d = x / l;
+        let d = x * (1.0 / l);
         let v = vel[i] - vel[j];
         -(self.stiffness[s] * (l - self.rest[s]) + self.damping[s] * v.dot(d)) * d
     }
@@ -246,17 +246,36 @@ impl Springs {
                 .par_chunks_mut(SPRINGS_PER_TASK)
                 .enumerate()
                 .for_each(|(c, chunk)| {
-                    let first = c * SPRINGS_PER_TASK;
-                    for (k, f) in chunk.iter_mut().enumerate() {
-                        *f = this.force(first + k, pos, vel);
-                    }
+                    this.spring_forces_range(c * SPRINGS_PER_TASK, chunk, pos, vel);
                 });
         } else {
-            for (s, f) in buffer.iter_mut().enumerate() {
-                *f = this.force(s, pos, vel);
-            }
+            this.spring_forces_range(0, &mut buffer, pos, vel);
         }
         self.spring_force = buffer;
+    }
+
+    /// The forces of springs `first..first + out.len()` into `out`: the body of
+    /// [`Springs::force`] over zipped per-spring slices, so the per-spring data is read
+    /// as straight streams without bounds checks.
+    #[inline]
+    fn spring_forces_range(&self, first: usize, out: &mut [DVec3], pos: &[DVec3], vel: &[DVec3]) {
+        let last = first + out.len();
+        let per_spring = self.ends[first..last]
+            .iter()
+            .zip(&self.rest[first..last])
+            .zip(&self.stiffness[first..last])
+            .zip(&self.damping[first..last]);
+        for (f, (((&[i, j], &rest), &k), &c)) in out.iter_mut().zip(per_spring) {
+            let (i, j) = (i as usize, j as usize);
+            let x = pos[i] - pos[j];
+            let l = x.length();
+            *f = if l > 0.0 {
+                let d = x * (1.0 / l);
+                -(k * (l - rest) + c * (vel[i] - vel[j]).dot(d)) * d
+            } else {
+                DVec3::ZERO
+            };
+        }
     }
 
     /// Second pass: the sum of the spring forces on particle `p` computed by the last

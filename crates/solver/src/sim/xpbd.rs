@@ -243,7 +243,8 @@ fn project(
     if l <= 0.0 {
         return;
     }
-    let n = d / l;
+    // One division, not three (`DVec3 / f64` divides per component).
+    let n = d * (1.0 / l);
     let c = l - con.rest;
     let alpha = con.compliance * inv_h2;
     let (damping, gamma) = if con.damping > 0.0 {
