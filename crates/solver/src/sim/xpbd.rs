@@ -176,7 +176,8 @@ impl Xpbd {
 
     /// One Gauss-Seidel sweep over all colours.
     pub(crate) fn sweep(&mut self, pos: &mut [DVec3], prev: &[DVec3], h: f64) {
-        let inv_h2 = 1.0 / (h * h);
+        let inv_h = 1.0 / h;
+        let inv_h2 = inv_h * inv_h;
         for c in 0..self.colour_count() {
             let range = self.colour_offsets[c]..self.colour_offsets[c + 1];
             let constraints = &self.constraints[range.clone()];
@@ -194,7 +195,7 @@ impl Xpbd {
                             unsafe {
                                 let pi = &mut *shared.0.add(con.i as usize);
                                 let pj = &mut *shared.0.add(con.j as usize);
-                                project(con, l, pi, pj, prev, h, inv_h2);
+                                project(con, l, pi, pj, prev, inv_h, inv_h2);
                             }
                         }
                     });
@@ -202,7 +203,7 @@ impl Xpbd {
                 for (con, l) in constraints.iter().zip(lambda) {
                     let (i, j) = (con.i as usize, con.j as usize);
                     let (pi, pj) = two_mut(pos, i, j);
-                    project(con, l, pi, pj, prev, h, inv_h2);
+                    project(con, l, pi, pj, prev, inv_h, inv_h2);
                 }
             }
         }
@@ -230,7 +231,7 @@ fn project(
     pi: &mut DVec3,
     pj: &mut DVec3,
     prev: &[DVec3],
-    h: f64,
+    inv_h: f64,
     inv_h2: f64,
 ) {
     let (wi, wj) = (con.wi, con.wj);
@@ -249,7 +250,7 @@ fn project(
     let alpha = con.compliance * inv_h2;
     let (damping, gamma) = if con.damping > 0.0 {
         let (i, j) = (con.i as usize, con.j as usize);
-        let gamma = con.compliance * con.damping / h;
+        let gamma = con.compliance * con.damping * inv_h;
         (gamma * n.dot((*pi - prev[i]) - (*pj - prev[j])), gamma)
     } else {
         (0.0, 0.0)
