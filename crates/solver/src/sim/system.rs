@@ -394,3 +394,20 @@ pub struct Energy {
     /// `kinetic + potential`.
     pub total: f64,
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn keyframes_interpolate_linearly_and_hold_at_the_ends() {
+        let a = DVec3::new(0.0, 0.0, 0.0);
+        let b = DVec3::new(2.0, 0.0, 0.0);
+        let c = DVec3::new(2.0, 4.0, 0.0);
+        let target = HandleTarget::Keyframes(vec![(1.0, a), (2.0, b), (4.0, c)]);
+        assert_eq!(target.at(0.0), a);
+        assert_eq!(target.at(1.5), DVec3::new(1.0, 0.0, 0.0));
+        assert_eq!(target.at(3.0), DVec3::new(2.0, 2.0, 0.0));
+        assert_eq!(target.at(9.0), c);
+    }
+}

@@ -260,3 +260,57 @@ fn project(
     *pi += wi * dlambda * n;
     *pj -= wj * dlambda * n;
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::{ClothParams, cloth_grid};
+
+    /// The safety condition of the parallel sweep: no two constraints of a colour share a
+    /// particle; and every spring is in exactly one colour.
+    #[test]
+    fn colours_are_independent_sets() {
+        let cloth = cloth_grid(40, 30, 1.0, 1.0, &ClothParams::default()).unwrap();
+        let xpbd = Xpbd::new(&cloth).unwrap();
+        assert_eq!(xpbd.constraints.len(), cloth.springs.len());
+        for c in 0..xpbd.colour_count() {
+            let mut seen = vec![false; cloth.len()];
+            for con in &xpbd.constraints[xpbd.colour_offsets[c]..xpbd.colour_offsets[c + 1]] {
+                for p in [con.i as usize, con.j as usize] {
+                    assert!(!seen[p], "colour {c} touches particle {p} twice");
+                    seen[p] = true;
+                }
+            }
+        }
+        // A grid cloth with bending springs has degree 12 at interior particles; greedy
+        // colouring needs at least that many colours and far fewer than the springs.
+        assert!(xpbd.colour_count() >= 12 && xpbd.colour_count() < 40);
+    }
+
+    /// The parallel sweep of large colours gives exactly the serial Gauss-Seidel result
+    /// in the same constraint order (the projections of a colour commute).
+    #[test]
+    fn parallel_sweep_equals_serial_sweep() {
+        let mut cloth = cloth_grid(128, 128, 1.0, 1.0, &ClothParams::default()).unwrap();
+        for (k, p) in cloth.particles.pos.iter_mut().enumerate() {
+            p.z = 0.01 * ((k * 7919) % 13) as f64;
+        }
+        let prev = cloth.particles.pos.clone();
+        let mut xpbd = Xpbd::new(&cloth).unwrap();
+        assert!((0..xpbd.colour_count()).any(|c| xpbd.colour_offsets[c + 1]
+            - xpbd.colour_offsets[c]
+            >= 2 * CONSTRAINTS_PER_TASK));
+        let h = 1.0 / 60.0;
+        let mut parallel = cloth.particles.pos.clone();
+        xpbd.sweep(&mut parallel, &prev, h);
+        let mut serial = cloth.particles.pos.clone();
+        let mut lambda = vec![0.0; xpbd.constraints.len()];
+        for (con, l) in xpbd.constraints.iter().zip(lambda.iter_mut()) {
+            let (pi, pj) = two_mut(&mut serial, con.i as usize, con.j as usize);
+            project(con, l, pi, pj, &prev, 1.0 / h, 1.0 / (h * h));
+        }
+        assert_eq!(parallel, serial);
+        assert_eq!(xpbd.lambda, lambda);
+        assert!(parallel != cloth.particles.pos);
+    }
+}
