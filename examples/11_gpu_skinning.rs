@@ -105,9 +105,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let mut reference = vec![DVec3::ZERO; n];
         let t2 = Instant::now();
         match method {
-            SkinningMethod::Linear => {
-                rig::linear_blend(&rest64, &weights, &pose, &mut reference)?
-            }
+            SkinningMethod::Linear => rig::linear_blend(&rest64, &weights, &pose, &mut reference)?,
             SkinningMethod::DualQuaternion => {
                 rig::dual_quaternion(&rest64, &weights, &pose, &mut reference)?
             }

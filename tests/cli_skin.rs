@@ -108,7 +108,12 @@ fn poses_gltf_characters_like_three_js() {
             ("rest", vec!["--rest".to_string()], &expected["rest"]),
             (
                 "clip",
-                vec!["--clip".into(), "0".into(), "--time".into(), time.to_string()],
+                vec![
+                    "--clip".into(),
+                    "0".into(),
+                    "--time".into(),
+                    time.to_string(),
+                ],
                 &expected["frames"][2],
             ),
         ] {
@@ -121,7 +126,11 @@ fn poses_gltf_characters_like_three_js() {
                 .arg(&out_path)
                 .output()
                 .unwrap();
-            assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+            assert!(
+                out.status.success(),
+                "{}",
+                String::from_utf8_lossy(&out.stderr)
+            );
             let posed = io::obj::read(&out_path).unwrap();
             let bounds = posed.bounds().unwrap();
             let tolerance = 1e-4 * bounds.diagonal();
@@ -160,7 +169,10 @@ fn poses_gltf_characters_like_three_js() {
         .unwrap();
     assert!(!out.status.success());
     let message = String::from_utf8_lossy(&out.stderr);
-    assert!(message.contains("dance") && message.contains("0:"), "{message}");
+    assert!(
+        message.contains("dance") && message.contains("0:"),
+        "{message}"
+    );
     let out = sinew()
         .arg("skin")
         .arg(&file)
@@ -206,7 +218,11 @@ fn gpu_skinning_matches_the_cpu() {
             (command.output().unwrap(), path)
         };
         let (cpu, cpu_path) = run(false);
-        assert!(cpu.status.success(), "{}", String::from_utf8_lossy(&cpu.stderr));
+        assert!(
+            cpu.status.success(),
+            "{}",
+            String::from_utf8_lossy(&cpu.stderr)
+        );
         let (gpu, gpu_path) = run(true);
         let message = String::from_utf8_lossy(&gpu.stderr);
         if !gpu.status.success() && message.contains("no suitable GPU adapter") {
@@ -218,7 +234,10 @@ fn gpu_skinning_matches_the_cpu() {
             return;
         }
         assert!(gpu.status.success(), "{message}");
-        let (a, b) = (io::obj::read(&cpu_path).unwrap(), io::obj::read(&gpu_path).unwrap());
+        let (a, b) = (
+            io::obj::read(&cpu_path).unwrap(),
+            io::obj::read(&gpu_path).unwrap(),
+        );
         let size = a.bounds().unwrap().diagonal();
         let worst = a
             .positions()
