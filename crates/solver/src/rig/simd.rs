@@ -104,15 +104,17 @@ pub(crate) unsafe fn dqs_positions<const K: usize>(
             let q = unsafe { _mm256_loadu_ps(packed[j].as_ptr()) };
             acc = _mm256_fmadd_ps(w, q, acc);
         }
+        // The formula is quadratic in (r, d), so instead of normalizing both by
+        // |r| it divides the quadratic terms by |r|^2 once: no square root.
         let real = _mm256_castps256_ps128(acc);
         let dual = _mm256_extractf128_ps::<1>(acc);
-        let inv = 1.0 / _mm_cvtss_f32(_mm_sqrt_ss(_mm_dp_ps::<0xF1>(real, real)));
-        let r = Vec4::from(real) * inv;
-        let d = Vec4::from(dual) * inv;
+        let scale = 2.0 / _mm_cvtss_f32(_mm_dp_ps::<0xF1>(real, real));
+        let r = Vec4::from(real);
+        let d = Vec4::from(dual);
         let rv = Vec3A::from_vec4(r);
         let dv = Vec3A::from_vec4(d);
         let p = Vec3A::from(*p);
-        let rotated = p + 2.0 * rv.cross(rv.cross(p) + r.w * p);
-        *o = (rotated + 2.0 * (r.w * dv - d.w * rv + rv.cross(dv))).into();
+        let quadratic = rv.cross(rv.cross(p) + r.w * p) + (r.w * dv - d.w * rv + rv.cross(dv));
+        *o = (p + scale * quadratic).into();
     }
 }
