@@ -76,8 +76,62 @@ pub(crate) unsafe fn lbs_positions<const K: usize>(
     }
 }
 
+/// The blended (unnormalized) dual quaternion `(r, d)` of one vertex, as eight lanes.
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+fn blend_dual<const K: usize>(js: &[u32], ws: &[f32], packed: &[[f32; 8]], row: &[f32]) -> __m256 {
+    let mut acc = _mm256_setzero_ps();
+    for k in 0..K {
+        let j = js[k] as usize;
+        let w = _mm256_set1_ps(ws[k] * row[j]);
+        // SAFETY: `packed[j]` is eight contiguous floats.
+        let q = unsafe { _mm256_loadu_ps(packed[j].as_ptr()) };
+        acc = _mm256_fmadd_ps(w, q, acc);
+    }
+    acc
+}
+
+/// Transposes eight rows of eight lanes into eight columns.
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+fn transpose8(r: [__m256; 8]) -> [__m256; 8] {
+    let t0 = _mm256_unpacklo_ps(r[0], r[1]);
+    let t1 = _mm256_unpackhi_ps(r[0], r[1]);
+    let t2 = _mm256_unpacklo_ps(r[2], r[3]);
+    let t3 = _mm256_unpackhi_ps(r[2], r[3]);
+    let t4 = _mm256_unpacklo_ps(r[4], r[5]);
+    let t5 = _mm256_unpackhi_ps(r[4], r[5]);
+    let t6 = _mm256_unpacklo_ps(r[6], r[7]);
+    let t7 = _mm256_unpackhi_ps(r[6], r[7]);
+    let u0 = _mm256_shuffle_ps::<0x44>(t0, t2);
+    let u1 = _mm256_shuffle_ps::<0xEE>(t0, t2);
+    let u2 = _mm256_shuffle_ps::<0x44>(t1, t3);
+    let u3 = _mm256_shuffle_ps::<0xEE>(t1, t3);
+    let u4 = _mm256_shuffle_ps::<0x44>(t4, t6);
+    let u5 = _mm256_shuffle_ps::<0xEE>(t4, t6);
+    let u6 = _mm256_shuffle_ps::<0x44>(t5, t7);
+    let u7 = _mm256_shuffle_ps::<0xEE>(t5, t7);
+    [
+        _mm256_permute2f128_ps::<0x20>(u0, u4),
+        _mm256_permute2f128_ps::<0x20>(u1, u5),
+        _mm256_permute2f128_ps::<0x20>(u2, u6),
+        _mm256_permute2f128_ps::<0x20>(u3, u7),
+        _mm256_permute2f128_ps::<0x31>(u0, u4),
+        _mm256_permute2f128_ps::<0x31>(u1, u5),
+        _mm256_permute2f128_ps::<0x31>(u2, u6),
+        _mm256_permute2f128_ps::<0x31>(u3, u7),
+    ]
+}
+
 /// DQS positions (rigid palette) of one block, `K` slots per vertex. `packed` holds each
 /// bone's `(r, d)` as eight floats, `signs[i * bones + j] = sign(r_i . r_j)`.
+///
+/// Eight vertices at a time: each blends its dual quaternion in one register (one
+/// fused multiply-add per influence), the eight blends are transposed so that each
+/// register holds one component of eight vertices, and the rigid motion is applied to
+/// the eight vertices at once. The formula is quadratic in `(r, d)`, so instead of
+/// normalizing by `|r|` the quadratic terms are divided by `|r|^2`:
+/// `p' = p + 2 / |r|^2 (r_v x (r_v x p + r_w p) + r_w d_v - d_w r_v + r_v x d_v)`.
 ///
 /// # Safety
 /// The CPU must support AVX2 and FMA. Indices are bounds-checked.
@@ -91,21 +145,72 @@ pub(crate) unsafe fn dqs_positions<const K: usize>(
     out: &mut [Vec3],
 ) {
     let bones = packed.len();
-    let joints = joints.chunks_exact(K);
-    let weights = weights.chunks_exact(K);
-    for (((o, p), js), ws) in out.iter_mut().zip(rest).zip(joints).zip(weights) {
-        let pivot = js[0] as usize;
-        let row = &signs[pivot * bones..(pivot + 1) * bones];
-        let mut acc = _mm256_setzero_ps();
-        for k in 0..K {
-            let j = js[k] as usize;
-            let w = _mm256_set1_ps(ws[k] * row[j]);
-            // SAFETY: `packed[j]` is eight contiguous floats.
-            let q = unsafe { _mm256_loadu_ps(packed[j].as_ptr()) };
-            acc = _mm256_fmadd_ps(w, q, acc);
+    let n = out.len().min(rest.len());
+    let blocks = n / 8;
+    for block in 0..blocks {
+        let first = block * 8;
+        let mut rows = [_mm256_setzero_ps(); 8];
+        for (i, row) in rows.iter_mut().enumerate() {
+            let v = first + i;
+            let js = &joints[v * K..(v + 1) * K];
+            let pivot = js[0] as usize;
+            let signs_of_pivot = &signs[pivot * bones..(pivot + 1) * bones];
+            *row = blend_dual::<K>(js, &weights[v * K..(v + 1) * K], packed, signs_of_pivot);
         }
-        // The formula is quadratic in (r, d), so instead of normalizing both by
-        // |r| it divides the quadratic terms by |r|^2 once: no square root.
+        let [rx, ry, rz, rw, dx, dy, dz, dw] = transpose8(rows);
+        let p = &rest[first..first + 8];
+        let px = _mm256_set_ps(
+            p[7].x, p[6].x, p[5].x, p[4].x, p[3].x, p[2].x, p[1].x, p[0].x,
+        );
+        let py = _mm256_set_ps(
+            p[7].y, p[6].y, p[5].y, p[4].y, p[3].y, p[2].y, p[1].y, p[0].y,
+        );
+        let pz = _mm256_set_ps(
+            p[7].z, p[6].z, p[5].z, p[4].z, p[3].z, p[2].z, p[1].z, p[0].z,
+        );
+        let norm2 = _mm256_fmadd_ps(
+            rx,
+            rx,
+            _mm256_fmadd_ps(ry, ry, _mm256_fmadd_ps(rz, rz, _mm256_mul_ps(rw, rw))),
+        );
+        let scale = _mm256_div_ps(_mm256_set1_ps(2.0), norm2);
+        // a = r_v x p + r_w p
+        let ax = _mm256_fmadd_ps(rw, px, _mm256_fmsub_ps(ry, pz, _mm256_mul_ps(rz, py)));
+        let ay = _mm256_fmadd_ps(rw, py, _mm256_fmsub_ps(rz, px, _mm256_mul_ps(rx, pz)));
+        let az = _mm256_fmadd_ps(rw, pz, _mm256_fmsub_ps(rx, py, _mm256_mul_ps(ry, px)));
+        // q = r_v x a + r_w d_v - d_w r_v + r_v x d_v = r_v x (a + d_v) + r_w d_v - d_w r_v
+        let (sx, sy, sz) = (
+            _mm256_add_ps(ax, dx),
+            _mm256_add_ps(ay, dy),
+            _mm256_add_ps(az, dz),
+        );
+        let qx = _mm256_fmsub_ps(ry, sz, _mm256_mul_ps(rz, sy));
+        let qy = _mm256_fmsub_ps(rz, sx, _mm256_mul_ps(rx, sz));
+        let qz = _mm256_fmsub_ps(rx, sy, _mm256_mul_ps(ry, sx));
+        let qx = _mm256_fnmadd_ps(dw, rx, _mm256_fmadd_ps(rw, dx, qx));
+        let qy = _mm256_fnmadd_ps(dw, ry, _mm256_fmadd_ps(rw, dy, qy));
+        let qz = _mm256_fnmadd_ps(dw, rz, _mm256_fmadd_ps(rw, dz, qz));
+        let mut lanes = [[0.0f32; 8]; 3];
+        // SAFETY: each destination holds eight floats.
+        unsafe {
+            _mm256_storeu_ps(lanes[0].as_mut_ptr(), _mm256_fmadd_ps(scale, qx, px));
+            _mm256_storeu_ps(lanes[1].as_mut_ptr(), _mm256_fmadd_ps(scale, qy, py));
+            _mm256_storeu_ps(lanes[2].as_mut_ptr(), _mm256_fmadd_ps(scale, qz, pz));
+        }
+        for (i, o) in out[first..first + 8].iter_mut().enumerate() {
+            *o = Vec3::new(lanes[0][i], lanes[1][i], lanes[2][i]);
+        }
+    }
+    // The last vertices one at a time.
+    for v in blocks * 8..n {
+        let js = &joints[v * K..(v + 1) * K];
+        let pivot = js[0] as usize;
+        let acc = blend_dual::<K>(
+            js,
+            &weights[v * K..(v + 1) * K],
+            packed,
+            &signs[pivot * bones..(pivot + 1) * bones],
+        );
         let real = _mm256_castps256_ps128(acc);
         let dual = _mm256_extractf128_ps::<1>(acc);
         let scale = 2.0 / _mm_cvtss_f32(_mm_dp_ps::<0xF1>(real, real));
@@ -113,8 +218,8 @@ pub(crate) unsafe fn dqs_positions<const K: usize>(
         let d = Vec4::from(dual);
         let rv = Vec3A::from_vec4(r);
         let dv = Vec3A::from_vec4(d);
-        let p = Vec3A::from(*p);
+        let p = Vec3A::from(rest[v]);
         let quadratic = rv.cross(rv.cross(p) + r.w * p) + (r.w * dv - d.w * rv + rv.cross(dv));
-        *o = (p + scale * quadratic).into();
+        out[v] = (p + scale * quadratic).into();
     }
 }
