@@ -15,10 +15,14 @@
 //! (sparse morph targets, `blendshape.wgsl`). Skinning and blendshapes share one vertex
 //! layout ([`skinning::SkinnedVertex`], the app's interleaved position + normal), so a
 //! blendshape output feeds skinning on the GPU and a skinning output is drawn as is.
+//! [`springs`] steps mass-spring systems and cloth on the GPU: explicit springs
+//! (`springs_explicit.wgsl`) and XPBD with graph-coloured Gauss-Seidel
+//! (`xpbd_cloth.wgsl`), the state resident on the device.
 
 pub mod blendshape;
 mod context;
 pub mod skinning;
+pub mod springs;
 pub mod transform;
 
 pub use context::GpuContext;
@@ -32,6 +36,8 @@ pub const SHADERS: &[(&str, &str)] = &[
     ("skin_lbs.wgsl", skinning::LBS_SOURCE),
     ("skin_dqs.wgsl", skinning::DQS_SOURCE),
     ("blendshape.wgsl", blendshape::SOURCE),
+    ("springs_explicit.wgsl", springs::EXPLICIT_SOURCE),
+    ("xpbd_cloth.wgsl", springs::XPBD_SOURCE),
 ];
 
 /// Number of workgroups to cover `count` invocations at `workgroup_size` per group.

@@ -35,6 +35,8 @@ use crate::error::Result;
 /// One distance constraint, laid out for the sweep.
 #[derive(Clone, Copy, Debug)]
 struct Constraint {
+    /// The spring this constraint was made from (its index in `system.springs`).
+    spring: u32,
     i: u32,
     j: u32,
     /// Inverse masses of the ends (fixed once the simulator is built).
@@ -111,6 +113,7 @@ impl Xpbd {
         let mut fill = colour_offsets.clone();
         let mut constraints = vec![
             Constraint {
+                spring: 0,
                 i: 0,
                 j: 0,
                 wi: 0.0,
@@ -126,6 +129,7 @@ impl Xpbd {
             let k = springs.stiffness[s];
             let w = &system.particles.inv_mass;
             constraints[fill[colour[s]]] = Constraint {
+                spring: s as u32,
                 i,
                 j,
                 wi: w[i as usize],
@@ -146,6 +150,19 @@ impl Xpbd {
     /// Number of colours (independent batches).
     pub fn colour_count(&self) -> usize {
         self.colour_offsets.len() - 1
+    }
+
+    /// Colour boundaries of the sweep order: colour `c` owns sweep slots
+    /// `colour_offsets()[c]..colour_offsets()[c + 1]` (length `colour_count() + 1`).
+    pub fn colour_offsets(&self) -> &[usize] {
+        &self.colour_offsets
+    }
+
+    /// The spring projected at each sweep slot, in sweep order (colour by colour, springs
+    /// of a colour in increasing index). A GPU sweep that projects the same springs in
+    /// the same colours reproduces this Gauss-Seidel order exactly.
+    pub fn sweep_order(&self) -> impl ExactSizeIterator<Item = usize> + '_ {
+        self.constraints.iter().map(|c| c.spring as usize)
     }
 
     /// One XPBD substep of `h` with `settings.iterations` sweeps.

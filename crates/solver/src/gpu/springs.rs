@@ -1,0 +1,1195 @@
+//! Mass-spring systems on the GPU: one explicit (symplectic Euler) step
+//! (`shaders/springs_explicit.wgsl`) and the XPBD distance-constraint substep with
+//! graph-coloured Gauss-Seidel (`shaders/xpbd_cloth.wgsl`), both in f32, with the state
+//! resident on the GPU between steps.
+//!
+//! # The two models
+//!
+//! [`ExplicitSprings`] and [`XpbdCloth`] are the f32 images of a
+//! [`MassSpringSystem`]: exactly the arrays the kernels bind, in binding order, built
+//! once from the f64 system. Each has a CPU twin that runs the kernel's arithmetic in
+//! f32 ([`springs_explicit_step_cpu`], [`xpbd_substep_cpu`]), and the GPU objects
+//! [`ExplicitSpringsGpu`] and [`XpbdClothGpu`] upload them once and then step on the
+//! device, reading back only when asked.
+//!
+//! - **Explicit springs** (symplectic Euler, the scheme of
+//!   [`Integrator::SymplecticEuler`](crate::sim::Integrator)): per particle,
+//!   `f_i = sum_s [-k (l - L) d - c (v_ij . d) d] - drag (v_i - wind)`, gathered from a
+//!   per-particle CSR incidence (each particle lists its springs' other ends), so no
+//!   atomics; then `v += h (g + w f)`, `x += h v`; a pinned particle (`w = 0`) keeps its
+//!   (zero) velocity. One pass per step with ping-pong buffers: the kernel reads the whole
+//!   state from one pair of buffers and writes its own particle into the other, and the
+//!   pair is swapped between steps (two bind groups, no copy).
+//! - **XPBD** (Macklin, Muller and Chentanez 2016, equations 18 and 26; the scheme of
+//!   [`crate::sim::xpbd`]): predict `v += h (g - drag w (v - wind))`, `x* = x + h v`
+//!   (that is `x + h v + h^2 g` without drag), then `iterations` sweeps, each one
+//!   dispatch per colour projecting that colour's constraints with compliance
+//!   `alpha~ = 1/(k h^2)` and a per-constraint multiplier `lambda` accumulated across the
+//!   iterations of a substep, then `v = (x - x_prev)/h`. The colours and their order are
+//!   those of the CPU solver ([`Xpbd::sweep_order`]), so the GPU runs the same
+//!   Gauss-Seidel sweep as [`crate::sim::Simulator`] with [`crate::sim::Integrator::Xpbd`].
+//!
+//! Neither kernel resolves contacts or drives animated handles; systems with colliders
+//! or handles are refused ([`Error::InvalidParameter`]). Pins (inverse mass 0) are
+//! supported.
+//!
+//! Positions and velocities are `vec4<f32>` on the GPU (16-byte stride; `w` is unused
+//! and zero), mirrored here by [`Vec4`].
+
+use glam::{DVec3, Vec3, Vec4};
+use wgpu::util::DeviceExt;
+
+use super::skinning::{checked, layout_entry, require_compute, storage_buffer, to_u32};
+use super::{GpuContext, workgroup_count};
+use crate::error::{Error, Result};
+use crate::sim::MassSpringSystem;
+use crate::sim::xpbd::Xpbd;
+
+/// Source of the explicit mass-spring kernel.
+pub const EXPLICIT_SOURCE: &str = include_str!("../../../../shaders/springs_explicit.wgsl");
+
+/// Source of the XPBD kernels (entry points `predict`, `project`, `update_velocity`).
+pub const XPBD_SOURCE: &str = include_str!("../../../../shaders/xpbd_cloth.wgsl");
+
+/// Invocations per workgroup of both kernels; equals `WORKGROUP_SIZE` in each WGSL file
+/// (tested).
+pub const WORKGROUP_SIZE: u32 = 64;
+
+/// Mirror of the WGSL `SpringParams` uniform (binding 0 of `springs_explicit.wgsl`),
+/// 48 bytes.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct SpringParams {
+    /// Gravitational acceleration (m/s^2).
+    pub gravity: [f32; 3],
+    /// Linear air drag (N s/m per particle).
+    pub drag: f32,
+    /// Wind velocity the drag pulls toward (m/s).
+    pub wind: [f32; 3],
+    /// Time step (s).
+    pub h: f32,
+    /// Number of particles (the bounds guard).
+    pub particle_count: u32,
+    /// Padding to 48 bytes.
+    pub _pad: [u32; 3],
+}
+
+/// Mirror of the WGSL `Incidence`: one spring seen from one of its ends, 16 bytes.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct Incidence {
+    /// The spring's other end.
+    pub other: u32,
+    /// Rest length (m).
+    pub rest: f32,
+    /// Stiffness (N/m).
+    pub stiffness: f32,
+    /// Damping along the spring (N s/m).
+    pub damping: f32,
+}
+
+/// Mirror of the WGSL `XpbdParams` uniform (binding 0 of `xpbd_cloth.wgsl`), 48 bytes.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct XpbdParams {
+    /// Gravitational acceleration (m/s^2).
+    pub gravity: [f32; 3],
+    /// Linear air drag (N s/m per particle).
+    pub drag: f32,
+    /// Wind velocity (m/s).
+    pub wind: [f32; 3],
+    /// Substep (s).
+    pub h: f32,
+    /// Number of particles.
+    pub particle_count: u32,
+    /// Number of constraints.
+    pub constraint_count: u32,
+    /// `1 / h`.
+    pub inv_h: f32,
+    /// `1 / h^2`.
+    pub inv_h2: f32,
+}
+
+/// Mirror of the WGSL `ColourRange` uniform (binding 1 of `xpbd_cloth.wgsl`): the sweep
+/// slots of one colour, 16 bytes.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct ColourRange {
+    /// First sweep slot.
+    pub offset: u32,
+    /// Number of constraints.
+    pub count: u32,
+    /// Padding to 16 bytes.
+    pub _pad: [u32; 2],
+}
+
+/// Mirror of the WGSL `DistanceConstraint`: one spring as an XPBD constraint, 32 bytes.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct DistanceConstraint {
+    /// First end.
+    pub i: u32,
+    /// Second end.
+    pub j: u32,
+    /// Rest length (m).
+    pub rest: f32,
+    /// Compliance `alpha = 1/k` (m/N); read only when `enabled` is 1.
+    pub compliance: f32,
+    /// Damping `beta` along the constraint (N s/m).
+    pub damping: f32,
+    /// 0 for a spring of stiffness 0 (infinite compliance, no constraint), else 1.
+    pub enabled: u32,
+    /// Padding to 32 bytes.
+    pub _pad: [u32; 2],
+}
+
+// ---------------------------------------------------------------------------------------
+// Conversion from the f64 system.
+
+/// `x` as f32, or [`Error::NonFinite`] when it is not finite in f32 (NaN, infinite, or
+/// beyond f32's range).
+fn to_f32(what: &'static str, index: usize, x: f64) -> Result<f32> {
+    let y = x as f32;
+    if y.is_finite() {
+        Ok(y)
+    } else {
+        Err(Error::NonFinite { what, index })
+    }
+}
+
+fn to_f32x3(what: &'static str, index: usize, v: DVec3) -> Result<[f32; 3]> {
+    Ok([
+        to_f32(what, index, v.x)?,
+        to_f32(what, index, v.y)?,
+        to_f32(what, index, v.z)?,
+    ])
+}
+
+fn to_vec4s(what: &'static str, values: &[DVec3]) -> Result<Vec<Vec4>> {
+    values
+        .iter()
+        .enumerate()
+        .map(|(i, &v)| Ok(Vec3::from_array(to_f32x3(what, i, v)?).extend(0.0)))
+        .collect()
+}
+
+/// What both kernels need of a system: checks it and returns the f32 environment,
+/// inverse masses, positions and velocities.
+#[allow(clippy::type_complexity)]
+fn common(
+    system: &MassSpringSystem,
+    h: f64,
+) -> Result<([f32; 3], f32, [f32; 3], f32, Vec<f32>, Vec<Vec4>, Vec<Vec4>)> {
+    if !(h.is_finite() && h > 0.0) {
+        return Err(Error::invalid_parameter(
+            "h",
+            format!("the time step must be positive and finite, got {h}"),
+        ));
+    }
+    let h32 = h as f32;
+    if !(h32.is_finite() && h32 > 0.0) {
+        return Err(Error::invalid_parameter(
+            "h",
+            format!("the time step {h} is not a positive f32"),
+        ));
+    }
+    if system.is_empty() {
+        return Err(Error::invalid_parameter("system", "no particles"));
+    }
+    if !system.colliders.is_empty() {
+        return Err(Error::invalid_parameter(
+            "colliders",
+            "the GPU mass-spring kernels do not resolve contacts; remove the colliders or use the CPU simulator",
+        ));
+    }
+    if !system.handles().is_empty() {
+        return Err(Error::invalid_parameter(
+            "handles",
+            "the GPU mass-spring kernels do not drive animated handles; pin the particles instead or use the CPU simulator",
+        ));
+    }
+    let p = &system.particles;
+    let n = p.len();
+    for (what, len) in [
+        ("particle velocities", p.vel.len()),
+        ("particle inverse masses", p.inv_mass.len()),
+    ] {
+        if len != n {
+            return Err(Error::DimensionMismatch {
+                what,
+                expected: n,
+                got: len,
+            });
+        }
+    }
+    to_u32("system (particle count)", n)?;
+    let mut inv_mass = Vec::with_capacity(n);
+    for (i, &w) in p.inv_mass.iter().enumerate() {
+        let w32 = to_f32("particle inverse masses", i, w)?;
+        if w32 < 0.0 {
+            return Err(Error::invalid_parameter(
+                "inv_mass",
+                format!("particle {i}: inverse mass must be non-negative, got {w}"),
+            ));
+        }
+        inv_mass.push(w32);
+    }
+    let env = system.environment;
+    let gravity = to_f32x3("environment gravity", 0, env.gravity)?;
+    let drag = to_f32("environment drag", 0, env.drag)?;
+    let wind = to_f32x3("environment wind", 0, env.wind)?;
+    let pos = to_vec4s("particle positions", &p.pos)?;
+    let vel = to_vec4s("particle velocities", &p.vel)?;
+    Ok((gravity, drag, wind, h32, inv_mass, pos, vel))
+}
+
+/// Fails with [`Error::DimensionMismatch`] unless `got == expected`.
+fn check_len(what: &'static str, expected: usize, got: usize) -> Result<()> {
+    if got == expected {
+        Ok(())
+    } else {
+        Err(Error::DimensionMismatch {
+            what,
+            expected,
+            got,
+        })
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// Explicit springs: the model and its CPU twin.
+
+/// The f32 image of a mass-spring system for the explicit kernel: its uniform, inverse
+/// masses, CSR incidence and state, in binding order.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ExplicitSprings {
+    /// Binding 0.
+    pub params: SpringParams,
+    /// Binding 1: inverse masses (0 = pinned).
+    pub inv_mass: Vec<f32>,
+    /// Binding 2: particle `p` owns `incidence[offsets[p]..offsets[p + 1]]`.
+    pub offsets: Vec<u32>,
+    /// Binding 3: each spring twice, once from each end.
+    pub incidence: Vec<Incidence>,
+    /// Bindings 4 / 6: positions.
+    pub pos: Vec<Vec4>,
+    /// Bindings 5 / 7: velocities.
+    pub vel: Vec<Vec4>,
+    /// The CPU twin's output buffers (the ping-pong partner of `pos` and `vel`).
+    scratch_pos: Vec<Vec4>,
+    scratch_vel: Vec<Vec4>,
+}
+
+impl ExplicitSprings {
+    /// The f32 image of `system` for steps of `h` (s), in the incidence order of
+    /// [`crate::sim::Springs::incident`].
+    ///
+    /// Errors: [`Error::InvalidParameter`] for a non-positive `h`, an empty system, one
+    /// with colliders or handles, or a negative inverse mass; [`Error::NonFinite`] for a
+    /// value that is not finite in f32 (positions, velocities, environment, springs).
+    pub fn new(system: &MassSpringSystem, h: f64) -> Result<Self> {
+        let (gravity, drag, wind, h, inv_mass, pos, vel) = common(system, h)?;
+        let n = pos.len();
+        let springs = &system.springs;
+        check_len("springs' particle count", n, springs.particle_count())?;
+        let mut offsets = Vec::with_capacity(n + 1);
+        let mut incidence = Vec::with_capacity(2 * springs.len());
+        offsets.push(0u32);
+        for p in 0..n {
+            for &(s, sign) in springs.incident(p) {
+                let s = s as usize;
+                let [i, j] = springs.ends[s];
+                incidence.push(Incidence {
+                    other: if sign > 0.0 { j } else { i },
+                    rest: to_f32("spring rest lengths", s, springs.rest[s])?,
+                    stiffness: to_f32("spring stiffnesses", s, springs.stiffness[s])?,
+                    damping: to_f32("spring damping coefficients", s, springs.damping[s])?,
+                });
+            }
+            offsets.push(to_u32("springs (incidence count)", incidence.len())?);
+        }
+        Ok(ExplicitSprings {
+            params: SpringParams {
+                gravity,
+                drag,
+                wind,
+                h,
+                particle_count: n as u32,
+                _pad: [0; 3],
+            },
+            inv_mass,
+            offsets,
+            incidence,
+            scratch_pos: vec![Vec4::ZERO; n],
+            scratch_vel: vec![Vec4::ZERO; n],
+            pos,
+            vel,
+        })
+    }
+
+    /// Number of particles.
+    pub fn len(&self) -> usize {
+        self.pos.len()
+    }
+
+    /// Whether there are no particles (never, for a model made by [`ExplicitSprings::new`]).
+    pub fn is_empty(&self) -> bool {
+        self.pos.is_empty()
+    }
+
+    /// `steps` steps of the CPU twin on this model's state (allocation-free).
+    ///
+    /// Errors: as [`springs_explicit_step_cpu`] when the public arrays were resized.
+    pub fn step_cpu(&mut self, steps: usize) -> Result<()> {
+        for _ in 0..steps {
+            springs_explicit_step_cpu(
+                &self.params,
+                &self.inv_mass,
+                &self.offsets,
+                &self.incidence,
+                &self.pos,
+                &self.vel,
+                &mut self.scratch_pos,
+                &mut self.scratch_vel,
+            )?;
+            std::mem::swap(&mut self.pos, &mut self.scratch_pos);
+            std::mem::swap(&mut self.vel, &mut self.scratch_vel);
+        }
+        Ok(())
+    }
+
+    /// Positions as 3-vectors.
+    pub fn positions(&self) -> Vec<Vec3> {
+        self.pos.iter().map(|p| p.truncate()).collect()
+    }
+}
+
+/// CPU twin of `springs_explicit.wgsl`: one symplectic Euler step in f32, the kernel's
+/// arithmetic in the kernel's order, arguments in binding order. Incidence entries whose
+/// `other` is out of range are skipped (as the kernel does).
+///
+/// Errors: [`Error::DimensionMismatch`] when an array's length does not match
+/// `params.particle_count` (`offsets` needs one more), or an offset runs past
+/// `incidence`.
+#[allow(clippy::too_many_arguments)]
+pub fn springs_explicit_step_cpu(
+    params: &SpringParams,
+    inv_mass: &[f32],
+    offsets: &[u32],
+    incidence: &[Incidence],
+    pos_in: &[Vec4],
+    vel_in: &[Vec4],
+    pos_out: &mut [Vec4],
+    vel_out: &mut [Vec4],
+) -> Result<()> {
+    let n = params.particle_count as usize;
+    check_len("inv_mass", n, inv_mass.len())?;
+    check_len("offsets", n + 1, offsets.len())?;
+    check_len("pos_in", n, pos_in.len())?;
+    check_len("vel_in", n, vel_in.len())?;
+    check_len("pos_out", n, pos_out.len())?;
+    check_len("vel_out", n, vel_out.len())?;
+    if let Some(&last) = offsets.last()
+        && last as usize > incidence.len()
+    {
+        return Err(Error::DimensionMismatch {
+            what: "incidence (the last offset)",
+            expected: last as usize,
+            got: incidence.len(),
+        });
+    }
+    let gravity = Vec3::from_array(params.gravity);
+    let wind = Vec3::from_array(params.wind);
+    let h = params.h;
+    for i in 0..n {
+        let x = pos_in[i].truncate();
+        let mut v = vel_in[i].truncate();
+        let w = inv_mass[i];
+        if w > 0.0 {
+            let mut f = -params.drag * (v - wind);
+            let (start, end) = (offsets[i] as usize, offsets[i + 1] as usize);
+            for s in incidence.get(start..end).unwrap_or(&[]) {
+                if s.other >= params.particle_count {
+                    continue;
+                }
+                let xij = x - pos_in[s.other as usize].truncate();
+                let l = xij.length();
+                if l > 0.0 {
+                    let d = xij * (1.0 / l);
+                    let vij = v - vel_in[s.other as usize].truncate();
+                    f -= (s.stiffness * (l - s.rest) + s.damping * vij.dot(d)) * d;
+                }
+            }
+            v += h * (gravity + w * f);
+        }
+        pos_out[i] = (x + h * v).extend(0.0);
+        vel_out[i] = v.extend(0.0);
+    }
+    Ok(())
+}
+
+// ---------------------------------------------------------------------------------------
+// XPBD: the model and its CPU twin.
+
+/// The f32 image of a mass-spring system for the XPBD kernels: uniform, colour ranges,
+/// inverse masses, constraints in the CPU solver's sweep order, state and multipliers.
+#[derive(Clone, Debug, PartialEq)]
+pub struct XpbdCloth {
+    /// Binding 0.
+    pub params: XpbdParams,
+    /// Binding 1, one per colour: the sweep slots of each colour.
+    pub colours: Vec<ColourRange>,
+    /// Gauss-Seidel sweeps per substep.
+    pub iterations: usize,
+    /// Binding 2: inverse masses (0 = pinned).
+    pub inv_mass: Vec<f32>,
+    /// Binding 3: constraints in sweep order.
+    pub constraints: Vec<DistanceConstraint>,
+    /// Binding 4: positions.
+    pub pos: Vec<Vec4>,
+    /// Binding 5: positions at the start of the substep.
+    pub prev: Vec<Vec4>,
+    /// Binding 6: velocities.
+    pub vel: Vec<Vec4>,
+    /// Binding 7: multipliers, one per constraint.
+    pub lambda: Vec<f32>,
+}
+
+impl XpbdCloth {
+    /// The f32 image of `system` for substeps of `h` (s) with `iterations` sweeps each,
+    /// coloured and ordered exactly as [`Xpbd::new`] colours the system (compliance
+    /// `1/k`, damping `c` of each spring; a spring of stiffness 0 is disabled, as the CPU
+    /// solver skips it).
+    ///
+    /// Errors: as [`ExplicitSprings::new`], and [`Error::InvalidParameter`] for
+    /// `iterations == 0`.
+    pub fn new(system: &MassSpringSystem, h: f64, iterations: usize) -> Result<Self> {
+        if iterations == 0 {
+            return Err(Error::invalid_parameter("iterations", "must be at least 1"));
+        }
+        let (gravity, drag, wind, h32, inv_mass, pos, vel) = common(system, h)?;
+        let n = pos.len();
+        let springs = &system.springs;
+        let xpbd = Xpbd::new(system)?;
+        let mut constraints = Vec::with_capacity(springs.len());
+        for s in xpbd.sweep_order() {
+            let [i, j] = springs.ends[s];
+            let k = springs.stiffness[s];
+            let enabled = k > 0.0 && (1.0 / k) as f32 > 0.0;
+            constraints.push(DistanceConstraint {
+                i,
+                j,
+                rest: to_f32("spring rest lengths", s, springs.rest[s])?,
+                compliance: if enabled {
+                    to_f32("spring compliances (1 / stiffness)", s, 1.0 / k)?
+                } else {
+                    0.0
+                },
+                damping: to_f32("spring damping coefficients", s, springs.damping[s])?,
+                enabled: u32::from(enabled),
+                _pad: [0; 2],
+            });
+        }
+        let m = to_u32("springs (constraint count)", constraints.len())?;
+        let offsets = xpbd.colour_offsets();
+        let colours = offsets
+            .windows(2)
+            .map(|w| {
+                Ok(ColourRange {
+                    offset: to_u32("colour offsets", w[0])?,
+                    count: to_u32("colour sizes", w[1] - w[0])?,
+                    _pad: [0; 2],
+                })
+            })
+            .collect::<Result<Vec<_>>>()?;
+        Ok(XpbdCloth {
+            params: XpbdParams {
+                gravity,
+                drag,
+                wind,
+                h: h32,
+                particle_count: n as u32,
+                constraint_count: m,
+                inv_h: (1.0 / h) as f32,
+                inv_h2: (1.0 / (h * h)) as f32,
+            },
+            colours,
+            iterations,
+            inv_mass,
+            lambda: vec![0.0; constraints.len()],
+            constraints,
+            prev: pos.clone(),
+            pos,
+            vel,
+        })
+    }
+
+    /// Number of particles.
+    pub fn len(&self) -> usize {
+        self.pos.len()
+    }
+
+    /// Whether there are no particles (never, for a model made by [`XpbdCloth::new`]).
+    pub fn is_empty(&self) -> bool {
+        self.pos.is_empty()
+    }
+
+    /// `substeps` substeps of the CPU twin on this model's state (allocation-free).
+    ///
+    /// Errors: as [`xpbd_substep_cpu`] when the public arrays were resized.
+    pub fn substep_cpu(&mut self, substeps: usize) -> Result<()> {
+        for _ in 0..substeps {
+            xpbd_substep_cpu(
+                &self.params,
+                &self.colours,
+                self.iterations,
+                &self.inv_mass,
+                &self.constraints,
+                &mut self.pos,
+                &mut self.prev,
+                &mut self.vel,
+                &mut self.lambda,
+            )?;
+        }
+        Ok(())
+    }
+
+    /// Positions as 3-vectors.
+    pub fn positions(&self) -> Vec<Vec3> {
+        self.pos.iter().map(|p| p.truncate()).collect()
+    }
+}
+
+/// CPU twin of `xpbd_cloth.wgsl`: one XPBD substep in f32 (predict, `iterations` sweeps
+/// over `colours` in order, velocity update), the kernels' arithmetic in their order,
+/// arguments in binding order. Constraints with an end out of range are skipped (as the
+/// kernel does); colour ranges are clipped to the constraints.
+///
+/// Errors: [`Error::DimensionMismatch`] when an array's length does not match
+/// `params.particle_count` or `params.constraint_count`.
+#[allow(clippy::too_many_arguments)]
+pub fn xpbd_substep_cpu(
+    params: &XpbdParams,
+    colours: &[ColourRange],
+    iterations: usize,
+    inv_mass: &[f32],
+    constraints: &[DistanceConstraint],
+    pos: &mut [Vec4],
+    prev: &mut [Vec4],
+    vel: &mut [Vec4],
+    lambda: &mut [f32],
+) -> Result<()> {
+    let n = params.particle_count as usize;
+    let m = params.constraint_count as usize;
+    check_len("inv_mass", n, inv_mass.len())?;
+    check_len("constraints", m, constraints.len())?;
+    check_len("pos", n, pos.len())?;
+    check_len("prev", n, prev.len())?;
+    check_len("vel", n, vel.len())?;
+    check_len("lambda", m, lambda.len())?;
+    let gravity = Vec3::from_array(params.gravity);
+    let wind = Vec3::from_array(params.wind);
+    let h = params.h;
+    // predict
+    for i in 0..n {
+        let x = pos[i].truncate();
+        let mut v = vel[i].truncate();
+        let w = inv_mass[i];
+        if w > 0.0 {
+            v += h * (gravity - params.drag * w * (v - wind));
+        }
+        prev[i] = x.extend(0.0);
+        vel[i] = v.extend(0.0);
+        pos[i] = (x + h * v).extend(0.0);
+    }
+    lambda.fill(0.0);
+    // project, colour by colour
+    for _ in 0..iterations {
+        for colour in colours {
+            let start = (colour.offset as usize).min(m);
+            let end = start.saturating_add(colour.count as usize).min(m);
+            for k in start..end {
+                let con = constraints[k];
+                if con.enabled == 0 || con.i as usize >= n || con.j as usize >= n {
+                    continue;
+                }
+                let (i, j) = (con.i as usize, con.j as usize);
+                let (wi, wj) = (inv_mass[i], inv_mass[j]);
+                let wsum = wi + wj;
+                if wsum == 0.0 {
+                    continue;
+                }
+                let pi = pos[i].truncate();
+                let pj = pos[j].truncate();
+                let d = pi - pj;
+                let l = d.length();
+                if l <= 0.0 {
+                    continue;
+                }
+                let nrm = d * (1.0 / l);
+                let c = l - con.rest;
+                let alpha = con.compliance * params.inv_h2;
+                let (damp, gamma) = if con.damping > 0.0 {
+                    let gamma = con.compliance * con.damping * params.inv_h;
+                    let moved = (pi - prev[i].truncate()) - (pj - prev[j].truncate());
+                    (gamma * nrm.dot(moved), gamma)
+                } else {
+                    (0.0, 0.0)
+                };
+                let dlambda = (-c - alpha * lambda[k] - damp) / ((1.0 + gamma) * wsum + alpha);
+                lambda[k] += dlambda;
+                pos[i] = (pi + wi * dlambda * nrm).extend(0.0);
+                pos[j] = (pj - wj * dlambda * nrm).extend(0.0);
+            }
+        }
+    }
+    // update velocities
+    for i in 0..n {
+        vel[i] = ((pos[i].truncate() - prev[i].truncate()) / h).extend(0.0);
+    }
+    Ok(())
+}
+
+// ---------------------------------------------------------------------------------------
+// GPU objects.
+
+/// A compute pipeline from `source`'s entry point `entry` with bind-group layout
+/// `layout` (inside the caller's error scope).
+fn pipeline(
+    device: &wgpu::Device,
+    name: &'static str,
+    module: &wgpu::ShaderModule,
+    entry: &'static str,
+    layout: &wgpu::BindGroupLayout,
+) -> wgpu::ComputePipeline {
+    let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+        label: Some(name),
+        bind_group_layouts: &[Some(layout)],
+        immediate_size: 0,
+    });
+    device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+        label: Some(name),
+        layout: Some(&pipeline_layout),
+        module,
+        entry_point: Some(entry),
+        compilation_options: Default::default(),
+        cache: None,
+    })
+}
+
+/// Binding `binding` to the whole of `buffer`.
+fn whole(binding: u32, buffer: &wgpu::Buffer) -> wgpu::BindGroupEntry<'_> {
+    wgpu::BindGroupEntry {
+        binding,
+        resource: buffer.as_entire_binding(),
+    }
+}
+
+/// Workgroups for `count` invocations, checked against the device's dispatch limit.
+fn workgroups(ctx: &GpuContext, what: &'static str, count: u32) -> Result<u32> {
+    let groups = workgroup_count(count, WORKGROUP_SIZE);
+    let limit = ctx.device.limits().max_compute_workgroups_per_dimension;
+    if groups > limit {
+        return Err(Error::invalid_parameter(
+            what,
+            format!(
+                "{count} invocations need {groups} workgroups; the device allows {limit} per dispatch"
+            ),
+        ));
+    }
+    Ok(groups)
+}
+
+/// Reads `count` `vec4<f32>` back and drops the `w` component.
+#[cfg(not(target_arch = "wasm32"))]
+fn read_vec3s(ctx: &GpuContext, buffer: &wgpu::Buffer, count: usize) -> Result<Vec<Vec3>> {
+    Ok(ctx
+        .read_buffer::<Vec4>(buffer, count)?
+        .into_iter()
+        .map(|v| v.truncate())
+        .collect())
+}
+
+/// A mass-spring system resident on the GPU, stepped by the explicit kernel
+/// (`springs_explicit.wgsl`): inverse masses, incidence and two position/velocity pairs
+/// (ping-pong) stay on the device; only [`ExplicitSpringsGpu::positions`] and
+/// [`ExplicitSpringsGpu::velocities`] read back.
+#[derive(Debug)]
+pub struct ExplicitSpringsGpu {
+    pipeline: wgpu::ComputePipeline,
+    /// `bind_groups[c]` reads pair `c` and writes pair `1 - c`.
+    bind_groups: [wgpu::BindGroup; 2],
+    pos: [wgpu::Buffer; 2],
+    vel: [wgpu::Buffer; 2],
+    /// The pair holding the current state.
+    current: usize,
+    particle_count: usize,
+    workgroups: u32,
+}
+
+impl ExplicitSpringsGpu {
+    /// Compiles the kernel and uploads `model` (made by [`ExplicitSprings::new`]).
+    ///
+    /// Errors: [`Error::NoAdapter`] when the device has no compute shaders,
+    /// [`Error::DimensionMismatch`] for a model whose arrays disagree,
+    /// [`Error::InvalidParameter`] for buffers or dispatches over the device's limits,
+    /// [`Error::Gpu`] when wgpu rejects the shader or a resource.
+    pub fn new(ctx: &GpuContext, model: &ExplicitSprings) -> Result<Self> {
+        require_compute(ctx)?;
+        let n = model.params.particle_count as usize;
+        if n == 0 {
+            return Err(Error::invalid_parameter("model", "no particles"));
+        }
+        check_len("inv_mass", n, model.inv_mass.len())?;
+        check_len("offsets", n + 1, model.offsets.len())?;
+        check_len("pos", n, model.pos.len())?;
+        check_len("vel", n, model.vel.len())?;
+        check_len(
+            "incidence (the last offset)",
+            model.offsets[n] as usize,
+            model.incidence.len(),
+        )?;
+        let workgroups = workgroups(ctx, "model (particle count)", n as u32)?;
+        let device = &ctx.device;
+        let empty = wgpu::BufferUsages::empty();
+        let params = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("springs params"),
+            contents: bytemuck::bytes_of(&model.params),
+            usage: wgpu::BufferUsages::UNIFORM,
+        });
+        let inv_mass = storage_buffer(
+            ctx,
+            "springs inverse masses",
+            bytemuck::cast_slice(&model.inv_mass),
+            empty,
+        )?;
+        let offsets = storage_buffer(
+            ctx,
+            "springs offsets",
+            bytemuck::cast_slice(&model.offsets),
+            empty,
+        )?;
+        let incidence = storage_buffer(
+            ctx,
+            "springs incidence",
+            bytemuck::cast_slice(&model.incidence),
+            empty,
+        )?;
+        let copy = wgpu::BufferUsages::COPY_SRC;
+        let pos_bytes = bytemuck::cast_slice(&model.pos);
+        let vel_bytes = bytemuck::cast_slice(&model.vel);
+        let pos = [
+            storage_buffer(ctx, "springs positions A", pos_bytes, copy)?,
+            storage_buffer(ctx, "springs positions B", pos_bytes, copy)?,
+        ];
+        let vel = [
+            storage_buffer(ctx, "springs velocities A", vel_bytes, copy)?,
+            storage_buffer(ctx, "springs velocities B", vel_bytes, copy)?,
+        ];
+        let (pipeline, bind_groups) = checked(ctx, "springs_explicit.wgsl", || {
+            let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+                label: Some("springs_explicit.wgsl"),
+                source: wgpu::ShaderSource::Wgsl(EXPLICIT_SOURCE.into()),
+            });
+            let read = wgpu::BufferBindingType::Storage { read_only: true };
+            let write = wgpu::BufferBindingType::Storage { read_only: false };
+            let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+                label: Some("springs_explicit layout"),
+                entries: &[
+                    layout_entry(0, wgpu::BufferBindingType::Uniform),
+                    layout_entry(1, read),
+                    layout_entry(2, read),
+                    layout_entry(3, read),
+                    layout_entry(4, read),
+                    layout_entry(5, read),
+                    layout_entry(6, write),
+                    layout_entry(7, write),
+                ],
+            });
+            let pipeline = pipeline(device, "springs_explicit", &module, "main", &layout);
+            let group = |c: usize| {
+                let buffers = [
+                    &params,
+                    &inv_mass,
+                    &offsets,
+                    &incidence,
+                    &pos[c],
+                    &vel[c],
+                    &pos[1 - c],
+                    &vel[1 - c],
+                ];
+                let entries: Vec<wgpu::BindGroupEntry> = buffers
+                    .iter()
+                    .enumerate()
+                    .map(|(b, buffer)| wgpu::BindGroupEntry {
+                        binding: b as u32,
+                        resource: buffer.as_entire_binding(),
+                    })
+                    .collect();
+                device.create_bind_group(&wgpu::BindGroupDescriptor {
+                    label: Some("springs_explicit bind group"),
+                    layout: &layout,
+                    entries: &entries,
+                })
+            };
+            (pipeline, [group(0), group(1)])
+        })?;
+        Ok(ExplicitSpringsGpu {
+            pipeline,
+            bind_groups,
+            pos,
+            vel,
+            current: 0,
+            particle_count: n,
+            workgroups,
+        })
+    }
+
+    /// Number of particles.
+    pub fn len(&self) -> usize {
+        self.particle_count
+    }
+
+    /// Whether there are no particles (never: [`ExplicitSpringsGpu::new`] refuses that).
+    pub fn is_empty(&self) -> bool {
+        self.particle_count == 0
+    }
+
+    /// Records `steps` steps into `encoder` (one compute pass, one dispatch per step,
+    /// alternating the ping-pong bind groups); nothing is submitted. The object then
+    /// points at the buffers the last step writes, so submit this encoder before the
+    /// next [`ExplicitSpringsGpu::positions`].
+    pub fn dispatch(&mut self, encoder: &mut wgpu::CommandEncoder, steps: usize) {
+        if steps == 0 {
+            return;
+        }
+        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+            label: Some("springs_explicit"),
+            timestamp_writes: None,
+        });
+        pass.set_pipeline(&self.pipeline);
+        for _ in 0..steps {
+            pass.set_bind_group(0, &self.bind_groups[self.current], &[]);
+            pass.dispatch_workgroups(self.workgroups, 1, 1);
+            self.current = 1 - self.current;
+        }
+    }
+
+    /// Records and submits `steps` steps (does not wait).
+    ///
+    /// Errors: [`Error::Gpu`] when wgpu reports a validation error.
+    pub fn step(&mut self, ctx: &GpuContext, steps: usize) -> Result<()> {
+        checked(ctx, "springs_explicit dispatch", || {
+            let mut encoder = ctx
+                .device
+                .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                    label: Some("springs_explicit"),
+                });
+            self.dispatch(&mut encoder, steps);
+            ctx.queue.submit([encoder.finish()]);
+        })
+    }
+
+    /// The buffer holding the current positions (`vec4<f32>` per particle, `w` = 0,
+    /// usage `STORAGE | COPY_SRC | COPY_DST`); it alternates between steps.
+    pub fn position_buffer(&self) -> &wgpu::Buffer {
+        &self.pos[self.current]
+    }
+
+    /// Reads the current positions back (blocking; native only).
+    ///
+    /// Errors: [`Error::Gpu`] when the readback fails.
+    #[cfg(not(target_arch = "wasm32"))]
+    pub fn positions(&self, ctx: &GpuContext) -> Result<Vec<Vec3>> {
+        read_vec3s(ctx, &self.pos[self.current], self.particle_count)
+    }
+
+    /// Reads the current velocities back (blocking; native only).
+    ///
+    /// Errors: [`Error::Gpu`] when the readback fails.
+    #[cfg(not(target_arch = "wasm32"))]
+    pub fn velocities(&self, ctx: &GpuContext) -> Result<Vec<Vec3>> {
+        read_vec3s(ctx, &self.vel[self.current], self.particle_count)
+    }
+}
+
+/// A cloth (any mass-spring system) resident on the GPU, stepped by the XPBD kernels
+/// (`xpbd_cloth.wgsl`): per substep one `predict` dispatch, `iterations` times one
+/// `project` dispatch per colour, one `update_velocity` dispatch, all in one compute
+/// pass (wgpu orders the dispatches of a pass, so each sees the previous one's writes).
+#[derive(Debug)]
+pub struct XpbdClothGpu {
+    predict: wgpu::ComputePipeline,
+    project: wgpu::ComputePipeline,
+    update_velocity: wgpu::ComputePipeline,
+    /// One per colour (at least one): the same buffers, each with its colour's range.
+    bind_groups: Vec<wgpu::BindGroup>,
+    /// Workgroups of each colour's `project` dispatch.
+    colour_workgroups: Vec<u32>,
+    pos: wgpu::Buffer,
+    vel: wgpu::Buffer,
+    particle_count: usize,
+    iterations: usize,
+    particle_workgroups: u32,
+    predict_workgroups: u32,
+}
+
+impl XpbdClothGpu {
+    /// Compiles the three entry points and uploads `model` (made by [`XpbdCloth::new`]).
+    ///
+    /// Errors: [`Error::NoAdapter`] when the device has no compute shaders,
+    /// [`Error::DimensionMismatch`] for a model whose arrays disagree,
+    /// [`Error::InvalidParameter`] for zero iterations, a colour range past the
+    /// constraints, buffers or dispatches over the device's limits, [`Error::Gpu`] when
+    /// wgpu rejects the shader or a resource.
+    pub fn new(ctx: &GpuContext, model: &XpbdCloth) -> Result<Self> {
+        require_compute(ctx)?;
+        let n = model.params.particle_count as usize;
+        let m = model.params.constraint_count as usize;
+        if n == 0 {
+            return Err(Error::invalid_parameter("model", "no particles"));
+        }
+        if model.iterations == 0 {
+            return Err(Error::invalid_parameter("iterations", "must be at least 1"));
+        }
+        check_len("inv_mass", n, model.inv_mass.len())?;
+        check_len("constraints", m, model.constraints.len())?;
+        check_len("pos", n, model.pos.len())?;
+        check_len("prev", n, model.prev.len())?;
+        check_len("vel", n, model.vel.len())?;
+        check_len("lambda", m, model.lambda.len())?;
+        for (c, colour) in model.colours.iter().enumerate() {
+            if colour.offset as u64 + colour.count as u64 > m as u64 {
+                return Err(Error::invalid_parameter(
+                    "colours",
+                    format!(
+                        "colour {c} spans slots {}..{}, past the {m} constraints",
+                        colour.offset,
+                        colour.offset as u64 + colour.count as u64
+                    ),
+                ));
+            }
+        }
+        let particle_workgroups = workgroups(ctx, "model (particle count)", n as u32)?;
+        let predict_workgroups = workgroups(ctx, "model (constraint count)", n.max(m) as u32)?;
+        let colour_workgroups = model
+            .colours
+            .iter()
+            .map(|c| workgroups(ctx, "colours (constraints per colour)", c.count))
+            .collect::<Result<Vec<_>>>()?;
+        let device = &ctx.device;
+        let empty = wgpu::BufferUsages::empty();
+        let params = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("xpbd params"),
+            contents: bytemuck::bytes_of(&model.params),
+            usage: wgpu::BufferUsages::UNIFORM,
+        });
+        // All colour ranges in one uniform buffer, each at an offset the device accepts.
+        let align = u64::from(device.limits().min_uniform_buffer_offset_alignment);
+        let record = std::mem::size_of::<ColourRange>() as u64;
+        let stride = record.div_ceil(align) * align;
+        let ranges: Vec<ColourRange> = if model.colours.is_empty() {
+            vec![ColourRange {
+                offset: 0,
+                count: 0,
+                _pad: [0; 2],
+            }]
+        } else {
+            model.colours.clone()
+        };
+        let mut colour_bytes = vec![0u8; stride as usize * ranges.len()];
+        for (c, range) in ranges.iter().enumerate() {
+            let at = c * stride as usize;
+            colour_bytes[at..at + record as usize].copy_from_slice(bytemuck::bytes_of(range));
+        }
+        let colour_buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("xpbd colours"),
+            contents: &colour_bytes,
+            usage: wgpu::BufferUsages::UNIFORM,
+        });
+        let inv_mass = storage_buffer(
+            ctx,
+            "xpbd inverse masses",
+            bytemuck::cast_slice(&model.inv_mass),
+            empty,
+        )?;
+        let constraints = storage_buffer(
+            ctx,
+            "xpbd constraints",
+            bytemuck::cast_slice(&model.constraints),
+            empty,
+        )?;
+        let copy = wgpu::BufferUsages::COPY_SRC;
+        let pos = storage_buffer(
+            ctx,
+            "xpbd positions",
+            bytemuck::cast_slice(&model.pos),
+            copy,
+        )?;
+        let prev = storage_buffer(
+            ctx,
+            "xpbd previous positions",
+            bytemuck::cast_slice(&model.prev),
+            copy,
+        )?;
+        let vel = storage_buffer(
+            ctx,
+            "xpbd velocities",
+            bytemuck::cast_slice(&model.vel),
+            copy,
+        )?;
+        let lambda = storage_buffer(
+            ctx,
+            "xpbd multipliers",
+            bytemuck::cast_slice(&model.lambda),
+            copy,
+        )?;
+        let (predict, project, update_velocity, bind_groups) =
+            checked(ctx, "xpbd_cloth.wgsl", || {
+                let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+                    label: Some("xpbd_cloth.wgsl"),
+                    source: wgpu::ShaderSource::Wgsl(XPBD_SOURCE.into()),
+                });
+                let read = wgpu::BufferBindingType::Storage { read_only: true };
+                let write = wgpu::BufferBindingType::Storage { read_only: false };
+                let uniform = wgpu::BufferBindingType::Uniform;
+                let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+                    label: Some("xpbd_cloth layout"),
+                    entries: &[
+                        layout_entry(0, uniform),
+                        layout_entry(1, uniform),
+                        layout_entry(2, read),
+                        layout_entry(3, read),
+                        layout_entry(4, write),
+                        layout_entry(5, write),
+                        layout_entry(6, write),
+                        layout_entry(7, write),
+                    ],
+                });
+                let predict = pipeline(device, "xpbd predict", &module, "predict", &layout);
+                let project = pipeline(device, "xpbd project", &module, "project", &layout);
+                let update = pipeline(
+                    device,
+                    "xpbd update_velocity",
+                    &module,
+                    "update_velocity",
+                    &layout,
+                );
+                let groups = (0..ranges.len())
+                    .map(|c| {
+                        device.create_bind_group(&wgpu::BindGroupDescriptor {
+                            label: Some("xpbd_cloth bind group"),
+                            layout: &layout,
+                            entries: &[
+                                whole(0, &params),
+                                wgpu::BindGroupEntry {
+                                    binding: 1,
+                                    resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                                        buffer: &colour_buffer,
+                                        offset: c as u64 * stride,
+                                        size: wgpu::BufferSize::new(record),
+                                    }),
+                                },
+                                whole(2, &inv_mass),
+                                whole(3, &constraints),
+                                whole(4, &pos),
+                                whole(5, &prev),
+                                whole(6, &vel),
+                                whole(7, &lambda),
+                            ],
+                        })
+                    })
+                    .collect::<Vec<_>>();
+                (predict, project, update, groups)
+            })?;
+        Ok(XpbdClothGpu {
+            predict,
+            project,
+            update_velocity,
+            bind_groups,
+            colour_workgroups,
+            pos,
+            vel,
+            particle_count: n,
+            iterations: model.iterations,
+            particle_workgroups,
+            predict_workgroups,
+        })
+    }
+
+    /// Number of particles.
+    pub fn len(&self) -> usize {
+        self.particle_count
+    }
+
+    /// Whether there are no particles (never: [`XpbdClothGpu::new`] refuses that).
+    pub fn is_empty(&self) -> bool {
+        self.particle_count == 0
+    }
+
+    /// Records `substeps` substeps into `encoder` (one compute pass); nothing is
+    /// submitted.
+    pub fn dispatch(&self, encoder: &mut wgpu::CommandEncoder, substeps: usize) {
+        if substeps == 0 {
+            return;
+        }
+        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+            label: Some("xpbd_cloth"),
+            timestamp_writes: None,
+        });
+        for _ in 0..substeps {
+            pass.set_pipeline(&self.predict);
+            pass.set_bind_group(0, &self.bind_groups[0], &[]);
+            pass.dispatch_workgroups(self.predict_workgroups, 1, 1);
+            pass.set_pipeline(&self.project);
+            for _ in 0..self.iterations {
+                for (group, &count) in self.bind_groups.iter().zip(&self.colour_workgroups) {
+                    if count > 0 {
+                        pass.set_bind_group(0, group, &[]);
+                        pass.dispatch_workgroups(count, 1, 1);
+                    }
+                }
+            }
+            pass.set_pipeline(&self.update_velocity);
+            pass.set_bind_group(0, &self.bind_groups[0], &[]);
+            pass.dispatch_workgroups(self.particle_workgroups, 1, 1);
+        }
+    }
+
+    /// Records and submits `substeps` substeps (does not wait).
+    ///
+    /// Errors: [`Error::Gpu`] when wgpu reports a validation error.
+    pub fn step(&self, ctx: &GpuContext, substeps: usize) -> Result<()> {
+        checked(ctx, "xpbd_cloth dispatch", || {
+            let mut encoder = ctx
+                .device
+                .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                    label: Some("xpbd_cloth"),
+                });
+            self.dispatch(&mut encoder, substeps);
+            ctx.queue.submit([encoder.finish()]);
+        })
+    }
+
+    /// The positions buffer (`vec4<f32>` per particle, `w` = 0, usage
+    /// `STORAGE | COPY_SRC | COPY_DST`).
+    pub fn position_buffer(&self) -> &wgpu::Buffer {
+        &self.pos
+    }
+
+    /// Reads the positions back (blocking; native only).
+    ///
+    /// Errors: [`Error::Gpu`] when the readback fails.
+    #[cfg(not(target_arch = "wasm32"))]
+    pub fn positions(&self, ctx: &GpuContext) -> Result<Vec<Vec3>> {
+        read_vec3s(ctx, &self.pos, self.particle_count)
+    }
+
+    /// Reads the velocities back (blocking; native only).
+    ///
+    /// Errors: [`Error::Gpu`] when the readback fails.
+    #[cfg(not(target_arch = "wasm32"))]
+    pub fn velocities(&self, ctx: &GpuContext) -> Result<Vec<Vec3>> {
+        read_vec3s(ctx, &self.vel, self.particle_count)
+    }
+}
