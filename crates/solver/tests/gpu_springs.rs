@@ -1,0 +1,540 @@
+//! The mass-spring kernels (`springs_explicit.wgsl`, `xpbd_cloth.wgsl`) on a real wgpu
+//! adapter (lavapipe in CI) against the f64 [`Simulator`] of `sinew_solver::sim` and the
+//! kernels' f32 CPU twins, their `#[repr(C)]` mirrors against naga's layout of the WGSL,
+//! and their refusals of bad input.
+//!
+//! Tolerances (positions, metres, on a 1 m cloth):
+//! - f32 (GPU or twin) against the f64 simulator: 1e-4, the figure the GPU issue asks of
+//!   XPBD after 100 steps. The f32 runs start from the f64 state rounded to f32 (relative
+//!   6e-8) and round each of the few dozen operations of a particle update (relative
+//!   6e-8 each); over 100 steps of a damped, stable scheme that accumulates to a few 1e-6,
+//!   so 1e-4 leaves a factor of about 30 for the growth of perturbations in the dynamics.
+//! - GPU against the f32 twin: 1e-5. Both round in f32 in the same order; they differ
+//!   only where the driver fuses a multiply-add or rounds `sqrt` and division within the
+//!   2.5 ulp WGSL allows, a few 1e-8 per step.
+
+use glam::{DVec3, Vec3};
+use sinew_solver::Error;
+use sinew_solver::gpu::GpuContext;
+use sinew_solver::gpu::springs::{
+    self, ColourRange, DistanceConstraint, ExplicitSprings, ExplicitSpringsGpu, Incidence,
+    SpringParams, XpbdCloth, XpbdClothGpu, XpbdParams,
+};
+use sinew_solver::sim::{
+    ClothParams, Collider, HandleTarget, Integrator, MassSpringSystem, Shape, Simulator,
+    StepSettings, cloth_grid, grid_corner,
+};
+
+/// f32 against f64, after the steps of each test (see the module documentation).
+const F32_VS_F64: f64 = 1e-4;
+/// GPU against the f32 CPU twin.
+const GPU_VS_TWIN: f32 = 1e-5;
+
+/// A GPU context, or `None` (with the reason printed) when no adapter exists and
+/// `SINEW_REQUIRE_GPU` is not set; with `SINEW_REQUIRE_GPU=1` a missing adapter fails.
+fn context() -> Option<GpuContext> {
+    match GpuContext::headless() {
+        Ok(ctx) => {
+            eprintln!(
+                "GPU adapter: {} ({:?})",
+                ctx.adapter_info.name, ctx.adapter_info.backend
+            );
+            Some(ctx)
+        }
+        Err(e) if std::env::var("SINEW_REQUIRE_GPU").is_ok_and(|v| v == "1") => {
+            panic!("SINEW_REQUIRE_GPU=1 but no GPU adapter: {e}")
+        }
+        Err(e) => {
+            eprintln!(
+                "skipped: no GPU adapter ({e}); set SINEW_REQUIRE_GPU=1 to make this a failure"
+            );
+            None
+        }
+    }
+}
+
+/// A `size` x `size` cloth of 1 m, horizontal (in the xz plane), pinned at its two
+/// top corners, so it falls and swings about them under gravity.
+fn pinned_cloth(size: usize, params: &ClothParams) -> MassSpringSystem {
+    let mut cloth = cloth_grid(size, size, 1.0, 1.0, params).unwrap();
+    for p in cloth.particles.pos.iter_mut() {
+        *p = DVec3::new(p.x, 0.0, p.y);
+    }
+    cloth.particles.prev_pos = cloth.particles.pos.clone();
+    for corner in ["top-left", "top-right"] {
+        cloth
+            .particles
+            .pin(grid_corner(corner, size, size).unwrap())
+            .unwrap();
+    }
+    cloth.environment.drag = 0.01;
+    cloth
+}
+
+/// Largest distance between corresponding f32 and f64 positions.
+fn max_error_f64(a: &[Vec3], b: &[DVec3]) -> f64 {
+    assert_eq!(a.len(), b.len());
+    a.iter()
+        .zip(b)
+        .map(|(a, b)| a.as_dvec3().distance(*b))
+        .fold(0.0, f64::max)
+}
+
+/// Largest distance between corresponding positions.
+fn max_error(a: &[Vec3], b: &[Vec3]) -> f32 {
+    assert_eq!(a.len(), b.len());
+    a.iter()
+        .zip(b)
+        .map(|(a, b)| a.distance(*b))
+        .fold(0.0, f32::max)
+}
+
+/// Largest displacement of any particle from `start` (the motion the comparison is
+/// measured against: it must be far above the tolerance).
+fn max_motion(start: &[DVec3], end: &[DVec3]) -> f64 {
+    start
+        .iter()
+        .zip(end)
+        .map(|(a, b)| a.distance(*b))
+        .fold(0.0, f64::max)
+}
+
+// ---------------------------------------------------------------------------------------
+// Layouts (naga, no GPU needed).
+
+/// Size and member names/offsets of struct `name` in `source`, as naga lays it out.
+fn wgsl_struct(source: &str, name: &str) -> (usize, Vec<(String, u32)>) {
+    let module = naga::front::wgsl::parse_str(source).unwrap();
+    let mut layouter = naga::proc::Layouter::default();
+    layouter.update(module.to_ctx()).unwrap();
+    let (handle, ty) = module
+        .types
+        .iter()
+        .find(|(_, t)| t.name.as_deref() == Some(name))
+        .unwrap_or_else(|| panic!("{name} in the WGSL"));
+    let naga::TypeInner::Struct { members, .. } = &ty.inner else {
+        panic!("{name} is not a struct");
+    };
+    let offsets = members
+        .iter()
+        .map(|m| (m.name.clone().unwrap_or_default(), m.offset))
+        .collect();
+    (layouter[handle].size as usize, offsets)
+}
+
+fn wgsl_workgroup_size(source: &str) -> u32 {
+    let module = naga::front::wgsl::parse_str(source).unwrap();
+    module
+        .constants
+        .iter()
+        .find(|(_, c)| c.name.as_deref() == Some("WORKGROUP_SIZE"))
+        .map(|(_, c)| match module.global_expressions[c.init] {
+            naga::Expression::Literal(naga::Literal::U32(v)) => v,
+            ref other => panic!("WORKGROUP_SIZE is {other:?}"),
+        })
+        .expect("WORKGROUP_SIZE in the WGSL")
+}
+
+/// Asserts that the WGSL struct's members sit at `expected` (name, Rust offset) and its
+/// size is `size`.
+fn assert_layout(source: &str, name: &str, size: usize, expected: &[(&str, usize)]) {
+    let (wgsl_size, members) = wgsl_struct(source, name);
+    assert_eq!(wgsl_size, size, "size of {name}");
+    let got: Vec<(&str, usize)> = members
+        .iter()
+        .filter(|(n, _)| !n.starts_with('_'))
+        .map(|(n, o)| (n.as_str(), *o as usize))
+        .collect();
+    assert_eq!(got, expected, "members of {name}");
+}
+
+/// Both kernels parse and validate (naga, all checks), and the XPBD file has its three
+/// entry points, each with the workgroup size of the constant.
+#[test]
+fn kernels_validate() {
+    for source in [springs::EXPLICIT_SOURCE, springs::XPBD_SOURCE] {
+        let module = naga::front::wgsl::parse_str(source).unwrap();
+        naga::valid::Validator::new(
+            naga::valid::ValidationFlags::all(),
+            naga::valid::Capabilities::default(),
+        )
+        .validate(&module)
+        .unwrap_or_else(|e| panic!("{}", e.emit_to_string(source)));
+        for entry in &module.entry_points {
+            assert_eq!(entry.workgroup_size, [springs::WORKGROUP_SIZE, 1, 1]);
+        }
+    }
+    let module = naga::front::wgsl::parse_str(springs::XPBD_SOURCE).unwrap();
+    let names: Vec<&str> = module
+        .entry_points
+        .iter()
+        .map(|e| e.name.as_str())
+        .collect();
+    assert_eq!(names, ["predict", "project", "update_velocity"]);
+}
+
+#[test]
+fn mirrors_match_the_wgsl_layouts() {
+    use std::mem::{offset_of, size_of};
+    assert_layout(
+        springs::EXPLICIT_SOURCE,
+        "SpringParams",
+        size_of::<SpringParams>(),
+        &[
+            ("gravity", offset_of!(SpringParams, gravity)),
+            ("drag", offset_of!(SpringParams, drag)),
+            ("wind", offset_of!(SpringParams, wind)),
+            ("h", offset_of!(SpringParams, h)),
+            ("particle_count", offset_of!(SpringParams, particle_count)),
+        ],
+    );
+    assert_layout(
+        springs::EXPLICIT_SOURCE,
+        "Incidence",
+        size_of::<Incidence>(),
+        &[
+            ("other", offset_of!(Incidence, other)),
+            ("rest", offset_of!(Incidence, rest)),
+            ("stiffness", offset_of!(Incidence, stiffness)),
+            ("damping", offset_of!(Incidence, damping)),
+        ],
+    );
+    assert_layout(
+        springs::XPBD_SOURCE,
+        "XpbdParams",
+        size_of::<XpbdParams>(),
+        &[
+            ("gravity", offset_of!(XpbdParams, gravity)),
+            ("drag", offset_of!(XpbdParams, drag)),
+            ("wind", offset_of!(XpbdParams, wind)),
+            ("h", offset_of!(XpbdParams, h)),
+            ("particle_count", offset_of!(XpbdParams, particle_count)),
+            ("constraint_count", offset_of!(XpbdParams, constraint_count)),
+            ("inv_h", offset_of!(XpbdParams, inv_h)),
+            ("inv_h2", offset_of!(XpbdParams, inv_h2)),
+        ],
+    );
+    assert_layout(
+        springs::XPBD_SOURCE,
+        "ColourRange",
+        size_of::<ColourRange>(),
+        &[
+            ("offset", offset_of!(ColourRange, offset)),
+            ("count", offset_of!(ColourRange, count)),
+        ],
+    );
+    assert_layout(
+        springs::XPBD_SOURCE,
+        "DistanceConstraint",
+        size_of::<DistanceConstraint>(),
+        &[
+            ("i", offset_of!(DistanceConstraint, i)),
+            ("j", offset_of!(DistanceConstraint, j)),
+            ("rest", offset_of!(DistanceConstraint, rest)),
+            ("compliance", offset_of!(DistanceConstraint, compliance)),
+            ("damping", offset_of!(DistanceConstraint, damping)),
+            ("enabled", offset_of!(DistanceConstraint, enabled)),
+        ],
+    );
+    // Positions and velocities are array<vec4<f32>>: 16 bytes, glam's Vec4.
+    assert_eq!(size_of::<glam::Vec4>(), 16);
+    for source in [springs::EXPLICIT_SOURCE, springs::XPBD_SOURCE] {
+        assert_eq!(wgsl_workgroup_size(source), springs::WORKGROUP_SIZE);
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// The f32 models and twins against the f64 simulator (no GPU needed).
+
+/// The XPBD model uses the CPU solver's colours: every spring once, colours contiguous
+/// and covering the sweep, no particle twice in a colour.
+#[test]
+fn xpbd_model_uses_independent_colours_covering_every_spring() {
+    let cloth = pinned_cloth(16, &ClothParams::default());
+    let model = XpbdCloth::new(&cloth, 1.0 / 240.0, 2).unwrap();
+    assert_eq!(model.constraints.len(), cloth.springs.len());
+    let mut next = 0;
+    let mut seen_springs = std::collections::HashSet::new();
+    for colour in &model.colours {
+        assert_eq!(colour.offset, next);
+        next += colour.count;
+        let mut seen = vec![false; cloth.len()];
+        for con in &model.constraints[colour.offset as usize..next as usize] {
+            for p in [con.i, con.j] {
+                assert!(!seen[p as usize], "particle {p} twice in a colour");
+                seen[p as usize] = true;
+            }
+            assert!(seen_springs.insert((con.i.min(con.j), con.i.max(con.j))));
+        }
+    }
+    assert_eq!(next as usize, cloth.springs.len());
+    assert!(model.colours.len() >= 12);
+}
+
+/// The XPBD cloth: 16 x 16 particles of 1/256 kg (1 kg in all), default stiffnesses.
+fn xpbd_cloth() -> MassSpringSystem {
+    pinned_cloth(
+        16,
+        &ClothParams {
+            mass: 1.0 / 256.0,
+            ..Default::default()
+        },
+    )
+}
+
+/// Settings of the XPBD comparisons: 100 steps of 1/60 s, 4 substeps, 2 iterations.
+fn xpbd_settings() -> StepSettings {
+    StepSettings {
+        dt: 1.0 / 60.0,
+        substeps: 4,
+        iterations: 2,
+        ..Default::default()
+    }
+}
+
+/// The f64 reference: the CPU XPBD simulator, `steps` steps.
+fn xpbd_reference(cloth: MassSpringSystem, steps: usize) -> Vec<DVec3> {
+    let mut sim = Simulator::new(cloth, Integrator::Xpbd, xpbd_settings()).unwrap();
+    for _ in 0..steps {
+        sim.step().unwrap();
+    }
+    sim.system.particles.pos.clone()
+}
+
+#[test]
+fn xpbd_twin_matches_the_f64_simulator_after_100_steps() {
+    let cloth = xpbd_cloth();
+    let start = cloth.particles.pos.clone();
+    let settings = xpbd_settings();
+    let mut model = XpbdCloth::new(&cloth, settings.h(), settings.iterations).unwrap();
+    model.substep_cpu(100 * settings.substeps).unwrap();
+    let reference = xpbd_reference(cloth, 100);
+    let error = max_error_f64(&model.positions(), &reference);
+    let motion = max_motion(&start, &reference);
+    eprintln!("XPBD f32 twin vs f64 simulator: max error {error:.3e} m, motion {motion:.3} m");
+    assert!(motion > 0.3, "the cloth should swing down, moved {motion}");
+    assert!(error < F32_VS_F64, "error {error:e}");
+}
+
+/// Step size of the explicit comparisons: half the critical step `2 / omega_max`.
+fn explicit_h(cloth: &MassSpringSystem) -> f64 {
+    0.5 * cloth.critical_time_step()
+}
+
+/// The f64 reference: the CPU symplectic Euler simulator, `steps` steps of `h`.
+fn explicit_reference(cloth: MassSpringSystem, h: f64, steps: usize) -> Vec<DVec3> {
+    let settings = StepSettings {
+        dt: h,
+        ..Default::default()
+    };
+    let mut sim = Simulator::new(cloth, Integrator::SymplecticEuler, settings).unwrap();
+    for _ in 0..steps {
+        sim.step().unwrap();
+    }
+    sim.system.particles.pos.clone()
+}
+
+fn explicit_cloth() -> MassSpringSystem {
+    let mut cloth = pinned_cloth(
+        12,
+        &ClothParams {
+            mass: 0.01,
+            ..Default::default()
+        },
+    );
+    cloth.environment.wind = DVec3::new(0.5, 0.0, 0.2);
+    // A reproducible, non-smooth initial velocity field, so that every spring works.
+    for i in 0..cloth.len() {
+        if !cloth.particles.is_pinned(i) {
+            let k = i as f64;
+            cloth.particles.vel[i] =
+                DVec3::new((1.7 * k).sin(), (2.3 * k).cos(), (0.9 * k).sin()) * 2.0;
+        }
+    }
+    cloth
+}
+
+#[test]
+fn explicit_twin_matches_the_f64_simulator_after_50_steps() {
+    let cloth = explicit_cloth();
+    let h = explicit_h(&cloth);
+    let start = cloth.particles.pos.clone();
+    let mut model = ExplicitSprings::new(&cloth, h).unwrap();
+    model.step_cpu(50).unwrap();
+    let reference = explicit_reference(cloth, h, 50);
+    let error = max_error_f64(&model.positions(), &reference);
+    let motion = max_motion(&start, &reference);
+    eprintln!(
+        "explicit f32 twin vs f64 simulator (h = {h:.3e} s): max error {error:.3e} m, motion {motion:.3e} m"
+    );
+    assert!(motion > 100.0 * F32_VS_F64, "motion {motion}");
+    assert!(error < F32_VS_F64, "error {error:e}");
+}
+
+// ---------------------------------------------------------------------------------------
+// GPU against the twins and the f64 simulator.
+
+#[test]
+fn gpu_xpbd_matches_the_cpu_after_100_steps() {
+    let Some(ctx) = context() else { return };
+    let cloth = xpbd_cloth();
+    let settings = xpbd_settings();
+    let mut model = XpbdCloth::new(&cloth, settings.h(), settings.iterations).unwrap();
+    let gpu = XpbdClothGpu::new(&ctx, &model).unwrap();
+    for _ in 0..100 {
+        gpu.step(&ctx, settings.substeps).unwrap();
+    }
+    let positions = gpu.positions(&ctx).unwrap();
+    let velocities = gpu.velocities(&ctx).unwrap();
+    model.substep_cpu(100 * settings.substeps).unwrap();
+    let pins: Vec<usize> = (0..cloth.len())
+        .filter(|&i| cloth.particles.is_pinned(i))
+        .collect();
+    let start = cloth.particles.pos.clone();
+    let reference = xpbd_reference(cloth, 100);
+    let vs_f64 = max_error_f64(&positions, &reference);
+    let vs_twin = max_error(&positions, &model.positions());
+    let vel_vs_twin = max_error(
+        &velocities,
+        &model.vel.iter().map(|v| v.truncate()).collect::<Vec<_>>(),
+    );
+    eprintln!(
+        "XPBD GPU vs f64 simulator: {vs_f64:.3e} m; vs f32 twin: {vs_twin:.3e} m, velocities {vel_vs_twin:.3e} m/s"
+    );
+    assert!(vs_f64 < F32_VS_F64, "GPU vs f64 simulator: {vs_f64:e}");
+    assert!(vs_twin < GPU_VS_TWIN, "GPU vs twin: {vs_twin:e}");
+    // Pinned corners do not move at all.
+    assert_eq!(pins.len(), 2);
+    for i in pins {
+        assert_eq!(positions[i], start[i].as_vec3(), "pinned particle {i}");
+        assert_eq!(velocities[i], Vec3::ZERO, "pinned particle {i}");
+    }
+}
+
+#[test]
+fn gpu_explicit_springs_match_the_cpu_after_50_steps() {
+    let Some(ctx) = context() else { return };
+    let cloth = explicit_cloth();
+    let h = explicit_h(&cloth);
+    let mut model = ExplicitSprings::new(&cloth, h).unwrap();
+    let mut gpu = ExplicitSpringsGpu::new(&ctx, &model).unwrap();
+    // In uneven chunks, so both ping-pong parities end a submission.
+    for chunk in [1, 2, 7, 40] {
+        gpu.step(&ctx, chunk).unwrap();
+    }
+    let positions = gpu.positions(&ctx).unwrap();
+    let velocities = gpu.velocities(&ctx).unwrap();
+    model.step_cpu(50).unwrap();
+    let reference = explicit_reference(cloth, h, 50);
+    let vs_f64 = max_error_f64(&positions, &reference);
+    let vs_twin = max_error(&positions, &model.positions());
+    let vel_vs_twin = max_error(
+        &velocities,
+        &model.vel.iter().map(|v| v.truncate()).collect::<Vec<_>>(),
+    );
+    eprintln!(
+        "explicit GPU vs f64 simulator: {vs_f64:.3e} m; vs f32 twin: {vs_twin:.3e} m, velocities {vel_vs_twin:.3e} m/s"
+    );
+    assert!(vs_f64 < F32_VS_F64, "GPU vs f64 simulator: {vs_f64:e}");
+    assert!(vs_twin < GPU_VS_TWIN, "GPU vs twin: {vs_twin:e}");
+}
+
+// ---------------------------------------------------------------------------------------
+// Bad input.
+
+fn assert_invalid(result: Result<impl std::fmt::Debug, Error>, field: &str) {
+    match result {
+        Err(Error::InvalidParameter { name, .. }) => assert_eq!(name, field),
+        other => panic!("expected InvalidParameter({field}), got {other:?}"),
+    }
+}
+
+#[test]
+fn bad_systems_and_parameters_are_refused() {
+    let cloth = || pinned_cloth(4, &ClothParams::default());
+    for h in [0.0, -1.0, f64::NAN, f64::INFINITY, 1e-300] {
+        assert_invalid(ExplicitSprings::new(&cloth(), h), "h");
+        assert_invalid(XpbdCloth::new(&cloth(), h, 1), "h");
+    }
+    assert_invalid(XpbdCloth::new(&cloth(), 0.01, 0), "iterations");
+
+    let mut with_collider = cloth();
+    with_collider.colliders.push(
+        Collider::new(Shape::Plane {
+            point: DVec3::ZERO,
+            normal: DVec3::Y,
+        })
+        .unwrap(),
+    );
+    assert_invalid(ExplicitSprings::new(&with_collider, 0.01), "colliders");
+    assert_invalid(XpbdCloth::new(&with_collider, 0.01, 1), "colliders");
+
+    let mut with_handle = cloth();
+    with_handle
+        .add_handle(3, HandleTarget::Fixed(DVec3::ONE))
+        .unwrap();
+    assert_invalid(ExplicitSprings::new(&with_handle, 0.01), "handles");
+    assert_invalid(XpbdCloth::new(&with_handle, 0.01, 1), "handles");
+
+    let mut negative = cloth();
+    negative.particles.inv_mass[5] = -1.0;
+    assert_invalid(XpbdCloth::new(&negative, 0.01, 1), "inv_mass");
+
+    // NaN, and a value finite in f64 but not in f32: the error names the array and index.
+    for bad in [f64::NAN, 1e300] {
+        let mut system = cloth();
+        system.particles.pos[7].y = bad;
+        match ExplicitSprings::new(&system, 0.01) {
+            Err(Error::NonFinite { what, index }) => {
+                assert_eq!((what, index), ("particle positions", 7))
+            }
+            other => panic!("expected NonFinite, got {other:?}"),
+        }
+        let mut system = cloth();
+        system.particles.vel[2].x = bad;
+        match XpbdCloth::new(&system, 0.01, 1) {
+            Err(Error::NonFinite { what, index }) => {
+                assert_eq!((what, index), ("particle velocities", 2))
+            }
+            other => panic!("expected NonFinite, got {other:?}"),
+        }
+    }
+}
+
+#[test]
+fn twins_refuse_mismatched_arrays() {
+    let cloth = pinned_cloth(4, &ClothParams::default());
+    let mut model = ExplicitSprings::new(&cloth, 0.001).unwrap();
+    model.vel.pop();
+    assert!(matches!(
+        model.step_cpu(1),
+        Err(Error::DimensionMismatch { what: "vel_in", .. })
+    ));
+    let mut model = XpbdCloth::new(&cloth, 0.001, 1).unwrap();
+    model.lambda.push(0.0);
+    assert!(matches!(
+        model.substep_cpu(1),
+        Err(Error::DimensionMismatch { what: "lambda", .. })
+    ));
+}
+
+#[test]
+fn gpu_objects_refuse_inconsistent_models() {
+    let Some(ctx) = context() else { return };
+    let cloth = pinned_cloth(4, &ClothParams::default());
+    let mut model = ExplicitSprings::new(&cloth, 0.001).unwrap();
+    model.offsets.pop();
+    assert!(matches!(
+        ExplicitSpringsGpu::new(&ctx, &model),
+        Err(Error::DimensionMismatch {
+            what: "offsets",
+            ..
+        })
+    ));
+    let mut model = XpbdCloth::new(&cloth, 0.001, 1).unwrap();
+    model.colours[0].count += 1000;
+    assert_invalid(XpbdClothGpu::new(&ctx, &model), "colours");
+    let mut model = XpbdCloth::new(&cloth, 0.001, 1).unwrap();
+    model.iterations = 0;
+    assert_invalid(XpbdClothGpu::new(&ctx, &model), "iterations");
+}
