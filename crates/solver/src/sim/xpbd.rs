@@ -304,6 +304,24 @@ mod tests {
         assert!(xpbd.colour_count() >= 12 && xpbd.colour_count() < 40);
     }
 
+    /// The public sweep order names every spring once, each slot's constraint joins that
+    /// spring's ends, and the colour offsets bound the slots.
+    #[test]
+    fn sweep_order_is_a_permutation_of_the_springs() {
+        let cloth = cloth_grid(9, 7, 1.0, 1.0, &ClothParams::default()).unwrap();
+        let xpbd = Xpbd::new(&cloth).unwrap();
+        let order: Vec<usize> = xpbd.sweep_order().collect();
+        let mut sorted = order.clone();
+        sorted.sort_unstable();
+        assert_eq!(sorted, (0..cloth.springs.len()).collect::<Vec<_>>());
+        for (con, &s) in xpbd.constraints.iter().zip(&order) {
+            assert_eq!([con.i, con.j], cloth.springs.ends[s]);
+        }
+        let offsets = xpbd.colour_offsets();
+        assert_eq!(offsets.len(), xpbd.colour_count() + 1);
+        assert_eq!((offsets[0], offsets[xpbd.colour_count()]), (0, order.len()));
+    }
+
     /// The parallel sweep of large colours gives exactly the serial Gauss-Seidel result
     /// in the same constraint order (the projections of a colour commute).
     #[test]
