@@ -437,6 +437,12 @@ fn gpu_explicit_springs_match_the_cpu_after_50_steps() {
     );
     assert!(vs_f64 < F32_VS_F64, "GPU vs f64 simulator: {vs_f64:e}");
     assert!(vs_twin < GPU_VS_TWIN, "GPU vs twin: {vs_twin:e}");
+    // Pinned corners do not move at all.
+    let start = explicit_cloth();
+    for i in (0..start.len()).filter(|&i| start.particles.is_pinned(i)) {
+        assert_eq!(positions[i], start.particles.pos[i].as_vec3(), "pinned {i}");
+        assert_eq!(velocities[i], Vec3::ZERO, "pinned particle {i}");
+    }
 }
 
 // ---------------------------------------------------------------------------------------
