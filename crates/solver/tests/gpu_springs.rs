@@ -411,6 +411,43 @@ fn gpu_xpbd_matches_the_cpu_after_100_steps() {
     }
 }
 
+/// A 64 x 64 cloth (24k constraints, colours of about 2000: many workgroups per colour
+/// on the GPU, and the CPU solver's parallel sweep), 10 frames of the small-steps recipe
+/// (10 substeps of one iteration).
+#[test]
+fn gpu_xpbd_matches_the_cpu_on_a_large_cloth() {
+    let Some(ctx) = context() else { return };
+    let cloth = pinned_cloth(
+        64,
+        &ClothParams {
+            mass: 1.0 / 4096.0,
+            ..Default::default()
+        },
+    );
+    let settings = StepSettings {
+        dt: 1.0 / 60.0,
+        substeps: 10,
+        iterations: 1,
+        ..Default::default()
+    };
+    let mut model = XpbdCloth::new(&cloth, settings.h(), settings.iterations).unwrap();
+    // At least one colour takes the CPU's parallel path (2 x 1024 constraints or more).
+    assert!(model.colours.iter().any(|c| c.count >= 2048));
+    let gpu = XpbdClothGpu::new(&ctx, &model).unwrap();
+    gpu.step(&ctx, 10 * settings.substeps).unwrap();
+    let positions = gpu.positions(&ctx).unwrap();
+    model.substep_cpu(10 * settings.substeps).unwrap();
+    let mut sim = Simulator::new(cloth, Integrator::Xpbd, settings).unwrap();
+    for _ in 0..10 {
+        sim.step().unwrap();
+    }
+    let vs_f64 = max_error_f64(&positions, &sim.system.particles.pos);
+    let vs_twin = max_error(&positions, &model.positions());
+    eprintln!("XPBD 64 x 64, 10 frames: GPU vs f64 {vs_f64:.3e} m, vs twin {vs_twin:.3e} m");
+    assert!(vs_f64 < F32_VS_F64, "GPU vs f64 simulator: {vs_f64:e}");
+    assert!(vs_twin < GPU_VS_TWIN, "GPU vs twin: {vs_twin:e}");
+}
+
 #[test]
 fn gpu_explicit_springs_match_the_cpu_after_50_steps() {
     let Some(ctx) = context() else { return };

@@ -896,6 +896,12 @@ impl ExplicitSpringsGpu {
         &self.pos[self.current]
     }
 
+    /// The buffer holding the current velocities (`vec4<f32>` per particle, `w` = 0);
+    /// it alternates between steps like [`ExplicitSpringsGpu::position_buffer`].
+    pub fn velocity_buffer(&self) -> &wgpu::Buffer {
+        &self.vel[self.current]
+    }
+
     /// Reads the current positions back (blocking; native only).
     ///
     /// Errors: [`Error::Gpu`] when the readback fails.
@@ -1175,6 +1181,12 @@ impl XpbdClothGpu {
     /// `STORAGE | COPY_SRC | COPY_DST`).
     pub fn position_buffer(&self) -> &wgpu::Buffer {
         &self.pos
+    }
+
+    /// The velocities buffer (`vec4<f32>` per particle, `w` = 0, usage
+    /// `STORAGE | COPY_SRC | COPY_DST`).
+    pub fn velocity_buffer(&self) -> &wgpu::Buffer {
+        &self.vel
     }
 
     /// Reads the positions back (blocking; native only).
