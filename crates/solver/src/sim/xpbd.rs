@@ -35,6 +35,8 @@ use crate::error::Result;
 /// One distance constraint, laid out for the sweep.
 #[derive(Clone, Copy, Debug)]
 struct Constraint {
+    /// The spring this constraint was made from (its index in `system.springs`).
+    spring: u32,
     i: u32,
     j: u32,
     /// Inverse masses of the ends (fixed once the simulator is built).
@@ -111,6 +113,7 @@ impl Xpbd {
         let mut fill = colour_offsets.clone();
         let mut constraints = vec![
             Constraint {
+                spring: 0,
                 i: 0,
                 j: 0,
                 wi: 0.0,
@@ -126,6 +129,7 @@ impl Xpbd {
             let k = springs.stiffness[s];
             let w = &system.particles.inv_mass;
             constraints[fill[colour[s]]] = Constraint {
+                spring: s as u32,
                 i,
                 j,
                 wi: w[i as usize],
@@ -146,6 +150,19 @@ impl Xpbd {
     /// Number of colours (independent batches).
     pub fn colour_count(&self) -> usize {
         self.colour_offsets.len() - 1
+    }
+
+    /// Colour boundaries of the sweep order: colour `c` owns sweep slots
+    /// `colour_offsets()[c]..colour_offsets()[c + 1]` (length `colour_count() + 1`).
+    pub fn colour_offsets(&self) -> &[usize] {
+        &self.colour_offsets
+    }
+
+    /// The spring projected at each sweep slot, in sweep order (colour by colour, springs
+    /// of a colour in increasing index). A GPU sweep that projects the same springs in
+    /// the same colours reproduces this Gauss-Seidel order exactly.
+    pub fn sweep_order(&self) -> impl ExactSizeIterator<Item = usize> + '_ {
+        self.constraints.iter().map(|c| c.spring as usize)
     }
 
     /// One XPBD substep of `h` with `settings.iterations` sweeps.
@@ -285,6 +302,24 @@ mod tests {
         // A grid cloth with bending springs has degree 12 at interior particles; greedy
         // colouring needs at least that many colours and far fewer than the springs.
         assert!(xpbd.colour_count() >= 12 && xpbd.colour_count() < 40);
+    }
+
+    /// The public sweep order names every spring once, each slot's constraint joins that
+    /// spring's ends, and the colour offsets bound the slots.
+    #[test]
+    fn sweep_order_is_a_permutation_of_the_springs() {
+        let cloth = cloth_grid(9, 7, 1.0, 1.0, &ClothParams::default()).unwrap();
+        let xpbd = Xpbd::new(&cloth).unwrap();
+        let order: Vec<usize> = xpbd.sweep_order().collect();
+        let mut sorted = order.clone();
+        sorted.sort_unstable();
+        assert_eq!(sorted, (0..cloth.springs.len()).collect::<Vec<_>>());
+        for (con, &s) in xpbd.constraints.iter().zip(&order) {
+            assert_eq!([con.i, con.j], cloth.springs.ends[s]);
+        }
+        let offsets = xpbd.colour_offsets();
+        assert_eq!(offsets.len(), xpbd.colour_count() + 1);
+        assert_eq!((offsets[0], offsets[xpbd.colour_count()]), (0, order.len()));
     }
 
     /// The parallel sweep of large colours gives exactly the serial Gauss-Seidel result
