@@ -19,13 +19,21 @@ pub mod fonts;
 pub mod logging;
 pub mod render;
 pub mod scenes;
+pub mod timeline;
+
+use std::sync::Arc;
 
 use egui::{Color32, PointerButton, Sense};
-use glam::Vec3;
+use glam::{Vec2, Vec3};
 
 pub use cli::StartupOptions;
-use render::{OrbitCamera, ViewParameters, ViewportPaint, ViewportRenderer};
+use render::overlay::{self, Overlay, ScalarField};
+use render::{OrbitCamera, OverlayDraw, ViewParameters, ViewportPaint, ViewportRenderer};
 use scenes::{SCENES, Scene};
+use timeline::Timeline;
+
+/// How close (pixels) the cursor must be to a handle or vertex to pick it.
+const PICK_RADIUS_PIXELS: f32 = 14.0;
 
 /// The window title and the name eframe stores settings under.
 pub const APP_NAME: &str = "Sinew";
@@ -51,6 +59,8 @@ struct GpuSummary {
 struct ViewSettings {
     draw_surface: bool,
     draw_wireframe: bool,
+    draw_grid: bool,
+    draw_colors: bool,
     /// Light direction: angle about Y, degrees.
     light_azimuth_degrees: f32,
     /// Light direction: angle above the horizon, degrees.
@@ -67,6 +77,8 @@ impl Default for ViewSettings {
         ViewSettings {
             draw_surface: true,
             draw_wireframe: false,
+            draw_grid: true,
+            draw_colors: true,
             light_azimuth_degrees: -40.0,
             light_elevation_degrees: 50.0,
             ambient: 0.18,
@@ -126,8 +138,45 @@ pub struct SinewApp {
     /// Set when the camera should frame the scene's mesh on the next frame.
     reframe: bool,
     frame_timer: FrameTimer,
+    timeline: Timeline,
+    /// The scene's overlay of this frame (reused).
+    overlay: Overlay,
+    /// Handle positions of this frame (reused).
+    handles: Vec<Vec3>,
+    /// The handle being dragged and the normal of its camera-facing plane.
+    dragging: Option<(usize, Vec3)>,
+    /// Per-vertex colours staged for upload (reused).
+    color_staging: Vec<[f32; 4]>,
+    /// Time the scene's `step` took last frame, seconds (the solver's share of the frame).
+    scene_step_seconds: f32,
+    /// The path typed into the "Open" field (native).
+    file_path: String,
+    /// What the last file open did: a summary or the error.
+    file_message: Option<Result<String, String>>,
+    /// Files the browser has finished reading, waiting to be opened.
+    #[cfg(target_arch = "wasm32")]
+    web_files: WebFileQueue,
     #[cfg(not(target_arch = "wasm32"))]
     automation: Option<automation::Automation>,
+}
+
+/// Dropped files read by the browser: name and bytes (or the read error).
+#[cfg(target_arch = "wasm32")]
+type WebFileQueue = Arc<std::sync::Mutex<Vec<(String, Result<Vec<u8>, String>)>>>;
+
+/// The index in [`SCENES`] of the scene that opens files named `name`: the current one
+/// when it takes the extension, else the first that does.
+pub fn scene_for_file(current: usize, name: &str) -> Option<usize> {
+    let extension = scenes::extension_of(name);
+    let takes = |index: usize| {
+        SCENES
+            .get(index)
+            .is_some_and(|entry| entry.extensions.contains(&extension.as_str()))
+    };
+    if takes(current) {
+        return Some(current);
+    }
+    (0..SCENES.len()).find(|&index| takes(index))
 }
 
 impl SinewApp {
@@ -160,8 +209,128 @@ impl SinewApp {
             uploaded: None,
             reframe: true,
             frame_timer: FrameTimer::default(),
+            timeline: Timeline::default(),
+            overlay: Overlay::default(),
+            handles: Vec::new(),
+            dragging: None,
+            color_staging: Vec::new(),
+            scene_step_seconds: 0.0,
+            file_path: String::new(),
+            file_message: None,
+            #[cfg(target_arch = "wasm32")]
+            web_files: WebFileQueue::default(),
             #[cfg(not(target_arch = "wasm32"))]
             automation: None,
+        }
+    }
+
+    /// Opens a file's bytes in the scene that takes its extension (switching scenes if
+    /// needed). Errors are kept for the side panel; the app keeps running either way.
+    pub fn open_file_bytes(&mut self, name: &str, bytes: &[u8]) {
+        let result = match scene_for_file(self.scene_index, name) {
+            None => Err(format!(
+                "no scene opens .{} files (try OBJ, OFF, glTF/GLB, BVH, MESH, NODE/ELE, MSH)",
+                scenes::extension_of(name)
+            )),
+            Some(index) => {
+                if index != self.scene_index {
+                    self.open_scene(index);
+                }
+                let result = self.scene.open_file(name, bytes);
+                if result.is_ok() {
+                    self.uploaded = None;
+                    self.reframe = true;
+                    self.timeline.rewind();
+                }
+                result
+            }
+        };
+        if let Err(message) = &result {
+            log::warn!("could not open {name}: {message}");
+        }
+        self.file_message = Some(result);
+    }
+
+    /// Native: reads `path` and opens it.
+    #[cfg(not(target_arch = "wasm32"))]
+    fn open_path(&mut self, path: &str) {
+        let path = path.trim();
+        match std::fs::read(path) {
+            Ok(bytes) => self.open_file_bytes(path, &bytes),
+            Err(error) => self.file_message = Some(Err(format!("could not read {path}: {error}"))),
+        }
+    }
+
+    fn file_panel(&mut self, ui: &mut egui::Ui) {
+        ui.label("Files");
+        #[cfg(not(target_arch = "wasm32"))]
+        ui.horizontal(|ui| {
+            let field = ui.add(
+                egui::TextEdit::singleline(&mut self.file_path)
+                    .hint_text("path to .obj .off .gltf .glb .bvh .mesh ...")
+                    .desired_width(150.0),
+            );
+            let enter = field.lost_focus() && ui.input(|input| input.key_pressed(egui::Key::Enter));
+            if ui.button("Open").clicked() || enter {
+                let path = self.file_path.clone();
+                self.open_path(&path);
+            }
+        });
+        ui.small("Or drop a file on the window.");
+        match &self.file_message {
+            Some(Ok(summary)) => {
+                ui.label(summary);
+            }
+            Some(Err(message)) => {
+                ui.colored_label(ui.visuals().error_fg_color, format!("Error: {message}"));
+            }
+            None => {}
+        }
+    }
+
+    /// Opens files dropped on the window (natively at once; on the web the browser reads
+    /// them asynchronously and they are opened on a later frame).
+    fn take_dropped_files(&mut self, ctx: &egui::Context) {
+        let dropped = ctx.input(|input| input.raw.dropped_files.clone());
+        for file in dropped {
+            let name = file.path().display().to_string();
+            #[cfg(not(target_arch = "wasm32"))]
+            match file.bytes() {
+                Ok(bytes) => self.open_file_bytes(&name, &bytes),
+                Err(error) => {
+                    self.file_message = Some(Err(format!("could not read {name}: {error}")))
+                }
+            }
+            #[cfg(target_arch = "wasm32")]
+            {
+                let queue = Arc::clone(&self.web_files);
+                let ctx = ctx.clone();
+                wasm_bindgen_futures::spawn_local(async move {
+                    let bytes = file.bytes_async().await;
+                    queue
+                        .lock()
+                        .unwrap_or_else(std::sync::PoisonError::into_inner)
+                        .push((name, bytes));
+                    ctx.request_repaint();
+                });
+            }
+        }
+        #[cfg(target_arch = "wasm32")]
+        {
+            let ready: Vec<_> = std::mem::take(
+                &mut *self
+                    .web_files
+                    .lock()
+                    .unwrap_or_else(std::sync::PoisonError::into_inner),
+            );
+            for (name, bytes) in ready {
+                match bytes {
+                    Ok(bytes) => self.open_file_bytes(&name, &bytes),
+                    Err(error) => {
+                        self.file_message = Some(Err(format!("could not read {name}: {error}")))
+                    }
+                }
+            }
         }
     }
 
@@ -206,6 +375,8 @@ impl SinewApp {
             self.scene = (entry.create)();
             self.uploaded = None;
             self.reframe = true;
+            self.dragging = None;
+            self.timeline.rewind();
         }
     }
 
@@ -224,6 +395,15 @@ impl SinewApp {
                 &gpu.render_state.device,
                 &gpu.render_state.queue,
                 self.scene.mesh(),
+            );
+            self.color_staging.clear();
+            if let Some(field) = self.scene.scalar_field() {
+                field.fill_colors(&mut self.color_staging);
+            }
+            viewport.upload_vertex_colors(
+                &gpu.render_state.device,
+                &gpu.render_state.queue,
+                &self.color_staging,
             );
             self.uploaded = Some(current);
         }
@@ -261,6 +441,8 @@ impl SinewApp {
         ui.label("View");
         ui.checkbox(&mut self.view.draw_surface, "Surface");
         ui.checkbox(&mut self.view.draw_wireframe, "Wireframe");
+        ui.checkbox(&mut self.view.draw_grid, "Ground grid");
+        ui.checkbox(&mut self.view.draw_colors, "Colour map");
         ui.add(
             egui::Slider::new(&mut self.view.light_azimuth_degrees, -180.0..=180.0)
                 .text("Light azimuth, deg"),
@@ -294,10 +476,16 @@ impl SinewApp {
         });
         ui.separator();
 
-        ui.label(self.scene.name());
+        self.file_panel(ui);
+        ui.separator();
+
+        ui.strong(self.scene.name());
         self.scene.ui(ui);
         ui.separator();
-        ui.small("Drag: orbit. Right- or shift-drag: pan. Scroll: zoom. Double-click: frame.");
+        ui.small(
+            "Drag a handle (a square) to move it. Drag elsewhere: orbit. Right- or \
+             shift-drag: pan. Scroll: zoom. Double-click: frame.",
+        );
     }
 
     fn status_line(&self, ui: &mut egui::Ui) {
@@ -323,6 +511,8 @@ impl SinewApp {
                 Some(seconds) => ui.label(format!("Frame: {:.1} ms", seconds * 1000.0)),
                 None => ui.label("Frame: -"),
             };
+            ui.separator();
+            ui.label(format!("Scene update: {:.2} ms", self.scene_step_seconds * 1000.0));
         });
     }
 
@@ -343,7 +533,44 @@ impl SinewApp {
 
         let shift = ui.input(|input| input.modifiers.shift);
         let delta = response.drag_delta();
-        if response.dragged_by(PointerButton::Secondary)
+        let aspect = rect.width() / rect.height().max(1.0);
+        let view_projection = self.camera.view_projection(aspect);
+        let size = Vec2::new(rect.width(), rect.height());
+        let cursor = response
+            .interact_pointer_pos()
+            .or(response.hover_pos())
+            .map(|p| Vec2::new(p.x - rect.left(), p.y - rect.top()));
+        self.handles.clear();
+        self.scene.handles(&mut self.handles);
+        if response.drag_started_by(PointerButton::Primary) && !shift {
+            if let Some(cursor) = cursor {
+                let start = cursor - Vec2::new(delta.x, delta.y);
+                if let Some(handle) = overlay::pick_nearest(
+                    view_projection,
+                    size,
+                    &self.handles,
+                    start,
+                    PICK_RADIUS_PIXELS,
+                ) {
+                    self.dragging = Some((handle, -self.camera.direction_to_eye()));
+                    self.scene.begin_drag(handle);
+                }
+            }
+        }
+        if let Some((handle, normal)) = self.dragging {
+            if response.dragged_by(PointerButton::Primary) {
+                if let (Some(cursor), Some(&anchor)) = (cursor, self.handles.get(handle)) {
+                    if let Some(world) =
+                        overlay::drag_point(view_projection, size, cursor, anchor, normal)
+                    {
+                        self.scene.drag_to(handle, world);
+                    }
+                }
+            } else {
+                self.dragging = None;
+                self.scene.end_drag();
+            }
+        } else if response.dragged_by(PointerButton::Secondary)
             || response.dragged_by(PointerButton::Middle)
             || (response.dragged_by(PointerButton::Primary) && shift)
         {
@@ -359,13 +586,28 @@ impl SinewApp {
         }
         if response.double_clicked() {
             self.reframe = true;
+        } else if response.clicked() && self.scene.wants_vertex_clicks() {
+            if let Some(cursor) = cursor {
+                let model = self.scene.model_matrix();
+                let world: Vec<Vec3> = self
+                    .scene
+                    .mesh()
+                    .positions()
+                    .iter()
+                    .map(|p| model.transform_point3(p.as_vec3()))
+                    .collect();
+                if let Some(vertex) =
+                    overlay::pick_nearest(view_projection, size, &world, cursor, PICK_RADIUS_PIXELS)
+                {
+                    self.scene.click_vertex(vertex);
+                }
+            }
         }
         if self.reframe {
             self.frame_mesh();
             self.reframe = false;
         }
 
-        let aspect = rect.width() / rect.height().max(1.0);
         let params = ViewParameters {
             view_projection: self.camera.view_projection(aspect),
             model: self.scene.model_matrix(),
@@ -376,14 +618,80 @@ impl SinewApp {
             specular: 0.35,
             wire_color: linear_rgb(self.view.wire_color),
         };
+        let overlay = Arc::new(self.build_overlay(rect));
+        let colored = self.view.draw_colors && self.scene.scalar_field().is_some();
         ui.painter().add(egui_wgpu::Callback::new_paint_callback(
             rect,
             ViewportPaint {
                 params,
                 draw_surface: self.view.draw_surface,
                 draw_wireframe: self.view.draw_wireframe,
+                colored,
+                overlay,
             },
         ));
+        if colored {
+            if let Some(field) = self.scene.scalar_field() {
+                draw_legend(ui.painter(), rect, field);
+            }
+        }
+    }
+
+    /// The scene's overlay plus the ground grid and the handles, as one vertex list.
+    fn build_overlay(&mut self, rect: egui::Rect) -> OverlayDraw {
+        self.overlay.clear();
+        if self.view.draw_grid && self.scene.show_ground() {
+            if let Some(bounds) = self.scene.mesh().bounds() {
+                let model = self.scene.model_matrix();
+                let (lo, hi) = (bounds.min.as_vec3(), bounds.max.as_vec3());
+                let corners = [lo, hi, Vec3::new(lo.x, lo.y, hi.z), Vec3::new(hi.x, lo.y, lo.z)];
+                let floor = corners
+                    .iter()
+                    .map(|&c| model.transform_point3(c).y)
+                    .fold(f32::INFINITY, f32::min);
+                let extent = (hi - lo).length().max(1e-3);
+                let spacing = overlay::grid_spacing(extent);
+                let center = model.transform_point3(0.5 * (lo + hi));
+                let snap = |x: f32| (x / spacing).round() * spacing;
+                let cells = ((2.0 * extent / spacing).ceil() as u32).clamp(4, 80) & !1;
+                self.overlay.ground_grid(
+                    Vec2::new(snap(center.x), snap(center.z)),
+                    floor - 0.02 * extent,
+                    cells,
+                    spacing,
+                );
+            }
+        }
+        self.scene.overlay(&mut self.overlay);
+        for (index, &handle) in self.handles.iter().enumerate() {
+            let active = self.dragging.is_some_and(|(h, _)| h == index);
+            let color = if active {
+                Vec3::new(1.0, 0.95, 0.2)
+            } else {
+                Vec3::new(0.95, 0.25, 0.6)
+            };
+            self.overlay.point(handle, color, if active { 13.0 } else { 10.0 });
+        }
+        let mut draw = OverlayDraw::default();
+        draw.vertices.extend_from_slice(&self.overlay.lines);
+        let lines_end = draw.vertices.len() as u32;
+        draw.vertices.extend_from_slice(&self.overlay.lines_on_top);
+        let top_end = draw.vertices.len() as u32;
+        let (right, up) = self.camera.screen_axes();
+        let pixel_scale = 2.0 * (0.5 * self.camera.vertical_fov).tan() / rect.height().max(1.0);
+        overlay::point_sprites(
+            &self.overlay.points,
+            right,
+            up,
+            self.camera.eye(),
+            pixel_scale,
+            &mut draw.vertices,
+        );
+        let sprites_end = draw.vertices.len() as u32;
+        draw.lines = 0..lines_end;
+        draw.lines_on_top = lines_end..top_end;
+        draw.sprites = top_end..sprites_end;
+        draw
     }
 }
 
@@ -394,12 +702,28 @@ impl eframe::App for SinewApp {
             automation.on_frame(ui.ctx());
         }
 
+        self.take_dropped_files(ui.ctx());
         let dt = ui.input(|input| input.unstable_dt);
         self.frame_timer.record(dt);
-        self.scene.step(dt.clamp(0.0, MAX_SCENE_STEP));
+        let duration = self.scene.duration();
+        let step = self
+            .timeline
+            .advance(dt.clamp(0.0, MAX_SCENE_STEP), duration);
+        let started = web_time_now();
+        if duration.is_some() {
+            self.scene.seek(self.timeline.time);
+        }
+        self.scene.step(step.clamp(0.0, MAX_SCENE_STEP));
+        self.scene_step_seconds = elapsed_seconds(started);
         self.upload_mesh_if_changed();
 
         egui::Panel::bottom("sinew_status").show(ui, |ui| self.status_line(ui));
+        egui::Panel::bottom("sinew_timeline").show(ui, |ui| {
+            if self.timeline.ui(ui, duration) && duration.is_some() {
+                self.scene.seek(self.timeline.time);
+                self.upload_mesh_if_changed();
+            }
+        });
         egui::Panel::left("sinew_controls")
             .default_size(250.0)
             .show(ui, |ui| {
@@ -410,6 +734,73 @@ impl eframe::App for SinewApp {
         // Scenes animate and the frame time should stay current: keep drawing.
         ui.ctx().request_repaint();
     }
+}
+
+/// A clock for timing the scene update (the browser's `performance.now()` on the web,
+/// where `std::time::Instant` is unavailable).
+#[cfg(not(target_arch = "wasm32"))]
+fn web_time_now() -> std::time::Instant {
+    std::time::Instant::now()
+}
+
+#[cfg(not(target_arch = "wasm32"))]
+fn elapsed_seconds(start: std::time::Instant) -> f32 {
+    start.elapsed().as_secs_f32()
+}
+
+#[cfg(target_arch = "wasm32")]
+fn web_time_now() -> f64 {
+    web_sys::window()
+        .and_then(|window| window.performance())
+        .map_or(0.0, |performance| performance.now())
+}
+
+#[cfg(target_arch = "wasm32")]
+fn elapsed_seconds(start: f64) -> f32 {
+    ((web_time_now() - start) / 1000.0) as f32
+}
+
+/// Draws the colour scale of `field` at the right edge of the viewport `rect`.
+fn draw_legend(painter: &egui::Painter, rect: egui::Rect, field: &ScalarField) {
+    let bar = egui::Rect::from_min_size(
+        egui::pos2(rect.right() - 46.0, rect.top() + 40.0),
+        egui::vec2(16.0, (rect.height() - 100.0).clamp(40.0, 260.0)),
+    );
+    let steps = 32;
+    for k in 0..steps {
+        let t0 = k as f32 / steps as f32;
+        let t1 = (k + 1) as f32 / steps as f32;
+        let c = overlay::colormap(0.5 * (t0 + t1));
+        let color = Color32::from(egui::Rgba::from_rgb(c.x, c.y, c.z));
+        let slice = egui::Rect::from_min_max(
+            egui::pos2(bar.left(), bar.bottom() - t1 * bar.height()),
+            egui::pos2(bar.right(), bar.bottom() - t0 * bar.height()),
+        );
+        painter.rect_filled(slice, 0.0, color);
+    }
+    let text = Color32::from_gray(225);
+    let font = egui::FontId::proportional(12.0);
+    painter.text(
+        egui::pos2(bar.left() - 4.0, bar.top()),
+        egui::Align2::RIGHT_TOP,
+        format!("{:.3}", field.max),
+        font.clone(),
+        text,
+    );
+    painter.text(
+        egui::pos2(bar.left() - 4.0, bar.bottom()),
+        egui::Align2::RIGHT_BOTTOM,
+        format!("{:.3}", field.min),
+        font.clone(),
+        text,
+    );
+    painter.text(
+        egui::pos2(bar.right(), bar.top() - 6.0),
+        egui::Align2::RIGHT_BOTTOM,
+        &field.label,
+        font,
+        text,
+    );
 }
 
 /// The browser entry point (wasm32 only).

@@ -3,11 +3,12 @@
 
 pub mod camera;
 pub mod mesh_buffers;
+pub mod overlay;
 pub mod viewport;
 
 pub use camera::OrbitCamera;
 pub use mesh_buffers::{GpuMesh, MeshVertex};
 pub use viewport::{
-    DEPTH_BUFFER_BITS, ViewParameters, ViewUniforms, ViewportPaint, ViewportRenderer,
+    DEPTH_BUFFER_BITS, OverlayDraw, ViewParameters, ViewUniforms, ViewportPaint, ViewportRenderer,
     viewport_depth_format,
 };

@@ -7,6 +7,68 @@ use std::num::NonZeroU64;
 use glam::{Mat4, Vec3, Vec4};
 
 use super::mesh_buffers::{GpuMesh, MeshVertex};
+use super::overlay::{OverlayVertex, vertex_color_buffer_layout};
+
+/// The WGSL of the overlays (lines, point sprites, colour-mapped surfaces).
+pub const OVERLAY_WGSL: &str = include_str!("overlay.wgsl");
+
+/// A vertex buffer that grows (doubling) when the data outgrow it and is otherwise
+/// rewritten in place, so steady per-frame overlays do not reallocate.
+#[derive(Debug)]
+struct GrowingBuffer {
+    buffer: wgpu::Buffer,
+    capacity: u64,
+    label: &'static str,
+}
+
+impl GrowingBuffer {
+    fn new(device: &wgpu::Device, label: &'static str) -> Self {
+        let capacity = 4096;
+        GrowingBuffer {
+            buffer: Self::create(device, label, capacity),
+            capacity,
+            label,
+        }
+    }
+
+    fn create(device: &wgpu::Device, label: &str, size: u64) -> wgpu::Buffer {
+        device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some(label),
+            size,
+            usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        })
+    }
+
+    fn write(&mut self, device: &wgpu::Device, queue: &wgpu::Queue, bytes: &[u8]) {
+        let needed = bytes.len() as u64;
+        if needed > self.capacity {
+            let mut capacity = self.capacity;
+            while capacity < needed {
+                capacity *= 2;
+            }
+            self.buffer = Self::create(device, self.label, capacity);
+            self.capacity = capacity;
+        }
+        if !bytes.is_empty() {
+            queue.write_buffer(&self.buffer, 0, bytes);
+        }
+    }
+}
+
+/// One frame's overlay geometry, all in one vertex buffer: depth-tested lines, lines on
+/// top, and point sprites (triangles, on top), in that order.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct OverlayDraw {
+    /// The vertices of the three ranges below.
+    pub vertices: Vec<OverlayVertex>,
+    /// Depth-tested line list.
+    pub lines: std::ops::Range<u32>,
+    /// Line list drawn over everything.
+    pub lines_on_top: std::ops::Range<u32>,
+    /// Triangle list (point sprites) drawn over everything.
+    pub sprites: std::ops::Range<u32>,
+}
 
 /// Depth buffer bits asked of eframe (`NativeOptions::depth_buffer`,
 /// `WebOptions::depth_buffer`); egui-wgpu turns 32 into [`wgpu::TextureFormat::Depth32Float`].
@@ -96,6 +158,13 @@ impl ViewUniforms {
 pub struct ViewportRenderer {
     surface_pipeline: wgpu::RenderPipeline,
     wireframe_pipeline: wgpu::RenderPipeline,
+    colored_surface_pipeline: wgpu::RenderPipeline,
+    overlay_line_pipeline: wgpu::RenderPipeline,
+    overlay_line_top_pipeline: wgpu::RenderPipeline,
+    overlay_sprite_pipeline: wgpu::RenderPipeline,
+    overlay_buffer: GrowingBuffer,
+    color_buffer: GrowingBuffer,
+    color_count: u32,
     uniform_buffer: wgpu::Buffer,
     uniform_bind_group: wgpu::BindGroup,
     /// The mesh drawn in the viewport.
@@ -151,10 +220,14 @@ impl ViewportRenderer {
             }],
         });
 
-        let depth_state = |depth_compare| {
+        let overlay_shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("sinew overlay.wgsl"),
+            source: wgpu::ShaderSource::Wgsl(Cow::Borrowed(OVERLAY_WGSL)),
+        });
+        let depth_state = |depth_compare: wgpu::CompareFunction| {
             depth_format.map(|format| wgpu::DepthStencilState {
                 format,
-                depth_write_enabled: Some(true),
+                depth_write_enabled: Some(depth_compare != wgpu::CompareFunction::Always),
                 depth_compare: Some(depth_compare),
                 stencil: wgpu::StencilState::default(),
                 bias: wgpu::DepthBiasState::default(),
@@ -165,19 +238,21 @@ impl ViewportRenderer {
             blend: None,
             write_mask: wgpu::ColorWrites::ALL,
         })];
-        let pipeline = |label: &str,
-                        vertex_entry: &str,
-                        fragment_entry: &str,
-                        topology: wgpu::PrimitiveTopology,
-                        depth_compare: wgpu::CompareFunction| {
+        let build = |label: &str,
+                     module: &wgpu::ShaderModule,
+                     buffers: &[Option<wgpu::VertexBufferLayout<'static>>],
+                     vertex_entry: &str,
+                     fragment_entry: &str,
+                     topology: wgpu::PrimitiveTopology,
+                     depth_compare: wgpu::CompareFunction| {
             device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
                 label: Some(label),
                 layout: Some(&layout),
                 vertex: wgpu::VertexState {
-                    module: &shader,
+                    module,
                     entry_point: Some(vertex_entry),
                     compilation_options: wgpu::PipelineCompilationOptions::default(),
-                    buffers: &[Some(MeshVertex::buffer_layout())],
+                    buffers,
                 },
                 primitive: wgpu::PrimitiveState {
                     topology,
@@ -192,7 +267,7 @@ impl ViewportRenderer {
                 depth_stencil: depth_state(depth_compare),
                 multisample: wgpu::MultisampleState::default(),
                 fragment: Some(wgpu::FragmentState {
-                    module: &shader,
+                    module,
                     entry_point: Some(fragment_entry),
                     compilation_options: wgpu::PipelineCompilationOptions::default(),
                     targets: &color_targets,
@@ -200,6 +275,22 @@ impl ViewportRenderer {
                 multiview_mask: None,
                 cache: None,
             })
+        };
+        let mesh_buffers = [Some(MeshVertex::buffer_layout())];
+        let pipeline = |label: &str,
+                        vertex_entry: &str,
+                        fragment_entry: &str,
+                        topology: wgpu::PrimitiveTopology,
+                        depth_compare: wgpu::CompareFunction| {
+            build(
+                label,
+                &shader,
+                &mesh_buffers,
+                vertex_entry,
+                fragment_entry,
+                topology,
+                depth_compare,
+            )
         };
         let surface_pipeline = pipeline(
             "sinew mesh surface",
@@ -216,14 +307,75 @@ impl ViewportRenderer {
             wgpu::CompareFunction::LessEqual,
         );
 
+        let colored_surface_pipeline = build(
+            "sinew colour-mapped surface",
+            &overlay_shader,
+            &[
+                Some(MeshVertex::buffer_layout()),
+                Some(vertex_color_buffer_layout()),
+            ],
+            "vs_colored",
+            "fs_colored",
+            wgpu::PrimitiveTopology::TriangleList,
+            wgpu::CompareFunction::Less,
+        );
+        let overlay_buffers = [Some(OverlayVertex::buffer_layout())];
+        let overlay = |label: &str, topology, depth_compare| {
+            build(
+                label,
+                &overlay_shader,
+                &overlay_buffers,
+                "vs_overlay",
+                "fs_overlay",
+                topology,
+                depth_compare,
+            )
+        };
+        let overlay_line_pipeline = overlay(
+            "sinew overlay lines",
+            wgpu::PrimitiveTopology::LineList,
+            wgpu::CompareFunction::LessEqual,
+        );
+        let overlay_line_top_pipeline = overlay(
+            "sinew overlay lines on top",
+            wgpu::PrimitiveTopology::LineList,
+            wgpu::CompareFunction::Always,
+        );
+        let overlay_sprite_pipeline = overlay(
+            "sinew overlay points",
+            wgpu::PrimitiveTopology::TriangleList,
+            wgpu::CompareFunction::Always,
+        );
+
         ViewportRenderer {
             surface_pipeline,
             wireframe_pipeline,
+            colored_surface_pipeline,
+            overlay_line_pipeline,
+            overlay_line_top_pipeline,
+            overlay_sprite_pipeline,
+            overlay_buffer: GrowingBuffer::new(device, "sinew overlay vertices"),
+            color_buffer: GrowingBuffer::new(device, "sinew vertex colours"),
+            color_count: 0,
             uniform_buffer,
             uniform_bind_group,
             mesh: GpuMesh::new(device),
             encode_srgb: !target_format.is_srgb(),
         }
+    }
+
+    /// Uploads one linear RGBA colour per mesh vertex for the colour-mapped surface
+    /// (drawn instead of the plain surface when [`ViewportPaint::colored`] is set and the
+    /// count matches the mesh).
+    pub fn upload_vertex_colors(
+        &mut self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        colors: &[[f32; 4]],
+    ) {
+        self.color_buffer
+            .write(device, queue, bytemuck::cast_slice(colors));
+        self.color_count = u32::try_from(colors.len()).unwrap_or(0);
     }
 
     /// Whether the colour target leaves sRGB encoding to the shader.
@@ -240,20 +392,30 @@ pub struct ViewportPaint {
     pub draw_surface: bool,
     /// Draw the wireframe overlay.
     pub draw_wireframe: bool,
+    /// Draw the surface with the per-vertex colours of
+    /// [`ViewportRenderer::upload_vertex_colors`].
+    pub colored: bool,
+    /// Lines and points of this frame.
+    pub overlay: std::sync::Arc<OverlayDraw>,
 }
 
 impl egui_wgpu::CallbackTrait for ViewportPaint {
     fn prepare(
         &self,
-        _device: &wgpu::Device,
+        device: &wgpu::Device,
         queue: &wgpu::Queue,
         _screen_descriptor: &egui_wgpu::ScreenDescriptor,
         _egui_encoder: &mut wgpu::CommandEncoder,
         callback_resources: &mut egui_wgpu::CallbackResources,
     ) -> Vec<wgpu::CommandBuffer> {
-        if let Some(renderer) = callback_resources.get::<ViewportRenderer>() {
+        if let Some(renderer) = callback_resources.get_mut::<ViewportRenderer>() {
             let uniforms = ViewUniforms::new(&self.params, renderer.encode_srgb);
             queue.write_buffer(&renderer.uniform_buffer, 0, bytemuck::bytes_of(&uniforms));
+            renderer.overlay_buffer.write(
+                device,
+                queue,
+                bytemuck::cast_slice(&self.overlay.vertices),
+            );
         }
         Vec::new()
     }
@@ -268,13 +430,40 @@ impl egui_wgpu::CallbackTrait for ViewportPaint {
             return;
         };
         let mesh = &renderer.mesh;
-        if mesh.vertex_count() == 0 {
+        render_pass.set_bind_group(0, &renderer.uniform_bind_group, &[]);
+        if mesh.vertex_count() > 0 {
+            self.paint_mesh(renderer, render_pass);
+        }
+        let overlay = &self.overlay;
+        if overlay.vertices.is_empty() {
             return;
         }
-        render_pass.set_bind_group(0, &renderer.uniform_bind_group, &[]);
+        render_pass.set_vertex_buffer(0, renderer.overlay_buffer.buffer.slice(..));
+        for (pipeline, range) in [
+            (&renderer.overlay_line_pipeline, &overlay.lines),
+            (&renderer.overlay_line_top_pipeline, &overlay.lines_on_top),
+            (&renderer.overlay_sprite_pipeline, &overlay.sprites),
+        ] {
+            if !range.is_empty() {
+                render_pass.set_pipeline(pipeline);
+                render_pass.draw(range.clone(), 0..1);
+            }
+        }
+    }
+}
+
+impl ViewportPaint {
+    fn paint_mesh(&self, renderer: &ViewportRenderer, render_pass: &mut wgpu::RenderPass<'static>) {
+        let mesh = &renderer.mesh;
         render_pass.set_vertex_buffer(0, mesh.vertex_buffer().slice(..));
+        let colored = self.colored && renderer.color_count == mesh.vertex_count();
         if self.draw_surface && mesh.triangle_index_count() > 0 {
-            render_pass.set_pipeline(&renderer.surface_pipeline);
+            if colored {
+                render_pass.set_pipeline(&renderer.colored_surface_pipeline);
+                render_pass.set_vertex_buffer(1, renderer.color_buffer.buffer.slice(..));
+            } else {
+                render_pass.set_pipeline(&renderer.surface_pipeline);
+            }
             render_pass.set_index_buffer(
                 mesh.triangle_index_buffer().slice(..),
                 wgpu::IndexFormat::Uint32,

@@ -9,6 +9,34 @@ use super::Scene;
 use super::default_mesh::wavy_sheet;
 use sinew_geometry::generate::torus;
 
+/// Extensions of the static meshes the scene opens (tet meshes show their boundary).
+pub const MESH_EXTENSIONS: &[&str] = &["obj", "off", "gltf", "glb", "mesh", "msh"];
+
+/// Parses a static triangle mesh (or a tet mesh's boundary) from a file's bytes, by the
+/// extension of `name`.
+pub fn parse_mesh_file(name: &str, bytes: &[u8]) -> Result<TriMesh, String> {
+    use sinew_geometry::io;
+    let extension = super::extension_of(name);
+    let mixed = |parsed: sinew_geometry::Result<io::MixedMesh>| {
+        parsed
+            .and_then(io::MixedMesh::into_mesh)
+            .map(io::Mesh::into_tri_mesh)
+    };
+    let mesh = match extension.as_str() {
+        "obj" => io::obj::parse(bytes),
+        "off" => io::off::parse(bytes),
+        "gltf" | "glb" => io::gltf::parse(bytes, &io::gltf::ReadOptions::default()),
+        "mesh" => mixed(io::medit::parse(bytes)),
+        "msh" => mixed(io::gmsh::parse(bytes)),
+        other => return Err(format!("unsupported mesh format .{other}")),
+    }
+    .map_err(|error| error.to_string())?;
+    if mesh.vertex_count() == 0 || mesh.triangle_count() == 0 {
+        return Err(format!("{name} has no triangles to show"));
+    }
+    Ok(mesh)
+}
+
 /// Which procedural mesh the scene shows.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum LitShape {
@@ -189,7 +217,55 @@ impl Scene for LitMeshScene {
         self.revision
     }
 
+    fn extensions(&self) -> &'static [&'static str] {
+        MESH_EXTENSIONS
+    }
+
+    fn open_file(&mut self, name: &str, bytes: &[u8]) -> Result<String, String> {
+        let mesh = parse_mesh_file(name, bytes)?;
+        let summary = format!(
+            "{name}: {} vertices, {} triangles",
+            mesh.vertex_count(),
+            mesh.triangle_count()
+        );
+        self.rest_positions = mesh.positions().to_vec();
+        self.rest_normals = mesh.vertex_normals();
+        self.mesh = mesh;
+        self.breathe_time = 0.0;
+        self.build_error = None;
+        self.revision += 1;
+        Ok(summary)
+    }
+
     fn model_matrix(&self) -> Mat4 {
         Mat4::from_rotation_y(self.spin_angle) * Mat4::from_rotation_x(0.35)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_malformed_obj_gives_an_error_and_keeps_the_mesh() {
+        let mut scene = LitMeshScene::new();
+        let before = scene.mesh().vertex_count();
+        let result = scene.open_file("broken.obj", b"v 0 0 0\nv 1 0 0\nf 1 2 9\n");
+        assert!(result.is_err(), "{result:?}");
+        assert_eq!(scene.mesh().vertex_count(), before);
+        let garbage = scene.open_file("noise.off", b"\x00\xff not an off file");
+        assert!(garbage.is_err());
+    }
+
+    #[test]
+    fn a_valid_obj_replaces_the_mesh() {
+        let mut scene = LitMeshScene::new();
+        let revision = scene.mesh_revision();
+        let summary = scene
+            .open_file("tri.OBJ", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
+            .expect("a valid triangle");
+        assert!(summary.contains("3 vertices"), "{summary}");
+        assert_eq!(scene.mesh().triangle_count(), 1);
+        assert!(scene.mesh_revision() > revision);
     }
 }

@@ -2,10 +2,13 @@
 //! registers itself in [`SCENES`].
 
 pub mod default_mesh;
+pub mod laplacian_arap;
 pub mod lit_mesh;
 
-use glam::Mat4;
+use glam::{Mat4, Vec3};
 use sinew_geometry::TriMesh;
+
+pub use crate::render::overlay::{Overlay, ScalarField};
 
 /// A scene the app can show: a mesh to draw, its own controls, and a time step.
 pub trait Scene {
@@ -30,6 +33,68 @@ pub trait Scene {
     fn model_matrix(&self) -> Mat4 {
         Mat4::IDENTITY
     }
+
+    /// Adds the scene's lines and points (world space) to `overlay`, each frame.
+    fn overlay(&self, _overlay: &mut Overlay) {}
+
+    /// A per-vertex scalar field to colour the mesh with (one value per vertex of
+    /// [`Scene::mesh`]); re-read when [`Scene::mesh_revision`] changes.
+    fn scalar_field(&self) -> Option<&ScalarField> {
+        None
+    }
+
+    /// World-space positions of the points the user can drag (handles, IK targets,
+    /// cage vertices); indices into this list are handle numbers.
+    fn handles(&self, _out: &mut Vec<Vec3>) {}
+
+    /// The user grabbed handle `handle` (precompute what the drag needs here).
+    fn begin_drag(&mut self, _handle: usize) {}
+
+    /// The grabbed handle follows the cursor to `world` (a point on the camera-facing
+    /// plane through the handle).
+    fn drag_to(&mut self, _handle: usize, _world: Vec3) {}
+
+    /// The user let go of the handle.
+    fn end_drag(&mut self) {}
+
+    /// Whether a click on the mesh picks a vertex ([`Scene::click_vertex`]).
+    fn wants_vertex_clicks(&self) -> bool {
+        false
+    }
+
+    /// The user clicked mesh vertex `vertex` (nearest projected vertex to the cursor).
+    fn click_vertex(&mut self, _vertex: usize) {}
+
+    /// Length of the scene's clip in seconds, when it plays a clip the timeline scrubs.
+    fn duration(&self) -> Option<f32> {
+        None
+    }
+
+    /// Shows the clip at `time` seconds (in `[0, duration]`).
+    fn seek(&mut self, _time: f32) {}
+
+    /// File extensions (lower case, no dot) this scene opens.
+    fn extensions(&self) -> &'static [&'static str] {
+        &[]
+    }
+
+    /// Opens a file's bytes (`name` carries the extension). Returns what was loaded, or
+    /// an error message to show; the scene keeps its previous state on error.
+    fn open_file(&mut self, name: &str, _bytes: &[u8]) -> Result<String, String> {
+        Err(format!("{} cannot open {name}", self.name()))
+    }
+
+    /// Whether the app draws the ground grid under this scene.
+    fn show_ground(&self) -> bool {
+        true
+    }
+}
+
+/// The lower-case extension of a file name (`"Arm.GLB"` gives `"glb"`).
+pub fn extension_of(name: &str) -> String {
+    name.rsplit_once('.')
+        .map(|(_, ext)| ext.to_ascii_lowercase())
+        .unwrap_or_default()
 }
 
 /// A scene's name and how to make one.
@@ -38,13 +103,23 @@ pub struct SceneEntry {
     pub name: &'static str,
     /// Builds the scene in its initial state.
     pub create: fn() -> Box<dyn Scene>,
+    /// File extensions the scene opens (equal to [`Scene::extensions`]).
+    pub extensions: &'static [&'static str],
 }
 
 /// Every scene, in the order of the scene list. The first is the default.
-pub const SCENES: &[SceneEntry] = &[SceneEntry {
-    name: lit_mesh::LitMeshScene::NAME,
-    create: || Box::new(lit_mesh::LitMeshScene::new()),
-}];
+pub const SCENES: &[SceneEntry] = &[
+    SceneEntry {
+        name: lit_mesh::LitMeshScene::NAME,
+        create: || Box::new(lit_mesh::LitMeshScene::new()),
+        extensions: lit_mesh::MESH_EXTENSIONS,
+    },
+    SceneEntry {
+        name: laplacian_arap::LaplacianArapScene::NAME,
+        create: || Box::new(laplacian_arap::LaplacianArapScene::new()),
+        extensions: &[],
+    },
+];
 
 /// The index in [`SCENES`] of the scene called `name` (ignoring ASCII case).
 pub fn find_scene(name: &str) -> Option<usize> {
