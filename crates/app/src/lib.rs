@@ -411,6 +411,10 @@ impl SinewApp {
 
     /// Points the camera at the scene's mesh.
     fn frame_mesh(&mut self) {
+        if let Some((center, radius)) = self.scene.focus() {
+            self.camera.frame_sphere(center, radius);
+            return;
+        }
         if let Some(bounds) = self.scene.mesh().bounds() {
             let center = bounds.center().as_vec3();
             let radius = 0.5 * bounds.diagonal() as f32;

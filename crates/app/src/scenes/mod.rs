@@ -1,9 +1,15 @@
 //! Scenes: what the viewport shows and the side panel controls. One file a scene; each
 //! registers itself in [`SCENES`].
 
+pub mod blendshapes;
+pub mod cage;
 pub mod default_mesh;
+pub mod geodesic;
+pub mod ik;
 pub mod laplacian_arap;
 pub mod lit_mesh;
+pub mod skinning;
+pub mod walk;
 
 use glam::{Mat4, Vec3};
 use sinew_geometry::TriMesh;
@@ -84,6 +90,12 @@ pub trait Scene {
         Err(format!("{} cannot open {name}", self.name()))
     }
 
+    /// The sphere the camera frames (world space centre and radius); `None` frames the
+    /// mesh.
+    fn focus(&self) -> Option<(Vec3, f32)> {
+        None
+    }
+
     /// Whether the app draws the ground grid under this scene.
     fn show_ground(&self) -> bool {
         true
@@ -117,6 +129,36 @@ pub const SCENES: &[SceneEntry] = &[
     SceneEntry {
         name: laplacian_arap::LaplacianArapScene::NAME,
         create: || Box::new(laplacian_arap::LaplacianArapScene::new()),
+        extensions: &[],
+    },
+    SceneEntry {
+        name: cage::CageScene::NAME,
+        create: || Box::new(cage::CageScene::new()),
+        extensions: &[],
+    },
+    SceneEntry {
+        name: geodesic::GeodesicScene::NAME,
+        create: || Box::new(geodesic::GeodesicScene::new()),
+        extensions: &[],
+    },
+    SceneEntry {
+        name: blendshapes::BlendshapeScene::NAME,
+        create: || Box::new(blendshapes::BlendshapeScene::new()),
+        extensions: &[],
+    },
+    SceneEntry {
+        name: skinning::SkinningScene::NAME,
+        create: || Box::new(skinning::SkinningScene::new()),
+        extensions: &[],
+    },
+    SceneEntry {
+        name: walk::WalkScene::NAME,
+        create: || Box::new(walk::WalkScene::new()),
+        extensions: &[],
+    },
+    SceneEntry {
+        name: ik::IkScene::NAME,
+        create: || Box::new(ik::IkScene::new()),
         extensions: &[],
     },
 ];

@@ -1,0 +1,277 @@
+//! "Walk cycle": a procedural biped walking on a treadmill. The pelvis follows a bobbing
+//! path, each ankle a footprint-to-footprint swing curve, and two-bone IK places hip and
+//! knee; the hip, knee and ankle angles of the left leg over one cycle are plotted below,
+//! with the timeline's time marked.
+
+use glam::{DVec3, Mat4, Vec3};
+use sinew_geometry::generate::grid;
+use sinew_geometry::{Skeleton, Transform, TriMesh};
+use sinew_solver::ik::walk::{Biped, BipedParams, WalkCycle, WalkParams};
+
+use super::{Overlay, Scene};
+
+/// Samples per cycle of the angle plot.
+const PLOT_SAMPLES: usize = 120;
+
+/// The signed angle about +x of a rotation, degrees (the sagittal-plane angle of a leg
+/// joint; exact for rotations about x).
+pub fn sagittal_degrees(rotation: glam::Quat) -> f32 {
+    let q = if rotation.w < 0.0 { -rotation } else { rotation };
+    (2.0 * q.x.atan2(q.w)).to_degrees()
+}
+
+/// The scene.
+pub struct WalkScene {
+    cycle: Option<WalkCycle>,
+    local: Vec<Transform>,
+    world: Vec<Mat4>,
+    time: f32,
+    /// Hip, knee and ankle angle of leg 0 over one cycle, degrees.
+    curves: [Vec<f32>; 3],
+    treadmill: bool,
+    floor: TriMesh,
+    error: Option<String>,
+}
+
+impl Default for WalkScene {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl WalkScene {
+    /// The scene's name.
+    pub const NAME: &'static str = "Walk cycle";
+
+    /// The default biped and gait.
+    pub fn new() -> Self {
+        let built = Biped::new(BipedParams::default())
+            .and_then(|biped| WalkCycle::new(biped, WalkParams::default()));
+        let (cycle, error) = match built {
+            Ok(cycle) => (Some(cycle), None),
+            Err(error) => (None, Some(error.to_string())),
+        };
+        let joints = cycle
+            .as_ref()
+            .map_or(0, |c| c.biped().skeleton.joint_count());
+        let mut floor = grid(2, 2, 2.0, 2.0).unwrap_or_default();
+        let _ = floor.map_positions(|p| DVec3::new(p.x - 1.0, -0.002, p.y + 1.0));
+        let mut scene = WalkScene {
+            cycle,
+            local: vec![Transform::default(); joints],
+            world: vec![Mat4::IDENTITY; joints],
+            time: 0.0,
+            curves: [Vec::new(), Vec::new(), Vec::new()],
+            treadmill: true,
+            floor,
+            error,
+        };
+        scene.sample_curves();
+        scene.seek(0.0);
+        scene
+    }
+
+    fn skeleton(&self) -> Option<&Skeleton> {
+        self.cycle.as_ref().map(|c| &c.biped().skeleton)
+    }
+
+    /// Samples the hip, knee and ankle angles of leg 0 over one period.
+    fn sample_curves(&mut self) {
+        let Some(cycle) = &mut self.cycle else {
+            return;
+        };
+        let period = cycle.period();
+        let leg = cycle.biped().legs[0];
+        for curve in &mut self.curves {
+            curve.clear();
+        }
+        for k in 0..=PLOT_SAMPLES {
+            let t = period * k as f64 / PLOT_SAMPLES as f64;
+            if cycle.pose(t, &mut self.local).is_err() {
+                break;
+            }
+            for (curve, joint) in self.curves.iter_mut().zip([leg.hip, leg.knee, leg.ankle]) {
+                curve.push(self.local.get(joint).map_or(0.0, |l| sagittal_degrees(l.rotation)));
+            }
+        }
+    }
+
+    /// The pose at `time`, world matrices of every joint.
+    pub fn world(&self) -> &[Mat4] {
+        &self.world
+    }
+
+    /// The sampled angle curves (hip, knee, ankle), degrees.
+    pub fn curves(&self) -> &[Vec<f32>; 3] {
+        &self.curves
+    }
+
+    fn plot(&self, ui: &mut egui::Ui) {
+        let (rect, _) = ui.allocate_exact_size(egui::vec2(ui.available_width(), 150.0), egui::Sense::hover());
+        let painter = ui.painter_at(rect);
+        painter.rect_filled(rect, 2.0, egui::Color32::from_gray(24));
+        let (lo, hi) = self
+            .curves
+            .iter()
+            .flatten()
+            .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+        if !(lo < hi) {
+            return;
+        }
+        let (lo, hi) = (lo - 5.0, hi + 5.0);
+        let to_screen = |k: usize, v: f32| {
+            egui::pos2(
+                rect.left() + rect.width() * k as f32 / PLOT_SAMPLES as f32,
+                rect.bottom() - rect.height() * (v - lo) / (hi - lo),
+            )
+        };
+        let zero = to_screen(0, 0.0).y;
+        painter.line_segment(
+            [egui::pos2(rect.left(), zero), egui::pos2(rect.right(), zero)],
+            egui::Stroke::new(1.0, egui::Color32::from_gray(70)),
+        );
+        let colors = [
+            egui::Color32::from_rgb(240, 120, 90),
+            egui::Color32::from_rgb(110, 200, 120),
+            egui::Color32::from_rgb(110, 160, 240),
+        ];
+        for ((curve, color), name) in self.curves.iter().zip(colors).zip(["hip", "knee", "ankle"]) {
+            let points: Vec<egui::Pos2> =
+                curve.iter().enumerate().map(|(k, &v)| to_screen(k, v)).collect();
+            painter.add(egui::Shape::line(points, egui::Stroke::new(1.5, color)));
+            let _ = name;
+        }
+        if let Some(cycle) = &self.cycle {
+            let phase = (f64::from(self.time) / cycle.period()).fract() as f32;
+            let x = rect.left() + rect.width() * phase;
+            painter.line_segment(
+                [egui::pos2(x, rect.top()), egui::pos2(x, rect.bottom())],
+                egui::Stroke::new(1.0, egui::Color32::WHITE),
+            );
+        }
+        painter.text(
+            rect.left_top() + egui::vec2(4.0, 2.0),
+            egui::Align2::LEFT_TOP,
+            format!("{hi:.0} deg"),
+            egui::FontId::proportional(11.0),
+            egui::Color32::GRAY,
+        );
+        painter.text(
+            rect.left_bottom() + egui::vec2(4.0, -2.0),
+            egui::Align2::LEFT_BOTTOM,
+            format!("{lo:.0} deg"),
+            egui::FontId::proportional(11.0),
+            egui::Color32::GRAY,
+        );
+        ui.horizontal(|ui| {
+            for (color, name) in colors.iter().zip(["hip", "knee", "ankle"]) {
+                ui.colored_label(*color, name);
+            }
+            ui.label("(left leg, one cycle)");
+        });
+    }
+}
+
+impl Scene for WalkScene {
+    fn name(&self) -> &'static str {
+        Self::NAME
+    }
+
+    fn ui(&mut self, ui: &mut egui::Ui) {
+        ui.checkbox(&mut self.treadmill, "Treadmill (keep the pelvis in place)");
+        if let Some(cycle) = &self.cycle {
+            ui.label(format!(
+                "Period {:.2} s, speed {:.2} m/s",
+                cycle.period(),
+                cycle.speed()
+            ));
+        }
+        self.plot(ui);
+        if let Some(error) = &self.error {
+            ui.colored_label(ui.visuals().error_fg_color, error);
+        }
+    }
+
+    fn step(&mut self, _dt: f32) {}
+
+    fn duration(&self) -> Option<f32> {
+        self.cycle.as_ref().map(|c| 4.0 * c.period() as f32)
+    }
+
+    fn seek(&mut self, time: f32) {
+        self.time = time;
+        let Some(cycle) = &mut self.cycle else {
+            return;
+        };
+        if let Err(error) = cycle.pose(f64::from(time), &mut self.local) {
+            self.error = Some(error.to_string());
+            return;
+        }
+        let skeleton = &cycle.biped().skeleton;
+        if let Err(error) = skeleton.forward_kinematics(&self.local, &mut self.world) {
+            self.error = Some(error.to_string());
+        }
+        if self.treadmill {
+            let forward = cycle.pelvis_position(f64::from(time)).z as f32;
+            let shift = Mat4::from_translation(Vec3::new(0.0, 0.0, -forward));
+            for m in &mut self.world {
+                *m = shift * *m;
+            }
+        }
+    }
+
+    fn mesh(&self) -> &TriMesh {
+        &self.floor
+    }
+
+    fn mesh_revision(&self) -> u64 {
+        0
+    }
+
+    fn focus(&self) -> Option<(Vec3, f32)> {
+        Some((Vec3::new(0.0, 0.85, 0.0), 1.0))
+    }
+
+    fn overlay(&self, overlay: &mut Overlay) {
+        let Some(skeleton) = self.skeleton() else {
+            return;
+        };
+        let position = |j: usize| self.world[j].transform_point3(Vec3::ZERO);
+        for joint in 0..self.world.len() {
+            if let Some(parent) = skeleton.parent(joint) {
+                overlay.line_on_top(position(parent), position(joint), Vec3::new(0.95, 0.9, 0.8));
+            }
+            overlay.point(position(joint), Vec3::new(0.2, 0.9, 1.0), 7.0);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_knee_flexes_in_swing_and_the_curves_close_over_a_cycle() {
+        let scene = WalkScene::new();
+        assert!(scene.error.is_none(), "{:?}", scene.error);
+        let [hip, knee, ankle] = scene.curves();
+        for curve in [hip, knee, ankle] {
+            assert_eq!(curve.len(), PLOT_SAMPLES + 1);
+            let (first, last) = (curve[0], curve[PLOT_SAMPLES]);
+            assert!((first - last).abs() < 1.0, "periodic: {first} vs {last}");
+        }
+        let range = |c: &Vec<f32>| {
+            c.iter().copied().fold(f32::NEG_INFINITY, f32::max)
+                - c.iter().copied().fold(f32::INFINITY, f32::min)
+        };
+        assert!(range(knee) > 20.0, "the knee bends during swing: {}", range(knee));
+        assert!(range(hip) > 10.0, "the hip swings: {}", range(hip));
+    }
+
+    #[test]
+    fn sagittal_angles_of_x_rotations_are_exact() {
+        let q = glam::Quat::from_rotation_x(0.7);
+        assert!((sagittal_degrees(q) - 0.7f32.to_degrees()).abs() < 1e-3);
+        assert!((sagittal_degrees(-q) - 0.7f32.to_degrees()).abs() < 1e-3);
+    }
+}
