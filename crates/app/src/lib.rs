@@ -442,7 +442,21 @@ impl SinewApp {
         }
         ui.separator();
 
-        ui.label("View");
+        ui.strong(self.scene.name());
+        self.scene.ui(ui);
+        ui.separator();
+
+        egui::CollapsingHeader::new("View").default_open(false).show(ui, |ui| self.view_panel(ui));
+        ui.separator();
+        self.file_panel(ui);
+        ui.separator();
+        ui.small(
+            "Drag a handle (a square) to move it. Drag elsewhere: orbit. Right- or \
+             shift-drag: pan. Scroll: zoom. Double-click: frame.",
+        );
+    }
+
+    fn view_panel(&mut self, ui: &mut egui::Ui) {
         ui.checkbox(&mut self.view.draw_surface, "Surface");
         ui.checkbox(&mut self.view.draw_wireframe, "Wireframe");
         ui.checkbox(&mut self.view.draw_grid, "Ground grid");
@@ -645,9 +659,18 @@ impl SinewApp {
     fn build_overlay(&mut self, rect: egui::Rect) -> OverlayDraw {
         self.overlay.clear();
         if self.view.draw_grid && self.scene.show_ground() {
-            if let Some(bounds) = self.scene.mesh().bounds() {
-                let model = self.scene.model_matrix();
-                let (lo, hi) = (bounds.min.as_vec3(), bounds.max.as_vec3());
+            let focus = self.scene.focus().map(|(c, r)| (c - Vec3::splat(r), c + Vec3::splat(r)));
+            let bounds = self
+                .scene
+                .mesh()
+                .bounds()
+                .map(|b| (b.min.as_vec3(), b.max.as_vec3()));
+            if let Some((lo, hi)) = focus.or(bounds) {
+                let model = if focus.is_some() {
+                    glam::Mat4::IDENTITY
+                } else {
+                    self.scene.model_matrix()
+                };
                 let corners = [lo, hi, Vec3::new(lo.x, lo.y, hi.z), Vec3::new(hi.x, lo.y, lo.z)];
                 let floor = corners
                     .iter()

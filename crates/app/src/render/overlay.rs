@@ -221,19 +221,18 @@ impl ScalarField {
         normalize(value, self.min, self.max)
     }
 
-    /// Fills `out` with one linear RGBA colour per value.
+    /// Fills `out` with one linear RGBA colour per value. The alpha channel carries the
+    /// isoline coordinate `t * bands` for the fragment shader (negative: no isolines).
     pub fn fill_colors(&self, out: &mut Vec<[f32; 4]>) {
         out.clear();
         out.extend((0..self.values.len()).map(|v| {
             let t = self.normalized(v);
-            let mut color = colormap(t);
-            if self.bands > 0 {
-                let f = (t * self.bands as f32).fract();
-                if !(0.04..=0.96).contains(&f) && t > 0.0 && t < 1.0 {
-                    color *= 0.35;
-                }
-            }
-            color.extend(1.0).to_array()
+            let band = if self.bands > 0 {
+                t * self.bands as f32
+            } else {
+                -1.0
+            };
+            colormap(t).extend(band).to_array()
         }));
     }
 }
@@ -434,6 +433,10 @@ mod tests {
         field.fill_colors(&mut colors);
         assert_eq!(colors.len(), 4);
         assert_eq!(colors[1][..3], colormap(1.0).to_array());
+        assert_eq!(colors[1][3], -1.0, "no isolines");
+        let banded = ScalarField { bands: 4, ..field };
+        banded.fill_colors(&mut colors);
+        assert!((colors[3][3] - 2.0).abs() < 1e-6, "isoline coordinate t * bands");
     }
 
     #[test]

@@ -101,6 +101,16 @@ fn fs_colored(in: ColoredVarying, @builtin(front_facing) front_facing: bool) -> 
     let ambient = max(view.light_dir.w, 0.35);
     let diffuse = max(dot(normal, to_light), 0.0);
     let fill = 0.25 * max(dot(normal, -to_light), 0.0);
-    let lit = in.color.rgb * (ambient + (1.0 - ambient) * (diffuse + fill));
+    var lit = in.color.rgb * (ambient + (1.0 - ambient) * (diffuse + fill));
+    // Isolines: alpha carries t * bands (negative for none); darken within about a pixel
+    // of each whole number.
+    let band = in.color.a;
+    if band >= 0.0 {
+        let width = max(fwidth(band), 1e-4);
+        let distance = abs(band - round(band));
+        if distance < width {
+            lit = lit * 0.3;
+        }
+    }
     return encode_output(lit);
 }

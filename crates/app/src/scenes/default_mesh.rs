@@ -33,3 +33,34 @@ mod tests {
         }
     }
 }
+
+/// Solid bones for skeleton displays: a cylinder of `radius` along each segment plus a
+/// ball at each segment's start, merged into one mesh (rebuilt when the pose changes).
+pub fn bone_mesh(segments: &[(DVec3, DVec3)], radius: f64) -> TriMesh {
+    let (Ok(tube), Ok(ball)) = (
+        generate::cylinder(radius, 1.0, 12, 1, true),
+        generate::uv_sphere(1.6 * radius, 12, 6),
+    ) else {
+        return TriMesh::default();
+    };
+    let mut positions = Vec::new();
+    let mut triangles = Vec::new();
+    let mut append = |mesh: &TriMesh, map: &dyn Fn(DVec3) -> DVec3| {
+        let offset = positions.len() as u32;
+        positions.extend(mesh.positions().iter().map(|&p| map(p)));
+        triangles.extend(mesh.triangles().iter().map(|t| t.map(|i| i + offset)));
+    };
+    for &(head, tail) in segments {
+        let axis = tail - head;
+        let length = axis.length();
+        if !(length.is_finite() && length > 1e-9) {
+            continue;
+        }
+        // The unit cylinder runs along +y from 0 to 1: scale y by the length and turn +y
+        // onto the bone.
+        let rotation = glam::DQuat::from_rotation_arc(DVec3::Y, axis / length);
+        append(&tube, &|p| head + rotation * DVec3::new(p.x, p.y * length, p.z));
+        append(&ball, &|p| head + p);
+    }
+    TriMesh::new(positions, triangles).unwrap_or_default()
+}

@@ -8,13 +8,13 @@
 
 use glam::{DQuat, DVec3, Vec3};
 use sinew_geometry::TriMesh;
-use sinew_geometry::generate::uv_sphere;
 use sinew_solver::ik::{
     CcdSolver, Chain, DlsParams, DlsSolver, FabrikSolver, Frame, IkParams, IkStatus, JointKind,
     TwoBoneIk,
 };
 use sinew_solver::ik::Target;
 
+use super::default_mesh::bone_mesh;
 use super::{Overlay, Scene};
 
 /// The IK solvers of the selector.
@@ -64,8 +64,9 @@ pub struct IkScene {
     /// Move the target on a circle over time (else only by dragging).
     animate: bool,
     time: f32,
-    /// A small sphere marking the chain's base (the scene's mesh).
+    /// Solid bones of the chain (the scene's mesh), rebuilt after each solve.
     mesh: TriMesh,
+    revision: u64,
     error: Option<String>,
 }
 
@@ -90,7 +91,8 @@ impl IkScene {
             status: None,
             animate: false,
             time: 0.0,
-            mesh: uv_sphere(0.12, 16, 8).unwrap_or_default(),
+            mesh: TriMesh::default(),
+            revision: 0,
             error: None,
         };
         scene.set_method(IkMethod::Fabrik);
@@ -157,6 +159,13 @@ impl IkScene {
             Ok(status) => self.status = Some(status),
             Err(error) => self.error = Some(error.to_string()),
         }
+        let joints = chain.joint_positions();
+        let mut segments: Vec<(DVec3, DVec3)> = joints.windows(2).map(|w| (w[0], w[1])).collect();
+        if let Some(&last) = joints.last() {
+            segments.push((last, chain.effector_position(0)));
+        }
+        self.mesh = bone_mesh(&segments, 0.045);
+        self.revision += 1;
     }
 
     /// Moves the target and solves.
@@ -223,7 +232,7 @@ impl Scene for IkScene {
     }
 
     fn mesh_revision(&self) -> u64 {
-        0
+        self.revision
     }
 
     fn overlay(&self, overlay: &mut Overlay) {
@@ -253,7 +262,7 @@ impl Scene for IkScene {
     }
 
     fn focus(&self) -> Option<(Vec3, f32)> {
-        Some((Vec3::new(0.8, 0.6, 0.0), 1.6))
+        Some((Vec3::new(0.7, 0.6, 0.0), 1.1))
     }
 }
 

@@ -4,10 +4,10 @@
 //! with the timeline's time marked.
 
 use glam::{DVec3, Mat4, Vec3};
-use sinew_geometry::generate::grid;
 use sinew_geometry::{Skeleton, Transform, TriMesh};
 use sinew_solver::ik::walk::{Biped, BipedParams, WalkCycle, WalkParams};
 
+use super::default_mesh::bone_mesh;
 use super::{Overlay, Scene};
 
 /// Samples per cycle of the angle plot.
@@ -29,7 +29,9 @@ pub struct WalkScene {
     /// Hip, knee and ankle angle of leg 0 over one cycle, degrees.
     curves: [Vec<f32>; 3],
     treadmill: bool,
-    floor: TriMesh,
+    /// Solid bones of the pose (the scene's mesh).
+    bones: TriMesh,
+    revision: u64,
     error: Option<String>,
 }
 
@@ -54,8 +56,6 @@ impl WalkScene {
         let joints = cycle
             .as_ref()
             .map_or(0, |c| c.biped().skeleton.joint_count());
-        let mut floor = grid(2, 2, 2.0, 2.0).unwrap_or_default();
-        let _ = floor.map_positions(|p| DVec3::new(p.x - 1.0, -0.002, p.y + 1.0));
         let mut scene = WalkScene {
             cycle,
             local: vec![Transform::default(); joints],
@@ -63,7 +63,8 @@ impl WalkScene {
             time: 0.0,
             curves: [Vec::new(), Vec::new(), Vec::new()],
             treadmill: true,
-            floor,
+            bones: TriMesh::default(),
+            revision: 0,
             error,
         };
         scene.sample_curves();
@@ -218,18 +219,28 @@ impl Scene for WalkScene {
                 *m = shift * *m;
             }
         }
+        let position = |m: &Mat4| m.transform_point3(Vec3::ZERO).as_dvec3();
+        let segments: Vec<(DVec3, DVec3)> = (0..self.world.len())
+            .filter_map(|j| {
+                skeleton
+                    .parent(j)
+                    .map(|p| (position(&self.world[p]), position(&self.world[j])))
+            })
+            .collect();
+        self.bones = bone_mesh(&segments, 0.025);
+        self.revision += 1;
     }
 
     fn mesh(&self) -> &TriMesh {
-        &self.floor
+        &self.bones
     }
 
     fn mesh_revision(&self) -> u64 {
-        0
+        self.revision
     }
 
     fn focus(&self) -> Option<(Vec3, f32)> {
-        Some((Vec3::new(0.0, 0.85, 0.0), 1.0))
+        Some((Vec3::new(0.0, 1.0, 0.0), 1.0))
     }
 
     fn overlay(&self, overlay: &mut Overlay) {
