@@ -6,6 +6,7 @@ pub mod cage;
 pub mod default_mesh;
 pub mod geodesic;
 pub mod ik;
+pub mod keyframes;
 pub mod laplacian_arap;
 pub mod lit_mesh;
 pub mod skinning;
@@ -154,6 +155,11 @@ pub const SCENES: &[SceneEntry] = &[
     SceneEntry {
         name: walk::WalkScene::NAME,
         create: || Box::new(walk::WalkScene::new()),
+        extensions: &[],
+    },
+    SceneEntry {
+        name: keyframes::KeyframeScene::NAME,
+        create: || Box::new(keyframes::KeyframeScene::new()),
         extensions: &[],
     },
     SceneEntry {
