@@ -9,6 +9,7 @@ pub mod ik;
 pub mod keyframes;
 pub mod laplacian_arap;
 pub mod lit_mesh;
+pub mod mocap;
 pub mod skinning;
 pub mod walk;
 
@@ -161,6 +162,11 @@ pub const SCENES: &[SceneEntry] = &[
         name: keyframes::KeyframeScene::NAME,
         create: || Box::new(keyframes::KeyframeScene::new()),
         extensions: &[],
+    },
+    SceneEntry {
+        name: mocap::MocapScene::NAME,
+        create: || Box::new(mocap::MocapScene::new()),
+        extensions: &["bvh"],
     },
     SceneEntry {
         name: ik::IkScene::NAME,
