@@ -5,6 +5,7 @@ pub mod blendshapes;
 pub mod cage;
 pub mod default_mesh;
 pub mod geodesic;
+pub mod gltf_viewer;
 pub mod ik;
 pub mod keyframes;
 pub mod laplacian_arap;
@@ -167,6 +168,11 @@ pub const SCENES: &[SceneEntry] = &[
         name: mocap::MocapScene::NAME,
         create: || Box::new(mocap::MocapScene::new()),
         extensions: &["bvh"],
+    },
+    SceneEntry {
+        name: gltf_viewer::GltfViewerScene::NAME,
+        create: || Box::new(gltf_viewer::GltfViewerScene::new()),
+        extensions: &["gltf", "glb"],
     },
     SceneEntry {
         name: ik::IkScene::NAME,
