@@ -446,7 +446,9 @@ impl SinewApp {
         self.scene.ui(ui);
         ui.separator();
 
-        egui::CollapsingHeader::new("View").default_open(false).show(ui, |ui| self.view_panel(ui));
+        egui::CollapsingHeader::new("View")
+            .default_open(false)
+            .show(ui, |ui| self.view_panel(ui));
         ui.separator();
         self.file_panel(ui);
         ui.separator();
@@ -530,7 +532,10 @@ impl SinewApp {
                 None => ui.label("Frame: -"),
             };
             ui.separator();
-            ui.label(format!("Scene update: {:.2} ms", self.scene_step_seconds * 1000.0));
+            ui.label(format!(
+                "Scene update: {:.2} ms",
+                self.scene_step_seconds * 1000.0
+            ));
         });
     }
 
@@ -560,29 +565,29 @@ impl SinewApp {
             .map(|p| Vec2::new(p.x - rect.left(), p.y - rect.top()));
         self.handles.clear();
         self.scene.handles(&mut self.handles);
-        if response.drag_started_by(PointerButton::Primary) && !shift {
-            if let Some(cursor) = cursor {
-                let start = cursor - Vec2::new(delta.x, delta.y);
-                if let Some(handle) = overlay::pick_nearest(
-                    view_projection,
-                    size,
-                    &self.handles,
-                    start,
-                    PICK_RADIUS_PIXELS,
-                ) {
-                    self.dragging = Some((handle, -self.camera.direction_to_eye()));
-                    self.scene.begin_drag(handle);
-                }
+        if response.drag_started_by(PointerButton::Primary)
+            && !shift
+            && let Some(cursor) = cursor
+        {
+            let start = cursor - Vec2::new(delta.x, delta.y);
+            if let Some(handle) = overlay::pick_nearest(
+                view_projection,
+                size,
+                &self.handles,
+                start,
+                PICK_RADIUS_PIXELS,
+            ) {
+                self.dragging = Some((handle, -self.camera.direction_to_eye()));
+                self.scene.begin_drag(handle);
             }
         }
         if let Some((handle, normal)) = self.dragging {
             if response.dragged_by(PointerButton::Primary) {
-                if let (Some(cursor), Some(&anchor)) = (cursor, self.handles.get(handle)) {
-                    if let Some(world) =
+                if let (Some(cursor), Some(&anchor)) = (cursor, self.handles.get(handle))
+                    && let Some(world) =
                         overlay::drag_point(view_projection, size, cursor, anchor, normal)
-                    {
-                        self.scene.drag_to(handle, world);
-                    }
+                {
+                    self.scene.drag_to(handle, world);
                 }
             } else {
                 self.dragging = None;
@@ -604,21 +609,22 @@ impl SinewApp {
         }
         if response.double_clicked() {
             self.reframe = true;
-        } else if response.clicked() && self.scene.wants_vertex_clicks() {
-            if let Some(cursor) = cursor {
-                let model = self.scene.model_matrix();
-                let world: Vec<Vec3> = self
-                    .scene
-                    .mesh()
-                    .positions()
-                    .iter()
-                    .map(|p| model.transform_point3(p.as_vec3()))
-                    .collect();
-                if let Some(vertex) =
-                    overlay::pick_nearest(view_projection, size, &world, cursor, PICK_RADIUS_PIXELS)
-                {
-                    self.scene.click_vertex(vertex);
-                }
+        } else if response.clicked()
+            && self.scene.wants_vertex_clicks()
+            && let Some(cursor) = cursor
+        {
+            let model = self.scene.model_matrix();
+            let world: Vec<Vec3> = self
+                .scene
+                .mesh()
+                .positions()
+                .iter()
+                .map(|p| model.transform_point3(p.as_vec3()))
+                .collect();
+            if let Some(vertex) =
+                overlay::pick_nearest(view_projection, size, &world, cursor, PICK_RADIUS_PIXELS)
+            {
+                self.scene.click_vertex(vertex);
             }
         }
         if self.reframe {
@@ -648,10 +654,8 @@ impl SinewApp {
                 overlay,
             },
         ));
-        if colored {
-            if let Some(field) = self.scene.scalar_field() {
-                draw_legend(ui.painter(), rect, field);
-            }
+        if colored && let Some(field) = self.scene.scalar_field() {
+            draw_legend(ui.painter(), rect, field);
         }
     }
 
@@ -659,7 +663,10 @@ impl SinewApp {
     fn build_overlay(&mut self, rect: egui::Rect) -> OverlayDraw {
         self.overlay.clear();
         if self.view.draw_grid && self.scene.show_ground() {
-            let focus = self.scene.focus().map(|(c, r)| (c - Vec3::splat(r), c + Vec3::splat(r)));
+            let focus = self
+                .scene
+                .focus()
+                .map(|(c, r)| (c - Vec3::splat(r), c + Vec3::splat(r)));
             let bounds = self
                 .scene
                 .mesh()
@@ -671,7 +678,12 @@ impl SinewApp {
                 } else {
                     self.scene.model_matrix()
                 };
-                let corners = [lo, hi, Vec3::new(lo.x, lo.y, hi.z), Vec3::new(hi.x, lo.y, lo.z)];
+                let corners = [
+                    lo,
+                    hi,
+                    Vec3::new(lo.x, lo.y, hi.z),
+                    Vec3::new(hi.x, lo.y, lo.z),
+                ];
                 let floor = corners
                     .iter()
                     .map(|&c| model.transform_point3(c).y)
@@ -697,7 +709,8 @@ impl SinewApp {
             } else {
                 Vec3::new(0.95, 0.25, 0.6)
             };
-            self.overlay.point(handle, color, if active { 13.0 } else { 10.0 });
+            self.overlay
+                .point(handle, color, if active { 13.0 } else { 10.0 });
         }
         let mut draw = OverlayDraw::default();
         draw.vertices.extend_from_slice(&self.overlay.lines);

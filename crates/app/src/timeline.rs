@@ -115,8 +115,10 @@ mod tests {
 
     #[test]
     fn a_clip_wraps_when_looping_and_stops_at_its_end_otherwise() {
-        let mut timeline = Timeline::default();
-        timeline.time = 0.9;
+        let mut timeline = Timeline {
+            time: 0.9,
+            ..Timeline::default()
+        };
         timeline.advance(0.3, Some(1.0));
         assert!((timeline.time - 0.2).abs() < 1e-6);
         timeline.looping = false;

@@ -196,6 +196,8 @@ fn offscreen_draw_covers_the_centre_and_leaves_the_corners() {
         },
         draw_surface: true,
         draw_wireframe: true,
+        colored: false,
+        overlay: Default::default(),
     };
 
     let texture = |format, usage| {

@@ -113,7 +113,13 @@ fn output_dir() -> PathBuf {
 fn file_name(scene: &str) -> String {
     let stem: String = scene
         .chars()
-        .map(|c| if c.is_ascii_alphanumeric() { c.to_ascii_lowercase() } else { '_' })
+        .map(|c| {
+            if c.is_ascii_alphanumeric() {
+                c.to_ascii_lowercase()
+            } else {
+                '_'
+            }
+        })
         .collect();
     format!("{stem}.png")
 }
@@ -191,10 +197,16 @@ fn every_scene_renders_something_in_a_window() {
             out.display()
         );
         if image.width < 600 || image.height < 380 {
-            failures.push(format!("{name}: the screenshot is {}x{}", image.width, image.height));
+            failures.push(format!(
+                "{name}: the screenshot is {}x{}",
+                image.width, image.height
+            ));
         }
         if differ < 0.05 {
-            failures.push(format!("{name}: the viewport is blank ({:.2}% drawn)", 100.0 * differ));
+            failures.push(format!(
+                "{name}: the viewport is blank ({:.2}% drawn)",
+                100.0 * differ
+            ));
         }
         if colored < 0.002 {
             failures.push(format!(
@@ -203,5 +215,9 @@ fn every_scene_renders_something_in_a_window() {
             ));
         }
     }
-    assert!(failures.is_empty(), "screenshot failures:\n{}", failures.join("\n"));
+    assert!(
+        failures.is_empty(),
+        "screenshot failures:\n{}",
+        failures.join("\n")
+    );
 }

@@ -108,8 +108,7 @@ impl Overlay {
         edges.sort_unstable();
         edges.dedup();
         for (i, j) in edges {
-            if let (Some(&a), Some(&b)) = (positions.get(i as usize), positions.get(j as usize))
-            {
+            if let (Some(&a), Some(&b)) = (positions.get(i as usize), positions.get(j as usize)) {
                 self.line(a, b, color);
             }
         }
@@ -240,7 +239,7 @@ impl ScalarField {
 /// `value` mapped from `[min, max]` into `[0, 1]`, clamped; NaN and an empty range give 0.
 pub fn normalize(value: f32, min: f32, max: f32) -> f32 {
     let span = max - min;
-    if !value.is_finite() || !(span.is_finite() && span > 0.0) {
+    if !(value.is_finite() && span.is_finite() && span > 0.0) {
         return 0.0;
     }
     ((value - min) / span).clamp(0.0, 1.0)
@@ -257,7 +256,11 @@ pub fn colormap(t: f32) -> Vec3 {
         [0.95, 0.85, 0.10],
         [0.85, 0.08, 0.05],
     ];
-    let t = if t.is_finite() { t.clamp(0.0, 1.0) } else { 0.0 };
+    let t = if t.is_finite() {
+        t.clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
     let scaled = t * (STOPS.len() - 1) as f32;
     let i = (scaled.floor() as usize).min(STOPS.len() - 2);
     let f = scaled - i as f32;
@@ -273,10 +276,7 @@ pub fn project(view_projection: Mat4, size: Vec2, p: Vec3) -> Option<(Vec2, f32)
     }
     let ndc = clip.truncate() / clip.w;
     Some((
-        Vec2::new(
-            (ndc.x * 0.5 + 0.5) * size.x,
-            (0.5 - ndc.y * 0.5) * size.y,
-        ),
+        Vec2::new((ndc.x * 0.5 + 0.5) * size.x, (0.5 - ndc.y * 0.5) * size.y),
         ndc.z,
     ))
 }
@@ -361,7 +361,8 @@ mod tests {
 
     fn camera() -> (Mat4, Vec2) {
         let size = Vec2::new(800.0, 600.0);
-        let view = glam::camera::rh::view::look_at_mat4(Vec3::new(0.0, 0.0, 5.0), Vec3::ZERO, Vec3::Y);
+        let view =
+            glam::camera::rh::view::look_at_mat4(Vec3::new(0.0, 0.0, 5.0), Vec3::ZERO, Vec3::Y);
         let proj = glam::camera::rh::proj::directx::perspective(0.8, size.x / size.y, 0.1, 100.0);
         (proj * view, size)
     }
@@ -381,14 +382,30 @@ mod tests {
     #[test]
     fn picking_takes_the_nearest_projection_within_the_radius() {
         let (vp, size) = camera();
-        let points = [Vec3::new(-1.0, 0.0, 0.0), Vec3::ZERO, Vec3::new(1.0, 0.0, 0.0)];
+        let points = [
+            Vec3::new(-1.0, 0.0, 0.0),
+            Vec3::ZERO,
+            Vec3::new(1.0, 0.0, 0.0),
+        ];
         let (target, _) = project(vp, size, points[2]).expect("in front");
-        assert_eq!(pick_nearest(vp, size, &points, target + Vec2::new(3.0, -2.0), 10.0), Some(2));
-        assert_eq!(pick_nearest(vp, size, &points, Vec2::new(400.0, 300.0), 10.0), Some(1));
-        assert_eq!(pick_nearest(vp, size, &points, Vec2::new(5.0, 5.0), 10.0), None);
+        assert_eq!(
+            pick_nearest(vp, size, &points, target + Vec2::new(3.0, -2.0), 10.0),
+            Some(2)
+        );
+        assert_eq!(
+            pick_nearest(vp, size, &points, Vec2::new(400.0, 300.0), 10.0),
+            Some(1)
+        );
+        assert_eq!(
+            pick_nearest(vp, size, &points, Vec2::new(5.0, 5.0), 10.0),
+            None
+        );
         // Two points on one ray: the nearer to the eye wins.
         let stacked = [Vec3::new(0.0, 0.0, -2.0), Vec3::new(0.0, 0.0, 2.0)];
-        assert_eq!(pick_nearest(vp, size, &stacked, Vec2::new(400.0, 300.0), 5.0), Some(1));
+        assert_eq!(
+            pick_nearest(vp, size, &stacked, Vec2::new(400.0, 300.0), 5.0),
+            Some(1)
+        );
     }
 
     #[test]
@@ -398,7 +415,10 @@ mod tests {
         let forward = Vec3::new(0.0, 0.0, -1.0);
         let cursor = Vec2::new(612.0, 141.0);
         let moved = drag_point(vp, size, cursor, anchor, forward).expect("hit");
-        assert!((moved.z - anchor.z).abs() < 1e-4, "stays in the camera-facing plane");
+        assert!(
+            (moved.z - anchor.z).abs() < 1e-4,
+            "stays in the camera-facing plane"
+        );
         let (screen, _) = project(vp, size, moved).expect("in front");
         assert!((screen - cursor).length() < 1e-2, "{screen} vs {cursor}");
         // No motion of the cursor: the anchor itself.
@@ -436,7 +456,10 @@ mod tests {
         assert_eq!(colors[1][3], -1.0, "no isolines");
         let banded = ScalarField { bands: 4, ..field };
         banded.fill_colors(&mut colors);
-        assert!((colors[3][3] - 2.0).abs() < 1e-6, "isoline coordinate t * bands");
+        assert!(
+            (colors[3][3] - 2.0).abs() < 1e-6,
+            "isoline coordinate t * bands"
+        );
     }
 
     #[test]

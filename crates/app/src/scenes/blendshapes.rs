@@ -2,7 +2,7 @@
 //! `x = b + sum_k w_k (t_k - b)` (delta blendshapes; Lewis et al. 2014, "Practice and
 //! theory of blendshape facial models").
 
-use glam::{DVec3, Vec3};
+use glam::Vec3;
 use sinew_geometry::TriMesh;
 use sinew_geometry::generate::uv_sphere;
 use sinew_solver::rig::Blendshapes;
@@ -104,7 +104,7 @@ impl BlendshapeScene {
         match shapes.apply(&self.base, &self.weights, &mut self.out) {
             Ok(()) => {
                 for (p, o) in self.mesh.positions_mut().iter_mut().zip(&self.out) {
-                    *p = DVec3::from(o.as_dvec3());
+                    *p = o.as_dvec3();
                 }
                 self.revision += 1;
             }
@@ -133,7 +133,11 @@ impl Scene for BlendshapeScene {
         if changed {
             self.apply();
         }
-        ui.label(format!("{} vertices, {} targets", self.base.len(), TARGET_NAMES.len()));
+        ui.label(format!(
+            "{} vertices, {} targets",
+            self.base.len(),
+            TARGET_NAMES.len()
+        ));
         if let Some(error) = &self.error {
             ui.colored_label(ui.visuals().error_fg_color, error);
         }
@@ -171,9 +175,21 @@ mod tests {
         assert!(scene.error.is_none(), "{:?}", scene.error);
         let targets = target_shapes(&scene.base);
         scene.set_weights([0.0; 3]);
-        assert!(scene.positions().iter().zip(&scene.base).all(|(a, b)| (*a - *b).length() < 1e-6));
+        assert!(
+            scene
+                .positions()
+                .iter()
+                .zip(&scene.base)
+                .all(|(a, b)| (*a - *b).length() < 1e-6)
+        );
         scene.set_weights([1.0, 0.0, 0.0]);
-        assert!(scene.positions().iter().zip(&targets[0]).all(|(a, b)| (*a - *b).length() < 1e-5));
+        assert!(
+            scene
+                .positions()
+                .iter()
+                .zip(&targets[0])
+                .all(|(a, b)| (*a - *b).length() < 1e-5)
+        );
         scene.set_weights([0.5, 0.5, 0.0]);
         for ((p, b), (s, n)) in scene
             .positions()

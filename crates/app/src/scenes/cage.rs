@@ -22,12 +22,18 @@ pub fn box_cage(half: DVec3) -> sinew_geometry::Result<TriMesh> {
         .collect();
     // Two triangles per face, counter-clockwise seen from outside.
     let triangles = vec![
-        [0, 2, 3], [0, 3, 1], // -z
-        [4, 5, 7], [4, 7, 6], // +z
-        [0, 1, 5], [0, 5, 4], // -y
-        [2, 6, 7], [2, 7, 3], // +y
-        [0, 4, 6], [0, 6, 2], // -x
-        [1, 3, 7], [1, 7, 5], // +x
+        [0, 2, 3],
+        [0, 3, 1], // -z
+        [4, 5, 7],
+        [4, 7, 6], // +z
+        [0, 1, 5],
+        [0, 5, 4], // -y
+        [2, 6, 7],
+        [2, 7, 3], // +y
+        [0, 4, 6],
+        [0, 6, 2], // -x
+        [1, 3, 7],
+        [1, 7, 5], // +x
     ];
     TriMesh::new(corners, triangles)
 }

@@ -20,20 +20,6 @@ pub fn wavy_sheet(size: f64, cells: usize, amplitude: f64) -> sinew_geometry::Re
     Ok(sheet)
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn sheet_faces_up() {
-        let mesh = wavy_sheet(2.0, 8, 0.0).expect("valid sheet");
-        assert_eq!(mesh.vertex_count(), 81);
-        for normal in mesh.face_normals() {
-            assert!((normal - DVec3::Y).length() < 1e-12);
-        }
-    }
-}
-
 /// Solid bones for skeleton displays: a cylinder of `radius` along each segment plus a
 /// ball at each segment's start, merged into one mesh (rebuilt when the pose changes).
 pub fn bone_mesh(segments: &[(DVec3, DVec3)], radius: f64) -> TriMesh {
@@ -59,8 +45,24 @@ pub fn bone_mesh(segments: &[(DVec3, DVec3)], radius: f64) -> TriMesh {
         // The unit cylinder runs along +y from 0 to 1: scale y by the length and turn +y
         // onto the bone.
         let rotation = glam::DQuat::from_rotation_arc(DVec3::Y, axis / length);
-        append(&tube, &|p| head + rotation * DVec3::new(p.x, p.y * length, p.z));
+        append(&tube, &|p| {
+            head + rotation * DVec3::new(p.x, p.y * length, p.z)
+        });
         append(&ball, &|p| head + p);
     }
     TriMesh::new(positions, triangles).unwrap_or_default()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sheet_faces_up() {
+        let mesh = wavy_sheet(2.0, 8, 0.0).expect("valid sheet");
+        assert_eq!(mesh.vertex_count(), 81);
+        for normal in mesh.face_normals() {
+            assert!((normal - DVec3::Y).length() < 1e-12);
+        }
+    }
 }

@@ -131,7 +131,11 @@ impl GeodesicScene {
     }
 
     fn compute_weights(&mut self) {
-        match heat_weights(&self.mesh, &self.handle_sets, &HeatWeightsOptions::default()) {
+        match heat_weights(
+            &self.mesh,
+            &self.handle_sets,
+            &HeatWeightsOptions::default(),
+        ) {
             Ok(weights) => {
                 self.weights = Some(weights);
                 self.error = None;
@@ -161,7 +165,10 @@ impl Scene for GeodesicScene {
         }
         match self.view {
             GeodesicView::Distance => {
-                ui.label(format!("Click a vertex to make it the source (now {}).", self.source));
+                ui.label(format!(
+                    "Click a vertex to make it the source (now {}).",
+                    self.source
+                ));
                 if let Some(heat) = &self.heat {
                     ui.label(format!("Heat time t = {:.2e} m^2", heat.time()));
                 }

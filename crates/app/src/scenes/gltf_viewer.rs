@@ -6,19 +6,19 @@
 //! (GLB: a 12-byte header, a JSON chunk and a BIN chunk, glTF 2.0 section 4.4) and read
 //! back through the project's glTF reader, so the default runs the same path as a file.
 
-use glam::{DVec3, Mat4, Quat, Vec3};
+use glam::{Mat4, Quat, Vec3};
 use sinew_geometry::TriMesh;
 use sinew_geometry::generate::capsule_arm;
 use sinew_geometry::io::gltf_skin;
 use sinew_solver::rig::{
-    GltfCharacter, InverseDistanceOptions, Influences, SkinningMethod, inverse_distance_weights,
+    GltfCharacter, Influences, InverseDistanceOptions, SkinningMethod, inverse_distance_weights,
 };
 
 use super::{Overlay, Scene};
 
 /// Appends `bytes` to `bin`, 4-byte aligned; returns `(offset, length)`.
 fn push_view(bin: &mut Vec<u8>, bytes: &[u8]) -> (usize, usize) {
-    while bin.len() % 4 != 0 {
+    while !bin.len().is_multiple_of(4) {
         bin.push(0);
     }
     let offset = bin.len();
@@ -41,9 +41,10 @@ pub fn builtin_character_glb() -> Result<Vec<u8>, String> {
             tail: arm.joints[b],
         })
         .collect();
-    let weights = inverse_distance_weights(mesh.positions(), &bones, &InverseDistanceOptions::default())
-        .and_then(|w| Influences::from_sparse(&w, 4))
-        .map_err(|e| e.to_string())?;
+    let weights =
+        inverse_distance_weights(mesh.positions(), &bones, &InverseDistanceOptions::default())
+            .and_then(|w| Influences::from_sparse(&w, 4))
+            .map_err(|e| e.to_string())?;
     // Bone b starts at joint b: its influence is joint b of the skin.
     let mut joints_u16 = Vec::with_capacity(4 * n);
     let mut weights_f32 = Vec::with_capacity(4 * n);
@@ -62,7 +63,9 @@ pub fn builtin_character_glb() -> Result<Vec<u8>, String> {
         .collect();
     let keys = 25;
     let duration = 2.0f32;
-    let times: Vec<f32> = (0..keys).map(|k| duration * k as f32 / (keys - 1) as f32).collect();
+    let times: Vec<f32> = (0..keys)
+        .map(|k| duration * k as f32 / (keys - 1) as f32)
+        .collect();
     let wave = |amplitude: f32, phase: f32| -> Vec<f32> {
         times
             .iter()
@@ -247,7 +250,7 @@ impl GltfViewerScene {
         let mut triangles = Vec::new();
         for primitive in character.primitives() {
             let offset = positions.len() as u32;
-            positions.extend(primitive.positions.iter().map(|p| DVec3::from(p.as_dvec3())));
+            positions.extend(primitive.positions.iter().map(|p| p.as_dvec3()));
             triangles.extend(primitive.triangles.iter().map(|t| t.map(|i| i + offset)));
         }
         match TriMesh::new(positions, triangles) {
@@ -260,7 +263,12 @@ impl GltfViewerScene {
     /// Names of the clips.
     pub fn clip_names(&self) -> Vec<String> {
         self.character.as_ref().map_or_else(Vec::new, |c| {
-            c.scene().animation.clips.iter().map(|clip| clip.name.clone()).collect()
+            c.scene()
+                .animation
+                .clips
+                .iter()
+                .map(|clip| clip.name.clone())
+                .collect()
         })
     }
 }
@@ -275,11 +283,18 @@ impl Scene for GltfViewerScene {
         let names = self.clip_names();
         let mut clip = self.clip;
         egui::ComboBox::from_label("Clip")
-            .selected_text(clip.and_then(|c| names.get(c).cloned()).unwrap_or_else(|| "rest pose".into()))
+            .selected_text(
+                clip.and_then(|c| names.get(c).cloned())
+                    .unwrap_or_else(|| "rest pose".into()),
+            )
             .show_ui(ui, |ui| {
                 ui.selectable_value(&mut clip, None, "rest pose");
                 for (i, name) in names.iter().enumerate() {
-                    let label = if name.is_empty() { format!("clip {i}") } else { name.clone() };
+                    let label = if name.is_empty() {
+                        format!("clip {i}")
+                    } else {
+                        name.clone()
+                    };
                     ui.selectable_value(&mut clip, Some(i), label);
                 }
             });
@@ -353,7 +368,10 @@ mod tests {
     fn the_built_in_character_round_trips_through_the_glb_reader() {
         let mut scene = GltfViewerScene::new();
         assert!(scene.error.is_none(), "{:?}", scene.error);
-        assert_eq!(scene.clip_names(), vec!["wave".to_owned(), "twist".to_owned()]);
+        assert_eq!(
+            scene.clip_names(),
+            vec!["wave".to_owned(), "twist".to_owned()]
+        );
         assert!((scene.duration().expect("clip") - 2.0).abs() < 1e-6);
         // In the rest pose the skinned mesh is the capsule it was built from.
         scene.clip = None;
@@ -382,7 +400,10 @@ mod tests {
             .copied()
             .max_by(|a, b| a.length().total_cmp(&b.length()))
             .expect("vertices");
-        assert!(tip.y > 0.5, "the arm waves up: tip {tip} (rest x max {tip_before})");
+        assert!(
+            tip.y > 0.5,
+            "the arm waves up: tip {tip} (rest x max {tip_before})"
+        );
         let result = scene.open_file("broken.glb", b"glTF\x02\x00\x00\x00garbage");
         assert!(result.is_err());
         assert!(scene.character.is_some(), "the previous character stays");

@@ -8,11 +8,11 @@
 
 use glam::{DQuat, DVec3, Vec3};
 use sinew_geometry::TriMesh;
+use sinew_solver::ik::Target;
 use sinew_solver::ik::{
     CcdSolver, Chain, DlsParams, DlsSolver, FabrikSolver, Frame, IkParams, IkStatus, JointKind,
     TwoBoneIk,
 };
-use sinew_solver::ik::Target;
 
 use super::default_mesh::bone_mesh;
 use super::{Overlay, Scene};
@@ -32,7 +32,12 @@ pub enum IkMethod {
 
 impl IkMethod {
     /// Every method, in the order of the selector.
-    pub const ALL: [IkMethod; 4] = [IkMethod::TwoBone, IkMethod::Ccd, IkMethod::Fabrik, IkMethod::Dls];
+    pub const ALL: [IkMethod; 4] = [
+        IkMethod::TwoBone,
+        IkMethod::Ccd,
+        IkMethod::Fabrik,
+        IkMethod::Dls,
+    ];
 
     /// The selector's label.
     pub fn label(self) -> &'static str {
@@ -111,8 +116,8 @@ impl IkScene {
         offsets.extend(std::iter::repeat_n(DVec3::new(length, 0.0, 0.0), links - 1));
         let kinds = vec![JointKind::ball(); links];
         let base = Frame::new(DVec3::ZERO, DQuat::IDENTITY);
-        let built = Chain::serial(base, &offsets, &kinds, DVec3::new(length, 0.0, 0.0)).and_then(
-            |chain| {
+        let built =
+            Chain::serial(base, &offsets, &kinds, DVec3::new(length, 0.0, 0.0)).and_then(|chain| {
                 let params = IkParams {
                     tolerance: 1e-4,
                     max_iterations: 50,
@@ -131,8 +136,7 @@ impl IkScene {
                     )?)),
                 };
                 Ok((chain, solver))
-            },
-        );
+            });
         match built {
             Ok((chain, solver)) => {
                 self.chain = Some(chain);
@@ -202,7 +206,11 @@ impl Scene for IkScene {
         if let Some(status) = &self.status {
             ui.label(format!(
                 "{}: {} iterations, residual {:.2e} m",
-                if status.is_converged() { "converged" } else { "not converged" },
+                if status.is_converged() {
+                    "converged"
+                } else {
+                    "not converged"
+                },
                 status.iterations(),
                 status.residual()
             ));
@@ -250,7 +258,11 @@ impl Scene for IkScene {
         for joint in joints {
             overlay.point(joint.as_vec3(), Vec3::new(0.2, 0.9, 1.0), 8.0);
         }
-        overlay.point(chain.effector_position(0).as_vec3(), Vec3::new(0.3, 1.0, 0.3), 7.0);
+        overlay.point(
+            chain.effector_position(0).as_vec3(),
+            Vec3::new(0.3, 1.0, 0.3),
+            7.0,
+        );
     }
 
     fn handles(&self, out: &mut Vec<Vec3>) {

@@ -60,7 +60,9 @@ impl KeyMode {
             KeyMode::EaseInOut => {
                 Interpolation::Eased(Easing::Penner(EaseFamily::Sine, EaseMode::InOut))
             }
-            KeyMode::Bounce => Interpolation::Eased(Easing::Penner(EaseFamily::Bounce, EaseMode::Out)),
+            KeyMode::Bounce => {
+                Interpolation::Eased(Easing::Penner(EaseFamily::Bounce, EaseMode::Out))
+            }
         }
     }
 }
@@ -92,8 +94,12 @@ impl KeyedCurve {
         self.tracks = KeyMode::ALL
             .iter()
             .map(|mode| {
-                Track::new(self.times.clone(), self.values.clone(), mode.interpolation())
-                    .map_err(|e| e.to_string())
+                Track::new(
+                    self.times.clone(),
+                    self.values.clone(),
+                    mode.interpolation(),
+                )
+                .map_err(|e| e.to_string())
             })
             .collect::<Result<_, _>>()?;
         Ok(())
@@ -131,8 +137,16 @@ impl KeyedCurve {
         if k >= self.times.len() || !time.is_finite() || !value.is_finite() {
             return;
         }
-        let lo = if k > 0 { self.times[k - 1] + 0.01 } else { f32::MIN };
-        let hi = if k + 1 < self.times.len() { self.times[k + 1] - 0.01 } else { f32::MAX };
+        let lo = if k > 0 {
+            self.times[k - 1] + 0.01
+        } else {
+            f32::MIN
+        };
+        let hi = if k + 1 < self.times.len() {
+            self.times[k + 1] - 0.01
+        } else {
+            f32::MAX
+        };
         self.times[k] = time.clamp(lo, hi.max(lo));
         self.values[k] = value;
         let _ = self.rebuild();
@@ -153,7 +167,11 @@ impl KeyedCurve {
         }
         let value = self.sample(t);
         let index = self.times.partition_point(|&k| k < t);
-        let mode = self.modes.get(index.saturating_sub(1)).copied().unwrap_or(KeyMode::Smooth);
+        let mode = self
+            .modes
+            .get(index.saturating_sub(1))
+            .copied()
+            .unwrap_or(KeyMode::Smooth);
         self.times.insert(index, t);
         self.values.insert(index, value);
         self.modes.insert(index, mode);
@@ -256,17 +274,21 @@ impl Scene for KeyframeScene {
             }
         }
         ui.horizontal(|ui| {
-            if ui.button("Add key at the current time").clicked() {
-                if let Some(k) = self.curve.insert_key(self.time) {
-                    self.selected = k;
-                }
+            if ui.button("Add key at the current time").clicked()
+                && let Some(k) = self.curve.insert_key(self.time)
+            {
+                self.selected = k;
             }
             if ui.button("Delete key").clicked() {
                 self.curve.remove_key(self.selected);
                 self.selected = self.selected.min(self.curve.key_count().saturating_sub(1));
             }
         });
-        ui.label(format!("value({:.2} s) = {:.3}", self.time, self.curve.sample(self.time)));
+        ui.label(format!(
+            "value({:.2} s) = {:.3}",
+            self.time,
+            self.curve.sample(self.time)
+        ));
         if let Some(error) = &self.error {
             ui.colored_label(ui.visuals().error_fg_color, error);
         }
@@ -302,7 +324,10 @@ impl Scene for KeyframeScene {
     fn focus(&self) -> Option<(Vec3, f32)> {
         let (start, end) = self.curve.range();
         let middle = 0.5 * (start + end) * TIME_SCALE;
-        Some((Vec3::new(middle, 0.7, 0.0), 0.6 * (end - start).max(1.0) * TIME_SCALE))
+        Some((
+            Vec3::new(middle, 0.7, 0.0),
+            0.6 * (end - start).max(1.0) * TIME_SCALE,
+        ))
     }
 
     fn overlay(&self, overlay: &mut Overlay) {
@@ -320,11 +345,23 @@ impl Scene for KeyframeScene {
         }
         // Time axis and the current time.
         let axis = Vec3::splat(0.6);
-        overlay.line_on_top(Vec3::new(start * TIME_SCALE, 0.0, 0.0), Vec3::new(end * TIME_SCALE, 0.0, 0.0), axis);
+        overlay.line_on_top(
+            Vec3::new(start * TIME_SCALE, 0.0, 0.0),
+            Vec3::new(end * TIME_SCALE, 0.0, 0.0),
+            axis,
+        );
         let x = self.time * TIME_SCALE;
-        overlay.line_on_top(Vec3::new(x, 0.0, 0.0), Vec3::new(x, 1.4, 0.0), Vec3::new(0.4, 0.8, 1.0));
+        overlay.line_on_top(
+            Vec3::new(x, 0.0, 0.0),
+            Vec3::new(x, 1.4, 0.0),
+            Vec3::new(0.4, 0.8, 1.0),
+        );
         if let Some((t, v, _)) = self.curve.key(self.selected) {
-            overlay.point(Vec3::new(t * TIME_SCALE, v, 0.0), Vec3::new(1.0, 1.0, 1.0), 16.0);
+            overlay.point(
+                Vec3::new(t * TIME_SCALE, v, 0.0),
+                Vec3::new(1.0, 1.0, 1.0),
+                16.0,
+            );
         }
     }
 
@@ -363,7 +400,11 @@ mod tests {
         assert!((curve.sample(2.99) - 0.4).abs() < 1e-6);
         // Linear (key 4 is last; key 3 bounces): check the ease-in-out segment [1, 2]
         // at its middle, where sine in-out gives exactly one half.
-        assert!((curve.sample(1.5) - 0.8).abs() < 1e-5, "{}", curve.sample(1.5));
+        assert!(
+            (curve.sample(1.5) - 0.8).abs() < 1e-5,
+            "{}",
+            curve.sample(1.5)
+        );
         // Ease in-out starts flat: a quarter of the way in it has moved less than linear.
         let eased = curve.sample(1.25);
         let linear = 1.2 + 0.25 * (0.4 - 1.2);
@@ -381,6 +422,9 @@ mod tests {
         assert_eq!(scene.curve.key_count(), 6);
         scene.curve.remove_key(k);
         assert_eq!(scene.curve.key_count(), 5);
-        assert!(scene.curve.insert_key(0.0).is_none(), "a key is already there");
+        assert!(
+            scene.curve.insert_key(0.0).is_none(),
+            "a key is already there"
+        );
     }
 }

@@ -294,9 +294,10 @@ impl LaplacianArapScene {
         }
         let started = Clock::now();
         let result = match (self.method, &drag.affine) {
-            (EditMethod::Laplacian, Some(affine)) => {
-                affine.apply(&DAffine3::from_translation(translation), &mut self.positions)
-            }
+            (EditMethod::Laplacian, Some(affine)) => affine.apply(
+                &DAffine3::from_translation(translation),
+                &mut self.positions,
+            ),
             (EditMethod::Laplacian, None) => match &mut self.editor {
                 Some(editor) => editor.solve(&self.targets, &mut self.positions),
                 None => Ok(()),
@@ -364,8 +365,13 @@ impl Scene for LaplacianArapScene {
     fn ui(&mut self, ui: &mut egui::Ui) {
         let mut rebuild = false;
         ui.horizontal(|ui| {
-            for (method, label) in [(EditMethod::Laplacian, "Laplacian"), (EditMethod::Arap, "ARAP")] {
-                rebuild |= ui.selectable_value(&mut self.method, method, label).changed();
+            for (method, label) in [
+                (EditMethod::Laplacian, "Laplacian"),
+                (EditMethod::Arap, "ARAP"),
+            ] {
+                rebuild |= ui
+                    .selectable_value(&mut self.method, method, label)
+                    .changed();
             }
         });
         ui.add_enabled_ui(self.method == EditMethod::Laplacian, |ui| {
@@ -378,8 +384,12 @@ impl Scene for LaplacianArapScene {
                     .changed();
             });
             ui.horizontal(|ui| {
-                rebuild |= ui.selectable_value(&mut self.soft, false, "Hard handles").changed();
-                rebuild |= ui.selectable_value(&mut self.soft, true, "Soft handles").changed();
+                rebuild |= ui
+                    .selectable_value(&mut self.soft, false, "Hard handles")
+                    .changed();
+                rebuild |= ui
+                    .selectable_value(&mut self.soft, true, "Soft handles")
+                    .changed();
             });
             let slider = ui.add_enabled(
                 self.soft,
@@ -406,8 +416,14 @@ impl Scene for LaplacianArapScene {
             self.mesh.vertex_count(),
             self.layout.vertices.len()
         ));
-        ui.label(format!("Factorization: {:.0} ms", self.factor_seconds * 1000.0));
-        ui.label(format!("Update per drag frame: {:.2} ms", self.update_seconds * 1000.0));
+        ui.label(format!(
+            "Factorization: {:.0} ms",
+            self.factor_seconds * 1000.0
+        ));
+        ui.label(format!(
+            "Update per drag frame: {:.2} ms",
+            self.update_seconds * 1000.0
+        ));
         if let (EditMethod::Arap, Some(energy)) = (self.method, self.arap_report.energies.last()) {
             ui.label(format!("ARAP energy: {energy:.3e}"));
         }
@@ -446,15 +462,19 @@ impl Scene for LaplacianArapScene {
                 overlay.point(self.positions[v].as_vec3(), anchor, 4.0);
             }
         }
-        if self.show_delta {
-            if let Some(editor) = &self.editor {
-                let delta = editor.differential_coordinates();
-                let longest = delta.iter().map(|d| d.length()).fold(0.0, f64::max);
-                let scale = if longest > 0.0 { 0.12 / longest } else { 0.0 };
-                let stride = (self.positions.len() / 1500).max(1);
-                for (p, d) in self.positions.iter().zip(delta).step_by(stride) {
-                    overlay.line(p.as_vec3(), (*p + *d * scale).as_vec3(), Vec3::new(1.0, 1.0, 0.3));
-                }
+        if self.show_delta
+            && let Some(editor) = &self.editor
+        {
+            let delta = editor.differential_coordinates();
+            let longest = delta.iter().map(|d| d.length()).fold(0.0, f64::max);
+            let scale = if longest > 0.0 { 0.12 / longest } else { 0.0 };
+            let stride = (self.positions.len() / 1500).max(1);
+            for (p, d) in self.positions.iter().zip(delta).step_by(stride) {
+                overlay.line(
+                    p.as_vec3(),
+                    (*p + *d * scale).as_vec3(),
+                    Vec3::new(1.0, 1.0, 0.3),
+                );
             }
         }
     }
@@ -538,7 +558,7 @@ mod tests {
         let layout = HandleLayout::for_sheet(&mesh);
         assert!(layout.patches.iter().all(|p| !p.is_empty()));
         let anchors = layout.vertices.len() - layout.patches[0].len() - layout.patches[1].len();
-        assert!(anchors >= SHEET_CELLS + 1, "the whole left edge is anchored");
+        assert!(anchors > SHEET_CELLS, "the whole left edge is anchored");
     }
 
     #[test]
@@ -554,7 +574,10 @@ mod tests {
         for &entry in &layout.patches[0] {
             let v = layout.vertices[entry];
             let moved = scene.positions()[v] - scene.rest[v];
-            assert!((moved - DVec3::new(0.0, 0.4, 0.1)).length() < 1e-8, "{moved}");
+            assert!(
+                (moved - DVec3::new(0.0, 0.4, 0.1)).length() < 1e-8,
+                "{moved}"
+            );
         }
         // Anchors stay; the other patch stays.
         for (entry, &v) in layout.vertices.iter().enumerate() {
@@ -576,7 +599,10 @@ mod tests {
             .zip(scene.positions())
             .map(|(a, b)| a.distance(*b))
             .fold(0.0, f64::max);
-        assert!(worst < 1e-8, "affine drag differs from the solve by {worst}");
+        assert!(
+            worst < 1e-8,
+            "affine drag differs from the solve by {worst}"
+        );
         // Interior vertices follow part of the way (between the anchor and the handle).
         let middle = scene
             .rest

@@ -3,6 +3,7 @@
 //! here procedurally (a walking-in-place figure, 2 s at 30 fps) and read back through
 //! the project's BVH reader, so the default exercises the same path as a file.
 
+use std::f64::consts::PI;
 use std::fmt::Write as _;
 
 use glam::{DVec3, Mat4, Vec3};
@@ -24,11 +25,11 @@ const FIGURE: [FigureJoint; 13] = [
     ("LeftUpLeg", Some(0), [9.0, -4.0, 0.0], (28.0, 0.0)),
     ("LeftLeg", Some(4), [0.0, -44.0, 0.0], (-30.0, 0.7)),
     ("LeftFoot", Some(5), [0.0, -42.0, 0.0], (12.0, 0.3)),
-    ("RightUpLeg", Some(0), [-9.0, -4.0, 0.0], (28.0, 3.14159)),
-    ("RightLeg", Some(7), [0.0, -44.0, 0.0], (-30.0, 3.84159)),
-    ("RightFoot", Some(8), [0.0, -42.0, 0.0], (12.0, 3.44159)),
+    ("RightUpLeg", Some(0), [-9.0, -4.0, 0.0], (28.0, PI)),
+    ("RightLeg", Some(7), [0.0, -44.0, 0.0], (-30.0, PI + 0.7)),
+    ("RightFoot", Some(8), [0.0, -42.0, 0.0], (12.0, PI + 0.3)),
     ("LeftArm", Some(2), [18.0, 20.0, 0.0], (-25.0, 0.0)),
-    ("RightArm", Some(2), [-18.0, 20.0, 0.0], (-25.0, 3.14159)),
+    ("RightArm", Some(2), [-18.0, 20.0, 0.0], (-25.0, PI)),
     ("LeftForeArm", Some(10), [0.0, -28.0, 0.0], (-20.0, 0.5)),
 ];
 
@@ -43,7 +44,11 @@ pub fn builtin_bvh_text() -> String {
         let pad = "  ".repeat(depth);
         let kind = if parent.is_none() { "ROOT" } else { "JOINT" };
         let _ = writeln!(text, "{pad}{kind} {name}\n{pad}{{");
-        let _ = writeln!(text, "{pad}  OFFSET {} {} {}", offset[0], offset[1], offset[2]);
+        let _ = writeln!(
+            text,
+            "{pad}  OFFSET {} {} {}",
+            offset[0], offset[1], offset[2]
+        );
         if parent.is_none() {
             let _ = writeln!(
                 text,
@@ -52,9 +57,14 @@ pub fn builtin_bvh_text() -> String {
         } else {
             let _ = writeln!(text, "{pad}  CHANNELS 3 Zrotation Xrotation Yrotation");
         }
-        let children: Vec<usize> = (0..FIGURE.len()).filter(|&c| FIGURE[c].1 == Some(j)).collect();
+        let children: Vec<usize> = (0..FIGURE.len())
+            .filter(|&c| FIGURE[c].1 == Some(j))
+            .collect();
         if children.is_empty() {
-            let _ = writeln!(text, "{pad}  End Site\n{pad}  {{\n{pad}    OFFSET 0 -8 6\n{pad}  }}");
+            let _ = writeln!(
+                text,
+                "{pad}  End Site\n{pad}  {{\n{pad}    OFFSET 0 -8 6\n{pad}  }}"
+            );
         }
         for c in children {
             write_joint(text, c, depth + 1);
@@ -62,7 +72,11 @@ pub fn builtin_bvh_text() -> String {
         let _ = writeln!(text, "{pad}}}");
     }
     write_joint(&mut text, 0, 0);
-    let _ = writeln!(text, "MOTION\nFrames: {FRAMES}\nFrame Time: {:.6}", 1.0 / 30.0);
+    let _ = writeln!(
+        text,
+        "MOTION\nFrames: {FRAMES}\nFrame Time: {:.6}",
+        1.0 / 30.0
+    );
     // Depth-first order of the hierarchy = the order the channels appear in.
     let mut order = Vec::new();
     fn visit(j: usize, order: &mut Vec<usize>) {
@@ -79,7 +93,14 @@ pub fn builtin_bvh_text() -> String {
             let (_, parent, offset, (amplitude, shift)) = FIGURE[j];
             if parent.is_none() {
                 let bob = 2.0 * (2.0 * phase).cos();
-                row.extend([offset[0], offset[1] + bob, offset[2], 0.0, 0.0, 8.0 * phase.sin()]);
+                row.extend([
+                    offset[0],
+                    offset[1] + bob,
+                    offset[2],
+                    0.0,
+                    0.0,
+                    8.0 * phase.sin(),
+                ]);
             } else {
                 row.extend([0.0, amplitude * (phase + shift).sin(), 0.0]);
             }
@@ -173,10 +194,10 @@ impl MocapScene {
         };
         let frame = frame.min(clip.bvh.frame_count().saturating_sub(1));
         self.frame = frame;
-        let result = clip
-            .bvh
-            .local_pose(frame, &mut self.local)
-            .and_then(|()| clip.skeleton.forward_kinematics(&self.local, &mut self.world));
+        let result = clip.bvh.local_pose(frame, &mut self.local).and_then(|()| {
+            clip.skeleton
+                .forward_kinematics(&self.local, &mut self.world)
+        });
         if let Err(error) = result {
             self.error = Some(error.to_string());
             return;
@@ -199,7 +220,10 @@ impl MocapScene {
 
     /// World positions of the joints in the shown frame.
     pub fn joint_positions(&self) -> Vec<Vec3> {
-        self.world.iter().map(|m| m.transform_point3(Vec3::ZERO)).collect()
+        self.world
+            .iter()
+            .map(|m| m.transform_point3(Vec3::ZERO))
+            .collect()
     }
 }
 
@@ -223,10 +247,10 @@ impl Scene for MocapScene {
             }
         }
         ui.label("Open a .bvh file (Files below, or drop it) to play it.");
-        if ui.button("Built-in clip").clicked() {
-            if let Err(error) = self.load("built-in walk", builtin_bvh_text().as_bytes()) {
-                self.error = Some(error);
-            }
+        if ui.button("Built-in clip").clicked()
+            && let Err(error) = self.load("built-in walk", builtin_bvh_text().as_bytes())
+        {
+            self.error = Some(error);
         }
         if let Some(error) = &self.error {
             ui.colored_label(ui.visuals().error_fg_color, error);

@@ -9,9 +9,8 @@ use glam::{Affine3A, DVec3, Mat4, Quat, Vec3};
 use sinew_geometry::TriMesh;
 use sinew_geometry::generate::{Arm, capsule_arm};
 use sinew_solver::rig::{
-    BoneHeatOptions, BoneSegment, DualQuatPalette, InverseDistanceOptions, Influences,
-    bone_heat_weights, dual_quaternion_skin, inverse_distance_weights,
-    linear_blend_skin,
+    BoneHeatOptions, BoneSegment, DualQuatPalette, Influences, InverseDistanceOptions,
+    bone_heat_weights, dual_quaternion_skin, inverse_distance_weights, linear_blend_skin,
 };
 
 use super::{Overlay, ScalarField, Scene};
@@ -136,10 +135,7 @@ impl SkinningScene {
                     |(w, report)| {
                         (
                             w,
-                            format!(
-                                "bone heat weights ({} unheated vertices)",
-                                report.unheated
-                            ),
+                            format!("bone heat weights ({} unheated vertices)", report.unheated),
                         )
                     },
                 )
@@ -248,9 +244,9 @@ impl SkinningScene {
         let elbow_x = self.arm.joints.get(1).map_or(1.0, |j| j.x as f32);
         let (mut lbs, mut dqs, mut count) = (0.0, 0.0, 0);
         let matrices = self.pose_matrices();
-        let elbow_world = matrices
-            .first()
-            .map_or(Vec3::X, |m| m.transform_point3(Vec3::new(elbow_x, 0.0, 0.0)));
+        let elbow_world = matrices.first().map_or(Vec3::X, |m| {
+            m.transform_point3(Vec3::new(elbow_x, 0.0, 0.0))
+        });
         for (v, r) in self.rest.iter().enumerate() {
             if (r.x - elbow_x).abs() < 0.03 {
                 lbs += (self.lbs[v] - elbow_world).length();

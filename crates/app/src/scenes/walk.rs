@@ -16,7 +16,11 @@ const PLOT_SAMPLES: usize = 120;
 /// The signed angle about +x of a rotation, degrees (the sagittal-plane angle of a leg
 /// joint; exact for rotations about x).
 pub fn sagittal_degrees(rotation: glam::Quat) -> f32 {
-    let q = if rotation.w < 0.0 { -rotation } else { rotation };
+    let q = if rotation.w < 0.0 {
+        -rotation
+    } else {
+        rotation
+    };
     (2.0 * q.x.atan2(q.w)).to_degrees()
 }
 
@@ -92,7 +96,11 @@ impl WalkScene {
                 break;
             }
             for (curve, joint) in self.curves.iter_mut().zip([leg.hip, leg.knee, leg.ankle]) {
-                curve.push(self.local.get(joint).map_or(0.0, |l| sagittal_degrees(l.rotation)));
+                curve.push(
+                    self.local
+                        .get(joint)
+                        .map_or(0.0, |l| sagittal_degrees(l.rotation)),
+                );
             }
         }
     }
@@ -108,15 +116,20 @@ impl WalkScene {
     }
 
     fn plot(&self, ui: &mut egui::Ui) {
-        let (rect, _) = ui.allocate_exact_size(egui::vec2(ui.available_width(), 150.0), egui::Sense::hover());
+        let (rect, _) = ui.allocate_exact_size(
+            egui::vec2(ui.available_width(), 150.0),
+            egui::Sense::hover(),
+        );
         let painter = ui.painter_at(rect);
         painter.rect_filled(rect, 2.0, egui::Color32::from_gray(24));
         let (lo, hi) = self
             .curves
             .iter()
             .flatten()
-            .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
-        if !(lo < hi) {
+            .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| {
+                (a.min(v), b.max(v))
+            });
+        if lo.partial_cmp(&hi) != Some(std::cmp::Ordering::Less) {
             return;
         }
         let (lo, hi) = (lo - 5.0, hi + 5.0);
@@ -128,7 +141,10 @@ impl WalkScene {
         };
         let zero = to_screen(0, 0.0).y;
         painter.line_segment(
-            [egui::pos2(rect.left(), zero), egui::pos2(rect.right(), zero)],
+            [
+                egui::pos2(rect.left(), zero),
+                egui::pos2(rect.right(), zero),
+            ],
             egui::Stroke::new(1.0, egui::Color32::from_gray(70)),
         );
         let colors = [
@@ -137,8 +153,11 @@ impl WalkScene {
             egui::Color32::from_rgb(110, 160, 240),
         ];
         for ((curve, color), name) in self.curves.iter().zip(colors).zip(["hip", "knee", "ankle"]) {
-            let points: Vec<egui::Pos2> =
-                curve.iter().enumerate().map(|(k, &v)| to_screen(k, v)).collect();
+            let points: Vec<egui::Pos2> = curve
+                .iter()
+                .enumerate()
+                .map(|(k, &v)| to_screen(k, v))
+                .collect();
             painter.add(egui::Shape::line(points, egui::Stroke::new(1.5, color)));
             let _ = name;
         }
@@ -275,7 +294,11 @@ mod tests {
             c.iter().copied().fold(f32::NEG_INFINITY, f32::max)
                 - c.iter().copied().fold(f32::INFINITY, f32::min)
         };
-        assert!(range(knee) > 20.0, "the knee bends during swing: {}", range(knee));
+        assert!(
+            range(knee) > 20.0,
+            "the knee bends during swing: {}",
+            range(knee)
+        );
         assert!(range(hip) > 10.0, "the hip swings: {}", range(hip));
     }
 
