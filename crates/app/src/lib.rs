@@ -52,6 +52,8 @@ struct GpuSummary {
     adapter_name: String,
     /// Whether this device can run compute shaders (false on WebGL2 and native GL).
     compute_available: bool,
+    /// The same device wrapped for the solver's compute kernels (when it has compute).
+    compute: Option<sinew_solver::gpu::GpuContext>,
 }
 
 /// Viewport settings that do not belong to a scene.
@@ -150,6 +152,7 @@ pub struct SinewApp {
     /// Time the scene's `step` took last frame, seconds (the solver's share of the frame).
     scene_step_seconds: f32,
     /// The path typed into the "Open" field (native).
+    #[cfg(not(target_arch = "wasm32"))]
     file_path: String,
     /// What the last file open did: a summary or the error.
     file_message: Option<Result<String, String>>,
@@ -200,9 +203,17 @@ impl SinewApp {
         } else {
             0
         };
+        let mut scene = (SCENES[scene_index].create)();
+        if let Ok(GpuSummary {
+            compute: Some(compute),
+            ..
+        }) = &gpu
+        {
+            scene.attach_gpu(compute);
+        }
         SinewApp {
             scene_index,
-            scene: (SCENES[scene_index].create)(),
+            scene,
             camera: OrbitCamera::default(),
             view: ViewSettings::default(),
             gpu,
@@ -215,6 +226,7 @@ impl SinewApp {
             dragging: None,
             color_staging: Vec::new(),
             scene_step_seconds: 0.0,
+            #[cfg(not(target_arch = "wasm32"))]
             file_path: String::new(),
             file_message: None,
             #[cfg(target_arch = "wasm32")]
@@ -356,15 +368,26 @@ impl SinewApp {
             .callback_resources
             .insert(viewport_renderer);
         let info = render_state.adapter.get_info();
+        // Pitfall: WebGL2 and native GL devices have no compute; creating a compute
+        // pipeline there panics, so the solvers only get a device that has it.
+        let compute_available = render_state
+            .device
+            .limits()
+            .max_compute_invocations_per_workgroup
+            > 0;
+        let compute = compute_available.then(|| {
+            sinew_solver::gpu::GpuContext::from_device(
+                render_state.device.clone(),
+                render_state.queue.clone(),
+                info.clone(),
+            )
+        });
         GpuSummary {
             render_state: render_state.clone(),
             backend: info.backend.to_string(),
             adapter_name: info.name,
-            compute_available: render_state
-                .device
-                .limits()
-                .max_compute_invocations_per_workgroup
-                > 0,
+            compute_available,
+            compute,
         }
     }
 
@@ -373,6 +396,13 @@ impl SinewApp {
         if let Some(entry) = SCENES.get(index) {
             self.scene_index = index;
             self.scene = (entry.create)();
+            if let Ok(GpuSummary {
+                compute: Some(compute),
+                ..
+            }) = &self.gpu
+            {
+                self.scene.attach_gpu(compute);
+            }
             self.uploaded = None;
             self.reframe = true;
             self.dragging = None;

@@ -99,6 +99,10 @@ pub trait Scene {
         None
     }
 
+    /// Hands the scene the app's own wgpu device for compute kernels (called once after
+    /// creation, only when the device has compute shaders).
+    fn attach_gpu(&mut self, _gpu: &sinew_solver::gpu::GpuContext) {}
+
     /// Whether the app draws the ground grid under this scene.
     fn show_ground(&self) -> bool {
         true

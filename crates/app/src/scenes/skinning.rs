@@ -8,12 +8,23 @@
 use glam::{Affine3A, DVec3, Mat4, Quat, Vec3};
 use sinew_geometry::TriMesh;
 use sinew_geometry::generate::{Arm, capsule_arm};
+use sinew_solver::gpu::skinning::{SkinnedMeshGpu, SkinningPipeline};
 use sinew_solver::rig::{
-    BoneHeatOptions, BoneSegment, DualQuatPalette, Influences, InverseDistanceOptions,
-    bone_heat_weights, dual_quaternion_skin, inverse_distance_weights, linear_blend_skin,
+    BoneHeatOptions, BoneSegment, DualQuatPalette, Influences, InverseDistanceOptions, SkinWeights,
+    SkinningMethod, bone_heat_weights, dual_quaternion_skin, inverse_distance_weights,
+    linear_blend_skin,
 };
 
 use super::{Overlay, ScalarField, Scene};
+
+/// The skinning kernels on the app's own device (native: the result is read back into
+/// the drawn mesh).
+struct GpuSkinning {
+    ctx: sinew_solver::gpu::GpuContext,
+    lbs_pipeline: SkinningPipeline,
+    dqs_pipeline: SkinningPipeline,
+    meshes: Option<(SkinnedMeshGpu, SkinnedMeshGpu)>,
+}
 
 /// Distance between the two copies along z, metres.
 const SIDE_BY_SIDE: f32 = 0.9;
@@ -33,6 +44,10 @@ pub struct SkinningScene {
     rest: Vec<Vec3>,
     bones: Vec<BoneSegment>,
     influences: Option<Influences>,
+    weights: Option<SkinWeights>,
+    gpu: Option<GpuSkinning>,
+    use_gpu: bool,
+    gpu_status: String,
     source: WeightSource,
     /// Elbow twist amplitude and bend amplitude, degrees.
     twist_degrees: f32,
@@ -86,6 +101,10 @@ impl SkinningScene {
         let mut scene = SkinningScene {
             rest,
             influences: None,
+            weights: None,
+            gpu: None,
+            use_gpu: true,
+            gpu_status: "CPU (the app's device has no compute shaders)".to_owned(),
             bones,
             source: WeightSource::InverseDistance,
             twist_degrees: 160.0,
@@ -105,6 +124,7 @@ impl SkinningScene {
             error: None,
             arm,
         };
+        scene.gpu_status = "CPU (SIMD kernels; no compute device)".to_owned();
         scene.mesh = scene.doubled_mesh();
         scene.compute_weights(WeightSource::InverseDistance);
         scene.pose();
@@ -142,8 +162,10 @@ impl SkinningScene {
             }
         };
         match result.and_then(|(w, label)| Influences::from_sparse(&w, 4).map(|i| (w, i, label))) {
-            Ok((_weights, influences, label)) => {
+            Ok((weights, influences, label)) => {
                 self.influences = Some(influences);
+                self.weights = Some(weights);
+                self.upload_gpu_meshes();
                 self.source = source;
                 self.status = label;
                 self.error = None;
@@ -151,6 +173,78 @@ impl SkinningScene {
             }
             Err(error) => self.error = Some(error.to_string()),
         }
+    }
+
+    /// Uploads the rest mesh and weights to the GPU kernels (after a weight change).
+    fn upload_gpu_meshes(&mut self) {
+        let (Some(gpu), Some(weights)) = (&mut self.gpu, &self.weights) else {
+            return;
+        };
+        let normals: Vec<Vec3> = self
+            .arm
+            .mesh
+            .vertex_normals()
+            .iter()
+            .map(|n| n.as_vec3())
+            .collect();
+        let built = SkinnedMeshGpu::new(&gpu.ctx, &gpu.lbs_pipeline, &self.rest, &normals, weights)
+            .and_then(|lbs| {
+                SkinnedMeshGpu::new(&gpu.ctx, &gpu.dqs_pipeline, &self.rest, &normals, weights)
+                    .map(|dqs| (lbs, dqs))
+            });
+        match built {
+            Ok(meshes) => gpu.meshes = Some(meshes),
+            Err(error) => {
+                gpu.meshes = None;
+                self.gpu_status = format!("CPU (GPU upload failed: {error})");
+            }
+        }
+    }
+
+    /// Skins both copies on the GPU; false when the GPU path is not available.
+    #[cfg(not(target_arch = "wasm32"))]
+    fn skin_on_gpu(&mut self, matrices: &[Mat4]) -> bool {
+        let Some(GpuSkinning {
+            ctx,
+            meshes: Some((lbs, dqs)),
+            ..
+        }) = &mut self.gpu
+        else {
+            return false;
+        };
+        let result = lbs
+            .set_bones(ctx, matrices)
+            .and_then(|()| dqs.set_bones(ctx, matrices))
+            .and_then(|()| lbs.run(ctx))
+            .and_then(|()| dqs.run(ctx))
+            .and_then(|()| Ok((lbs.read_vertices(ctx)?, dqs.read_vertices(ctx)?)));
+        match result {
+            Ok((l, d)) => {
+                for (out, v) in self.lbs.iter_mut().zip(&l) {
+                    *out = v.position();
+                }
+                for (out, v) in self.dqs.iter_mut().zip(&d) {
+                    *out = v.position();
+                }
+                true
+            }
+            Err(error) => {
+                self.gpu_status = format!("CPU (GPU skinning failed: {error})");
+                self.gpu = None;
+                false
+            }
+        }
+    }
+
+    /// In the browser the result cannot be read back synchronously: the CPU path runs.
+    #[cfg(target_arch = "wasm32")]
+    fn skin_on_gpu(&mut self, _matrices: &[Mat4]) -> bool {
+        false
+    }
+
+    /// Where the skinning ran last.
+    pub fn compute_path(&self) -> &str {
+        &self.gpu_status
     }
 
     fn update_field(&mut self) {
@@ -203,14 +297,26 @@ impl SkinningScene {
         for (p, m) in self.palette.iter_mut().zip(&matrices) {
             *p = Affine3A::from_mat4(*m);
         }
+        let on_gpu = self.use_gpu && self.gpu.is_some() && self.skin_on_gpu(&matrices);
         let Some(influences) = &self.influences else {
             return;
         };
-        let result = linear_blend_skin(&self.rest, influences, &self.palette, &mut self.lbs)
-            .and_then(|()| self.dq_palette.set_from_matrices(&matrices))
-            .and_then(|()| {
-                dual_quaternion_skin(&self.rest, influences, &self.dq_palette, &mut self.dqs)
-            });
+        let result = if on_gpu {
+            Ok(())
+        } else {
+            linear_blend_skin(&self.rest, influences, &self.palette, &mut self.lbs)
+                .and_then(|()| self.dq_palette.set_from_matrices(&matrices))
+                .and_then(|()| {
+                    dual_quaternion_skin(&self.rest, influences, &self.dq_palette, &mut self.dqs)
+                })
+        };
+        if self.gpu.is_some() {
+            self.gpu_status = if on_gpu {
+                "GPU compute on the app's device (result read back for drawing)".to_owned()
+            } else {
+                "CPU (SIMD kernels)".to_owned()
+            };
+        }
         if let Err(error) = result {
             self.error = Some(error.to_string());
             return;
@@ -309,12 +415,38 @@ impl Scene for SkinningScene {
         ui.label(format!(
             "Elbow radius: LBS {lbs:.3} m, DQS {dqs:.3} m (rest 0.220)"
         ));
-        ui.label("Skinning runs on the CPU (SIMD kernels).");
+        if self.gpu.is_some() {
+            changed |= ui.checkbox(&mut self.use_gpu, "Skin on the GPU").changed();
+        }
+        ui.label(format!("Skinning: {}", self.gpu_status));
         if let Some(error) = &self.error {
             ui.colored_label(ui.visuals().error_fg_color, error);
         }
         if changed {
             self.pose();
+        }
+    }
+
+    fn attach_gpu(&mut self, ctx: &sinew_solver::gpu::GpuContext) {
+        if cfg!(target_arch = "wasm32") {
+            self.gpu_status = "CPU (no synchronous GPU read-back in the browser)".to_owned();
+            return;
+        }
+        let pipelines = SkinningPipeline::new(ctx, SkinningMethod::Linear).and_then(|lbs| {
+            SkinningPipeline::new(ctx, SkinningMethod::DualQuaternion).map(|dqs| (lbs, dqs))
+        });
+        match pipelines {
+            Ok((lbs_pipeline, dqs_pipeline)) => {
+                self.gpu = Some(GpuSkinning {
+                    ctx: ctx.clone(),
+                    lbs_pipeline,
+                    dqs_pipeline,
+                    meshes: None,
+                });
+                self.upload_gpu_meshes();
+                self.pose();
+            }
+            Err(error) => self.gpu_status = format!("CPU (no GPU kernels: {error})"),
         }
     }
 
@@ -377,6 +509,39 @@ mod tests {
         let (lbs, dqs) = scene.elbow_radii();
         assert!(lbs < 0.6 * 0.22, "LBS radius {lbs}");
         assert!((dqs - 0.22).abs() < 0.03, "DQS radius {dqs}");
+    }
+
+    #[test]
+    fn gpu_skinning_on_a_device_equals_the_cpu_path() {
+        let ctx = match sinew_solver::gpu::GpuContext::headless() {
+            Ok(ctx) => ctx,
+            Err(error) => {
+                eprintln!("skipping: no compute device ({error})");
+                return;
+            }
+        };
+        let mut scene = SkinningScene::new();
+        scene.attach_gpu(&ctx);
+        assert!(scene.gpu.is_some(), "{}", scene.compute_path());
+        scene.phase = 0.2;
+        scene.pose();
+        assert!(
+            scene.compute_path().starts_with("GPU"),
+            "{}",
+            scene.compute_path()
+        );
+        let (gpu_lbs, gpu_dqs) = (scene.lbs.clone(), scene.dqs.clone());
+        scene.use_gpu = false;
+        scene.pose();
+        assert!(scene.compute_path().starts_with("CPU"));
+        let worst = |a: &[Vec3], b: &[Vec3]| {
+            a.iter()
+                .zip(b)
+                .map(|(x, y)| (*x - *y).length())
+                .fold(0.0f32, f32::max)
+        };
+        assert!(worst(&gpu_lbs, &scene.lbs) < 1e-4, "LBS differs");
+        assert!(worst(&gpu_dqs, &scene.dqs) < 1e-4, "DQS differs");
     }
 
     #[test]
