@@ -12,10 +12,12 @@
 
 pub mod deform;
 pub mod error;
+pub mod fem;
 pub mod gpu;
 pub mod ik;
 pub mod linalg;
 pub mod rig;
+pub mod sim;
 
 pub use error::{Error, Result};
 pub use sinew_geometry as geometry;
