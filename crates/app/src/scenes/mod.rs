@@ -10,6 +10,7 @@ pub mod ik;
 pub mod keyframes;
 pub mod laplacian_arap;
 pub mod lit_mesh;
+pub mod mass_spring;
 pub mod mocap;
 pub mod skinning;
 pub mod walk;
@@ -177,6 +178,11 @@ pub const SCENES: &[SceneEntry] = &[
         name: gltf_viewer::GltfViewerScene::NAME,
         create: || Box::new(gltf_viewer::GltfViewerScene::new()),
         extensions: &["gltf", "glb"],
+    },
+    SceneEntry {
+        name: mass_spring::MassSpringScene::NAME,
+        create: || Box::new(mass_spring::MassSpringScene::new()),
+        extensions: &[],
     },
     SceneEntry {
         name: ik::IkScene::NAME,
