@@ -110,7 +110,9 @@ impl MassSpringScene {
                     *p = DVec3::new(p.x - 0.5, 0.5, p.y + 0.5);
                 }
                 for corner in ["top-left", "top-right"] {
-                    cloth.particles.pin(grid_corner(corner, n, n).unwrap_or(0))?;
+                    cloth
+                        .particles
+                        .pin(grid_corner(corner, n, n).unwrap_or(0))?;
                 }
                 cloth.environment.drag = 0.001;
                 cloth.colliders.push(
@@ -181,7 +183,10 @@ impl MassSpringScene {
                 self.energy.push_back([e.kinetic, e.potential, e.total]);
             }
             Ok(report) => {
-                self.blow_up = Some(format!("the state became non-finite at t = {:.3} s", report.time));
+                self.blow_up = Some(format!(
+                    "the state became non-finite at t = {:.3} s",
+                    report.time
+                ));
             }
             Err(error) => self.blow_up = Some(error.to_string()),
         }
@@ -202,7 +207,12 @@ impl MassSpringScene {
             let mut triangles = self.cloth_triangles.clone();
             let offset = all.len() as u32;
             all.extend(self.sphere.positions().iter().map(|p| *p + SPHERE_CENTER));
-            triangles.extend(self.sphere.triangles().iter().map(|t| t.map(|i| i + offset)));
+            triangles.extend(
+                self.sphere
+                    .triangles()
+                    .iter()
+                    .map(|t| t.map(|i| i + offset)),
+            );
             if let Ok(mesh) = TriMesh::new(all, triangles) {
                 self.mesh = mesh;
             }
@@ -213,8 +223,10 @@ impl MassSpringScene {
     }
 
     fn energy_plot(&self, ui: &mut egui::Ui) {
-        let (rect, _) =
-            ui.allocate_exact_size(egui::vec2(ui.available_width(), 120.0), egui::Sense::hover());
+        let (rect, _) = ui.allocate_exact_size(
+            egui::vec2(ui.available_width(), 120.0),
+            egui::Sense::hover(),
+        );
         let painter = ui.painter_at(rect);
         painter.rect_filled(rect, 2.0, egui::Color32::from_gray(24));
         if self.energy.len() < 2 {
@@ -225,7 +237,9 @@ impl MassSpringScene {
             .iter()
             .flatten()
             .filter(|v| v.is_finite())
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+                (a.min(v), b.max(v))
+            });
         let span = (hi - lo).max(1e-9);
         let colors = [
             egui::Color32::from_rgb(240, 120, 90),
@@ -263,8 +277,12 @@ impl Scene for MassSpringScene {
     fn ui(&mut self, ui: &mut egui::Ui) {
         let mut reset = false;
         ui.horizontal(|ui| {
-            reset |= ui.selectable_value(&mut self.setup, SpringSetup::Cloth, "Cloth").changed();
-            reset |= ui.selectable_value(&mut self.setup, SpringSetup::Rope, "Rope").changed();
+            reset |= ui
+                .selectable_value(&mut self.setup, SpringSetup::Cloth, "Cloth")
+                .changed();
+            reset |= ui
+                .selectable_value(&mut self.setup, SpringSetup::Rope, "Rope")
+                .changed();
         });
         egui::ComboBox::from_label("Integrator")
             .selected_text(self.integrator.name())
@@ -277,13 +295,19 @@ impl Scene for MassSpringScene {
             });
         let mut hz = 1.0 / self.dt;
         if ui
-            .add(egui::Slider::new(&mut hz, 15.0..=960.0).logarithmic(true).text("steps / s (1/dt)"))
+            .add(
+                egui::Slider::new(&mut hz, 15.0..=960.0)
+                    .logarithmic(true)
+                    .text("steps / s (1/dt)"),
+            )
             .changed()
         {
             self.dt = 1.0 / hz;
             reset = true;
         }
-        reset |= ui.add(egui::Slider::new(&mut self.substeps, 1..=40).text("substeps")).changed();
+        reset |= ui
+            .add(egui::Slider::new(&mut self.substeps, 1..=40).text("substeps"))
+            .changed();
         reset |= ui
             .add(egui::Slider::new(&mut self.iterations, 1..=50).text("iterations"))
             .changed();
@@ -377,10 +401,19 @@ mod tests {
         }
         assert!(scene.blew_up().is_none(), "{:?}", scene.blew_up());
         let sim = scene.sim.as_ref().expect("sim");
-        let lowest = sim.system.particles.pos.iter().map(|p| p.y).fold(f64::MAX, f64::min);
+        let lowest = sim
+            .system
+            .particles
+            .pos
+            .iter()
+            .map(|p| p.y)
+            .fold(f64::MAX, f64::min);
         assert!(lowest < 0.45, "the cloth fell: lowest {lowest}");
         for p in &sim.system.particles.pos {
-            assert!(p.distance(SPHERE_CENTER) > 0.9 * SPHERE_RADIUS, "inside the sphere: {p}");
+            assert!(
+                p.distance(SPHERE_CENTER) > 0.9 * SPHERE_RADIUS,
+                "inside the sphere: {p}"
+            );
         }
     }
 
@@ -394,7 +427,10 @@ mod tests {
         for _ in 0..500 {
             scene.step_once();
         }
-        assert!(scene.blew_up().is_some(), "explicit Euler at dt = 1/15 s must blow up");
+        assert!(
+            scene.blew_up().is_some(),
+            "explicit Euler at dt = 1/15 s must blow up"
+        );
         // Stepping again is a no-op, not a panic.
         scene.step(0.1);
     }

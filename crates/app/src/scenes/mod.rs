@@ -4,6 +4,7 @@
 pub mod blendshapes;
 pub mod cage;
 pub mod default_mesh;
+pub mod fem_beam;
 pub mod geodesic;
 pub mod gltf_viewer;
 pub mod ik;
@@ -182,6 +183,11 @@ pub const SCENES: &[SceneEntry] = &[
     SceneEntry {
         name: mass_spring::MassSpringScene::NAME,
         create: || Box::new(mass_spring::MassSpringScene::new()),
+        extensions: &[],
+    },
+    SceneEntry {
+        name: fem_beam::FemBeamScene::NAME,
+        create: || Box::new(fem_beam::FemBeamScene::new()),
         extensions: &[],
     },
     SceneEntry {
