@@ -6,12 +6,12 @@
 //! animation packages). Each mode's whole-curve [`Track`] is built over all keys (so
 //! Catmull-Rom tangents see the neighbours) and the segment samples its key's track.
 
-use glam::{Mat4, Vec3};
+use glam::Vec3;
 use sinew_geometry::TriMesh;
 use sinew_geometry::curve::{EaseFamily, EaseMode, Easing, Interpolation, Track};
 use sinew_geometry::generate::uv_sphere;
 
-use super::{Overlay, Scene};
+use super::{Overlay, ScalarField, Scene};
 
 /// World metres per second of curve time along x.
 const TIME_SCALE: f32 = 1.0;
@@ -196,6 +196,10 @@ pub struct KeyframeScene {
     selected: usize,
     time: f32,
     ball: TriMesh,
+    /// The drawn mesh: a ribbon from the time axis up to the curve, and the ball.
+    mesh: TriMesh,
+    field: ScalarField,
+    revision: u64,
     error: Option<String>,
 }
 
@@ -230,13 +234,51 @@ impl KeyframeScene {
                 Some(error),
             ),
         };
-        KeyframeScene {
+        let mut scene = KeyframeScene {
             curve,
             selected: 1,
             time: 0.0,
             ball: uv_sphere(0.09, 20, 10).unwrap_or_default(),
+            mesh: TriMesh::default(),
+            field: ScalarField::auto_range("value", Vec::new()),
+            revision: 0,
             error,
+        };
+        scene.rebuild_mesh();
+        scene
+    }
+
+    /// Rebuilds the ribbon under the curve (coloured by value) and places the ball.
+    fn rebuild_mesh(&mut self) {
+        let (start, end) = self.curve.range();
+        let samples = 240;
+        let mut positions = Vec::with_capacity(2 * (samples + 1));
+        let mut values = Vec::with_capacity(2 * (samples + 1));
+        for i in 0..=samples {
+            let t = start + (end - start) * i as f32 / samples as f32;
+            let v = self.curve.sample(t);
+            let x = f64::from(t * TIME_SCALE);
+            positions.push(glam::DVec3::new(x, 0.0, -0.01));
+            positions.push(glam::DVec3::new(x, f64::from(v), -0.01));
+            values.extend([v, v]);
         }
+        let mut triangles = Vec::with_capacity(2 * samples);
+        for i in 0..samples as u32 {
+            let (a, b, c, d) = (2 * i, 2 * i + 1, 2 * i + 2, 2 * i + 3);
+            triangles.push([a, c, d]);
+            triangles.push([a, d, b]);
+        }
+        let value = self.curve.sample(self.time);
+        let centre = glam::DVec3::new(f64::from(self.time * TIME_SCALE), f64::from(value), 0.0);
+        let offset = positions.len() as u32;
+        positions.extend(self.ball.positions().iter().map(|p| *p + centre));
+        values.extend(std::iter::repeat_n(value, self.ball.vertex_count()));
+        triangles.extend(self.ball.triangles().iter().map(|t| t.map(|i| i + offset)));
+        if let Ok(mesh) = TriMesh::new(positions, triangles) {
+            self.mesh = mesh;
+        }
+        self.field = ScalarField::auto_range("value", values);
+        self.revision += 1;
     }
 
     /// The curve.
@@ -302,23 +344,22 @@ impl Scene for KeyframeScene {
     }
 
     fn seek(&mut self, time: f32) {
-        self.time = time;
+        if time != self.time {
+            self.time = time;
+            self.rebuild_mesh();
+        }
     }
 
     fn mesh(&self) -> &TriMesh {
-        &self.ball
+        &self.mesh
     }
 
     fn mesh_revision(&self) -> u64 {
-        0
+        self.revision
     }
 
-    fn model_matrix(&self) -> Mat4 {
-        Mat4::from_translation(Vec3::new(
-            self.time * TIME_SCALE,
-            self.curve.sample(self.time),
-            0.0,
-        ))
+    fn scalar_field(&self) -> Option<&ScalarField> {
+        Some(&self.field)
     }
 
     fn focus(&self) -> Option<(Vec3, f32)> {
@@ -379,6 +420,7 @@ impl Scene for KeyframeScene {
 
     fn drag_to(&mut self, handle: usize, world: Vec3) {
         self.curve.move_key(handle, world.x / TIME_SCALE, world.y);
+        self.rebuild_mesh();
     }
 }
 

@@ -19,6 +19,9 @@ use super::{Overlay, Scene};
 /// Samples kept in the energy plot.
 const ENERGY_HISTORY: usize = 300;
 
+/// Most simulator steps per drawn frame (slower than real time beyond that).
+const MAX_STEPS_PER_FRAME: usize = 4;
+
 /// Cloth resolution (vertices a side).
 const CLOTH_N: usize = 24;
 
@@ -86,11 +89,6 @@ impl MassSpringScene {
             revision: 0,
         };
         scene.reset();
-        // A few steps so the first frame shows the cloth moving.
-        for _ in 0..12 {
-            scene.step_once();
-        }
-        scene.update_mesh();
         scene
     }
 
@@ -342,12 +340,12 @@ impl Scene for MassSpringScene {
         }
         self.pending += f64::from(dt);
         let mut steps = 0;
-        while self.pending >= self.dt && steps < 8 {
+        while self.pending >= self.dt && steps < MAX_STEPS_PER_FRAME {
             self.pending -= self.dt;
             self.step_once();
             steps += 1;
         }
-        if steps == 8 {
+        if steps == MAX_STEPS_PER_FRAME {
             // Slower than real time: drop the backlog instead of spiralling.
             self.pending = 0.0;
         }
