@@ -13,6 +13,8 @@ pub struct StartupOptions {
     pub frames: Option<u32>,
     /// Where to write a PNG of the window after `frames` frames.
     pub screenshot: Option<PathBuf>,
+    /// A file to open at start (its scene is chosen by the extension).
+    pub open: Option<PathBuf>,
 }
 
 /// What the command line asks for.
@@ -38,6 +40,7 @@ OPTIONS:
     --scene NAME           start with the scene NAME (see --list-scenes)
     --frames N             render N frames, then exit (after --screenshot, if given)
     --screenshot OUT.png   after N frames (default 10) save the window as a PNG and exit
+    --open FILE            open FILE at start (.obj .off .mesh .msh .gltf .glb .bvh)
     -h, --help             print this help
 
 ENVIRONMENT:
@@ -92,6 +95,7 @@ where
                 options.frames = Some(frames);
             }
             "--screenshot" => options.screenshot = Some(PathBuf::from(value("--screenshot")?)),
+            "--open" => options.open = Some(PathBuf::from(value("--open")?)),
             other => return Err(format!("unknown argument {other:?} (try --help)")),
         }
     }

@@ -203,6 +203,7 @@ impl SinewApp {
         } else {
             0
         };
+        let open = options.open.clone();
         let mut scene = (SCENES[scene_index].create)();
         if let Ok(GpuSummary {
             compute: Some(compute),
@@ -211,7 +212,7 @@ impl SinewApp {
         {
             scene.attach_gpu(compute);
         }
-        SinewApp {
+        let mut app = SinewApp {
             scene_index,
             scene,
             camera: OrbitCamera::default(),
@@ -233,7 +234,14 @@ impl SinewApp {
             web_files: WebFileQueue::default(),
             #[cfg(not(target_arch = "wasm32"))]
             automation: None,
+        };
+        #[cfg(not(target_arch = "wasm32"))]
+        if let Some(path) = open {
+            app.open_path(&path.display().to_string());
         }
+        #[cfg(target_arch = "wasm32")]
+        let _ = open;
+        app
     }
 
     /// Opens a file's bytes in the scene that takes its extension (switching scenes if
@@ -241,7 +249,7 @@ impl SinewApp {
     pub fn open_file_bytes(&mut self, name: &str, bytes: &[u8]) {
         let result = match scene_for_file(self.scene_index, name) {
             None => Err(format!(
-                "no scene opens .{} files (try OBJ, OFF, glTF/GLB, BVH, MESH, NODE/ELE, MSH)",
+                "no scene opens .{} files (try OBJ, OFF, MESH, MSH, glTF/GLB or BVH)",
                 scenes::extension_of(name)
             )),
             Some(index) => {

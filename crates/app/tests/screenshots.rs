@@ -221,3 +221,32 @@ fn every_scene_renders_something_in_a_window() {
         failures.join("\n")
     );
 }
+
+#[test]
+fn a_malformed_file_shows_an_error_and_the_app_keeps_running() {
+    if !display_available() {
+        return;
+    }
+    let dir = output_dir();
+    let bad = dir.join("malformed.obj");
+    std::fs::write(&bad, "v 0 0 0\nv 1 0 0\nf 1 2 7\nthis is not obj\n").expect("write");
+    let out = dir.join("malformed_file.png");
+    let _ = std::fs::remove_file(&out);
+    let output = app()
+        .args(["--frames", "3", "--screenshot"])
+        .arg(&out)
+        .arg("--open")
+        .arg(&bad)
+        .output()
+        .expect("run sinew-app");
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "the app must not fail: {stderr}");
+    assert!(
+        stderr.contains("could not open"),
+        "the error is reported: {stderr}"
+    );
+    // It kept rendering after the error: the screenshot exists and the scene drew.
+    let image = read_png(&out);
+    let (differ, colored) = viewport_statistics(&image);
+    assert!(differ > 0.05 && colored > 0.002, "{differ} {colored}");
+}

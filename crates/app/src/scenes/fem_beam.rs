@@ -63,7 +63,7 @@ impl FemBeamScene {
     /// The scene's name.
     pub const NAME: &'static str = "FEM: cantilever beam";
 
-    /// A stable Neo-Hookean beam, `E = 2e5 Pa`, `nu = 0.3`.
+    /// A stable Neo-Hookean beam, `E = 2e7 Pa`, `nu = 0.3`.
     pub fn new() -> Self {
         let (tets, error) = match tet_box(DVec3::new(LENGTH, SIDE, SIDE), [16, 2, 2]) {
             Ok(t) => (t, None),
@@ -74,7 +74,7 @@ impl FemBeamScene {
             mesh: tets.boundary_mesh(),
             tets,
             model: Model::StableNeoHookean,
-            youngs: 2e5,
+            youngs: 2e7,
             poisson: 0.3,
             field: ScalarField::auto_range("det F", Vec::new()),
             revision: 0,
@@ -211,7 +211,7 @@ impl Scene for FemBeamScene {
                 }
             });
         let e = ui.add(
-            egui::Slider::new(&mut self.youngs, 2e4..=1e7)
+            egui::Slider::new(&mut self.youngs, 1e5..=1e9)
                 .logarithmic(true)
                 .text("E, Pa"),
         );

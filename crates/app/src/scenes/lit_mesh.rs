@@ -9,8 +9,9 @@ use super::Scene;
 use super::default_mesh::wavy_sheet;
 use sinew_geometry::generate::torus;
 
-/// Extensions of the static meshes the scene opens (tet meshes show their boundary).
-pub const MESH_EXTENSIONS: &[&str] = &["obj", "off", "gltf", "glb", "mesh", "msh"];
+/// Extensions of the static meshes the scene opens (tet meshes show their boundary;
+/// glTF files go to the glTF viewer, which plays their clips).
+pub const MESH_EXTENSIONS: &[&str] = &["obj", "off", "mesh", "msh"];
 
 /// Parses a static triangle mesh (or a tet mesh's boundary) from a file's bytes, by the
 /// extension of `name`.

@@ -68,14 +68,14 @@ impl MassSpringScene {
     /// The scene's name.
     pub const NAME: &'static str = "Mass-spring: cloth & rope";
 
-    /// The cloth with implicit Euler at 1/60 s.
+    /// The cloth with XPBD at 1/60 s, 10 substeps.
     pub fn new() -> Self {
         let mut scene = MassSpringScene {
             setup: SpringSetup::Cloth,
-            integrator: Integrator::ImplicitEuler,
+            integrator: Integrator::Xpbd,
             dt: 1.0 / 60.0,
-            substeps: 1,
-            iterations: 10,
+            substeps: 10,
+            iterations: 1,
             sim: None,
             pending: 0.0,
             energy: VecDeque::with_capacity(ENERGY_HISTORY),

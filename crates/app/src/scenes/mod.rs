@@ -203,3 +203,62 @@ pub fn find_scene(name: &str) -> Option<usize> {
         .iter()
         .position(|entry| entry.name.eq_ignore_ascii_case(name.trim()))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_entry_builds_its_scene_with_a_unique_name_and_matching_extensions() {
+        let mut names = std::collections::HashSet::new();
+        for entry in SCENES {
+            let scene = (entry.create)();
+            assert_eq!(scene.name(), entry.name);
+            assert_eq!(scene.extensions(), entry.extensions, "{}", entry.name);
+            assert!(
+                names.insert(entry.name),
+                "duplicate scene name {}",
+                entry.name
+            );
+            assert_eq!(
+                find_scene(&entry.name.to_uppercase()),
+                names.len().checked_sub(1)
+            );
+            // Every scene starts from an embedded default: something to draw.
+            let mut handles = Vec::new();
+            scene.handles(&mut handles);
+            let mut overlay = Overlay::default();
+            scene.overlay(&mut overlay);
+            assert!(
+                scene.mesh().triangle_count() > 0 || !overlay.lines_on_top.is_empty(),
+                "{} draws nothing",
+                entry.name
+            );
+            if let Some(field) = scene.scalar_field() {
+                assert_eq!(
+                    field.values.len(),
+                    scene.mesh().vertex_count(),
+                    "{}",
+                    entry.name
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn files_go_to_the_scene_that_opens_them() {
+        let index = |name: &str| find_scene(name).expect("scene");
+        let lit = index(lit_mesh::LitMeshScene::NAME);
+        let mocap = index(mocap::MocapScene::NAME);
+        let gltf = index(gltf_viewer::GltfViewerScene::NAME);
+        assert_eq!(crate::scene_for_file(0, "bunny.OBJ"), Some(lit));
+        assert_eq!(crate::scene_for_file(0, "walk.bvh"), Some(mocap));
+        assert_eq!(crate::scene_for_file(0, "fox.glb"), Some(gltf));
+        // From any scene: glTF goes to the viewer, which also shows static glTF meshes.
+        assert_eq!(crate::scene_for_file(lit, "fox.glb"), Some(gltf));
+        assert_eq!(crate::scene_for_file(mocap, "bunny.off"), Some(lit));
+        assert_eq!(crate::scene_for_file(0, "notes.txt"), None);
+        assert_eq!(extension_of("a.b.Mesh"), "mesh");
+        assert_eq!(extension_of("noext"), "");
+    }
+}
