@@ -212,6 +212,7 @@ impl SinewApp {
         {
             scene.attach_gpu(compute);
         }
+        #[cfg_attr(target_arch = "wasm32", allow(unused_mut))]
         let mut app = SinewApp {
             scene_index,
             scene,
