@@ -614,6 +614,26 @@ mod tests {
     }
 
     #[test]
+    fn dragging_the_full_sheet_uses_the_prefactored_affine_drag() {
+        let mut scene = LaplacianArapScene::new();
+        assert!(scene.error.is_none(), "{:?}", scene.error);
+        let start = scene.patch_centroid(1);
+        scene.begin_drag(1);
+        assert!(
+            scene.drag.as_ref().is_some_and(|d| d.affine.is_some()),
+            "a Laplacian drag must use the affine precomputation"
+        );
+        scene.move_patch(1, start + DVec3::new(0.0, 0.3, 0.0));
+        scene.move_patch(1, start + DVec3::new(0.0, 0.35, 0.0));
+        eprintln!(
+            "{} vertices: factorization {:.1} ms, drag frame {:.3} ms",
+            scene.mesh().vertex_count(),
+            scene.factor_seconds * 1e3,
+            scene.update_seconds * 1e3
+        );
+    }
+
+    #[test]
     fn arap_reaches_the_targets_and_lowers_its_energy() {
         let mut scene = LaplacianArapScene::with_cells(16);
         scene.set_method(EditMethod::Arap);
