@@ -1,11 +1,25 @@
 //! Scenes: what the viewport shows and the side panel controls. One file a scene; each
 //! registers itself in [`SCENES`].
 
+pub mod blendshapes;
+pub mod cage;
 pub mod default_mesh;
+pub mod fem_beam;
+pub mod geodesic;
+pub mod gltf_viewer;
+pub mod ik;
+pub mod keyframes;
+pub mod laplacian_arap;
 pub mod lit_mesh;
+pub mod mass_spring;
+pub mod mocap;
+pub mod skinning;
+pub mod walk;
 
-use glam::Mat4;
+use glam::{Mat4, Vec3};
 use sinew_geometry::TriMesh;
+
+pub use crate::render::overlay::{Overlay, ScalarField};
 
 /// A scene the app can show: a mesh to draw, its own controls, and a time step.
 pub trait Scene {
@@ -30,6 +44,78 @@ pub trait Scene {
     fn model_matrix(&self) -> Mat4 {
         Mat4::IDENTITY
     }
+
+    /// Adds the scene's lines and points (world space) to `overlay`, each frame.
+    fn overlay(&self, _overlay: &mut Overlay) {}
+
+    /// A per-vertex scalar field to colour the mesh with (one value per vertex of
+    /// [`Scene::mesh`]); re-read when [`Scene::mesh_revision`] changes.
+    fn scalar_field(&self) -> Option<&ScalarField> {
+        None
+    }
+
+    /// World-space positions of the points the user can drag (handles, IK targets,
+    /// cage vertices); indices into this list are handle numbers.
+    fn handles(&self, _out: &mut Vec<Vec3>) {}
+
+    /// The user grabbed handle `handle` (precompute what the drag needs here).
+    fn begin_drag(&mut self, _handle: usize) {}
+
+    /// The grabbed handle follows the cursor to `world` (a point on the camera-facing
+    /// plane through the handle).
+    fn drag_to(&mut self, _handle: usize, _world: Vec3) {}
+
+    /// The user let go of the handle.
+    fn end_drag(&mut self) {}
+
+    /// Whether a click on the mesh picks a vertex ([`Scene::click_vertex`]).
+    fn wants_vertex_clicks(&self) -> bool {
+        false
+    }
+
+    /// The user clicked mesh vertex `vertex` (nearest projected vertex to the cursor).
+    fn click_vertex(&mut self, _vertex: usize) {}
+
+    /// Length of the scene's clip in seconds, when it plays a clip the timeline scrubs.
+    fn duration(&self) -> Option<f32> {
+        None
+    }
+
+    /// Shows the clip at `time` seconds (in `[0, duration]`).
+    fn seek(&mut self, _time: f32) {}
+
+    /// File extensions (lower case, no dot) this scene opens.
+    fn extensions(&self) -> &'static [&'static str] {
+        &[]
+    }
+
+    /// Opens a file's bytes (`name` carries the extension). Returns what was loaded, or
+    /// an error message to show; the scene keeps its previous state on error.
+    fn open_file(&mut self, name: &str, _bytes: &[u8]) -> Result<String, String> {
+        Err(format!("{} cannot open {name}", self.name()))
+    }
+
+    /// The sphere the camera frames (world space centre and radius); `None` frames the
+    /// mesh.
+    fn focus(&self) -> Option<(Vec3, f32)> {
+        None
+    }
+
+    /// Hands the scene the app's own wgpu device for compute kernels (called once after
+    /// creation, only when the device has compute shaders).
+    fn attach_gpu(&mut self, _gpu: &sinew_solver::gpu::GpuContext) {}
+
+    /// Whether the app draws the ground grid under this scene.
+    fn show_ground(&self) -> bool {
+        true
+    }
+}
+
+/// The lower-case extension of a file name (`"Arm.GLB"` gives `"glb"`).
+pub fn extension_of(name: &str) -> String {
+    name.rsplit_once('.')
+        .map(|(_, ext)| ext.to_ascii_lowercase())
+        .unwrap_or_default()
 }
 
 /// A scene's name and how to make one.
@@ -38,17 +124,141 @@ pub struct SceneEntry {
     pub name: &'static str,
     /// Builds the scene in its initial state.
     pub create: fn() -> Box<dyn Scene>,
+    /// File extensions the scene opens (equal to [`Scene::extensions`]).
+    pub extensions: &'static [&'static str],
 }
 
 /// Every scene, in the order of the scene list. The first is the default.
-pub const SCENES: &[SceneEntry] = &[SceneEntry {
-    name: lit_mesh::LitMeshScene::NAME,
-    create: || Box::new(lit_mesh::LitMeshScene::new()),
-}];
+pub const SCENES: &[SceneEntry] = &[
+    SceneEntry {
+        name: lit_mesh::LitMeshScene::NAME,
+        create: || Box::new(lit_mesh::LitMeshScene::new()),
+        extensions: lit_mesh::MESH_EXTENSIONS,
+    },
+    SceneEntry {
+        name: laplacian_arap::LaplacianArapScene::NAME,
+        create: || Box::new(laplacian_arap::LaplacianArapScene::new()),
+        extensions: &[],
+    },
+    SceneEntry {
+        name: cage::CageScene::NAME,
+        create: || Box::new(cage::CageScene::new()),
+        extensions: &[],
+    },
+    SceneEntry {
+        name: geodesic::GeodesicScene::NAME,
+        create: || Box::new(geodesic::GeodesicScene::new()),
+        extensions: &[],
+    },
+    SceneEntry {
+        name: blendshapes::BlendshapeScene::NAME,
+        create: || Box::new(blendshapes::BlendshapeScene::new()),
+        extensions: &[],
+    },
+    SceneEntry {
+        name: skinning::SkinningScene::NAME,
+        create: || Box::new(skinning::SkinningScene::new()),
+        extensions: &[],
+    },
+    SceneEntry {
+        name: walk::WalkScene::NAME,
+        create: || Box::new(walk::WalkScene::new()),
+        extensions: &[],
+    },
+    SceneEntry {
+        name: keyframes::KeyframeScene::NAME,
+        create: || Box::new(keyframes::KeyframeScene::new()),
+        extensions: &[],
+    },
+    SceneEntry {
+        name: mocap::MocapScene::NAME,
+        create: || Box::new(mocap::MocapScene::new()),
+        extensions: &["bvh"],
+    },
+    SceneEntry {
+        name: gltf_viewer::GltfViewerScene::NAME,
+        create: || Box::new(gltf_viewer::GltfViewerScene::new()),
+        extensions: &["gltf", "glb"],
+    },
+    SceneEntry {
+        name: mass_spring::MassSpringScene::NAME,
+        create: || Box::new(mass_spring::MassSpringScene::new()),
+        extensions: &[],
+    },
+    SceneEntry {
+        name: fem_beam::FemBeamScene::NAME,
+        create: || Box::new(fem_beam::FemBeamScene::new()),
+        extensions: &[],
+    },
+    SceneEntry {
+        name: ik::IkScene::NAME,
+        create: || Box::new(ik::IkScene::new()),
+        extensions: &[],
+    },
+];
 
 /// The index in [`SCENES`] of the scene called `name` (ignoring ASCII case).
 pub fn find_scene(name: &str) -> Option<usize> {
     SCENES
         .iter()
         .position(|entry| entry.name.eq_ignore_ascii_case(name.trim()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_entry_builds_its_scene_with_a_unique_name_and_matching_extensions() {
+        let mut names = std::collections::HashSet::new();
+        for entry in SCENES {
+            let scene = (entry.create)();
+            assert_eq!(scene.name(), entry.name);
+            assert_eq!(scene.extensions(), entry.extensions, "{}", entry.name);
+            assert!(
+                names.insert(entry.name),
+                "duplicate scene name {}",
+                entry.name
+            );
+            assert_eq!(
+                find_scene(&entry.name.to_uppercase()),
+                names.len().checked_sub(1)
+            );
+            // Every scene starts from an embedded default: something to draw.
+            let mut handles = Vec::new();
+            scene.handles(&mut handles);
+            let mut overlay = Overlay::default();
+            scene.overlay(&mut overlay);
+            assert!(
+                scene.mesh().triangle_count() > 0 || !overlay.lines_on_top.is_empty(),
+                "{} draws nothing",
+                entry.name
+            );
+            if let Some(field) = scene.scalar_field() {
+                assert_eq!(
+                    field.values.len(),
+                    scene.mesh().vertex_count(),
+                    "{}",
+                    entry.name
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn files_go_to_the_scene_that_opens_them() {
+        let index = |name: &str| find_scene(name).expect("scene");
+        let lit = index(lit_mesh::LitMeshScene::NAME);
+        let mocap = index(mocap::MocapScene::NAME);
+        let gltf = index(gltf_viewer::GltfViewerScene::NAME);
+        assert_eq!(crate::scene_for_file(0, "bunny.OBJ"), Some(lit));
+        assert_eq!(crate::scene_for_file(0, "walk.bvh"), Some(mocap));
+        assert_eq!(crate::scene_for_file(0, "fox.glb"), Some(gltf));
+        // From any scene: glTF goes to the viewer, which also shows static glTF meshes.
+        assert_eq!(crate::scene_for_file(lit, "fox.glb"), Some(gltf));
+        assert_eq!(crate::scene_for_file(mocap, "bunny.off"), Some(lit));
+        assert_eq!(crate::scene_for_file(0, "notes.txt"), None);
+        assert_eq!(extension_of("a.b.Mesh"), "mesh");
+        assert_eq!(extension_of("noext"), "");
+    }
 }
