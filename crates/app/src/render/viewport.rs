@@ -10,7 +10,7 @@ use super::mesh_buffers::{GpuMesh, MeshVertex};
 use super::overlay::{OverlayVertex, vertex_color_buffer_layout};
 
 /// The WGSL of the overlays (lines, point sprites, colour-mapped surfaces).
-pub const OVERLAY_WGSL: &str = include_str!("overlay.wgsl");
+pub const OVERLAY_WGSL: &str = include_str!("../../../../shaders/overlay.wgsl");
 
 /// A vertex buffer that grows (doubling) when the data outgrow it and is otherwise
 /// rewritten in place, so steady per-frame overlays do not reallocate.
