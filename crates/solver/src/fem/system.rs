@@ -13,9 +13,11 @@
 //!
 //! The Hessian's sparsity pattern (CSR, both triangles, 3x3 blocks per pair of nodes that
 //! share a tet) is built once, with a scatter map per element (for each of its 16 node
-//! pairs the slot of the neighbour in the row node's list), so assembly adds each
-//! element's 12x12 block at precomputed places. Element blocks are computed in parallel
-//! (rayon) into a flat buffer and scattered sequentially, which is race-free. Fixed
+//! pairs the slot of the neighbour in the row node's list), inverted into a gather: for
+//! each CSR value, the list of element-Hessian entries that add up to it. Element blocks
+//! are computed in parallel (rayon) into a flat buffer, then every value sums its list,
+//! also in parallel, which is race-free and deterministic (the same sums, in the same
+//! order, as a sequential scatter). The gradient is gathered the same way. Fixed
 //! (Dirichlet) nodes keep their rows and columns in the pattern; [`FemSystem::hessian`]
 //! replaces them by identity rows and columns, so the matrix stays positive definite and
 //! the symbolic Cholesky analysis of the pattern is reused by every Newton step.
@@ -105,9 +107,16 @@ pub struct FemSystem {
     fixed: Vec<Fixed>,
     is_fixed: Vec<bool>,
     hessian: CsrMatrix<f64>,
-    /// Per element, for node pair `(i, j)` at `4 i + j`: the slot of node `j` in node `i`'s
-    /// neighbour list (its 3x3 block starts at column offset `3 slot` in `i`'s rows).
-    block_slot: Vec<[u32; 16]>,
+    /// The scatter map inverted into a gather (a CSR of contributions): the Hessian value
+    /// `k` is the sum of the flat element-Hessian entries
+    /// `hessian_sources[hessian_source_offsets[k]..hessian_source_offsets[k + 1]]`
+    /// (index `144 e + 12 r + c` for entry `(r, c)` of element `e`), in element order.
+    hessian_source_offsets: Vec<usize>,
+    hessian_sources: Vec<u32>,
+    /// The same for the gradient: node `v` sums the element-gradient entries
+    /// `4 e + i` listed in `gradient_sources[gradient_source_offsets[v]..]`.
+    gradient_source_offsets: Vec<usize>,
+    gradient_sources: Vec<u32>,
     /// Value index of each diagonal entry, per degree of freedom.
     diagonal: Vec<usize>,
     /// Value indices of off-diagonal entries in a fixed row or a fixed column.
@@ -226,24 +235,81 @@ impl FemSystem {
                 }
             }
         }
-        let block_slot = elements
-            .tets()
-            .iter()
-            .map(|tet| {
-                let mut slots = [0u32; 16];
-                for i in 0..4 {
-                    let list = &neighbours[tet[i] as usize];
+        let m = elements.len();
+        if m.checked_mul(144).is_none_or(|c| c > u32::MAX as usize) {
+            return Err(Error::invalid_parameter(
+                "mesh",
+                format!("{m} tetrahedra: too many for the 32-bit assembly map"),
+            ));
+        }
+        // Scatter map (per element and node pair, the slot of node j in node i's list),
+        // then inverted by a counting sort into the gather lists.
+        let mut block_slot = Vec::with_capacity(m);
+        for tet in elements.tets() {
+            let mut slots = [0u32; 16];
+            for i in 0..4 {
+                let list = &neighbours[tet[i] as usize];
+                for j in 0..4 {
+                    // Present by construction.
+                    slots[4 * i + j] = list.binary_search(&tet[j]).unwrap_or(0) as u32;
+                }
+            }
+            block_slot.push(slots);
+        }
+        let value_index = |tet: &[u32; 4], slots: &[u32; 16], i: usize, a: usize, j: usize| {
+            offsets[3 * tet[i] as usize + a] + 3 * slots[4 * i + j] as usize
+        };
+        let mut hessian_source_offsets = vec![0usize; nnz + 1];
+        for (tet, slots) in elements.tets().iter().zip(&block_slot) {
+            for i in 0..4 {
+                for a in 0..3 {
                     for j in 0..4 {
-                        // Present by construction.
-                        slots[4 * i + j] = list.binary_search(&tet[j]).unwrap_or(0) as u32;
+                        let base = value_index(tet, slots, i, a, j);
+                        for b in 0..3 {
+                            hessian_source_offsets[base + b + 1] += 1;
+                        }
                     }
                 }
-                slots
-            })
-            .collect();
+            }
+        }
+        for k in 0..nnz {
+            hessian_source_offsets[k + 1] += hessian_source_offsets[k];
+        }
+        let mut cursor = hessian_source_offsets.clone();
+        let mut hessian_sources = vec![0u32; 144 * m];
+        for (e, (tet, slots)) in elements.tets().iter().zip(&block_slot).enumerate() {
+            for i in 0..4 {
+                for a in 0..3 {
+                    for j in 0..4 {
+                        let base = value_index(tet, slots, i, a, j);
+                        for b in 0..3 {
+                            let local = 144 * e + (3 * i + a) * 12 + 3 * j + b;
+                            hessian_sources[cursor[base + b]] = local as u32;
+                            cursor[base + b] += 1;
+                        }
+                    }
+                }
+            }
+        }
+        let mut gradient_source_offsets = vec![0usize; n + 1];
+        for tet in elements.tets() {
+            for &v in tet {
+                gradient_source_offsets[v as usize + 1] += 1;
+            }
+        }
+        for v in 0..n {
+            gradient_source_offsets[v + 1] += gradient_source_offsets[v];
+        }
+        let mut cursor = gradient_source_offsets.clone();
+        let mut gradient_sources = vec![0u32; 4 * m];
+        for (e, tet) in elements.tets().iter().enumerate() {
+            for (i, &v) in tet.iter().enumerate() {
+                gradient_sources[cursor[v as usize]] = (4 * e + i) as u32;
+                cursor[v as usize] += 1;
+            }
+        }
         let hessian = CsrMatrix::try_from_csr_data(3 * n, 3 * n, offsets, columns, vec![0.0; nnz])
             .map_err(|e| Error::LinearAlgebra(format!("Hessian pattern: {e}")))?;
-        let m = elements.len();
         let external = mass.iter().map(|&m| m * params.gravity).collect();
         Ok(FemSystem {
             elements,
@@ -257,7 +323,10 @@ impl FemSystem {
             fixed: fixed.to_vec(),
             is_fixed,
             hessian,
-            block_slot,
+            hessian_source_offsets,
+            hessian_sources,
+            gradient_source_offsets,
+            gradient_sources,
             diagonal,
             constrained_entries,
             element_energy: vec![0.0; m],
@@ -480,14 +549,20 @@ impl FemSystem {
                 Ok::<(), Error>(())
             })?;
         let mut energy: f64 = self.element_energy.iter().sum();
-        for v in 0..gradient.len() {
-            gradient[v] = -self.external[v];
-        }
-        for (e, tet) in self.elements.tets().iter().enumerate() {
-            for i in 0..4 {
-                gradient[tet[i] as usize] += self.element_gradient[e][i];
-            }
-        }
+        let element_gradient = self.element_gradient.as_flattened();
+        let (offsets, sources) = (&self.gradient_source_offsets, &self.gradient_sources);
+        let external = &self.external;
+        gradient
+            .par_iter_mut()
+            .with_min_len(256)
+            .enumerate()
+            .for_each(|(v, out)| {
+                let mut sum = -external[v];
+                for &s in &sources[offsets[v]..offsets[v + 1]] {
+                    sum += element_gradient[s as usize];
+                }
+                *out = sum;
+            });
         energy += self.external_energy(x);
         if let Some(g) = self.ground {
             for (v, p) in x.iter().enumerate() {
@@ -535,25 +610,22 @@ impl FemSystem {
                 element_stiffness(&k, el.gradients(e), el.volumes()[e], block);
                 Ok::<(), Error>(())
             })?;
-        let (offsets, _columns, values) = self.hessian.csr_data_mut();
-        values.fill(0.0);
-        for (e, tet) in self.elements.tets().iter().enumerate() {
-            let block = &self.element_hessian[e];
-            let slots = &self.block_slot[e];
-            for i in 0..4 {
-                let v = tet[i] as usize;
-                for a in 0..3 {
-                    let row_start = offsets[3 * v + a];
-                    let local_row = &block[(3 * i + a) * 12..(3 * i + a) * 12 + 12];
-                    for j in 0..4 {
-                        let base = row_start + 3 * slots[4 * i + j] as usize;
-                        values[base] += local_row[3 * j];
-                        values[base + 1] += local_row[3 * j + 1];
-                        values[base + 2] += local_row[3 * j + 2];
-                    }
+        // Gather (parallel, deterministic: each value sums its contributions in element
+        // order, the order of a sequential scatter).
+        let blocks = self.element_hessian.as_flattened();
+        let (offsets, sources) = (&self.hessian_source_offsets, &self.hessian_sources);
+        let values = self.hessian.values_mut();
+        values
+            .par_iter_mut()
+            .with_min_len(4096)
+            .enumerate()
+            .for_each(|(k, out)| {
+                let mut sum = 0.0;
+                for &s in &sources[offsets[k]..offsets[k + 1]] {
+                    sum += blocks[s as usize];
                 }
-            }
-        }
+                *out = sum;
+            });
         if let Some(g) = self.ground {
             for (v, p) in x.iter().enumerate() {
                 if g.height - p.y > 0.0 {
@@ -629,31 +701,64 @@ impl FemSystem {
 }
 
 /// The element stiffness `W B^T K B` (12x12, row-major into `out`) from the 9x9 tangent
-/// `k` over column-major `vec(F)` and the shape-function gradients `g`: entry
-/// `(3 i + a, 3 j + a')` is `W sum_{b,b'} g_i[b] K[3b + a][3b' + a'] g_j[b']`.
+/// `k` over column-major `vec(F)` and the shape-function gradients `g`.
+///
+/// With `F = sum_i x_i g_i^T`, `dF/dx_i[a] = e_a g_i^T`, so `B` is never formed: block
+/// `(i, j)` of the stiffness is the contraction
+/// `H[3 i + a][3 j + a'] = W sum_{b,b'} g_i[b] K[3b + a][3b' + a'] g_j[b']`
+/// (Sifakis and Barbič 2012, §4). It is computed in two steps,
+/// `t_i[a][c] = sum_b g_i[b] K[3b + a][c]` (a 3x9 matrix per node; `t_0 = -(t_1 + t_2 +
+/// t_3)` because `g_0 = -(g_1 + g_2 + g_3)`) and `H_ij[a][a'] = W sum_b' t_i[a][3b' + a']
+/// g_j[b']`, for the ten blocks `i <= j` only: `H` is symmetric when `K` is, and the
+/// blocks `j < i` are written as transposes.
 pub fn element_stiffness(k: &super::energy::Mat9, g: &[DVec3; 4], w: f64, out: &mut [f64; 144]) {
-    // T[(i, a)][c] = sum_b g_i[b] K[3b + a][c], a 12x9 matrix.
-    let mut t = [[0.0f64; 9]; 12];
+    // nalgebra stores column-major: K[(r, c)] = ks[9 c + r].
+    let ks = k.as_slice();
+    let mut t = [[0.0f64; 27]; 4];
+    for i in 1..4 {
+        let gi = g[i];
+        let ti = &mut t[i];
+        for c in 0..9 {
+            let kc = &ks[9 * c..9 * c + 9];
+            for a in 0..3 {
+                ti[9 * a + c] = gi.x * kc[a] + gi.y * kc[3 + a] + gi.z * kc[6 + a];
+            }
+        }
+    }
+    for q in 0..27 {
+        t[0][q] = -(t[1][q] + t[2][q] + t[3][q]);
+    }
+    for i in 0..4 {
+        let ti = &t[i];
+        for j in i..4 {
+            let gj = g[j] * w;
+            for a in 0..3 {
+                let row = &ti[9 * a..9 * a + 9];
+                for a2 in 0..3 {
+                    let s = row[a2] * gj.x + row[3 + a2] * gj.y + row[6 + a2] * gj.z;
+                    out[(3 * i + a) * 12 + 3 * j + a2] = s;
+                    out[(3 * j + a2) * 12 + 3 * i + a] = s;
+                }
+            }
+        }
+    }
+}
+
+/// The dense reference for [`element_stiffness`]: `W B^T K B` with the 9x12 matrix
+/// `B = dvec(F)/dx` written out (`B[3b + a][3i + a] = g_i[b]`). For tests.
+#[cfg(test)]
+pub(crate) fn element_stiffness_dense(
+    k: &super::energy::Mat9,
+    g: &[DVec3; 4],
+    w: f64,
+) -> nalgebra::SMatrix<f64, 12, 12> {
+    let mut b = nalgebra::SMatrix::<f64, 9, 12>::zeros();
     for i in 0..4 {
         for a in 0..3 {
-            let row = &mut t[3 * i + a];
-            for b in 0..3 {
-                let gb = g[i][b];
-                for c in 0..9 {
-                    row[c] += gb * k[(3 * b + a, c)];
-                }
+            for bb in 0..3 {
+                b[(3 * bb + a, 3 * i + a)] = g[i][bb];
             }
         }
     }
-    for r in 0..12 {
-        for j in 0..4 {
-            for a2 in 0..3 {
-                let mut s = 0.0;
-                for b2 in 0..3 {
-                    s += t[r][3 * b2 + a2] * g[j][b2];
-                }
-                out[r * 12 + 3 * j + a2] = w * s;
-            }
-        }
-    }
+    b.transpose() * k * b * w
 }

@@ -467,3 +467,51 @@ fn isotropic_projection_equals_the_full_clamp() {
         }
     }
 }
+
+/// The structured element stiffness (ten 3x3 blocks from 3x9 contractions) equals the
+/// dense `W B^T K B` with `B = dvec(F)/dx` written out, for the tangents of every
+/// material on a perturbed box and for random symmetric `K`.
+#[test]
+fn element_stiffness_matches_the_dense_product() {
+    let mut rng = Rng(33);
+    let (mesh, x) = perturbed_box(4);
+    let el = super::element::TetElements::new(&mesh).unwrap();
+    for m in all_materials() {
+        for e in 0..el.len() {
+            let f = el.deformation_gradient(e, &x);
+            let k = m.dpdf(f).unwrap();
+            let mut fast = [0.0; 144];
+            super::system::element_stiffness(&k, el.gradients(e), el.volumes()[e], &mut fast);
+            let dense =
+                super::system::element_stiffness_dense(&k, el.gradients(e), el.volumes()[e]);
+            let scale = dense.norm();
+            for r in 0..12 {
+                for c in 0..12 {
+                    let err = (fast[12 * r + c] - dense[(r, c)]).abs();
+                    assert!(
+                        err <= 1e-12 * scale,
+                        "{:?} element {e} ({r}, {c}): {err:.1e}",
+                        m.model()
+                    );
+                }
+            }
+        }
+    }
+    // A random symmetric K at random gradients (the rest data of a random tet).
+    for _ in 0..5 {
+        let a = Mat9::from_fn(|_, _| rng.next());
+        let k = a + a.transpose();
+        let g1 = DVec3::new(rng.next(), rng.next(), rng.next());
+        let g2 = DVec3::new(rng.next(), rng.next(), rng.next());
+        let g3 = DVec3::new(rng.next(), rng.next(), rng.next());
+        let g = [-(g1 + g2 + g3), g1, g2, g3];
+        let mut fast = [0.0; 144];
+        super::system::element_stiffness(&k, &g, 0.7, &mut fast);
+        let dense = super::system::element_stiffness_dense(&k, &g, 0.7);
+        for r in 0..12 {
+            for c in 0..12 {
+                assert!((fast[12 * r + c] - dense[(r, c)]).abs() <= 1e-12 * dense.norm());
+            }
+        }
+    }
+}
