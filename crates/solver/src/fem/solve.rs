@@ -124,23 +124,27 @@ fn line_search(
         for ((t, p), d) in trial.iter_mut().zip(x).zip(direction) {
             *t = *p + a * *d;
         }
-        // Energy first (cheap) so that infinite trials cost no gradient.
-        let e = system.objective(trial, inertia)?;
-        if e.is_finite() && e <= energy + 1e-12 * energy.abs() {
-            match system.gradient(trial, inertia, trial_gradient) {
-                Ok(e) => {
-                    system.zero_fixed(trial_gradient);
-                    if e <= energy + armijo * a * slope {
-                        return Ok(Some(e));
-                    }
-                    let trial_slope = dot(trial_gradient, direction);
-                    if (0.9 * slope..=(2.0 * 0.1 - 1.0) * slope).contains(&trial_slope) {
-                        return Ok(Some(e));
-                    }
+        // Energy and gradient in one pass over the elements: most trials (the unit step
+        // of L-BFGS and of Newton near convergence) are accepted and need the gradient
+        // anyway, so a separate energy-only evaluation first would cost a pass per
+        // iteration to save one on the rarer rejected trials.
+        match system.gradient(trial, inertia, trial_gradient) {
+            Ok(e) => {
+                if !(e.is_finite() && e <= energy + 1e-12 * energy.abs()) {
+                    a *= 0.5;
+                    continue;
                 }
-                Err(Error::InvertedElement { .. }) => {}
-                Err(other) => return Err(other),
+                system.zero_fixed(trial_gradient);
+                if e <= energy + armijo * a * slope {
+                    return Ok(Some(e));
+                }
+                let trial_slope = dot(trial_gradient, direction);
+                if (0.9 * slope..=(2.0 * 0.1 - 1.0) * slope).contains(&trial_slope) {
+                    return Ok(Some(e));
+                }
             }
+            Err(Error::InvertedElement { .. }) => {}
+            Err(other) => return Err(other),
         }
         a *= 0.5;
     }
