@@ -110,7 +110,8 @@ pub struct FemSystem {
     /// The scatter map inverted into a gather (a CSR of contributions): the Hessian value
     /// `k` is the sum of the flat element-Hessian entries
     /// `hessian_sources[hessian_source_offsets[k]..hessian_source_offsets[k + 1]]`
-    /// (index `144 e + 12 r + c` for entry `(r, c)` of element `e`), in element order.
+    /// (index `90 e + 9 p + 3 a + b` for entry `(a, b)` of the upper block number `p` of
+    /// element `e`, see [`element_stiffness_upper`]), in element order.
     hessian_source_offsets: Vec<usize>,
     hessian_sources: Vec<u32>,
     /// The same for the gradient: node `v` sums the element-gradient entries
@@ -123,7 +124,8 @@ pub struct FemSystem {
     constrained_entries: Vec<usize>,
     element_energy: Vec<f64>,
     element_gradient: Vec<[DVec3; 4]>,
-    element_hessian: Vec<[f64; 144]>,
+    /// The ten upper 3x3 blocks of every element Hessian.
+    element_hessian: Vec<[f64; UPPER_LEN]>,
 }
 
 fn fixed_error(message: String) -> Error {
@@ -236,7 +238,9 @@ impl FemSystem {
             }
         }
         let m = elements.len();
-        if m.checked_mul(144).is_none_or(|c| c > u32::MAX as usize) {
+        if m.checked_mul(UPPER_LEN)
+            .is_none_or(|c| c > u32::MAX as usize)
+        {
             return Err(Error::invalid_parameter(
                 "mesh",
                 format!("{m} tetrahedra: too many for the 32-bit assembly map"),
@@ -283,7 +287,13 @@ impl FemSystem {
                     for j in 0..4 {
                         let base = value_index(tet, slots, i, a, j);
                         for b in 0..3 {
-                            let local = 144 * e + (3 * i + a) * 12 + 3 * j + b;
+                            // Entry (3i + a, 3j + b) lives in the upper block (i, j)
+                            // at (a, b), or transposed in the block (j, i) at (b, a).
+                            let local = if i <= j {
+                                UPPER_LEN * e + 9 * upper_block(i, j) + 3 * a + b
+                            } else {
+                                UPPER_LEN * e + 9 * upper_block(j, i) + 3 * b + a
+                            };
                             hessian_sources[cursor[base + b]] = local as u32;
                             cursor[base + b] += 1;
                         }
@@ -331,7 +341,7 @@ impl FemSystem {
             constrained_entries,
             element_energy: vec![0.0; m],
             element_gradient: vec![[DVec3::ZERO; 4]; m],
-            element_hessian: vec![[0.0; 144]; m],
+            element_hessian: vec![[0.0; UPPER_LEN]; m],
         })
     }
 
@@ -607,7 +617,7 @@ impl FemSystem {
                     element: e,
                     det: u.det,
                 })?;
-                element_stiffness(&k, el.gradients(e), el.volumes()[e], block);
+                element_stiffness_upper(&k, el.gradients(e), el.volumes()[e], block);
                 Ok::<(), Error>(())
             })?;
         // Gather (parallel, deterministic: each value sums its contributions in element
@@ -700,8 +710,40 @@ impl FemSystem {
     }
 }
 
+/// Number of stored entries of an element Hessian in [`element_stiffness_upper`]: ten
+/// 3x3 blocks.
+pub const UPPER_LEN: usize = 90;
+
+/// The number `p` of the upper block `(i, j)`, `i <= j < 4`, of an element Hessian:
+/// `(0,0), (0,1), (0,2), (0,3), (1,1), (1,2), (1,3), (2,2), (2,3), (3,3)`.
+#[inline]
+pub const fn upper_block(i: usize, j: usize) -> usize {
+    // Row i starts after the 4 + 3 + ... + (5 - i) blocks of the rows above.
+    i * 4 - i * (i.saturating_sub(1)) / 2 + (j - i)
+}
+
 /// The element stiffness `W B^T K B` (12x12, row-major into `out`) from the 9x9 tangent
-/// `k` over column-major `vec(F)` and the shape-function gradients `g`.
+/// `k` over column-major `vec(F)` and the shape-function gradients `g`: the blocks of
+/// [`element_stiffness_upper`], mirrored.
+pub fn element_stiffness(k: &super::energy::Mat9, g: &[DVec3; 4], w: f64, out: &mut [f64; 144]) {
+    let mut upper = [0.0; UPPER_LEN];
+    element_stiffness_upper(k, g, w, &mut upper);
+    for i in 0..4 {
+        for j in i..4 {
+            let block = &upper[9 * upper_block(i, j)..9 * upper_block(i, j) + 9];
+            for a in 0..3 {
+                for b in 0..3 {
+                    out[(3 * i + a) * 12 + 3 * j + b] = block[3 * a + b];
+                    out[(3 * j + b) * 12 + 3 * i + a] = block[3 * a + b];
+                }
+            }
+        }
+    }
+}
+
+/// The upper 3x3 blocks `(i, j)`, `i <= j`, of the element stiffness `W B^T K B` (block
+/// [`upper_block`]`(i, j)` at `9 p`, row-major), from the symmetric 9x9 tangent `k` over
+/// column-major `vec(F)` and the shape-function gradients `g`.
 ///
 /// With `F = sum_i x_i g_i^T`, `dF/dx_i[a] = e_a g_i^T`, so `B` is never formed: block
 /// `(i, j)` of the stiffness is the contraction
@@ -710,8 +752,13 @@ impl FemSystem {
 /// `t_i[a][c] = sum_b g_i[b] K[3b + a][c]` (a 3x9 matrix per node; `t_0 = -(t_1 + t_2 +
 /// t_3)` because `g_0 = -(g_1 + g_2 + g_3)`) and `H_ij[a][a'] = W sum_b' t_i[a][3b' + a']
 /// g_j[b']`, for the ten blocks `i <= j` only: `H` is symmetric when `K` is, and the
-/// blocks `j < i` are written as transposes.
-pub fn element_stiffness(k: &super::energy::Mat9, g: &[DVec3; 4], w: f64, out: &mut [f64; 144]) {
+/// blocks `j < i` are the transposes.
+pub fn element_stiffness_upper(
+    k: &super::energy::Mat9,
+    g: &[DVec3; 4],
+    w: f64,
+    out: &mut [f64; UPPER_LEN],
+) {
     // nalgebra stores column-major: K[(r, c)] = ks[9 c + r].
     let ks = k.as_slice();
     let mut t = [[0.0f64; 27]; 4];
@@ -728,18 +775,19 @@ pub fn element_stiffness(k: &super::energy::Mat9, g: &[DVec3; 4], w: f64, out: &
     for q in 0..27 {
         t[0][q] = -(t[1][q] + t[2][q] + t[3][q]);
     }
+    let mut p = 0;
     for i in 0..4 {
         let ti = &t[i];
-        for j in i..4 {
-            let gj = g[j] * w;
+        for gj in &g[i..] {
+            let gj = *gj * w;
+            let block = &mut out[9 * p..9 * p + 9];
             for a in 0..3 {
                 let row = &ti[9 * a..9 * a + 9];
                 for a2 in 0..3 {
-                    let s = row[a2] * gj.x + row[3 + a2] * gj.y + row[6 + a2] * gj.z;
-                    out[(3 * i + a) * 12 + 3 * j + a2] = s;
-                    out[(3 * j + a2) * 12 + 3 * i + a] = s;
+                    block[3 * a + a2] = row[a2] * gj.x + row[3 + a2] * gj.y + row[6 + a2] * gj.z;
                 }
             }
+            p += 1;
         }
     }
 }
