@@ -33,10 +33,9 @@
 //! `dP/dF + delta I` with `delta = 1e-9 (|lambda| + mu)`), otherwise its eigenvalues are
 //! clamped at zero (Teran, Sifakis, Irving and Fedkiw 2005; Smith et al. 2018), in the
 //! singular-value frame where the 9x9 splits into a 3x3 and three 2x2 blocks
-//! ([`project_isotropic`]): the eigenvectors are known matrices `U D V^T` (Smith, de Goes
-//! and Kim 2019), with the eigenvalues of the 2x2 blocks in closed form and a 3x3
-//! eigenproblem for the scaling modes, and the clamped tangent is summed from the positive
-//! eigenpairs directly. [`project_psd`] clamps a general 9x9.
+//! ([`project_isotropic`]). The fully analytic eigensystems of Smith, de Goes and Kim
+//! (2019) are not used: the blocks come from the tangent at `diag(sigma)` and are clamped
+//! numerically (closed form for the 2x2 blocks). [`project_psd`] clamps a general 9x9.
 
 use glam::{DMat3, DVec3};
 use nalgebra::{SMatrix, SymmetricEigen};
@@ -88,81 +87,79 @@ fn is_positive_definite_shifted(k: &Mat9, delta: f64) -> bool {
     nalgebra::Cholesky::new(shifted).is_some()
 }
 
+/// Clamps the symmetric 2x2 matrix `[[a, b], [b, c]]` to its positive part.
+fn clamp2(a: f64, b: f64, c: f64) -> (f64, f64, f64) {
+    let m = 0.5 * (a + c);
+    let r = (0.25 * (a - c) * (a - c) + b * b).sqrt();
+    let (hi, lo) = (m + r, m - r);
+    if lo >= 0.0 {
+        return (a, b, c);
+    }
+    if hi <= 0.0 {
+        return (0.0, 0.0, 0.0);
+    }
+    // Keep hi v v^T, v the unit eigenvector of hi (the better conditioned of two forms).
+    let (v0, v1) = if (hi - c).abs() >= (hi - a).abs() {
+        (hi - c, b)
+    } else {
+        (b, hi - a)
+    };
+    let n2 = v0 * v0 + v1 * v1;
+    if n2 == 0.0 {
+        return (a.max(0.0), 0.0, c.max(0.0));
+    }
+    (hi * v0 * v0 / n2, hi * v0 * v1 / n2, hi * v1 * v1 / n2)
+}
+
 /// The PSD projection of an isotropic energy's tangent in its singular-value frame
 /// (Teran, Sifakis, Irving and Fedkiw 2005, "Robust quasistatic finite elements and
-/// flesh simulation"; Smith, de Goes and Kim 2019, "Analytic eigensystems for isotropic
-/// distortion energies"): with the signed SVD `F = U diag(sigma) V^T`,
+/// flesh simulation"): with the signed SVD `F = U diag(sigma) V^T`,
 /// `dP/dF(F) = T K^ T^T` where `T = V (x) U` (the orthogonal map
 /// `vec(dF^) -> vec(U dF^ V^T)`) and `K^ = dP/dF(diag(sigma))` is block diagonal: a 3x3
-/// block on the diagonal entries `(00, 11, 22)` of `dF^` (the three "scaling" modes) and
-/// 2x2 blocks on the pairs `(01, 10)`, `(02, 20)`, `(12, 21)` (for the energies here,
-/// whose 2x2 blocks have equal diagonals, the eigenvectors are the paper's "twist" and
-/// "flip" modes `(E_ab -+ E_ba) / sqrt 2`). So the nine eigenpairs of `dP/dF` are
-/// `(l_k, vec(U D_k V^T))` with `(l_k, D_k)` those of the blocks: a 3x3 symmetric
-/// eigenproblem (`D_k = diag(e_k)`) and three 2x2 ones in closed form (rotation angle
-/// `theta = atan2(2 B, A - C) / 2` of `[[A, B], [B, C]]`, `D = c E_ab + s E_ba` and
-/// `-s E_ab + c E_ba`). The projection keeps the positive ones,
-/// `sum_{l_k > 0} l_k vec(Q_k) vec(Q_k)^T` with `Q_k = U D_k V^T`, which is the eigenvalue
-/// clamp of the full 9x9 at a fraction of its cost: no 9x9 eigensolver and no 9x9 products.
+/// block on the diagonal entries `(00, 11, 22)` of `dF^` and 2x2 blocks on the pairs
+/// `(01, 10)`, `(02, 20)`, `(12, 21)`. Clamping the negative eigenvalues of those blocks
+/// (closed form for the 2x2 ones) and rotating back gives the same matrix as clamping the
+/// full 9x9, for a fraction of the work.
 pub fn project_isotropic<E: Hyperelastic + ?Sized>(
     energy: &E,
     f: DMat3,
 ) -> Result<Mat9, Undefined> {
     let svd = crate::linalg::svd3(f);
     let khat = energy.dpdf(DMat3::from_diagonal(svd.sigma))?;
-    let u = [svd.u.x_axis, svd.u.y_axis, svd.u.z_axis];
-    let v = [svd.v.x_axis, svd.v.y_axis, svd.v.z_axis];
-    // u_a v_b^T, the image of the unit matrix E_ab of the singular-value frame.
-    let outer = |a: usize, b: usize| DMat3::from_cols(u[a] * v[b].x, u[a] * v[b].y, u[a] * v[b].z);
-    let mut upper = [0.0f64; 81];
-    let mut add = |l: f64, q: DMat3| {
-        let qv = q.to_cols_array();
-        for r in 0..9 {
-            let s = l * qv[r];
-            for c in r..9 {
-                upper[9 * r + c] += s * qv[c];
-            }
-        }
-    };
+    let mut reduced = Mat9::zeros();
     // Column-major vec: entry (a, b) is 3 b + a; diagonal entries 0, 4, 8.
     let diag = [0usize, 4, 8];
     let block = nalgebra::Matrix3::from_fn(|i, j| khat[(diag[i], diag[j])]);
     let eig = nalgebra::SymmetricEigen::new(block);
-    for m in 0..3 {
-        let l = eig.eigenvalues[m];
-        if l > 0.0 {
-            let e = eig.eigenvectors.column(m);
-            add(
-                l,
-                outer(0, 0) * e[0] + outer(1, 1) * e[1] + outer(2, 2) * e[2],
-            );
+    let clamped = eig.eigenvectors
+        * nalgebra::Matrix3::from_diagonal(&eig.eigenvalues.map(|l| l.max(0.0)))
+        * eig.eigenvectors.transpose();
+    for i in 0..3 {
+        for j in 0..3 {
+            reduced[(diag[i], diag[j])] = clamped[(i, j)];
         }
     }
-    // (index of E_ab, index of E_ba, a, b) with a < b.
-    for (p, q, a, b) in [(3usize, 1usize, 0usize, 1usize), (6, 2, 0, 2), (7, 5, 1, 2)] {
-        let (ka, kb, kc) = (
+    for (p, q) in [(3usize, 1usize), (6, 2), (7, 5)] {
+        let (a, b, c) = clamp2(
             khat[(p, p)],
             0.5 * (khat[(p, q)] + khat[(q, p)]),
             khat[(q, q)],
         );
-        let theta = 0.5 * (2.0 * kb).atan2(ka - kc);
-        let (s, c) = theta.sin_cos();
-        let l1 = ka * c * c + 2.0 * kb * c * s + kc * s * s;
-        let l2 = ka * s * s - 2.0 * kb * c * s + kc * c * c;
-        if l1 > 0.0 {
-            add(l1, outer(a, b) * c + outer(b, a) * s);
-        }
-        if l2 > 0.0 {
-            add(l2, outer(b, a) * c - outer(a, b) * s);
-        }
+        reduced[(p, p)] = a;
+        reduced[(p, q)] = b;
+        reduced[(q, p)] = b;
+        reduced[(q, q)] = c;
     }
-    Ok(Mat9::from_fn(|r, c| {
-        if r <= c {
-            upper[9 * r + c]
-        } else {
-            upper[9 * c + r]
-        }
-    }))
+    // T[(3b + a, 3d + c)] = V[b][d] U[a][c].
+    let u = svd.u;
+    let v = svd.v;
+    let t = Mat9::from_fn(|r, col| {
+        let (a, b) = (r % 3, r / 3);
+        let (c, d) = (col % 3, col / 3);
+        v.col(d)[b] * u.col(c)[a]
+    });
+    let k = t * reduced * t.transpose();
+    Ok((k + k.transpose()) * 0.5)
 }
 
 /// Makes the symmetric `k` positive semi-definite in place: unchanged when `k + delta I`
