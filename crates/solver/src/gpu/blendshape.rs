@@ -28,11 +28,13 @@
 use glam::{DVec3, Vec3};
 use wgpu::util::DeviceExt;
 
+#[cfg(not(target_arch = "wasm32"))]
+use super::skinning::read_vertices;
 use super::skinning::{
-    SkinnedVertex, checked, compile, interleave, output_buffer, require_compute, storage_buffer,
-    to_u32,
+    SkinnedVertex, checked, compile, interleave, output_buffer, record_vertex_pass,
+    require_compute, storage_buffer, submit, to_u32,
 };
-use super::{GpuContext, workgroup_count};
+use super::GpuContext;
 use crate::error::{Error, Result};
 
 /// The kernel's source.
@@ -326,35 +328,26 @@ impl BlendshapeMeshGpu {
     /// Records the blendshape pass into `encoder` (nothing is submitted). Record a
     /// skinning pass that reads [`BlendshapeMeshGpu::output_buffer`] after it.
     pub fn dispatch(&self, encoder: &mut wgpu::CommandEncoder) {
-        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
-            label: Some("blendshape"),
-            timestamp_writes: None,
-        });
-        pass.set_pipeline(&self.pipeline);
-        pass.set_bind_group(0, &self.bind_group, &[]);
-        pass.dispatch_workgroups(workgroup_count(self.vertex_count, WORKGROUP_SIZE), 1, 1);
+        record_vertex_pass(
+            encoder,
+            "blendshape",
+            &self.pipeline,
+            &self.bind_group,
+            self.vertex_count,
+        );
     }
 
     /// Records and submits the pass on its own (does not wait).
     ///
     /// Errors: [`Error::Gpu`] when wgpu reports a validation error.
     pub fn run(&self, ctx: &GpuContext) -> Result<()> {
-        checked(ctx, "blendshape dispatch", || {
-            let mut encoder = ctx
-                .device
-                .create_command_encoder(&wgpu::CommandEncoderDescriptor {
-                    label: Some("blendshape"),
-                });
-            self.dispatch(&mut encoder);
-            ctx.queue.submit([encoder.finish()]);
-        })
+        submit(ctx, "blendshape", |encoder| self.dispatch(encoder))
     }
 
     /// Copies the output vertices back to the CPU (blocking; native only).
     #[cfg(not(target_arch = "wasm32"))]
     pub fn read_vertices(&self, ctx: &GpuContext) -> Result<Vec<SkinnedVertex>> {
-        let floats = ctx.read_buffer::<f32>(&self.output, 6 * self.vertex_count as usize)?;
-        Ok(bytemuck::cast_slice(&floats).to_vec())
+        read_vertices(ctx, &self.output, self.vertex_count)
     }
 
     /// The output vertex buffer: `vertex_count` [`SkinnedVertex`] values, usage

@@ -165,6 +165,52 @@ impl SkinningMethod {
 // ---------------------------------------------------------------------------------------
 // Helpers shared with the blendshape kernel.
 
+/// Records one compute pass of `pipeline` over `vertex_count` invocations (one per
+/// vertex, [`WORKGROUP_SIZE`] per group) with bind group 0.
+pub(super) fn record_vertex_pass(
+    encoder: &mut wgpu::CommandEncoder,
+    label: &str,
+    pipeline: &wgpu::ComputePipeline,
+    bind_group: &wgpu::BindGroup,
+    vertex_count: u32,
+) {
+    let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+        label: Some(label),
+        timestamp_writes: None,
+    });
+    pass.set_pipeline(pipeline);
+    pass.set_bind_group(0, bind_group, &[]);
+    pass.dispatch_workgroups(workgroup_count(vertex_count, WORKGROUP_SIZE), 1, 1);
+}
+
+/// Records with `record` into a new encoder and submits it (does not wait), inside a
+/// validation error scope ([`Error::Gpu`] on a wgpu validation error).
+pub(super) fn submit(
+    ctx: &GpuContext,
+    label: &str,
+    record: impl FnOnce(&mut wgpu::CommandEncoder),
+) -> Result<()> {
+    checked(ctx, &format!("{label} dispatch"), || {
+        let mut encoder = ctx
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some(label) });
+        record(&mut encoder);
+        ctx.queue.submit([encoder.finish()]);
+    })
+}
+
+/// Copies `vertex_count` [`SkinnedVertex`] values back from `buffer` (blocking; native
+/// only).
+#[cfg(not(target_arch = "wasm32"))]
+pub(super) fn read_vertices(
+    ctx: &GpuContext,
+    buffer: &wgpu::Buffer,
+    vertex_count: u32,
+) -> Result<Vec<SkinnedVertex>> {
+    let floats = ctx.read_buffer::<f32>(buffer, 6 * vertex_count as usize)?;
+    Ok(bytemuck::cast_slice(&floats).to_vec())
+}
+
 /// Runs `f` inside a validation error scope and turns a captured wgpu validation error
 /// into [`Error::Gpu`] (native; on the web the error goes to the device's handler).
 pub(super) fn checked<T>(ctx: &GpuContext, what: &str, f: impl FnOnce() -> T) -> Result<T> {
@@ -679,35 +725,26 @@ impl SkinnedMeshGpu {
     /// Records the skinning pass into `encoder` (nothing is submitted). Bone uploads made
     /// with [`SkinnedMeshGpu::set_bones`] before the encoder is submitted are seen by it.
     pub fn dispatch(&self, encoder: &mut wgpu::CommandEncoder) {
-        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
-            label: Some("skinning"),
-            timestamp_writes: None,
-        });
-        pass.set_pipeline(&self.pipeline);
-        pass.set_bind_group(0, &self.bind_group, &[]);
-        pass.dispatch_workgroups(workgroup_count(self.vertex_count, WORKGROUP_SIZE), 1, 1);
+        record_vertex_pass(
+            encoder,
+            "skinning",
+            &self.pipeline,
+            &self.bind_group,
+            self.vertex_count,
+        );
     }
 
     /// Records and submits the skinning pass on its own (does not wait).
     ///
     /// Errors: [`Error::Gpu`] when wgpu reports a validation error.
     pub fn run(&self, ctx: &GpuContext) -> Result<()> {
-        checked(ctx, "skinning dispatch", || {
-            let mut encoder = ctx
-                .device
-                .create_command_encoder(&wgpu::CommandEncoderDescriptor {
-                    label: Some("skinning"),
-                });
-            self.dispatch(&mut encoder);
-            ctx.queue.submit([encoder.finish()]);
-        })
+        submit(ctx, "skinning", |encoder| self.dispatch(encoder))
     }
 
     /// Copies the output vertices back to the CPU (blocking; native only).
     #[cfg(not(target_arch = "wasm32"))]
     pub fn read_vertices(&self, ctx: &GpuContext) -> Result<Vec<SkinnedVertex>> {
-        let floats = ctx.read_buffer::<f32>(&self.output, 6 * self.vertex_count as usize)?;
-        Ok(bytemuck::cast_slice(&floats).to_vec())
+        read_vertices(ctx, &self.output, self.vertex_count)
     }
 
     /// The output vertex buffer: `vertex_count` [`SkinnedVertex`] values (interleaved
