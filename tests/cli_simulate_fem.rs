@@ -2,30 +2,17 @@
 //! gravity (static and dynamic), a tet file relative to the scene, per-frame outputs and
 //! statistics, and errors that name the scene field.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::path::PathBuf;
 
+#[path = "common/simulate_cli.rs"]
+mod simulate_cli;
+
+use simulate_cli::simulate;
 use sinew::geometry::glam::DVec3;
 use sinew::geometry::{generate, io};
 
-fn sinew() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_sinew"))
-}
-
 fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("sinew-cli-fem-{}-{name}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-fn simulate(scene: &Path, frames: usize, extra: &[&str]) -> Output {
-    sinew()
-        .arg("simulate")
-        .arg(scene)
-        .args(["--frames", &frames.to_string(), "--quiet"])
-        .args(extra)
-        .output()
-        .unwrap()
+    simulate_cli::scratch("cli-fem", name)
 }
 
 fn beam_scene(integrator: &str) -> serde_json::Value {

@@ -2,38 +2,22 @@
 //! scenes, per-frame output, statistics, the blow-up error and bad input.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
+#[path = "common/simulate_cli.rs"]
+mod simulate_cli;
+
+use simulate_cli::simulate;
 use sinew::geometry::glam::DVec3;
 use sinew::geometry::{generate, io};
 
-fn sinew() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_sinew"))
-}
-
 fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!(
-        "sinew-cli-simulate-springs-{}-{name}",
-        std::process::id()
-    ));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+    simulate_cli::scratch("cli-simulate-springs", name)
 }
 
 fn write_scene(dir: &Path, name: &str, scene: &serde_json::Value) -> PathBuf {
     let path = dir.join(format!("{name}.json"));
     std::fs::write(&path, scene.to_string()).unwrap();
     path
-}
-
-fn simulate(scene: &Path, frames: usize, extra: &[&str]) -> Output {
-    sinew()
-        .arg("simulate")
-        .arg(scene)
-        .args(["--frames", &frames.to_string(), "--quiet"])
-        .args(extra)
-        .output()
-        .unwrap()
 }
 
 fn cloth_scene(integrator: &str) -> serde_json::Value {

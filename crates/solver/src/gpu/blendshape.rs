@@ -28,13 +28,13 @@
 use glam::{DVec3, Vec3};
 use wgpu::util::DeviceExt;
 
+use super::GpuContext;
 #[cfg(not(target_arch = "wasm32"))]
 use super::skinning::read_vertices;
 use super::skinning::{
     SkinnedVertex, checked, compile, interleave, output_buffer, record_vertex_pass,
     require_compute, storage_buffer, submit, to_u32,
 };
-use super::GpuContext;
 use crate::error::{Error, Result};
 
 /// The kernel's source.
