@@ -7,7 +7,11 @@
 //! (inputs rounded to f32), the references in f64: the differences are f32 rounding of a
 //! few dozen operations, about 1e-7 relative.
 
+#[path = "../../../tests/common/gpu.rs"]
+mod gpu;
+
 use glam::{DMat3, DQuat, DVec3, Mat4, Quat, Vec3};
+use gpu::{context, wgsl_struct, wgsl_workgroup_size};
 use sinew_solver::Error;
 use sinew_solver::geometry::generate;
 use sinew_solver::gpu::GpuContext;
@@ -23,29 +27,6 @@ use sinew_solver::linalg::rotation::closest_rotation;
 use sinew_solver::rig::{self, BoneTransform, SkinWeights};
 
 const TOLERANCE: f32 = 1e-5;
-
-/// A GPU context, or `None` (with the reason printed) when no adapter exists and
-/// `SINEW_REQUIRE_GPU` is not set; with `SINEW_REQUIRE_GPU=1` a missing adapter fails.
-fn context() -> Option<GpuContext> {
-    match GpuContext::headless() {
-        Ok(ctx) => {
-            eprintln!(
-                "GPU adapter: {} ({:?})",
-                ctx.adapter_info.name, ctx.adapter_info.backend
-            );
-            Some(ctx)
-        }
-        Err(e) if std::env::var("SINEW_REQUIRE_GPU").is_ok_and(|v| v == "1") => {
-            panic!("SINEW_REQUIRE_GPU=1 but no GPU adapter: {e}")
-        }
-        Err(e) => {
-            eprintln!(
-                "skipped: no GPU adapter ({e}); set SINEW_REQUIRE_GPU=1 to make this a failure"
-            );
-            None
-        }
-    }
-}
 
 /// xorshift64*: reproducible pseudo-random numbers without a dependency.
 struct Rng(u64);
@@ -821,39 +802,6 @@ fn bad_input_is_an_error_not_a_panic() {
 
 // ---------------------------------------------------------------------------------------
 // Layouts (naga, no GPU needed).
-
-/// Size and member offsets of struct `name` in `source`, as naga lays it out.
-fn wgsl_struct(source: &str, name: &str) -> (usize, Vec<(String, u32)>) {
-    let module = naga::front::wgsl::parse_str(source).unwrap();
-    let mut layouter = naga::proc::Layouter::default();
-    layouter.update(module.to_ctx()).unwrap();
-    let (handle, ty) = module
-        .types
-        .iter()
-        .find(|(_, t)| t.name.as_deref() == Some(name))
-        .unwrap_or_else(|| panic!("{name} in the WGSL"));
-    let naga::TypeInner::Struct { members, .. } = &ty.inner else {
-        panic!("{name} is not a struct");
-    };
-    let offsets = members
-        .iter()
-        .map(|m| (m.name.clone().unwrap_or_default(), m.offset))
-        .collect();
-    (layouter[handle].size as usize, offsets)
-}
-
-fn wgsl_workgroup_size(source: &str) -> u32 {
-    let module = naga::front::wgsl::parse_str(source).unwrap();
-    module
-        .constants
-        .iter()
-        .find(|(_, c)| c.name.as_deref() == Some("WORKGROUP_SIZE"))
-        .map(|(_, c)| match module.global_expressions[c.init] {
-            naga::Expression::Literal(naga::Literal::U32(v)) => v,
-            ref other => panic!("WORKGROUP_SIZE is {other:?}"),
-        })
-        .expect("WORKGROUP_SIZE in the WGSL")
-}
 
 #[test]
 fn mirrors_match_the_wgsl_layouts() {

@@ -13,9 +13,12 @@
 //!   only where the driver fuses a multiply-add or rounds `sqrt` and division within the
 //!   2.5 ulp WGSL allows, a few 1e-8 per step.
 
+#[path = "../../../tests/common/gpu.rs"]
+mod gpu;
+
 use glam::{DVec3, Vec3};
+use gpu::{context, wgsl_struct, wgsl_workgroup_size};
 use sinew_solver::Error;
-use sinew_solver::gpu::GpuContext;
 use sinew_solver::gpu::springs::{
     self, ColourRange, DistanceConstraint, ExplicitSprings, ExplicitSpringsGpu, Incidence,
     SpringParams, XpbdCloth, XpbdClothGpu, XpbdParams,
@@ -29,29 +32,6 @@ use sinew_solver::sim::{
 const F32_VS_F64: f64 = 1e-4;
 /// GPU against the f32 CPU twin.
 const GPU_VS_TWIN: f32 = 1e-5;
-
-/// A GPU context, or `None` (with the reason printed) when no adapter exists and
-/// `SINEW_REQUIRE_GPU` is not set; with `SINEW_REQUIRE_GPU=1` a missing adapter fails.
-fn context() -> Option<GpuContext> {
-    match GpuContext::headless() {
-        Ok(ctx) => {
-            eprintln!(
-                "GPU adapter: {} ({:?})",
-                ctx.adapter_info.name, ctx.adapter_info.backend
-            );
-            Some(ctx)
-        }
-        Err(e) if std::env::var("SINEW_REQUIRE_GPU").is_ok_and(|v| v == "1") => {
-            panic!("SINEW_REQUIRE_GPU=1 but no GPU adapter: {e}")
-        }
-        Err(e) => {
-            eprintln!(
-                "skipped: no GPU adapter ({e}); set SINEW_REQUIRE_GPU=1 to make this a failure"
-            );
-            None
-        }
-    }
-}
 
 /// A `size` x `size` cloth of 1 m, horizontal (in the xz plane), pinned at its two
 /// top corners, so it falls and swings about them under gravity.
@@ -101,39 +81,6 @@ fn max_motion(start: &[DVec3], end: &[DVec3]) -> f64 {
 
 // ---------------------------------------------------------------------------------------
 // Layouts (naga, no GPU needed).
-
-/// Size and member names/offsets of struct `name` in `source`, as naga lays it out.
-fn wgsl_struct(source: &str, name: &str) -> (usize, Vec<(String, u32)>) {
-    let module = naga::front::wgsl::parse_str(source).unwrap();
-    let mut layouter = naga::proc::Layouter::default();
-    layouter.update(module.to_ctx()).unwrap();
-    let (handle, ty) = module
-        .types
-        .iter()
-        .find(|(_, t)| t.name.as_deref() == Some(name))
-        .unwrap_or_else(|| panic!("{name} in the WGSL"));
-    let naga::TypeInner::Struct { members, .. } = &ty.inner else {
-        panic!("{name} is not a struct");
-    };
-    let offsets = members
-        .iter()
-        .map(|m| (m.name.clone().unwrap_or_default(), m.offset))
-        .collect();
-    (layouter[handle].size as usize, offsets)
-}
-
-fn wgsl_workgroup_size(source: &str) -> u32 {
-    let module = naga::front::wgsl::parse_str(source).unwrap();
-    module
-        .constants
-        .iter()
-        .find(|(_, c)| c.name.as_deref() == Some("WORKGROUP_SIZE"))
-        .map(|(_, c)| match module.global_expressions[c.init] {
-            naga::Expression::Literal(naga::Literal::U32(v)) => v,
-            ref other => panic!("WORKGROUP_SIZE is {other:?}"),
-        })
-        .expect("WORKGROUP_SIZE in the WGSL")
-}
 
 /// Asserts that the WGSL struct's members sit at `expected` (name, Rust offset) and its
 /// size is `size`.

@@ -1,34 +1,14 @@
 //! The transform kernel on a real wgpu adapter (lavapipe in CI) against its CPU twin,
 //! and its uniform mirror against naga's layout of the WGSL.
 
+#[path = "../../../tests/common/gpu.rs"]
+mod gpu;
+
 use glam::{Mat4, Quat, Vec3, Vec4};
-use sinew_solver::gpu::GpuContext;
+use gpu::context;
 use sinew_solver::gpu::transform::{
     SOURCE, TransformParams, TransformPipeline, WORKGROUP_SIZE, transform_points_cpu,
 };
-
-/// A GPU context, or `None` (with the reason printed) when no adapter exists and
-/// `SINEW_REQUIRE_GPU` is not set; with `SINEW_REQUIRE_GPU=1` a missing adapter fails.
-fn context() -> Option<GpuContext> {
-    match GpuContext::headless() {
-        Ok(ctx) => {
-            eprintln!(
-                "GPU adapter: {} ({:?})",
-                ctx.adapter_info.name, ctx.adapter_info.backend
-            );
-            Some(ctx)
-        }
-        Err(e) if std::env::var("SINEW_REQUIRE_GPU").is_ok_and(|v| v == "1") => {
-            panic!("SINEW_REQUIRE_GPU=1 but no GPU adapter: {e}")
-        }
-        Err(e) => {
-            eprintln!(
-                "skipped: no GPU adapter ({e}); set SINEW_REQUIRE_GPU=1 to make this a failure"
-            );
-            None
-        }
-    }
-}
 
 #[test]
 fn gpu_transform_matches_cpu() {
