@@ -86,9 +86,12 @@ fn vs_colored(vertex: ColoredIn) -> ColoredVarying {
 
 @fragment
 fn fs_colored(in: ColoredVarying, @builtin(front_facing) front_facing: bool) -> @location(0) vec4<f32> {
+    // Derivatives are taken in uniform control flow (WGSL requires it; Chromium's
+    // compiler rejects them inside a branch on a varying).
+    let face_normal = cross(dpdx(in.world_position), dpdy(in.world_position));
     var normal = in.world_normal;
     if dot(normal, normal) < 1e-12 {
-        normal = cross(dpdx(in.world_position), dpdy(in.world_position));
+        normal = face_normal;
         if !front_facing {
             normal = -normal;
         }
@@ -105,8 +108,8 @@ fn fs_colored(in: ColoredVarying, @builtin(front_facing) front_facing: bool) -> 
     // Isolines: alpha carries t * bands (negative for none); darken within about a pixel
     // of each whole number.
     let band = in.color.a;
+    let width = max(fwidth(band), 1e-4);
     if band >= 0.0 {
-        let width = max(fwidth(band), 1e-4);
         let distance = abs(band - round(band));
         if distance < width {
             lit = lit * 0.3;

@@ -1,35 +1,60 @@
-// Browser test of the Sinew web app: serves web/ on 127.0.0.1, loads the page in headless
-// Chromium (its --screenshot mode), and checks that the canvas drew: the screenshot is
-// not blank and has coloured (scene) pixels in the viewport area.
+// Browser test of the Sinew web app. Serves web/ on 127.0.0.1, opens the page in headless
+// Chromium (driven by playwright-core; no browser download, Debian's chromium is used), and
+// for each graphics path (WebGPU through Chromium's software adapter, then WebGL2):
 //
-//   scripts/web.sh --no-serve            # build web/pkg first
-//   node web/browser_test.mjs [--webgl]  # WebGPU by default (SwiftShader), or WebGL2
+// - waits for the app to start and checks it runs on the expected backend (compute shaders
+//   on WebGPU, none on WebGL2);
+// - switches to every scene the app lists, waits until it has drawn FRAMES frames, saves a
+//   screenshot and checks that the viewport is not blank (a good share of pixels differ
+//   from the clear colour) and that the scene drew geometry (coloured pixels: the clear
+//   colour, the grid and the UI are grey), the same rule as the native screenshot test;
+// - opens a malformed OBJ through the page's file path and checks that the app reports an
+//   error and keeps drawing.
+//
+//   scripts/web.sh --no-serve                   # build web/pkg first
+//   (cd web && npm ci)                          # playwright-core, once
+//   node web/browser_test.mjs [--webgpu|--webgl2] [--scene NAME]
 //
 // Environment: CHROMIUM (default /usr/bin/chromium), PORT (default 8093),
-// SINEW_SCREENSHOT_DIR (where the PNG goes; default the system temp dir).
-// Uses only Node's standard library (the PNG is decoded here with zlib).
+// SINEW_SCREENSHOT_DIR (where the PNGs go; default a folder in the system temp dir).
 
-import { spawn, spawnSync } from "node:child_process";
 import { createServer } from "node:http";
-import { mkdtempSync, readFileSync, existsSync } from "node:fs";
+import { mkdirSync, readFileSync, writeFileSync, existsSync } from "node:fs";
 import { tmpdir } from "node:os";
 import { join, extname, dirname, normalize } from "node:path";
 import { inflateSync } from "node:zlib";
 import { fileURLToPath } from "node:url";
+import { chromium as playwright } from "playwright-core";
 
 const webDir = dirname(fileURLToPath(import.meta.url));
-const chromium = process.env.CHROMIUM || "/usr/bin/chromium";
+const chromiumPath = process.env.CHROMIUM || "/usr/bin/chromium";
 const port = Number(process.env.PORT || 8093);
-const webgl = process.argv.includes("--webgl");
-const outDir = process.env.SINEW_SCREENSHOT_DIR || tmpdir();
-const shot = join(outDir, webgl ? "sinew-web-webgl2.png" : "sinew-web-webgpu.png");
+const outDir = process.env.SINEW_SCREENSHOT_DIR || join(tmpdir(), "sinew-web-screenshots");
+mkdirSync(outDir, { recursive: true });
+
+/// Frames each scene draws before its screenshot.
+const FRAMES = 4;
+/// Longest wait for the app to start (the wasm compiles on a software CPU), ms.
+const START_TIMEOUT = 180_000;
+/// Longest wait for one scene's frames, ms.
+const SCENE_TIMEOUT = 120_000;
+/// The viewport's clear colour (`ViewSettings::default().background`).
+const BACKGROUND = [38, 42, 52];
+
+const argument = (flag) => {
+  const index = process.argv.indexOf(flag);
+  return index >= 0 ? process.argv[index + 1] : undefined;
+};
+const onlyScene = argument("--scene");
+const modes = process.argv.includes("--webgpu") ? ["webgpu"]
+  : process.argv.includes("--webgl2") ? ["webgl2"] : ["webgpu", "webgl2"];
 
 if (!existsSync(join(webDir, "pkg", "sinew_app.js"))) {
   console.error("browser_test: web/pkg is missing; run scripts/web.sh --no-serve first");
   process.exit(1);
 }
-if (!existsSync(chromium)) {
-  console.error(`browser_test: ${chromium} not found (install Debian's chromium)`);
+if (!existsSync(chromiumPath)) {
+  console.error(`browser_test: ${chromiumPath} not found (install Debian's chromium)`);
   process.exit(1);
 }
 
@@ -46,22 +71,18 @@ const server = createServer((request, response) => {
 });
 await new Promise((resolve) => server.listen(port, "127.0.0.1", resolve));
 
-const flags = [
-  "--headless", "--no-sandbox", "--disable-quic", "--no-first-run",
-  "--disable-background-networking", "--disable-component-update", "--disable-sync",
-  `--user-data-dir=${mkdtempSync(join(tmpdir(), "sinew-chromium-"))}`,
-  "--window-size=1280,800", "--virtual-time-budget=20000", `--screenshot=${shot}`,
-];
-if (!webgl) {
-  flags.push("--enable-unsafe-webgpu", "--enable-features=Vulkan",
-    "--use-angle=swiftshader", "--use-vulkan=swiftshader");
-}
-const child = spawn(chromium, [...flags, `http://127.0.0.1:${port}/`], { stdio: "inherit" });
-const code = await new Promise((resolve) => child.on("exit", resolve));
-server.close();
-if (code !== 0 || !existsSync(shot)) {
-  console.error(`browser_test: chromium exited with ${code} and no screenshot`);
-  process.exit(1);
+/// Chromium's flags for each path. WebGPU needs the unsafe-WebGPU switch and SwiftShader's
+/// Vulkan; without the switch the page gets WebGL2 and egui-wgpu falls back to GL.
+function flags(mode) {
+  const base = [
+    "--no-sandbox", "--disable-quic", "--no-first-run", "--disable-background-networking",
+    "--disable-component-update", "--disable-sync",
+  ];
+  if (mode === "webgpu") {
+    base.push("--enable-unsafe-webgpu", "--enable-features=Vulkan,CDPScreenshotNewSurface",
+      "--use-angle=swiftshader", "--use-vulkan=swiftshader");
+  }
+  return base;
 }
 
 // Minimal PNG decoder: 8-bit RGB or RGBA, non-interlaced (what Chromium writes).
@@ -109,22 +130,145 @@ function decodePng(bytes) {
   return { width, height, channels, pixels };
 }
 
-const image = decodePng(readFileSync(shot));
-const background = [38, 42, 52];
-let differ = 0, colored = 0, total = 0;
-for (let y = 0; y < image.height - 70; y++) {
-  for (let x = Math.floor(image.width * 0.4); x < image.width; x++) {
-    const i = (y * image.width + x) * image.channels;
-    const [r, g, b] = [image.pixels[i], image.pixels[i + 1], image.pixels[i + 2]];
-    total++;
-    if (Math.abs(r - background[0]) + Math.abs(g - background[1]) + Math.abs(b - background[2]) > 24) differ++;
-    if (Math.max(r, g, b) - Math.min(r, g, b) > 45) colored++;
+/// Share of viewport pixels (right of the side panel, above the timeline and status line)
+/// that differ from the clear colour, and share that are clearly coloured.
+function viewportStatistics(image) {
+  let differ = 0, colored = 0, total = 0;
+  for (let y = 0; y < image.height - 70; y++) {
+    for (let x = Math.floor(image.width * 0.4); x < image.width; x++) {
+      const i = (y * image.width + x) * image.channels;
+      const [r, g, b] = [image.pixels[i], image.pixels[i + 1], image.pixels[i + 2]];
+      total++;
+      const distance = Math.abs(r - BACKGROUND[0]) + Math.abs(g - BACKGROUND[1]) +
+        Math.abs(b - BACKGROUND[2]);
+      if (distance > 24) differ++;
+      if (Math.max(r, g, b) - Math.min(r, g, b) > 45) colored++;
+    }
+  }
+  return { drawn: differ / total, colored: colored / total };
+}
+
+const slug = (name) => name.toLowerCase().replace(/[^a-z0-9]/g, "_");
+const failures = [];
+const fail = (message) => {
+  console.error(`browser_test: FAIL ${message}`);
+  failures.push(message);
+};
+
+async function status(page) {
+  const text = await page.evaluate(() => window.sinewApp.status());
+  return text ? JSON.parse(text) : null;
+}
+
+/// Waits until the open scene is `name` and has drawn at least `frames` frames.
+async function waitForFrames(page, name, frames, timeout) {
+  await page.waitForFunction(([scene, count]) => {
+    const text = window.sinewApp && window.sinewApp.status();
+    if (!text) return false;
+    const s = JSON.parse(text);
+    return s.scene === scene && s.scene_frames >= count;
+  }, [name, frames], { timeout, polling: 100 });
+}
+
+async function runMode(mode) {
+  const browser = await playwright.launch({
+    executablePath: chromiumPath,
+    headless: true,
+    args: flags(mode),
+  });
+  try {
+    const page = await browser.newPage({ viewport: { width: 1280, height: 800 } });
+    const consoleErrors = [];
+    page.on("console", (message) => {
+      if (message.type() === "error") consoleErrors.push(message.text());
+    });
+    page.on("pageerror", (error) => consoleErrors.push(String(error)));
+    const started = Date.now();
+    await page.goto(`http://127.0.0.1:${port}/`);
+    await page.waitForFunction(() => window.sinewApp || window.sinewStartError, null,
+      { timeout: START_TIMEOUT, polling: 200 });
+    const startError = await page.evaluate(() => window.sinewStartError || null);
+    if (startError) {
+      fail(`${mode}: the app did not start: ${startError}`);
+      return;
+    }
+    const names = await page.evaluate(() => window.sinewApp.scene_names());
+    const first = await status(page);
+    console.log(`browser_test: ${mode}: started in ${((Date.now() - started) / 1000).toFixed(1)} s ` +
+      `on ${first.backend} (${first.adapter}), compute shaders ${first.compute_available ? "on" : "off"}, ` +
+      `${names.length} scenes`);
+    const backend = (first.backend || "").toLowerCase();
+    if (mode === "webgpu" && !(backend.includes("webgpu") && first.compute_available)) {
+      fail(`webgpu: expected the WebGPU backend with compute, got ${JSON.stringify(first)}`);
+    }
+    if (mode === "webgl2" && !(backend.includes("gl") && !first.compute_available)) {
+      fail(`webgl2: expected the GL backend without compute, got ${JSON.stringify(first)}`);
+    }
+    if (names.length < 8) fail(`${mode}: expected the scene list, got ${JSON.stringify(names)}`);
+
+    for (const name of names.filter((n) => !onlyScene || n === onlyScene)) {
+      const sceneStart = Date.now();
+      await page.evaluate((n) => window.sinewApp.set_scene(n), name);
+      try {
+        await waitForFrames(page, name, FRAMES, SCENE_TIMEOUT);
+      } catch (error) {
+        fail(`${mode}: ${name}: did not draw ${FRAMES} frames: ${error.message.split("\n")[0]}`);
+        continue;
+      }
+      const shot = join(outDir, `${mode}-${slug(name)}.png`);
+      const png = await page.screenshot();
+      writeFileSync(shot, png);
+      const image = decodePng(png);
+      const { drawn, colored } = viewportStatistics(image);
+      const s = await status(page);
+      console.log(`browser_test: ${mode}: ${name}: ${image.width}x${image.height}, ` +
+        `${(100 * drawn).toFixed(1)}% of the viewport drawn, ${(100 * colored).toFixed(2)}% coloured, ` +
+        `frame ${s.frame_ms ? s.frame_ms.toFixed(1) : "-"} ms, ` +
+        `${((Date.now() - sceneStart) / 1000).toFixed(1)} s -> ${shot}`);
+      if (drawn < 0.05 || colored < 0.002) {
+        fail(`${mode}: ${name}: the viewport is blank or the scene drew nothing (${shot})`);
+      }
+      if (await page.evaluate(() => window.sinewApp.has_panicked())) {
+        fail(`${mode}: ${name}: the app panicked: ${consoleErrors.join(" | ")}`);
+        return;
+      }
+    }
+
+    // A malformed file: an error in the UI, and the app keeps drawing (the OBJ goes to
+    // the scene that opens OBJ files, which may be another one).
+    await page.evaluate(() => window.sinewApp.open_file("broken.obj",
+      new TextEncoder().encode("v 0 0 0\nv 1 0 0\nf 1 2 7\nv nan\n")));
+    const opened = await status(page);
+    await waitForFrames(page, opened.scene, opened.scene_frames + FRAMES, SCENE_TIMEOUT)
+      .catch((error) => fail(`${mode}: no frames after a malformed file: ${error.message}`));
+    const after = await status(page);
+    if (!after.file_error) {
+      fail(`${mode}: the malformed OBJ did not report an error: ${JSON.stringify(after)}`);
+    } else {
+      console.log(`browser_test: ${mode}: malformed OBJ -> "${after.file_error}", ` +
+        `still drawing (${after.scene}, ${after.scene_frames} frames)`);
+    }
+    const shot = join(outDir, `${mode}-malformed-file.png`);
+    writeFileSync(shot, await page.screenshot());
+    if (await page.evaluate(() => window.sinewApp.has_panicked())) {
+      fail(`${mode}: the app panicked on the malformed file: ${consoleErrors.join(" | ")}`);
+    }
+  } finally {
+    await browser.close();
   }
 }
-const drawn = differ / total, scene = colored / total;
-console.log(`browser_test: ${image.width}x${image.height}, ${(100 * drawn).toFixed(1)}% of the viewport drawn, ` +
-  `${(100 * scene).toFixed(2)}% coloured -> ${shot}`);
-if (drawn < 0.05 || scene < 0.002) {
-  console.error("browser_test: the canvas is blank or the scene did not draw");
+
+try {
+  for (const mode of modes) {
+    await runMode(mode);
+  }
+} catch (error) {
+  fail(String(error && error.stack || error));
+} finally {
+  server.close();
+}
+if (failures.length > 0) {
+  console.error(`browser_test: ${failures.length} failure(s)`);
   process.exit(1);
 }
+console.log(`browser_test: every scene drew in ${modes.join(" and ")}; screenshots in ${outDir}`);

@@ -151,6 +151,8 @@ pub struct SinewApp {
     color_staging: Vec<[f32; 4]>,
     /// Time the scene's `step` took last frame, seconds (the solver's share of the frame).
     scene_step_seconds: f32,
+    /// Frames drawn since the current scene opened (for [`SinewApp::status`]).
+    scene_frames: u64,
     /// The path typed into the "Open" field (native).
     #[cfg(not(target_arch = "wasm32"))]
     file_path: String,
@@ -180,6 +182,30 @@ pub fn scene_for_file(current: usize, name: &str) -> Option<usize> {
         return Some(current);
     }
     (0..SCENES.len()).find(|&index| takes(index))
+}
+
+/// A snapshot of the app's state, for scripts and tests (the browser test reads it as
+/// JSON through `WebHandle::status`).
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct AppStatus {
+    /// The open scene's name.
+    pub scene: String,
+    /// Frames drawn since that scene opened.
+    pub scene_frames: u64,
+    /// The wgpu backend ("Vulkan", "BrowserWebGpu", "Gl", ...), or `None` without a GPU.
+    pub backend: Option<String>,
+    /// The adapter's name.
+    pub adapter: Option<String>,
+    /// Whether the device runs compute shaders (false on WebGL2).
+    pub compute_available: bool,
+    /// The running average of the frame interval, milliseconds.
+    pub frame_ms: Option<f32>,
+    /// Time the scene's update took last frame, milliseconds.
+    pub scene_update_ms: f32,
+    /// What the last opened file was, when it opened.
+    pub file_summary: Option<String>,
+    /// Why the last file did not open.
+    pub file_error: Option<String>,
 }
 
 impl SinewApp {
@@ -228,6 +254,7 @@ impl SinewApp {
             dragging: None,
             color_staging: Vec::new(),
             scene_step_seconds: 0.0,
+            scene_frames: 0,
             #[cfg(not(target_arch = "wasm32"))]
             file_path: String::new(),
             file_message: None,
@@ -297,6 +324,12 @@ impl SinewApp {
                 self.open_path(&path);
             }
         });
+        #[cfg(target_arch = "wasm32")]
+        if ui.button("Open a file...").clicked()
+            && let Err(message) = web::choose_file()
+        {
+            self.file_message = Some(Err(message));
+        }
         ui.small("Or drop a file on the window.");
         match &self.file_message {
             Some(Ok(summary)) => {
@@ -416,6 +449,46 @@ impl SinewApp {
             self.reframe = true;
             self.dragging = None;
             self.timeline.rewind();
+            self.scene_frames = 0;
+        }
+    }
+
+    /// Switches to the scene called `name` (as listed by [`scenes::SCENES`]).
+    pub fn open_scene_named(&mut self, name: &str) -> Result<(), String> {
+        let index = scenes::find_scene(name).ok_or_else(|| {
+            let names: Vec<&str> = SCENES.iter().map(|entry| entry.name).collect();
+            format!("no scene is called {name:?}; the scenes are {names:?}")
+        })?;
+        self.open_scene(index);
+        Ok(())
+    }
+
+    /// What the app is doing now: the scene, frames drawn in it, the GPU backend and
+    /// whether compute shaders run, and the last file message.
+    pub fn status(&self) -> AppStatus {
+        let (backend, adapter, compute_available) = match &self.gpu {
+            Ok(gpu) => (
+                Some(gpu.backend.clone()),
+                Some(gpu.adapter_name.clone()),
+                gpu.compute_available,
+            ),
+            Err(_) => (None, None, false),
+        };
+        let (file_summary, file_error) = match &self.file_message {
+            Some(Ok(summary)) => (Some(summary.clone()), None),
+            Some(Err(message)) => (None, Some(message.clone())),
+            None => (None, None),
+        };
+        AppStatus {
+            scene: self.scene.name().to_owned(),
+            scene_frames: self.scene_frames,
+            backend,
+            adapter,
+            compute_available,
+            frame_ms: self.frame_timer.average_seconds.map(|s| 1000.0 * s),
+            scene_update_ms: 1000.0 * self.scene_step_seconds,
+            file_summary,
+            file_error,
         }
     }
 
@@ -775,6 +848,11 @@ impl SinewApp {
 }
 
 impl eframe::App for SinewApp {
+    /// Lets the web handle reach the app (`eframe::WebRunner::app_mut`).
+    fn as_any_mut(&mut self) -> Option<&mut dyn std::any::Any> {
+        Some(self)
+    }
+
     fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
         #[cfg(not(target_arch = "wasm32"))]
         if let Some(automation) = &mut self.automation {
@@ -810,6 +888,7 @@ impl eframe::App for SinewApp {
             });
         egui::CentralPanel::no_frame().show(ui, |ui| self.viewport(ui));
 
+        self.scene_frames += 1;
         // Scenes animate and the frame time should stay current: keep drawing.
         ui.ctx().request_repaint();
     }
@@ -889,9 +968,11 @@ pub mod web {
     use wasm_bindgen::prelude::*;
 
     use crate::render::DEPTH_BUFFER_BITS;
+    use crate::scenes::{SCENES, find_scene};
     use crate::{SinewApp, StartupOptions};
 
-    /// A running app in a canvas; keep it to be able to stop it.
+    /// A running app in a canvas: the page (and the browser test) drives it through this
+    /// handle.
     #[wasm_bindgen]
     pub struct WebHandle {
         runner: eframe::WebRunner,
@@ -908,12 +989,48 @@ pub mod web {
         pub fn has_panicked(&self) -> bool {
             self.runner.has_panicked()
         }
+
+        /// The app's state as JSON (`AppStatus`): scene, frames drawn in it, backend,
+        /// compute, frame time, the last file message. `null` while the app is busy
+        /// or has panicked.
+        pub fn status(&self) -> Option<String> {
+            let app = self.runner.app_mut::<SinewApp>()?;
+            serde_json::to_string(&app.status()).ok()
+        }
+
+        /// The names of every scene, in the side panel's order.
+        pub fn scene_names(&self) -> Vec<String> {
+            SCENES.iter().map(|entry| entry.name.to_owned()).collect()
+        }
+
+        /// Switches to the scene called `name`; an error names the scenes there are.
+        pub fn set_scene(&self, name: &str) -> Result<(), JsValue> {
+            let mut app = self
+                .runner
+                .app_mut::<SinewApp>()
+                .ok_or_else(|| JsValue::from_str("the app is not running"))?;
+            app.open_scene_named(name)
+                .map_err(|e| JsValue::from_str(&e))
+        }
+
+        /// Opens a file's bytes as if it had been dropped on the canvas (the page's file
+        /// input calls this). Whether it opened shows in the side panel and in
+        /// [`WebHandle::status`]; a bad file never stops the app.
+        pub fn open_file(&self, name: &str, bytes: &[u8]) -> Result<(), JsValue> {
+            let mut app = self
+                .runner
+                .app_mut::<SinewApp>()
+                .ok_or_else(|| JsValue::from_str("the app is not running"))?;
+            app.open_file_bytes(name, bytes);
+            Ok(())
+        }
     }
 
-    /// Starts the app in the `<canvas>` with id `canvas_id`. WebGPU is used where the
-    /// browser has it, WebGL2 otherwise (then without compute shaders).
+    /// Starts the app in the `<canvas>` with id `canvas_id`, on the scene called `scene`
+    /// (the first scene when `None`). WebGPU is used where the browser has it, WebGL2
+    /// otherwise (then without compute shaders).
     #[wasm_bindgen]
-    pub async fn start(canvas_id: String) -> Result<WebHandle, JsValue> {
+    pub async fn start(canvas_id: String, scene: Option<String>) -> Result<WebHandle, JsValue> {
         // A second start on the same page keeps the first logger.
         let _ = eframe::WebLogger::init(log::LevelFilter::Info);
         let document = web_sys::window()
@@ -924,6 +1041,11 @@ pub mod web {
             .ok_or_else(|| JsValue::from_str(&format!("no element with id {canvas_id:?}")))?
             .dyn_into::<web_sys::HtmlCanvasElement>()
             .map_err(|_| JsValue::from_str(&format!("element {canvas_id:?} is not a <canvas>")))?;
+        let mut startup = StartupOptions::default();
+        if let Some(name) = scene.as_deref().filter(|name| !name.is_empty()) {
+            startup.scene_index = find_scene(name)
+                .ok_or_else(|| JsValue::from_str(&format!("no scene is called {name:?}")))?;
+        }
         let options = eframe::WebOptions {
             depth_buffer: DEPTH_BUFFER_BITS,
             ..Default::default()
@@ -933,9 +1055,23 @@ pub mod web {
             .start(
                 canvas,
                 options,
-                Box::new(|cc| Ok(Box::new(SinewApp::new(cc, StartupOptions::default())))),
+                Box::new(move |cc| Ok(Box::new(SinewApp::new(cc, startup)))),
             )
             .await?;
         Ok(WebHandle { runner })
+    }
+
+    /// Asks the page to show its file chooser (the `<input type="file">` with id
+    /// `sinew_file`); the page hands the chosen file to [`WebHandle::open_file`].
+    pub fn choose_file() -> Result<(), String> {
+        let input = web_sys::window()
+            .and_then(|window| window.document())
+            .and_then(|document| document.get_element_by_id("sinew_file"))
+            .ok_or("the page has no file input (id sinew_file)")?;
+        let input = input
+            .dyn_into::<web_sys::HtmlElement>()
+            .map_err(|_| "sinew_file is not an input element".to_owned())?;
+        input.click();
+        Ok(())
     }
 }
