@@ -1,5 +1,6 @@
 //! The 1D bar: `n` two-node linear elements on `[0, L]`, fixed at `X = 0`, pulled by a
-//! traction `t` (force per unit cross-section area) at `X = L`.
+//! traction `t` (force per unit cross-section area) at `X = L` and, optionally, by a
+//! uniform axial body force `b` (force per unit rest volume, `rho g` for a hanging bar).
 //!
 //! With nodes `X_0 = 0 < X_1 < ... < X_n = L`, deformed positions `x_i` and the element
 //! stretch `s_e = (x_{e+1} - x_e) / (X_{e+1} - X_e)`, the potential per unit area is
@@ -8,6 +9,17 @@
 //! `s*` with `P(s*) = t`, `x(X) = s* X`. For the linear material `W = E/2 (s - 1)^2` that
 //! is the classical `u(X) = t X / E`; linear elements represent a linear displacement
 //! exactly, so the FEM nodal values equal it to rounding on any mesh.
+//!
+//! With the body force the potential gains `-int_0^L b x dX`, which on linear elements is
+//! the consistent nodal load `b h_e / 2` at both ends of every element. Equilibrium of the
+//! exact bar is `dP/dX = -b`, so the nominal stress is `N(X) = t + b (L - X)` and
+//! `x(X) = int_0^X s(Y) dY` with `P(s(Y)) = N(Y)`. Summing the nodal equilibria from the
+//! free end shows that element `e` carries exactly `N` at its midpoint `m_e`: the FEM
+//! nodal positions are the midpoint rule `x_i = sum_{e < i} h_e s(m_e)` of that integral.
+//! For the linear material `s - 1` is linear in `X`, the midpoint rule is exact and the
+//! nodal values equal the closed form `u(X) = (t X + b (L X - X^2 / 2)) / E` on any
+//! mesh; between the nodes the linear interpolant misses the parabola by up to
+//! `b h^2 / (8 E)` (second order). Nonlinear materials are second order at the nodes too.
 //!
 //! Nonlinear materials (uniaxial strain, the 3D formulas at `F = diag(s, 1, 1)`):
 //! - StVK: `W = E/8 (s^2 - 1)^2`, `P = E/2 (s^2 - 1) s` (with `E = lambda + 2 mu` the
@@ -176,6 +188,26 @@ impl Bar {
     /// Solves for the equilibrium under the end traction `traction` by Newton's method
     /// (tolerance: residual `<= 1e-13 (|t| + modulus)`).
     pub fn solve(&self, traction: f64) -> Result<BarSolution> {
+        self.solve_with_body_force(traction, 0.0)
+    }
+
+    /// Solves for the equilibrium under the end traction `traction` (force per area at
+    /// `X = L`) and the uniform axial body force `body_force` (force per rest volume,
+    /// along `+X`), by Newton's method (tolerance: residual
+    /// `<= 1e-13 (|t| + |b| L + modulus)`).
+    pub fn solve_with_body_force(&self, traction: f64, body_force: f64) -> Result<BarSolution> {
+        if !traction.is_finite() {
+            return Err(Error::invalid_parameter(
+                "traction",
+                "the end traction must be finite",
+            ));
+        }
+        if !body_force.is_finite() {
+            return Err(Error::invalid_parameter(
+                "body_force",
+                "the body force must be finite",
+            ));
+        }
         let n = self.nodes.len() - 1; // unknowns x_1..x_n
         let mut x: Vec<f64> = self.nodes.clone();
         let lengths: Vec<f64> = self.nodes.windows(2).map(|w| w[1] - w[0]).collect();
@@ -191,11 +223,16 @@ impl Bar {
         let nnz = columns.len();
         let mut matrix = CsrMatrix::try_from_csr_data(n, n, offsets, columns, vec![0.0; nnz])
             .map_err(|e| Error::LinearAlgebra(e.to_string()))?;
-        let scale = traction.abs() + self.material.tangent(1.0).abs();
+        let length = self.nodes[n];
+        let scale = traction.abs() + body_force.abs() * length + self.material.tangent(1.0).abs();
+        // External work is measured from the rest positions (u, not x) so that line-search
+        // differences stay above rounding.
         let energy = |x: &[f64]| -> f64 {
-            let mut e = -traction * x[n];
+            let mut e = -traction * (x[n] - self.nodes[n]);
             for (k, h) in lengths.iter().enumerate() {
-                e += h * self.material.energy((x[k + 1] - x[k]) / h);
+                let (u0, u1) = (x[k] - self.nodes[k], x[k + 1] - self.nodes[k + 1]);
+                e += h * self.material.energy((x[k + 1] - x[k]) / h)
+                    - body_force * h * 0.5 * (u0 + u1);
             }
             e
         };
@@ -211,10 +248,11 @@ impl Bar {
             gradient[n - 1] -= traction;
             for (k, h) in lengths.iter().enumerate() {
                 let p = self.material.stress((x[k + 1] - x[k]) / h);
+                let load = 0.5 * body_force * h;
                 if k >= 1 {
-                    gradient[k - 1] -= p;
+                    gradient[k - 1] -= p + load;
                 }
-                gradient[k] += p;
+                gradient[k] += p - load;
             }
             residual = gradient.iter().fold(0.0, |m: f64, g| m.max(g.abs()));
             if residual <= 1e-13 * scale {

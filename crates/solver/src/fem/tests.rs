@@ -406,6 +406,86 @@ fn linear_bar_matches_the_exact_solution() {
 }
 
 #[test]
+fn linear_bar_under_a_body_force_is_nodally_exact() {
+    // u(X) = (t X + b (L X - X^2 / 2)) / E, on a uniform and on a graded mesh.
+    let (e, t, b, length) = (2.0e5, 150.0, 400.0, 2.0);
+    let graded: Vec<f64> = (0..=13)
+        .map(|i| length * (i as f64 / 13.0).powf(1.7))
+        .collect();
+    let exact = |x: f64| (t * x + b * (length * x - 0.5 * x * x)) / e;
+    for bar in [
+        Bar::uniform(length, 10, BarMaterial::Linear { youngs_modulus: e }).unwrap(),
+        Bar::with_nodes(graded, BarMaterial::Linear { youngs_modulus: e }).unwrap(),
+    ] {
+        let sol = bar.solve_with_body_force(t, b).unwrap();
+        let u_max = exact(length);
+        for (u, &x) in sol.displacements.iter().zip(bar.nodes()) {
+            assert!(
+                (u - exact(x)).abs() <= 1e-10 * u_max,
+                "u({x}) = {u}, exact {}",
+                exact(x)
+            );
+        }
+    }
+    // Body force alone, pointing back towards the clamp: the bar shortens.
+    let bar = Bar::uniform(length, 7, BarMaterial::Linear { youngs_modulus: e }).unwrap();
+    let sol = bar.solve_with_body_force(0.0, -b).unwrap();
+    let tip = -b * 0.5 * length * length / e;
+    assert!((sol.displacements[7] - tip).abs() <= 1e-10 * tip.abs());
+}
+
+#[test]
+fn nonlinear_bar_under_a_body_force_is_the_midpoint_rule_of_the_exact_stretch() {
+    // Element e carries N(m_e) = t + b (L - m_e) exactly, so x_i = sum h_e s(m_e) with
+    // s from the bisection of P(s) = N (independent of Newton).
+    let lame = Lame::from_young_poisson(1e4, 0.3).unwrap();
+    let (t, b, length, n) = (1.5e3, 2.0e3, 1.0, 9);
+    for material in [
+        BarMaterial::Stvk {
+            youngs_modulus: 1e4,
+        },
+        BarMaterial::NeoHookean { lame },
+    ] {
+        let bar = Bar::uniform(length, n, material).unwrap();
+        let sol = bar.solve_with_body_force(t, b).unwrap();
+        let h = length / n as f64;
+        let mut x = 0.0;
+        for e in 0..n {
+            let mid = (e as f64 + 0.5) * h;
+            x += h * material.exact_stretch(t + b * (length - mid)).unwrap();
+            assert!(
+                (sol.positions[e + 1] - x).abs() <= 1e-10,
+                "x_{} = {}, midpoint rule {x}",
+                e + 1,
+                sol.positions[e + 1]
+            );
+        }
+    }
+    let bar = Bar::uniform(
+        1.0,
+        3,
+        BarMaterial::Linear {
+            youngs_modulus: 1.0,
+        },
+    )
+    .unwrap();
+    assert!(matches!(
+        bar.solve_with_body_force(0.0, f64::NAN),
+        Err(Error::InvalidParameter {
+            name: "body_force",
+            ..
+        })
+    ));
+    assert!(matches!(
+        bar.solve_with_body_force(f64::INFINITY, 0.0),
+        Err(Error::InvalidParameter {
+            name: "traction",
+            ..
+        })
+    ));
+}
+
+#[test]
 fn nonlinear_bars_reach_the_closed_form_stretch() {
     let lame = Lame::from_young_poisson(1e4, 0.3).unwrap();
     for (material, t) in [
