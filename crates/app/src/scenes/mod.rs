@@ -4,6 +4,7 @@
 pub mod blendshapes;
 pub mod cage;
 pub mod default_mesh;
+pub mod fem_bar;
 pub mod fem_beam;
 pub mod geodesic;
 pub mod gltf_viewer;
@@ -188,6 +189,11 @@ pub const SCENES: &[SceneEntry] = &[
     SceneEntry {
         name: fem_beam::FemBeamScene::NAME,
         create: || Box::new(fem_beam::FemBeamScene::new()),
+        extensions: &[],
+    },
+    SceneEntry {
+        name: fem_bar::FemBarScene::NAME,
+        create: || Box::new(fem_bar::FemBarScene::new()),
         extensions: &[],
     },
     SceneEntry {
