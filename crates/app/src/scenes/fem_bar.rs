@@ -44,8 +44,79 @@ const REFERENCE_INTERVALS: usize = 256;
 /// Samples per element where the max error is looked for (the midpoint included).
 const ERROR_SAMPLES: usize = 8;
 
-/// Sides of the drawn tube.
+/// Sides of the drawn tubes.
 const TUBE_SIDES: usize = 16;
+
+/// Pieces of the drawn reference bar.
+const EXACT_SEGMENTS: usize = 64;
+
+/// Distance of either bar's axis from the middle, in tube radii.
+const FEM_OFFSET: f64 = 2.0;
+
+/// One straight piece of a drawn tube: its axis end points (upper first) and the field
+/// value at each end.
+struct Segment {
+    ends: [DVec3; 2],
+    values: [f32; 2],
+}
+
+/// Triangle soup of tubes along the y axis with a scalar value per vertex.
+#[derive(Default)]
+struct Tubes {
+    positions: Vec<DVec3>,
+    triangles: Vec<[u32; 3]>,
+    values: Vec<f32>,
+}
+
+impl Tubes {
+    /// Adds a tube of radius `r` through `segments` (each with its own two rings, so the
+    /// value may jump between them), closed by a cap at each end.
+    fn add(&mut self, segments: &[Segment], r: f64) {
+        let (Some(first), Some(last)) = (segments.first(), segments.last()) else {
+            return;
+        };
+        let ring = |k: usize| {
+            let angle = std::f64::consts::TAU * k as f64 / TUBE_SIDES as f64;
+            DVec3::new(r * angle.cos(), 0.0, r * angle.sin())
+        };
+        let sides = TUBE_SIDES as u32;
+        for segment in segments {
+            let base = self.positions.len() as u32;
+            for (centre, value) in segment.ends.iter().zip(segment.values) {
+                self.positions
+                    .extend((0..TUBE_SIDES).map(|k| *centre + ring(k)));
+                self.values.extend(std::iter::repeat_n(value, TUBE_SIDES));
+            }
+            for k in 0..sides {
+                let next = (k + 1) % sides;
+                let (a, b) = (base + k, base + next);
+                let (c, d) = (base + sides + k, base + sides + next);
+                // Outward faces: the upper ring is at larger y.
+                self.triangles.push([a, b, d]);
+                self.triangles.push([a, d, c]);
+            }
+        }
+        for (centre, value, facing_up) in [
+            (first.ends[0], first.values[0], true),
+            (last.ends[1], last.values[1], false),
+        ] {
+            let base = self.positions.len() as u32;
+            self.positions.push(centre);
+            self.positions
+                .extend((0..TUBE_SIDES).map(|k| centre + ring(k)));
+            self.values
+                .extend(std::iter::repeat_n(value, TUBE_SIDES + 1));
+            for k in 0..sides {
+                let (a, b) = (base + 1 + k, base + 1 + (k + 1) % sides);
+                self.triangles.push(if facing_up {
+                    [base, b, a]
+                } else {
+                    [base, a, b]
+                });
+            }
+        }
+    }
+}
 
 /// Which loads act on the bar.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -297,6 +368,29 @@ impl Reference {
         }
     }
 
+    /// The reference strain `du/dx` at `x` in `[0, L]` (the table's linearly
+    /// interpolated, for drawing).
+    pub fn strain(&self, x: f64) -> f64 {
+        match self {
+            Reference::ClosedForm {
+                traction,
+                body_force,
+                length,
+                youngs_modulus,
+            } => (traction + body_force * (length - x)) / youngs_modulus,
+            Reference::Table { length, strain, .. } => {
+                let m = strain.len().saturating_sub(1);
+                if m == 0 {
+                    return f64::NAN;
+                }
+                let h = length / m as f64;
+                let k = ((x / h).floor().max(0.0) as usize).min(m - 1);
+                let t = (x - k as f64 * h) / h;
+                strain[k] + t * (strain[k + 1] - strain[k])
+            }
+        }
+    }
+
     /// Whether this is the closed form of the linear bar.
     pub fn is_closed_form(&self) -> bool {
         matches!(self, Reference::ClosedForm { .. })
@@ -489,72 +583,58 @@ impl FemBarScene {
 
     /// Radius of the drawn tube (schematic: the true section is far thinner).
     fn radius(&self) -> f64 {
-        0.03 * self.shown.length
+        0.04 * self.shown.length
     }
 
-    /// The world position of the bar axis at rest coordinate `x` displaced by `u`.
-    fn axis_point(&self, x: f64, u: f64) -> DVec3 {
-        DVec3::new(0.0, self.top() - (x + self.shown.exaggeration * u), 0.0)
+    /// The world position at rest coordinate `x` displaced by `u` of a bar axis through
+    /// `(side, y, 0)`.
+    fn axis_point(&self, side: f64, x: f64, u: f64) -> DVec3 {
+        DVec3::new(side, self.top() - (x + self.shown.exaggeration * u), 0.0)
     }
 
-    /// Rebuilds the tube: two rings per element (not shared, so the strain colour is
-    /// constant on each element) and a cap at each end.
+    /// Rebuilds the two tubes: the FEM bar (two rings per element, not shared, so the
+    /// strain colour is constant on each element) and beside it the reference bar
+    /// (`EXACT_SEGMENTS` pieces, its strain varying smoothly).
     fn update_mesh(&mut self) {
         let Some(analysis) = &self.analysis else {
             return;
         };
         let r = self.radius();
-        let ring = |k: usize| {
-            let angle = std::f64::consts::TAU * k as f64 / TUBE_SIDES as f64;
-            DVec3::new(r * angle.cos(), 0.0, r * angle.sin())
-        };
-        let elements = analysis.strains.len();
-        let mut positions = Vec::with_capacity(elements * 2 * TUBE_SIDES + 2 * (TUBE_SIDES + 1));
-        let mut triangles = Vec::with_capacity(elements * 2 * TUBE_SIDES + 2 * TUBE_SIDES);
-        let mut values = Vec::with_capacity(positions.capacity());
-        for e in 0..elements {
-            let base = positions.len() as u32;
-            for end in [e, e + 1] {
-                let centre = self.axis_point(analysis.nodes[end], analysis.displacements[end]);
-                positions.extend((0..TUBE_SIDES).map(|k| centre + ring(k)));
-            }
-            values.extend(std::iter::repeat_n(
-                analysis.strains[e] as f32,
-                2 * TUBE_SIDES,
-            ));
-            let sides = TUBE_SIDES as u32;
-            for k in 0..sides {
-                let next = (k + 1) % sides;
-                let (a, b) = (base + k, base + next);
-                let (c, d) = (base + sides + k, base + sides + next);
-                // Outward faces: the upper ring is at larger y.
-                triangles.push([a, b, d]);
-                triangles.push([a, d, c]);
-            }
-        }
-        for (node, element, facing_up) in [(0, 0, true), (elements, elements - 1, false)] {
-            let centre = self.axis_point(analysis.nodes[node], analysis.displacements[node]);
-            let base = positions.len() as u32;
-            positions.push(centre);
-            positions.extend((0..TUBE_SIDES).map(|k| centre + ring(k)));
-            values.extend(std::iter::repeat_n(
-                analysis.strains[element] as f32,
-                TUBE_SIDES + 1,
-            ));
-            let sides = TUBE_SIDES as u32;
-            for k in 0..sides {
-                let (a, b) = (base + 1 + k, base + 1 + (k + 1) % sides);
-                triangles.push(if facing_up {
-                    [base, b, a]
-                } else {
-                    [base, a, b]
-                });
-            }
-        }
-        match TriMesh::new(positions, triangles) {
+        let fem: Vec<Segment> = (0..analysis.strains.len())
+            .map(|e| {
+                let strain = analysis.strains[e] as f32;
+                Segment {
+                    ends: [e, e + 1].map(|i| {
+                        self.axis_point(
+                            -FEM_OFFSET * r,
+                            analysis.nodes[i],
+                            analysis.displacements[i],
+                        )
+                    }),
+                    values: [strain; 2],
+                }
+            })
+            .collect();
+        let length = self.shown.length;
+        let at = |k: usize| length * k as f64 / EXACT_SEGMENTS as f64;
+        let exact: Vec<Segment> = (0..EXACT_SEGMENTS)
+            .map(|k| {
+                let x = [at(k), at(k + 1)];
+                Segment {
+                    ends: x.map(|x| {
+                        self.axis_point(FEM_OFFSET * r, x, analysis.reference.displacement(x))
+                    }),
+                    values: x.map(|x| analysis.reference.strain(x) as f32),
+                }
+            })
+            .collect();
+        let mut tubes = Tubes::default();
+        tubes.add(&fem, r);
+        tubes.add(&exact, r);
+        match TriMesh::new(tubes.positions, tubes.triangles) {
             Ok(mesh) => {
                 self.mesh = mesh;
-                let mut field = ScalarField::auto_range("axial strain du/dx", values);
+                let mut field = ScalarField::auto_range("axial strain du/dx", tubes.values);
                 // The scale always includes zero, so a uniform strain shows at one end.
                 field.min = field.min.min(0.0);
                 field.max = field.max.max(0.0);
@@ -837,25 +917,25 @@ impl Scene for FemBarScene {
     fn focus(&self) -> Option<(Vec3, f32)> {
         let length = self.shown.length;
         let centre = DVec3::new(0.0, self.top() - 0.5 * length, 0.0);
-        Some((centre.as_vec3(), (0.75 * length) as f32))
+        Some((centre.as_vec3(), (0.6 * length) as f32))
     }
 
     fn overlay(&self, overlay: &mut Overlay) {
-        // The clamp: a plate with hatching above the bar.
+        // The clamp: a plate with hatching above both bars.
         let (r, top) = (self.radius(), self.top());
         let grey = Vec3::splat(0.75);
-        let half = 3.0 * r;
+        let half = (FEM_OFFSET + 2.0) * r;
         let at = |x: f64, y: f64| DVec3::new(x, y, 0.0).as_vec3();
         overlay.line_on_top(at(-half, top), at(half, top), grey);
-        for k in 0..7 {
-            let x = -half + 2.0 * half * k as f64 / 6.0;
+        for k in 0..9 {
+            let x = -half + 2.0 * half * k as f64 / 8.0;
             overlay.line_on_top(at(x, top), at(x + 0.6 * r, top + 0.8 * r), grey);
         }
         let Some(analysis) = &self.analysis else {
             return;
         };
-        // The rest length beside the bar, and the FEM nodes on the axis.
-        let side = 2.5 * r;
+        // The rest length beside the bars, and the FEM nodes on the FEM bar.
+        let side = half + r;
         let rest = Vec3::new(0.4, 0.6, 0.9);
         let length = self.shown.length;
         overlay.line(at(side, top), at(side, top - length), rest);
@@ -863,12 +943,8 @@ impl Scene for FemBarScene {
             overlay.line(at(side - 0.5 * r, y), at(side + 0.5 * r, y), rest);
         }
         for (&x, &u) in analysis.nodes.iter().zip(&analysis.displacements) {
-            let p = self.axis_point(x, u);
-            overlay.line(
-                (p + DVec3::new(-1.2 * r, 0.0, 0.0)).as_vec3(),
-                (p + DVec3::new(1.2 * r, 0.0, 0.0)).as_vec3(),
-                Vec3::splat(0.9),
-            );
+            let p = self.axis_point(-FEM_OFFSET * r, x, u);
+            overlay.point(p.as_vec3(), Vec3::splat(0.95), 5.0);
         }
     }
 }
@@ -1096,31 +1172,40 @@ mod tests {
         let scene = FemBarScene::new();
         let analysis = scene.analysis().expect("solved");
         let n = analysis.strains.len();
-        assert_eq!(
-            scene.mesh().vertex_count(),
-            2 * n * TUBE_SIDES + 2 * (TUBE_SIDES + 1)
-        );
+        let tube = |segments: usize| 2 * segments * TUBE_SIDES + 2 * (TUBE_SIDES + 1);
+        assert_eq!(scene.mesh().vertex_count(), tube(n) + tube(EXACT_SEGMENTS));
         assert_eq!(scene.field.values.len(), scene.mesh().vertex_count());
         let params = scene.params();
-        let lowest = scene
-            .mesh()
-            .positions()
-            .iter()
-            .map(|p| p.y)
-            .fold(f64::INFINITY, f64::min);
-        let tip = closed_form(params, params.length);
-        assert!((scene.top() - params.length - tip - lowest).abs() < 1e-12);
-        // Under q the strain falls from the clamp to the free end: the colour scale spans
-        // it, and the first element's vertices carry the largest strain.
+        // Both bars end at the exact tip (linear elements are nodally exact).
+        let tip = scene.top() - params.length - closed_form(params, params.length);
+        let positions = scene.mesh().positions();
+        let lowest = |range: std::ops::Range<usize>| {
+            positions[range]
+                .iter()
+                .map(|p| p.y)
+                .fold(f64::INFINITY, f64::min)
+        };
+        assert!((lowest(0..tube(n)) - tip).abs() < 1e-12);
+        assert!((lowest(tube(n)..positions.len()) - tip).abs() < 1e-12);
+        // Under q the strain falls from the clamp to the free end. The FEM element
+        // carries the exact strain at its midpoint; the scale reaches the exact strain at
+        // the clamp, `(P + q L) / (E A)`.
         assert!(analysis.strains.windows(2).all(|w| w[0] > w[1]));
-        assert_eq!(scene.field.max, analysis.strains[0] as f32);
+        let ea = params.youngs_modulus * params.area;
+        let h = params.length / n as f64;
+        let mid_strain = (params.end_force + params.body_load * (params.length - 0.5 * h)) / ea;
+        assert!((analysis.strains[0] - mid_strain).abs() < 1e-12);
+        let clamp_strain = (params.end_force + params.body_load * params.length) / ea;
+        assert!((f64::from(scene.field.max) - clamp_strain).abs() < 1e-6);
+        assert_eq!(scene.field.min, 0.0);
         assert_eq!(scene.field.values[0], analysis.strains[0] as f32);
-        // Outward normals: the tube's side faces point away from the axis.
+        // Outward normals: the FEM tube's side faces point away from its axis.
         let normals = scene.mesh().face_normals();
+        let axis = -FEM_OFFSET * scene.radius();
         for (t, normal) in normals.iter().enumerate().take(2 * n * TUBE_SIDES) {
             let [a, b, c] = scene.mesh().corners(t);
             let centre = (a + b + c) / 3.0;
-            assert!(normal.dot(DVec3::new(centre.x, 0.0, centre.z)) > 0.0);
+            assert!(normal.dot(DVec3::new(centre.x - axis, 0.0, centre.z)) > 0.0);
         }
     }
 }
