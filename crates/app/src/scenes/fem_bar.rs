@@ -694,11 +694,11 @@ impl FemBarScene {
             ],
             egui::Stroke::new(1.0, egui::Color32::from_gray(70)),
         );
-        let exact_color = egui::Color32::from_rgb(230, 230, 230);
+        let exact_color = egui::Color32::from_rgb(200, 200, 200);
         let fem_color = egui::Color32::from_rgb(240, 120, 90);
         painter.add(egui::Shape::line(
             exact.iter().map(|&(x, u)| to_screen(x, u)).collect(),
-            egui::Stroke::new(1.5, exact_color),
+            egui::Stroke::new(3.0, exact_color),
         ));
         let fem: Vec<egui::Pos2> = analysis
             .nodes
@@ -751,6 +751,63 @@ impl FemBarScene {
                 },
             );
         });
+    }
+
+    /// The error `u_h(x) - u(x)` along the bar (zero at the nodes for the linear bar).
+    fn error_plot(&self, ui: &mut egui::Ui) {
+        let Some(analysis) = &self.analysis else {
+            return;
+        };
+        let mut points = Vec::with_capacity(analysis.strains.len() * ERROR_SAMPLES + 1);
+        for (x, u) in analysis
+            .nodes
+            .windows(2)
+            .zip(analysis.displacements.windows(2))
+        {
+            for k in 0..ERROR_SAMPLES {
+                let t = k as f64 / ERROR_SAMPLES as f64;
+                let at = x[0] + t * (x[1] - x[0]);
+                points.push((
+                    at,
+                    u[0] + t * (u[1] - u[0]) - analysis.reference.displacement(at),
+                ));
+            }
+        }
+        if let (Some(&x), Some(&u)) = (analysis.nodes.last(), analysis.displacements.last()) {
+            points.push((x, u - analysis.reference.displacement(x)));
+        }
+        let reach = points.iter().fold(0.0f64, |m, &(_, e)| m.max(e.abs()));
+        let (rect, _) =
+            ui.allocate_exact_size(egui::vec2(ui.available_width(), 70.0), egui::Sense::hover());
+        let painter = ui.painter_at(rect);
+        painter.rect_filled(rect, 2.0, egui::Color32::from_gray(24));
+        let inner = rect.shrink2(egui::vec2(6.0, 4.0));
+        let length = self.shown.length;
+        let reach_drawn = reach.max(1e-300);
+        let to_screen = |x: f64, e: f64| {
+            egui::pos2(
+                inner.left() + inner.width() * (x / length) as f32,
+                inner.center().y - 0.5 * inner.height() * (e / reach_drawn) as f32,
+            )
+        };
+        painter.line_segment(
+            [
+                egui::pos2(rect.left(), inner.center().y),
+                egui::pos2(rect.right(), inner.center().y),
+            ],
+            egui::Stroke::new(1.0, egui::Color32::from_gray(70)),
+        );
+        painter.add(egui::Shape::line(
+            points.iter().map(|&(x, e)| to_screen(x, e)).collect(),
+            egui::Stroke::new(1.5, egui::Color32::from_rgb(110, 160, 240)),
+        ));
+        painter.text(
+            rect.left_top() + egui::vec2(4.0, 2.0),
+            egui::Align2::LEFT_TOP,
+            format!("u_h - u, scale +-{reach:.2e} m"),
+            egui::FontId::proportional(11.0),
+            egui::Color32::GRAY,
+        );
     }
 
     /// The error table against the element count, with the observed orders.
@@ -874,7 +931,16 @@ impl Scene for FemBarScene {
                 self.set_params(params);
             }
         }
-        ui.small("Clamped at the top; P pulls the free end, q acts along the bar (weight).");
+        ui.small(
+            "Clamped at the top; P pulls the free end, q acts along the bar (weight). \
+             Left: the FEM bar (dots: nodes), right: the exact one.",
+        );
+        if let Some(error) = &self.error {
+            ui.colored_label(
+                ui.visuals().error_fg_color,
+                format!("{error} (showing the last solution)"),
+            );
+        }
         if let Some(analysis) = &self.analysis {
             let last = analysis.displacements.len() - 1;
             ui.label(format!(
@@ -890,10 +956,8 @@ impl Scene for FemBarScene {
             ));
         }
         self.plot(ui);
+        self.error_plot(ui);
         self.error_table(ui);
-        if let Some(error) = &self.error {
-            ui.colored_label(ui.visuals().error_fg_color, error);
-        }
     }
 
     fn step(&mut self, _dt: f32) {}
