@@ -1116,15 +1116,26 @@ mod tests {
                 assert!(pair[1].l2 < 0.3 * pair[0].l2);
             }
         }
-        // Under the end force alone the stretch is uniform: exact on one element.
-        let params = BarParams {
-            model: BarModel::NeoHookean,
-            youngs_modulus: 2e6,
-            load: BarLoad::EndForce,
-            ..BarParams::default()
-        };
-        let analysis = analyse(&params).expect("solved");
-        assert!(analysis.convergence[0].max < 1e-9 * analysis.displacements[4]);
+        // Under the end force alone the stretch is uniform: exact on every mesh, and
+        // Newton converges in a few iterations.
+        for model in [BarModel::Stvk, BarModel::NeoHookean] {
+            let params = BarParams {
+                model,
+                youngs_modulus: 1e7,
+                load: BarLoad::EndForce,
+                ..BarParams::default()
+            };
+            let analysis = analyse(&params).expect("solved");
+            let tip = analysis.displacements[params.elements];
+            assert!(
+                analysis.iterations < 20,
+                "{model:?}: {}",
+                analysis.iterations
+            );
+            for row in &analysis.convergence {
+                assert!(row.max <= 1e-10 * tip, "{model:?}: {row:?}");
+            }
+        }
     }
 
     #[test]

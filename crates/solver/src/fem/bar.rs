@@ -236,6 +236,16 @@ impl Bar {
             }
             e
         };
+        // The size of the terms summed in `energy`, for its rounding floor.
+        let energy_size = |x: &[f64]| -> f64 {
+            let mut size = (traction * (x[n] - self.nodes[n])).abs();
+            for (k, h) in lengths.iter().enumerate() {
+                let (u0, u1) = (x[k] - self.nodes[k], x[k + 1] - self.nodes[k + 1]);
+                size += (h * self.material.energy((x[k + 1] - x[k]) / h)).abs()
+                    + (body_force * h * 0.5 * (u0 + u1)).abs();
+            }
+            size
+        };
         let mut gradient = vec![0.0; n];
         let mut step = vec![0.0; n];
         let mut trial = x.clone();
@@ -287,6 +297,10 @@ impl Bar {
             }
             let e0 = energy(&x);
             let slope: f64 = step.iter().zip(&gradient).map(|(s, g)| s * g).sum();
+            // When the Newton decrement `-slope = g^T H^-1 g` is below the rounding floor
+            // of the energy, the Armijo test compares noise (and may accept tiny steps
+            // forever): take the full step, as in the quadratic convergence region.
+            let floor = 1e3 * f64::EPSILON * energy_size(&x);
             let mut a = 1.0;
             let mut accepted = false;
             for _ in 0..50 {
@@ -294,7 +308,7 @@ impl Bar {
                     trial[i + 1] = x[i + 1] + a * step[i];
                 }
                 let e = energy(&trial);
-                if e.is_finite() && e <= e0 + 1e-4 * a * slope {
+                if e.is_finite() && (e <= e0 + 1e-4 * a * slope || -slope <= floor) {
                     accepted = true;
                     break;
                 }

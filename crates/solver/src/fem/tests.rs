@@ -486,6 +486,45 @@ fn nonlinear_bar_under_a_body_force_is_the_midpoint_rule_of_the_exact_stretch() 
 }
 
 #[test]
+fn a_stiff_nonlinear_bar_converges_past_the_energy_rounding_floor() {
+    // With E = 1e7 the Newton decrement near the solution falls below the rounding of
+    // the energy before the residual tolerance is met; Newton must still converge
+    // (quadratically, in a few iterations) instead of stalling on noise-accepted steps.
+    let lame = Lame::from_young_poisson(1e7, 0.3).unwrap();
+    for (material, t, b) in [
+        (
+            BarMaterial::Stvk {
+                youngs_modulus: 1e7,
+            },
+            5e5,
+            0.0,
+        ),
+        (BarMaterial::NeoHookean { lame }, 5e5, 5e5),
+    ] {
+        for n in [1, 16, 128] {
+            let bar = Bar::uniform(1.0, n, material).unwrap();
+            let sol = bar.solve_with_body_force(t, b).unwrap();
+            assert!(
+                sol.iterations < 20,
+                "{material:?}, n = {n}: {} iterations, residual {}",
+                sol.iterations,
+                sol.residual
+            );
+            let scale = t.abs() + b.abs() + material.tangent(1.0);
+            assert!(sol.residual <= 1e-13 * scale, "residual {}", sol.residual);
+            if b == 0.0 {
+                let s = material.exact_stretch(t).unwrap();
+                assert!(
+                    (sol.positions[n] - s).abs() <= 1e-12,
+                    "x(L) = {}, exact {s}",
+                    sol.positions[n]
+                );
+            }
+        }
+    }
+}
+
+#[test]
 fn nonlinear_bars_reach_the_closed_form_stretch() {
     let lame = Lame::from_young_poisson(1e4, 0.3).unwrap();
     for (material, t) in [
