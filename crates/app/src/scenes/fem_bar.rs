@@ -22,8 +22,12 @@
 //! FEM error shown).
 //!
 //! The viewport shows the bar as a tube deformed by the FEM displacement (optionally
-//! exaggerated), coloured by the axial strain `du/dX` of every element; the panel plots
-//! `u(x)` of the FEM against the reference and tabulates the errors against `n`.
+//! exaggerated), coloured by the axial strain `du/dX` of every element (constant per
+//! element, dots at the nodes), and beside it the reference bar with its smoothly varying
+//! strain. The panel plots `u(x)` of the FEM against the reference, the error
+//! `u_h - u` along the bar, and tabulates the max and L2 errors against `n` with the
+//! observed orders. The bar module has no dynamics and only linear elements, so the scene
+//! is static.
 
 use glam::{DVec3, Vec3};
 use sinew_geometry::TriMesh;
