@@ -17,12 +17,17 @@
 //! blendshape output feeds skinning on the GPU and a skinning output is drawn as is.
 //! [`springs`] steps mass-spring systems and cloth on the GPU: explicit springs
 //! (`springs_explicit.wgsl`) and XPBD with graph-coloured Gauss-Seidel
-//! (`xpbd_cloth.wgsl`), the state resident on the device.
+//! (`xpbd_cloth.wgsl`, with static colliders and animated handles), the state resident
+//! on the device. [`surface`] turns particle positions into drawable vertices with
+//! normals on the device (`particle_surface.wgsl`), and [`readback`] reads buffers back
+//! without blocking (the browser cannot wait for the GPU).
 
 pub mod blendshape;
 mod context;
+pub mod readback;
 pub mod skinning;
 pub mod springs;
+pub mod surface;
 pub mod transform;
 
 pub use context::GpuContext;
@@ -38,6 +43,7 @@ pub const SHADERS: &[(&str, &str)] = &[
     ("blendshape.wgsl", blendshape::SOURCE),
     ("springs_explicit.wgsl", springs::EXPLICIT_SOURCE),
     ("xpbd_cloth.wgsl", springs::XPBD_SOURCE),
+    ("particle_surface.wgsl", surface::SOURCE),
 ];
 
 /// Number of workgroups to cover `count` invocations at `workgroup_size` per group.

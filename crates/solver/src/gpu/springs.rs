@@ -29,9 +29,15 @@
 //!   those of the CPU solver ([`Xpbd::sweep_order`]), so the GPU runs the same
 //!   Gauss-Seidel sweep as [`crate::sim::Simulator`] with [`crate::sim::Integrator::Xpbd`].
 //!
-//! Neither kernel resolves contacts or drives animated handles; systems with colliders
-//! or handles are refused ([`Error::InvalidParameter`]). Pins (inverse mass 0) are
-//! supported.
+//! The XPBD kernels also resolve contacts with the system's static colliders (planes,
+//! spheres, capsules: the `collide` kernel after each substep applies
+//! [`crate::sim::Collider::resolve`] to every free particle, colliders in order) and
+//! drive its animated handles (pinned particles whose target positions the caller writes
+//! before each substep, [`XpbdCloth::set_handle_targets`] and
+//! [`XpbdClothGpu::write_handles`]; the `drive_handles` and `settle_handles` kernels do
+//! what [`crate::sim::Simulator`] does to a handle particle at the start and the end of a
+//! substep). The explicit kernel does neither; it refuses systems with colliders or
+//! handles ([`Error::InvalidParameter`]). Pins (inverse mass 0) are supported by both.
 //!
 //! Positions and velocities are `vec4<f32>` on the GPU (16-byte stride; `w` is unused
 //! and zero), mirrored here by [`Vec4`].
@@ -42,8 +48,8 @@ use wgpu::util::DeviceExt;
 use super::skinning::{checked, layout_entry, require_compute, storage_buffer, to_u32};
 use super::{GpuContext, workgroup_count};
 use crate::error::{Error, Result};
-use crate::sim::MassSpringSystem;
 use crate::sim::xpbd::Xpbd;
+use crate::sim::{Collider, MassSpringSystem, Shape};
 
 /// Source of the explicit mass-spring kernel.
 pub const EXPLICIT_SOURCE: &str = include_str!("../../../../shaders/springs_explicit.wgsl");
@@ -108,6 +114,51 @@ pub struct XpbdParams {
     pub inv_h: f32,
     /// `1 / h^2`.
     pub inv_h2: f32,
+    /// Number of colliders (binding 8).
+    pub collider_count: u32,
+    /// Number of handles (binding 9).
+    pub handle_count: u32,
+    /// Padding to 64 bytes.
+    pub _pad: [u32; 2],
+}
+
+/// [`GpuCollider::kind`] of a plane.
+pub const COLLIDER_PLANE: u32 = 0;
+/// [`GpuCollider::kind`] of a sphere.
+pub const COLLIDER_SPHERE: u32 = 1;
+/// [`GpuCollider::kind`] of a capsule.
+pub const COLLIDER_CAPSULE: u32 = 2;
+
+/// Mirror of the WGSL `Collider` (binding 8 of `xpbd_cloth.wgsl`): one static collider
+/// of [`crate::sim::Collider`] in f32, 48 bytes.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct GpuCollider {
+    /// Plane: a point on it; sphere: the centre; capsule: one end of the axis.
+    pub a: [f32; 3],
+    /// [`COLLIDER_PLANE`], [`COLLIDER_SPHERE`] or [`COLLIDER_CAPSULE`].
+    pub kind: u32,
+    /// Plane: the outward unit normal; capsule: the other end of the axis; sphere: unused.
+    pub b: [f32; 3],
+    /// Radius of a sphere or capsule (m); unused for a plane.
+    pub radius: f32,
+    /// Coefficient of restitution in `[0, 1]`.
+    pub restitution: f32,
+    /// Coulomb friction coefficient.
+    pub friction: f32,
+    /// Padding to 48 bytes.
+    pub _pad: [u32; 2],
+}
+
+/// Mirror of the WGSL `HandleTarget` (binding 9 of `xpbd_cloth.wgsl`): where a handle's
+/// particle must be at the end of the substep, 16 bytes.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct GpuHandleTarget {
+    /// Target position (m).
+    pub position: [f32; 3],
+    /// The handle's particle (pinned: inverse mass 0).
+    pub particle: u32,
 }
 
 /// Mirror of the WGSL `ColourRange` uniform (binding 1 of `xpbd_cloth.wgsl`): the sweep
@@ -179,6 +230,7 @@ fn to_vec4s(what: &'static str, values: &[DVec3]) -> Result<Vec<Vec4>> {
 fn common(
     system: &MassSpringSystem,
     h: f64,
+    contacts_and_handles: bool,
 ) -> Result<([f32; 3], f32, [f32; 3], f32, Vec<f32>, Vec<Vec4>, Vec<Vec4>)> {
     if !(h.is_finite() && h > 0.0) {
         return Err(Error::invalid_parameter(
@@ -196,13 +248,13 @@ fn common(
     if system.is_empty() {
         return Err(Error::invalid_parameter("system", "no particles"));
     }
-    if !system.colliders.is_empty() {
+    if !contacts_and_handles && !system.colliders.is_empty() {
         return Err(Error::invalid_parameter(
             "colliders",
             "the GPU mass-spring kernels do not resolve contacts; remove the colliders or use the CPU simulator",
         ));
     }
-    if !system.handles().is_empty() {
+    if !contacts_and_handles && !system.handles().is_empty() {
         return Err(Error::invalid_parameter(
             "handles",
             "the GPU mass-spring kernels do not drive animated handles; pin the particles instead or use the CPU simulator",
@@ -288,7 +340,7 @@ impl ExplicitSprings {
     /// with colliders or handles, or a negative inverse mass; [`Error::NonFinite`] for a
     /// value that is not finite in f32 (positions, velocities, environment, springs).
     pub fn new(system: &MassSpringSystem, h: f64) -> Result<Self> {
-        let (gravity, drag, wind, h, inv_mass, pos, vel) = common(system, h)?;
+        let (gravity, drag, wind, h, inv_mass, pos, vel) = common(system, h, false)?;
         let n = pos.len();
         let springs = &system.springs;
         check_len("springs' particle count", n, springs.particle_count())?;
@@ -453,6 +505,30 @@ pub struct XpbdCloth {
     pub vel: Vec<Vec4>,
     /// Binding 7: multipliers, one per constraint.
     pub lambda: Vec<f32>,
+    /// Binding 8: the system's colliders, in order.
+    pub colliders: Vec<GpuCollider>,
+    /// Binding 9: the system's handles, in order, with the targets of the next substep
+    /// ([`XpbdCloth::set_handle_targets`]).
+    pub handles: Vec<GpuHandleTarget>,
+}
+
+/// The f32 image of a collider.
+fn gpu_collider(index: usize, collider: &Collider) -> Result<GpuCollider> {
+    let what = "colliders";
+    let (kind, a, b, radius) = match collider.shape {
+        Shape::Plane { point, normal } => (COLLIDER_PLANE, point, normal, 0.0),
+        Shape::Sphere { center, radius } => (COLLIDER_SPHERE, center, DVec3::ZERO, radius),
+        Shape::Capsule { a, b, radius } => (COLLIDER_CAPSULE, a, b, radius),
+    };
+    Ok(GpuCollider {
+        a: to_f32x3(what, index, a)?,
+        kind,
+        b: to_f32x3(what, index, b)?,
+        radius: to_f32(what, index, radius)?,
+        restitution: to_f32(what, index, collider.restitution)?,
+        friction: to_f32(what, index, collider.friction)?,
+        _pad: [0; 2],
+    })
 }
 
 impl XpbdCloth {
@@ -467,7 +543,7 @@ impl XpbdCloth {
         if iterations == 0 {
             return Err(Error::invalid_parameter("iterations", "must be at least 1"));
         }
-        let (gravity, drag, wind, h32, inv_mass, pos, vel) = common(system, h)?;
+        let (gravity, drag, wind, h32, inv_mass, pos, vel) = common(system, h, true)?;
         let n = pos.len();
         let springs = &system.springs;
         let xpbd = Xpbd::new(system)?;
@@ -491,6 +567,21 @@ impl XpbdCloth {
             });
         }
         let m = to_u32("springs (constraint count)", constraints.len())?;
+        let colliders = system
+            .colliders
+            .iter()
+            .enumerate()
+            .map(|(c, collider)| gpu_collider(c, collider))
+            .collect::<Result<Vec<_>>>()?;
+        let collider_count = to_u32("colliders", colliders.len())?;
+        let mut handles = Vec::with_capacity(system.handles().len());
+        for (k, handle) in system.handles().iter().enumerate() {
+            handles.push(GpuHandleTarget {
+                position: to_f32x3("handle targets", k, handle.target.at(0.0))?,
+                particle: to_u32("handles (particle)", handle.particle)?,
+            });
+        }
+        let handle_count = to_u32("handles", handles.len())?;
         let offsets = xpbd.colour_offsets();
         let colours = offsets
             .windows(2)
@@ -512,6 +603,9 @@ impl XpbdCloth {
                 constraint_count: m,
                 inv_h: (1.0 / h) as f32,
                 inv_h2: (1.0 / (h * h)) as f32,
+                collider_count,
+                handle_count,
+                _pad: [0; 2],
             },
             colours,
             iterations,
@@ -521,7 +615,25 @@ impl XpbdCloth {
             prev: pos.clone(),
             pos,
             vel,
+            colliders,
+            handles,
         })
+    }
+
+    /// Sets every handle's target to where `system`'s handle of the same number is at time
+    /// `t` (s): call it with the end time of the next substep before stepping it (the
+    /// targets of [`crate::sim::Simulator`] at a substep from `t - h` to `t`).
+    /// Allocation-free.
+    ///
+    /// Errors: [`Error::DimensionMismatch`] when `system` has a different number of
+    /// handles, [`Error::NonFinite`] (`"handle targets"`, the handle) for a target that is
+    /// not finite in f32.
+    pub fn set_handle_targets(&mut self, system: &MassSpringSystem, t: f64) -> Result<()> {
+        check_len("handles", self.handles.len(), system.handles().len())?;
+        for (k, (slot, handle)) in self.handles.iter_mut().zip(system.handles()).enumerate() {
+            slot.position = to_f32x3("handle targets", k, handle.target.at(t))?;
+        }
+        Ok(())
     }
 
     /// Number of particles.
@@ -549,6 +661,8 @@ impl XpbdCloth {
                 &mut self.prev,
                 &mut self.vel,
                 &mut self.lambda,
+                &self.colliders,
+                &self.handles,
             )?;
         }
         Ok(())
@@ -560,10 +674,11 @@ impl XpbdCloth {
     }
 }
 
-/// CPU twin of `xpbd_cloth.wgsl`: one XPBD substep in f32 (predict, `iterations` sweeps
-/// over `colours` in order, velocity update), the kernels' arithmetic in their order,
-/// arguments in binding order. Constraints with an end out of range are skipped (as the
-/// kernel does); colour ranges are clipped to the constraints.
+/// CPU twin of `xpbd_cloth.wgsl`: one XPBD substep in f32 (drive the handles, predict,
+/// `iterations` sweeps over `colours` in order, velocity update, contacts with
+/// `colliders`, settle the handles), the kernels' arithmetic in their order, arguments in
+/// binding order. Constraints and handles with a particle out of range are skipped (as
+/// the kernels do); colour ranges are clipped to the constraints.
 ///
 /// Errors: [`Error::DimensionMismatch`] when an array's length does not match
 /// `params.particle_count` or `params.constraint_count`.
@@ -578,9 +693,13 @@ pub fn xpbd_substep_cpu(
     prev: &mut [Vec4],
     vel: &mut [Vec4],
     lambda: &mut [f32],
+    colliders: &[GpuCollider],
+    handles: &[GpuHandleTarget],
 ) -> Result<()> {
     let n = params.particle_count as usize;
     let m = params.constraint_count as usize;
+    check_len("colliders", params.collider_count as usize, colliders.len())?;
+    check_len("handles", params.handle_count as usize, handles.len())?;
     check_len("inv_mass", n, inv_mass.len())?;
     check_len("constraints", m, constraints.len())?;
     check_len("pos", n, pos.len())?;
@@ -590,6 +709,13 @@ pub fn xpbd_substep_cpu(
     let gravity = Vec3::from_array(params.gravity);
     let wind = Vec3::from_array(params.wind);
     let h = params.h;
+    // drive_handles
+    for handle in handles {
+        let p = handle.particle as usize;
+        if p < n {
+            vel[p] = ((Vec3::from_array(handle.position) - pos[p].truncate()) / h).extend(0.0);
+        }
+    }
     // predict
     for i in 0..n {
         let x = pos[i].truncate();
@@ -647,7 +773,77 @@ pub fn xpbd_substep_cpu(
     for i in 0..n {
         vel[i] = ((pos[i].truncate() - prev[i].truncate()) / h).extend(0.0);
     }
+    // collide
+    if !colliders.is_empty() {
+        for i in 0..n {
+            if inv_mass[i] == 0.0 {
+                continue;
+            }
+            let mut x = pos[i].truncate();
+            let mut v = vel[i].truncate();
+            for c in colliders {
+                resolve_contact_f32(c, &mut x, &mut v);
+            }
+            pos[i] = x.extend(0.0);
+            vel[i] = v.extend(0.0);
+        }
+    }
+    // settle_handles
+    for handle in handles {
+        let p = handle.particle as usize;
+        if p < n {
+            pos[p] = Vec3::from_array(handle.position).extend(0.0);
+            vel[p] = Vec4::ZERO;
+        }
+    }
     Ok(())
+}
+
+/// Signed distance of `x` to `c`'s surface and the outward unit normal there, in f32 as
+/// the kernel's `signed_distance` computes them (the formulas of
+/// [`Collider::signed_distance`]).
+fn signed_distance_f32(c: &GpuCollider, x: Vec3) -> (f32, Vec3) {
+    let a = Vec3::from_array(c.a);
+    let b = Vec3::from_array(c.b);
+    if c.kind == COLLIDER_PLANE {
+        return ((x - a).dot(b), b);
+    }
+    let mut center = a;
+    if c.kind == COLLIDER_CAPSULE {
+        let ab = b - a;
+        let len2 = ab.dot(ab);
+        let t = if len2 > 0.0 {
+            ((x - a).dot(ab) / len2).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        center = a + t * ab;
+    }
+    let r = x - center;
+    let len = r.length();
+    let n = if len > 0.0 { r / len } else { Vec3::Y };
+    (len - c.radius, n)
+}
+
+/// [`Collider::resolve`] in f32, as the kernel's `collide` computes it for one collider.
+fn resolve_contact_f32(c: &GpuCollider, x: &mut Vec3, v: &mut Vec3) {
+    let (phi, n) = signed_distance_f32(c, *x);
+    if phi >= 0.0 {
+        return;
+    }
+    *x -= phi * n;
+    let vn = v.dot(n);
+    if vn < 0.0 {
+        let vt = *v - vn * n;
+        let normal_impulse = (1.0 + c.restitution) * -vn;
+        let speed = vt.length();
+        let keep = if speed > 0.0 {
+            (1.0 - c.friction * normal_impulse / speed).max(0.0)
+        } else {
+            0.0
+        };
+        *v = -c.restitution * vn * n + keep * vt;
+    }
 }
 
 // ---------------------------------------------------------------------------------------
@@ -920,14 +1116,24 @@ impl ExplicitSpringsGpu {
 }
 
 /// A cloth (any mass-spring system) resident on the GPU, stepped by the XPBD kernels
-/// (`xpbd_cloth.wgsl`): per substep one `predict` dispatch, `iterations` times one
-/// `project` dispatch per colour, one `update_velocity` dispatch, all in one compute
-/// pass (wgpu orders the dispatches of a pass, so each sees the previous one's writes).
+/// (`xpbd_cloth.wgsl`): per substep one `drive_handles` dispatch (with handles), one
+/// `predict` dispatch, `iterations` times one `project` dispatch per colour, one
+/// `update_velocity` dispatch, one `collide` dispatch (with colliders) and one
+/// `settle_handles` dispatch (with handles), all in one compute pass (wgpu orders the
+/// dispatches of a pass, so each sees the previous one's writes).
 #[derive(Debug)]
 pub struct XpbdClothGpu {
+    drive_handles: wgpu::ComputePipeline,
     predict: wgpu::ComputePipeline,
     project: wgpu::ComputePipeline,
     update_velocity: wgpu::ComputePipeline,
+    collide: wgpu::ComputePipeline,
+    settle_handles: wgpu::ComputePipeline,
+    handles: wgpu::Buffer,
+    handle_count: usize,
+    /// Workgroups of the handle kernels (0: no handles) and of `collide` (0: no colliders).
+    handle_workgroups: u32,
+    collide_workgroups: u32,
     /// One per colour (at least one): the same buffers, each with its colour's range.
     bind_groups: Vec<wgpu::BindGroup>,
     /// Workgroups of each colour's `project` dispatch.
@@ -964,6 +1170,16 @@ impl XpbdClothGpu {
         check_len("prev", n, model.prev.len())?;
         check_len("vel", n, model.vel.len())?;
         check_len("lambda", m, model.lambda.len())?;
+        check_len(
+            "colliders",
+            model.params.collider_count as usize,
+            model.colliders.len(),
+        )?;
+        check_len(
+            "handles",
+            model.params.handle_count as usize,
+            model.handles.len(),
+        )?;
         for (c, colour) in model.colours.iter().enumerate() {
             if colour.offset as u64 + colour.count as u64 > m as u64 {
                 return Err(Error::invalid_parameter(
@@ -978,6 +1194,12 @@ impl XpbdClothGpu {
         }
         let particle_workgroups = workgroups(ctx, "model (particle count)", n as u32)?;
         let predict_workgroups = workgroups(ctx, "model (constraint count)", n.max(m) as u32)?;
+        let handle_workgroups = workgroups(ctx, "handles", model.params.handle_count)?;
+        let collide_workgroups = if model.colliders.is_empty() {
+            0
+        } else {
+            particle_workgroups
+        };
         let colour_workgroups = model
             .colours
             .iter()
@@ -1050,68 +1272,98 @@ impl XpbdClothGpu {
             bytemuck::cast_slice(&model.lambda),
             copy,
         )?;
-        let (predict, project, update_velocity, bind_groups) =
-            checked(ctx, "xpbd_cloth.wgsl", || {
-                let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-                    label: Some("xpbd_cloth.wgsl"),
-                    source: wgpu::ShaderSource::Wgsl(XPBD_SOURCE.into()),
-                });
-                let read = wgpu::BufferBindingType::Storage { read_only: true };
-                let write = wgpu::BufferBindingType::Storage { read_only: false };
-                let uniform = wgpu::BufferBindingType::Uniform;
-                let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-                    label: Some("xpbd_cloth layout"),
-                    entries: &[
-                        layout_entry(0, uniform),
-                        layout_entry(1, uniform),
-                        layout_entry(2, read),
-                        layout_entry(3, read),
-                        layout_entry(4, write),
-                        layout_entry(5, write),
-                        layout_entry(6, write),
-                        layout_entry(7, write),
-                    ],
-                });
-                let predict = pipeline(device, "xpbd predict", &module, "predict", &layout);
-                let project = pipeline(device, "xpbd project", &module, "project", &layout);
-                let update = pipeline(
-                    device,
-                    "xpbd update_velocity",
-                    &module,
-                    "update_velocity",
-                    &layout,
-                );
-                let groups = (0..ranges.len())
-                    .map(|c| {
-                        device.create_bind_group(&wgpu::BindGroupDescriptor {
-                            label: Some("xpbd_cloth bind group"),
-                            layout: &layout,
-                            entries: &[
-                                whole(0, &params),
-                                wgpu::BindGroupEntry {
-                                    binding: 1,
-                                    resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
-                                        buffer: &colour_buffer,
-                                        offset: c as u64 * stride,
-                                        size: wgpu::BufferSize::new(record),
-                                    }),
-                                },
-                                whole(2, &inv_mass),
-                                whole(3, &constraints),
-                                whole(4, &pos),
-                                whole(5, &prev),
-                                whole(6, &vel),
-                                whole(7, &lambda),
-                            ],
-                        })
+        let colliders = storage_buffer(
+            ctx,
+            "xpbd colliders",
+            bytemuck::cast_slice(&model.colliders),
+            empty,
+        )?;
+        let handles = storage_buffer(
+            ctx,
+            "xpbd handle targets",
+            bytemuck::cast_slice(&model.handles),
+            empty,
+        )?;
+        let (kernels, bind_groups) = checked(ctx, "xpbd_cloth.wgsl", || {
+            let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+                label: Some("xpbd_cloth.wgsl"),
+                source: wgpu::ShaderSource::Wgsl(XPBD_SOURCE.into()),
+            });
+            let read = wgpu::BufferBindingType::Storage { read_only: true };
+            let write = wgpu::BufferBindingType::Storage { read_only: false };
+            let uniform = wgpu::BufferBindingType::Uniform;
+            let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+                label: Some("xpbd_cloth layout"),
+                entries: &[
+                    layout_entry(0, uniform),
+                    layout_entry(1, uniform),
+                    layout_entry(2, read),
+                    layout_entry(3, read),
+                    layout_entry(4, write),
+                    layout_entry(5, write),
+                    layout_entry(6, write),
+                    layout_entry(7, write),
+                    layout_entry(8, read),
+                    layout_entry(9, read),
+                ],
+            });
+            let kernels = [
+                "drive_handles",
+                "predict",
+                "project",
+                "update_velocity",
+                "collide",
+                "settle_handles",
+            ]
+            .map(|entry| pipeline(device, entry, &module, entry, &layout));
+            let groups = (0..ranges.len())
+                .map(|c| {
+                    device.create_bind_group(&wgpu::BindGroupDescriptor {
+                        label: Some("xpbd_cloth bind group"),
+                        layout: &layout,
+                        entries: &[
+                            whole(0, &params),
+                            wgpu::BindGroupEntry {
+                                binding: 1,
+                                resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                                    buffer: &colour_buffer,
+                                    offset: c as u64 * stride,
+                                    size: wgpu::BufferSize::new(record),
+                                }),
+                            },
+                            whole(2, &inv_mass),
+                            whole(3, &constraints),
+                            whole(4, &pos),
+                            whole(5, &prev),
+                            whole(6, &vel),
+                            whole(7, &lambda),
+                            whole(8, &colliders),
+                            whole(9, &handles),
+                        ],
                     })
-                    .collect::<Vec<_>>();
-                (predict, project, update, groups)
-            })?;
-        Ok(XpbdClothGpu {
+                })
+                .collect::<Vec<_>>();
+            (kernels, groups)
+        })?;
+        let [
+            drive_handles,
             predict,
             project,
             update_velocity,
+            collide,
+            settle_handles,
+        ] = kernels;
+        Ok(XpbdClothGpu {
+            drive_handles,
+            predict,
+            project,
+            update_velocity,
+            collide,
+            settle_handles,
+            handles,
+            handle_count: model.handles.len(),
+            handle_workgroups,
+            collide_workgroups,
             bind_groups,
             colour_workgroups,
             pos,
@@ -1144,8 +1396,12 @@ impl XpbdClothGpu {
             timestamp_writes: None,
         });
         for _ in 0..substeps {
-            pass.set_pipeline(&self.predict);
             pass.set_bind_group(0, &self.bind_groups[0], &[]);
+            if self.handle_workgroups > 0 {
+                pass.set_pipeline(&self.drive_handles);
+                pass.dispatch_workgroups(self.handle_workgroups, 1, 1);
+            }
+            pass.set_pipeline(&self.predict);
             pass.dispatch_workgroups(self.predict_workgroups, 1, 1);
             pass.set_pipeline(&self.project);
             for _ in 0..self.iterations {
@@ -1159,7 +1415,31 @@ impl XpbdClothGpu {
             pass.set_pipeline(&self.update_velocity);
             pass.set_bind_group(0, &self.bind_groups[0], &[]);
             pass.dispatch_workgroups(self.particle_workgroups, 1, 1);
+            if self.collide_workgroups > 0 {
+                pass.set_pipeline(&self.collide);
+                pass.dispatch_workgroups(self.collide_workgroups, 1, 1);
+            }
+            if self.handle_workgroups > 0 {
+                pass.set_pipeline(&self.settle_handles);
+                pass.dispatch_workgroups(self.handle_workgroups, 1, 1);
+            }
         }
+    }
+
+    /// Uploads the handle targets of `model` ([`XpbdCloth::set_handle_targets`]) for the
+    /// substeps submitted after this call (wgpu applies the write before the next
+    /// submission). Moving handles need one target per substep: write, then submit one
+    /// substep, and again; fixed handles need nothing after [`XpbdClothGpu::new`].
+    ///
+    /// Errors: [`Error::DimensionMismatch`] when `model` has a different number of
+    /// handles.
+    pub fn write_handles(&self, ctx: &GpuContext, model: &XpbdCloth) -> Result<()> {
+        check_len("handles", self.handle_count, model.handles.len())?;
+        if !model.handles.is_empty() {
+            ctx.queue
+                .write_buffer(&self.handles, 0, bytemuck::cast_slice(&model.handles));
+        }
+        Ok(())
     }
 
     /// Records and submits `substeps` substeps (does not wait).
