@@ -691,6 +691,7 @@ impl SinewApp {
                 draw_wireframe: self.view.draw_wireframe,
                 colored,
                 overlay,
+                vertices: self.scene.gpu_vertices(),
             },
         ));
         if colored && let Some(field) = self.scene.scalar_field() {

@@ -9,6 +9,6 @@ pub mod viewport;
 pub use camera::OrbitCamera;
 pub use mesh_buffers::{GpuMesh, MeshVertex};
 pub use viewport::{
-    DEPTH_BUFFER_BITS, OverlayDraw, ViewParameters, ViewUniforms, ViewportPaint, ViewportRenderer,
-    viewport_depth_format,
+    DEPTH_BUFFER_BITS, GpuVertices, OverlayDraw, ViewParameters, ViewUniforms, ViewportPaint,
+    ViewportRenderer, viewport_depth_format,
 };

@@ -384,6 +384,35 @@ impl ViewportRenderer {
     }
 }
 
+/// Vertices a scene computes on the GPU (skinning, cloth), drawn straight from the
+/// buffer the compute kernels write, with no CPU round trip ([`crate::scenes::Scene::gpu_vertices`]).
+///
+/// The buffer holds `vertex_count` [`MeshVertex`] values (interleaved position and normal,
+/// f32, stride 24 bytes: the layout of `sinew_solver::gpu::skinning::SkinnedVertex`) and
+/// has `VERTEX` usage. The triangles and wireframe edges still come from the scene's
+/// `TriMesh`, uploaded when its revision changes, so `vertex_count` must equal that mesh's
+/// vertex count; otherwise the viewport draws the uploaded mesh instead.
+#[derive(Clone, Debug)]
+pub struct GpuVertices {
+    /// The vertex buffer (a clone of the scene's handle: no copy of the data).
+    pub buffer: wgpu::Buffer,
+    /// Number of vertices in it.
+    pub vertex_count: u32,
+    /// A number the scene changes whenever it writes new contents or replaces the buffer.
+    pub revision: u64,
+}
+
+impl GpuVertices {
+    /// Whether the buffer can stand in for a mesh of `mesh_vertex_count` vertices: the
+    /// counts agree and the buffer is large enough and usable as a vertex buffer.
+    pub fn fits(&self, mesh_vertex_count: u32) -> bool {
+        self.vertex_count == mesh_vertex_count
+            && self.buffer.size()
+                >= u64::from(self.vertex_count) * std::mem::size_of::<MeshVertex>() as u64
+            && self.buffer.usage().contains(wgpu::BufferUsages::VERTEX)
+    }
+}
+
 /// One frame's draw of the viewport, handed to egui as a paint callback.
 pub struct ViewportPaint {
     /// Camera, model and lighting for this frame.
@@ -397,6 +426,9 @@ pub struct ViewportPaint {
     pub colored: bool,
     /// Lines and points of this frame.
     pub overlay: std::sync::Arc<OverlayDraw>,
+    /// The scene's GPU-computed vertices, drawn instead of the uploaded ones when they
+    /// fit the uploaded mesh ([`GpuVertices::fits`]).
+    pub vertices: Option<GpuVertices>,
 }
 
 impl egui_wgpu::CallbackTrait for ViewportPaint {
@@ -455,7 +487,11 @@ impl egui_wgpu::CallbackTrait for ViewportPaint {
 impl ViewportPaint {
     fn paint_mesh(&self, renderer: &ViewportRenderer, render_pass: &mut wgpu::RenderPass<'static>) {
         let mesh = &renderer.mesh;
-        render_pass.set_vertex_buffer(0, mesh.vertex_buffer().slice(..));
+        let vertex_buffer = match &self.vertices {
+            Some(vertices) if vertices.fits(mesh.vertex_count()) => &vertices.buffer,
+            _ => mesh.vertex_buffer(),
+        };
+        render_pass.set_vertex_buffer(0, vertex_buffer.slice(..));
         let colored = self.colored && renderer.color_count == mesh.vertex_count();
         if self.draw_surface && mesh.triangle_index_count() > 0 {
             if colored {

@@ -3,18 +3,201 @@
 //! the panel and a live energy plot. Explicit schemes blow up past their critical time
 //! step (about `2 sqrt(m / k)`); the blow-up is caught, shown and the simulation stops
 //! until reset, so the app never crashes on it.
+//!
+//! When the app's wgpu device has compute shaders (native, or WebGPU in the browser) and
+//! the integrator is XPBD, the cloth or rope steps on that device with the solver's XPBD
+//! kernels (`xpbd_cloth.wgsl`: the sphere collider and the pins run there too), the
+//! cloth's drawable vertices (positions and normals) are written on the device by
+//! `particle_surface.wgsl` into the buffer the viewport draws, and the state comes back
+//! to the CPU only asynchronously, a frame or more late, for the energy plot and the
+//! rope's overlay. Other integrators have no GPU kernel: they run on the CPU, and the
+//! panel says so.
 
 use std::collections::VecDeque;
 
-use glam::{DVec3, Vec3};
+use glam::{DVec3, Vec3, Vec4};
 use sinew_geometry::TriMesh;
 use sinew_geometry::generate::{grid, uv_sphere};
+use sinew_solver::gpu::GpuContext;
+use sinew_solver::gpu::readback::AsyncReadback;
+use sinew_solver::gpu::springs::{XpbdCloth, XpbdClothGpu};
+use sinew_solver::gpu::surface::{ParticleSurface, ParticleSurfaceGpu};
 use sinew_solver::sim::{
-    ClothParams, Collider, Integrator, MassSpringSystem, Shape, Simulator, StepSettings,
-    cloth_grid, grid_corner, rope,
+    ClothParams, Collider, HandleTarget, Integrator, MassSpringSystem, Shape, Simulator,
+    StepSettings, cloth_grid, grid_corner, rope,
 };
 
 use super::{Overlay, Scene};
+use crate::render::GpuVertices;
+use crate::render::mesh_buffers::{MeshVertex, fill_mesh_vertices};
+
+/// The panel's line while the GPU simulates.
+pub const GPU_STATUS: &str =
+    "GPU compute on the app's device (XPBD kernel), drawn from the compute buffer";
+
+/// Whether a simulation runs on the GPU: `Ok(())`, or why it runs on the CPU.
+pub fn gpu_choice(has_compute: bool, use_gpu: bool, integrator: Integrator) -> Result<(), String> {
+    if !has_compute {
+        return Err("the app's device has no compute shaders (WebGL2?)".to_owned());
+    }
+    if !use_gpu {
+        return Err("GPU simulation is switched off".to_owned());
+    }
+    if integrator != Integrator::Xpbd {
+        return Err(format!(
+            "the GPU kernel is XPBD; {} runs on the CPU only",
+            integrator.name()
+        ));
+    }
+    Ok(())
+}
+
+/// The simulation resident on the app's device.
+struct GpuSimulation {
+    /// The f32 model (kept for the handle targets of moving handles).
+    model: XpbdCloth,
+    cloth: XpbdClothGpu,
+    /// Whether some handle moves (then one substep per submission, targets between).
+    moving_handles: bool,
+    /// Simulated time on the GPU (s).
+    time: f64,
+    /// The cloth's drawable vertices: the kernel and the buffer it writes (cloth
+    /// particles first, then the sphere's vertices, written once).
+    surface: Option<(ParticleSurfaceGpu, wgpu::Buffer, u32)>,
+    revision: u64,
+    /// Positions then velocities, read back without blocking.
+    readback: AsyncReadback,
+    /// Host copy of the last readback, allocated once.
+    read: Vec<Vec4>,
+}
+
+impl GpuSimulation {
+    /// Uploads `system` (XPBD with `settings`) and, for a cloth, makes the draw buffer
+    /// from `mesh` (cloth particles first).
+    fn new(
+        ctx: &GpuContext,
+        system: &MassSpringSystem,
+        settings: &StepSettings,
+        cloth_surface: Option<(&[[u32; 3]], &TriMesh)>,
+    ) -> sinew_solver::Result<Self> {
+        let model = XpbdCloth::new(system, settings.h(), settings.iterations)?;
+        let cloth = XpbdClothGpu::new(ctx, &model)?;
+        let n = system.len();
+        let surface = match cloth_surface {
+            Some((triangles, mesh)) if mesh.vertex_count() >= n => {
+                let surface_model = ParticleSurface::new(n, triangles)?;
+                let mut vertices: Vec<MeshVertex> = Vec::new();
+                fill_mesh_vertices(mesh, &mut vertices);
+                let draw = ctx.device.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some("mass-spring draw vertices"),
+                    size: (vertices.len() * std::mem::size_of::<MeshVertex>()) as u64,
+                    usage: wgpu::BufferUsages::VERTEX
+                        | wgpu::BufferUsages::STORAGE
+                        | wgpu::BufferUsages::COPY_DST
+                        | wgpu::BufferUsages::COPY_SRC,
+                    mapped_at_creation: false,
+                });
+                ctx.queue
+                    .write_buffer(&draw, 0, bytemuck::cast_slice(&vertices));
+                let kernel =
+                    ParticleSurfaceGpu::new(ctx, &surface_model, cloth.position_buffer(), &draw)?;
+                Some((kernel, draw, vertices.len() as u32))
+            }
+            _ => None,
+        };
+        let bytes = 2 * n as u64 * 16;
+        Ok(GpuSimulation {
+            moving_handles: system
+                .handles()
+                .iter()
+                .any(|h| !matches!(h.target, HandleTarget::Fixed(_))),
+            model,
+            cloth,
+            time: 0.0,
+            surface,
+            revision: 0,
+            readback: AsyncReadback::new(ctx, "mass-spring readback", bytes)?,
+            read: vec![Vec4::ZERO; 2 * n],
+        })
+    }
+
+    /// Records and submits `steps` steps of `settings.substeps` substeps, the surface
+    /// pass and, when none is in flight, a readback of the state. Never waits.
+    fn advance(
+        &mut self,
+        ctx: &GpuContext,
+        system: &MassSpringSystem,
+        settings: &StepSettings,
+        steps: usize,
+    ) -> sinew_solver::Result<()> {
+        let substeps = steps * settings.substeps;
+        let h = settings.h();
+        let mut encoder = ctx
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("mass-spring scene"),
+            });
+        if self.moving_handles {
+            // One target per substep: write, submit one substep, again (writes apply
+            // before the next submission).
+            for _ in 0..substeps {
+                self.time += h;
+                self.model.set_handle_targets(system, self.time)?;
+                self.cloth.write_handles(ctx, &self.model)?;
+                self.cloth.dispatch(&mut encoder, 1);
+                ctx.queue.submit([encoder.finish()]);
+                encoder = ctx
+                    .device
+                    .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                        label: Some("mass-spring scene"),
+                    });
+            }
+        } else {
+            self.time += substeps as f64 * h;
+            self.cloth.dispatch(&mut encoder, substeps);
+        }
+        if let Some((kernel, _, _)) = &self.surface {
+            kernel.dispatch(&mut encoder);
+        }
+        let bytes = self.read.len() as u64 / 2 * 16;
+        let reading = self.readback.record(
+            &mut encoder,
+            &[
+                (self.cloth.position_buffer(), bytes),
+                (self.cloth.velocity_buffer(), bytes),
+            ],
+        )?;
+        ctx.queue.submit([encoder.finish()]);
+        if reading {
+            self.readback.submitted();
+        }
+        self.revision += 1;
+        Ok(())
+    }
+
+    /// Copies a finished readback into `system`'s state (f64); true when one arrived.
+    fn poll(
+        &mut self,
+        ctx: &GpuContext,
+        system: &mut MassSpringSystem,
+    ) -> sinew_solver::Result<bool> {
+        if !self
+            .readback
+            .poll(ctx, bytemuck::cast_slice_mut(&mut self.read))?
+        {
+            return Ok(false);
+        }
+        let n = system.len();
+        let p = &mut system.particles;
+        for (out, v) in p.pos.iter_mut().zip(&self.read[..n]) {
+            *out = v.truncate().as_dvec3();
+        }
+        for (out, v) in p.vel.iter_mut().zip(&self.read[n..]) {
+            *out = v.truncate().as_dvec3();
+        }
+        Ok(true)
+    }
+}
 
 /// Samples kept in the energy plot.
 const ENERGY_HISTORY: usize = 300;
@@ -56,6 +239,14 @@ pub struct MassSpringScene {
     cloth_triangles: Vec<[u32; 3]>,
     sphere: TriMesh,
     revision: u64,
+    /// The app's device, when it has compute shaders.
+    gpu_ctx: Option<GpuContext>,
+    /// The simulation on that device (XPBD with the GPU switched on).
+    gpu: Option<GpuSimulation>,
+    /// The user's choice (checkbox).
+    use_gpu: bool,
+    /// Where the simulation runs, and why not on the GPU when it does not.
+    gpu_status: String,
 }
 
 impl Default for MassSpringScene {
@@ -87,6 +278,10 @@ impl MassSpringScene {
                 .unwrap_or_default(),
             sphere: uv_sphere(SPHERE_RADIUS * 0.97, 24, 12).unwrap_or_default(),
             revision: 0,
+            gpu_ctx: None,
+            gpu: None,
+            use_gpu: true,
+            gpu_status: String::new(),
         };
         scene.reset();
         scene
@@ -162,9 +357,94 @@ impl MassSpringScene {
             }
         }
         self.update_mesh();
+        self.build_gpu();
     }
 
-    /// One simulator step; a blow-up stops the simulation and is reported.
+    /// Where the simulation runs with the current settings: `Ok(())` for the GPU, or
+    /// the reason it runs on the CPU.
+    pub fn gpu_choice(&self) -> Result<(), String> {
+        gpu_choice(self.gpu_ctx.is_some(), self.use_gpu, self.integrator)
+    }
+
+    /// Uploads the freshly reset system to the GPU when [`MassSpringScene::gpu_choice`]
+    /// allows, and sets the status line.
+    fn build_gpu(&mut self) {
+        self.gpu = None;
+        if let Err(reason) = self.gpu_choice() {
+            self.gpu_status = format!("CPU: {reason}");
+            return;
+        }
+        let (Some(ctx), Some(sim)) = (&self.gpu_ctx, &self.sim) else {
+            self.gpu_status = "CPU: no system to simulate".to_owned();
+            return;
+        };
+        let surface = (self.setup == SpringSetup::Cloth)
+            .then_some((self.cloth_triangles.as_slice(), &self.mesh));
+        match GpuSimulation::new(ctx, &sim.system, sim.settings(), surface) {
+            Ok(gpu) => {
+                self.gpu = Some(gpu);
+                self.gpu_status = GPU_STATUS.to_owned();
+            }
+            Err(error) => self.gpu_status = format!("CPU: the GPU setup failed ({error})"),
+        }
+    }
+
+    /// Whether the simulation runs on the GPU.
+    pub fn on_gpu(&self) -> bool {
+        self.gpu.is_some()
+    }
+
+    /// Where the simulation runs (the panel's line).
+    pub fn compute_path(&self) -> &str {
+        &self.gpu_status
+    }
+
+    /// Takes a finished GPU readback into the CPU mirror of the state and records its
+    /// energy (a frame or more late). Never waits.
+    pub fn poll_gpu(&mut self) {
+        let (Some(ctx), Some(gpu), Some(sim)) = (&self.gpu_ctx, &mut self.gpu, &mut self.sim)
+        else {
+            return;
+        };
+        match gpu.poll(ctx, &mut sim.system) {
+            Ok(true) => {
+                if !sim.system.particles.is_finite() {
+                    self.blow_up = Some(format!(
+                        "the GPU state became non-finite by t = {:.3} s",
+                        gpu.time
+                    ));
+                    return;
+                }
+                let e = sim.system.energy();
+                if self.energy.len() == ENERGY_HISTORY {
+                    self.energy.pop_front();
+                }
+                self.energy.push_back([e.kinetic, e.potential, e.total]);
+            }
+            Ok(false) => {}
+            Err(error) => self.blow_up = Some(format!("GPU readback: {error}")),
+        }
+    }
+
+    /// `steps` simulator steps, on the GPU when it runs there (one submission, nothing
+    /// waits) or on the CPU.
+    pub fn advance(&mut self, steps: usize) {
+        if steps == 0 || self.blow_up.is_some() {
+            return;
+        }
+        if let (Some(ctx), Some(gpu), Some(sim)) = (&self.gpu_ctx, &mut self.gpu, &self.sim) {
+            if let Err(error) = gpu.advance(ctx, &sim.system, sim.settings(), steps) {
+                self.blow_up = Some(format!("GPU step: {error}"));
+            }
+            return;
+        }
+        for _ in 0..steps {
+            self.step_once();
+        }
+        self.update_mesh();
+    }
+
+    /// One CPU simulator step; a blow-up stops the simulation and is reported.
     pub fn step_once(&mut self) {
         if self.blow_up.is_some() {
             return;
@@ -315,6 +595,14 @@ impl Scene for MassSpringScene {
         if reset {
             self.reset();
         }
+        if self.gpu_ctx.is_some()
+            && ui
+                .checkbox(&mut self.use_gpu, "Simulate on the GPU")
+                .changed()
+        {
+            self.reset();
+        }
+        ui.label(format!("Simulation: {}", self.gpu_status));
         if let Some(sim) = &self.sim {
             ui.label(format!(
                 "dt = {:.4} s, critical explicit dt about {:.4} s",
@@ -335,6 +623,7 @@ impl Scene for MassSpringScene {
     }
 
     fn step(&mut self, dt: f32) {
+        self.poll_gpu();
         if dt <= 0.0 {
             return;
         }
@@ -342,16 +631,30 @@ impl Scene for MassSpringScene {
         let mut steps = 0;
         while self.pending >= self.dt && steps < MAX_STEPS_PER_FRAME {
             self.pending -= self.dt;
-            self.step_once();
             steps += 1;
         }
         if steps == MAX_STEPS_PER_FRAME {
             // Slower than real time: drop the backlog instead of spiralling.
             self.pending = 0.0;
         }
-        if steps > 0 {
-            self.update_mesh();
+        self.advance(steps);
+    }
+
+    fn attach_gpu(&mut self, ctx: &GpuContext) {
+        if ctx.supports_compute() {
+            self.gpu_ctx = Some(ctx.clone());
+            self.reset();
         }
+    }
+
+    fn gpu_vertices(&self) -> Option<GpuVertices> {
+        let gpu = self.gpu.as_ref()?;
+        let (_, buffer, count) = gpu.surface.as_ref()?;
+        Some(GpuVertices {
+            buffer: buffer.clone(),
+            vertex_count: *count,
+            revision: gpu.revision,
+        })
     }
 
     fn mesh(&self) -> &TriMesh {
@@ -431,5 +734,216 @@ mod tests {
         );
         // Stepping again is a no-op, not a panic.
         scene.step(0.1);
+    }
+
+    #[test]
+    fn the_gpu_runs_xpbd_only_and_the_reason_is_given_otherwise() {
+        assert_eq!(gpu_choice(true, true, Integrator::Xpbd), Ok(()));
+        let no_device = gpu_choice(false, true, Integrator::Xpbd).unwrap_err();
+        assert!(no_device.contains("no compute"), "{no_device}");
+        let off = gpu_choice(true, false, Integrator::Xpbd).unwrap_err();
+        assert!(off.contains("switched off"), "{off}");
+        for integrator in Integrator::ALL {
+            if integrator != Integrator::Xpbd {
+                let reason = gpu_choice(true, true, integrator).unwrap_err();
+                assert!(reason.contains(integrator.name()), "{reason}");
+            }
+        }
+        // Without a device the scene simulates on the CPU and says why.
+        let scene = MassSpringScene::new();
+        assert!(!scene.on_gpu());
+        assert!(scene.gpu_vertices().is_none());
+        assert!(
+            scene
+                .compute_path()
+                .starts_with("CPU: the app's device has no compute")
+        );
+    }
+
+    /// Largest distance between corresponding positions.
+    fn max_distance(a: &[DVec3], b: &[DVec3]) -> f64 {
+        assert_eq!(a.len(), b.len());
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| x.distance(*y))
+            .fold(0.0, f64::max)
+    }
+
+    /// On a real adapter (skipped with a reason without one, a failure with
+    /// `SINEW_REQUIRE_GPU=1`): the cloth stepped on the GPU equals the f64 CPU simulator
+    /// to 1e-4 m after 15 steps, when some 40 particles lie on the sphere, and the f32
+    /// CPU twin of the kernels to 1e-5 m after 60 steps, draped over it; the draw buffer
+    /// holds the GPU positions with unit normals, then the sphere; the asynchronous
+    /// readback brings the state and its energy to the CPU.
+    ///
+    /// Why not the f64 simulator after 60 steps: draping with Coulomb friction (stick or
+    /// slip at each contact) is chaotic. Measured while writing this test, a 1e-7 m
+    /// perturbation of the f64 run's initial positions stays below 3e-7 m up to step 15,
+    /// grows to 5e-5 m by step 20 and 3e-3 m by step 40; the f32 runs (rounding 6e-8 per
+    /// operation) end 1.3e-2 m from the f64 run at step 60, and 6e-6 m at step 15.
+    #[test]
+    fn the_cloth_on_the_gpu_matches_the_cpu_and_is_drawn_from_the_compute_buffer() {
+        let Some(ctx) = crate::scenes::test_gpu::context() else {
+            return;
+        };
+        let mut scene = MassSpringScene::new();
+        scene.attach_gpu(&ctx);
+        assert!(scene.on_gpu(), "{}", scene.compute_path());
+        assert_eq!(scene.compute_path(), GPU_STATUS);
+        let system = scene.build_system().unwrap();
+        let settings = *scene.sim.as_ref().unwrap().settings();
+        let mut twin = XpbdCloth::new(&system, settings.h(), settings.iterations).unwrap();
+        let mut reference = Simulator::new(system, Integrator::Xpbd, settings.clone()).unwrap();
+        let start = reference.system.particles.pos.clone();
+        let mut done = 0;
+        let mut positions = Vec::new();
+        for steps in [15, 60] {
+            // As frames of 1 to 4 steps.
+            for chunk in [1, 4, 2, 3].iter().cycle() {
+                if done == steps {
+                    break;
+                }
+                let k = (*chunk).min(steps - done);
+                scene.advance(k);
+                for _ in 0..k {
+                    reference.step().unwrap();
+                }
+                twin.substep_cpu(k * settings.substeps).unwrap();
+                done += k;
+            }
+            assert!(scene.blew_up().is_none(), "{:?}", scene.blew_up());
+            let gpu = scene.gpu.as_ref().unwrap();
+            positions = gpu
+                .cloth
+                .positions(&ctx)
+                .unwrap()
+                .iter()
+                .map(|p| p.as_dvec3())
+                .collect();
+            let twin_positions: Vec<DVec3> =
+                twin.positions().iter().map(|p| p.as_dvec3()).collect();
+            let vs_f64 = max_distance(&positions, &reference.system.particles.pos);
+            let vs_twin = max_distance(&positions, &twin_positions);
+            let motion = max_distance(&start, &reference.system.particles.pos);
+            let touching = reference
+                .system
+                .particles
+                .pos
+                .iter()
+                .filter(|p| p.distance(SPHERE_CENTER) < SPHERE_RADIUS + 1e-6)
+                .count();
+            eprintln!(
+                "cloth on the GPU, {steps} steps: vs f64 {vs_f64:.2e} m, vs twin {vs_twin:.2e} m, motion {motion:.3} m, {touching} on the sphere"
+            );
+            assert!(touching > 0, "the cloth reaches the sphere");
+            assert!(motion > 0.1, "motion {motion}");
+            assert!(vs_twin < 1e-5, "GPU vs f32 CPU twin: {vs_twin:e}");
+            if steps == 15 {
+                assert!(vs_f64 < 1e-4, "GPU vs f64 CPU simulator: {vs_f64:e}");
+            }
+            // Nothing inside the sphere (to f32 rounding).
+            for p in &positions {
+                assert!(p.distance(SPHERE_CENTER) > SPHERE_RADIUS - 1e-5, "{p}");
+            }
+        }
+
+        // The draw buffer: the cloth's GPU positions with unit normals, then the sphere.
+        let drawn = scene.gpu_vertices().expect("GPU vertices");
+        assert_eq!(drawn.vertex_count as usize, scene.mesh.vertex_count());
+        let floats = ctx
+            .read_buffer::<f32>(&drawn.buffer, 6 * drawn.vertex_count as usize)
+            .unwrap();
+        let vertices: &[MeshVertex] = bytemuck::cast_slice(&floats);
+        let n = positions.len();
+        for (v, vertex) in vertices[..n].iter().enumerate() {
+            assert_eq!(Vec3::from_array(vertex.position).as_dvec3(), positions[v]);
+            let len = Vec3::from_array(vertex.normal).length();
+            assert!((len - 1.0).abs() < 1e-5, "normal {v} has length {len}");
+        }
+        let mut expected = Vec::new();
+        fill_mesh_vertices(&scene.mesh, &mut expected);
+        assert_eq!(&vertices[n..], &expected[n..], "the sphere");
+
+        // The readback: wait (in the test only) for the one in flight, step once more
+        // (which starts a new one), and wait for that: the CPU mirror is then the GPU
+        // state, and an energy sample was taken from it.
+        let wait = |scene: &mut MassSpringScene| {
+            let started = std::time::Instant::now();
+            while scene.gpu.as_ref().unwrap().readback.phase()
+                != sinew_solver::gpu::readback::ReadbackPhase::Idle
+            {
+                scene.poll_gpu();
+                assert!(started.elapsed().as_secs() < 30, "no readback");
+                std::thread::sleep(std::time::Duration::from_millis(1));
+            }
+        };
+        wait(&mut scene);
+        let samples = scene.energy.len();
+        scene.advance(1);
+        wait(&mut scene);
+        assert_eq!(scene.energy.len(), samples + 1);
+        let gpu = scene.gpu.as_ref().unwrap();
+        let now: Vec<DVec3> = gpu
+            .cloth
+            .positions(&ctx)
+            .unwrap()
+            .iter()
+            .map(|p| p.as_dvec3())
+            .collect();
+        let sim = scene.sim.as_ref().unwrap();
+        assert_eq!(sim.system.particles.pos, now);
+        let e = sim.system.energy();
+        assert_eq!(
+            scene.energy.back(),
+            Some(&[e.kinetic, e.potential, e.total])
+        );
+    }
+
+    /// The rope runs on the GPU too (drawn as an overlay from the read-back state); other
+    /// integrators and the checkbox put it on the CPU, with the reason on the panel.
+    #[test]
+    fn the_rope_runs_on_the_gpu_and_other_integrators_on_the_cpu() {
+        let Some(ctx) = crate::scenes::test_gpu::context() else {
+            return;
+        };
+        let mut scene = MassSpringScene::new();
+        scene.attach_gpu(&ctx);
+        scene.setup = SpringSetup::Rope;
+        scene.reset();
+        assert!(scene.on_gpu(), "{}", scene.compute_path());
+        assert!(scene.gpu_vertices().is_none(), "the rope has no surface");
+        scene.advance(10);
+        let gpu = scene.gpu.as_ref().unwrap();
+        let tip = gpu.cloth.positions(&ctx).unwrap()[29];
+        let mut reference = Simulator::new(
+            scene.build_system().unwrap(),
+            Integrator::Xpbd,
+            *scene.sim.as_ref().unwrap().settings(),
+        )
+        .unwrap();
+        for _ in 0..10 {
+            reference.step().unwrap();
+        }
+        let error = tip.as_dvec3().distance(reference.system.particles.pos[29]);
+        assert!(error < 1e-4, "rope tip GPU vs CPU: {error:e}");
+
+        scene.integrator = Integrator::SymplecticEuler;
+        scene.reset();
+        assert!(!scene.on_gpu());
+        assert!(
+            scene
+                .compute_path()
+                .contains(Integrator::SymplecticEuler.name()),
+            "{}",
+            scene.compute_path()
+        );
+        scene.integrator = Integrator::Xpbd;
+        scene.use_gpu = false;
+        scene.reset();
+        assert!(!scene.on_gpu());
+        assert!(scene.compute_path().contains("switched off"));
+        // The CPU path still steps.
+        scene.advance(2);
+        assert!(scene.energy.len() >= 2);
     }
 }

@@ -16,6 +16,12 @@ pub mod mocap;
 pub mod skinning;
 pub mod walk;
 
+/// The GPU tests' adapter rule, shared with the solver's suites: a real adapter, or a
+/// printed skip reason, or a failure under `SINEW_REQUIRE_GPU=1`.
+#[cfg(all(test, not(target_arch = "wasm32")))]
+#[path = "../../../../tests/common/gpu.rs"]
+pub(crate) mod test_gpu;
+
 use glam::{Mat4, Vec3};
 use sinew_geometry::TriMesh;
 
@@ -104,6 +110,15 @@ pub trait Scene {
     /// Hands the scene the app's own wgpu device for compute kernels (called once after
     /// creation, only when the device has compute shaders).
     fn attach_gpu(&mut self, _gpu: &sinew_solver::gpu::GpuContext) {}
+
+    /// Vertices the scene computed on the app's GPU device this frame, in
+    /// [`crate::render::MeshVertex`] layout, one per vertex of [`Scene::mesh`]: the
+    /// viewport then draws the surface and the wireframe from that buffer (indices still
+    /// from [`Scene::mesh`]) and the mesh's own positions are not uploaded each frame.
+    /// `None` (the default) draws [`Scene::mesh`].
+    fn gpu_vertices(&self) -> Option<crate::render::GpuVertices> {
+        None
+    }
 
     /// Whether the app draws the ground grid under this scene.
     fn show_ground(&self) -> bool {

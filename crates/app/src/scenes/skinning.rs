@@ -4,11 +4,24 @@
 //! The weights start as inverse-distance weights to the bone segments; the "automatic
 //! weights" button computes bone heat weights (Baran and Popovic 2007). A heat map shows
 //! the weight of the chosen bone.
+//!
+//! When the app's wgpu device has compute shaders (native, or WebGPU in the browser), both
+//! copies are skinned by the solver's compute kernels on that device, straight into the
+//! vertex buffer the viewport draws ([`Scene::gpu_vertices`]); the same code runs natively
+//! and on wasm32. The side-by-side offset is folded into the bone matrices: with
+//! `T` the translation by the offset, `sum_j w_j (T M_j) p = T sum_j w_j M_j p` since
+//! the weights sum to one, and the dual quaternion of `T M_j` is `t q_j`, whose blend
+//! `sum_j w_j t q_j = t sum_j w_j q_j` normalizes to `t` times the blend of the `q_j`
+//! (`t` is a unit dual quaternion), so each kernel's output is the skinned copy moved by
+//! `T` exactly. The CPU values the panel shows (elbow radii) are read back
+//! asynchronously, a frame or more late; nothing waits for the GPU. Without compute
+//! (WebGL2) the CPU kernels run and the panel says so.
 
 use glam::{Affine3A, DVec3, Mat4, Quat, Vec3};
 use sinew_geometry::TriMesh;
 use sinew_geometry::generate::{Arm, capsule_arm};
-use sinew_solver::gpu::skinning::{SkinnedMeshGpu, SkinningPipeline};
+use sinew_solver::gpu::readback::AsyncReadback;
+use sinew_solver::gpu::skinning::{SkinnedMeshGpu, SkinnedVertex, SkinningPipeline};
 use sinew_solver::rig::{
     BoneHeatOptions, BoneSegment, DualQuatPalette, Influences, InverseDistanceOptions, SkinWeights,
     SkinningMethod, bone_heat_weights, dual_quaternion_skin, inverse_distance_weights,
@@ -16,14 +29,64 @@ use sinew_solver::rig::{
 };
 
 use super::{Overlay, ScalarField, Scene};
+use crate::render::GpuVertices;
 
-/// The skinning kernels on the app's own device (native: the result is read back into
-/// the drawn mesh).
+/// The skinning kernels on the app's own device.
 struct GpuSkinning {
     ctx: sinew_solver::gpu::GpuContext,
     lbs_pipeline: SkinningPipeline,
     dqs_pipeline: SkinningPipeline,
-    meshes: Option<(SkinnedMeshGpu, SkinnedMeshGpu)>,
+    meshes: Option<GpuSkinnedPair>,
+}
+
+/// Both copies on the GPU: the two skinned meshes, the buffer the viewport draws (the
+/// LBS copy's `n` vertices, then the DQS copy's), and its asynchronous readback.
+struct GpuSkinnedPair {
+    lbs: SkinnedMeshGpu,
+    dqs: SkinnedMeshGpu,
+    /// `2 n` vertices, `VERTEX | COPY_DST | COPY_SRC`.
+    draw: wgpu::Buffer,
+    readback: AsyncReadback,
+    /// Host copy of the last readback (`2 n` vertices), allocated once.
+    read: Vec<SkinnedVertex>,
+}
+
+/// Builds the pair for `rest` / `normals` / `weights` on `gpu`'s device.
+fn build_pair(
+    gpu: &GpuSkinning,
+    rest: &[Vec3],
+    normals: &[Vec3],
+    weights: &SkinWeights,
+) -> sinew_solver::Result<GpuSkinnedPair> {
+    let lbs = SkinnedMeshGpu::new(&gpu.ctx, &gpu.lbs_pipeline, rest, normals, weights)?;
+    let dqs = SkinnedMeshGpu::new(&gpu.ctx, &gpu.dqs_pipeline, rest, normals, weights)?;
+    let bytes = 2 * rest.len() as u64 * SkinnedVertex::STRIDE;
+    let draw = gpu.ctx.device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("skinning draw vertices"),
+        size: bytes,
+        usage: wgpu::BufferUsages::VERTEX
+            | wgpu::BufferUsages::COPY_DST
+            | wgpu::BufferUsages::COPY_SRC,
+        mapped_at_creation: false,
+    });
+    let readback = AsyncReadback::new(&gpu.ctx, "skinning readback", bytes)?;
+    Ok(GpuSkinnedPair {
+        lbs,
+        dqs,
+        draw,
+        readback,
+        read: vec![SkinnedVertex::default(); 2 * rest.len()],
+    })
+}
+
+/// The panel's line while the GPU skins.
+pub const GPU_STATUS: &str = "GPU compute on the app's device, drawn from the compute buffer";
+
+/// Sets `status` to `text` (without allocating when it already says that).
+fn set_status(status: &mut String, text: &str) {
+    if status != text {
+        text.clone_into(status);
+    }
 }
 
 /// Distance between the two copies along z, metres.
@@ -48,6 +111,13 @@ pub struct SkinningScene {
     gpu: Option<GpuSkinning>,
     use_gpu: bool,
     gpu_status: String,
+    /// Whether the last pose was skinned on the GPU (the viewport draws its buffer).
+    drawn_on_gpu: bool,
+    /// Changes at every GPU skinning (the revision of [`Scene::gpu_vertices`]).
+    gpu_revision: u64,
+    /// Per-frame bone matrices of each copy, offset folded in (allocated once).
+    lbs_matrices: Vec<Mat4>,
+    dqs_matrices: Vec<Mat4>,
     source: WeightSource,
     /// Elbow twist amplitude and bend amplitude, degrees.
     twist_degrees: f32,
@@ -105,6 +175,10 @@ impl SkinningScene {
             gpu: None,
             use_gpu: true,
             gpu_status: "CPU (the app's device has no compute shaders)".to_owned(),
+            drawn_on_gpu: false,
+            gpu_revision: 0,
+            lbs_matrices: Vec::with_capacity(bone_count),
+            dqs_matrices: Vec::with_capacity(bone_count),
             bones,
             source: WeightSource::InverseDistance,
             twist_degrees: 160.0,
@@ -124,7 +198,8 @@ impl SkinningScene {
             error: None,
             arm,
         };
-        scene.gpu_status = "CPU (SIMD kernels; no compute device)".to_owned();
+        scene.gpu_status =
+            "CPU (SIMD kernels): the app's device has no compute shaders (WebGL2?)".to_owned();
         scene.mesh = scene.doubled_mesh();
         scene.compute_weights(WeightSource::InverseDistance);
         scene.pose();
@@ -187,12 +262,7 @@ impl SkinningScene {
             .iter()
             .map(|n| n.as_vec3())
             .collect();
-        let built = SkinnedMeshGpu::new(&gpu.ctx, &gpu.lbs_pipeline, &self.rest, &normals, weights)
-            .and_then(|lbs| {
-                SkinnedMeshGpu::new(&gpu.ctx, &gpu.dqs_pipeline, &self.rest, &normals, weights)
-                    .map(|dqs| (lbs, dqs))
-            });
-        match built {
+        match build_pair(gpu, &self.rest, &normals, weights) {
             Ok(meshes) => gpu.meshes = Some(meshes),
             Err(error) => {
                 gpu.meshes = None;
@@ -201,45 +271,87 @@ impl SkinningScene {
         }
     }
 
-    /// Skins both copies on the GPU; false when the GPU path is not available.
-    #[cfg(not(target_arch = "wasm32"))]
+    /// Skins both copies on the GPU into the draw buffer (the offsets folded into the
+    /// bone matrices), and starts a readback of it when none is in flight; false when
+    /// the GPU path is not available. Never waits for the GPU.
     fn skin_on_gpu(&mut self, matrices: &[Mat4]) -> bool {
         let Some(GpuSkinning {
             ctx,
-            meshes: Some((lbs, dqs)),
+            meshes: Some(pair),
             ..
         }) = &mut self.gpu
         else {
             return false;
         };
-        let result = lbs
-            .set_bones(ctx, matrices)
-            .and_then(|()| dqs.set_bones(ctx, matrices))
-            .and_then(|()| lbs.run(ctx))
-            .and_then(|()| dqs.run(ctx))
-            .and_then(|()| Ok((lbs.read_vertices(ctx)?, dqs.read_vertices(ctx)?)));
-        match result {
-            Ok((l, d)) => {
-                for (out, v) in self.lbs.iter_mut().zip(&l) {
-                    *out = v.position();
-                }
-                for (out, v) in self.dqs.iter_mut().zip(&d) {
-                    *out = v.position();
-                }
-                true
-            }
-            Err(error) => {
-                self.gpu_status = format!("CPU (GPU skinning failed: {error})");
-                self.gpu = None;
-                false
-            }
+        let offset = Vec3::new(0.0, 0.0, SIDE_BY_SIDE);
+        self.lbs_matrices.clear();
+        self.lbs_matrices.extend(
+            matrices
+                .iter()
+                .map(|m| Mat4::from_translation(-offset) * *m),
+        );
+        self.dqs_matrices.clear();
+        self.dqs_matrices
+            .extend(matrices.iter().map(|m| Mat4::from_translation(offset) * *m));
+        let uploaded = pair
+            .lbs
+            .set_bones(ctx, &self.lbs_matrices)
+            .and_then(|()| pair.dqs.set_bones(ctx, &self.dqs_matrices));
+        if let Err(error) = uploaded {
+            self.gpu_status = format!("CPU (GPU skinning failed: {error})");
+            self.gpu = None;
+            return false;
         }
+        let half = pair.lbs.vertex_count() as u64 * SkinnedVertex::STRIDE;
+        let mut encoder = ctx
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("skinning scene"),
+            });
+        pair.lbs.dispatch(&mut encoder);
+        pair.dqs.dispatch(&mut encoder);
+        encoder.copy_buffer_to_buffer(pair.lbs.output_buffer(), 0, &pair.draw, 0, half);
+        encoder.copy_buffer_to_buffer(pair.dqs.output_buffer(), 0, &pair.draw, half, half);
+        let reading = pair
+            .readback
+            .record(&mut encoder, &[(&pair.draw, 2 * half)])
+            .unwrap_or(false);
+        ctx.queue.submit([encoder.finish()]);
+        if reading {
+            pair.readback.submitted();
+        }
+        self.gpu_revision += 1;
+        true
     }
 
-    /// In the browser the result cannot be read back synchronously: the CPU path runs.
-    #[cfg(target_arch = "wasm32")]
-    fn skin_on_gpu(&mut self, _matrices: &[Mat4]) -> bool {
-        false
+    /// Takes a finished readback of the draw buffer, if any, into the CPU copies of the
+    /// skinned positions (the panel's elbow radii use them). Never waits.
+    fn poll_readback(&mut self) {
+        let Some(GpuSkinning {
+            ctx,
+            meshes: Some(pair),
+            ..
+        }) = &mut self.gpu
+        else {
+            return;
+        };
+        match pair
+            .readback
+            .poll(ctx, bytemuck::cast_slice_mut(&mut pair.read))
+        {
+            Ok(true) => {
+                let n = self.rest.len();
+                let offset = Vec3::new(0.0, 0.0, SIDE_BY_SIDE);
+                for (out, v) in self.lbs.iter_mut().zip(&pair.read[..n]) {
+                    *out = v.position() + offset;
+                }
+                for (out, v) in self.dqs.iter_mut().zip(&pair.read[n..]) {
+                    *out = v.position() - offset;
+                }
+            }
+            Ok(false) => {}
+            Err(error) => self.error = Some(format!("GPU readback: {error}")),
+        }
     }
 
     /// Where the skinning ran last.
@@ -297,7 +409,9 @@ impl SkinningScene {
         for (p, m) in self.palette.iter_mut().zip(&matrices) {
             *p = Affine3A::from_mat4(*m);
         }
+        self.poll_readback();
         let on_gpu = self.use_gpu && self.gpu.is_some() && self.skin_on_gpu(&matrices);
+        self.drawn_on_gpu = on_gpu;
         let Some(influences) = &self.influences else {
             return;
         };
@@ -310,15 +424,23 @@ impl SkinningScene {
                     dual_quaternion_skin(&self.rest, influences, &self.dq_palette, &mut self.dqs)
                 })
         };
-        if self.gpu.is_some() {
-            self.gpu_status = if on_gpu {
-                "GPU compute on the app's device (result read back for drawing)".to_owned()
-            } else {
-                "CPU (SIMD kernels)".to_owned()
-            };
+        // Otherwise the status keeps the reason the GPU path is unavailable.
+        if on_gpu {
+            set_status(&mut self.gpu_status, GPU_STATUS);
+        } else if self.gpu.is_some() && !self.use_gpu {
+            set_status(
+                &mut self.gpu_status,
+                "CPU (SIMD kernels): GPU skinning is switched off",
+            );
         }
         if let Err(error) = result {
             self.error = Some(error.to_string());
+            return;
+        }
+        self.update_joints(&matrices);
+        if on_gpu {
+            // The viewport draws the compute buffer: the mesh's positions are not touched
+            // (and not uploaded) while the GPU skins.
             return;
         }
         let n = self.rest.len();
@@ -330,8 +452,12 @@ impl SkinningScene {
                 (self.dqs[v - n] + offset).as_dvec3()
             };
         }
-        // Joint positions for the skeleton overlay: the bone-start joints move with their
-        // bone, the tip with the last bone.
+        self.revision += 1;
+    }
+
+    /// Joint positions for the skeleton overlay: the bone-start joints move with their
+    /// bone, the tip with the last bone.
+    fn update_joints(&mut self, matrices: &[Mat4]) {
         self.joints_world.clear();
         for (j, joint) in self.arm.joints.iter().enumerate() {
             // Joint j ends bone j - 1 (the shoulder starts bone 0).
@@ -341,7 +467,6 @@ impl SkinningScene {
                 .unwrap_or(Mat4::IDENTITY);
             self.joints_world.push(m.transform_point3(joint.as_vec3()));
         }
-        self.revision += 1;
     }
 
     /// Volume-loss measure of each copy: the mean distance of the vertices near the
@@ -428,8 +553,7 @@ impl Scene for SkinningScene {
     }
 
     fn attach_gpu(&mut self, ctx: &sinew_solver::gpu::GpuContext) {
-        if cfg!(target_arch = "wasm32") {
-            self.gpu_status = "CPU (no synchronous GPU read-back in the browser)".to_owned();
+        if !ctx.supports_compute() {
             return;
         }
         let pipelines = SkinningPipeline::new(ctx, SkinningMethod::Linear).and_then(|lbs| {
@@ -469,6 +593,15 @@ impl Scene for SkinningScene {
         Some(&self.field)
     }
 
+    fn gpu_vertices(&self) -> Option<GpuVertices> {
+        let pair = self.gpu.as_ref()?.meshes.as_ref()?;
+        (self.drawn_on_gpu && self.use_gpu).then(|| GpuVertices {
+            buffer: pair.draw.clone(),
+            vertex_count: (pair.lbs.vertex_count() + pair.dqs.vertex_count()) as u32,
+            revision: self.gpu_revision,
+        })
+    }
+
     fn overlay(&self, overlay: &mut Overlay) {
         let bone_color = Vec3::new(0.95, 0.95, 0.95);
         for side in [-SIDE_BY_SIDE, SIDE_BY_SIDE] {
@@ -486,6 +619,7 @@ impl Scene for SkinningScene {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::scenes::test_gpu as gpu;
 
     #[test]
     fn at_rest_both_skinnings_reproduce_the_rest_shape() {
@@ -511,37 +645,125 @@ mod tests {
         assert!((dqs - 0.22).abs() < 0.03, "DQS radius {dqs}");
     }
 
+    /// Without a device the CPU skins, says why, and offers no GPU buffer.
     #[test]
-    fn gpu_skinning_on_a_device_equals_the_cpu_path() {
-        let ctx = match sinew_solver::gpu::GpuContext::headless() {
-            Ok(ctx) => ctx,
-            Err(error) => {
-                eprintln!("skipping: no compute device ({error})");
-                return;
-            }
-        };
-        let mut scene = SkinningScene::new();
-        scene.attach_gpu(&ctx);
-        assert!(scene.gpu.is_some(), "{}", scene.compute_path());
-        scene.phase = 0.2;
-        scene.pose();
+    fn without_a_device_the_cpu_skins_and_says_why() {
+        let scene = SkinningScene::new();
+        assert!(scene.gpu_vertices().is_none());
         assert!(
-            scene.compute_path().starts_with("GPU"),
+            scene.compute_path().starts_with("CPU"),
             "{}",
             scene.compute_path()
         );
-        let (gpu_lbs, gpu_dqs) = (scene.lbs.clone(), scene.dqs.clone());
-        scene.use_gpu = false;
+        assert!(scene.compute_path().contains("no compute"));
+    }
+
+    /// Folding the side-by-side offset into the bone matrices moves each copy by the
+    /// offset exactly (weights sum to one): checked on the CPU kernels, LBS and DQS.
+    #[test]
+    fn an_offset_folded_into_the_bones_moves_both_skinnings_by_it() {
+        let mut scene = SkinningScene::new();
+        scene.phase = 0.2;
         scene.pose();
-        assert!(scene.compute_path().starts_with("CPU"));
-        let worst = |a: &[Vec3], b: &[Vec3]| {
-            a.iter()
-                .zip(b)
-                .map(|(x, y)| (*x - *y).length())
-                .fold(0.0f32, f32::max)
-        };
-        assert!(worst(&gpu_lbs, &scene.lbs) < 1e-4, "LBS differs");
-        assert!(worst(&gpu_dqs, &scene.dqs) < 1e-4, "DQS differs");
+        let offset = Vec3::new(0.0, 0.0, SIDE_BY_SIDE);
+        let matrices: Vec<Mat4> = scene
+            .pose_matrices()
+            .iter()
+            .map(|m| Mat4::from_translation(offset) * *m)
+            .collect();
+        let palette: Vec<Affine3A> = matrices.iter().map(|m| Affine3A::from_mat4(*m)).collect();
+        let influences = scene.influences.as_ref().expect("influences");
+        let mut lbs = vec![Vec3::ZERO; scene.rest.len()];
+        linear_blend_skin(&scene.rest, influences, &palette, &mut lbs).unwrap();
+        let mut dq = DualQuatPalette::new(matrices.len());
+        dq.set_from_matrices(&matrices).unwrap();
+        let mut dqs = vec![Vec3::ZERO; scene.rest.len()];
+        dual_quaternion_skin(&scene.rest, influences, &dq, &mut dqs).unwrap();
+        for v in 0..scene.rest.len() {
+            assert!(
+                (lbs[v] - (scene.lbs[v] + offset)).length() < 1e-5,
+                "LBS {v}"
+            );
+            assert!(
+                (dqs[v] - (scene.dqs[v] + offset)).length() < 1e-5,
+                "DQS {v}"
+            );
+        }
+    }
+
+    /// On a real adapter (skipped with a reason without one, a failure with
+    /// `SINEW_REQUIRE_GPU=1`): the buffer the viewport draws, read back, equals the CPU
+    /// skinning of both copies with their offsets to 1e-5 m, and the panel's CPU copies
+    /// arrive through the asynchronous readback.
+    #[test]
+    fn the_draw_buffer_of_gpu_skinning_equals_the_cpu_path() {
+        let Some(ctx) = gpu::context() else { return };
+        let mut scene = SkinningScene::new();
+        scene.attach_gpu(&ctx);
+        assert!(scene.gpu.is_some(), "{}", scene.compute_path());
+        scene.animate = false;
+        for (phase, source) in [
+            (0.2, WeightSource::InverseDistance),
+            (0.7, WeightSource::BoneHeat),
+        ] {
+            scene.compute_weights(source);
+            scene.use_gpu = true;
+            scene.phase = phase;
+            scene.pose();
+            assert_eq!(scene.compute_path(), GPU_STATUS);
+            let drawn = scene.gpu_vertices().expect("GPU vertices");
+            assert_eq!(drawn.vertex_count as usize, scene.mesh.vertex_count());
+            let revision = drawn.revision;
+            let floats = ctx
+                .read_buffer::<f32>(&drawn.buffer, 6 * drawn.vertex_count as usize)
+                .unwrap();
+            let gpu: Vec<Vec3> = bytemuck::cast_slice::<f32, SkinnedVertex>(&floats)
+                .iter()
+                .map(|v| v.position())
+                .collect();
+            // Wait (in the test only) until the asynchronous readback has delivered.
+            let started = std::time::Instant::now();
+            while scene
+                .gpu
+                .as_ref()
+                .and_then(|g| g.meshes.as_ref())
+                .map(|p| p.readback.phase())
+                != Some(sinew_solver::gpu::readback::ReadbackPhase::Idle)
+            {
+                scene.poll_readback();
+                assert!(started.elapsed().as_secs() < 30, "no readback");
+                std::thread::sleep(std::time::Duration::from_millis(1));
+            }
+            let (gpu_lbs, gpu_dqs) = (scene.lbs.clone(), scene.dqs.clone());
+
+            scene.use_gpu = false;
+            scene.pose();
+            assert!(scene.compute_path().starts_with("CPU"));
+            assert!(scene.gpu_vertices().is_none());
+            let cpu: Vec<Vec3> = scene.mesh.positions().iter().map(|p| p.as_vec3()).collect();
+            let worst = |a: &[Vec3], b: &[Vec3]| {
+                assert_eq!(a.len(), b.len());
+                a.iter()
+                    .zip(b)
+                    .map(|(x, y)| (*x - *y).length())
+                    .fold(0.0f32, f32::max)
+            };
+            let n = scene.rest.len();
+            let lbs_error = worst(&gpu[..n], &cpu[..n]);
+            let dqs_error = worst(&gpu[n..], &cpu[n..]);
+            eprintln!(
+                "{source:?}: draw buffer vs CPU: LBS {lbs_error:.2e} m, DQS {dqs_error:.2e} m"
+            );
+            assert!(lbs_error < 1e-5, "LBS differs by {lbs_error}");
+            assert!(dqs_error < 1e-5, "DQS differs by {dqs_error}");
+            // The async readback gave the panel the same skinned copies.
+            assert!(worst(&gpu_lbs, &scene.lbs) < 1e-5);
+            assert!(worst(&gpu_dqs, &scene.dqs) < 1e-5);
+            // A new GPU pose is a new revision.
+            scene.use_gpu = true;
+            scene.pose();
+            assert!(scene.gpu_vertices().expect("GPU").revision > revision);
+        }
     }
 
     #[test]
