@@ -7,7 +7,7 @@ use sinew_app::render::mesh_buffers::{
     GpuMesh, MeshVertex, fill_edge_indices, fill_mesh_vertices, fill_triangle_indices,
 };
 use sinew_app::render::{
-    OrbitCamera, ViewParameters, ViewUniforms, ViewportPaint, ViewportRenderer,
+    GpuVertices, OrbitCamera, ViewParameters, ViewUniforms, ViewportPaint, ViewportRenderer,
 };
 use sinew_geometry::TriMesh;
 use sinew_geometry::generate::torus;
@@ -164,11 +164,8 @@ fn offscreen_draw_covers_the_centre_and_leaves_the_corners() {
     let Some((device, queue)) = headless_device() else {
         return;
     };
-    const SIZE: u32 = 64;
-    let color_format = wgpu::TextureFormat::Rgba8Unorm;
-    let depth_format = wgpu::TextureFormat::Depth32Float;
     let mut resources = egui_wgpu::CallbackResources::default();
-    let mut renderer = ViewportRenderer::new(&device, color_format, Some(depth_format));
+    let mut renderer = ViewportRenderer::new(&device, COLOR_FORMAT, Some(DEPTH_FORMAT));
     // A square centred on the origin, facing the camera.
     let mut mesh = square();
     mesh.map_positions(|p| (p - DVec3::new(0.5, 0.5, 0.0)) * 1.0)
@@ -198,8 +195,43 @@ fn offscreen_draw_covers_the_centre_and_leaves_the_corners() {
         draw_wireframe: true,
         colored: false,
         overlay: Default::default(),
+        vertices: None,
     };
 
+    let pixels = render(&device, &queue, &mut resources, &paint);
+    let pixel = |x: u32, y: u32| pixel_at(&pixels, x, y);
+    // Somewhere off the diagonal edge (wireframe) but inside the square: lit red.
+    let inside = pixel(SIZE / 2 + 6, SIZE / 2 - 3);
+    assert!(
+        inside[0] > 150 && inside[1] < 40 && inside[2] < 40,
+        "inside pixel {inside:?}"
+    );
+    assert_eq!(
+        pixel(1, 1),
+        [0, 0, 0, 255],
+        "corner must keep the clear colour"
+    );
+}
+
+/// Side of the offscreen target, pixels.
+const SIZE: u32 = 64;
+const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
+const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+
+/// RGBA of pixel `(x, y)` of a [`render`] result.
+fn pixel_at(pixels: &[u8], x: u32, y: u32) -> [u8; 4] {
+    let i = ((y * SIZE + x) * 4) as usize;
+    [pixels[i], pixels[i + 1], pixels[i + 2], pixels[i + 3]]
+}
+
+/// Runs `paint` (prepare, then paint inside a render pass cleared to black) on a
+/// `SIZE` x `SIZE` target and returns its RGBA pixels.
+fn render(
+    device: &wgpu::Device,
+    queue: &wgpu::Queue,
+    resources: &mut egui_wgpu::CallbackResources,
+    paint: &ViewportPaint,
+) -> Vec<u8> {
     let texture = |format, usage| {
         device.create_texture(&wgpu::TextureDescriptor {
             label: None,
@@ -217,10 +249,10 @@ fn offscreen_draw_covers_the_centre_and_leaves_the_corners() {
         })
     };
     let color = texture(
-        color_format,
+        COLOR_FORMAT,
         wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
     );
-    let depth = texture(depth_format, wgpu::TextureUsages::RENDER_ATTACHMENT);
+    let depth = texture(DEPTH_FORMAT, wgpu::TextureUsages::RENDER_ATTACHMENT);
     let color_view = color.create_view(&Default::default());
     let depth_view = depth.create_view(&Default::default());
     let readback = device.create_buffer(&wgpu::BufferDescriptor {
@@ -236,7 +268,7 @@ fn offscreen_draw_covers_the_centre_and_leaves_the_corners() {
         pixels_per_point: 1.0,
     };
     use egui_wgpu::CallbackTrait;
-    let extra = paint.prepare(&device, &queue, &screen, &mut encoder, &mut resources);
+    let extra = paint.prepare(device, queue, &screen, &mut encoder, resources);
     {
         let pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
             label: None,
@@ -270,7 +302,7 @@ fn offscreen_draw_covers_the_centre_and_leaves_the_corners() {
             pixels_per_point: 1.0,
             screen_size_px: [SIZE, SIZE],
         };
-        paint.paint(info, &mut pass, &resources);
+        paint.paint(info, &mut pass, resources);
     }
     encoder.copy_texture_to_buffer(
         color.as_image_copy(),
@@ -300,19 +332,99 @@ fn offscreen_draw_covers_the_centre_and_leaves_the_corners() {
         .get_mapped_range()
         .expect("mapped range")
         .to_vec();
-    let pixel = |x: u32, y: u32| {
-        let i = ((y * SIZE + x) * 4) as usize;
-        [pixels[i], pixels[i + 1], pixels[i + 2], pixels[i + 3]]
+    pixels
+}
+
+/// A camera looking at the origin down -z from 3 m, and a red surface.
+fn front_view() -> ViewParameters {
+    let camera = OrbitCamera {
+        target: Vec3::ZERO,
+        distance: 3.0,
+        yaw: 0.0,
+        pitch: 0.0,
+        ..OrbitCamera::default()
     };
-    // Somewhere off the diagonal edge (wireframe) but inside the square: lit red.
-    let inside = pixel(SIZE / 2 + 6, SIZE / 2 - 3);
+    ViewParameters {
+        view_projection: camera.view_projection(1.0),
+        model: Mat4::IDENTITY,
+        eye: camera.eye(),
+        light_direction: Vec3::Z,
+        ambient: 0.2,
+        base_color: Vec3::new(1.0, 0.0, 0.0),
+        specular: 0.0,
+        wire_color: Vec3::ZERO,
+    }
+}
+
+/// With [`GpuVertices`] that fit the uploaded mesh the viewport draws the GPU buffer's
+/// positions (a square moved to the right), with the mesh's indices; with a vertex count
+/// that does not fit, it draws the uploaded mesh.
+#[test]
+fn the_viewport_draws_from_a_gpu_vertex_buffer_when_it_fits() {
+    let Some((device, queue)) = headless_device() else {
+        return;
+    };
+    let mut resources = egui_wgpu::CallbackResources::default();
+    let mut renderer = ViewportRenderer::new(&device, COLOR_FORMAT, Some(DEPTH_FORMAT));
+    // The uploaded square sits left of the centre ...
+    let mut mesh = square();
+    mesh.map_positions(|p| (p - DVec3::new(1.05, 0.5, 0.0)) * 1.0)
+        .expect("finite positions");
+    renderer.mesh.upload(&device, &queue, &mesh);
+    resources.insert(renderer);
+    // ... the GPU buffer's copy right of it.
+    let mut right = mesh.clone();
+    right
+        .map_positions(|p| p + DVec3::new(1.1, 0.0, 0.0))
+        .expect("finite positions");
+    let mut vertices = Vec::new();
+    fill_mesh_vertices(&right, &mut vertices);
+    let buffer = wgpu::util::DeviceExt::create_buffer_init(
+        &device,
+        &wgpu::util::BufferInitDescriptor {
+            label: Some("test GPU vertices"),
+            contents: bytemuck::cast_slice(&vertices),
+            usage: wgpu::BufferUsages::VERTEX,
+        },
+    );
+    let paint = |count: u32| ViewportPaint {
+        params: front_view(),
+        draw_surface: true,
+        draw_wireframe: false,
+        colored: false,
+        overlay: Default::default(),
+        vertices: Some(GpuVertices {
+            buffer: buffer.clone(),
+            vertex_count: count,
+            revision: 1,
+        }),
+    };
+    let red = |p: [u8; 4]| p[0] > 150 && p[1] < 40 && p[2] < 40;
+    let black = |p: [u8; 4]| p == [0, 0, 0, 255];
+    // Where the centres of the two copies land on the target.
+    let pixel_of = |x: f32| {
+        let ndc = front_view()
+            .view_projection
+            .project_point3(Vec3::new(x, 0.0, 0.0));
+        let px = ((ndc.x + 1.0) * 0.5 * SIZE as f32) as u32;
+        let py = ((1.0 - ndc.y) * 0.5 * SIZE as f32) as u32;
+        (px.min(SIZE - 1), py.min(SIZE - 1))
+    };
+    let (uploaded, gpu) = (pixel_of(-0.55), pixel_of(0.55));
+    assert_ne!(uploaded.0, gpu.0);
+
+    let pixels = render(&device, &queue, &mut resources, &paint(4));
+    assert!(red(pixel_at(&pixels, gpu.0, gpu.1)), "GPU copy drawn");
     assert!(
-        inside[0] > 150 && inside[1] < 40 && inside[2] < 40,
-        "inside pixel {inside:?}"
+        black(pixel_at(&pixels, uploaded.0, uploaded.1)),
+        "uploaded copy not drawn"
     );
-    assert_eq!(
-        pixel(1, 1),
-        [0, 0, 0, 255],
-        "corner must keep the clear colour"
+
+    // Three vertices do not fit a four-vertex mesh: the uploaded mesh is drawn.
+    let pixels = render(&device, &queue, &mut resources, &paint(3));
+    assert!(
+        red(pixel_at(&pixels, uploaded.0, uploaded.1)),
+        "uploaded copy drawn"
     );
+    assert!(black(pixel_at(&pixels, gpu.0, gpu.1)), "GPU copy not drawn");
 }
