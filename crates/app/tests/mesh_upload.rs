@@ -327,12 +327,11 @@ fn render(
     device
         .poll(wgpu::PollType::wait_indefinitely())
         .expect("device poll");
-    let pixels = readback
+    readback
         .slice(..)
         .get_mapped_range()
         .expect("mapped range")
-        .to_vec();
-    pixels
+        .to_vec()
 }
 
 /// A camera looking at the origin down -z from 3 m, and a red surface.

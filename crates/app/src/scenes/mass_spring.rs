@@ -793,7 +793,7 @@ mod tests {
         let system = scene.build_system().unwrap();
         let settings = *scene.sim.as_ref().unwrap().settings();
         let mut twin = XpbdCloth::new(&system, settings.h(), settings.iterations).unwrap();
-        let mut reference = Simulator::new(system, Integrator::Xpbd, settings.clone()).unwrap();
+        let mut reference = Simulator::new(system, Integrator::Xpbd, settings).unwrap();
         let start = reference.system.particles.pos.clone();
         let mut done = 0;
         let mut positions = Vec::new();
