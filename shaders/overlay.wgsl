@@ -86,9 +86,11 @@ fn vs_colored(vertex: ColoredIn) -> ColoredVarying {
 
 @fragment
 fn fs_colored(in: ColoredVarying, @builtin(front_facing) front_facing: bool) -> @location(0) vec4<f32> {
+    // Derivatives outside the branch: WGSL allows them only in uniform control flow.
+    let face_normal = cross(dpdx(in.world_position), dpdy(in.world_position));
     var normal = in.world_normal;
     if dot(normal, normal) < 1e-12 {
-        normal = cross(dpdx(in.world_position), dpdy(in.world_position));
+        normal = face_normal;
         if !front_facing {
             normal = -normal;
         }
@@ -103,10 +105,11 @@ fn fs_colored(in: ColoredVarying, @builtin(front_facing) front_facing: bool) -> 
     let fill = 0.25 * max(dot(normal, -to_light), 0.0);
     var lit = in.color.rgb * (ambient + (1.0 - ambient) * (diffuse + fill));
     // Isolines: alpha carries t * bands (negative for none); darken within about a pixel
-    // of each whole number.
+    // of each whole number. fwidth is taken before the branch: WGSL allows derivatives
+    // only in uniform control flow (browsers' WebGPU rejects the module otherwise).
     let band = in.color.a;
+    let width = max(fwidth(band), 1e-4);
     if band >= 0.0 {
-        let width = max(fwidth(band), 1e-4);
         let distance = abs(band - round(band));
         if distance < width {
             lit = lit * 0.3;
