@@ -535,10 +535,14 @@ impl XpbdCloth {
     /// The f32 image of `system` for substeps of `h` (s) with `iterations` sweeps each,
     /// coloured and ordered exactly as [`Xpbd::new`] colours the system (compliance
     /// `1/k`, damping `c` of each spring; a spring of stiffness 0 is disabled, as the CPU
-    /// solver skips it).
+    /// solver skips it). The system's colliders (every [`Shape`]) and handles are taken
+    /// along, the handles' targets at time 0 (set them with
+    /// [`XpbdCloth::set_handle_targets`] before each substep when they move).
     ///
-    /// Errors: as [`ExplicitSprings::new`], and [`Error::InvalidParameter`] for
-    /// `iterations == 0`.
+    /// Errors: [`Error::InvalidParameter`] for a non-positive `h`, an empty system, a
+    /// negative inverse mass or `iterations == 0`; [`Error::NonFinite`] for a value that is
+    /// not finite in f32 (positions, velocities, environment, springs, colliders, handle
+    /// targets).
     pub fn new(system: &MassSpringSystem, h: f64, iterations: usize) -> Result<Self> {
         if iterations == 0 {
             return Err(Error::invalid_parameter("iterations", "must be at least 1"));
