@@ -1,12 +1,14 @@
 //! "Mass-spring: cloth & rope": a cloth pinned at two corners falling onto a sphere, or a
-//! rope pinned at one end, with the integrator, the time step and the substeps chosen in
-//! the panel and a live energy plot. Explicit schemes blow up past their critical time
+//! rope pinned at one end, above a ground plane, with the integrator, the time step and
+//! the substeps chosen in the panel and a live energy plot. The pins are handles: drag
+//! them and the cloth or rope follows. Explicit schemes blow up past their critical time
 //! step (about `2 sqrt(m / k)`); the blow-up is caught, shown and the simulation stops
 //! until reset, so the app never crashes on it.
 //!
 //! When the app's wgpu device has compute shaders (native, or WebGPU in the browser) and
 //! the integrator is XPBD, the cloth or rope steps on that device with the solver's XPBD
-//! kernels (`xpbd_cloth.wgsl`: the sphere collider and the pins run there too), the
+//! kernels (`xpbd_cloth.wgsl`: the sphere, the ground and the dragged pins run there
+//! too), the
 //! cloth's drawable vertices (positions and normals) are written on the device by
 //! `particle_surface.wgsl` into the buffer the viewport draws, and the state comes back
 //! to the CPU only asynchronously, a frame or more late, for the energy plot and the
@@ -14,13 +16,14 @@
 //! panel says so.
 
 use std::collections::VecDeque;
+use std::sync::{Arc, Mutex};
 
 use glam::{DVec3, Vec3, Vec4};
 use sinew_geometry::TriMesh;
 use sinew_geometry::generate::{grid, uv_sphere};
 use sinew_solver::gpu::GpuContext;
 use sinew_solver::gpu::readback::AsyncReadback;
-use sinew_solver::gpu::springs::{XpbdCloth, XpbdClothGpu};
+use sinew_solver::gpu::springs::{GpuHandleTarget, XpbdCloth, XpbdClothGpu};
 use sinew_solver::gpu::surface::{ParticleSurface, ParticleSurfaceGpu};
 use sinew_solver::sim::{
     ClothParams, Collider, HandleTarget, Integrator, MassSpringSystem, Shape, Simulator,
@@ -57,8 +60,8 @@ struct GpuSimulation {
     /// The f32 model (kept for the handle targets of moving handles).
     model: XpbdCloth,
     cloth: XpbdClothGpu,
-    /// Whether some handle moves (then one substep per submission, targets between).
-    moving_handles: bool,
+    /// The handle targets the device holds (a new submission starts when they change).
+    written_handles: Vec<GpuHandleTarget>,
     /// Simulated time on the GPU (s).
     time: f64,
     /// The cloth's drawable vertices: the kernel and the buffer it writes (cloth
@@ -107,10 +110,7 @@ impl GpuSimulation {
         };
         let bytes = 2 * n as u64 * 16;
         Ok(GpuSimulation {
-            moving_handles: system
-                .handles()
-                .iter()
-                .any(|h| !matches!(h.target, HandleTarget::Fixed(_))),
+            written_handles: model.handles.clone(),
             model,
             cloth,
             time: 0.0,
@@ -123,6 +123,12 @@ impl GpuSimulation {
 
     /// Records and submits `steps` steps of `settings.substeps` substeps, the surface
     /// pass and, when none is in flight, a readback of the state. Never waits.
+    ///
+    /// Handle targets are evaluated at the end of each substep, as the CPU simulator
+    /// does; when they differ from what the device holds, the substeps recorded so far
+    /// are submitted and the new targets written (a write applies before the next
+    /// submission), so a dragged pin costs one more submission per frame and still
+    /// handles only substep by substep.
     fn advance(
         &mut self,
         ctx: &GpuContext,
@@ -137,25 +143,27 @@ impl GpuSimulation {
             .create_command_encoder(&wgpu::CommandEncoderDescriptor {
                 label: Some("mass-spring scene"),
             });
-        if self.moving_handles {
-            // One target per substep: write, submit one substep, again (writes apply
-            // before the next submission).
-            for _ in 0..substeps {
-                self.time += h;
-                self.model.set_handle_targets(system, self.time)?;
+        let mut recorded = 0;
+        for _ in 0..substeps {
+            self.time += h;
+            self.model.set_handle_targets(system, self.time)?;
+            if self.model.handles != self.written_handles {
+                if recorded > 0 {
+                    self.cloth.dispatch(&mut encoder, recorded);
+                    ctx.queue.submit([encoder.finish()]);
+                    encoder = ctx
+                        .device
+                        .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                            label: Some("mass-spring scene"),
+                        });
+                    recorded = 0;
+                }
                 self.cloth.write_handles(ctx, &self.model)?;
-                self.cloth.dispatch(&mut encoder, 1);
-                ctx.queue.submit([encoder.finish()]);
-                encoder = ctx
-                    .device
-                    .create_command_encoder(&wgpu::CommandEncoderDescriptor {
-                        label: Some("mass-spring scene"),
-                    });
+                self.written_handles.copy_from_slice(&self.model.handles);
             }
-        } else {
-            self.time += substeps as f64 * h;
-            self.cloth.dispatch(&mut encoder, substeps);
+            recorded += 1;
         }
+        self.cloth.dispatch(&mut encoder, recorded);
         if let Some((kernel, _, _)) = &self.surface {
             kernel.dispatch(&mut encoder);
         }
@@ -247,7 +255,21 @@ pub struct MassSpringScene {
     use_gpu: bool,
     /// Where the simulation runs, and why not on the GPU when it does not.
     gpu_status: String,
+    /// Where each pin (handle) is held, shared with the system's handle targets (the
+    /// user drags them).
+    pin_targets: Vec<Arc<Mutex<DVec3>>>,
 }
+
+/// The value behind a pin target (a poisoned lock still holds the last value).
+fn read_target(target: &Mutex<DVec3>) -> DVec3 {
+    match target.lock() {
+        Ok(value) => *value,
+        Err(poisoned) => *poisoned.into_inner(),
+    }
+}
+
+/// Height of the ground plane (m): where the app draws the grid under this scene.
+pub const GROUND_Y: f64 = -0.96;
 
 impl Default for MassSpringScene {
     fn default() -> Self {
@@ -282,12 +304,36 @@ impl MassSpringScene {
             gpu: None,
             use_gpu: true,
             gpu_status: String::new(),
+            pin_targets: Vec::new(),
         };
         scene.reset();
         scene
     }
 
+    /// The system of the current setup with its pins as handles held at
+    /// [`MassSpringScene::pin_targets`] (their starting places when there are none yet).
     fn build_system(&self) -> sinew_solver::Result<MassSpringSystem> {
+        let (mut system, pins) = self.build_unpinned()?;
+        for (k, &particle) in pins.iter().enumerate() {
+            let target = match self.pin_targets.get(k) {
+                Some(shared) => {
+                    let shared = Arc::clone(shared);
+                    HandleTarget::Function(Box::new(move |_| read_target(&shared)))
+                }
+                None => HandleTarget::Fixed(system.particles.pos[particle]),
+            };
+            system.add_handle(particle, target)?;
+        }
+        Ok(system)
+    }
+
+    /// The system of the current setup with its colliders, and the particles to pin.
+    fn build_unpinned(&self) -> sinew_solver::Result<(MassSpringSystem, Vec<usize>)> {
+        let ground = Collider::new(Shape::Plane {
+            point: DVec3::new(0.0, GROUND_Y, 0.0),
+            normal: DVec3::Y,
+        })?
+        .with_material(0.0, 0.6)?;
         match self.setup {
             SpringSetup::Cloth => {
                 let n = CLOTH_N;
@@ -302,11 +348,9 @@ impl MassSpringScene {
                 for p in cloth.particles.pos.iter_mut() {
                     *p = DVec3::new(p.x - 0.5, 0.5, p.y + 0.5);
                 }
-                for corner in ["top-left", "top-right"] {
-                    cloth
-                        .particles
-                        .pin(grid_corner(corner, n, n).unwrap_or(0))?;
-                }
+                let pins = ["top-left", "top-right"]
+                    .map(|corner| grid_corner(corner, n, n).unwrap_or(0))
+                    .to_vec();
                 cloth.environment.drag = 0.001;
                 cloth.colliders.push(
                     Collider::new(Shape::Sphere {
@@ -315,7 +359,8 @@ impl MassSpringScene {
                     })?
                     .with_material(0.0, 0.3)?,
                 );
-                Ok(cloth)
+                cloth.colliders.push(ground);
+                Ok((cloth, pins))
             }
             SpringSetup::Rope => {
                 let params = ClothParams {
@@ -326,8 +371,8 @@ impl MassSpringScene {
                     mass: 0.02,
                 };
                 let mut rope = rope(30, 1.2, &params)?;
-                rope.particles.pin(0)?;
-                Ok(rope)
+                rope.colliders.push(ground);
+                Ok((rope, vec![0]))
             }
         }
     }
@@ -337,6 +382,14 @@ impl MassSpringScene {
         self.blow_up = None;
         self.energy.clear();
         self.pending = 0.0;
+        // The pins start where the setup puts them.
+        self.pin_targets = match self.build_unpinned() {
+            Ok((system, pins)) => pins
+                .iter()
+                .map(|&p| Arc::new(Mutex::new(system.particles.pos[p])))
+                .collect(),
+            Err(_) => Vec::new(),
+        };
         let settings = StepSettings {
             dt: self.dt,
             substeps: self.substeps,
@@ -647,6 +700,21 @@ impl Scene for MassSpringScene {
         }
     }
 
+    fn handles(&self, out: &mut Vec<Vec3>) {
+        out.extend(self.pin_targets.iter().map(|t| read_target(t).as_vec3()));
+    }
+
+    fn drag_to(&mut self, handle: usize, world: Vec3) {
+        if let Some(target) = self.pin_targets.get(handle)
+            && world.is_finite()
+        {
+            match target.lock() {
+                Ok(mut value) => *value = world.as_dvec3(),
+                Err(poisoned) => *poisoned.into_inner() = world.as_dvec3(),
+            }
+        }
+    }
+
     fn gpu_vertices(&self) -> Option<GpuVertices> {
         let gpu = self.gpu.as_ref()?;
         let (_, buffer, count) = gpu.surface.as_ref()?;
@@ -926,6 +994,18 @@ mod tests {
         }
         let error = tip.as_dvec3().distance(reference.system.particles.pos[29]);
         assert!(error < 1e-4, "rope tip GPU vs CPU: {error:e}");
+        // Two more seconds: the rope swings down onto the ground plane and stays on it.
+        scene.advance(120);
+        let positions = scene.gpu.as_ref().unwrap().cloth.positions(&ctx).unwrap();
+        let lowest = positions.iter().map(|p| p.y).fold(f32::MAX, f32::min);
+        assert!(
+            (lowest - GROUND_Y as f32).abs() < 1e-3,
+            "the rope lies on the ground: lowest {lowest}"
+        );
+        assert!(
+            lowest > GROUND_Y as f32 - 1e-5,
+            "below the ground: {lowest}"
+        );
 
         scene.integrator = Integrator::SymplecticEuler;
         scene.reset();
@@ -945,5 +1025,70 @@ mod tests {
         // The CPU path still steps.
         scene.advance(2);
         assert!(scene.energy.len() >= 2);
+    }
+
+    /// The pins are handles: dragging one moves its particle there at the next step, on
+    /// the CPU (exactly) and on a real adapter (to f32 rounding), and the GPU run with
+    /// the drag still equals the f64 CPU simulator with the same drag to 1e-4 m.
+    #[test]
+    fn a_dragged_pin_leads_its_particle_on_the_cpu_and_the_gpu_alike() {
+        let mut scene = MassSpringScene::new();
+        let mut handles = Vec::new();
+        scene.handles(&mut handles);
+        assert_eq!(handles.len(), 2, "two pinned corners");
+        let corner = grid_corner("top-left", CLOTH_N, CLOTH_N).unwrap();
+        let start = scene.sim.as_ref().unwrap().system.particles.pos[corner];
+        assert_eq!(handles[0], start.as_vec3());
+        let moved = handles[0] + Vec3::new(0.1, -0.05, 0.02);
+        scene.drag_to(0, moved);
+        scene.advance(1);
+        let sim = scene.sim.as_ref().unwrap();
+        assert_eq!(sim.system.particles.pos[corner], moved.as_dvec3());
+        // A NaN drag is ignored.
+        scene.drag_to(0, Vec3::NAN);
+        let mut handles = Vec::new();
+        scene.handles(&mut handles);
+        assert_eq!(handles[0], moved);
+
+        let Some(ctx) = crate::scenes::test_gpu::context() else {
+            return;
+        };
+        let mut scene = MassSpringScene::new();
+        scene.attach_gpu(&ctx);
+        assert!(scene.on_gpu(), "{}", scene.compute_path());
+        let mut reference = Simulator::new(
+            scene.build_system().unwrap(),
+            Integrator::Xpbd,
+            *scene.sim.as_ref().unwrap().settings(),
+        )
+        .unwrap();
+        for drag in [
+            Vec3::ZERO,
+            Vec3::new(0.1, -0.05, 0.02),
+            Vec3::new(0.15, 0.0, 0.0),
+        ] {
+            let mut handles = Vec::new();
+            scene.handles(&mut handles);
+            scene.drag_to(1, handles[1] + drag);
+            scene.advance(3);
+            for _ in 0..3 {
+                reference.step().unwrap();
+            }
+        }
+        let positions = scene.gpu.as_ref().unwrap().cloth.positions(&ctx).unwrap();
+        let mut handles = Vec::new();
+        scene.handles(&mut handles);
+        let pin = grid_corner("top-right", CLOTH_N, CLOTH_N).unwrap();
+        assert!(
+            positions[pin].distance(handles[1]) < 1e-6,
+            "the pin is at its target"
+        );
+        let error = positions
+            .iter()
+            .zip(&reference.system.particles.pos)
+            .map(|(g, c)| g.as_dvec3().distance(*c))
+            .fold(0.0, f64::max);
+        eprintln!("dragged cloth, 9 steps: GPU vs f64 CPU {error:.2e} m");
+        assert!(error < 1e-4, "GPU vs CPU with a dragged pin: {error:e}");
     }
 }
