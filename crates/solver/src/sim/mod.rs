@@ -13,6 +13,9 @@
 //! - [`Simulator`]: steps a system with an [`Integrator`] (explicit Euler, symplectic
 //!   Euler, Verlet, RK4, implicit Euler, XPBD, projective dynamics), reporting energy
 //!   and stopping explicit schemes that blow up with [`crate::Error::Unstable`].
+//! - [`realtime`]: f32 stepping paths for real-time cloth, symplectic Euler springs
+//!   ([`realtime::ExplicitClothF32`]) and XPBD ([`realtime::XpbdF32`]), checked against
+//!   the f64 integrators.
 //!
 //! ```
 //! use sinew_solver::sim::{ClothParams, Integrator, Simulator, StepSettings, cloth_grid};
@@ -31,6 +34,7 @@ pub mod implicit;
 mod integrators;
 mod particles;
 pub mod projective;
+pub mod realtime;
 mod springs;
 mod system;
 pub mod xpbd;

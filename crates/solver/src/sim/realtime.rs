@@ -1,0 +1,1217 @@
+//! Real-time f32 stepping of spring cloth: symplectic Euler springs ([`ExplicitClothF32`])
+//! and XPBD distance constraints ([`XpbdF32`]), the way game engines and Warp run cloth.
+//!
+//! Both are built from a [`MassSpringSystem`] (its f64 state, springs, environment and
+//! colliders are copied once) and step their own f32 state: positions, velocities and
+//! inverse masses each in one contiguous array, the springs or constraints packed as an
+//! array of structs (both ends, rest length, stiffness or compliance, damping and, for
+//! XPBD, the end inverse masses) so a sweep streams one array and gathers only positions.
+//! Half the bytes of the f64 state and twice the SIMD width; the f64 integrators of
+//! [`super::Simulator`] remain the reference the tests compare against.
+//!
+//! Positions and velocities are `Vec3A` (four f32 lanes, 16 bytes: one SSE register on
+//! x86-64, and the stride of a WGSL `array<vec3<f32>>`), so every vector operation of the
+//! kernels is one SIMD instruction. The kernels are plain scalar-over-springs loops; what
+//! makes them fast is what they do not do: no intermediate per-spring buffer, no second
+//! pass over an incidence list, no dependency chain through memory (see below).
+//!
+//! # Explicit springs (symplectic Euler)
+//!
+//! With `x_ij = x_i - x_j`, `l = |x_ij|`, `v_ij = v_i - v_j`, the force of spring `s` on
+//! its end `i` is (see [`super::Springs`])
+//!
+//! ```text
+//! F_i = -(k (l - L) + c (v_ij . x_ij) / l) x_ij / l,      F_j = -F_i,
+//! ```
+//!
+//! and a substep of `h` is `v += h (g + w (F_springs - drag (v - wind)))`, `x += h v`
+//! for free particles (`w` the inverse mass), `x += h v` for pinned ones. The springs
+//! are stored with their lower end first and sorted by it, and cut into runs by blocks of
+//! particles: run `r` holds the springs whose lower end lies in block `r`. A run keeps the
+//! force on the current lower end in a register while consecutive springs share it (six
+//! springs a particle on a grid cloth), scatters `-F` into the upper ends, and writes into
+//! its own force buffer, which covers only the particles it touches (its block and a halo
+//! of a few rows after it), so runs need no atomics and run in parallel. The particle
+//! update then sums, per particle, its block's buffer and the halos of the runs before.
+//!
+//! # XPBD distance constraints
+//!
+//! Macklin, Muller and Chentanez 2016 ("XPBD: position-based simulation of compliant
+//! constrained dynamics", equations 18 and 26), exactly as [`super::xpbd`]: per
+//! constraint `C = |p_i - p_j| - L`, compliance `alpha = 1/k`, `alpha~ = alpha / h^2`,
+//! `gamma = alpha c / h`, `n = (p_i - p_j) / |p_i - p_j|`,
+//!
+//! ```text
+//! dlambda = (-C - alpha~ lambda - gamma n.((p_i - x_i) - (p_j - x_j)))
+//!           / ((1 + gamma)(w_i + w_j) + alpha~)
+//! lambda += dlambda,  p_i += w_i dlambda n,  p_j -= w_j dlambda n,
+//! ```
+//!
+//! after the prediction `v += h (g - w drag (v - wind))`, `p = x + h v`, and followed by
+//! `v = (p - x) / h`, `x = p`. The constraints are swept in the colour order of
+//! [`super::xpbd::Xpbd`] (the same Gauss-Seidel order as the f64 path; constraints that
+//! join two pinned particles or have zero stiffness are dropped, they never move
+//! anything); a colour's constraints share no particle, so large colours run in
+//! parallel blocks.
+//!
+//! # What the f32 paths do and refuse
+//!
+//! Pins (inverse mass 0), gravity, drag, wind and every [`Collider`] (plane, sphere,
+//! capsule; resolved after every substep, in f64 through [`Collider::resolve`]) are
+//! handled as in the f64 integrators. Animated handles are refused
+//! ([`Error::InvalidParameter`] naming `handles`): their targets are closures owned by
+//! the system. Blow-up is detected only as a non-finite state ([`Error::Unstable`]), not
+//! by the energy test of [`super::Simulator`], which would cost a pass over the springs
+//! every step; [`ExplicitClothF32::energy`] computes the energy on request.
+
+#![allow(unsafe_code)]
+
+use glam::{DVec3, Vec3A};
+use rayon::prelude::*;
+
+use super::contact::Collider;
+use super::integrators::StepSettings;
+use super::system::{Energy, MassSpringSystem};
+use super::xpbd::Xpbd;
+use crate::error::{Error, Result};
+
+/// Particles per block: the unit of the parallel per-particle passes and of the explicit
+/// path's spring runs. Systems with fewer than two blocks run serially.
+const PARTICLES_PER_TASK: usize = 2048;
+
+/// Constraints per parallel task inside one XPBD colour; smaller colours run serially.
+const CONSTRAINTS_PER_TASK: usize = 2048;
+
+/// Gravity, drag and wind in f32.
+#[derive(Clone, Copy, Debug)]
+struct EnvironmentF32 {
+    gravity: Vec3A,
+    drag: f32,
+    wind: Vec3A,
+}
+
+/// The f32 state shared by both paths, copied from a [`MassSpringSystem`].
+#[derive(Clone, Debug)]
+struct StateF32 {
+    pos: Vec<Vec3A>,
+    vel: Vec<Vec3A>,
+    inv_mass: Vec<f32>,
+    env: EnvironmentF32,
+    colliders: Vec<Collider>,
+}
+
+/// `value` as f32, or an error naming `what` when it does not fit (overflows to
+/// infinity or is not finite).
+fn to_f32(what: &'static str, index: usize, value: f64) -> Result<f32> {
+    let v = value as f32;
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(Error::invalid_parameter(
+            what,
+            format!("entry {index} ({value}) is not representable as a finite f32"),
+        ))
+    }
+}
+
+fn vec_to_f32(what: &'static str, index: usize, v: DVec3) -> Result<Vec3A> {
+    Ok(Vec3A::new(
+        to_f32(what, index, v.x)?,
+        to_f32(what, index, v.y)?,
+        to_f32(what, index, v.z)?,
+    ))
+}
+
+impl StateF32 {
+    fn from_system(system: &MassSpringSystem) -> Result<Self> {
+        if !system.handles().is_empty() {
+            return Err(Error::invalid_parameter(
+                "handles",
+                format!(
+                    "the f32 real-time paths do not drive animated handles ({} present); pin the particles instead or use the f64 Simulator",
+                    system.handles().len()
+                ),
+            ));
+        }
+        let p = &system.particles;
+        let pos = (p.pos.iter().enumerate())
+            .map(|(i, &x)| vec_to_f32("particle positions", i, x))
+            .collect::<Result<Vec<_>>>()?;
+        let vel = (p.vel.iter().enumerate())
+            .map(|(i, &v)| vec_to_f32("particle velocities", i, v))
+            .collect::<Result<Vec<_>>>()?;
+        let inv_mass = (p.inv_mass.iter().enumerate())
+            .map(|(i, &w)| to_f32("inverse masses", i, w))
+            .collect::<Result<Vec<_>>>()?;
+        let e = system.environment;
+        Ok(StateF32 {
+            pos,
+            vel,
+            inv_mass,
+            env: EnvironmentF32 {
+                gravity: vec_to_f32("gravity", 0, e.gravity)?,
+                drag: to_f32("drag", 0, e.drag)?,
+                wind: vec_to_f32("wind", 0, e.wind)?,
+            },
+            colliders: system.colliders.clone(),
+        })
+    }
+
+    fn is_finite(&self) -> bool {
+        self.pos.iter().all(|x| x.is_finite()) && self.vel.iter().all(|v| v.is_finite())
+    }
+
+    /// Resolves every free particle against every collider, in f64 (the one contact
+    /// model, [`Collider::resolve`]); a particle not in contact is left bit for bit.
+    fn resolve_contacts(&mut self) {
+        if self.colliders.is_empty() {
+            return;
+        }
+        let colliders = &self.colliders;
+        for_each_particle(
+            &mut self.pos,
+            &mut self.vel,
+            &self.inv_mass,
+            |_, x, v, w| {
+                if w == 0.0 {
+                    return;
+                }
+                let (mut xd, mut vd) = (x.as_dvec3(), v.as_dvec3());
+                let mut hit = false;
+                for c in colliders {
+                    hit |= c.resolve(&mut xd, &mut vd);
+                }
+                if hit {
+                    *x = xd.as_vec3a();
+                    *v = vd.as_vec3a();
+                }
+            },
+        );
+    }
+
+    /// Energy in f64 of the f32 state, with the elastic part from `springs` `(i, j, L, k)`.
+    fn energy(&self, springs: impl Iterator<Item = (usize, usize, f64, f64)>) -> Energy {
+        let g = self.env.gravity.as_dvec3();
+        let (mut kinetic, mut gravity) = (0.0, 0.0);
+        for i in 0..self.pos.len() {
+            let w = self.inv_mass[i] as f64;
+            if w > 0.0 {
+                kinetic += 0.5 * self.vel[i].as_dvec3().length_squared() / w;
+                gravity -= g.dot(self.pos[i].as_dvec3()) / w;
+            }
+        }
+        let elastic: f64 = springs
+            .map(|(i, j, rest, k)| {
+                let stretch = self.pos[i].as_dvec3().distance(self.pos[j].as_dvec3()) - rest;
+                0.5 * k * stretch * stretch
+            })
+            .sum();
+        Energy {
+            kinetic,
+            potential: gravity + elastic,
+            total: kinetic + gravity + elastic,
+        }
+    }
+}
+
+/// `update(i, &mut pos[i], &mut vel[i], inv_mass[i])` for every particle, in parallel
+/// blocks of [`PARTICLES_PER_TASK`] for large systems.
+fn for_each_particle(
+    pos: &mut [Vec3A],
+    vel: &mut [Vec3A],
+    inv_mass: &[f32],
+    update: impl Fn(usize, &mut Vec3A, &mut Vec3A, f32) + Sync,
+) {
+    for_each_block(pos, vel, inv_mass, |c, xs, vs, ws| {
+        let first = c * PARTICLES_PER_TASK;
+        for (k, ((x, v), &w)) in xs.iter_mut().zip(vs.iter_mut()).zip(ws).enumerate() {
+            update(first + k, x, v, w);
+        }
+    });
+}
+
+/// `update(c, block c of pos, of vel, of inv_mass)` for the blocks of
+/// [`PARTICLES_PER_TASK`] particles, in parallel when there are two or more.
+fn for_each_block(
+    pos: &mut [Vec3A],
+    vel: &mut [Vec3A],
+    inv_mass: &[f32],
+    update: impl Fn(usize, &mut [Vec3A], &mut [Vec3A], &[f32]) + Sync,
+) {
+    if pos.len() >= 2 * PARTICLES_PER_TASK {
+        pos.par_chunks_mut(PARTICLES_PER_TASK)
+            .zip(vel.par_chunks_mut(PARTICLES_PER_TASK))
+            .zip(inv_mass.par_chunks(PARTICLES_PER_TASK))
+            .enumerate()
+            .for_each(|(c, ((xs, vs), ws))| update(c, xs, vs, ws));
+    } else {
+        pos.chunks_mut(PARTICLES_PER_TASK)
+            .zip(vel.chunks_mut(PARTICLES_PER_TASK))
+            .zip(inv_mass.chunks(PARTICLES_PER_TASK))
+            .enumerate()
+            .for_each(|(c, ((xs, vs), ws))| update(c, xs, vs, ws));
+    }
+}
+
+// ------------------------------------------------------------------------------------
+// Explicit springs
+// ------------------------------------------------------------------------------------
+
+/// One spring, packed (20 bytes): ends (`i < j`), rest length (m), stiffness (N/m),
+/// damping (N s/m).
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(C)]
+struct SpringF32 {
+    i: u32,
+    j: u32,
+    rest: f32,
+    k: f32,
+    c: f32,
+}
+
+/// The springs whose lower end lies in one particle block, and the force buffer they
+/// scatter into, which covers the particles `lo..hi` they touch (`lo` is the block's
+/// first particle).
+#[derive(Clone, Debug)]
+struct ForceRun {
+    first: usize,
+    last: usize,
+    lo: usize,
+    hi: usize,
+    /// The first run whose buffer reaches into this run's block.
+    first_overlap: usize,
+    force: Vec<Vec3A>,
+}
+
+/// Symplectic Euler spring cloth in f32 (see the module documentation).
+///
+/// ```
+/// use sinew_solver::sim::{ClothParams, StepSettings, cloth_grid};
+/// use sinew_solver::sim::realtime::ExplicitClothF32;
+/// let mut cloth = cloth_grid(16, 16, 1.0, 1.0, &ClothParams::default()).unwrap();
+/// cloth.particles.pin(0).unwrap();
+/// let settings = StepSettings { dt: 1.0 / 60.0, substeps: 40, ..Default::default() };
+/// let mut fast = ExplicitClothF32::new(&cloth, settings).unwrap();
+/// fast.step().unwrap();
+/// assert!(fast.velocities()[255].y < 0.0); // falling
+/// ```
+#[derive(Clone, Debug)]
+pub struct ExplicitClothF32 {
+    state: StateF32,
+    springs: Vec<SpringF32>,
+    runs: Vec<ForceRun>,
+    settings: StepSettings,
+    time: f64,
+    steps: usize,
+    dt_critical: f64,
+}
+
+impl ExplicitClothF32 {
+    /// Copies `system` (state, springs, environment, colliders) into f32 and packs its
+    /// springs; `settings.dt` and `settings.substeps` set the step (`iterations` and
+    /// `tolerance` are unused).
+    ///
+    /// Errors: invalid settings (the field is named), animated handles (`handles`),
+    /// values that do not fit in f32.
+    pub fn new(system: &MassSpringSystem, settings: StepSettings) -> Result<Self> {
+        settings.validate()?;
+        let state = StateF32::from_system(system)?;
+        let s = &system.springs;
+        let mut springs = Vec::with_capacity(s.len());
+        for k in 0..s.len() {
+            let [a, b] = s.ends[k];
+            springs.push(SpringF32 {
+                i: a.min(b),
+                j: a.max(b),
+                rest: to_f32("rest lengths", k, s.rest[k])?,
+                k: to_f32("stiffness", k, s.stiffness[k])?,
+                c: to_f32("damping", k, s.damping[k])?,
+            });
+        }
+        springs.sort_by_key(|s| (s.i, s.j));
+        let n = state.pos.len();
+        let blocks = n.div_ceil(PARTICLES_PER_TASK);
+        let mut runs: Vec<ForceRun> = Vec::with_capacity(blocks);
+        let mut first = 0;
+        for b in 0..blocks {
+            let lo = b * PARTICLES_PER_TASK;
+            let end = (lo + PARTICLES_PER_TASK).min(n);
+            let mut last = first;
+            while last < springs.len() && (springs[last].i as usize) < end {
+                last += 1;
+            }
+            let hi = springs[first..last]
+                .iter()
+                .map(|s| s.j as usize + 1)
+                .fold(end, usize::max);
+            let first_overlap = runs.iter().position(|r| r.hi > lo).unwrap_or(b);
+            runs.push(ForceRun {
+                first,
+                last,
+                lo,
+                hi,
+                first_overlap,
+                force: vec![Vec3A::ZERO; hi - lo],
+            });
+            first = last;
+        }
+        Ok(ExplicitClothF32 {
+            state,
+            springs,
+            runs,
+            settings,
+            time: 0.0,
+            steps: 0,
+            dt_critical: system.critical_time_step(),
+        })
+    }
+
+    /// Number of particles.
+    pub fn len(&self) -> usize {
+        self.state.pos.len()
+    }
+
+    /// Whether there are no particles.
+    pub fn is_empty(&self) -> bool {
+        self.state.pos.is_empty()
+    }
+
+    /// Number of springs.
+    pub fn spring_count(&self) -> usize {
+        self.springs.len()
+    }
+
+    /// Positions (m).
+    pub fn positions(&self) -> &[Vec3A] {
+        &self.state.pos
+    }
+
+    /// Velocities (m/s).
+    pub fn velocities(&self) -> &[Vec3A] {
+        &self.state.vel
+    }
+
+    /// Simulated time (s).
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &StepSettings {
+        &self.settings
+    }
+
+    /// Kinetic, potential and total energy of the current state, evaluated in f64 (one
+    /// pass over the springs; not done by [`ExplicitClothF32::step`]).
+    pub fn energy(&self) -> Energy {
+        self.state.energy(
+            self.springs
+                .iter()
+                .map(|s| (s.i as usize, s.j as usize, s.rest as f64, s.k as f64)),
+        )
+    }
+
+    /// Advances by `settings.dt` in `settings.substeps` symplectic Euler substeps.
+    /// Allocation-free.
+    ///
+    /// Errors: [`Error::Unstable`] when the state is no longer finite (it is left as the
+    /// failing step made it).
+    pub fn step(&mut self) -> Result<()> {
+        let h = self.settings.h();
+        for _ in 0..self.settings.substeps {
+            self.substep(h as f32);
+            self.state.resolve_contacts();
+            self.time += h;
+        }
+        self.steps += 1;
+        if !self.state.is_finite() {
+            return Err(Error::Unstable {
+                integrator: "symplectic-euler-f32",
+                step: self.steps,
+                time: self.time,
+                dt: h,
+                dt_critical: self.dt_critical,
+                reason: "the state is no longer finite",
+            });
+        }
+        Ok(())
+    }
+
+    fn substep(&mut self, h: f32) {
+        let springs = &self.springs;
+        let (pos, vel) = (&self.state.pos, &self.state.vel);
+        let accumulate = |run: &mut ForceRun| {
+            run.force.fill(Vec3A::ZERO);
+            let s = &springs[run.first..run.last];
+            spring_forces(s, pos, vel, run.lo, &mut run.force);
+        };
+        if self.runs.len() > 1 {
+            self.runs.par_iter_mut().for_each(accumulate);
+        } else {
+            self.runs.iter_mut().for_each(accumulate);
+        }
+        let runs = &self.runs;
+        let env = self.state.env;
+        let s = &mut self.state;
+        for_each_block(&mut s.pos, &mut s.vel, &s.inv_mass, |b, xs, vs, ws| {
+            let lo = b * PARTICLES_PER_TASK;
+            let own = &runs[b];
+            let before = &runs[own.first_overlap..b];
+            for (k, ((x, v), &w)) in xs.iter_mut().zip(vs.iter_mut()).zip(ws).enumerate() {
+                if w == 0.0 {
+                    *x += h * *v;
+                    continue;
+                }
+                let p = lo + k;
+                let mut f = own.force[k];
+                for run in before {
+                    if p < run.hi {
+                        f += run.force[p - run.lo];
+                    }
+                }
+                let a = env.gravity + w * (f - env.drag * (*v - env.wind));
+                *v += h * a;
+                *x += h * *v;
+            }
+        });
+    }
+}
+
+/// Scatters the forces of `springs` (sorted by lower end `i`) into `force` (indexed by
+/// particle minus `lo`). The force on the current lower end stays in a register until
+/// the lower end changes, so consecutive springs do not wait on each other's stores.
+#[inline]
+fn spring_forces(
+    springs: &[SpringF32],
+    pos: &[Vec3A],
+    vel: &[Vec3A],
+    lo: usize,
+    force: &mut [Vec3A],
+) {
+    let Some(head) = springs.first() else {
+        return;
+    };
+    let mut current = head.i as usize;
+    let (mut xi, mut vi) = (pos[current], vel[current]);
+    let mut on_i = Vec3A::ZERO;
+    for s in springs {
+        let (i, j) = (s.i as usize, s.j as usize);
+        if i != current {
+            force[current - lo] += on_i;
+            on_i = Vec3A::ZERO;
+            current = i;
+            (xi, vi) = (pos[i], vel[i]);
+        }
+        let x = xi - pos[j];
+        let f = spring_scale(x, vi - vel[j], s.rest, s.k, s.c) * x;
+        on_i += f;
+        force[j - lo] -= f;
+    }
+    force[current - lo] += on_i;
+}
+
+/// The factor `-(k (l - L) + c (v . x) / l) / l` with `F_i = factor x`; 0 for `l = 0`.
+#[inline(always)]
+fn spring_scale(x: Vec3A, v: Vec3A, rest: f32, k: f32, c: f32) -> f32 {
+    let len = x.length();
+    let inv = if len > 0.0 { 1.0 / len } else { 0.0 };
+    -(k * (len - rest) + c * v.dot(x) * inv) * inv
+}
+
+// ------------------------------------------------------------------------------------
+// XPBD
+// ------------------------------------------------------------------------------------
+
+/// One distance constraint, packed (32 bytes).
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(C)]
+struct ConstraintF32 {
+    i: u32,
+    j: u32,
+    wi: f32,
+    wj: f32,
+    rest: f32,
+    compliance: f32,
+    damping: f32,
+    _pad: f32,
+}
+
+/// XPBD distance constraints in f32 (see the module documentation).
+///
+/// ```
+/// use sinew_solver::sim::{ClothParams, StepSettings, cloth_grid};
+/// use sinew_solver::sim::realtime::XpbdF32;
+/// let mut cloth = cloth_grid(16, 16, 1.0, 1.0, &ClothParams::default()).unwrap();
+/// cloth.particles.pin(0).unwrap();
+/// let settings = StepSettings { dt: 1.0 / 60.0, substeps: 4, iterations: 2, ..Default::default() };
+/// let mut fast = XpbdF32::new(&cloth, settings).unwrap();
+/// fast.step().unwrap();
+/// assert!(fast.velocities()[255].y < 0.0); // falling
+/// ```
+#[derive(Clone, Debug)]
+pub struct XpbdF32 {
+    state: StateF32,
+    prev: Vec<Vec3A>,
+    constraints: Vec<ConstraintF32>,
+    /// Colour `c` owns `constraints[colour_offsets[c]..colour_offsets[c + 1]]`.
+    colour_offsets: Vec<usize>,
+    lambda: Vec<f32>,
+    /// Ends, rest length and stiffness of every spring, for [`XpbdF32::energy`].
+    springs: Vec<(u32, u32, f64, f64)>,
+    settings: StepSettings,
+    time: f64,
+    steps: usize,
+}
+
+impl XpbdF32 {
+    /// Copies `system` into f32 and packs its springs as constraints in the colour order
+    /// of [`Xpbd`]. Pin particles before building it (the end masses are stored).
+    /// `settings.iterations` sweeps run per substep.
+    ///
+    /// Errors: as [`ExplicitClothF32::new`].
+    pub fn new(system: &MassSpringSystem, settings: StepSettings) -> Result<Self> {
+        settings.validate()?;
+        let state = StateF32::from_system(system)?;
+        let xpbd = Xpbd::new(system)?;
+        let s = &system.springs;
+        let w = &state.inv_mass;
+        let order: Vec<usize> = xpbd.sweep_order().collect();
+        let offsets = xpbd.colour_offsets();
+        let mut constraints = Vec::with_capacity(order.len());
+        let mut colour_offsets = vec![0];
+        for c in 0..xpbd.colour_count() {
+            for &k in &order[offsets[c]..offsets[c + 1]] {
+                let [i, j] = s.ends[k];
+                let (wi, wj) = (w[i as usize], w[j as usize]);
+                let stiffness = s.stiffness[k];
+                if wi + wj == 0.0 || stiffness == 0.0 {
+                    continue;
+                }
+                constraints.push(ConstraintF32 {
+                    i,
+                    j,
+                    wi,
+                    wj,
+                    rest: to_f32("rest lengths", k, s.rest[k])?,
+                    compliance: to_f32("stiffness", k, 1.0 / stiffness)?,
+                    damping: to_f32("damping", k, s.damping[k])?,
+                    _pad: 0.0,
+                });
+            }
+            colour_offsets.push(constraints.len());
+        }
+        // The invariant the parallel sweep relies on, checked here rather than assumed:
+        // no two constraints of a colour share a particle.
+        let mut stamp = vec![usize::MAX; state.pos.len()];
+        for c in 0..colour_offsets.len() - 1 {
+            for con in &constraints[colour_offsets[c]..colour_offsets[c + 1]] {
+                for p in [con.i as usize, con.j as usize] {
+                    if stamp[p] == c {
+                        return Err(Error::LinearAlgebra(format!(
+                            "XPBD colour {c} touches particle {p} twice"
+                        )));
+                    }
+                    stamp[p] = c;
+                }
+            }
+        }
+        let springs = (0..s.len())
+            .map(|k| (s.ends[k][0], s.ends[k][1], s.rest[k], s.stiffness[k]))
+            .collect();
+        Ok(XpbdF32 {
+            prev: state.pos.clone(),
+            lambda: vec![0.0; constraints.len()],
+            state,
+            constraints,
+            colour_offsets,
+            springs,
+            settings,
+            time: 0.0,
+            steps: 0,
+        })
+    }
+
+    /// Number of particles.
+    pub fn len(&self) -> usize {
+        self.state.pos.len()
+    }
+
+    /// Whether there are no particles.
+    pub fn is_empty(&self) -> bool {
+        self.state.pos.is_empty()
+    }
+
+    /// Number of active constraints (springs that can move a particle).
+    pub fn constraint_count(&self) -> usize {
+        self.constraints.len()
+    }
+
+    /// Number of colours (independent batches).
+    pub fn colour_count(&self) -> usize {
+        self.colour_offsets.len() - 1
+    }
+
+    /// Positions (m).
+    pub fn positions(&self) -> &[Vec3A] {
+        &self.state.pos
+    }
+
+    /// Velocities (m/s).
+    pub fn velocities(&self) -> &[Vec3A] {
+        &self.state.vel
+    }
+
+    /// Simulated time (s).
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &StepSettings {
+        &self.settings
+    }
+
+    /// Kinetic, potential and total energy of the current state (in f64).
+    pub fn energy(&self) -> Energy {
+        self.state.energy(
+            self.springs
+                .iter()
+                .map(|&(i, j, rest, k)| (i as usize, j as usize, rest, k)),
+        )
+    }
+
+    /// Advances by `settings.dt` in `settings.substeps` substeps of
+    /// `settings.iterations` sweeps each. Allocation-free.
+    ///
+    /// Errors: [`Error::Unstable`] when the state is no longer finite.
+    pub fn step(&mut self) -> Result<()> {
+        let h = self.settings.h();
+        for _ in 0..self.settings.substeps {
+            self.substep(h as f32);
+            self.state.resolve_contacts();
+            self.time += h;
+        }
+        self.steps += 1;
+        if !self.state.is_finite() {
+            return Err(Error::Unstable {
+                integrator: "xpbd-f32",
+                step: self.steps,
+                time: self.time,
+                dt: h,
+                dt_critical: f64::INFINITY,
+                reason: "the state is no longer finite",
+            });
+        }
+        Ok(())
+    }
+
+    fn substep(&mut self, h: f32) {
+        let env = self.state.env;
+        let s = &mut self.state;
+        self.prev.copy_from_slice(&s.pos);
+        for_each_particle(&mut s.pos, &mut s.vel, &s.inv_mass, |_, x, v, w| {
+            if w > 0.0 {
+                *v += h * (env.gravity - env.drag * w * (*v - env.wind));
+            }
+            *x += h * *v;
+        });
+        self.lambda.fill(0.0);
+        for _ in 0..self.settings.iterations {
+            self.sweep(h);
+        }
+        let inv_h = 1.0 / h;
+        let prev = &self.prev;
+        let s = &mut self.state;
+        for_each_particle(&mut s.pos, &mut s.vel, &s.inv_mass, |i, x, v, _| {
+            *v = (*x - prev[i]) * inv_h;
+        });
+    }
+
+    /// One Gauss-Seidel sweep over the colours.
+    fn sweep(&mut self, h: f32) {
+        let inv_h = 1.0 / h;
+        let k = KernelConstants {
+            inv_h,
+            inv_h2: inv_h * inv_h,
+        };
+        let prev = &self.prev;
+        for c in 0..self.colour_count() {
+            let range = self.colour_offsets[c]..self.colour_offsets[c + 1];
+            let constraints = &self.constraints[range.clone()];
+            let lambda = &mut self.lambda[range];
+            let pos = &mut self.state.pos;
+            if constraints.len() >= 2 * CONSTRAINTS_PER_TASK {
+                let shared = SharedPositions {
+                    ptr: pos.as_mut_ptr(),
+                    len: pos.len(),
+                };
+                let threads = rayon::current_num_threads().max(1);
+                let per_task = constraints
+                    .len()
+                    .div_ceil(2 * threads)
+                    .max(CONSTRAINTS_PER_TASK);
+                constraints
+                    .par_chunks(per_task)
+                    .zip(lambda.par_chunks_mut(per_task))
+                    .for_each(|(cons, lambda)| {
+                        let mut target = shared;
+                        project_colour(cons, lambda, &mut target, prev, k);
+                    });
+            } else {
+                let mut target = &mut pos[..];
+                project_colour(constraints, lambda, &mut target, prev, k);
+            }
+        }
+    }
+}
+
+/// Per-sweep constants of the projection.
+#[derive(Clone, Copy, Debug)]
+struct KernelConstants {
+    inv_h: f32,
+    inv_h2: f32,
+}
+
+/// Read and write access to the positions during one colour's projections.
+trait Positions {
+    fn get(&self, i: usize) -> Vec3A;
+    fn set(&mut self, i: usize, value: Vec3A);
+}
+
+impl Positions for &mut [Vec3A] {
+    #[inline(always)]
+    fn get(&self, i: usize) -> Vec3A {
+        self[i]
+    }
+    #[inline(always)]
+    fn set(&mut self, i: usize, value: Vec3A) {
+        self[i] = value;
+    }
+}
+
+/// The positions shared by the parallel tasks of one colour.
+#[derive(Clone, Copy)]
+struct SharedPositions {
+    ptr: *mut Vec3A,
+    len: usize,
+}
+
+// SAFETY: a `SharedPositions` is handed only to the tasks of one colour, whose
+// constraints touch pairwise distinct particles (checked in `XpbdF32::new`), so no two
+// tasks ever read or write the same element; the vector it points into outlives the
+// parallel loop (it is borrowed mutably for the whole sweep of the colour).
+unsafe impl Send for SharedPositions {}
+// SAFETY: as for `Send`.
+unsafe impl Sync for SharedPositions {}
+
+impl Positions for SharedPositions {
+    #[inline(always)]
+    fn get(&self, i: usize) -> Vec3A {
+        assert!(i < self.len, "particle index out of range");
+        // SAFETY: `i < len` (asserted) keeps the read inside the vector; no other task
+        // writes element `i` while this colour runs (see the `Send` impl).
+        unsafe { *self.ptr.add(i) }
+    }
+    #[inline(always)]
+    fn set(&mut self, i: usize, value: Vec3A) {
+        assert!(i < self.len, "particle index out of range");
+        // SAFETY: as for `get`; element `i` belongs to this task's constraint alone.
+        unsafe { *self.ptr.add(i) = value }
+    }
+}
+
+/// The XPBD projections of one colour's (independent) constraints (module
+/// documentation); `dlambda = 0` for coincident ends.
+#[inline]
+fn project_colour(
+    constraints: &[ConstraintF32],
+    lambda: &mut [f32],
+    pos: &mut impl Positions,
+    prev: &[Vec3A],
+    k: KernelConstants,
+) {
+    for (con, l) in constraints.iter().zip(lambda) {
+        let (i, j) = (con.i as usize, con.j as usize);
+        let (a, b) = (pos.get(i), pos.get(j));
+        let d = a - b;
+        let len = d.length();
+        let inv = if len > 0.0 { 1.0 / len } else { 0.0 };
+        let n = d * inv;
+        let alpha = con.compliance * k.inv_h2;
+        let gamma = con.compliance * con.damping * k.inv_h;
+        let damp = gamma * n.dot((a - prev[i]) - (b - prev[j]));
+        let dl =
+            (-(len - con.rest) - alpha * *l - damp) / ((1.0 + gamma) * (con.wi + con.wj) + alpha);
+        let dl = if len > 0.0 { dl } else { 0.0 };
+        *l += dl;
+        pos.set(i, a + (con.wi * dl) * n);
+        pos.set(j, b - (con.wj * dl) * n);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::{ClothParams, Integrator, Shape, Simulator, cloth_grid, grid_corner};
+
+    /// The benchmark cloth: 1 m square, stiff stretch springs, light particles, pinned at
+    /// the two top corners.
+    fn hanging(n: usize) -> MassSpringSystem {
+        let params = ClothParams {
+            stretch: 1000.0,
+            shear: 100.0,
+            bend: 1.0,
+            damping: 0.1,
+            mass: 0.01,
+        };
+        let mut cloth = cloth_grid(n, n, 1.0, 1.0, &params).unwrap();
+        for corner in ["top-left", "top-right"] {
+            cloth
+                .particles
+                .pin(grid_corner(corner, n, n).unwrap())
+                .unwrap();
+        }
+        cloth
+    }
+
+    fn max_deviation(a: &[Vec3A], b: &[DVec3]) -> f64 {
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| (x.as_dvec3() - *y).length())
+            .fold(0.0, f64::max)
+    }
+
+    /// Relative tolerance of the f32 paths against the f64 ones. f32 rounds each position
+    /// update to about 6e-8 of the cloth's 1 m extent; over the few thousand substeps of
+    /// these runs, rounding errors that add up as a random walk (and are damped, not
+    /// amplified, by a hanging cloth's dissipation) stay near 1e-5 m, so 1e-4 of the
+    /// extent bounds the rounding of a correct f32 path with margin, while any error in
+    /// the formulas (a missing term, a wrong sign or factor) moves the cloth by
+    /// centimetres.
+    const RELATIVE: f64 = 1e-4;
+
+    fn settings(dt: f64, substeps: usize, iterations: usize) -> StepSettings {
+        StepSettings {
+            dt,
+            substeps,
+            iterations,
+            ..Default::default()
+        }
+    }
+
+    /// Symplectic Euler in f32 follows the f64 integrator over 0.4 s of a swinging,
+    /// hanging cloth (2,000 substeps): positions to 1e-4 of the extent, energy to 1e-4
+    /// of the energy scale, the pins bit for bit; and the cloth really moved.
+    #[test]
+    fn explicit_f32_follows_the_f64_symplectic_euler() {
+        let cloth = hanging(12);
+        let start: Vec<DVec3> = cloth.particles.pos.clone();
+        let s = settings(0.004, 20, 1);
+        let mut fast = ExplicitClothF32::new(&cloth, s).unwrap();
+        let mut reference = Simulator::new(cloth, Integrator::SymplecticEuler, s).unwrap();
+        let scale = {
+            let e = reference.system.energy();
+            e.kinetic.abs() + e.potential.abs() + 0.01 * 144.0 * 9.81
+        };
+        for _ in 0..100 {
+            fast.step().unwrap();
+            let report = reference.step().unwrap();
+            let de = (fast.energy().total - report.energy.total).abs();
+            assert!(de <= RELATIVE * scale, "energy differs by {de:e} J");
+        }
+        let dev = max_deviation(fast.positions(), &reference.system.particles.pos);
+        assert!(dev <= RELATIVE, "f32 and f64 differ by {dev:e} m");
+        let moved = max_deviation(fast.positions(), &start);
+        // The stiff cloth sags by a few centimetres: 100 times the tolerance, so the
+        // comparison above is not between two clothes that stayed put.
+        assert!(
+            moved > 0.01,
+            "the cloth should have sagged, moved {moved} m"
+        );
+        for p in [0, 11] {
+            assert_eq!(fast.positions()[p], start[p].as_vec3a());
+        }
+        assert!((fast.time() - reference.time()).abs() < 1e-12);
+    }
+
+    /// The same with the springs split over several force runs (a cloth large enough for
+    /// the parallel scatter), against f64.
+    #[test]
+    fn explicit_f32_parallel_runs_follow_the_f64_path() {
+        let cloth = hanging(80);
+        let s = settings(0.002, 10, 1);
+        let mut fast = ExplicitClothF32::new(&cloth, s).unwrap();
+        if rayon::current_num_threads() > 1 {
+            assert!(fast.runs.len() > 1);
+        }
+        let mut reference = Simulator::new(cloth, Integrator::SymplecticEuler, s).unwrap();
+        for _ in 0..20 {
+            fast.step().unwrap();
+            reference.step().unwrap();
+        }
+        let dev = max_deviation(fast.positions(), &reference.system.particles.pos);
+        assert!(dev <= RELATIVE, "f32 and f64 differ by {dev:e} m");
+    }
+
+    /// XPBD in f32 follows the f64 XPBD in the same Gauss-Seidel order (0.5 s, 5 substeps
+    /// of 4 sweeps per frame).
+    #[test]
+    fn xpbd_f32_follows_the_f64_xpbd() {
+        let cloth = hanging(12);
+        let start = cloth.particles.pos.clone();
+        let s = settings(1.0 / 60.0, 5, 4);
+        let mut fast = XpbdF32::new(&cloth, s).unwrap();
+        let mut reference = Simulator::new(cloth, Integrator::Xpbd, s).unwrap();
+        for _ in 0..30 {
+            fast.step().unwrap();
+            reference.step().unwrap();
+        }
+        let dev = max_deviation(fast.positions(), &reference.system.particles.pos);
+        assert!(dev <= RELATIVE, "f32 and f64 differ by {dev:e} m");
+        let vdev = max_deviation(fast.velocities(), &reference.system.particles.vel);
+        // Velocities are position differences over h = 1/300 s: their rounding is the
+        // position rounding times 300.
+        assert!(
+            vdev <= RELATIVE * 300.0,
+            "velocities differ by {vdev:e} m/s"
+        );
+        assert!(max_deviation(fast.positions(), &start) > 0.01);
+        let de = (fast.energy().total - reference.system.energy().total).abs();
+        assert!(
+            de <= RELATIVE * 0.01 * 144.0 * 9.81 * 2.0,
+            "energy differs by {de:e}"
+        );
+    }
+
+    /// A cloth dropped on a sphere above a ground plane: both f32 paths follow their f64
+    /// references to rounding in free fall (and symplectic Euler to a few substeps of
+    /// travel through contact and friction), the cloth reaches the sphere, and no free
+    /// particle is ever inside a collider by more than rounding.
+    #[test]
+    fn contact_with_a_sphere_and_the_ground_matches_f64() {
+        let mut cloth = hanging(10);
+        for w in cloth.particles.inv_mass.iter_mut() {
+            *w = 100.0;
+        }
+        let sphere = Collider::new(Shape::Sphere {
+            center: DVec3::new(0.5, -0.9, -0.3),
+            radius: 0.3,
+        })
+        .unwrap();
+        let ground = Collider::new(Shape::Plane {
+            point: DVec3::new(0.0, -1.4, 0.0),
+            normal: DVec3::Y,
+        })
+        .unwrap();
+        cloth.colliders = vec![sphere, ground];
+        // Lay the cloth flat above the sphere so it falls onto it.
+        for p in cloth.particles.pos.iter_mut() {
+            *p = DVec3::new(p.x, -0.4, p.y);
+        }
+        let check = |pos: &[Vec3A]| {
+            for x in pos {
+                for c in [sphere, ground] {
+                    let (phi, _) = c.signed_distance(x.as_dvec3());
+                    assert!(phi > -1e-5, "particle {x} is {phi} m inside a collider");
+                }
+            }
+        };
+        for integrator in [Integrator::SymplecticEuler, Integrator::Xpbd] {
+            let s = if integrator == Integrator::Xpbd {
+                settings(1.0 / 60.0, 10, 2)
+            } else {
+                settings(0.004, 20, 1)
+            };
+            let mut copy = clone_system(&cloth);
+            copy.colliders = cloth.colliders.clone();
+            let mut reference = Simulator::new(copy, integrator, s).unwrap();
+            let (mut explicit, mut xpbd) = if integrator == Integrator::Xpbd {
+                (None, Some(XpbdF32::new(&cloth, s).unwrap()))
+            } else {
+                (Some(ExplicitClothF32::new(&cloth, s).unwrap()), None)
+            };
+            let mut touched = false;
+            let mut worst: f64 = 0.0;
+            // 0.6 s: the cloth falls 0.2 m onto the sphere and drapes over it.
+            let steps = (0.6 / s.dt).round() as usize;
+            for _ in 0..steps {
+                reference.step().unwrap();
+                let pos = if let Some(e) = explicit.as_mut() {
+                    e.step().unwrap();
+                    e.positions().to_vec()
+                } else {
+                    let x = xpbd.as_mut().unwrap();
+                    x.step().unwrap();
+                    x.positions().to_vec()
+                };
+                check(&pos);
+                let dev = max_deviation(&pos, &reference.system.particles.pos);
+                if reference.time() < 0.15 {
+                    // Free fall, well before contact: rounding only.
+                    assert!(
+                        dev <= RELATIVE,
+                        "{}: in free fall {dev:e} m",
+                        integrator.name()
+                    );
+                }
+                worst = worst.max(dev);
+                touched |= pos
+                    .iter()
+                    .any(|x| sphere.signed_distance(x.as_dvec3()).0 < 1e-3);
+            }
+            assert!(
+                touched,
+                "{}: the cloth never reached the sphere",
+                integrator.name()
+            );
+            // Contact is a discrete event: where rounding puts a particle just inside
+            // the sphere in one path and just outside in the other, the two paths
+            // resolve it a substep apart, and friction then holds the particles where
+            // they touched. Symplectic Euler's paths then differ by up to a few substeps
+            // of travel at the impact speed (fall height 0.2 m), not by rounding. XPBD's
+            // velocity `(p - x) / h` amplifies the f32 rounding of positions by
+            // `|x| / (|v| h)` (about 100 here) before contact already, and the draping
+            // that follows is too sensitive for a pointwise comparison: for it only the
+            // contact invariants above are checked.
+            let impact_speed = (2.0 * 9.81 * 0.2f64).sqrt();
+            let bound = 5.0 * impact_speed * s.h();
+            println!(
+                "{}: largest deviation through contact {worst:e} m (bound for symplectic Euler {bound:e})",
+                integrator.name()
+            );
+            if integrator == Integrator::SymplecticEuler {
+                assert!(
+                    worst <= bound,
+                    "{}: differs by {worst:e} m",
+                    integrator.name()
+                );
+            }
+        }
+    }
+
+    /// A copy of a system without handles (the test systems have none).
+    fn clone_system(s: &MassSpringSystem) -> MassSpringSystem {
+        let mut copy = MassSpringSystem::new(s.particles.clone(), s.springs.clone()).unwrap();
+        copy.environment = s.environment;
+        copy
+    }
+
+    /// The parallel sweep of large colours equals a serial sweep bit for bit (the
+    /// projections of one colour commute).
+    #[test]
+    fn parallel_sweep_equals_serial_sweep() {
+        let mut cloth = hanging(128);
+        for (k, p) in cloth.particles.pos.iter_mut().enumerate() {
+            p.z = 0.01 * ((k * 7919) % 13) as f64;
+        }
+        let mut fast = XpbdF32::new(&cloth, settings(1.0 / 60.0, 1, 1)).unwrap();
+        assert!((0..fast.colour_count()).any(|c| fast.colour_offsets[c + 1]
+            - fast.colour_offsets[c]
+            >= 2 * CONSTRAINTS_PER_TASK));
+        for p in fast.prev.iter_mut() {
+            *p -= Vec3A::new(0.0, 0.001, 0.0);
+        }
+        let h = 1.0 / 60.0;
+        let k = KernelConstants {
+            inv_h: 1.0 / h,
+            inv_h2: 1.0 / (h * h),
+        };
+        let start = fast.state.pos.clone();
+        let mut serial = start.clone();
+        let mut lambda = vec![0.0f32; fast.constraints.len()];
+        for c in 0..fast.colour_count() {
+            let r = fast.colour_offsets[c]..fast.colour_offsets[c + 1];
+            let mut target = &mut serial[..];
+            project_colour(
+                &fast.constraints[r.clone()],
+                &mut lambda[r],
+                &mut target,
+                &fast.prev,
+                k,
+            );
+        }
+        fast.lambda.fill(0.0);
+        fast.sweep(h);
+        assert_eq!(fast.state.pos, serial);
+        assert_eq!(fast.lambda, lambda);
+        assert!(fast.state.pos != start);
+    }
+
+    /// The spring force of the kernel is `-dE/dx_i` of `1/2 k (l - L)^2` (a central
+    /// difference in f64) plus the damping `-c (v . d) d`.
+    #[test]
+    fn spring_force_is_the_energy_gradient_plus_damping() {
+        let (xi, xj) = (Vec3A::new(0.3, 0.1, -0.2), Vec3A::new(-0.4, 0.5, 0.25));
+        let (vi, vj) = (Vec3A::new(0.2, -0.1, 0.4), Vec3A::new(-0.3, 0.0, 0.1));
+        let spring = SpringF32 {
+            i: 0,
+            j: 1,
+            rest: 0.5,
+            k: 40.0,
+            c: 0.7,
+        };
+        let mut f = vec![Vec3A::ZERO; 2];
+        spring_forces(&[spring], &[xi, xj], &[vi, vj], 0, &mut f);
+        let energy = |x: DVec3| 0.5 * 40.0 * (x.distance(xj.as_dvec3()) - 0.5).powi(2);
+        let e = 1e-6;
+        let x = xi.as_dvec3();
+        let grad = DVec3::new(
+            energy(x + DVec3::X * e) - energy(x - DVec3::X * e),
+            energy(x + DVec3::Y * e) - energy(x - DVec3::Y * e),
+            energy(x + DVec3::Z * e) - energy(x - DVec3::Z * e),
+        ) / (2.0 * e);
+        let d = (x - xj.as_dvec3()).normalize();
+        let damping = -0.7 * (vi - vj).as_dvec3().dot(d) * d;
+        let expected = -grad + damping;
+        assert!((f[0].as_dvec3() - expected).length() < 1e-5 * expected.length());
+        assert_eq!(f[1], -f[0]);
+    }
+
+    /// What the f32 paths refuse: handles, values beyond f32, bad settings.
+    #[test]
+    fn refuses_handles_and_values_beyond_f32() {
+        let mut cloth = hanging(4);
+        cloth
+            .add_handle(5, crate::sim::HandleTarget::Fixed(DVec3::ZERO))
+            .unwrap();
+        let s = settings(0.01, 1, 1);
+        for err in [
+            ExplicitClothF32::new(&cloth, s).unwrap_err(),
+            XpbdF32::new(&cloth, s).unwrap_err(),
+        ] {
+            assert!(matches!(
+                err,
+                Error::InvalidParameter {
+                    name: "handles",
+                    ..
+                }
+            ));
+        }
+        let mut cloth = hanging(4);
+        cloth.springs.stiffness[3] = 1e300;
+        let err = ExplicitClothF32::new(&cloth, s).unwrap_err();
+        assert!(matches!(
+            err,
+            Error::InvalidParameter {
+                name: "stiffness",
+                ..
+            }
+        ));
+        let bad = StepSettings { dt: -1.0, ..s };
+        assert!(matches!(
+            XpbdF32::new(&hanging(4), bad).unwrap_err(),
+            Error::InvalidParameter { name: "dt", .. }
+        ));
+    }
+
+    /// A time step far above the critical one blows the explicit path up, and the error
+    /// says so.
+    #[test]
+    fn explicit_f32_reports_blow_up() {
+        let cloth = hanging(8);
+        let dt = 50.0 * cloth.critical_time_step();
+        let mut fast = ExplicitClothF32::new(&cloth, settings(dt, 1, 1)).unwrap();
+        let err = (0..500).find_map(|_| fast.step().err());
+        assert!(matches!(err, Some(Error::Unstable { .. })), "{err:?}");
+    }
+}
