@@ -850,6 +850,7 @@ impl SinewApp {
 
 impl eframe::App for SinewApp {
     /// Lets the web handle reach the app (`eframe::WebRunner::app_mut`).
+    #[cfg(target_arch = "wasm32")]
     fn as_any_mut(&mut self) -> Option<&mut dyn std::any::Any> {
         Some(self)
     }
