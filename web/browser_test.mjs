@@ -9,7 +9,9 @@
 //   from the clear colour) and that the scene drew geometry (coloured pixels: the clear
 //   colour, the grid and the UI are grey), the same rule as the native screenshot test;
 // - opens a malformed OBJ through the page's file path and checks that the app reports an
-//   error and keeps drawing.
+//   error and keeps drawing;
+// - checks that the scenes with a GPU path (skinning, mass-spring) say they run on the
+//   app's device on WebGPU and on the CPU on WebGL2.
 //
 //   scripts/web.sh --no-serve                   # build web/pkg first
 //   (cd web && npm ci)                          # playwright-core, once
@@ -206,6 +208,7 @@ async function runMode(mode) {
     }
     if (names.length < 8) fail(`${mode}: expected the scene list, got ${JSON.stringify(names)}`);
 
+    const computeScenes = [];
     for (const name of names.filter((n) => !onlyScene || n === onlyScene)) {
       const sceneStart = Date.now();
       await page.evaluate((n) => window.sinewApp.set_scene(n), name);
@@ -225,6 +228,16 @@ async function runMode(mode) {
         `${(100 * drawn).toFixed(1)}% of the viewport drawn, ${(100 * colored).toFixed(2)}% coloured, ` +
         `frame ${s.frame_ms ? s.frame_ms.toFixed(1) : "-"} ms, ` +
         `${((Date.now() - sceneStart) / 1000).toFixed(1)} s -> ${shot}`);
+      // Scenes with a GPU path say where their solver runs: on the app's device with
+      // WebGPU, on the CPU (with the reason) with WebGL2.
+      if (s.scene_compute) {
+        computeScenes.push(name);
+        const expected = mode === "webgpu" ? "GPU" : "CPU";
+        console.log(`browser_test: ${mode}: ${name}: compute path "${s.scene_compute}"`);
+        if (!s.scene_compute.startsWith(expected)) {
+          fail(`${mode}: ${name}: expected the ${expected} path, the scene says "${s.scene_compute}"`);
+        }
+      }
       if (drawn < 0.05 || colored < 0.002) {
         fail(`${mode}: ${name}: the viewport is blank or the scene drew nothing (${shot})`);
       }
@@ -232,6 +245,11 @@ async function runMode(mode) {
         fail(`${mode}: ${name}: the app panicked: ${consoleErrors.join(" | ")}`);
         return;
       }
+    }
+
+    // Skinning and the mass-spring scene have GPU paths: both must have reported one.
+    if (!onlyScene && computeScenes.length < 2) {
+      fail(`${mode}: expected the skinning and mass-spring scenes to report their compute path, got ${JSON.stringify(computeScenes)}`);
     }
 
     // A malformed file: an error in the UI, and the app keeps drawing (the OBJ goes to

@@ -35,12 +35,16 @@ fn main() {
             times.push(started.elapsed().as_secs_f64() * 1e3);
         }
         scene.end_drag();
-        times.sort_by(f64::total_cmp);
-        let median = times[FRAMES / 2];
-        let worst = times[FRAMES - 1];
+        // The first frame starts the drag (Laplacian: the affine-drag precomputation).
+        let first = times[0];
+        let mut rest = times[1..].to_vec();
+        rest.sort_by(f64::total_cmp);
+        let median = rest[rest.len() / 2];
+        let worst = rest[rest.len() - 1];
         println!(
-            "{method:?}: {vertices} vertices, {FRAMES} drag frames: median {median:.2} ms, \
-             slowest {worst:.2} ms per frame ({:.0} updates/s at the median)",
+            "{method:?}: {vertices} vertices: first drag frame {first:.2} ms, then {} frames: \
+             median {median:.2} ms, slowest {worst:.2} ms ({:.0} updates/s at the median)",
+            rest.len(),
             1e3 / median
         );
     }

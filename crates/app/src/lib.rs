@@ -202,6 +202,9 @@ pub struct AppStatus {
     pub frame_ms: Option<f32>,
     /// Time the scene's update took last frame, milliseconds.
     pub scene_update_ms: f32,
+    /// Where the open scene's solver runs, for scenes with a GPU path
+    /// ([`scenes::Scene::compute_path`]): "GPU compute ..." or "CPU ..." with the reason.
+    pub scene_compute: Option<String>,
     /// What the last opened file was, when it opened.
     pub file_summary: Option<String>,
     /// Why the last file did not open.
@@ -487,6 +490,7 @@ impl SinewApp {
             compute_available,
             frame_ms: self.frame_timer.average_seconds.map(|s| 1000.0 * s),
             scene_update_ms: 1000.0 * self.scene_step_seconds,
+            scene_compute: self.scene.compute_path().map(str::to_owned),
             file_summary,
             file_error,
         }
@@ -626,7 +630,12 @@ impl SinewApp {
                 Ok(gpu) => {
                     ui.label(format!("Backend: {}", gpu.backend));
                     ui.separator();
-                    ui.label(format!("Adapter: {}", gpu.adapter_name));
+                    if gpu.adapter_name.is_empty() {
+                        // Browsers' WebGPU does not name the adapter (fingerprinting).
+                        ui.label("Adapter: not named by the browser");
+                    } else {
+                        ui.label(format!("Adapter: {}", gpu.adapter_name));
+                    }
                     ui.separator();
                     ui.label(if gpu.compute_available {
                         "Compute shaders: available"

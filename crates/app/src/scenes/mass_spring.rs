@@ -715,6 +715,10 @@ impl Scene for MassSpringScene {
         }
     }
 
+    fn compute_path(&self) -> Option<&str> {
+        Some(&self.gpu_status)
+    }
+
     fn gpu_vertices(&self) -> Option<GpuVertices> {
         let gpu = self.gpu.as_ref()?;
         let (_, buffer, count) = gpu.surface.as_ref()?;

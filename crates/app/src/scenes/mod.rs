@@ -121,6 +121,13 @@ pub trait Scene {
         None
     }
 
+    /// Where the scene's solver runs, for scenes with a GPU path ("GPU compute ..." or
+    /// "CPU ..." with the reason): the panel shows it, and the app's status reports it
+    /// ([`crate::AppStatus::scene_compute`]). `None` for CPU-only scenes.
+    fn compute_path(&self) -> Option<&str> {
+        None
+    }
+
     /// Whether the app draws the ground grid under this scene.
     fn show_ground(&self) -> bool {
         true

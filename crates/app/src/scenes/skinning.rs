@@ -593,6 +593,10 @@ impl Scene for SkinningScene {
         Some(&self.field)
     }
 
+    fn compute_path(&self) -> Option<&str> {
+        Some(&self.gpu_status)
+    }
+
     fn gpu_vertices(&self) -> Option<GpuVertices> {
         let pair = self.gpu.as_ref()?.meshes.as_ref()?;
         (self.drawn_on_gpu && self.use_gpu).then(|| GpuVertices {
