@@ -58,7 +58,7 @@ fn explicit_cloth(c: &mut Criterion) {
         // One element = one spring in one substep.
         group.throughput(Throughput::Elements((springs * SUBSTEPS) as u64));
         group.bench_function(format!("{n}x{n}"), |b| {
-            b.iter(|| black_box(fast.step().expect("stable")))
+            b.iter(|| fast.step().expect("stable"))
         });
     }
     group.finish();
@@ -103,7 +103,7 @@ fn xpbd(c: &mut Criterion) {
         println!("xpbd f32 cloth {n}x{n}: {constraints} constraints, {SWEEPS} sweeps per frame");
         group.throughput(Throughput::Elements((constraints * SWEEPS) as u64));
         group.bench_function(format!("{n}x{n}"), |b| {
-            b.iter(|| black_box(fast.step().expect("xpbd")))
+            b.iter(|| fast.step().expect("xpbd"))
         });
     }
     group.finish();
