@@ -21,7 +21,7 @@ use faer::sparse::linalg::cholesky::{
 };
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMat};
 use faer::{Conj, MatMut, Par, Side, Spec};
-use glam::DVec3;
+use glam::{DVec3, Vec3A};
 use nalgebra_sparse::CsrMatrix;
 use sinew_geometry::topology::Csr;
 
@@ -117,7 +117,13 @@ pub struct SparseCholesky {
     permuted: Vec<DVec3>,
     /// The two-thread split of the supernodal sweeps (`None`: sequential).
     sweep_split: Option<SweepSplit>,
-    sweep_workspace: SweepWorkspace,
+    sweep_workspace: SweepWorkspace<DVec3>,
+    /// The factor rounded to f32 for [`SparseCholesky::solve_vec3_f32`], made on its
+    /// first call after each factorization (empty until then).
+    factor_values_f32: Vec<f32>,
+    factor_f32_current: bool,
+    permuted_f32: Vec<Vec3A>,
+    sweep_workspace_f32: SweepWorkspace<Vec3A>,
 }
 
 impl std::fmt::Debug for SparseCholesky {
@@ -276,6 +282,10 @@ impl SparseCholesky {
             permuted: Vec::new(),
             sweep_split,
             sweep_workspace: SweepWorkspace::default(),
+            factor_values_f32: Vec::new(),
+            factor_f32_current: false,
+            permuted_f32: Vec::new(),
+            sweep_workspace_f32: SweepWorkspace::default(),
         })
     }
 
@@ -306,6 +316,7 @@ impl SparseCholesky {
             return Err(Error::PatternMismatch);
         }
         self.factored = false;
+        self.factor_f32_current = false;
         for (dst, &src) in self.upper_values.iter_mut().zip(&self.source_index) {
             let v = values[src];
             if !v.is_finite() {
@@ -440,6 +451,97 @@ impl SparseCholesky {
         self.permuted = x;
         Ok(())
     }
+
+    /// [`SparseCholesky::solve_vec3`] in single precision: the factor rounded to f32
+    /// (once per factorization, on the first call) and the sweeps on four-lane `Vec3A`
+    /// rows. Half the memory traffic of the f64 sweeps and one SIMD operation per row
+    /// update; the result carries f32 rounding times the condition number, so it is
+    /// meant for corrections whose size is small next to the solution (mixed-precision
+    /// iterative refinement: solve `A d = b - A x` in f32, add `d` in f64), as the
+    /// projective-dynamics global step does. Allocation-free after the first call
+    /// following a factorization.
+    pub fn solve_vec3_f32(&mut self, rhs: &[Vec3A], out: &mut [Vec3A]) -> Result<()> {
+        if rhs.len() != self.n || out.len() != self.n {
+            return Err(Error::DimensionMismatch {
+                what: "3-vector right-hand side",
+                expected: self.n,
+                got: if rhs.len() != self.n {
+                    rhs.len()
+                } else {
+                    out.len()
+                },
+            });
+        }
+        if !self.factored {
+            return Err(Error::LinearAlgebra(
+                "solve called without a successful factorization".into(),
+            ));
+        }
+        if !self.factor_f32_current {
+            self.factor_values_f32.clear();
+            self.factor_values_f32
+                .extend(self.factor_values.iter().map(|&v| v as f32));
+            self.factor_f32_current = true;
+        }
+        let mut x = std::mem::take(&mut self.permuted_f32);
+        x.resize(self.n, Vec3A::ZERO);
+        match self.symbolic.perm() {
+            Some(perm) => {
+                let (fwd, _) = perm.arrays();
+                for (xi, &f) in x.iter_mut().zip(fwd) {
+                    *xi = rhs[f];
+                }
+            }
+            None => x.copy_from_slice(rhs),
+        }
+        match self.symbolic.raw() {
+            SymbolicCholeskyRaw::Supernodal(sym) => supernodal_solve_vec3(
+                sym,
+                &self.factor_values_f32,
+                &mut x,
+                self.sweep_split,
+                &mut self.sweep_workspace_f32,
+            ),
+            SymbolicCholeskyRaw::Simplicial(sym) => {
+                simplicial_solve_vec3(sym, &self.factor_values_f32, &mut x)
+            }
+        }
+        match self.symbolic.perm() {
+            Some(perm) => {
+                let (fwd, _) = perm.arrays();
+                for (xi, &f) in x.iter().zip(fwd) {
+                    out[f] = *xi;
+                }
+            }
+            None => out.copy_from_slice(&x),
+        }
+        self.permuted_f32 = x;
+        Ok(())
+    }
+}
+
+/// A scalar of the interleaved three-column sweeps and its row type: `f64` with `DVec3`
+/// rows ([`SparseCholesky::solve_vec3`]) or `f32` with four-lane `Vec3A` rows
+/// ([`SparseCholesky::solve_vec3_f32`]). The sweeps are written once over this trait.
+trait SweepScalar: Copy + Send + Sync {
+    type Row: Copy
+        + Send
+        + Sync
+        + Default
+        + std::ops::AddAssign
+        + std::ops::SubAssign
+        + std::ops::Add<Output = Self::Row>
+        + std::ops::Sub<Output = Self::Row>
+        + std::ops::Mul<Self, Output = Self::Row>
+        + std::ops::Div<Self, Output = Self::Row>;
+}
+
+impl SweepScalar for f64 {
+    type Row = DVec3;
+}
+
+impl SweepScalar for f32 {
+    type Row = Vec3A;
 }
 
 type SupernodalSymbolic =
@@ -545,15 +647,15 @@ impl SweepSplit {
 /// The forward sweep `L y = b` over the supernodes `range`, on the columns held in
 /// `x_local` (column `c` at `x_local[c - local_start]`). Updates to columns at or
 /// after `top_start` go to `top_updates` (subtracted later) instead.
-fn supernodal_forward(
+fn supernodal_forward<T: SweepScalar>(
     sym: &SupernodalSymbolic,
-    values: &[f64],
+    values: &[T],
     range: std::ops::Range<usize>,
-    x_local: &mut [DVec3],
+    x_local: &mut [T::Row],
     local_start: usize,
     top_start: usize,
-    top_updates: &mut [DVec3],
-    below: &mut Vec<DVec3>,
+    top_updates: &mut [T::Row],
+    below: &mut Vec<T::Row>,
 ) {
     let begin = sym.supernode_begin();
     let end = sym.supernode_end();
@@ -566,16 +668,16 @@ fn supernodal_forward(
         let block = &values[val_ptr[s]..val_ptr[s + 1]];
         let rows = m + r;
         below.clear();
-        below.resize(r, DVec3::ZERO);
+        below.resize(r, T::Row::default());
         for j in 0..m {
             let col = &block[j * rows..(j + 1) * rows];
             let xj = x_local[c0 + j] / col[j];
             x_local[c0 + j] = xj;
             for i in j + 1..m {
-                x_local[c0 + i] -= col[i] * xj;
+                x_local[c0 + i] -= xj * col[i];
             }
             for (acc, &l) in below.iter_mut().zip(&col[m..]) {
-                *acc += l * xj;
+                *acc += xj * l;
             }
         }
         for (&row, &update) in pattern.iter().zip(below.iter()) {
@@ -591,15 +693,15 @@ fn supernodal_forward(
 #[allow(clippy::too_many_arguments)]
 /// The backward sweep `L^T x = y` over the supernodes `range` (visited in reverse), on
 /// the columns in `x_local`; rows at or after `top_start` are read from `x_top`.
-fn supernodal_backward(
+fn supernodal_backward<T: SweepScalar>(
     sym: &SupernodalSymbolic,
-    values: &[f64],
+    values: &[T],
     range: std::ops::Range<usize>,
-    x_local: &mut [DVec3],
+    x_local: &mut [T::Row],
     local_start: usize,
     top_start: usize,
-    x_top: &[DVec3],
-    below: &mut Vec<DVec3>,
+    x_top: &[T::Row],
+    below: &mut Vec<T::Row>,
 ) {
     let begin = sym.supernode_begin();
     let end = sym.supernode_end();
@@ -620,25 +722,48 @@ fn supernodal_backward(
         }));
         for j in (0..m).rev() {
             let col = &block[j * rows..(j + 1) * rows];
-            let mut acc = x_local[c0 + j];
-            for i in j + 1..m {
-                acc -= col[i] * x_local[c0 + i];
-            }
-            let mut dot = DVec3::ZERO;
-            for (&l, &xb) in col[m..].iter().zip(below.iter()) {
-                dot += l * xb;
-            }
-            x_local[c0 + j] = (acc - dot) / col[j];
+            let inside = dot(&col[j + 1..m], &x_local[c0 + j + 1..c0 + m]);
+            let outside = dot(&col[m..], below);
+            x_local[c0 + j] = (x_local[c0 + j] - inside - outside) / col[j];
         }
     }
 }
 
+/// `sum_k values[k] rows[k]` with four independent accumulators: the backward sweep's
+/// inner products would otherwise be one chain of dependent additions, bound by the
+/// adder's latency rather than by loads.
+#[inline]
+fn dot<T: SweepScalar>(values: &[T], rows: &[T::Row]) -> T::Row {
+    let mut acc = [T::Row::default(); 4];
+    let values_chunks = values.chunks_exact(4);
+    let rows_chunks = rows.chunks_exact(4);
+    let (values_tail, rows_tail) = (values_chunks.remainder(), rows_chunks.remainder());
+    for (v, r) in values_chunks.zip(rows_chunks) {
+        acc[0] += r[0] * v[0];
+        acc[1] += r[1] * v[1];
+        acc[2] += r[2] * v[2];
+        acc[3] += r[3] * v[3];
+    }
+    for (&v, &r) in values_tail.iter().zip(rows_tail) {
+        acc[0] += r * v;
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3])
+}
+
 /// Buffers of the supernodal sweeps: one `below` buffer per thread and the top-chain
 /// updates of the two groups.
-#[derive(Default)]
-struct SweepWorkspace {
-    below: [Vec<DVec3>; 2],
-    top_updates: [Vec<DVec3>; 2],
+struct SweepWorkspace<R> {
+    below: [Vec<R>; 2],
+    top_updates: [Vec<R>; 2],
+}
+
+impl<R> Default for SweepWorkspace<R> {
+    fn default() -> Self {
+        SweepWorkspace {
+            below: [Vec::new(), Vec::new()],
+            top_updates: [Vec::new(), Vec::new()],
+        }
+    }
 }
 
 /// `L L^T x = b` on faer's supernodal factor, three interleaved columns.
@@ -650,12 +775,12 @@ struct SweepWorkspace {
 /// `L_below x_top` there and scatters it once, the backward sweep gathers `x_below` there
 /// once, so each scattered row of `x` is touched once per supernode rather than once per
 /// column. With a [`SweepSplit`] the two halves of the tree run on two threads.
-fn supernodal_solve_vec3(
+fn supernodal_solve_vec3<T: SweepScalar>(
     sym: &SupernodalSymbolic,
-    values: &[f64],
-    x: &mut [DVec3],
+    values: &[T],
+    x: &mut [T::Row],
     split: Option<SweepSplit>,
-    work: &mut SweepWorkspace,
+    work: &mut SweepWorkspace<T::Row>,
 ) {
     let ns = sym.n_supernodes();
     let n = x.len();
@@ -672,7 +797,7 @@ fn supernodal_solve_vec3(
     let [top_a, top_b] = &mut work.top_updates;
     for t in [&mut *top_a, &mut *top_b] {
         t.clear();
-        t.resize(n - col_top, DVec3::ZERO);
+        t.resize(n - col_top, T::Row::default());
     }
     {
         let (x_sub, x_top) = x.split_at_mut(col_top);
@@ -689,7 +814,7 @@ fn supernodal_solve_vec3(
     }
     let (x_sub, x_top) = x.split_at_mut(col_top);
     let (x_a, x_b) = x_sub.split_at_mut(col_b);
-    let x_top: &[DVec3] = x_top;
+    let x_top: &[T::Row] = x_top;
     rayon::join(
         || supernodal_backward(sym, values, 0..split, x_a, 0, col_top, x_top, below_a),
         || supernodal_backward(sym, values, split..top, x_b, col_b, col_top, x_top, below_b),
@@ -698,10 +823,10 @@ fn supernodal_solve_vec3(
 
 /// `L L^T x = b` on faer's simplicial factor (CSC, the diagonal first in each column),
 /// three interleaved columns.
-fn simplicial_solve_vec3(
+fn simplicial_solve_vec3<T: SweepScalar>(
     sym: &faer::sparse::linalg::cholesky::simplicial::SymbolicSimplicialCholesky<usize>,
-    values: &[f64],
-    x: &mut [DVec3],
+    values: &[T],
+    x: &mut [T::Row],
 ) {
     let col_ptr = sym.col_ptr();
     let row_idx = sym.row_idx();
@@ -711,14 +836,14 @@ fn simplicial_solve_vec3(
         let xj = x[j] / values[a];
         x[j] = xj;
         for k in a + 1..b {
-            x[row_idx[k]] -= values[k] * xj;
+            x[row_idx[k]] -= xj * values[k];
         }
     }
     for j in (0..n).rev() {
         let (a, b) = (col_ptr[j], col_ptr[j + 1]);
         let mut acc = x[j];
         for k in a + 1..b {
-            acc -= values[k] * x[row_idx[k]];
+            acc -= x[row_idx[k]] * values[k];
         }
         x[j] = acc / values[a];
     }
@@ -842,6 +967,96 @@ mod tests {
         }
         // The nested-dissection supernodal factor forks at its top separator.
         assert!(splits >= 1);
+    }
+
+    /// The f32 sweeps: on `M - L` of a 30 x 30 grid (condition number about 7e3) one
+    /// f32 solve is within 7e3 x f32 rounding (6e-8), about 4e-4, of the f64 solve, and
+    /// mixed-precision iterative refinement (`d = A^-1 (b - A x)` in f32, `x += d` in
+    /// f64) reaches the f64 solution to 1e-11 within four corrections, on both layouts
+    /// and with the two-thread split.
+    #[test]
+    fn f32_sweeps_refine_to_the_f64_solution() {
+        let grid = sinew_geometry::generate::grid(30, 30, 1.0, 1.0).unwrap();
+        let l = sinew_geometry::operators::cotangent_laplacian(&grid).unwrap();
+        let mass = sinew_geometry::operators::mass_matrix(
+            &grid,
+            sinew_geometry::operators::MassKind::Barycentric,
+        )
+        .unwrap();
+        let a = &mass - &l;
+        let n = a.nrows();
+        let rhs: Vec<DVec3> = (0..n)
+            .map(|i| DVec3::new((i as f64).sin(), (0.3 * i as f64).cos(), 1.0))
+            .collect();
+        let multiply = |x: &[DVec3]| -> Vec<DVec3> {
+            let mut out = vec![DVec3::ZERO; n];
+            for (row, o) in a.row_iter().zip(out.iter_mut()) {
+                for (&j, &v) in row.col_indices().iter().zip(row.values()) {
+                    *o += v * x[j];
+                }
+            }
+            out
+        };
+        for layout in [FactorLayout::Supernodal, FactorLayout::Simplicial] {
+            for (ordering, solve_threads) in [
+                (Ordering::Amd, 1),
+                (Ordering::Geometric(grid.positions().to_vec()), 2),
+            ] {
+                let options = CholeskyOptions {
+                    ordering,
+                    layout,
+                    solve_threads,
+                    ..CholeskyOptions::default()
+                };
+                let mut chol = SparseCholesky::with_options(&a, &options).unwrap();
+                let mut exact = vec![DVec3::ZERO; n];
+                chol.solve_vec3(&rhs, &mut exact).unwrap();
+                let scale = exact
+                    .iter()
+                    .map(|v| v.abs().max_element())
+                    .fold(0.0, f64::max);
+                let error = |x: &[DVec3]| {
+                    x.iter()
+                        .zip(&exact)
+                        .map(|(p, q)| (*p - *q).abs().max_element())
+                        .fold(0.0, f64::max)
+                        / scale
+                };
+                let mut r32: Vec<Vec3A> = rhs.iter().map(|v| v.as_vec3a()).collect();
+                let mut d32 = vec![Vec3A::ZERO; n];
+                chol.solve_vec3_f32(&r32, &mut d32).unwrap();
+                let mut x: Vec<DVec3> = d32.iter().map(|v| v.as_dvec3()).collect();
+                let single = error(&x);
+                assert!(
+                    single < 4e-4,
+                    "{layout:?}: one f32 solve is off by {single:e}"
+                );
+                let mut corrections = 0;
+                while error(&x) > 1e-11 {
+                    assert!(
+                        corrections < 4,
+                        "{layout:?}: {} after 4 corrections",
+                        error(&x)
+                    );
+                    let ax = multiply(&x);
+                    for ((r, b), p) in r32.iter_mut().zip(&rhs).zip(&ax) {
+                        *r = (*b - *p).as_vec3a();
+                    }
+                    chol.solve_vec3_f32(&r32, &mut d32).unwrap();
+                    for (xi, d) in x.iter_mut().zip(&d32) {
+                        *xi += d.as_dvec3();
+                    }
+                    corrections += 1;
+                }
+                // A refactor invalidates the f32 copy: the next f32 solve uses new values.
+                let doubled = &a + &a;
+                chol.refactor(&doubled).unwrap();
+                let r32: Vec<Vec3A> = rhs.iter().map(|v| v.as_vec3a()).collect();
+                chol.solve_vec3_f32(&r32, &mut d32).unwrap();
+                let halved: Vec<DVec3> = d32.iter().map(|v| 2.0 * v.as_dvec3()).collect();
+                assert!(error(&halved) < 4e-4, "{layout:?}: stale f32 factor");
+            }
+        }
     }
 
     #[test]

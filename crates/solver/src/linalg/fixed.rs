@@ -17,7 +17,7 @@
 //! costs one sparse product with `A_uk` and one pair of triangular sweeps, allocating
 //! nothing. This is libigl's `min_quad_with_fixed` without linear equality constraints.
 
-use glam::DVec3;
+use glam::{DVec3, Vec3A};
 use nalgebra_sparse::CsrMatrix;
 
 use super::{CholeskyOptions, Ordering, SparseCholesky};
@@ -40,6 +40,9 @@ pub struct FixedSolver {
     rhs: Vec<DVec3>,
     solution: Vec<DVec3>,
     scalar: Vec<f64>,
+    /// Work rows of [`FixedSolver::solve_vec3_f32_sweeps`].
+    rhs_f32: Vec<Vec3A>,
+    solution_f32: Vec<Vec3A>,
 }
 
 /// What [`FixedSolver::with_options`] may assume about the null space of `A`.
@@ -189,6 +192,8 @@ impl FixedSolver {
             rhs: vec![DVec3::ZERO; nu],
             solution: vec![DVec3::ZERO; nu],
             scalar: Vec::with_capacity(nu),
+            rhs_f32: Vec::new(),
+            solution_f32: Vec::new(),
         })
     }
 
@@ -263,6 +268,52 @@ impl FixedSolver {
         if let Some(b) = b {
             check_finite("right-hand side", b.iter().map(|v| v.is_finite()))?;
         }
+        self.assemble_vec3_rhs(b, known_values);
+        self.cholesky.solve_vec3(&self.rhs, &mut self.solution)?;
+        for (slot, &i) in self.free.iter().enumerate() {
+            out[i] = self.solution[slot];
+        }
+        for (&k, &v) in self.known.iter().zip(known_values) {
+            out[k] = v;
+        }
+        Ok(())
+    }
+
+    /// [`FixedSolver::solve_vec3`] with the triangular sweeps in single precision
+    /// ([`SparseCholesky::solve_vec3_f32`]): the right-hand side is assembled in f64,
+    /// rounded to f32 for the sweeps, and the result widened back. Its error is f32
+    /// rounding times the condition number, relative to the result, so use it for
+    /// corrections that are small next to the solution (mixed-precision iterative
+    /// refinement: `A d = b - A x` in f32, `x += d` in f64), not for the solution itself.
+    /// Allocation-free after the first call following a factorization.
+    pub fn solve_vec3_f32_sweeps(
+        &mut self,
+        b: Option<&[DVec3]>,
+        known_values: &[DVec3],
+        out: &mut [DVec3],
+    ) -> Result<()> {
+        self.check_lengths(known_values.len(), out.len(), b.map(<[DVec3]>::len))?;
+        check_finite("known values", known_values.iter().map(|v| v.is_finite()))?;
+        if let Some(b) = b {
+            check_finite("right-hand side", b.iter().map(|v| v.is_finite()))?;
+        }
+        self.assemble_vec3_rhs(b, known_values);
+        self.rhs_f32.clear();
+        self.rhs_f32.extend(self.rhs.iter().map(|v| v.as_vec3a()));
+        self.solution_f32.resize(self.rhs_f32.len(), Vec3A::ZERO);
+        self.cholesky
+            .solve_vec3_f32(&self.rhs_f32, &mut self.solution_f32)?;
+        for (slot, &i) in self.free.iter().enumerate() {
+            out[i] = self.solution_f32[slot].as_dvec3();
+        }
+        for (&k, &v) in self.known.iter().zip(known_values) {
+            out[k] = v;
+        }
+        Ok(())
+    }
+
+    /// `rhs = b_u - A_uk x_k` over the free unknowns.
+    fn assemble_vec3_rhs(&mut self, b: Option<&[DVec3]>, known_values: &[DVec3]) {
         let (offsets, columns, values) = self.coupling.csr_data();
         for (slot, r) in self.rhs.iter_mut().enumerate() {
             let mut acc = match b {
@@ -274,14 +325,6 @@ impl FixedSolver {
             }
             *r = acc;
         }
-        self.cholesky.solve_vec3(&self.rhs, &mut self.solution)?;
-        for (slot, &i) in self.free.iter().enumerate() {
-            out[i] = self.solution[slot];
-        }
-        for (&k, &v) in self.known.iter().zip(known_values) {
-            out[k] = v;
-        }
-        Ok(())
     }
 
     /// [`FixedSolver::solve_vec3`] for one scalar column.

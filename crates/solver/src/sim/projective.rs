@@ -23,6 +23,15 @@
 //! The global matrix depends only on the topology, masses and `h`: it is factorized once
 //! (pinned particles eliminated as known values, [`crate::linalg::FixedSolver`]) and each
 //! iteration is one pair of triangular sweeps over the three coordinates at once.
+//!
+//! The global step is taken as a correction, `x += A^-1 (b - A x)`, with the residual
+//! `b - A x` in f64 and the sweeps in f32 ([`crate::linalg::FixedSolver::solve_vec3_f32_sweeps`]):
+//! mixed-precision iterative refinement. In exact arithmetic this is `x = A^-1 b`, the
+//! same iterate; in floating point the f32 sweeps err by f32 rounding times the
+//! condition number *relative to the correction*, which shrinks as the local-global
+//! iteration converges, while the fixed point (`b(x) = A x`, checked in f64) is the f64
+//! one. The sweeps then read half the bytes (the factor of an 81 x 81 cloth, 547k values,
+//! fits a 4 MiB L2 cache in f32 and not in f64) and update a row with one SIMD operation.
 
 use glam::DVec3;
 use nalgebra_sparse::{CooMatrix, CsrMatrix};
@@ -37,20 +46,49 @@ use crate::linalg::{CholeskyOptions, FixedSolver, NullSpace};
 #[derive(Debug)]
 pub struct Projective {
     solver: FixedSolver,
+    /// `m_i / h^2` per particle (0 for pinned ones), for the residual.
+    mass_over_h2: Vec<f64>,
+    /// Whether the global step's sweeps run in f32 (the default; see the module
+    /// documentation); tests compare against the f64 sweeps.
+    single_precision_sweeps: bool,
     h: f64,
-    pinned: Vec<usize>,
-    known_values: Vec<DVec3>,
+    /// Zero corrections of the pinned particles (their positions are set from the
+    /// prediction before the first iteration and never change).
+    zero_corrections: Vec<DVec3>,
     y: Vec<DVec3>,
+    /// The residual `b - A x` of the current iteration.
     rhs: Vec<DVec3>,
+    /// The correction `A^-1 (b - A x)`.
+    correction: Vec<DVec3>,
     x: Vec<DVec3>,
-    /// `M y / h^2` of the current substep.
+    /// The springs' ends, `k_s L_s` and `c_s / h`, packed in one array (the local step
+    /// streams it once per iteration).
+    packed: Vec<PackedSpring>,
+    /// The constant part of the right-hand side over a substep, per particle:
+    /// `M y / h^2 + sum_s +-c_s/h (x^n_i - x^n_j)`.
     inertia: Vec<DVec3>,
-    /// Per-spring `k_s d_s + c_s/h (x^n_i - x^n_j)` of the current iteration.
+    /// Per-spring `k_s d_s` of the current iteration (the damping terms of the
+    /// substep first).
     terms: Vec<DVec3>,
 }
 
-/// Items per parallel task; below twice this, serial.
-const ITEMS_PER_TASK: usize = 4096;
+/// One spring as the local step reads it.
+#[derive(Clone, Copy, Debug)]
+struct PackedSpring {
+    ends: [u32; 2],
+    /// `k_s L_s`: the local step's `k_s d_s` is this times the unit spring direction.
+    stiffness_times_rest: f64,
+    /// `c_s / h`.
+    damping_over_h: f64,
+    /// `w_s = k_s + c_s / h`, the spring's weight in the global matrix.
+    weight: f64,
+}
+
+/// Items per parallel task; below twice this, serial. Large, because each iteration's
+/// parallel pass is followed by the sequential sweeps, so rayon's threads fall asleep
+/// between passes and waking them costs tens of microseconds: on an 81 x 81 cloth
+/// (38k springs, about 0.15 ms of local step) the serial pass is faster.
+const ITEMS_PER_TASK: usize = 32768;
 
 /// `out[k] = value(k)`, in parallel blocks for long arrays.
 fn fill_parallel(out: &mut [DVec3], value: impl Fn(usize) -> DVec3 + Sync) {
@@ -111,13 +149,32 @@ impl Projective {
             },
         )?;
         let zeros = vec![DVec3::ZERO; n];
+        let packed = (0..springs.len())
+            .map(|s| PackedSpring {
+                ends: springs.ends[s],
+                stiffness_times_rest: springs.stiffness[s] * springs.rest[s],
+                damping_over_h: springs.damping[s] / h,
+                weight: springs.stiffness[s] + springs.damping[s] / h,
+            })
+            .collect();
         Ok(Projective {
+            packed,
             solver,
+            mass_over_h2: (0..n)
+                .map(|i| {
+                    if w[i] > 0.0 {
+                        1.0 / (w[i] * h * h)
+                    } else {
+                        0.0
+                    }
+                })
+                .collect(),
+            single_precision_sweeps: true,
             h,
-            known_values: vec![DVec3::ZERO; pinned.len()],
-            pinned,
+            zero_corrections: vec![DVec3::ZERO; pinned.len()],
             y: zeros.clone(),
             rhs: zeros.clone(),
+            correction: zeros.clone(),
             inertia: zeros.clone(),
             terms: vec![DVec3::ZERO; springs.len()],
             x: zeros,
@@ -155,47 +212,75 @@ impl Projective {
             };
             self.y[i] = p.pos[i] + h * p.vel[i] + h * h * a;
         }
-        for (k, &i) in self.pinned.iter().enumerate() {
-            self.known_values[k] = self.y[i];
-        }
+        // Pinned particles take their prediction here and receive zero corrections.
         self.x.copy_from_slice(&self.y);
         let springs = &system.springs;
         let inv_h2 = 1.0 / (h * h);
+        // The damping terms depend on the substep's start only: gathered once into the
+        // constant part of the right-hand side.
+        let packed = &self.packed;
+        fill_parallel(&mut self.terms, |s| {
+            let spring = packed[s];
+            let [i, j] = spring.ends;
+            spring.damping_over_h * (p.pos[i as usize] - p.pos[j as usize])
+        });
         for (i, m) in self.inertia.iter_mut().enumerate() {
             let w = p.inv_mass[i];
-            *m = if w > 0.0 {
+            let mut constant = if w > 0.0 {
                 self.y[i] * (inv_h2 / w)
             } else {
                 DVec3::ZERO
             };
+            for &(s, sign) in springs.incident(i) {
+                constant += sign * self.terms[s as usize];
+            }
+            *m = constant;
         }
         for _ in 0..settings.iterations {
-            // Local step per spring (in parallel), then each particle gathers its springs.
+            // The residual b - A x of the global system. With e_s = x_i - x_j and
+            // A = M/h^2 + sum_s w_s A_s A_s^T, it is, per particle,
+            // r_i = m_i/h^2 (y_i - x_i) + sum_s +-(k_s d_s + c_s/h x^n_ij - w_s e_s):
+            // the local step's k_s d_s = k_s L_s e_s / |e_s| and the matrix product
+            // share one pass over the springs, then each particle gathers its springs.
             let x = &self.x;
-            let term = |s: usize| -> DVec3 {
-                let [i, j] = springs.ends[s];
-                let (i, j) = (i as usize, j as usize);
-                let e = x[i] - x[j];
+            fill_parallel(&mut self.terms, |s| {
+                let spring = packed[s];
+                let [i, j] = spring.ends;
+                let e = x[i as usize] - x[j as usize];
                 let l = e.length();
-                let d = if l > 0.0 {
-                    e * (springs.rest[s] / l)
+                let projected = if l > 0.0 {
+                    spring.stiffness_times_rest / l
                 } else {
-                    DVec3::ZERO
+                    0.0
                 };
-                springs.stiffness[s] * d + springs.damping[s] / h * (p.pos[i] - p.pos[j])
-            };
-            fill_parallel(&mut self.terms, term);
+                e * (projected - spring.weight)
+            });
             let terms = &self.terms;
             let inertia = &self.inertia;
+            let mass_over_h2 = &self.mass_over_h2;
             fill_parallel(&mut self.rhs, |i| {
-                let mut sum = inertia[i];
+                let mut sum = inertia[i] - mass_over_h2[i] * x[i];
                 for &(s, sign) in springs.incident(i) {
                     sum += sign * terms[s as usize];
                 }
                 sum
             });
-            self.solver
-                .solve_vec3(Some(&self.rhs), &self.known_values, &mut self.x)?;
+            if self.single_precision_sweeps {
+                self.solver.solve_vec3_f32_sweeps(
+                    Some(&self.rhs),
+                    &self.zero_corrections,
+                    &mut self.correction,
+                )?;
+            } else {
+                self.solver.solve_vec3(
+                    Some(&self.rhs),
+                    &self.zero_corrections,
+                    &mut self.correction,
+                )?;
+            }
+            for (x, d) in self.x.iter_mut().zip(&self.correction) {
+                *x += *d;
+            }
         }
         let p = &mut system.particles;
         for i in 0..n {
@@ -203,5 +288,61 @@ impl Projective {
             p.pos[i] = self.x[i];
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::{ClothParams, cloth_grid, grid_corner};
+
+    /// The f32 sweeps of the corrections follow the f64 sweeps: a 21 x 21 cloth pinned
+    /// at two corners, 60 substeps of 1/30 s with 10 iterations each, falling and
+    /// swinging (corrections of centimetres per iteration at first). The positions
+    /// agree to 1e-6 m: f32 rounding (6e-8) times the condition number of `A` (about
+    /// 2e3 here: masses of 0.01 kg over h^2 against stiffnesses of 1000 N/m) times
+    /// corrections of at most a centimetre, accumulated over the run (measured: 2e-9 m).
+    #[test]
+    fn f32_sweeps_follow_the_f64_sweeps() {
+        let params = ClothParams {
+            stretch: 1000.0,
+            shear: 100.0,
+            bend: 1.0,
+            damping: 0.1,
+            mass: 0.01,
+        };
+        let make = || {
+            let mut cloth = cloth_grid(21, 21, 1.0, 1.0, &params).unwrap();
+            for corner in ["top-left", "top-right"] {
+                cloth
+                    .particles
+                    .pin(grid_corner(corner, 21, 21).unwrap())
+                    .unwrap();
+            }
+            cloth
+        };
+        let settings = StepSettings {
+            dt: 1.0 / 30.0,
+            iterations: 10,
+            ..StepSettings::default()
+        };
+        let h = settings.h();
+        let mut single = make();
+        let mut double = make();
+        let mut single_solver = Projective::new(&single, h).unwrap();
+        let mut double_solver = Projective::new(&double, h).unwrap();
+        double_solver.single_precision_sweeps = false;
+        let mut largest = 0.0f64;
+        for _ in 0..60 {
+            single_solver.substep(&mut single, h, &settings).unwrap();
+            double_solver.substep(&mut double, h, &settings).unwrap();
+            for (p, q) in single.particles.pos.iter().zip(&double.particles.pos) {
+                largest = largest.max(p.distance(*q));
+            }
+        }
+        eprintln!("f32 vs f64 sweeps: largest position difference {largest:e} m");
+        let fallen = double.particles.pos[220].y - (-0.5);
+        assert!(fallen < 0.0, "the cloth's middle fell: {fallen}");
+        assert!(largest < 1e-6, "f32 and f64 sweeps differ by {largest:e} m");
     }
 }
