@@ -669,12 +669,37 @@ fn supernodal_forward<T: SweepScalar>(
         let rows = m + r;
         below.clear();
         below.resize(r, T::Row::default());
-        for j in 0..m {
+        let x_diag = &mut x_local[c0..c0 + m];
+        // Panels of four columns: each row below a panel is loaded and stored once for
+        // the four columns instead of once per column.
+        let panels = m / PANEL;
+        for panel in 0..panels {
+            let j0 = panel * PANEL;
+            for jj in j0..j0 + PANEL {
+                let col = &block[jj * rows..(jj + 1) * rows];
+                let xj = x_diag[jj] / col[jj];
+                x_diag[jj] = xj;
+                for i in jj + 1..j0 + PANEL {
+                    x_diag[i] -= xj * col[i];
+                }
+            }
+            let p: [&[T]; PANEL] =
+                std::array::from_fn(|k| &block[(j0 + k) * rows..(j0 + k + 1) * rows]);
+            let [x0, x1, x2, x3] = [x_diag[j0], x_diag[j0 + 1], x_diag[j0 + 2], x_diag[j0 + 3]];
+            for i in j0 + PANEL..m {
+                x_diag[i] -= (x0 * p[0][i] + x1 * p[1][i]) + (x2 * p[2][i] + x3 * p[3][i]);
+            }
+            for (k, acc) in below.iter_mut().enumerate() {
+                let i = m + k;
+                *acc += (x0 * p[0][i] + x1 * p[1][i]) + (x2 * p[2][i] + x3 * p[3][i]);
+            }
+        }
+        for j in panels * PANEL..m {
             let col = &block[j * rows..(j + 1) * rows];
-            let xj = x_local[c0 + j] / col[j];
-            x_local[c0 + j] = xj;
+            let xj = x_diag[j] / col[j];
+            x_diag[j] = xj;
             for i in j + 1..m {
-                x_local[c0 + i] -= xj * col[i];
+                x_diag[i] -= xj * col[i];
             }
             for (acc, &l) in below.iter_mut().zip(&col[m..]) {
                 *acc += xj * l;
@@ -720,14 +745,50 @@ fn supernodal_backward<T: SweepScalar>(
                 x_local[row - local_start]
             }
         }));
-        for j in (0..m).rev() {
+        let x_diag = &mut x_local[c0..c0 + m];
+        // Panels of four columns from the last one down, then the first m % 4 columns
+        // one at a time: a panel's four inner products with the finished rows share
+        // each row's load (and are four independent chains of additions).
+        let leftover = m % PANEL;
+        for panel in (0..m / PANEL).rev() {
+            let j0 = leftover + panel * PANEL;
+            let p: [&[T]; PANEL] =
+                std::array::from_fn(|k| &block[(j0 + k) * rows..(j0 + k + 1) * rows]);
+            let mut d = [T::Row::default(); PANEL];
+            for i in j0 + PANEL..m {
+                let xi = x_diag[i];
+                d[0] += xi * p[0][i];
+                d[1] += xi * p[1][i];
+                d[2] += xi * p[2][i];
+                d[3] += xi * p[3][i];
+            }
+            for (k, &xb) in below.iter().enumerate() {
+                let i = m + k;
+                d[0] += xb * p[0][i];
+                d[1] += xb * p[1][i];
+                d[2] += xb * p[2][i];
+                d[3] += xb * p[3][i];
+            }
+            for jj in (j0..j0 + PANEL).rev() {
+                let col = p[jj - j0];
+                let mut acc = x_diag[jj] - d[jj - j0];
+                for i in jj + 1..j0 + PANEL {
+                    acc -= x_diag[i] * col[i];
+                }
+                x_diag[jj] = acc / col[jj];
+            }
+        }
+        for j in (0..leftover).rev() {
             let col = &block[j * rows..(j + 1) * rows];
-            let inside = dot(&col[j + 1..m], &x_local[c0 + j + 1..c0 + m]);
+            let inside = dot(&col[j + 1..m], &x_diag[j + 1..m]);
             let outside = dot(&col[m..], below);
-            x_local[c0 + j] = (x_local[c0 + j] - inside - outside) / col[j];
+            x_diag[j] = (x_diag[j] - inside - outside) / col[j];
         }
     }
 }
+
+/// Columns per panel of the supernodal sweeps.
+const PANEL: usize = 4;
 
 /// `sum_k values[k] rows[k]` with four independent accumulators: the backward sweep's
 /// inner products would otherwise be one chain of dependent additions, bound by the
