@@ -400,15 +400,26 @@ impl SparseCholesky {
     /// the memory traffic of the column-at-a-time sweeps. The sweeps read faer's factor
     /// directly (supernodal blocks or simplicial columns) in the permuted order.
     pub fn solve_vec3(&mut self, rhs: &[DVec3], out: &mut [DVec3]) -> Result<()> {
-        if rhs.len() != self.n || out.len() != self.n {
+        self.check_vec3_solve(rhs.len(), out.len())?;
+        permuted_solve_vec3(
+            &self.symbolic,
+            &self.factor_values,
+            self.sweep_split,
+            &mut self.sweep_workspace,
+            &mut self.permuted,
+            rhs,
+            out,
+        );
+        Ok(())
+    }
+
+    /// The length and factorization checks of the three-column solves.
+    fn check_vec3_solve(&self, rhs_len: usize, out_len: usize) -> Result<()> {
+        if rhs_len != self.n || out_len != self.n {
             return Err(Error::DimensionMismatch {
                 what: "3-vector right-hand side",
                 expected: self.n,
-                got: if rhs.len() != self.n {
-                    rhs.len()
-                } else {
-                    out.len()
-                },
+                got: if rhs_len != self.n { rhs_len } else { out_len },
             });
         }
         if !self.factored {
@@ -416,39 +427,6 @@ impl SparseCholesky {
                 "solve called without a successful factorization".into(),
             ));
         }
-        let mut x = std::mem::take(&mut self.permuted);
-        x.resize(self.n, DVec3::ZERO);
-        match self.symbolic.perm() {
-            Some(perm) => {
-                let (fwd, _) = perm.arrays();
-                for (xi, &f) in x.iter_mut().zip(fwd) {
-                    *xi = rhs[f];
-                }
-            }
-            None => x.copy_from_slice(rhs),
-        }
-        match self.symbolic.raw() {
-            SymbolicCholeskyRaw::Supernodal(sym) => supernodal_solve_vec3(
-                sym,
-                &self.factor_values,
-                &mut x,
-                self.sweep_split,
-                &mut self.sweep_workspace,
-            ),
-            SymbolicCholeskyRaw::Simplicial(sym) => {
-                simplicial_solve_vec3(sym, &self.factor_values, &mut x)
-            }
-        }
-        match self.symbolic.perm() {
-            Some(perm) => {
-                let (fwd, _) = perm.arrays();
-                for (xi, &f) in x.iter().zip(fwd) {
-                    out[f] = *xi;
-                }
-            }
-            None => out.copy_from_slice(&x),
-        }
-        self.permuted = x;
         Ok(())
     }
 
@@ -461,62 +439,59 @@ impl SparseCholesky {
     /// projective-dynamics global step does. Allocation-free after the first call
     /// following a factorization.
     pub fn solve_vec3_f32(&mut self, rhs: &[Vec3A], out: &mut [Vec3A]) -> Result<()> {
-        if rhs.len() != self.n || out.len() != self.n {
-            return Err(Error::DimensionMismatch {
-                what: "3-vector right-hand side",
-                expected: self.n,
-                got: if rhs.len() != self.n {
-                    rhs.len()
-                } else {
-                    out.len()
-                },
-            });
-        }
-        if !self.factored {
-            return Err(Error::LinearAlgebra(
-                "solve called without a successful factorization".into(),
-            ));
-        }
+        self.check_vec3_solve(rhs.len(), out.len())?;
         if !self.factor_f32_current {
             self.factor_values_f32.clear();
             self.factor_values_f32
                 .extend(self.factor_values.iter().map(|&v| v as f32));
             self.factor_f32_current = true;
         }
-        let mut x = std::mem::take(&mut self.permuted_f32);
-        x.resize(self.n, Vec3A::ZERO);
-        match self.symbolic.perm() {
-            Some(perm) => {
-                let (fwd, _) = perm.arrays();
-                for (xi, &f) in x.iter_mut().zip(fwd) {
-                    *xi = rhs[f];
-                }
-            }
-            None => x.copy_from_slice(rhs),
-        }
-        match self.symbolic.raw() {
-            SymbolicCholeskyRaw::Supernodal(sym) => supernodal_solve_vec3(
-                sym,
-                &self.factor_values_f32,
-                &mut x,
-                self.sweep_split,
-                &mut self.sweep_workspace_f32,
-            ),
-            SymbolicCholeskyRaw::Simplicial(sym) => {
-                simplicial_solve_vec3(sym, &self.factor_values_f32, &mut x)
-            }
-        }
-        match self.symbolic.perm() {
-            Some(perm) => {
-                let (fwd, _) = perm.arrays();
-                for (xi, &f) in x.iter().zip(fwd) {
-                    out[f] = *xi;
-                }
-            }
-            None => out.copy_from_slice(&x),
-        }
-        self.permuted_f32 = x;
+        permuted_solve_vec3(
+            &self.symbolic,
+            &self.factor_values_f32,
+            self.sweep_split,
+            &mut self.sweep_workspace_f32,
+            &mut self.permuted_f32,
+            rhs,
+            out,
+        );
         Ok(())
+    }
+}
+
+/// `A^-1 rhs` into `out` for interleaved rows: permute into `x` (the fill-reducing
+/// order), the forward and backward sweeps on the factor `values`, permute back.
+fn permuted_solve_vec3<T: SweepScalar>(
+    symbolic: &SymbolicCholesky<usize>,
+    values: &[T],
+    split: Option<SweepSplit>,
+    work: &mut SweepWorkspace<T::Row>,
+    x: &mut Vec<T::Row>,
+    rhs: &[T::Row],
+    out: &mut [T::Row],
+) {
+    x.resize(rhs.len(), T::Row::default());
+    match symbolic.perm() {
+        Some(perm) => {
+            let (fwd, _) = perm.arrays();
+            for (xi, &f) in x.iter_mut().zip(fwd) {
+                *xi = rhs[f];
+            }
+        }
+        None => x.copy_from_slice(rhs),
+    }
+    match symbolic.raw() {
+        SymbolicCholeskyRaw::Supernodal(sym) => supernodal_solve_vec3(sym, values, x, split, work),
+        SymbolicCholeskyRaw::Simplicial(sym) => simplicial_solve_vec3(sym, values, x),
+    }
+    match symbolic.perm() {
+        Some(perm) => {
+            let (fwd, _) = perm.arrays();
+            for (xi, &f) in x.iter().zip(fwd) {
+                out[f] = *xi;
+            }
+        }
+        None => out.copy_from_slice(x),
     }
 }
 

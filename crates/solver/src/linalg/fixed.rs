@@ -263,12 +263,7 @@ impl FixedSolver {
         known_values: &[DVec3],
         out: &mut [DVec3],
     ) -> Result<()> {
-        self.check_lengths(known_values.len(), out.len(), b.map(<[DVec3]>::len))?;
-        check_finite("known values", known_values.iter().map(|v| v.is_finite()))?;
-        if let Some(b) = b {
-            check_finite("right-hand side", b.iter().map(|v| v.is_finite()))?;
-        }
-        self.assemble_vec3_rhs(b, known_values);
+        self.assemble_vec3_rhs(b, known_values, out.len())?;
         self.cholesky.solve_vec3(&self.rhs, &mut self.solution)?;
         for (slot, &i) in self.free.iter().enumerate() {
             out[i] = self.solution[slot];
@@ -292,12 +287,7 @@ impl FixedSolver {
         known_values: &[DVec3],
         out: &mut [DVec3],
     ) -> Result<()> {
-        self.check_lengths(known_values.len(), out.len(), b.map(<[DVec3]>::len))?;
-        check_finite("known values", known_values.iter().map(|v| v.is_finite()))?;
-        if let Some(b) = b {
-            check_finite("right-hand side", b.iter().map(|v| v.is_finite()))?;
-        }
-        self.assemble_vec3_rhs(b, known_values);
+        self.assemble_vec3_rhs(b, known_values, out.len())?;
         self.rhs_f32.clear();
         self.rhs_f32.extend(self.rhs.iter().map(|v| v.as_vec3a()));
         self.solution_f32.resize(self.rhs_f32.len(), Vec3A::ZERO);
@@ -312,8 +302,19 @@ impl FixedSolver {
         Ok(())
     }
 
+    /// Checks the inputs of the three-column solves (lengths, finite values) and sets
     /// `rhs = b_u - A_uk x_k` over the free unknowns.
-    fn assemble_vec3_rhs(&mut self, b: Option<&[DVec3]>, known_values: &[DVec3]) {
+    fn assemble_vec3_rhs(
+        &mut self,
+        b: Option<&[DVec3]>,
+        known_values: &[DVec3],
+        out_len: usize,
+    ) -> Result<()> {
+        self.check_lengths(known_values.len(), out_len, b.map(<[DVec3]>::len))?;
+        check_finite("known values", known_values.iter().map(|v| v.is_finite()))?;
+        if let Some(b) = b {
+            check_finite("right-hand side", b.iter().map(|v| v.is_finite()))?;
+        }
         let (offsets, columns, values) = self.coupling.csr_data();
         for (slot, r) in self.rhs.iter_mut().enumerate() {
             let mut acc = match b {
@@ -325,6 +326,7 @@ impl FixedSolver {
             }
             *r = acc;
         }
+        Ok(())
     }
 
     /// [`FixedSolver::solve_vec3`] for one scalar column.
