@@ -522,7 +522,11 @@ fn spring_scale(x: Vec3A, v: Vec3A, rest: f32, k: f32, c: f32) -> f32 {
 // XPBD
 // ------------------------------------------------------------------------------------
 
-/// One distance constraint, packed (32 bytes).
+/// One distance constraint, packed (32 bytes), with the per-substep constants of its
+/// projection precomputed (the substep `h` is fixed by the settings): `alpha~ =
+/// alpha / h^2`, `gamma = alpha c / h` and the reciprocal of the denominator
+/// `(1 + gamma)(w_i + w_j) + alpha~`, so a projection costs one division (the
+/// normalization) instead of two.
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[repr(C)]
 struct ConstraintF32 {
@@ -531,9 +535,9 @@ struct ConstraintF32 {
     wi: f32,
     wj: f32,
     rest: f32,
-    compliance: f32,
-    damping: f32,
-    _pad: f32,
+    alpha_tilde: f32,
+    gamma: f32,
+    inv_denominator: f32,
 }
 
 /// XPBD distance constraints in f32 (see the module documentation).
@@ -577,6 +581,7 @@ impl XpbdF32 {
         let w = &state.inv_mass;
         let order: Vec<usize> = xpbd.sweep_order().collect();
         let offsets = xpbd.colour_offsets();
+        let h = settings.h();
         let mut constraints = Vec::with_capacity(order.len());
         let mut colour_offsets = vec![0];
         for c in 0..xpbd.colour_count() {
@@ -587,15 +592,20 @@ impl XpbdF32 {
                 if wi + wj == 0.0 || stiffness == 0.0 {
                     continue;
                 }
+                // The constants in f64, then rounded once.
+                let compliance = 1.0 / stiffness;
+                let alpha_tilde = compliance / (h * h);
+                let gamma = compliance * s.damping[k] / h;
+                let denominator = (1.0 + gamma) * (f64::from(wi) + f64::from(wj)) + alpha_tilde;
                 constraints.push(ConstraintF32 {
                     i,
                     j,
                     wi,
                     wj,
                     rest: to_f32("rest lengths", k, s.rest[k])?,
-                    compliance: to_f32("stiffness", k, 1.0 / stiffness)?,
-                    damping: to_f32("damping", k, s.damping[k])?,
-                    _pad: 0.0,
+                    alpha_tilde: to_f32("stiffness", k, alpha_tilde)?,
+                    gamma: to_f32("damping", k, gamma)?,
+                    inv_denominator: to_f32("stiffness", k, 1.0 / denominator)?,
                 });
             }
             colour_offsets.push(constraints.len());
@@ -717,7 +727,7 @@ impl XpbdF32 {
         });
         self.lambda.fill(0.0);
         for _ in 0..self.settings.iterations {
-            self.sweep(h);
+            self.sweep();
         }
         let inv_h = 1.0 / h;
         let prev = &self.prev;
@@ -728,12 +738,7 @@ impl XpbdF32 {
     }
 
     /// One Gauss-Seidel sweep over the colours.
-    fn sweep(&mut self, h: f32) {
-        let inv_h = 1.0 / h;
-        let k = KernelConstants {
-            inv_h,
-            inv_h2: inv_h * inv_h,
-        };
+    fn sweep(&mut self) {
         let prev = &self.prev;
         for c in 0..self.colour_count() {
             let range = self.colour_offsets[c]..self.colour_offsets[c + 1];
@@ -755,21 +760,14 @@ impl XpbdF32 {
                     .zip(lambda.par_chunks_mut(per_task))
                     .for_each(|(cons, lambda)| {
                         let mut target = shared;
-                        project_colour(cons, lambda, &mut target, prev, k);
+                        project_colour(cons, lambda, &mut target, prev);
                     });
             } else {
                 let mut target = &mut pos[..];
-                project_colour(constraints, lambda, &mut target, prev, k);
+                project_colour(constraints, lambda, &mut target, prev);
             }
         }
     }
-}
-
-/// Per-sweep constants of the projection.
-#[derive(Clone, Copy, Debug)]
-struct KernelConstants {
-    inv_h: f32,
-    inv_h2: f32,
 }
 
 /// Read and write access to the positions during one colour's projections.
@@ -828,7 +826,6 @@ fn project_colour(
     lambda: &mut [f32],
     pos: &mut impl Positions,
     prev: &[Vec3A],
-    k: KernelConstants,
 ) {
     for (con, l) in constraints.iter().zip(lambda) {
         let (i, j) = (con.i as usize, con.j as usize);
@@ -837,11 +834,8 @@ fn project_colour(
         let len = d.length();
         let inv = if len > 0.0 { 1.0 / len } else { 0.0 };
         let n = d * inv;
-        let alpha = con.compliance * k.inv_h2;
-        let gamma = con.compliance * con.damping * k.inv_h;
-        let damp = gamma * n.dot((a - prev[i]) - (b - prev[j]));
-        let dl =
-            (-(len - con.rest) - alpha * *l - damp) / ((1.0 + gamma) * (con.wi + con.wj) + alpha);
+        let damp = con.gamma * n.dot((a - prev[i]) - (b - prev[j]));
+        let dl = (-(len - con.rest) - con.alpha_tilde * *l - damp) * con.inv_denominator;
         let dl = if len > 0.0 { dl } else { 0.0 };
         *l += dl;
         pos.set(i, a + (con.wi * dl) * n);
@@ -1111,11 +1105,6 @@ mod tests {
         for p in fast.prev.iter_mut() {
             *p -= Vec3A::new(0.0, 0.001, 0.0);
         }
-        let h = 1.0 / 60.0;
-        let k = KernelConstants {
-            inv_h: 1.0 / h,
-            inv_h2: 1.0 / (h * h),
-        };
         let start = fast.state.pos.clone();
         let mut serial = start.clone();
         let mut lambda = vec![0.0f32; fast.constraints.len()];
@@ -1127,11 +1116,10 @@ mod tests {
                 &mut lambda[r],
                 &mut target,
                 &fast.prev,
-                k,
             );
         }
         fast.lambda.fill(0.0);
-        fast.sweep(h);
+        fast.sweep();
         assert_eq!(fast.state.pos, serial);
         assert_eq!(fast.lambda, lambda);
         assert!(fast.state.pos != start);
