@@ -943,10 +943,9 @@ mod tests {
         }
     }
 
-    /// The interleaved sweeps against faer's own solve, on a supernodal and a simplicial
-    /// factor of the same matrix, with and without a permutation.
-    #[test]
-    fn interleaved_vec3_solve_matches_faer_on_both_layouts() {
+    /// `M - L` (barycentric mass, cotangent Laplacian) of a 30 x 30 grid, its grid and a
+    /// three-column right-hand side.
+    fn grid_system() -> (sinew_geometry::TriMesh, CsrMatrix<f64>, Vec<DVec3>) {
         let grid = sinew_geometry::generate::grid(30, 30, 1.0, 1.0).unwrap();
         let l = sinew_geometry::operators::cotangent_laplacian(&grid).unwrap();
         let mass = sinew_geometry::operators::mass_matrix(
@@ -955,10 +954,18 @@ mod tests {
         )
         .unwrap();
         let a = &mass - &l;
-        let n = a.nrows();
-        let rhs: Vec<DVec3> = (0..n)
+        let rhs = (0..a.nrows())
             .map(|i| DVec3::new((i as f64).sin(), (0.3 * i as f64).cos(), 1.0))
             .collect();
+        (grid, a, rhs)
+    }
+
+    /// The interleaved sweeps against faer's own solve, on a supernodal and a simplicial
+    /// factor of the same matrix, with and without a permutation.
+    #[test]
+    fn interleaved_vec3_solve_matches_faer_on_both_layouts() {
+        let (grid, a, rhs) = grid_system();
+        let n = a.nrows();
         let adjacency = sinew_geometry::topology::vertex_neighbors(&grid);
         let nd = Ordering::Custom(super::super::nested_dissection(
             grid.positions(),
@@ -1012,18 +1019,8 @@ mod tests {
     /// and with the two-thread split.
     #[test]
     fn f32_sweeps_refine_to_the_f64_solution() {
-        let grid = sinew_geometry::generate::grid(30, 30, 1.0, 1.0).unwrap();
-        let l = sinew_geometry::operators::cotangent_laplacian(&grid).unwrap();
-        let mass = sinew_geometry::operators::mass_matrix(
-            &grid,
-            sinew_geometry::operators::MassKind::Barycentric,
-        )
-        .unwrap();
-        let a = &mass - &l;
+        let (grid, a, rhs) = grid_system();
         let n = a.nrows();
-        let rhs: Vec<DVec3> = (0..n)
-            .map(|i| DVec3::new((i as f64).sin(), (0.3 * i as f64).cos(), 1.0))
-            .collect();
         let multiply = |x: &[DVec3]| -> Vec<DVec3> {
             let mut out = vec![DVec3::ZERO; n];
             for (row, o) in a.row_iter().zip(out.iter_mut()) {

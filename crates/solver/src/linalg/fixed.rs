@@ -265,12 +265,7 @@ impl FixedSolver {
     ) -> Result<()> {
         self.assemble_vec3_rhs(b, known_values, out.len())?;
         self.cholesky.solve_vec3(&self.rhs, &mut self.solution)?;
-        for (slot, &i) in self.free.iter().enumerate() {
-            out[i] = self.solution[slot];
-        }
-        for (&k, &v) in self.known.iter().zip(known_values) {
-            out[k] = v;
-        }
+        self.scatter_vec3_solution(known_values, out);
         Ok(())
     }
 
@@ -293,13 +288,21 @@ impl FixedSolver {
         self.solution_f32.resize(self.rhs_f32.len(), Vec3A::ZERO);
         self.cholesky
             .solve_vec3_f32(&self.rhs_f32, &mut self.solution_f32)?;
+        for (s, v) in self.solution.iter_mut().zip(&self.solution_f32) {
+            *s = v.as_dvec3();
+        }
+        self.scatter_vec3_solution(known_values, out);
+        Ok(())
+    }
+
+    /// Writes `self.solution` (free rows) and `known_values` (known rows) into `out`.
+    fn scatter_vec3_solution(&self, known_values: &[DVec3], out: &mut [DVec3]) {
         for (slot, &i) in self.free.iter().enumerate() {
-            out[i] = self.solution_f32[slot].as_dvec3();
+            out[i] = self.solution[slot];
         }
         for (&k, &v) in self.known.iter().zip(known_values) {
             out[k] = v;
         }
-        Ok(())
     }
 
     /// Checks the inputs of the three-column solves (lengths, finite values) and sets

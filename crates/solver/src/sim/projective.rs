@@ -115,21 +115,31 @@ impl Projective {
         let w = &system.particles.inv_mass;
         let springs = &system.springs;
         let mut coo = CooMatrix::new(n, n);
-        for i in 0..n {
-            coo.push(
-                i,
-                i,
+        let mass_over_h2: Vec<f64> = (0..n)
+            .map(|i| {
                 if w[i] > 0.0 {
                     1.0 / (w[i] * h * h)
                 } else {
-                    1.0
-                },
-            );
+                    0.0
+                }
+            })
+            .collect();
+        let packed: Vec<PackedSpring> = (0..springs.len())
+            .map(|s| PackedSpring {
+                ends: springs.ends[s],
+                stiffness_times_rest: springs.stiffness[s] * springs.rest[s],
+                damping_over_h: springs.damping[s] / h,
+                weight: springs.stiffness[s] + springs.damping[s] / h,
+            })
+            .collect();
+        // Pinned rows get a unit diagonal; they are eliminated as known values anyway.
+        for (i, &m) in mass_over_h2.iter().enumerate() {
+            coo.push(i, i, if m > 0.0 { m } else { 1.0 });
         }
-        for s in 0..springs.len() {
-            let [i, j] = springs.ends[s];
+        for spring in &packed {
+            let [i, j] = spring.ends;
             let (i, j) = (i as usize, j as usize);
-            let k = springs.stiffness[s] + springs.damping[s] / h;
+            let k = spring.weight;
             coo.push(i, i, k);
             coo.push(j, j, k);
             coo.push(i, j, -k);
@@ -149,26 +159,10 @@ impl Projective {
             },
         )?;
         let zeros = vec![DVec3::ZERO; n];
-        let packed = (0..springs.len())
-            .map(|s| PackedSpring {
-                ends: springs.ends[s],
-                stiffness_times_rest: springs.stiffness[s] * springs.rest[s],
-                damping_over_h: springs.damping[s] / h,
-                weight: springs.stiffness[s] + springs.damping[s] / h,
-            })
-            .collect();
         Ok(Projective {
             packed,
             solver,
-            mass_over_h2: (0..n)
-                .map(|i| {
-                    if w[i] > 0.0 {
-                        1.0 / (w[i] * h * h)
-                    } else {
-                        0.0
-                    }
-                })
-                .collect(),
+            mass_over_h2,
             single_precision_sweeps: true,
             h,
             zero_corrections: vec![DVec3::ZERO; pinned.len()],
@@ -215,7 +209,6 @@ impl Projective {
         // Pinned particles take their prediction here and receive zero corrections.
         self.x.copy_from_slice(&self.y);
         let springs = &system.springs;
-        let inv_h2 = 1.0 / (h * h);
         // The damping terms depend on the substep's start only: gathered once into the
         // constant part of the right-hand side.
         let packed = &self.packed;
@@ -225,12 +218,8 @@ impl Projective {
             spring.damping_over_h * (p.pos[i as usize] - p.pos[j as usize])
         });
         for (i, m) in self.inertia.iter_mut().enumerate() {
-            let w = p.inv_mass[i];
-            let mut constant = if w > 0.0 {
-                self.y[i] * (inv_h2 / w)
-            } else {
-                DVec3::ZERO
-            };
+            // `m_i / h^2` is 0 for pinned particles.
+            let mut constant = self.mass_over_h2[i] * self.y[i];
             for &(s, sign) in springs.incident(i) {
                 constant += sign * self.terms[s as usize];
             }
