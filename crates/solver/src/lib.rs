@@ -16,6 +16,7 @@ pub mod fem;
 pub mod gpu;
 pub mod ik;
 pub mod linalg;
+mod parallel;
 pub mod rig;
 pub mod sim;
 

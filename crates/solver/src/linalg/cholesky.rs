@@ -26,6 +26,7 @@ use nalgebra_sparse::CsrMatrix;
 use sinew_geometry::topology::Csr;
 
 use crate::error::{Error, Result};
+use crate::parallel::{Join, RayonJoin};
 
 /// Fill-reducing ordering used by the symbolic analysis.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -409,6 +410,7 @@ impl SparseCholesky {
             &mut self.permuted,
             rhs,
             out,
+            &RayonJoin,
         );
         Ok(())
     }
@@ -439,6 +441,17 @@ impl SparseCholesky {
     /// projective-dynamics global step does. Allocation-free after the first call
     /// following a factorization.
     pub fn solve_vec3_f32(&mut self, rhs: &[Vec3A], out: &mut [Vec3A]) -> Result<()> {
+        self.solve_vec3_f32_joined(rhs, out, &RayonJoin)
+    }
+
+    /// [`SparseCholesky::solve_vec3_f32`] with the two halves of a split sweep run by
+    /// `join` (a [`crate::parallel::Pair`] inside an iteration that splits often).
+    pub(crate) fn solve_vec3_f32_joined(
+        &mut self,
+        rhs: &[Vec3A],
+        out: &mut [Vec3A],
+        join: &impl Join,
+    ) -> Result<()> {
         self.check_vec3_solve(rhs.len(), out.len())?;
         if !self.factor_f32_current {
             self.factor_values_f32.clear();
@@ -454,6 +467,7 @@ impl SparseCholesky {
             &mut self.permuted_f32,
             rhs,
             out,
+            join,
         );
         Ok(())
     }
@@ -461,6 +475,7 @@ impl SparseCholesky {
 
 /// `A^-1 rhs` into `out` for interleaved rows: permute into `x` (the fill-reducing
 /// order), the forward and backward sweeps on the factor `values`, permute back.
+#[allow(clippy::too_many_arguments)]
 fn permuted_solve_vec3<T: SweepScalar>(
     symbolic: &SymbolicCholesky<usize>,
     values: &[T],
@@ -469,6 +484,7 @@ fn permuted_solve_vec3<T: SweepScalar>(
     x: &mut Vec<T::Row>,
     rhs: &[T::Row],
     out: &mut [T::Row],
+    join: &impl Join,
 ) {
     x.resize(rhs.len(), T::Row::default());
     match symbolic.perm() {
@@ -481,7 +497,9 @@ fn permuted_solve_vec3<T: SweepScalar>(
         None => x.copy_from_slice(rhs),
     }
     match symbolic.raw() {
-        SymbolicCholeskyRaw::Supernodal(sym) => supernodal_solve_vec3(sym, values, x, split, work),
+        SymbolicCholeskyRaw::Supernodal(sym) => {
+            supernodal_solve_vec3(sym, values, x, split, work, join)
+        }
         SymbolicCholeskyRaw::Simplicial(sym) => simplicial_solve_vec3(sym, values, x),
     }
     match symbolic.perm() {
@@ -817,6 +835,7 @@ fn supernodal_solve_vec3<T: SweepScalar>(
     x: &mut [T::Row],
     split: Option<SweepSplit>,
     work: &mut SweepWorkspace<T::Row>,
+    join: &impl Join,
 ) {
     let ns = sym.n_supernodes();
     let n = x.len();
@@ -838,7 +857,7 @@ fn supernodal_solve_vec3<T: SweepScalar>(
     {
         let (x_sub, x_top) = x.split_at_mut(col_top);
         let (x_a, x_b) = x_sub.split_at_mut(col_b);
-        rayon::join(
+        join.join(
             || supernodal_forward(sym, values, 0..split, x_a, 0, col_top, top_a, below_a),
             || supernodal_forward(sym, values, split..top, x_b, col_b, col_top, top_b, below_b),
         );
@@ -851,7 +870,7 @@ fn supernodal_solve_vec3<T: SweepScalar>(
     let (x_sub, x_top) = x.split_at_mut(col_top);
     let (x_a, x_b) = x_sub.split_at_mut(col_b);
     let x_top: &[T::Row] = x_top;
-    rayon::join(
+    join.join(
         || supernodal_backward(sym, values, 0..split, x_a, 0, col_top, x_top, below_a),
         || supernodal_backward(sym, values, split..top, x_b, col_b, col_top, x_top, below_b),
     );

@@ -22,6 +22,7 @@ use nalgebra_sparse::CsrMatrix;
 
 use super::{CholeskyOptions, Ordering, SparseCholesky};
 use crate::error::{Error, Result};
+use crate::parallel::{Join, RayonJoin};
 
 /// A prefactored `min 1/2 x^T A x - x^T b` subject to fixed values at given indices.
 /// See the module documentation.
@@ -282,12 +283,23 @@ impl FixedSolver {
         known_values: &[DVec3],
         out: &mut [DVec3],
     ) -> Result<()> {
+        self.solve_vec3_f32_sweeps_joined(b, known_values, out, &RayonJoin)
+    }
+
+    /// [`FixedSolver::solve_vec3_f32_sweeps`] with the split sweeps run by `join`.
+    pub(crate) fn solve_vec3_f32_sweeps_joined(
+        &mut self,
+        b: Option<&[DVec3]>,
+        known_values: &[DVec3],
+        out: &mut [DVec3],
+        join: &impl Join,
+    ) -> Result<()> {
         self.assemble_vec3_rhs(b, known_values, out.len())?;
         self.rhs_f32.clear();
         self.rhs_f32.extend(self.rhs.iter().map(|v| v.as_vec3a()));
         self.solution_f32.resize(self.rhs_f32.len(), Vec3A::ZERO);
         self.cholesky
-            .solve_vec3_f32(&self.rhs_f32, &mut self.solution_f32)?;
+            .solve_vec3_f32_joined(&self.rhs_f32, &mut self.solution_f32, join)?;
         for (s, v) in self.solution.iter_mut().zip(&self.solution_f32) {
             *s = v.as_dvec3();
         }

@@ -28,7 +28,7 @@ mod blendshape;
 mod character;
 mod influences;
 #[cfg(target_arch = "x86_64")]
-mod simd;
+pub(crate) mod simd;
 pub mod skinning;
 pub mod weights;
 

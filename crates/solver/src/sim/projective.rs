@@ -32,15 +32,21 @@
 //! iteration converges, while the fixed point (`b(x) = A x`, checked in f64) is the f64
 //! one. The sweeps then read half the bytes (the factor of an 81 x 81 cloth, 547k values,
 //! fits a 4 MiB L2 cache in f32 and not in f64) and update a row with one SIMD operation.
+//!
+//! Each substep runs on two threads: the caller's and a helper that spins for the whole
+//! substep ([`crate::parallel::with_pair`]), taking half of the spring pass, half of the
+//! per-particle gather and one of the two subtrees of each triangular sweep (the
+//! supernodal split of [`crate::linalg::SparseCholesky::solve_vec3`]). Forty short
+//! parallel sections a frame are too short to wake a sleeping rayon worker for each.
 
 use glam::DVec3;
 use nalgebra_sparse::{CooMatrix, CsrMatrix};
-use rayon::prelude::*;
 
 use super::integrators::StepSettings;
 use super::system::MassSpringSystem;
 use crate::error::Result;
 use crate::linalg::{CholeskyOptions, FixedSolver, NullSpace};
+use crate::parallel::{Join, with_pair};
 
 /// The prefactored global step and work arrays.
 #[derive(Debug)]
@@ -84,23 +90,28 @@ struct PackedSpring {
     weight: f64,
 }
 
-/// Items per parallel task; below twice this, serial. Large, because each iteration's
-/// parallel pass is followed by the sequential sweeps, so rayon's threads fall asleep
-/// between passes and waking them costs tens of microseconds: on an 81 x 81 cloth
-/// (38k springs, about 0.15 ms of local step) the serial pass is faster.
-const ITEMS_PER_TASK: usize = 32768;
+/// Items below which a pass of the iteration runs on one thread.
+const ITEMS_PER_SPLIT: usize = 4096;
 
-/// `out[k] = value(k)`, in parallel blocks for long arrays.
-fn fill_parallel(out: &mut [DVec3], value: impl Fn(usize) -> DVec3 + Sync) {
-    if out.len() >= 2 * ITEMS_PER_TASK {
-        out.par_chunks_mut(ITEMS_PER_TASK)
-            .enumerate()
-            .for_each(|(c, chunk)| {
-                let first = c * ITEMS_PER_TASK;
-                for (k, o) in chunk.iter_mut().enumerate() {
-                    *o = value(first + k);
+/// `out[k] = value(k)`, the two halves on the two threads of `pair` for long arrays.
+fn fill_split(pair: &impl Join, out: &mut [DVec3], value: impl Fn(usize) -> DVec3 + Sync) {
+    if out.len() >= ITEMS_PER_SPLIT {
+        let half = out.len() / 2;
+        let (first, second) = out.split_at_mut(half);
+        let value = &value;
+        pair.join(
+            || {
+                first
+                    .iter_mut()
+                    .enumerate()
+                    .for_each(|(k, o)| *o = value(k))
+            },
+            || {
+                for (k, o) in second.iter_mut().enumerate() {
+                    *o = value(half + k);
                 }
-            });
+            },
+        );
     } else {
         for (k, o) in out.iter_mut().enumerate() {
             *o = value(k);
@@ -151,12 +162,9 @@ impl Projective {
             &a,
             &pinned,
             NullSpace::Definite,
-            // Sequential sweeps: one global solve is short, and a per-iteration thread
-            // hand-off costs more than it saves on a small, shared machine.
-            &CholeskyOptions {
-                solve_threads: 1,
-                ..CholeskyOptions::default()
-            },
+            // Two-thread sweeps where the elimination tree forks, through the substep's
+            // spinning helper thread (`with_pair`).
+            &CholeskyOptions::default(),
         )?;
         let zeros = vec![DVec3::ZERO; n];
         Ok(Projective {
@@ -209,68 +217,75 @@ impl Projective {
         // Pinned particles take their prediction here and receive zero corrections.
         self.x.copy_from_slice(&self.y);
         let springs = &system.springs;
-        // The damping terms depend on the substep's start only: gathered once into the
-        // constant part of the right-hand side.
-        let packed = &self.packed;
-        fill_parallel(&mut self.terms, |s| {
-            let spring = packed[s];
-            let [i, j] = spring.ends;
-            spring.damping_over_h * (p.pos[i as usize] - p.pos[j as usize])
-        });
-        for (i, m) in self.inertia.iter_mut().enumerate() {
-            // `m_i / h^2` is 0 for pinned particles.
-            let mut constant = self.mass_over_h2[i] * self.y[i];
-            for &(s, sign) in springs.incident(i) {
-                constant += sign * self.terms[s as usize];
-            }
-            *m = constant;
-        }
-        for _ in 0..settings.iterations {
-            // The residual b - A x of the global system. With e_s = x_i - x_j and
-            // A = M/h^2 + sum_s w_s A_s A_s^T, it is, per particle,
-            // r_i = m_i/h^2 (y_i - x_i) + sum_s +-(k_s d_s + c_s/h x^n_ij - w_s e_s):
-            // the local step's k_s d_s = k_s L_s e_s / |e_s| and the matrix product
-            // share one pass over the springs, then each particle gathers its springs.
-            let x = &self.x;
-            fill_parallel(&mut self.terms, |s| {
+        let p = &system.particles;
+        // The iteration alternates short passes with the sweeps: one helper thread
+        // spins for the whole substep and takes half of each split.
+        with_pair(|pair| -> Result<()> {
+            // The damping terms depend on the substep's start only: gathered once into
+            // the constant part of the right-hand side.
+            let packed = &self.packed;
+            fill_split(pair, &mut self.terms, |s| {
                 let spring = packed[s];
                 let [i, j] = spring.ends;
-                let e = x[i as usize] - x[j as usize];
-                let l = e.length();
-                let projected = if l > 0.0 {
-                    spring.stiffness_times_rest / l
-                } else {
-                    0.0
-                };
-                e * (projected - spring.weight)
+                spring.damping_over_h * (p.pos[i as usize] - p.pos[j as usize])
             });
-            let terms = &self.terms;
-            let inertia = &self.inertia;
-            let mass_over_h2 = &self.mass_over_h2;
-            fill_parallel(&mut self.rhs, |i| {
-                let mut sum = inertia[i] - mass_over_h2[i] * x[i];
+            for (i, m) in self.inertia.iter_mut().enumerate() {
+                // `m_i / h^2` is 0 for pinned particles.
+                let mut constant = self.mass_over_h2[i] * self.y[i];
                 for &(s, sign) in springs.incident(i) {
-                    sum += sign * terms[s as usize];
+                    constant += sign * self.terms[s as usize];
                 }
-                sum
-            });
-            if self.single_precision_sweeps {
-                self.solver.solve_vec3_f32_sweeps(
-                    Some(&self.rhs),
-                    &self.zero_corrections,
-                    &mut self.correction,
-                )?;
-            } else {
-                self.solver.solve_vec3(
-                    Some(&self.rhs),
-                    &self.zero_corrections,
-                    &mut self.correction,
-                )?;
+                *m = constant;
             }
-            for (x, d) in self.x.iter_mut().zip(&self.correction) {
-                *x += *d;
+            for _ in 0..settings.iterations {
+                // The residual b - A x of the global system. With e_s = x_i - x_j and
+                // A = M/h^2 + sum_s w_s A_s A_s^T, it is, per particle,
+                // r_i = m_i/h^2 (y_i - x_i) + sum_s +-(k_s d_s + c_s/h x^n_ij - w_s e_s):
+                // the local step's k_s d_s = k_s L_s e_s / |e_s| and the matrix product
+                // share one pass over the springs, then each particle gathers its springs.
+                let x = &self.x;
+                fill_split(pair, &mut self.terms, |s| {
+                    let spring = packed[s];
+                    let [i, j] = spring.ends;
+                    let e = x[i as usize] - x[j as usize];
+                    let l = e.length();
+                    let projected = if l > 0.0 {
+                        spring.stiffness_times_rest / l
+                    } else {
+                        0.0
+                    };
+                    e * (projected - spring.weight)
+                });
+                let terms = &self.terms;
+                let inertia = &self.inertia;
+                let mass_over_h2 = &self.mass_over_h2;
+                fill_split(pair, &mut self.rhs, |i| {
+                    let mut sum = inertia[i] - mass_over_h2[i] * x[i];
+                    for &(s, sign) in springs.incident(i) {
+                        sum += sign * terms[s as usize];
+                    }
+                    sum
+                });
+                if self.single_precision_sweeps {
+                    self.solver.solve_vec3_f32_sweeps_joined(
+                        Some(&self.rhs),
+                        &self.zero_corrections,
+                        &mut self.correction,
+                        pair,
+                    )?;
+                } else {
+                    self.solver.solve_vec3(
+                        Some(&self.rhs),
+                        &self.zero_corrections,
+                        &mut self.correction,
+                    )?;
+                }
+                for (x, d) in self.x.iter_mut().zip(&self.correction) {
+                    *x += *d;
+                }
             }
-        }
+            Ok(())
+        })?;
         let p = &mut system.particles;
         for i in 0..n {
             p.vel[i] = (self.x[i] - p.pos[i]) / h;

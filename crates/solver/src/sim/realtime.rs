@@ -74,6 +74,7 @@ use super::integrators::StepSettings;
 use super::system::{Energy, MassSpringSystem};
 use super::xpbd::Xpbd;
 use crate::error::{Error, Result};
+use crate::parallel::{SharedSlice, lockstep, share};
 
 /// Particles per block: the unit of the parallel per-particle passes and of the explicit
 /// path's spring runs. Systems with fewer than two blocks run serially.
@@ -726,9 +727,7 @@ impl XpbdF32 {
             *x += h * *v;
         });
         self.lambda.fill(0.0);
-        for _ in 0..self.settings.iterations {
-            self.sweep();
-        }
+        self.sweeps();
         let inv_h = 1.0 / h;
         let prev = &self.prev;
         let s = &mut self.state;
@@ -737,36 +736,60 @@ impl XpbdF32 {
         });
     }
 
-    /// One Gauss-Seidel sweep over the colours.
-    fn sweep(&mut self) {
+    /// `settings.iterations` Gauss-Seidel sweeps over the colours.
+    ///
+    /// Large systems run every sweep of the substep in one [`lockstep`] job: each
+    /// thread projects its share of a colour, then waits at the barrier before the next
+    /// colour (a colour's constraints share no particle, so the shares are independent;
+    /// the next colour reads what this one wrote). Colours too small to be worth
+    /// splitting are projected by the first thread alone.
+    fn sweeps(&mut self) {
+        let iterations = self.settings.iterations;
         let prev = &self.prev;
-        for c in 0..self.colour_count() {
-            let range = self.colour_offsets[c]..self.colour_offsets[c + 1];
-            let constraints = &self.constraints[range.clone()];
-            let lambda = &mut self.lambda[range];
-            let pos = &mut self.state.pos;
-            if constraints.len() >= 2 * CONSTRAINTS_PER_TASK {
-                let shared = SharedPositions {
-                    ptr: pos.as_mut_ptr(),
-                    len: pos.len(),
-                };
-                let threads = rayon::current_num_threads().max(1);
-                let per_task = constraints
-                    .len()
-                    .div_ceil(2 * threads)
-                    .max(CONSTRAINTS_PER_TASK);
-                constraints
-                    .par_chunks(per_task)
-                    .zip(lambda.par_chunks_mut(per_task))
-                    .for_each(|(cons, lambda)| {
-                        let mut target = shared;
-                        project_colour(cons, lambda, &mut target, prev);
-                    });
-            } else {
-                let mut target = &mut pos[..];
-                project_colour(constraints, lambda, &mut target, prev);
+        let offsets = &self.colour_offsets;
+        let constraints = &self.constraints[..];
+        let colours = offsets.len() - 1;
+        let threads = rayon::current_num_threads();
+        if threads < 2 || constraints.len() < 2 * CONSTRAINTS_PER_TASK {
+            let mut pos = &mut self.state.pos[..];
+            for _ in 0..iterations {
+                for c in 0..colours {
+                    let range = offsets[c]..offsets[c + 1];
+                    project(
+                        &constraints[range.clone()],
+                        &mut self.lambda[range],
+                        &mut pos,
+                        prev,
+                    );
+                }
             }
+            return;
         }
+        let pos = SharedPositions {
+            ptr: self.state.pos.as_mut_ptr(),
+            len: self.state.pos.len(),
+        };
+        let lambda = SharedSlice::new(&mut self.lambda);
+        lockstep(|thread, threads, barrier| {
+            let mut pos = pos;
+            for _ in 0..iterations {
+                for c in 0..colours {
+                    let colour = offsets[c]..offsets[c + 1];
+                    let mine = if colour.len() >= CONSTRAINTS_PER_TASK * threads {
+                        share(colour, thread, threads)
+                    } else if thread == 0 {
+                        colour
+                    } else {
+                        0..0
+                    };
+                    // SAFETY: the shares of one colour are disjoint, and every thread
+                    // waits at the barrier before touching the next colour's.
+                    let lambda = unsafe { lambda.part(mine.clone()) };
+                    project(&constraints[mine], lambda, &mut pos, prev);
+                    barrier.wait();
+                }
+            }
+        });
     }
 }
 
@@ -818,9 +841,40 @@ impl Positions for SharedPositions {
     }
 }
 
+/// The XPBD projections of one colour's constraints, compiled for AVX2 and FMA when
+/// the CPU has them (chosen at run time), else for the baseline target.
+fn project(
+    constraints: &[ConstraintF32],
+    lambda: &mut [f32],
+    pos: &mut impl Positions,
+    prev: &[Vec3A],
+) {
+    #[cfg(target_arch = "x86_64")]
+    if crate::rig::simd::available() {
+        // SAFETY: the CPU has AVX2 and FMA (checked above).
+        return unsafe { project_colour_avx2_fma(constraints, lambda, pos, prev) };
+    }
+    project_colour(constraints, lambda, pos, prev)
+}
+
+/// [`project_colour`] compiled with AVX2 and FMA enabled.
+///
+/// # Safety
+/// The CPU must support AVX2 and FMA.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn project_colour_avx2_fma(
+    constraints: &[ConstraintF32],
+    lambda: &mut [f32],
+    pos: &mut impl Positions,
+    prev: &[Vec3A],
+) {
+    project_colour(constraints, lambda, pos, prev)
+}
+
 /// The XPBD projections of one colour's (independent) constraints (module
 /// documentation); `dlambda = 0` for coincident ends.
-#[inline]
+#[inline(always)]
 fn project_colour(
     constraints: &[ConstraintF32],
     lambda: &mut [f32],
@@ -1111,7 +1165,7 @@ mod tests {
         for c in 0..fast.colour_count() {
             let r = fast.colour_offsets[c]..fast.colour_offsets[c + 1];
             let mut target = &mut serial[..];
-            project_colour(
+            project(
                 &fast.constraints[r.clone()],
                 &mut lambda[r],
                 &mut target,
@@ -1119,7 +1173,7 @@ mod tests {
             );
         }
         fast.lambda.fill(0.0);
-        fast.sweep();
+        fast.sweeps();
         assert_eq!(fast.state.pos, serial);
         assert_eq!(fast.lambda, lambda);
         assert!(fast.state.pos != start);
