@@ -523,13 +523,31 @@ fn spring_scale(x: Vec3A, v: Vec3A, rest: f32, k: f32, c: f32) -> f32 {
 // XPBD
 // ------------------------------------------------------------------------------------
 
-/// One distance constraint, packed (32 bytes), with the per-substep constants of its
-/// projection precomputed (the substep `h` is fixed by the settings): `alpha~ =
-/// alpha / h^2`, `gamma = alpha c / h` and the reciprocal of the denominator
-/// `(1 + gamma)(w_i + w_j) + alpha~`, so a projection costs one division (the
-/// normalization) instead of two.
-#[derive(Clone, Copy, Debug, PartialEq)]
-#[repr(C)]
+/// Constraints per [`ConstraintBlock`]: the eight f32 lanes of an AVX2 register.
+const LANES: usize = 8;
+
+/// Eight distance constraints of one colour, field by field (32 bytes a constraint),
+/// with the per-substep constants of the projection precomputed (the substep `h` is
+/// fixed by the settings): `alpha~ = alpha / h^2`, `gamma = alpha c / h` and the
+/// reciprocal of the denominator `(1 + gamma)(w_i + w_j) + alpha~`, so a projection
+/// costs one division (the normalization) instead of two. The fields of eight
+/// constraints load as eight registers; the last block of a colour may hold fewer
+/// (padding lanes join particle 0 to itself with zero weights, and are never stored).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[repr(C, align(32))]
+struct ConstraintBlock {
+    i: [u32; LANES],
+    j: [u32; LANES],
+    wi: [f32; LANES],
+    wj: [f32; LANES],
+    rest: [f32; LANES],
+    alpha_tilde: [f32; LANES],
+    gamma: [f32; LANES],
+    inv_denominator: [f32; LANES],
+}
+
+/// One constraint's fields, before they are packed into blocks.
+#[derive(Clone, Copy, Debug)]
 struct ConstraintF32 {
     i: u32,
     j: u32,
@@ -539,6 +557,25 @@ struct ConstraintF32 {
     alpha_tilde: f32,
     gamma: f32,
     inv_denominator: f32,
+}
+
+impl ConstraintBlock {
+    /// Packs up to [`LANES`] constraints.
+    fn pack(constraints: &[ConstraintF32]) -> Self {
+        debug_assert!(constraints.len() <= LANES);
+        let mut block = ConstraintBlock::default();
+        for (lane, c) in constraints.iter().enumerate() {
+            block.i[lane] = c.i;
+            block.j[lane] = c.j;
+            block.wi[lane] = c.wi;
+            block.wj[lane] = c.wj;
+            block.rest[lane] = c.rest;
+            block.alpha_tilde[lane] = c.alpha_tilde;
+            block.gamma[lane] = c.gamma;
+            block.inv_denominator[lane] = c.inv_denominator;
+        }
+        block
+    }
 }
 
 /// XPBD distance constraints in f32 (see the module documentation).
@@ -557,10 +594,14 @@ struct ConstraintF32 {
 pub struct XpbdF32 {
     state: StateF32,
     prev: Vec<Vec3A>,
-    constraints: Vec<ConstraintF32>,
-    /// Colour `c` owns `constraints[colour_offsets[c]..colour_offsets[c + 1]]`.
+    /// The constraints in blocks of [`LANES`], colour by colour.
+    blocks: Vec<ConstraintBlock>,
+    /// Colour `c` owns `blocks[colour_offsets[c]..colour_offsets[c + 1]]`.
     colour_offsets: Vec<usize>,
-    lambda: Vec<f32>,
+    /// Constraints of colour `c` (its last block holds the remainder modulo [`LANES`]).
+    colour_lens: Vec<usize>,
+    /// Lagrange multipliers, per block and lane.
+    lambda: Vec<[f32; LANES]>,
     /// Ends, rest length and stiffness of every spring, for [`XpbdF32::energy`].
     springs: Vec<(u32, u32, f64, f64)>,
     settings: StepSettings,
@@ -583,9 +624,15 @@ impl XpbdF32 {
         let order: Vec<usize> = xpbd.sweep_order().collect();
         let offsets = xpbd.colour_offsets();
         let h = settings.h();
-        let mut constraints = Vec::with_capacity(order.len());
+        let mut blocks = Vec::with_capacity(order.len().div_ceil(LANES));
         let mut colour_offsets = vec![0];
+        let mut colour_lens = Vec::with_capacity(xpbd.colour_count());
+        let mut colour = Vec::new();
+        // The invariant the parallel and SIMD sweeps rely on, checked here rather than
+        // assumed: no two constraints of a colour share a particle.
+        let mut stamp = vec![usize::MAX; state.pos.len()];
         for c in 0..xpbd.colour_count() {
+            colour.clear();
             for &k in &order[offsets[c]..offsets[c + 1]] {
                 let [i, j] = s.ends[k];
                 let (wi, wj) = (w[i as usize], w[j as usize]);
@@ -593,12 +640,20 @@ impl XpbdF32 {
                 if wi + wj == 0.0 || stiffness == 0.0 {
                     continue;
                 }
+                for p in [i as usize, j as usize] {
+                    if stamp[p] == c {
+                        return Err(Error::LinearAlgebra(format!(
+                            "XPBD colour {c} touches particle {p} twice"
+                        )));
+                    }
+                    stamp[p] = c;
+                }
                 // The constants in f64, then rounded once.
                 let compliance = 1.0 / stiffness;
                 let alpha_tilde = compliance / (h * h);
                 let gamma = compliance * s.damping[k] / h;
                 let denominator = (1.0 + gamma) * (f64::from(wi) + f64::from(wj)) + alpha_tilde;
-                constraints.push(ConstraintF32 {
+                colour.push(ConstraintF32 {
                     i,
                     j,
                     wi,
@@ -609,32 +664,20 @@ impl XpbdF32 {
                     inv_denominator: to_f32("stiffness", k, 1.0 / denominator)?,
                 });
             }
-            colour_offsets.push(constraints.len());
-        }
-        // The invariant the parallel sweep relies on, checked here rather than assumed:
-        // no two constraints of a colour share a particle.
-        let mut stamp = vec![usize::MAX; state.pos.len()];
-        for c in 0..colour_offsets.len() - 1 {
-            for con in &constraints[colour_offsets[c]..colour_offsets[c + 1]] {
-                for p in [con.i as usize, con.j as usize] {
-                    if stamp[p] == c {
-                        return Err(Error::LinearAlgebra(format!(
-                            "XPBD colour {c} touches particle {p} twice"
-                        )));
-                    }
-                    stamp[p] = c;
-                }
-            }
+            blocks.extend(colour.chunks(LANES).map(ConstraintBlock::pack));
+            colour_offsets.push(blocks.len());
+            colour_lens.push(colour.len());
         }
         let springs = (0..s.len())
             .map(|k| (s.ends[k][0], s.ends[k][1], s.rest[k], s.stiffness[k]))
             .collect();
         Ok(XpbdF32 {
             prev: state.pos.clone(),
-            lambda: vec![0.0; constraints.len()],
+            lambda: vec![[0.0; LANES]; blocks.len()],
             state,
-            constraints,
+            blocks,
             colour_offsets,
+            colour_lens,
             springs,
             settings,
             time: 0.0,
@@ -654,7 +697,7 @@ impl XpbdF32 {
 
     /// Number of active constraints (springs that can move a particle).
     pub fn constraint_count(&self) -> usize {
-        self.constraints.len()
+        self.colour_lens.iter().sum()
     }
 
     /// Number of colours (independent batches).
@@ -726,7 +769,7 @@ impl XpbdF32 {
             }
             *x += h * *v;
         });
-        self.lambda.fill(0.0);
+        self.lambda.fill([0.0; LANES]);
         self.sweeps();
         let inv_h = 1.0 / h;
         let prev = &self.prev;
@@ -747,20 +790,19 @@ impl XpbdF32 {
         let iterations = self.settings.iterations;
         let prev = &self.prev;
         let offsets = &self.colour_offsets;
-        let constraints = &self.constraints[..];
-        let colours = offsets.len() - 1;
+        let lens = &self.colour_lens;
+        let blocks = &self.blocks[..];
+        let colours = lens.len();
+        // Valid lanes of the last block of colour `c`.
+        let tail = |c: usize| lens[c] - (offsets[c + 1] - offsets[c] - 1) * LANES;
         let threads = rayon::current_num_threads();
-        if threads < 2 || constraints.len() < 2 * CONSTRAINTS_PER_TASK {
+        if threads < 2 || blocks.len() * LANES < 2 * CONSTRAINTS_PER_TASK {
             let mut pos = &mut self.state.pos[..];
             for _ in 0..iterations {
-                for c in 0..colours {
+                for c in (0..colours).filter(|&c| lens[c] > 0) {
                     let range = offsets[c]..offsets[c + 1];
-                    project(
-                        &constraints[range.clone()],
-                        &mut self.lambda[range],
-                        &mut pos,
-                        prev,
-                    );
+                    let lambda = &mut self.lambda[range.clone()];
+                    project(&blocks[range], lambda, tail(c), &mut pos, prev);
                 }
             }
             return;
@@ -775,17 +817,24 @@ impl XpbdF32 {
             for _ in 0..iterations {
                 for c in 0..colours {
                     let colour = offsets[c]..offsets[c + 1];
-                    let mine = if colour.len() >= CONSTRAINTS_PER_TASK * threads {
-                        share(colour, thread, threads)
+                    let mine = if lens[c] >= CONSTRAINTS_PER_TASK * threads {
+                        share(colour.clone(), thread, threads)
                     } else if thread == 0 {
-                        colour
+                        colour.clone()
                     } else {
                         0..0
                     };
-                    // SAFETY: the shares of one colour are disjoint, and every thread
-                    // waits at the barrier before touching the next colour's.
-                    let lambda = unsafe { lambda.part(mine.clone()) };
-                    project(&constraints[mine], lambda, &mut pos, prev);
+                    if !mine.is_empty() {
+                        let last = if mine.end == colour.end {
+                            tail(c)
+                        } else {
+                            LANES
+                        };
+                        // SAFETY: the shares of one colour are disjoint, and every thread
+                        // waits at the barrier before touching the next colour's.
+                        let lambda = unsafe { lambda.part(mine.clone()) };
+                        project(&blocks[mine], lambda, last, &mut pos, prev);
+                    }
                     barrier.wait();
                 }
             }
@@ -841,59 +890,209 @@ impl Positions for SharedPositions {
     }
 }
 
-/// The XPBD projections of one colour's constraints, compiled for AVX2 and FMA when
-/// the CPU has them (chosen at run time), else for the baseline target.
+/// The XPBD projections of consecutive blocks of one colour, of which the last holds
+/// `last` valid lanes: eight constraints at a time in AVX2 when the CPU has it (chosen
+/// at run time), else one lane at a time. Both give the same bits (the same operations
+/// in the same order, no fused multiply-adds).
 fn project(
-    constraints: &[ConstraintF32],
-    lambda: &mut [f32],
+    blocks: &[ConstraintBlock],
+    lambda: &mut [[f32; LANES]],
+    last: usize,
     pos: &mut impl Positions,
     prev: &[Vec3A],
 ) {
     #[cfg(target_arch = "x86_64")]
     if crate::rig::simd::available() {
-        // SAFETY: the CPU has AVX2 and FMA (checked above).
-        return unsafe { project_colour_avx2_fma(constraints, lambda, pos, prev) };
+        // SAFETY: the CPU has AVX2 (checked above).
+        return unsafe { project_blocks_avx2(blocks, lambda, last, pos, prev) };
     }
-    project_colour(constraints, lambda, pos, prev)
+    project_blocks(blocks, lambda, last, pos, prev)
 }
 
-/// [`project_colour`] compiled with AVX2 and FMA enabled.
+/// [`project`] one lane at a time (the portable path and the reference of the SIMD
+/// one).
+fn project_blocks(
+    blocks: &[ConstraintBlock],
+    lambda: &mut [[f32; LANES]],
+    last: usize,
+    pos: &mut impl Positions,
+    prev: &[Vec3A],
+) {
+    let count = blocks.len();
+    for (b, (block, l)) in blocks.iter().zip(lambda).enumerate() {
+        let lanes = if b + 1 == count { last } else { LANES };
+        for lane in 0..lanes {
+            project_lane(block, lane, &mut l[lane], pos, prev);
+        }
+    }
+}
+
+/// One XPBD projection (module documentation); `dlambda = 0` for coincident ends.
+/// Written component by component, in the operation order of the SIMD kernel.
+#[inline(always)]
+fn project_lane(
+    block: &ConstraintBlock,
+    lane: usize,
+    l: &mut f32,
+    pos: &mut impl Positions,
+    prev: &[Vec3A],
+) {
+    let (i, j) = (block.i[lane] as usize, block.j[lane] as usize);
+    let (a, b) = (pos.get(i), pos.get(j));
+    let d = a - b;
+    let len = ((d.x * d.x + d.y * d.y) + d.z * d.z).sqrt();
+    let inv = if len > 0.0 { 1.0 / len } else { 0.0 };
+    let n = d * inv;
+    let rel = (a - prev[i]) - (b - prev[j]);
+    let damp = block.gamma[lane] * ((n.x * rel.x + n.y * rel.y) + n.z * rel.z);
+    let dl = ((block.rest[lane] - len) - block.alpha_tilde[lane] * *l - damp)
+        * block.inv_denominator[lane];
+    let dl = if len > 0.0 { dl } else { 0.0 };
+    *l += dl;
+    pos.set(i, a + n * (block.wi[lane] * dl));
+    pos.set(j, b - n * (block.wj[lane] * dl));
+}
+
+/// [`project_blocks`] eight lanes at a time.
+///
+/// Per block: the sixteen end positions and their sixteen previous positions are
+/// loaded as rows and transposed into `x`, `y`, `z` registers (two rows per 256-bit
+/// register, then a 4 x 4 transpose in each 128-bit half), the projection runs on the
+/// eight lanes, and the new rows are transposed back and stored, the valid lanes only.
+/// The lanes of a block touch distinct particles (one colour), so all loads may come
+/// before all stores.
 ///
 /// # Safety
-/// The CPU must support AVX2 and FMA.
+/// The CPU must support AVX2.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn project_colour_avx2_fma(
-    constraints: &[ConstraintF32],
-    lambda: &mut [f32],
+#[target_feature(enable = "avx2")]
+unsafe fn project_blocks_avx2(
+    blocks: &[ConstraintBlock],
+    lambda: &mut [[f32; LANES]],
+    last: usize,
     pos: &mut impl Positions,
     prev: &[Vec3A],
 ) {
-    project_colour(constraints, lambda, pos, prev)
-}
+    use std::arch::x86_64::*;
 
-/// The XPBD projections of one colour's (independent) constraints (module
-/// documentation); `dlambda = 0` for coincident ends.
-#[inline(always)]
-fn project_colour(
-    constraints: &[ConstraintF32],
-    lambda: &mut [f32],
-    pos: &mut impl Positions,
-    prev: &[Vec3A],
-) {
-    for (con, l) in constraints.iter().zip(lambda) {
-        let (i, j) = (con.i as usize, con.j as usize);
-        let (a, b) = (pos.get(i), pos.get(j));
-        let d = a - b;
-        let len = d.length();
-        let inv = if len > 0.0 { 1.0 / len } else { 0.0 };
-        let n = d * inv;
-        let damp = con.gamma * n.dot((a - prev[i]) - (b - prev[j]));
-        let dl = (-(len - con.rest) - con.alpha_tilde * *l - damp) * con.inv_denominator;
-        let dl = if len > 0.0 { dl } else { 0.0 };
-        *l += dl;
-        pos.set(i, a + (con.wi * dl) * n);
-        pos.set(j, b - (con.wj * dl) * n);
+    /// Rows `r[0..8]` (x, y, z, pad) as the registers `(x, y, z)` of eight lanes.
+    #[inline(always)]
+    fn transpose_in(r: [__m128; LANES]) -> [__m256; 3] {
+        // SAFETY (all intrinsics here): AVX2 is enabled for the enclosing function, and
+        // these are register-only operations.
+        unsafe {
+            let r04 = _mm256_set_m128(r[4], r[0]);
+            let r15 = _mm256_set_m128(r[5], r[1]);
+            let r26 = _mm256_set_m128(r[6], r[2]);
+            let r37 = _mm256_set_m128(r[7], r[3]);
+            let xy01 = _mm256_unpacklo_ps(r04, r15); // x0 x1 y0 y1 | x4 x5 y4 y5
+            let zw01 = _mm256_unpackhi_ps(r04, r15); // z0 z1 w0 w1 | ...
+            let xy23 = _mm256_unpacklo_ps(r26, r37);
+            let zw23 = _mm256_unpackhi_ps(r26, r37);
+            let x = _mm256_shuffle_ps::<0b01_00_01_00>(xy01, xy23); // x0 x1 x2 x3 | x4..x7
+            let y = _mm256_shuffle_ps::<0b11_10_11_10>(xy01, xy23);
+            let z = _mm256_shuffle_ps::<0b01_00_01_00>(zw01, zw23);
+            [x, y, z]
+        }
+    }
+
+    /// The inverse of [`transpose_in`] (pad lanes zero).
+    #[inline(always)]
+    fn transpose_out([x, y, z]: [__m256; 3]) -> [__m128; LANES] {
+        // SAFETY: as in `transpose_in`.
+        unsafe {
+            let zero = _mm256_setzero_ps();
+            let xy01 = _mm256_unpacklo_ps(x, y); // x0 y0 x1 y1 | x4 y4 x5 y5
+            let xy23 = _mm256_unpackhi_ps(x, y); // x2 y2 x3 y3 | x6 y6 x7 y7
+            let z01 = _mm256_unpacklo_ps(z, zero); // z0 0 z1 0 | z4 0 z5 0
+            let z23 = _mm256_unpackhi_ps(z, zero);
+            let r04 = _mm256_shuffle_ps::<0b01_00_01_00>(xy01, z01);
+            let r15 = _mm256_shuffle_ps::<0b11_10_11_10>(xy01, z01);
+            let r26 = _mm256_shuffle_ps::<0b01_00_01_00>(xy23, z23);
+            let r37 = _mm256_shuffle_ps::<0b11_10_11_10>(xy23, z23);
+            [
+                _mm256_castps256_ps128(r04),
+                _mm256_castps256_ps128(r15),
+                _mm256_castps256_ps128(r26),
+                _mm256_castps256_ps128(r37),
+                _mm256_extractf128_ps::<1>(r04),
+                _mm256_extractf128_ps::<1>(r15),
+                _mm256_extractf128_ps::<1>(r26),
+                _mm256_extractf128_ps::<1>(r37),
+            ]
+        }
+    }
+
+    let count = blocks.len();
+    for (b, (block, l)) in blocks.iter().zip(lambda.iter_mut()).enumerate() {
+        let lanes = if b + 1 == count { last } else { LANES };
+        let (ii, jj) = (&block.i, &block.j);
+        let [ax, ay, az] = transpose_in(std::array::from_fn(|k| pos.get(ii[k] as usize).into()));
+        let [bx, by, bz] = transpose_in(std::array::from_fn(|k| pos.get(jj[k] as usize).into()));
+        let [pix, piy, piz] = transpose_in(std::array::from_fn(|k| prev[ii[k] as usize].into()));
+        let [pjx, pjy, pjz] = transpose_in(std::array::from_fn(|k| prev[jj[k] as usize].into()));
+        // SAFETY: register arithmetic and loads from the block's aligned arrays and
+        // the lane's multipliers (eight floats each).
+        let (new_a, new_b) = unsafe {
+            let load = |v: &[f32; LANES]| _mm256_loadu_ps(v.as_ptr());
+            let zero = _mm256_setzero_ps();
+            let one = _mm256_set1_ps(1.0);
+            let (dx, dy, dz) = (
+                _mm256_sub_ps(ax, bx),
+                _mm256_sub_ps(ay, by),
+                _mm256_sub_ps(az, bz),
+            );
+            let len2 = _mm256_add_ps(
+                _mm256_add_ps(_mm256_mul_ps(dx, dx), _mm256_mul_ps(dy, dy)),
+                _mm256_mul_ps(dz, dz),
+            );
+            let len = _mm256_sqrt_ps(len2);
+            let positive = _mm256_cmp_ps::<_CMP_GT_OQ>(len, zero);
+            let inv = _mm256_and_ps(_mm256_div_ps(one, len), positive);
+            let (nx, ny, nz) = (
+                _mm256_mul_ps(dx, inv),
+                _mm256_mul_ps(dy, inv),
+                _mm256_mul_ps(dz, inv),
+            );
+            let relx = _mm256_sub_ps(_mm256_sub_ps(ax, pix), _mm256_sub_ps(bx, pjx));
+            let rely = _mm256_sub_ps(_mm256_sub_ps(ay, piy), _mm256_sub_ps(by, pjy));
+            let relz = _mm256_sub_ps(_mm256_sub_ps(az, piz), _mm256_sub_ps(bz, pjz));
+            let along = _mm256_add_ps(
+                _mm256_add_ps(_mm256_mul_ps(nx, relx), _mm256_mul_ps(ny, rely)),
+                _mm256_mul_ps(nz, relz),
+            );
+            let damp = _mm256_mul_ps(load(&block.gamma), along);
+            let lam = load(l);
+            let dl = _mm256_mul_ps(
+                _mm256_sub_ps(
+                    _mm256_sub_ps(
+                        _mm256_sub_ps(load(&block.rest), len),
+                        _mm256_mul_ps(load(&block.alpha_tilde), lam),
+                    ),
+                    damp,
+                ),
+                load(&block.inv_denominator),
+            );
+            let dl = _mm256_and_ps(dl, positive);
+            _mm256_storeu_ps(l.as_mut_ptr(), _mm256_add_ps(lam, dl));
+            let si = _mm256_mul_ps(load(&block.wi), dl);
+            let sj = _mm256_mul_ps(load(&block.wj), dl);
+            let new_a = [
+                _mm256_add_ps(ax, _mm256_mul_ps(nx, si)),
+                _mm256_add_ps(ay, _mm256_mul_ps(ny, si)),
+                _mm256_add_ps(az, _mm256_mul_ps(nz, si)),
+            ];
+            let new_b = [
+                _mm256_sub_ps(bx, _mm256_mul_ps(nx, sj)),
+                _mm256_sub_ps(by, _mm256_mul_ps(ny, sj)),
+                _mm256_sub_ps(bz, _mm256_mul_ps(nz, sj)),
+            ];
+            (transpose_out(new_a), transpose_out(new_b))
+        };
+        for k in 0..lanes {
+            pos.set(ii[k] as usize, Vec3A::from(new_a[k]));
+            pos.set(jj[k] as usize, Vec3A::from(new_b[k]));
+        }
     }
 }
 
@@ -1153,30 +1352,94 @@ mod tests {
             p.z = 0.01 * ((k * 7919) % 13) as f64;
         }
         let mut fast = XpbdF32::new(&cloth, settings(1.0 / 60.0, 1, 1)).unwrap();
-        assert!((0..fast.colour_count()).any(|c| fast.colour_offsets[c + 1]
-            - fast.colour_offsets[c]
-            >= 2 * CONSTRAINTS_PER_TASK));
+        assert!(
+            fast.colour_lens
+                .iter()
+                .any(|&len| len >= 2 * CONSTRAINTS_PER_TASK)
+        );
         for p in fast.prev.iter_mut() {
             *p -= Vec3A::new(0.0, 0.001, 0.0);
         }
         let start = fast.state.pos.clone();
         let mut serial = start.clone();
-        let mut lambda = vec![0.0f32; fast.constraints.len()];
+        let mut lambda = vec![[0.0f32; LANES]; fast.blocks.len()];
         for c in 0..fast.colour_count() {
             let r = fast.colour_offsets[c]..fast.colour_offsets[c + 1];
+            let tail = fast.colour_lens[c] - (r.len() - 1) * LANES;
             let mut target = &mut serial[..];
             project(
-                &fast.constraints[r.clone()],
+                &fast.blocks[r.clone()],
                 &mut lambda[r],
+                tail,
                 &mut target,
                 &fast.prev,
             );
         }
-        fast.lambda.fill(0.0);
+        fast.lambda.fill([0.0; LANES]);
         fast.sweeps();
         assert_eq!(fast.state.pos, serial);
         assert_eq!(fast.lambda, lambda);
         assert!(fast.state.pos != start);
+    }
+
+    /// The eight-lane AVX2 projections give the bits of the one-lane ones (same
+    /// operations, same order), padding lanes untouched, across a whole sweep of a
+    /// cloth whose colours end in partial blocks.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn simd_projections_equal_lane_projections() {
+        if !crate::rig::simd::available() {
+            eprintln!("skipped: this CPU has no AVX2");
+            return;
+        }
+        let mut cloth = hanging(37);
+        for (k, p) in cloth.particles.pos.iter_mut().enumerate() {
+            p.z = 0.01 * ((k * 7919) % 13) as f64;
+        }
+        let fast = XpbdF32::new(&cloth, settings(1.0 / 60.0, 1, 1)).unwrap();
+        assert!(fast.colour_lens.iter().any(|&len| len % LANES != 0));
+        let prev: Vec<Vec3A> = fast
+            .prev
+            .iter()
+            .enumerate()
+            .map(|(k, p)| *p - Vec3A::new(0.0, 0.001 * (k % 5) as f32, 0.0))
+            .collect();
+        let mut lanes = fast.state.pos.clone();
+        let mut simd = lanes.clone();
+        let mut lambda_lanes = vec![[0.0f32; LANES]; fast.blocks.len()];
+        let mut lambda_simd = lambda_lanes.clone();
+        for _ in 0..3 {
+            for c in 0..fast.colour_count() {
+                let r = fast.colour_offsets[c]..fast.colour_offsets[c + 1];
+                let tail = fast.colour_lens[c] - (r.len() - 1) * LANES;
+                let blocks = &fast.blocks[r.clone()];
+                project_blocks(
+                    blocks,
+                    &mut lambda_lanes[r.clone()],
+                    tail,
+                    &mut &mut lanes[..],
+                    &prev,
+                );
+                // SAFETY: AVX2 is available (checked above).
+                unsafe {
+                    project_blocks_avx2(
+                        blocks,
+                        &mut lambda_simd[r],
+                        tail,
+                        &mut &mut simd[..],
+                        &prev,
+                    )
+                };
+            }
+        }
+        let bits = |v: &[Vec3A]| {
+            v.iter()
+                .flat_map(|p| p.to_array().map(f32::to_bits))
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(bits(&simd), bits(&lanes));
+        assert_eq!(lambda_simd, lambda_lanes);
+        assert!(lanes != fast.state.pos);
     }
 
     /// The spring force of the kernel is `-dE/dx_i` of `1/2 k (l - L)^2` (a central
