@@ -320,6 +320,22 @@ impl<T> SharedSlice<T> {
         }
     }
 
+    /// Number of elements.
+    pub(crate) fn len(&self) -> usize {
+        self.len
+    }
+
+    /// The whole slice, shared.
+    ///
+    /// # Safety
+    /// No thread may write any element while the returned slice lives, and the shared
+    /// slice must still be borrowed by its creator.
+    pub(crate) unsafe fn view(&self) -> &[T] {
+        // SAFETY: the pointer and length come from a live slice; no writes by the
+        // caller's contract.
+        unsafe { std::slice::from_raw_parts(self.ptr, self.len) }
+    }
+
     /// The elements `range`, mutably.
     ///
     /// # Safety

@@ -294,16 +294,42 @@ impl FixedSolver {
         out: &mut [DVec3],
         join: &impl Join,
     ) -> Result<()> {
-        self.assemble_vec3_rhs(b, known_values, out.len())?;
-        self.rhs_f32.clear();
-        self.rhs_f32.extend(self.rhs.iter().map(|v| v.as_vec3a()));
+        // One pass builds the f32 right-hand side `b_u - A_uk x_k` (and checks it is
+        // finite), one pass widens the result into `out`: the projective-dynamics
+        // iteration calls this ten times a frame on a few thousand rows, where separate
+        // passes for checking, assembling, rounding and scattering were a tenth of the
+        // frame.
+        self.check_lengths(known_values.len(), out.len(), b.map(<[DVec3]>::len))?;
+        check_finite("known values", known_values.iter().map(|v| v.is_finite()))?;
+        let (offsets, columns, values) = self.coupling.csr_data();
+        self.rhs_f32.resize(self.free.len(), Vec3A::ZERO);
+        let mut finite = true;
+        for (slot, r) in self.rhs_f32.iter_mut().enumerate() {
+            let mut acc = match b {
+                Some(b) => b[self.free[slot]],
+                None => DVec3::ZERO,
+            };
+            finite &= acc.is_finite();
+            for e in offsets[slot]..offsets[slot + 1] {
+                acc -= values[e] * known_values[columns[e]];
+            }
+            *r = acc.as_vec3a();
+        }
+        if let Some(b) = b {
+            let known_rows_finite = self.known.iter().all(|&k| b[k].is_finite());
+            if !(finite && known_rows_finite) {
+                check_finite("right-hand side", b.iter().map(|v| v.is_finite()))?;
+            }
+        }
         self.solution_f32.resize(self.rhs_f32.len(), Vec3A::ZERO);
         self.cholesky
             .solve_vec3_f32_joined(&self.rhs_f32, &mut self.solution_f32, join)?;
-        for (s, v) in self.solution.iter_mut().zip(&self.solution_f32) {
-            *s = v.as_dvec3();
+        for (&i, v) in self.free.iter().zip(&self.solution_f32) {
+            out[i] = v.as_dvec3();
         }
-        self.scatter_vec3_solution(known_values, out);
+        for (&k, &v) in self.known.iter().zip(known_values) {
+            out[k] = v;
+        }
         Ok(())
     }
 

@@ -173,20 +173,7 @@ impl StateF32 {
             &mut self.pos,
             &mut self.vel,
             &self.inv_mass,
-            |_, x, v, w| {
-                if w == 0.0 {
-                    return;
-                }
-                let (mut xd, mut vd) = (x.as_dvec3(), v.as_dvec3());
-                let mut hit = false;
-                for c in colliders {
-                    hit |= c.resolve(&mut xd, &mut vd);
-                }
-                if hit {
-                    *x = xd.as_vec3a();
-                    *v = vd.as_vec3a();
-                }
-            },
+            |_, x, v, w| resolve_particle_contacts(colliders, x, v, w),
         );
     }
 
@@ -212,6 +199,25 @@ impl StateF32 {
             potential: gravity + elastic,
             total: kinetic + gravity + elastic,
         }
+    }
+}
+
+/// Resolves one particle against every collider, in f64 (see
+/// [`StateF32::resolve_contacts`]); pinned particles (`w = 0`) and particles not in
+/// contact are left bit for bit.
+#[inline]
+fn resolve_particle_contacts(colliders: &[Collider], x: &mut Vec3A, v: &mut Vec3A, w: f32) {
+    if w == 0.0 || colliders.is_empty() {
+        return;
+    }
+    let (mut xd, mut vd) = (x.as_dvec3(), v.as_dvec3());
+    let mut hit = false;
+    for c in colliders {
+        hit |= c.resolve(&mut xd, &mut vd);
+    }
+    if hit {
+        *x = xd.as_vec3a();
+        *v = vd.as_vec3a();
     }
 }
 
@@ -419,10 +425,17 @@ impl ExplicitClothF32 {
     /// failing step made it).
     pub fn step(&mut self) -> Result<()> {
         let h = self.settings.h();
-        for _ in 0..self.settings.substeps {
-            self.substep(h as f32);
-            self.state.resolve_contacts();
-            self.time += h;
+        if self.runs.len() > 1 && rayon::current_num_threads() >= 2 {
+            self.substeps_lockstep(h as f32);
+            for _ in 0..self.settings.substeps {
+                self.time += h;
+            }
+        } else {
+            for _ in 0..self.settings.substeps {
+                self.substep(h as f32);
+                self.state.resolve_contacts();
+                self.time += h;
+            }
         }
         self.steps += 1;
         if !self.state.is_finite() {
@@ -441,11 +454,7 @@ impl ExplicitClothF32 {
     fn substep(&mut self, h: f32) {
         let springs = &self.springs;
         let (pos, vel) = (&self.state.pos, &self.state.vel);
-        let accumulate = |run: &mut ForceRun| {
-            run.force.fill(Vec3A::ZERO);
-            let s = &springs[run.first..run.last];
-            spring_forces(s, pos, vel, run.lo, &mut run.force);
-        };
+        let accumulate = |run: &mut ForceRun| run.accumulate(springs, pos, vel);
         if self.runs.len() > 1 {
             self.runs.par_iter_mut().for_each(accumulate);
         } else {
@@ -455,26 +464,102 @@ impl ExplicitClothF32 {
         let env = self.state.env;
         let s = &mut self.state;
         for_each_block(&mut s.pos, &mut s.vel, &s.inv_mass, |b, xs, vs, ws| {
-            let lo = b * PARTICLES_PER_TASK;
-            let own = &runs[b];
-            let before = &runs[own.first_overlap..b];
-            for (k, ((x, v), &w)) in xs.iter_mut().zip(vs.iter_mut()).zip(ws).enumerate() {
-                if w == 0.0 {
-                    *x += h * *v;
-                    continue;
-                }
-                let p = lo + k;
-                let mut f = own.force[k];
-                for run in before {
-                    if p < run.hi {
-                        f += run.force[p - run.lo];
+            update_block(runs, b, xs, vs, ws, &env, h)
+        });
+    }
+
+    /// All substeps of a step in one [`lockstep`] job: each thread accumulates its share
+    /// of the spring runs, waits, updates its share of the particle blocks (and resolves
+    /// their contacts), waits; the same arithmetic as [`ExplicitClothF32::substep`]
+    /// followed by the contact pass, without a fork-join per pass.
+    fn substeps_lockstep(&mut self, h: f32) {
+        let substeps = self.settings.substeps;
+        let springs = &self.springs[..];
+        let env = self.state.env;
+        let colliders = &self.state.colliders[..];
+        let inv_mass = &self.state.inv_mass[..];
+        let n = inv_mass.len();
+        let blocks = n.div_ceil(PARTICLES_PER_TASK);
+        let runs = SharedSlice::new(&mut self.runs);
+        let pos = SharedSlice::new(&mut self.state.pos);
+        let vel = SharedSlice::new(&mut self.state.vel);
+        lockstep(|thread, threads, barrier| {
+            for _ in 0..substeps {
+                {
+                    // SAFETY: in this phase the positions and velocities are only read,
+                    // and each thread writes its own share of the runs.
+                    let (pos, vel) = unsafe { (pos.view(), vel.view()) };
+                    let mine = share(0..runs.len(), thread, threads);
+                    for run in unsafe { runs.part(mine) } {
+                        run.accumulate(springs, pos, vel);
                     }
                 }
-                let a = env.gravity + w * (f - env.drag * (*v - env.wind));
-                *v += h * a;
-                *x += h * *v;
+                barrier.wait();
+                {
+                    // SAFETY: in this phase the runs are only read, and each thread
+                    // writes the particles of its own share of the blocks.
+                    let runs = unsafe { runs.view() };
+                    for b in share(0..blocks, thread, threads) {
+                        let range = b * PARTICLES_PER_TASK..((b + 1) * PARTICLES_PER_TASK).min(n);
+                        let (xs, vs) =
+                            unsafe { (pos.part(range.clone()), vel.part(range.clone())) };
+                        let ws = &inv_mass[range];
+                        update_block(runs, b, xs, vs, ws, &env, h);
+                        for ((x, v), &w) in xs.iter_mut().zip(vs.iter_mut()).zip(ws) {
+                            resolve_particle_contacts(colliders, x, v, w);
+                        }
+                    }
+                }
+                barrier.wait();
             }
         });
+    }
+}
+
+impl ForceRun {
+    /// Zeroes the buffer and scatters the run's spring forces into it.
+    fn accumulate(&mut self, springs: &[SpringF32], pos: &[Vec3A], vel: &[Vec3A]) {
+        self.force.fill(Vec3A::ZERO);
+        spring_forces(
+            &springs[self.first..self.last],
+            pos,
+            vel,
+            self.lo,
+            &mut self.force,
+        );
+    }
+}
+
+/// The symplectic Euler update of particle block `b` (`xs`, `vs`, `ws`) from the force
+/// buffers of its own run and of the earlier runs that reach into it.
+#[inline]
+fn update_block(
+    runs: &[ForceRun],
+    b: usize,
+    xs: &mut [Vec3A],
+    vs: &mut [Vec3A],
+    ws: &[f32],
+    env: &EnvironmentF32,
+    h: f32,
+) {
+    let lo = b * PARTICLES_PER_TASK;
+    let own = &runs[b];
+    let before = &runs[own.first_overlap..b];
+    for (k, ((x, v), &w)) in xs.iter_mut().zip(vs.iter_mut()).zip(ws).enumerate() {
+        if w == 0.0 {
+            *x += h * *v;
+            continue;
+        }
+        let p = lo + k;
+        let mut f = own.force[k];
+        for run in before {
+            if p < run.hi {
+                f += run.force[p - run.lo];
+            }
+        }
+        let a = env.gravity + w * (f - env.drag * (*v - env.wind));
+        *v += h * a;
+        *x += h * *v;
     }
 }
 
