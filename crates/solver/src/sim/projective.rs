@@ -34,10 +34,11 @@
 //! fits a 4 MiB L2 cache in f32 and not in f64) and update a row with one SIMD operation.
 //!
 //! Each substep runs on two threads: the caller's and a helper that spins for the whole
-//! substep ([`crate::parallel::with_pair`]), taking half of the spring pass, half of the
-//! per-particle gather and one of the two subtrees of each triangular sweep (the
-//! supernodal split of [`crate::linalg::SparseCholesky::solve_vec3`]). Forty short
-//! parallel sections a frame are too short to wake a sleeping rayon worker for each.
+//! substep (`with_pair` in the crate's parallel module), taking half of the spring
+//! pass, half of the per-particle gather and one of the two subtrees of each triangular
+//! sweep (the supernodal split of [`crate::linalg::SparseCholesky::solve_vec3`]). Forty
+//! short parallel sections a frame are too short to wake a sleeping rayon worker for
+//! each.
 
 use glam::DVec3;
 use nalgebra_sparse::{CooMatrix, CsrMatrix};

@@ -11,9 +11,18 @@
 //!
 //! Positions and velocities are `Vec3A` (four f32 lanes, 16 bytes: one SSE register on
 //! x86-64, and the stride of a WGSL `array<vec3<f32>>`), so every vector operation of the
-//! kernels is one SIMD instruction. The kernels are plain scalar-over-springs loops; what
-//! makes them fast is what they do not do: no intermediate per-spring buffer, no second
-//! pass over an incidence list, no dependency chain through memory (see below).
+//! kernels is one SIMD instruction. What makes the kernels fast is first what they do
+//! not do: no intermediate per-spring buffer, no second pass over an incidence list, no
+//! dependency chain through memory (see below). On x86-64 CPUs with AVX2 (detected at
+//! run time) both also work on eight springs or constraints at once: their end rows are
+//! loaded and transposed into eight-lane registers, the lengths, square roots and
+//! divisions run on the eight lanes, and the results go back as rows. The portable
+//! one-at-a-time loops do the same operations in the same order, and the tests check
+//! that both paths give the same bits.
+//!
+//! A step of either runs its substeps (or sweeps) in one lock-step job on all of
+//! rayon's threads, the phases (forces, update; or colour after colour) separated by a
+//! spinning barrier rather than a fork-join each.
 //!
 //! # Explicit springs (symplectic Euler)
 //!
@@ -51,8 +60,9 @@
 //! `v = (p - x) / h`, `x = p`. The constraints are swept in the colour order of
 //! [`super::xpbd::Xpbd`] (the same Gauss-Seidel order as the f64 path; constraints that
 //! join two pinned particles or have zero stiffness are dropped, they never move
-//! anything); a colour's constraints share no particle, so large colours run in
-//! parallel blocks.
+//! anything); a colour's constraints share no particle, so large colours are split
+//! between the threads, and the constraints of a colour are stored in blocks of eight,
+//! field by field.
 //!
 //! # What the f32 paths do and refuse
 //!
@@ -260,6 +270,63 @@ fn for_each_block(
     }
 }
 
+/// Row-to-lane transposes of the AVX2 kernels: eight `Vec3A` rows (x, y, z, pad) to
+/// and from three registers of eight lanes. Inlined into the `avx2` kernels, which is
+/// where their intrinsics are compiled.
+#[cfg(target_arch = "x86_64")]
+mod rows {
+    use super::LANES;
+    use std::arch::x86_64::*;
+
+    /// Rows `r[0..8]` (x, y, z, pad) as the registers `(x, y, z)` of eight lanes.
+    #[inline(always)]
+    pub(super) fn transpose_in(r: [__m128; LANES]) -> [__m256; 3] {
+        // SAFETY (all intrinsics here): AVX2 is enabled for the enclosing function, and
+        // these are register-only operations.
+        unsafe {
+            let r04 = _mm256_set_m128(r[4], r[0]);
+            let r15 = _mm256_set_m128(r[5], r[1]);
+            let r26 = _mm256_set_m128(r[6], r[2]);
+            let r37 = _mm256_set_m128(r[7], r[3]);
+            let xy01 = _mm256_unpacklo_ps(r04, r15); // x0 x1 y0 y1 | x4 x5 y4 y5
+            let zw01 = _mm256_unpackhi_ps(r04, r15); // z0 z1 w0 w1 | ...
+            let xy23 = _mm256_unpacklo_ps(r26, r37);
+            let zw23 = _mm256_unpackhi_ps(r26, r37);
+            let x = _mm256_shuffle_ps::<0b01_00_01_00>(xy01, xy23); // x0 x1 x2 x3 | x4..x7
+            let y = _mm256_shuffle_ps::<0b11_10_11_10>(xy01, xy23);
+            let z = _mm256_shuffle_ps::<0b01_00_01_00>(zw01, zw23);
+            [x, y, z]
+        }
+    }
+
+    /// The inverse of [`transpose_in`] (pad lanes zero).
+    #[inline(always)]
+    pub(super) fn transpose_out([x, y, z]: [__m256; 3]) -> [__m128; LANES] {
+        // SAFETY: as in `transpose_in`.
+        unsafe {
+            let zero = _mm256_setzero_ps();
+            let xy01 = _mm256_unpacklo_ps(x, y); // x0 y0 x1 y1 | x4 y4 x5 y5
+            let xy23 = _mm256_unpackhi_ps(x, y); // x2 y2 x3 y3 | x6 y6 x7 y7
+            let z01 = _mm256_unpacklo_ps(z, zero); // z0 0 z1 0 | z4 0 z5 0
+            let z23 = _mm256_unpackhi_ps(z, zero);
+            let r04 = _mm256_shuffle_ps::<0b01_00_01_00>(xy01, z01);
+            let r15 = _mm256_shuffle_ps::<0b11_10_11_10>(xy01, z01);
+            let r26 = _mm256_shuffle_ps::<0b01_00_01_00>(xy23, z23);
+            let r37 = _mm256_shuffle_ps::<0b11_10_11_10>(xy23, z23);
+            [
+                _mm256_castps256_ps128(r04),
+                _mm256_castps256_ps128(r15),
+                _mm256_castps256_ps128(r26),
+                _mm256_castps256_ps128(r37),
+                _mm256_extractf128_ps::<1>(r04),
+                _mm256_extractf128_ps::<1>(r15),
+                _mm256_extractf128_ps::<1>(r26),
+                _mm256_extractf128_ps::<1>(r37),
+            ]
+        }
+    }
+}
+
 // ------------------------------------------------------------------------------------
 // Explicit springs
 // ------------------------------------------------------------------------------------
@@ -305,6 +372,7 @@ struct ForceRun {
 #[derive(Clone, Debug)]
 pub struct ExplicitClothF32 {
     state: StateF32,
+    /// The springs sorted by lower end, then one sentinel (in no run).
     springs: Vec<SpringF32>,
     runs: Vec<ForceRun>,
     settings: StepSettings,
@@ -362,6 +430,15 @@ impl ExplicitClothF32 {
             });
             first = last;
         }
+        // The sentinel after the last spring (in no run) that the AVX2 kernel's row loads
+        // may touch; see `spring_forces_avx2`.
+        springs.push(SpringF32 {
+            i: 0,
+            j: 0,
+            rest: 0.0,
+            k: 0.0,
+            c: 0.0,
+        });
         Ok(ExplicitClothF32 {
             state,
             springs,
@@ -385,7 +462,7 @@ impl ExplicitClothF32 {
 
     /// Number of springs.
     pub fn spring_count(&self) -> usize {
-        self.springs.len()
+        self.springs.len() - 1
     }
 
     /// Positions (m).
@@ -412,7 +489,7 @@ impl ExplicitClothF32 {
     /// pass over the springs; not done by [`ExplicitClothF32::step`]).
     pub fn energy(&self) -> Energy {
         self.state.energy(
-            self.springs
+            self.springs[..self.spring_count()]
                 .iter()
                 .map(|s| (s.i as usize, s.j as usize, s.rest as f64, s.k as f64)),
         )
@@ -564,10 +641,49 @@ fn update_block(
 }
 
 /// Scatters the forces of `springs` (sorted by lower end `i`) into `force` (indexed by
-/// particle minus `lo`). The force on the current lower end stays in a register until
-/// the lower end changes, so consecutive springs do not wait on each other's stores.
-#[inline]
+/// particle minus `lo`): eight springs at a time in AVX2 when the CPU has it (chosen at
+/// run time), else one at a time; both give the same bits. `springs` must be a
+/// sub-slice of an [`ExplicitClothF32`]'s springs, which end in a sentinel (see
+/// [`spring_forces_avx2`]).
 fn spring_forces(
+    springs: &[SpringF32],
+    pos: &[Vec3A],
+    vel: &[Vec3A],
+    lo: usize,
+    force: &mut [Vec3A],
+) {
+    #[cfg(target_arch = "x86_64")]
+    if crate::rig::simd::available() {
+        // SAFETY: the CPU has AVX2 (checked above); the sentinel is the caller's.
+        return unsafe { spring_forces_avx2(springs, pos, vel, lo, force) };
+    }
+    spring_forces_one_at_a_time(springs, pos, vel, lo, force)
+}
+
+/// The running sum of the forces on the current lower end: kept in a register until
+/// the lower end changes, so consecutive springs do not wait on each other's stores.
+struct LowerEnd {
+    index: usize,
+    force: Vec3A,
+}
+
+impl LowerEnd {
+    /// Adds `f` (the force of spring `s` on its lower end) and `-f` on its upper end.
+    #[inline(always)]
+    fn add(&mut self, s: &SpringF32, f: Vec3A, lo: usize, force: &mut [Vec3A]) {
+        let i = s.i as usize;
+        if i != self.index {
+            force[self.index - lo] += self.force;
+            self.force = Vec3A::ZERO;
+            self.index = i;
+        }
+        self.force += f;
+        force[s.j as usize - lo] -= f;
+    }
+}
+
+/// [`spring_forces`] one spring at a time.
+fn spring_forces_one_at_a_time(
     springs: &[SpringF32],
     pos: &[Vec3A],
     vel: &[Vec3A],
@@ -577,31 +693,103 @@ fn spring_forces(
     let Some(head) = springs.first() else {
         return;
     };
-    let mut current = head.i as usize;
-    let (mut xi, mut vi) = (pos[current], vel[current]);
-    let mut on_i = Vec3A::ZERO;
+    let mut end = LowerEnd {
+        index: head.i as usize,
+        force: Vec3A::ZERO,
+    };
     for s in springs {
         let (i, j) = (s.i as usize, s.j as usize);
-        if i != current {
-            force[current - lo] += on_i;
-            on_i = Vec3A::ZERO;
-            current = i;
-            (xi, vi) = (pos[i], vel[i]);
-        }
-        let x = xi - pos[j];
-        let f = spring_scale(x, vi - vel[j], s.rest, s.k, s.c) * x;
-        on_i += f;
-        force[j - lo] -= f;
+        let x = pos[i] - pos[j];
+        let f = spring_scale(x, vel[i] - vel[j], s.rest, s.k, s.c) * x;
+        end.add(s, f, lo, force);
     }
-    force[current - lo] += on_i;
+    force[end.index - lo] += end.force;
+}
+
+/// [`spring_forces`] eight springs at a time: the eight end differences `x_i - x_j`
+/// and `v_i - v_j`, and the eight `(L, k, c)`, are loaded as rows and transposed into
+/// lanes, the eight force factors computed at once, and the forces scattered one
+/// spring at a time as in the portable path.
+///
+/// # Safety
+/// The CPU must support AVX2, and the spring after the last one of `springs` must be
+/// readable: a spring's `(L, k, c)` row is one 16-byte load that also reads the next
+/// spring's first field (an [`ExplicitClothF32`] ends its springs with a sentinel that no
+/// run contains).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn spring_forces_avx2(
+    springs: &[SpringF32],
+    pos: &[Vec3A],
+    vel: &[Vec3A],
+    lo: usize,
+    force: &mut [Vec3A],
+) {
+    use rows::transpose_in;
+    use std::arch::x86_64::*;
+
+    let Some(head) = springs.first() else {
+        return;
+    };
+    let mut end = LowerEnd {
+        index: head.i as usize,
+        force: Vec3A::ZERO,
+    };
+    let mut chunks = springs.chunks_exact(LANES);
+    for chunk in &mut chunks {
+        let x: [Vec3A; LANES] =
+            std::array::from_fn(|k| pos[chunk[k].i as usize] - pos[chunk[k].j as usize]);
+        let v: [Vec3A; LANES] =
+            std::array::from_fn(|k| vel[chunk[k].i as usize] - vel[chunk[k].j as usize]);
+        let [xx, xy, xz] = transpose_in(x.map(__m128::from));
+        let [vx, vy, vz] = transpose_in(v.map(__m128::from));
+        // SAFETY: `rest`, `k`, `c` and the next spring's `i` are 16 contiguous bytes
+        // (`repr(C)`), the next spring existing by the caller's contract.
+        let [rest, k, c] = transpose_in(std::array::from_fn(|s| unsafe {
+            _mm_loadu_ps(std::ptr::from_ref(&chunk[s].rest))
+        }));
+        let mut scale = [0.0f32; LANES];
+        // SAFETY: register arithmetic, and a store of eight floats into `scale`.
+        unsafe {
+            let zero = _mm256_setzero_ps();
+            let len = _mm256_sqrt_ps(_mm256_add_ps(
+                _mm256_add_ps(_mm256_mul_ps(xx, xx), _mm256_mul_ps(xy, xy)),
+                _mm256_mul_ps(xz, xz),
+            ));
+            let positive = _mm256_cmp_ps::<_CMP_GT_OQ>(len, zero);
+            let inv = _mm256_and_ps(_mm256_div_ps(_mm256_set1_ps(1.0), len), positive);
+            let along = _mm256_add_ps(
+                _mm256_add_ps(_mm256_mul_ps(vx, xx), _mm256_mul_ps(vy, xy)),
+                _mm256_mul_ps(vz, xz),
+            );
+            let sum = _mm256_add_ps(
+                _mm256_mul_ps(k, _mm256_sub_ps(len, rest)),
+                _mm256_mul_ps(_mm256_mul_ps(c, along), inv),
+            );
+            let negated = _mm256_xor_ps(sum, _mm256_set1_ps(-0.0));
+            _mm256_storeu_ps(scale.as_mut_ptr(), _mm256_mul_ps(negated, inv));
+        }
+        for s in 0..LANES {
+            end.add(&chunk[s], scale[s] * x[s], lo, force);
+        }
+    }
+    for s in chunks.remainder() {
+        let (i, j) = (s.i as usize, s.j as usize);
+        let x = pos[i] - pos[j];
+        let f = spring_scale(x, vel[i] - vel[j], s.rest, s.k, s.c) * x;
+        end.add(s, f, lo, force);
+    }
+    force[end.index - lo] += end.force;
 }
 
 /// The factor `-(k (l - L) + c (v . x) / l) / l` with `F_i = factor x`; 0 for `l = 0`.
+/// Written component by component, in the operation order of the SIMD kernel.
 #[inline(always)]
 fn spring_scale(x: Vec3A, v: Vec3A, rest: f32, k: f32, c: f32) -> f32 {
-    let len = x.length();
+    let len = ((x.x * x.x + x.y * x.y) + x.z * x.z).sqrt();
     let inv = if len > 0.0 { 1.0 / len } else { 0.0 };
-    -(k * (len - rest) + c * v.dot(x) * inv) * inv
+    let along = (v.x * x.x + v.y * x.y) + v.z * x.z;
+    -(k * (len - rest) + c * along * inv) * inv
 }
 
 // ------------------------------------------------------------------------------------
@@ -1058,55 +1246,8 @@ unsafe fn project_blocks_avx2(
     pos: &mut impl Positions,
     prev: &[Vec3A],
 ) {
+    use rows::{transpose_in, transpose_out};
     use std::arch::x86_64::*;
-
-    /// Rows `r[0..8]` (x, y, z, pad) as the registers `(x, y, z)` of eight lanes.
-    #[inline(always)]
-    fn transpose_in(r: [__m128; LANES]) -> [__m256; 3] {
-        // SAFETY (all intrinsics here): AVX2 is enabled for the enclosing function, and
-        // these are register-only operations.
-        unsafe {
-            let r04 = _mm256_set_m128(r[4], r[0]);
-            let r15 = _mm256_set_m128(r[5], r[1]);
-            let r26 = _mm256_set_m128(r[6], r[2]);
-            let r37 = _mm256_set_m128(r[7], r[3]);
-            let xy01 = _mm256_unpacklo_ps(r04, r15); // x0 x1 y0 y1 | x4 x5 y4 y5
-            let zw01 = _mm256_unpackhi_ps(r04, r15); // z0 z1 w0 w1 | ...
-            let xy23 = _mm256_unpacklo_ps(r26, r37);
-            let zw23 = _mm256_unpackhi_ps(r26, r37);
-            let x = _mm256_shuffle_ps::<0b01_00_01_00>(xy01, xy23); // x0 x1 x2 x3 | x4..x7
-            let y = _mm256_shuffle_ps::<0b11_10_11_10>(xy01, xy23);
-            let z = _mm256_shuffle_ps::<0b01_00_01_00>(zw01, zw23);
-            [x, y, z]
-        }
-    }
-
-    /// The inverse of [`transpose_in`] (pad lanes zero).
-    #[inline(always)]
-    fn transpose_out([x, y, z]: [__m256; 3]) -> [__m128; LANES] {
-        // SAFETY: as in `transpose_in`.
-        unsafe {
-            let zero = _mm256_setzero_ps();
-            let xy01 = _mm256_unpacklo_ps(x, y); // x0 y0 x1 y1 | x4 y4 x5 y5
-            let xy23 = _mm256_unpackhi_ps(x, y); // x2 y2 x3 y3 | x6 y6 x7 y7
-            let z01 = _mm256_unpacklo_ps(z, zero); // z0 0 z1 0 | z4 0 z5 0
-            let z23 = _mm256_unpackhi_ps(z, zero);
-            let r04 = _mm256_shuffle_ps::<0b01_00_01_00>(xy01, z01);
-            let r15 = _mm256_shuffle_ps::<0b11_10_11_10>(xy01, z01);
-            let r26 = _mm256_shuffle_ps::<0b01_00_01_00>(xy23, z23);
-            let r37 = _mm256_shuffle_ps::<0b11_10_11_10>(xy23, z23);
-            [
-                _mm256_castps256_ps128(r04),
-                _mm256_castps256_ps128(r15),
-                _mm256_castps256_ps128(r26),
-                _mm256_castps256_ps128(r37),
-                _mm256_extractf128_ps::<1>(r04),
-                _mm256_extractf128_ps::<1>(r15),
-                _mm256_extractf128_ps::<1>(r26),
-                _mm256_extractf128_ps::<1>(r37),
-            ]
-        }
-    }
 
     let count = blocks.len();
     for (b, (block, l)) in blocks.iter().zip(lambda.iter_mut()).enumerate() {
@@ -1525,6 +1666,43 @@ mod tests {
         assert_eq!(bits(&simd), bits(&lanes));
         assert_eq!(lambda_simd, lambda_lanes);
         assert!(lanes != fast.state.pos);
+    }
+
+    /// The eight-spring AVX2 forces give the bits of the one-spring ones, on every run
+    /// of a perturbed, moving cloth (runs whose lengths are not multiples of eight).
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn simd_spring_forces_equal_one_at_a_time() {
+        if !crate::rig::simd::available() {
+            eprintln!("skipped: this CPU has no AVX2");
+            return;
+        }
+        let mut cloth = hanging(70);
+        for (k, p) in cloth.particles.pos.iter_mut().enumerate() {
+            p.z = 0.01 * ((k * 7919) % 13) as f64;
+        }
+        for (k, v) in cloth.particles.vel.iter_mut().enumerate() {
+            v.x = 0.1 * ((k * 104_729) % 7) as f64 - 0.3;
+        }
+        let fast = ExplicitClothF32::new(&cloth, settings(1.0 / 60.0, 4, 1)).unwrap();
+        assert!(fast.runs.len() > 1);
+        assert!(fast.runs.iter().any(|r| (r.last - r.first) % LANES != 0));
+        let (pos, vel) = (&fast.state.pos, &fast.state.vel);
+        for run in &fast.runs {
+            let springs = &fast.springs[run.first..run.last];
+            let mut one = vec![Vec3A::ZERO; run.hi - run.lo];
+            let mut eight = one.clone();
+            spring_forces_one_at_a_time(springs, pos, vel, run.lo, &mut one);
+            // SAFETY: AVX2 is available (checked above); the springs end in the sentinel.
+            unsafe { spring_forces_avx2(springs, pos, vel, run.lo, &mut eight) };
+            let bits = |v: &[Vec3A]| {
+                v.iter()
+                    .flat_map(|p| p.to_array().map(f32::to_bits))
+                    .collect::<Vec<_>>()
+            };
+            assert_eq!(bits(&eight), bits(&one));
+            assert!(one.iter().any(|f| f.length() > 0.0));
+        }
     }
 
     /// The spring force of the kernel is `-dE/dx_i` of `1/2 k (l - L)^2` (a central
