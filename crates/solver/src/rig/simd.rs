@@ -80,15 +80,65 @@ pub(crate) unsafe fn lbs_positions<const K: usize>(
 #[target_feature(enable = "avx2,fma")]
 #[inline]
 fn blend_dual<const K: usize>(js: &[u32], ws: &[f32], packed: &[[f32; 8]], row: &[f32]) -> __m256 {
-    let mut acc = _mm256_setzero_ps();
+    // Two chains of fused multiply-adds (even and odd slots) instead of one: half the
+    // latency from the first influence to the blend.
+    let mut acc = [_mm256_setzero_ps(); 2];
     for k in 0..K {
         let j = js[k] as usize;
         let w = _mm256_set1_ps(ws[k] * row[j]);
         // SAFETY: `packed[j]` is eight contiguous floats.
         let q = unsafe { _mm256_loadu_ps(packed[j].as_ptr()) };
-        acc = _mm256_fmadd_ps(w, q, acc);
+        acc[k % 2] = _mm256_fmadd_ps(w, q, acc[k % 2]);
     }
-    acc
+    _mm256_add_ps(acc[0], acc[1])
+}
+
+/// Eight consecutive points (24 floats, three 256-bit loads) as the lanes of `x`, `y`
+/// and `z`: the 128-bit halves are regrouped so that each half holds four whole points
+/// `(x0 y0 z0 x1) (y1 z1 x2 y2) (z2 x3 y3 z3)`, which four shuffles per half separate.
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+fn load_points(p: &[Vec3]) -> [__m256; 3] {
+    assert!(p.len() >= 8, "eight points");
+    let f: *const f32 = p.as_ptr().cast();
+    // SAFETY: eight `Vec3` are 24 contiguous floats.
+    let (m0, m1, m2) = unsafe {
+        (
+            _mm256_loadu_ps(f),
+            _mm256_loadu_ps(f.add(8)),
+            _mm256_loadu_ps(f.add(16)),
+        )
+    };
+    let m03 = _mm256_permute2f128_ps::<0x30>(m0, m1); // x0 y0 z0 x1 | x4 y4 z4 x5
+    let m14 = _mm256_permute2f128_ps::<0x21>(m0, m2); // y1 z1 x2 y2 | y5 z5 x6 y6
+    let m25 = _mm256_permute2f128_ps::<0x30>(m1, m2); // z2 x3 y3 z3 | z6 x7 y7 z7
+    let xy = _mm256_shuffle_ps::<0b10_01_11_10>(m14, m25); // x2 y2 x3 y3
+    let yz = _mm256_shuffle_ps::<0b01_00_10_01>(m03, m14); // y0 z0 y1 z1
+    let x = _mm256_shuffle_ps::<0b10_00_11_00>(m03, xy);
+    let y = _mm256_shuffle_ps::<0b11_01_10_00>(yz, xy);
+    let z = _mm256_shuffle_ps::<0b11_00_11_01>(yz, m25);
+    [x, y, z]
+}
+
+/// The inverse of [`load_points`]: the lanes of `x`, `y`, `z` written as eight
+/// consecutive points (three 256-bit stores).
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+fn store_points(out: &mut [Vec3], [x, y, z]: [__m256; 3]) {
+    assert!(out.len() >= 8, "eight points");
+    let t0 = _mm256_shuffle_ps::<0b10_00_10_00>(x, y); // x0 x2 y0 y2
+    let t1 = _mm256_shuffle_ps::<0b11_01_11_01>(y, z); // y1 y3 z1 z3
+    let t2 = _mm256_shuffle_ps::<0b11_01_10_00>(z, x); // z0 z2 x1 x3
+    let m03 = _mm256_shuffle_ps::<0b10_00_10_00>(t0, t2); // x0 y0 z0 x1
+    let m14 = _mm256_shuffle_ps::<0b11_01_10_00>(t1, t0); // y1 z1 x2 y2
+    let m25 = _mm256_shuffle_ps::<0b11_01_11_01>(t2, t1); // z2 x3 y3 z3
+    let f: *mut f32 = out.as_mut_ptr().cast();
+    // SAFETY: eight `Vec3` are 24 contiguous floats.
+    unsafe {
+        _mm256_storeu_ps(f, _mm256_permute2f128_ps::<0x20>(m03, m14));
+        _mm256_storeu_ps(f.add(8), _mm256_permute2f128_ps::<0x30>(m25, m03));
+        _mm256_storeu_ps(f.add(16), _mm256_permute2f128_ps::<0x31>(m14, m25));
+    }
 }
 
 /// Transposes eight rows of eight lanes into eight columns.
@@ -147,27 +197,20 @@ pub(crate) unsafe fn dqs_positions<const K: usize>(
     let bones = packed.len();
     let n = out.len().min(rest.len());
     let blocks = n / 8;
-    for block in 0..blocks {
+    // Eight vertices' slots at a time, as fixed-size chunks (no bounds checks inside).
+    let joint_blocks = joints[..blocks * 8 * K].chunks_exact(8 * K);
+    let weight_blocks = weights[..blocks * 8 * K].chunks_exact(8 * K);
+    for (block, (js8, ws8)) in joint_blocks.zip(weight_blocks).enumerate() {
         let first = block * 8;
         let mut rows = [_mm256_setzero_ps(); 8];
         for (i, row) in rows.iter_mut().enumerate() {
-            let v = first + i;
-            let js = &joints[v * K..(v + 1) * K];
+            let js = &js8[i * K..(i + 1) * K];
             let pivot = js[0] as usize;
             let signs_of_pivot = &signs[pivot * bones..(pivot + 1) * bones];
-            *row = blend_dual::<K>(js, &weights[v * K..(v + 1) * K], packed, signs_of_pivot);
+            *row = blend_dual::<K>(js, &ws8[i * K..(i + 1) * K], packed, signs_of_pivot);
         }
         let [rx, ry, rz, rw, dx, dy, dz, dw] = transpose8(rows);
-        let p = &rest[first..first + 8];
-        let px = _mm256_set_ps(
-            p[7].x, p[6].x, p[5].x, p[4].x, p[3].x, p[2].x, p[1].x, p[0].x,
-        );
-        let py = _mm256_set_ps(
-            p[7].y, p[6].y, p[5].y, p[4].y, p[3].y, p[2].y, p[1].y, p[0].y,
-        );
-        let pz = _mm256_set_ps(
-            p[7].z, p[6].z, p[5].z, p[4].z, p[3].z, p[2].z, p[1].z, p[0].z,
-        );
+        let [px, py, pz] = load_points(&rest[first..first + 8]);
         let norm2 = _mm256_fmadd_ps(
             rx,
             rx,
@@ -190,16 +233,14 @@ pub(crate) unsafe fn dqs_positions<const K: usize>(
         let qx = _mm256_fnmadd_ps(dw, rx, _mm256_fmadd_ps(rw, dx, qx));
         let qy = _mm256_fnmadd_ps(dw, ry, _mm256_fmadd_ps(rw, dy, qy));
         let qz = _mm256_fnmadd_ps(dw, rz, _mm256_fmadd_ps(rw, dz, qz));
-        let mut lanes = [[0.0f32; 8]; 3];
-        // SAFETY: each destination holds eight floats.
-        unsafe {
-            _mm256_storeu_ps(lanes[0].as_mut_ptr(), _mm256_fmadd_ps(scale, qx, px));
-            _mm256_storeu_ps(lanes[1].as_mut_ptr(), _mm256_fmadd_ps(scale, qy, py));
-            _mm256_storeu_ps(lanes[2].as_mut_ptr(), _mm256_fmadd_ps(scale, qz, pz));
-        }
-        for (i, o) in out[first..first + 8].iter_mut().enumerate() {
-            *o = Vec3::new(lanes[0][i], lanes[1][i], lanes[2][i]);
-        }
+        store_points(
+            &mut out[first..first + 8],
+            [
+                _mm256_fmadd_ps(scale, qx, px),
+                _mm256_fmadd_ps(scale, qy, py),
+                _mm256_fmadd_ps(scale, qz, pz),
+            ],
+        );
     }
     // The last vertices one at a time.
     for v in blocks * 8..n {
