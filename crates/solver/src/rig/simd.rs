@@ -76,21 +76,45 @@ pub(crate) unsafe fn lbs_positions<const K: usize>(
     }
 }
 
-/// The blended (unnormalized) dual quaternion `(r, d)` of one vertex, as eight lanes.
+/// The blended (unnormalized) dual quaternion `(r, d)` of one vertex, as eight lanes:
+/// `sum_k w_k s(pivot, j_k) (r, d)_{j_k}` with the hemisphere signs `s` of the pivot's
+/// row of `signs` (`bones` per row).
+///
+/// # Safety
+/// Every index in `js` must be below `bones`, with `packed.len() == bones` and
+/// `signs.len() == bones * bones` (the caller checks them once per block of vertices).
 #[target_feature(enable = "avx2,fma")]
 #[inline]
-fn blend_dual<const K: usize>(js: &[u32], ws: &[f32], packed: &[[f32; 8]], row: &[f32]) -> __m256 {
+unsafe fn blend_dual<const K: usize>(
+    js: &[u32; K],
+    ws: &[f32; K],
+    packed: &[[f32; 8]],
+    signs: &[f32],
+    bones: usize,
+) -> __m256 {
+    let row = js[0] as usize * bones;
     // Two chains of fused multiply-adds (even and odd slots) instead of one: half the
     // latency from the first influence to the blend.
     let mut acc = [_mm256_setzero_ps(); 2];
     for k in 0..K {
         let j = js[k] as usize;
-        let w = _mm256_set1_ps(ws[k] * row[j]);
-        // SAFETY: `packed[j]` is eight contiguous floats.
-        let q = unsafe { _mm256_loadu_ps(packed[j].as_ptr()) };
-        acc[k % 2] = _mm256_fmadd_ps(w, q, acc[k % 2]);
+        // SAFETY: `j < bones` and `js[0] < bones` (the contract), so both indices are in
+        // bounds; `packed[j]` is eight contiguous floats.
+        let (sign, q) = unsafe {
+            (
+                *signs.get_unchecked(row + j),
+                _mm256_loadu_ps(packed.get_unchecked(j).as_ptr()),
+            )
+        };
+        acc[k % 2] = _mm256_fmadd_ps(_mm256_set1_ps(ws[k] * sign), q, acc[k % 2]);
     }
     _mm256_add_ps(acc[0], acc[1])
+}
+
+/// Whether every joint index in `js` is below `bones` (one vectorizable pass).
+#[inline]
+fn all_below(js: &[u32], bones: usize) -> bool {
+    js.iter().fold(0u32, |m, &j| m.max(j)) < u32::try_from(bones).unwrap_or(u32::MAX)
 }
 
 /// Eight consecutive points (24 floats, three 256-bit loads) as the lanes of `x`, `y`
@@ -195,6 +219,11 @@ pub(crate) unsafe fn dqs_positions<const K: usize>(
     out: &mut [Vec3],
 ) {
     let bones = packed.len();
+    assert_eq!(
+        signs.len(),
+        bones * bones,
+        "one hemisphere sign per pair of bones"
+    );
     let n = out.len().min(rest.len());
     let blocks = n / 8;
     // Eight vertices' slots at a time, as fixed-size chunks (no bounds checks inside).
@@ -202,12 +231,14 @@ pub(crate) unsafe fn dqs_positions<const K: usize>(
     let weight_blocks = weights[..blocks * 8 * K].chunks_exact(8 * K);
     for (block, (js8, ws8)) in joint_blocks.zip(weight_blocks).enumerate() {
         let first = block * 8;
+        assert!(all_below(js8, bones), "joint index out of range");
         let mut rows = [_mm256_setzero_ps(); 8];
         for (i, row) in rows.iter_mut().enumerate() {
-            let js = &js8[i * K..(i + 1) * K];
-            let pivot = js[0] as usize;
-            let signs_of_pivot = &signs[pivot * bones..(pivot + 1) * bones];
-            *row = blend_dual::<K>(js, &ws8[i * K..(i + 1) * K], packed, signs_of_pivot);
+            let js: &[u32; K] = js8[i * K..(i + 1) * K].try_into().expect("K slots");
+            let ws: &[f32; K] = ws8[i * K..(i + 1) * K].try_into().expect("K slots");
+            // SAFETY: every index of the block is below `bones` (asserted above), and the
+            // table sizes are asserted at the top.
+            *row = unsafe { blend_dual::<K>(js, ws, packed, signs, bones) };
         }
         let [rx, ry, rz, rw, dx, dy, dz, dw] = transpose8(rows);
         let [px, py, pz] = load_points(&rest[first..first + 8]);
@@ -244,14 +275,11 @@ pub(crate) unsafe fn dqs_positions<const K: usize>(
     }
     // The last vertices one at a time.
     for v in blocks * 8..n {
-        let js = &joints[v * K..(v + 1) * K];
-        let pivot = js[0] as usize;
-        let acc = blend_dual::<K>(
-            js,
-            &weights[v * K..(v + 1) * K],
-            packed,
-            &signs[pivot * bones..(pivot + 1) * bones],
-        );
+        let js: &[u32; K] = joints[v * K..(v + 1) * K].try_into().expect("K slots");
+        let ws: &[f32; K] = weights[v * K..(v + 1) * K].try_into().expect("K slots");
+        assert!(all_below(js, bones), "joint index out of range");
+        // SAFETY: the indices are below `bones` (asserted), the table sizes at the top.
+        let acc = unsafe { blend_dual::<K>(js, ws, packed, signs, bones) };
         let real = _mm256_castps256_ps128(acc);
         let dual = _mm256_extractf128_ps::<1>(acc);
         let scale = 2.0 / _mm_cvtss_f32(_mm_dp_ps::<0xF1>(real, real));
