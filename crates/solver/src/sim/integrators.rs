@@ -338,7 +338,7 @@ impl Simulator {
             self.system.settle_handles(self.time);
         }
         self.steps += 1;
-        let energy = self.system.energy();
+        let (energy, max_strain) = self.system.energy_and_max_strain();
         let finite = self.system.particles.is_finite() && energy.total.is_finite();
         if self.integrator.is_explicit() {
             let reason = if !finite {
@@ -364,7 +364,7 @@ impl Simulator {
         Ok(StepReport {
             time: self.time,
             energy,
-            max_strain: self.system.max_strain(),
+            max_strain,
             finite,
         })
     }

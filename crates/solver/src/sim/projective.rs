@@ -91,6 +91,100 @@ struct PackedSpring {
     weight: f64,
 }
 
+/// The local step and the matrix product of each spring in `springs`:
+/// `out[s] = e_s (k_s L_s / |e_s| - w_s)` with `e_s = x_i - x_j` (no projection for
+/// `|e_s| = 0`). Four springs at a time: the squared lengths are computed per spring and
+/// the square roots and divisions, the expensive part, run as one four-lane instruction
+/// each on CPUs with AVX2 (chosen at run time). Both are correctly rounded, so the
+/// results are the bits of the one-spring formula on every path.
+fn spring_terms(springs: &[PackedSpring], x: &[DVec3], out: &mut [DVec3]) {
+    #[cfg(target_arch = "x86_64")]
+    if crate::rig::simd::available() {
+        // SAFETY: the CPU has AVX2 (checked above).
+        return unsafe { spring_terms_avx2(springs, x, out) };
+    }
+    spring_terms_one_at_a_time(springs, x, out);
+}
+
+/// [`spring_terms`] for one spring.
+#[inline(always)]
+fn spring_term(spring: &PackedSpring, x: &[DVec3]) -> DVec3 {
+    let [i, j] = spring.ends;
+    let e = x[i as usize] - x[j as usize];
+    let l = e.length_squared().sqrt();
+    let projected = if l > 0.0 {
+        spring.stiffness_times_rest / l
+    } else {
+        0.0
+    };
+    e * (projected - spring.weight)
+}
+
+/// [`spring_terms`] one spring at a time (the portable path).
+fn spring_terms_one_at_a_time(springs: &[PackedSpring], x: &[DVec3], out: &mut [DVec3]) {
+    for (o, spring) in out.iter_mut().zip(springs) {
+        *o = spring_term(spring, x);
+    }
+}
+
+/// [`spring_terms`] with four-lane square roots and divisions.
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn spring_terms_avx2(springs: &[PackedSpring], x: &[DVec3], out: &mut [DVec3]) {
+    use std::arch::x86_64::*;
+    let len = out.len().min(springs.len());
+    let (out, springs) = (&mut out[..len], &springs[..len]);
+    let mut outs = out.chunks_exact_mut(4);
+    let mut four = springs.chunks_exact(4);
+    for (o, s) in (&mut outs).zip(&mut four) {
+        let e: [DVec3; 4] =
+            std::array::from_fn(|k| x[s[k].ends[0] as usize] - x[s[k].ends[1] as usize]);
+        let mut factor = [0.0f64; 4];
+        // SAFETY: register arithmetic and a store of four doubles into `factor`.
+        unsafe {
+            let l2 = _mm256_setr_pd(
+                e[0].length_squared(),
+                e[1].length_squared(),
+                e[2].length_squared(),
+                e[3].length_squared(),
+            );
+            let kl = _mm256_setr_pd(
+                s[0].stiffness_times_rest,
+                s[1].stiffness_times_rest,
+                s[2].stiffness_times_rest,
+                s[3].stiffness_times_rest,
+            );
+            let w = _mm256_setr_pd(s[0].weight, s[1].weight, s[2].weight, s[3].weight);
+            let l = _mm256_sqrt_pd(l2);
+            let positive = _mm256_cmp_pd::<_CMP_GT_OQ>(l, _mm256_setzero_pd());
+            let projected = _mm256_and_pd(_mm256_div_pd(kl, l), positive);
+            _mm256_storeu_pd(factor.as_mut_ptr(), _mm256_sub_pd(projected, w));
+        }
+        for k in 0..4 {
+            o[k] = e[k] * factor[k];
+        }
+    }
+    spring_terms_one_at_a_time(four.remainder(), x, outs.into_remainder());
+}
+
+/// [`spring_terms`] over all springs, the two halves on the two threads of `pair`.
+fn spring_terms_split(pair: &impl Join, springs: &[PackedSpring], x: &[DVec3], out: &mut [DVec3]) {
+    if out.len() >= ITEMS_PER_SPLIT {
+        let half = out.len() / 2;
+        let (first, second) = out.split_at_mut(half);
+        let (springs_first, springs_second) = springs.split_at(half);
+        pair.join(
+            || spring_terms(springs_first, x, first),
+            || spring_terms(springs_second, x, second),
+        );
+    } else {
+        spring_terms(springs, x, out);
+    }
+}
+
 /// Items below which a pass of the iteration runs on one thread.
 const ITEMS_PER_SPLIT: usize = 4096;
 
@@ -245,18 +339,7 @@ impl Projective {
                 // the local step's k_s d_s = k_s L_s e_s / |e_s| and the matrix product
                 // share one pass over the springs, then each particle gathers its springs.
                 let x = &self.x;
-                fill_split(pair, &mut self.terms, |s| {
-                    let spring = packed[s];
-                    let [i, j] = spring.ends;
-                    let e = x[i as usize] - x[j as usize];
-                    let l = e.length();
-                    let projected = if l > 0.0 {
-                        spring.stiffness_times_rest / l
-                    } else {
-                        0.0
-                    };
-                    e * (projected - spring.weight)
-                });
+                spring_terms_split(pair, packed, x, &mut self.terms);
                 let terms = &self.terms;
                 let inertia = &self.inertia;
                 let mass_over_h2 = &self.mass_over_h2;
@@ -300,6 +383,55 @@ impl Projective {
 mod tests {
     use super::*;
     use crate::sim::{ClothParams, cloth_grid, grid_corner};
+
+    /// The four-lane spring terms give the bits of the one-spring formula, zero-length
+    /// springs included.
+    #[test]
+    fn spring_terms_paths_agree_bit_for_bit() {
+        let x: Vec<DVec3> = (0..40)
+            .map(|k| {
+                let k = k as f64;
+                DVec3::new((k * 0.37).sin(), (k * 0.91).cos(), 0.1 * k)
+            })
+            .collect();
+        let springs: Vec<PackedSpring> = (0..37u32)
+            .map(|s| PackedSpring {
+                // Spring 5 joins a particle to itself (zero length).
+                ends: if s == 5 {
+                    [3, 3]
+                } else {
+                    [s, (s * 7 + 3) % 40]
+                },
+                stiffness_times_rest: 10.0 + f64::from(s),
+                damping_over_h: 0.0,
+                weight: 100.0 + f64::from(s),
+            })
+            .collect();
+        let mut expected = vec![DVec3::ZERO; springs.len()];
+        for (e, s) in expected.iter_mut().zip(&springs) {
+            let [i, j] = s.ends;
+            let d = x[i as usize] - x[j as usize];
+            let l = d.length();
+            let projected = if l > 0.0 {
+                s.stiffness_times_rest / l
+            } else {
+                0.0
+            };
+            *e = d * (projected - s.weight);
+        }
+        let mut dispatched = vec![DVec3::NAN; springs.len()];
+        spring_terms(&springs, &x, &mut dispatched);
+        let mut one = vec![DVec3::NAN; springs.len()];
+        spring_terms_one_at_a_time(&springs, &x, &mut one);
+        let bits = |v: &[DVec3]| {
+            v.iter()
+                .flat_map(|p| p.to_array().map(f64::to_bits))
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(bits(&dispatched), bits(&expected));
+        assert_eq!(bits(&one), bits(&expected));
+        assert_eq!(expected[5], DVec3::ZERO);
+    }
 
     /// The f32 sweeps of the corrections follow the f64 sweeps: a 21 x 21 cloth pinned
     /// at two corners, 60 substeps of 1/30 s with 10 iterations each, falling and

@@ -292,26 +292,51 @@ impl Springs {
 
     /// Elastic energy `sum 1/2 k (l - L)^2` (J).
     pub fn energy(&self, pos: &[DVec3]) -> f64 {
-        (0..self.len())
-            .map(|s| {
-                let [i, j] = self.ends[s];
-                let stretch = pos[i as usize].distance(pos[j as usize]) - self.rest[s];
-                0.5 * self.stiffness[s] * stretch * stretch
-            })
-            .sum()
+        self.energy_and_max_strain(pos).0
     }
 
     /// Largest `|l - L| / L` over the structural springs (0 without any): the stretch
     /// of the material. Shear and bending springs are left out, since folding compresses
     /// them by design.
     pub fn max_strain(&self, pos: &[DVec3]) -> f64 {
-        (0..self.len())
-            .filter(|&s| self.kind[s] == SpringKind::Structural)
-            .map(|s| {
-                let [i, j] = self.ends[s];
-                ((pos[i as usize].distance(pos[j as usize]) - self.rest[s]) / self.rest[s]).abs()
-            })
-            .fold(0.0, f64::max)
+        self.energy_and_max_strain(pos).1
+    }
+
+    /// [`Springs::energy`] and [`Springs::max_strain`] in one pass over the springs (one
+    /// length per spring; what a simulation step reports). The lengths are taken four at
+    /// a time, so that their square roots, the expensive part, can run as SIMD
+    /// instructions.
+    pub fn energy_and_max_strain(&self, pos: &[DVec3]) -> (f64, f64) {
+        let mut energy = 0.0;
+        let mut strain: f64 = 0.0;
+        let mut account = |s: usize, length: f64| {
+            let stretch = length - self.rest[s];
+            energy += 0.5 * self.stiffness[s] * stretch * stretch;
+            if self.kind[s] == SpringKind::Structural {
+                strain = strain.max((stretch / self.rest[s]).abs());
+            }
+        };
+        let squared = |s: usize| {
+            let [i, j] = self.ends[s];
+            pos[i as usize].distance_squared(pos[j as usize])
+        };
+        let full = self.len() / 4 * 4;
+        for first in (0..full).step_by(4) {
+            let lengths = [
+                squared(first),
+                squared(first + 1),
+                squared(first + 2),
+                squared(first + 3),
+            ]
+            .map(f64::sqrt);
+            for (k, &length) in lengths.iter().enumerate() {
+                account(first + k, length);
+            }
+        }
+        for s in full..self.len() {
+            account(s, squared(s).sqrt());
+        }
+        (energy, strain)
     }
 
     /// `dF_i/dx_i` of spring `s` (see the module documentation); `dF_i/dx_j` is its

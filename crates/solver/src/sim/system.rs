@@ -268,8 +268,21 @@ impl MassSpringSystem {
         self.energy_at(&self.particles.pos, &self.particles.vel)
     }
 
+    /// [`MassSpringSystem::energy`] and [`MassSpringSystem::max_strain`], with one pass
+    /// over the springs for both.
+    pub fn energy_and_max_strain(&self) -> (Energy, f64) {
+        let (pos, vel) = (&self.particles.pos, &self.particles.vel);
+        let (elastic, strain) = self.springs.energy_and_max_strain(pos);
+        (self.energy_with_elastic(pos, vel, elastic), strain)
+    }
+
     /// [`MassSpringSystem::energy`] of any state with this system's masses.
     pub fn energy_at(&self, pos: &[DVec3], vel: &[DVec3]) -> Energy {
+        self.energy_with_elastic(pos, vel, self.springs.energy(pos))
+    }
+
+    /// The kinetic and gravitational energy of a state, plus the given elastic energy.
+    fn energy_with_elastic(&self, pos: &[DVec3], vel: &[DVec3], elastic: f64) -> Energy {
         let g = self.environment.gravity;
         let mut kinetic = 0.0;
         let mut gravity = 0.0;
@@ -279,7 +292,6 @@ impl MassSpringSystem {
                 gravity -= g.dot(pos[i]) / w;
             }
         }
-        let elastic = self.springs.energy(pos);
         Energy {
             kinetic,
             potential: gravity + elastic,
