@@ -15,8 +15,10 @@
 //!
 //! A bone's dual quaternion is one 256-bit register `(r, d)`, so the blend is one
 //! fused multiply-add per influence. The hemisphere sign `sign(r_j . r_pivot)` comes from
-//! the palette's per-frame table of signs between bones (see
-//! [`super::DualQuatPalette`]) instead of a dot product per influence.
+//! the palette's per-frame tables (see [`super::DualQuatPalette`]) instead of a dot
+//! product per influence: for palettes of up to 128 bones a table of every bone's dual
+//! quaternion already flipped into every pivot's hemisphere (one load per influence),
+//! for larger ones a table of signs.
 
 #![allow(unsafe_code)]
 
@@ -76,20 +78,43 @@ pub(crate) unsafe fn lbs_positions<const K: usize>(
     }
 }
 
+/// Where the SIMD DQS blend finds each bone's dual quaternion in the pivot's hemisphere
+/// (see [`super::DualQuatPalette`]).
+#[derive(Clone, Copy)]
+pub(crate) enum Hemispheres<'a> {
+    /// `oriented[p * bones + j] = sign(r_p . r_j) (r_j, d_j)`: one load per influence.
+    Oriented { oriented: &'a [[f32; 8]] },
+    /// `packed[j] = (r_j, d_j)` and `signs[p * bones + j] = sign(r_p . r_j)`.
+    Signs {
+        packed: &'a [[f32; 8]],
+        signs: &'a [f32],
+    },
+}
+
+impl Hemispheres<'_> {
+    /// Whether the tables have the sizes of a `bones`-bone palette.
+    fn fits(&self, bones: usize) -> bool {
+        match self {
+            Hemispheres::Oriented { oriented } => oriented.len() == bones * bones,
+            Hemispheres::Signs { packed, signs } => {
+                packed.len() == bones && signs.len() == bones * bones
+            }
+        }
+    }
+}
+
 /// The blended (unnormalized) dual quaternion `(r, d)` of one vertex, as eight lanes:
-/// `sum_k w_k s(pivot, j_k) (r, d)_{j_k}` with the hemisphere signs `s` of the pivot's
-/// row of `signs` (`bones` per row).
+/// `sum_k w_k s(pivot, j_k) (r, d)_{j_k}`, the pivot being the first slot's joint.
 ///
 /// # Safety
-/// Every index in `js` must be below `bones`, with `packed.len() == bones` and
-/// `signs.len() == bones * bones` (the caller checks them once per block of vertices).
+/// Every index in `js` must be below `bones`, and the tables must fit a `bones`-bone
+/// palette ([`Hemispheres::fits`]; the caller checks both once per block of vertices).
 #[target_feature(enable = "avx2,fma")]
 #[inline]
 unsafe fn blend_dual<const K: usize>(
     js: &[u32; K],
     ws: &[f32; K],
-    packed: &[[f32; 8]],
-    signs: &[f32],
+    hemispheres: Hemispheres<'_>,
     bones: usize,
 ) -> __m256 {
     let row = js[0] as usize * bones;
@@ -98,15 +123,21 @@ unsafe fn blend_dual<const K: usize>(
     let mut acc = [_mm256_setzero_ps(); 2];
     for k in 0..K {
         let j = js[k] as usize;
-        // SAFETY: `j < bones` and `js[0] < bones` (the contract), so both indices are in
-        // bounds; `packed[j]` is eight contiguous floats.
-        let (sign, q) = unsafe {
-            (
-                *signs.get_unchecked(row + j),
-                _mm256_loadu_ps(packed.get_unchecked(j).as_ptr()),
-            )
+        // SAFETY: `j < bones` and `js[0] < bones` (the contract), so `row + j` is inside
+        // a `bones * bones` table and `j` inside `packed`; an entry is eight floats.
+        let (w, q) = unsafe {
+            match hemispheres {
+                Hemispheres::Oriented { oriented } => (
+                    _mm256_set1_ps(ws[k]),
+                    _mm256_loadu_ps(oriented.get_unchecked(row + j).as_ptr()),
+                ),
+                Hemispheres::Signs { packed, signs } => (
+                    _mm256_set1_ps(ws[k] * *signs.get_unchecked(row + j)),
+                    _mm256_loadu_ps(packed.get_unchecked(j).as_ptr()),
+                ),
+            }
         };
-        acc[k % 2] = _mm256_fmadd_ps(_mm256_set1_ps(ws[k] * sign), q, acc[k % 2]);
+        acc[k % 2] = _mm256_fmadd_ps(w, q, acc[k % 2]);
     }
     _mm256_add_ps(acc[0], acc[1])
 }
@@ -197,8 +228,8 @@ fn transpose8(r: [__m256; 8]) -> [__m256; 8] {
     ]
 }
 
-/// DQS positions (rigid palette) of one block, `K` slots per vertex. `packed` holds each
-/// bone's `(r, d)` as eight floats, `signs[i * bones + j] = sign(r_i . r_j)`.
+/// DQS positions (rigid palette) of one block, `K` slots per vertex, with the
+/// hemisphere-aligned dual quaternions of a `bones`-bone palette from `hemispheres`.
 ///
 /// Eight vertices at a time: each blends its dual quaternion in one register (one
 /// fused multiply-add per influence), the eight blends are transposed so that each
@@ -208,21 +239,20 @@ fn transpose8(r: [__m256; 8]) -> [__m256; 8] {
 /// `p' = p + 2 / |r|^2 (r_v x (r_v x p + r_w p) + r_w d_v - d_w r_v + r_v x d_v)`.
 ///
 /// # Safety
-/// The CPU must support AVX2 and FMA. Indices are bounds-checked.
+/// The CPU must support AVX2 and FMA. Indices and table sizes are checked (a panic, not
+/// an out-of-bounds read).
 #[target_feature(enable = "avx2,fma")]
 pub(crate) unsafe fn dqs_positions<const K: usize>(
     rest: &[Vec3],
     joints: &[u32],
     weights: &[f32],
-    packed: &[[f32; 8]],
-    signs: &[f32],
+    bones: usize,
+    hemispheres: Hemispheres<'_>,
     out: &mut [Vec3],
 ) {
-    let bones = packed.len();
-    assert_eq!(
-        signs.len(),
-        bones * bones,
-        "one hemisphere sign per pair of bones"
+    assert!(
+        hemispheres.fits(bones),
+        "hemisphere tables of another palette"
     );
     let n = out.len().min(rest.len());
     let blocks = n / 8;
@@ -238,7 +268,7 @@ pub(crate) unsafe fn dqs_positions<const K: usize>(
             let ws: &[f32; K] = ws8[i * K..(i + 1) * K].try_into().expect("K slots");
             // SAFETY: every index of the block is below `bones` (asserted above), and the
             // table sizes are asserted at the top.
-            *row = unsafe { blend_dual::<K>(js, ws, packed, signs, bones) };
+            *row = unsafe { blend_dual::<K>(js, ws, hemispheres, bones) };
         }
         let [rx, ry, rz, rw, dx, dy, dz, dw] = transpose8(rows);
         let [px, py, pz] = load_points(&rest[first..first + 8]);
@@ -279,7 +309,7 @@ pub(crate) unsafe fn dqs_positions<const K: usize>(
         let ws: &[f32; K] = weights[v * K..(v + 1) * K].try_into().expect("K slots");
         assert!(all_below(js, bones), "joint index out of range");
         // SAFETY: the indices are below `bones` (asserted), the table sizes at the top.
-        let acc = unsafe { blend_dual::<K>(js, ws, packed, signs, bones) };
+        let acc = unsafe { blend_dual::<K>(js, ws, hemispheres, bones) };
         let real = _mm256_castps256_ps128(acc);
         let dual = _mm256_extractf128_ps::<1>(acc);
         let scale = 2.0 / _mm_cvtss_f32(_mm_dp_ps::<0xF1>(real, real));

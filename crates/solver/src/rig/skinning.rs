@@ -279,13 +279,23 @@ pub struct DualQuatPalette {
     scaled: bool,
     /// `(r, d)` of each bone as eight floats (the SIMD kernels' layout).
     packed: Vec<[f32; 8]>,
-    /// `signs[i * n + j] = sign(r_i . r_j)`: the hemisphere of bone `j` seen from pivot
-    /// bone `i`, kept for palettes of at most [`SIGN_TABLE_BONES`] bones (empty above).
+    /// `oriented[i * n + j] = sign(r_i . r_j) (r_j, d_j)`: bone `j`'s dual quaternion in
+    /// the hemisphere of pivot bone `i`, for palettes of at most
+    /// [`ORIENTED_TABLE_BONES`] bones (empty above), so that the SIMD blend loads it
+    /// without a sign lookup.
+    oriented: Vec<[f32; 8]>,
+    /// `signs[i * n + j] = sign(r_i . r_j)`, the same hemispheres as signs only, for
+    /// palettes of more than [`ORIENTED_TABLE_BONES`] and at most [`SIGN_TABLE_BONES`]
+    /// bones (empty otherwise).
     signs: Vec<f32>,
 }
 
 /// Largest palette with a table of hemisphere signs (its size grows as bones^2).
 pub const SIGN_TABLE_BONES: usize = 512;
+
+/// Largest palette with a table of oriented dual quaternions (32 bytes per pair of
+/// bones: 512 KiB at 128 bones, rewritten every frame).
+pub const ORIENTED_TABLE_BONES: usize = 128;
 
 impl DualQuatPalette {
     /// A palette of `joints` identity transforms.
@@ -298,7 +308,12 @@ impl DualQuatPalette {
             scale: vec![Mat3A::IDENTITY; joints],
             scaled: false,
             packed: vec![packed; joints],
-            signs: if joints <= SIGN_TABLE_BONES {
+            oriented: if joints <= ORIENTED_TABLE_BONES {
+                vec![packed; joints * joints]
+            } else {
+                Vec::new()
+            },
+            signs: if joints > ORIENTED_TABLE_BONES && joints <= SIGN_TABLE_BONES {
                 vec![1.0; joints * joints]
             } else {
                 Vec::new()
@@ -348,6 +363,14 @@ impl DualQuatPalette {
         let (r, d) = (*r, *d);
         self.packed[b][..4].copy_from_slice(&r.to_array());
         self.packed[b][4..].copy_from_slice(&d.to_array());
+        if !self.oriented.is_empty() {
+            let mine = self.packed[b];
+            for (j, other) in self.real.iter().enumerate() {
+                let sign = if other.dot(r) < 0.0 { -1.0 } else { 1.0 };
+                self.oriented[b * len + j] = self.packed[j].map(|v| sign * v);
+                self.oriented[j * len + b] = mine.map(|v| sign * v);
+            }
+        }
         if !self.signs.is_empty() {
             for (j, other) in self.real.iter().enumerate() {
                 let sign = if other.dot(r) < 0.0 { -1.0 } else { 1.0 };
@@ -458,20 +481,31 @@ pub fn dual_quaternion_skin(
     #[cfg(target_arch = "x86_64")]
     if super::simd::available()
         && !scaled
-        && !palette.signs.is_empty()
+        && (!palette.oriented.is_empty() || !palette.signs.is_empty())
         && (width == 4 || width == 8)
     {
+        use super::simd::{Hemispheres, dqs_positions};
+        let hemispheres = if palette.oriented.is_empty() {
+            Hemispheres::Signs {
+                packed: &palette.packed,
+                signs: &palette.signs,
+            }
+        } else {
+            Hemispheres::Oriented {
+                oriented: &palette.oriented,
+            }
+        };
         for_blocks(out, None, |first, out, _| {
             let range = first * width..(first + out.len()) * width;
             let rest = &rest[first..first + out.len()];
             let (js, ws) = (&joints[range.clone()], &weights[range]);
-            let (packed, signs) = (&palette.packed, &palette.signs);
+            let bones = palette.len();
             // SAFETY: AVX2 and FMA were detected just above.
             unsafe {
                 if width == 4 {
-                    super::simd::dqs_positions::<4>(rest, js, ws, packed, signs, out)
+                    dqs_positions::<4>(rest, js, ws, bones, hemispheres, out)
                 } else {
-                    super::simd::dqs_positions::<8>(rest, js, ws, packed, signs, out)
+                    dqs_positions::<8>(rest, js, ws, bones, hemispheres, out)
                 }
             }
         });
@@ -696,6 +730,46 @@ mod tests {
         let mirror = Mat4::from_scale(Vec3::new(-1.0, 1.0, 1.0));
         assert!(dq.set_from_matrices(&[mirror]).is_err());
         assert!(dq.set_from_matrices(&[Mat4::NAN]).is_err());
+    }
+
+    /// Two bones whose quaternions lie in opposite hemispheres (+0.2 rad about z, and
+    /// -0.2 rad written as a 2 pi - 0.2 rad rotation, `w < 0`): a vertex weighted half
+    /// and half must not move. Without the hemisphere alignment the blend would turn it
+    /// by 180 degrees. Checked on every path: the oriented table (4 bones), the sign
+    /// table (130 bones), and the portable loops.
+    #[test]
+    fn opposite_hemispheres_are_aligned_on_every_path() {
+        for (bones, (a, b)) in [(4usize, (1usize, 2usize)), (130, (100, 129))] {
+            let n = 21;
+            let rest: Vec<Vec3> = (0..n)
+                .map(|v| Vec3::new(1.0 + 0.1 * v as f32, 0.5, -0.2))
+                .collect();
+            let mut dense = vec![0.0; n * bones];
+            for v in 0..n {
+                dense[v * bones + a] = 0.5;
+                dense[v * bones + b] = 0.5;
+            }
+            let weights = SkinWeights::from_dense(n, bones, &dense).unwrap();
+            let influences = Influences::from_sparse(&weights, 4).unwrap();
+            let mut dq = DualQuatPalette::new(bones);
+            let tau = std::f32::consts::TAU;
+            let minus = Quat::from_axis_angle(Vec3::Z, tau - 0.2);
+            assert!(minus.w < 0.0);
+            dq.set_rigid(a, Quat::from_axis_angle(Vec3::Z, 0.2), Vec3::ZERO)
+                .unwrap();
+            dq.set_rigid(b, minus, Vec3::ZERO).unwrap();
+            assert_eq!(dq.oriented.is_empty(), bones > ORIENTED_TABLE_BONES);
+            assert_eq!(dq.signs.is_empty(), bones <= ORIENTED_TABLE_BONES);
+            let mut dispatched = vec![Vec3::NAN; n];
+            dual_quaternion_skin(&rest, &influences, &dq, &mut dispatched).unwrap();
+            let mut portable = vec![Vec3::NAN; n];
+            let (j, w) = (influences.joints(), influences.weights());
+            dqs_positions::<4>(0, &rest, j, w, &dq, &mut portable);
+            for ((p, d), q) in rest.iter().zip(&dispatched).zip(&portable) {
+                assert!((*d - *p).length() < 1e-5, "{bones} bones: {d:?} for {p:?}");
+                assert!((*q - *p).length() < 1e-5, "{bones} bones: {q:?} for {p:?}");
+            }
+        }
     }
 
     /// The portable loops (used where AVX2/FMA are missing) equal the dispatching entry
