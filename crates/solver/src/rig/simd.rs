@@ -58,17 +58,21 @@ pub(crate) unsafe fn lbs_positions<const K: usize>(
     let joints = joints.chunks_exact(K);
     let weights = weights.chunks_exact(K);
     for (((o, p), js), ws) in out.iter_mut().zip(rest).zip(joints).zip(weights) {
-        let mut acc_a = _mm256_setzero_ps();
-        let mut acc_b = _mm256_setzero_ps();
+        // Two chains of fused multiply-adds per half (even and odd slots): half the
+        // latency from the first influence to the blended matrix.
+        let mut acc_a = [_mm256_setzero_ps(); 2];
+        let mut acc_b = [_mm256_setzero_ps(); 2];
         for k in 0..K {
             let m: *const f32 = (&palette[js[k] as usize] as *const Affine3A).cast();
             let w = _mm256_set1_ps(ws[k]);
             // SAFETY: an Affine3A is 16 contiguous f32 (four 16-byte columns), `m`
             // points at a live palette entry.
             let (a, b) = unsafe { (_mm256_loadu_ps(m), _mm256_loadu_ps(m.add(8))) };
-            acc_a = _mm256_fmadd_ps(w, a, acc_a);
-            acc_b = _mm256_fmadd_ps(w, b, acc_b);
+            acc_a[k % 2] = _mm256_fmadd_ps(w, a, acc_a[k % 2]);
+            acc_b[k % 2] = _mm256_fmadd_ps(w, b, acc_b[k % 2]);
         }
+        let acc_a = _mm256_add_ps(acc_a[0], acc_a[1]);
+        let acc_b = _mm256_add_ps(acc_b[0], acc_b[1]);
         let xy = _mm256_set_m128(_mm_set1_ps(p.y), _mm_set1_ps(p.x));
         let z1 = _mm256_set_m128(_mm_set1_ps(1.0), _mm_set1_ps(p.z));
         let r = _mm256_fmadd_ps(acc_a, xy, _mm256_mul_ps(acc_b, z1));
