@@ -668,6 +668,35 @@ struct LowerEnd {
 }
 
 impl LowerEnd {
+    /// The running sum for the first spring of `springs` (none for no springs).
+    fn first(springs: &[SpringF32]) -> Option<Self> {
+        springs.first().map(|head| LowerEnd {
+            index: head.i as usize,
+            force: Vec3A::ZERO,
+        })
+    }
+
+    /// Computes spring `s`'s force from the positions and velocities and adds it.
+    #[inline(always)]
+    fn add_spring(
+        &mut self,
+        s: &SpringF32,
+        pos: &[Vec3A],
+        vel: &[Vec3A],
+        lo: usize,
+        force: &mut [Vec3A],
+    ) {
+        let (i, j) = (s.i as usize, s.j as usize);
+        let x = pos[i] - pos[j];
+        let f = spring_scale(x, vel[i] - vel[j], s.rest, s.k, s.c) * x;
+        self.add(s, f, lo, force);
+    }
+
+    /// Writes the sum of the last lower end.
+    fn finish(self, lo: usize, force: &mut [Vec3A]) {
+        force[self.index - lo] += self.force;
+    }
+
     /// Adds `f` (the force of spring `s` on its lower end) and `-f` on its upper end.
     #[inline(always)]
     fn add(&mut self, s: &SpringF32, f: Vec3A, lo: usize, force: &mut [Vec3A]) {
@@ -690,20 +719,13 @@ fn spring_forces_one_at_a_time(
     lo: usize,
     force: &mut [Vec3A],
 ) {
-    let Some(head) = springs.first() else {
+    let Some(mut end) = LowerEnd::first(springs) else {
         return;
     };
-    let mut end = LowerEnd {
-        index: head.i as usize,
-        force: Vec3A::ZERO,
-    };
     for s in springs {
-        let (i, j) = (s.i as usize, s.j as usize);
-        let x = pos[i] - pos[j];
-        let f = spring_scale(x, vel[i] - vel[j], s.rest, s.k, s.c) * x;
-        end.add(s, f, lo, force);
+        end.add_spring(s, pos, vel, lo, force);
     }
-    force[end.index - lo] += end.force;
+    end.finish(lo, force);
 }
 
 /// [`spring_forces`] eight springs at a time: the eight end differences `x_i - x_j`
@@ -728,12 +750,8 @@ unsafe fn spring_forces_avx2(
     use rows::transpose_in;
     use std::arch::x86_64::*;
 
-    let Some(head) = springs.first() else {
+    let Some(mut end) = LowerEnd::first(springs) else {
         return;
-    };
-    let mut end = LowerEnd {
-        index: head.i as usize,
-        force: Vec3A::ZERO,
     };
     let mut chunks = springs.chunks_exact(LANES);
     for chunk in &mut chunks {
@@ -774,12 +792,9 @@ unsafe fn spring_forces_avx2(
         }
     }
     for s in chunks.remainder() {
-        let (i, j) = (s.i as usize, s.j as usize);
-        let x = pos[i] - pos[j];
-        let f = spring_scale(x, vel[i] - vel[j], s.rest, s.k, s.c) * x;
-        end.add(s, f, lo, force);
+        end.add_spring(s, pos, vel, lo, force);
     }
-    force[end.index - lo] += end.force;
+    end.finish(lo, force);
 }
 
 /// The factor `-(k (l - L) + c (v . x) / l) / l` with `F_i = factor x`; 0 for `l = 0`.
