@@ -35,6 +35,8 @@ pub(crate) struct SpinBarrier {
     threads: usize,
     arrived: AtomicUsize,
     generation: AtomicUsize,
+    /// Set when a participant panicked: the others would wait for it forever.
+    poisoned: AtomicBool,
 }
 
 /// Spins before the barrier starts yielding the core (about 10-50 microseconds).
@@ -47,12 +49,16 @@ impl SpinBarrier {
             threads: threads.max(1),
             arrived: AtomicUsize::new(0),
             generation: AtomicUsize::new(0),
+            poisoned: AtomicBool::new(false),
         }
     }
 
     /// Blocks until all participants have called `wait` for this generation. Writes made
     /// before `wait` by any participant are visible to every participant after it
     /// (release on arrival, acquire on departure).
+    ///
+    /// Panics if another participant panicked ([`SpinBarrier::poison`]), so that a
+    /// lock-step job fails as a whole instead of waiting forever.
     pub(crate) fn wait(&self) {
         let generation = self.generation.load(Ordering::Acquire);
         if self.arrived.fetch_add(1, Ordering::AcqRel) + 1 == self.threads {
@@ -62,6 +68,9 @@ impl SpinBarrier {
         }
         let mut spins = 0u32;
         while self.generation.load(Ordering::Acquire) == generation {
+            if self.poisoned.load(Ordering::Relaxed) {
+                panic!("another thread of the lock-step job panicked");
+            }
             if spins < SPINS_BEFORE_YIELD {
                 spins += 1;
                 std::hint::spin_loop();
@@ -70,17 +79,29 @@ impl SpinBarrier {
             }
         }
     }
+
+    /// Marks the barrier as broken: every waiting and later `wait` panics.
+    fn poison(&self) {
+        self.poisoned.store(true, Ordering::Relaxed);
+    }
 }
 
 /// Runs `job(thread, threads, barrier)` once on every thread of the current rayon pool
-/// and returns when all have finished. `thread` is in `0..threads`; the job separates
+/// and returns when all have finished. A panic in any thread's job reaches the caller
+/// (the barrier is poisoned so the other threads stop waiting). `thread` is in `0..threads`; the job separates
 /// its phases with `barrier.wait()`, which every thread must call equally often.
 pub(crate) fn lockstep(job: impl Fn(usize, usize, &SpinBarrier) + Sync) {
     let threads = rayon::current_num_threads();
     let barrier = SpinBarrier::new(threads);
     rayon::broadcast(|ctx| {
         debug_assert_eq!(ctx.num_threads(), threads);
-        job(ctx.index(), threads, &barrier)
+        let run = catch_unwind(AssertUnwindSafe(|| job(ctx.index(), threads, &barrier)));
+        if let Err(payload) = run {
+            // The others would wait at the next barrier forever: make them panic too,
+            // and let `broadcast` carry a panic to the caller.
+            barrier.poison();
+            resume_unwind(payload);
+        }
     });
 }
 
@@ -224,6 +245,8 @@ impl Pair {
     }
 }
 
+/// Call only from the thread that runs [`with_pair`]'s closure: the pair has one job
+/// slot, and the helper's half must not post into it.
 impl Join for Pair {
     fn join<A, B, RA, RB>(&self, a: A, b: B) -> (RA, RB)
     where
@@ -421,6 +444,23 @@ mod tests {
         let result = std::panic::catch_unwind(|| {
             with_pair(|pair| {
                 pair.join(|| 1, || -> u32 { panic!("second half") });
+            })
+        });
+        assert!(result.is_err());
+    }
+
+    #[test]
+    fn a_panic_in_one_lockstep_thread_reaches_the_caller() {
+        if rayon::current_num_threads() < 2 {
+            eprintln!("skipped: one rayon thread");
+            return;
+        }
+        let result = std::panic::catch_unwind(|| {
+            lockstep(|thread, _, barrier| {
+                for _ in 0..10 {
+                    assert!(thread != 1, "thread 1 fails");
+                    barrier.wait();
+                }
             })
         });
         assert!(result.is_err());
