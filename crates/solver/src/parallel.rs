@@ -13,7 +13,8 @@
 //! on distinct threads, so a barrier sized to the pool is always reached (a task-based
 //! scope could queue two tasks on one thread and spin forever). A barrier that has
 //! spun for a while yields the core, so an oversubscribed machine slows down instead of
-//! stalling.
+//! stalling. The price: `rayon::broadcast` allocates its per-thread job list (one small
+//! allocation a call), where a fork-join allocates nothing.
 //!
 //! [`with_pair`] is the fork-join form of the same idea for code that is mostly serial
 //! with a few two-way splits per step (the projective-dynamics iteration: a parallel

@@ -496,7 +496,8 @@ impl ExplicitClothF32 {
     }
 
     /// Advances by `settings.dt` in `settings.substeps` symplectic Euler substeps.
-    /// Allocation-free.
+    /// Allocates nothing itself; on more than one thread the step is one
+    /// `rayon::broadcast`, which allocates its small per-thread job list.
     ///
     /// Errors: [`Error::Unstable`] when the state is no longer finite (it is left as the
     /// failing step made it).
@@ -1023,7 +1024,9 @@ impl XpbdF32 {
     }
 
     /// Advances by `settings.dt` in `settings.substeps` substeps of
-    /// `settings.iterations` sweeps each. Allocation-free.
+    /// `settings.iterations` sweeps each. Allocates nothing itself; on more than one
+    /// thread each substep's sweeps are one `rayon::broadcast`, which allocates its
+    /// small per-thread job list.
     ///
     /// Errors: [`Error::Unstable`] when the state is no longer finite.
     pub fn step(&mut self) -> Result<()> {
