@@ -170,48 +170,29 @@ unsafe fn spring_terms_avx2(springs: &[PackedSpring], x: &[DVec3], out: &mut [DV
     spring_terms_one_at_a_time(four.remainder(), x, outs.into_remainder());
 }
 
-/// [`spring_terms`] over all springs, the two halves on the two threads of `pair`.
-fn spring_terms_split(pair: &impl Join, springs: &[PackedSpring], x: &[DVec3], out: &mut [DVec3]) {
-    if out.len() >= ITEMS_PER_SPLIT {
-        let half = out.len() / 2;
-        let (first, second) = out.split_at_mut(half);
-        let (springs_first, springs_second) = springs.split_at(half);
-        pair.join(
-            || spring_terms(springs_first, x, first),
-            || spring_terms(springs_second, x, second),
-        );
-    } else {
-        spring_terms(springs, x, out);
-    }
-}
-
 /// Items below which a pass of the iteration runs on one thread.
 const ITEMS_PER_SPLIT: usize = 4096;
 
-/// `out[k] = value(k)`, the two halves on the two threads of `pair` for long arrays.
-fn fill_split(pair: &impl Join, out: &mut [DVec3], value: impl Fn(usize) -> DVec3 + Sync) {
+/// `kernel(first, part)` on the two halves of `out` (`first` the index of `part[0]`), on
+/// the two threads of `pair` for long arrays, else on the whole of it.
+fn split_halves<T: Send>(pair: &impl Join, out: &mut [T], kernel: impl Fn(usize, &mut [T]) + Sync) {
     if out.len() >= ITEMS_PER_SPLIT {
         let half = out.len() / 2;
         let (first, second) = out.split_at_mut(half);
-        let value = &value;
-        pair.join(
-            || {
-                first
-                    .iter_mut()
-                    .enumerate()
-                    .for_each(|(k, o)| *o = value(k))
-            },
-            || {
-                for (k, o) in second.iter_mut().enumerate() {
-                    *o = value(half + k);
-                }
-            },
-        );
+        let kernel = &kernel;
+        pair.join(|| kernel(0, first), || kernel(half, second));
     } else {
-        for (k, o) in out.iter_mut().enumerate() {
-            *o = value(k);
-        }
+        kernel(0, out);
     }
+}
+
+/// `out[k] = value(k)`, split as [`split_halves`].
+fn fill_split(pair: &impl Join, out: &mut [DVec3], value: impl Fn(usize) -> DVec3 + Sync) {
+    split_halves(pair, out, |first, part| {
+        for (k, o) in part.iter_mut().enumerate() {
+            *o = value(first + k);
+        }
+    });
 }
 
 impl Projective {
@@ -339,7 +320,9 @@ impl Projective {
                 // the local step's k_s d_s = k_s L_s e_s / |e_s| and the matrix product
                 // share one pass over the springs, then each particle gathers its springs.
                 let x = &self.x;
-                spring_terms_split(pair, packed, x, &mut self.terms);
+                split_halves(pair, &mut self.terms, |first, part| {
+                    spring_terms(&packed[first..first + part.len()], x, part)
+                });
                 let terms = &self.terms;
                 let inertia = &self.inertia;
                 let mass_over_h2 = &self.mass_over_h2;
