@@ -264,9 +264,12 @@ impl FixedSolver {
         known_values: &[DVec3],
         out: &mut [DVec3],
     ) -> Result<()> {
-        self.assemble_vec3_rhs(b, known_values, out.len())?;
+        let mut rhs = std::mem::take(&mut self.rhs);
+        let assembled = self.assemble_rhs(b, known_values, out.len(), &mut rhs, |v| v);
+        self.rhs = rhs;
+        assembled?;
         self.cholesky.solve_vec3(&self.rhs, &mut self.solution)?;
-        self.scatter_vec3_solution(known_values, out);
+        self.scatter_solution(&self.solution, |v| v, known_values, out);
         Ok(())
     }
 
@@ -294,78 +297,67 @@ impl FixedSolver {
         out: &mut [DVec3],
         join: &impl Join,
     ) -> Result<()> {
-        // One pass builds the f32 right-hand side `b_u - A_uk x_k` (and checks it is
-        // finite), one pass widens the result into `out`: the projective-dynamics
-        // iteration calls this ten times a frame on a few thousand rows, where separate
-        // passes for checking, assembling, rounding and scattering were a tenth of the
-        // frame.
-        self.check_lengths(known_values.len(), out.len(), b.map(<[DVec3]>::len))?;
-        check_finite("known values", known_values.iter().map(|v| v.is_finite()))?;
-        let (offsets, columns, values) = self.coupling.csr_data();
-        self.rhs_f32.resize(self.free.len(), Vec3A::ZERO);
-        let mut finite = true;
-        for (slot, r) in self.rhs_f32.iter_mut().enumerate() {
-            let mut acc = match b {
-                Some(b) => b[self.free[slot]],
-                None => DVec3::ZERO,
-            };
-            finite &= acc.is_finite();
-            for e in offsets[slot]..offsets[slot + 1] {
-                acc -= values[e] * known_values[columns[e]];
-            }
-            *r = acc.as_vec3a();
-        }
-        if let Some(b) = b {
-            let known_rows_finite = self.known.iter().all(|&k| b[k].is_finite());
-            if !(finite && known_rows_finite) {
-                check_finite("right-hand side", b.iter().map(|v| v.is_finite()))?;
-            }
-        }
+        // One pass builds, rounds and checks the right-hand side and one widens and
+        // scatters the result: the projective-dynamics iteration calls this ten times a
+        // frame on a few thousand rows, where separate passes for checking, assembling,
+        // rounding and scattering were a tenth of the frame.
+        let mut rhs = std::mem::take(&mut self.rhs_f32);
+        let assembled = self.assemble_rhs(b, known_values, out.len(), &mut rhs, |v| v.as_vec3a());
+        self.rhs_f32 = rhs;
+        assembled?;
         self.solution_f32.resize(self.rhs_f32.len(), Vec3A::ZERO);
         self.cholesky
             .solve_vec3_f32_joined(&self.rhs_f32, &mut self.solution_f32, join)?;
-        for (&i, v) in self.free.iter().zip(&self.solution_f32) {
-            out[i] = v.as_dvec3();
-        }
-        for (&k, &v) in self.known.iter().zip(known_values) {
-            out[k] = v;
-        }
+        self.scatter_solution(&self.solution_f32, |v| v.as_dvec3(), known_values, out);
         Ok(())
     }
 
-    /// Writes `self.solution` (free rows) and `known_values` (known rows) into `out`.
-    fn scatter_vec3_solution(&self, known_values: &[DVec3], out: &mut [DVec3]) {
-        for (slot, &i) in self.free.iter().enumerate() {
-            out[i] = self.solution[slot];
+    /// Writes `widen(solution[slot])` into the free rows and `known_values` into the
+    /// known rows of `out`.
+    fn scatter_solution<T: Copy, R: Copy>(
+        &self,
+        solution: &[R],
+        widen: impl Fn(R) -> T,
+        known_values: &[T],
+        out: &mut [T],
+    ) {
+        for (&i, &v) in self.free.iter().zip(solution) {
+            out[i] = widen(v);
         }
         for (&k, &v) in self.known.iter().zip(known_values) {
             out[k] = v;
         }
     }
 
-    /// Checks the inputs of the three-column solves (lengths, finite values) and sets
-    /// `rhs = b_u - A_uk x_k` over the free unknowns.
-    fn assemble_vec3_rhs(
-        &mut self,
-        b: Option<&[DVec3]>,
-        known_values: &[DVec3],
+    /// Checks the inputs of a solve (lengths, finite values) and writes
+    /// `rhs[slot] = row(b_u - A_uk x_k)` over the free unknowns (`rhs` is cleared and
+    /// refilled, so it allocates only the first time). The finiteness of `b` is checked
+    /// during the assembly; a full pass over `b` runs only to name the first bad entry.
+    fn assemble_rhs<T: Row, R>(
+        &self,
+        b: Option<&[T]>,
+        known_values: &[T],
         out_len: usize,
+        rhs: &mut Vec<R>,
+        row: impl Fn(T) -> R,
     ) -> Result<()> {
-        self.check_lengths(known_values.len(), out_len, b.map(<[DVec3]>::len))?;
+        self.check_lengths(known_values.len(), out_len, b.map(<[T]>::len))?;
         check_finite("known values", known_values.iter().map(|v| v.is_finite()))?;
-        if let Some(b) = b {
-            check_finite("right-hand side", b.iter().map(|v| v.is_finite()))?;
-        }
         let (offsets, columns, values) = self.coupling.csr_data();
-        for (slot, r) in self.rhs.iter_mut().enumerate() {
-            let mut acc = match b {
-                Some(b) => b[self.free[slot]],
-                None => DVec3::ZERO,
-            };
+        rhs.clear();
+        let mut finite = true;
+        for (slot, &i) in self.free.iter().enumerate() {
+            let mut acc = b.map_or(T::ZERO, |b| b[i]);
+            finite &= acc.is_finite();
             for e in offsets[slot]..offsets[slot + 1] {
-                acc -= values[e] * known_values[columns[e]];
+                acc -= known_values[columns[e]].scaled(values[e]);
             }
-            *r = acc;
+            rhs.push(row(acc));
+        }
+        if let Some(b) = b
+            && !(finite && self.known.iter().all(|&k| b[k].is_finite()))
+        {
+            check_finite("right-hand side", b.iter().map(|v| v.is_finite()))?;
         }
         Ok(())
     }
@@ -377,32 +369,43 @@ impl FixedSolver {
         known_values: &[f64],
         out: &mut [f64],
     ) -> Result<()> {
-        self.check_lengths(known_values.len(), out.len(), b.map(<[f64]>::len))?;
-        check_finite("known values", known_values.iter().map(|v| v.is_finite()))?;
-        if let Some(b) = b {
-            check_finite("right-hand side", b.iter().map(|v| v.is_finite()))?;
-        }
-        let (offsets, columns, values) = self.coupling.csr_data();
         let mut column = std::mem::take(&mut self.scalar);
-        column.clear();
-        for slot in 0..self.free.len() {
-            let mut acc = b.map_or(0.0, |b| b[self.free[slot]]);
-            for e in offsets[slot]..offsets[slot + 1] {
-                acc -= values[e] * known_values[columns[e]];
-            }
-            column.push(acc);
-        }
-        let result = self.cholesky.solve_vector_in_place(&mut column);
+        let result = self
+            .assemble_rhs(b, known_values, out.len(), &mut column, |v| v)
+            .and_then(|()| self.cholesky.solve_vector_in_place(&mut column));
         if result.is_ok() {
-            for (slot, &i) in self.free.iter().enumerate() {
-                out[i] = column[slot];
-            }
-            for (&k, &v) in self.known.iter().zip(known_values) {
-                out[k] = v;
-            }
+            self.scatter_solution(&column, |v| v, known_values, out);
         }
         self.scalar = column;
         result
+    }
+}
+
+/// One row of a right-hand side: one column (`f64`) or three (`DVec3`).
+trait Row: Copy + std::ops::SubAssign {
+    const ZERO: Self;
+    /// `s * self`.
+    fn scaled(self, s: f64) -> Self;
+    fn is_finite(self) -> bool;
+}
+
+impl Row for f64 {
+    const ZERO: Self = 0.0;
+    fn scaled(self, s: f64) -> Self {
+        s * self
+    }
+    fn is_finite(self) -> bool {
+        f64::is_finite(self)
+    }
+}
+
+impl Row for DVec3 {
+    const ZERO: Self = DVec3::ZERO;
+    fn scaled(self, s: f64) -> Self {
+        s * self
+    }
+    fn is_finite(self) -> bool {
+        DVec3::is_finite(self)
     }
 }
 
@@ -588,6 +591,45 @@ mod tests {
             solver.solve_vec3(None, &[DVec3::ZERO, DVec3::ZERO], &mut out),
             Err(Error::DimensionMismatch { .. })
         ));
+    }
+
+    /// A non-finite entry of `b`, in a free row or in a known row (which the solve
+    /// otherwise ignores), is an error naming its index on every solve path, and `out`
+    /// is left as it was.
+    #[test]
+    fn non_finite_right_hand_sides_are_named() {
+        let sphere = generate::icosphere(1.0, 1).unwrap();
+        let a = negated(&operators::cotangent_laplacian(&sphere).unwrap());
+        let n = sphere.vertex_count();
+        let mut solver = FixedSolver::new(&a, &[0]).unwrap();
+        for bad in [0, 5] {
+            let mut b = vec![DVec3::ONE; n];
+            b[bad].y = f64::NAN;
+            let mut scalar_b = vec![1.0; n];
+            scalar_b[bad] = f64::INFINITY;
+            let named = |r: Result<()>| matches!(r, Err(Error::NonFinite { what: "right-hand side", index }) if index == bad);
+            let mut out = vec![DVec3::ZERO; n];
+            assert!(named(solver.solve_vec3(Some(&b), &[DVec3::ZERO], &mut out)));
+            assert!(named(solver.solve_vec3_f32_sweeps(
+                Some(&b),
+                &[DVec3::ZERO],
+                &mut out
+            )));
+            assert!(out.iter().all(|v| *v == DVec3::ZERO));
+            let mut scalar_out = vec![0.0; n];
+            assert!(named(solver.solve_scalar(
+                Some(&scalar_b),
+                &[0.0],
+                &mut scalar_out
+            )));
+            assert!(scalar_out.iter().all(|v| *v == 0.0));
+        }
+        // The solver still works after the errors.
+        let mut out = vec![DVec3::ZERO; n];
+        solver
+            .solve_vec3(Some(&vec![DVec3::ZERO; n]), &[DVec3::ONE], &mut out)
+            .unwrap();
+        assert!(out.iter().all(|v| (*v - DVec3::ONE).length() < 1e-9));
     }
 
     /// Two spheres in one matrix: a known index on only one of them is an error that
