@@ -349,6 +349,33 @@ impl<T> SharedSlice<T> {
         self.len
     }
 
+    /// Element `i`.
+    ///
+    /// # Safety
+    /// No other thread may write element `i` during the read, and the shared slice must
+    /// still be borrowed by its creator.
+    #[inline(always)]
+    pub(crate) unsafe fn read(&self, i: usize) -> T
+    where
+        T: Copy,
+    {
+        assert!(i < self.len, "shared slice index out of bounds");
+        // SAFETY: in bounds (asserted); no concurrent write by the caller's contract.
+        unsafe { *self.ptr.add(i) }
+    }
+
+    /// Writes element `i`.
+    ///
+    /// # Safety
+    /// No other thread may access element `i` during the write, and the shared slice
+    /// must still be borrowed by its creator.
+    #[inline(always)]
+    pub(crate) unsafe fn write(&self, i: usize, value: T) {
+        assert!(i < self.len, "shared slice index out of bounds");
+        // SAFETY: in bounds (asserted); exclusive by the caller's contract.
+        unsafe { *self.ptr.add(i) = value }
+    }
+
     /// The whole slice, shared.
     ///
     /// # Safety

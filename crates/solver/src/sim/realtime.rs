@@ -1098,10 +1098,7 @@ impl XpbdF32 {
             }
             return;
         }
-        let pos = SharedPositions {
-            ptr: self.state.pos.as_mut_ptr(),
-            len: self.state.pos.len(),
-        };
+        let pos = ColourPositions(SharedSlice::new(&mut self.state.pos));
         let lambda = SharedSlice::new(&mut self.lambda);
         lockstep(|thread, threads, barrier| {
             let mut pos = pos;
@@ -1150,34 +1147,25 @@ impl Positions for &mut [Vec3A] {
     }
 }
 
-/// The positions shared by the parallel tasks of one colour.
+/// The positions as the threads of one colour's projections share them: the colour's
+/// constraints touch pairwise distinct particles (checked in `XpbdF32::new`), so no two
+/// threads read or write the same element, and the next colour starts only after every
+/// thread has passed the barrier. Handed out only inside [`XpbdF32::sweeps`], while
+/// the positions are borrowed mutably.
 #[derive(Clone, Copy)]
-struct SharedPositions {
-    ptr: *mut Vec3A,
-    len: usize,
-}
+struct ColourPositions(SharedSlice<Vec3A>);
 
-// SAFETY: a `SharedPositions` is handed only to the tasks of one colour, whose
-// constraints touch pairwise distinct particles (checked in `XpbdF32::new`), so no two
-// tasks ever read or write the same element; the vector it points into outlives the
-// parallel loop (it is borrowed mutably for the whole sweep of the colour).
-unsafe impl Send for SharedPositions {}
-// SAFETY: as for `Send`.
-unsafe impl Sync for SharedPositions {}
-
-impl Positions for SharedPositions {
+impl Positions for ColourPositions {
     #[inline(always)]
     fn get(&self, i: usize) -> Vec3A {
-        assert!(i < self.len, "particle index out of range");
-        // SAFETY: `i < len` (asserted) keeps the read inside the vector; no other task
-        // writes element `i` while this colour runs (see the `Send` impl).
-        unsafe { *self.ptr.add(i) }
+        // SAFETY: element `i` belongs to one constraint of the running colour, whose
+        // thread alone touches it (see the type's documentation).
+        unsafe { self.0.read(i) }
     }
     #[inline(always)]
     fn set(&mut self, i: usize, value: Vec3A) {
-        assert!(i < self.len, "particle index out of range");
-        // SAFETY: as for `get`; element `i` belongs to this task's constraint alone.
-        unsafe { *self.ptr.add(i) = value }
+        // SAFETY: as for `get`.
+        unsafe { self.0.write(i, value) }
     }
 }
 
