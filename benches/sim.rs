@@ -17,7 +17,8 @@ use std::time::Duration;
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use sinew::solver::sim::realtime::{ExplicitClothF32, XpbdF32};
 use sinew::solver::sim::{
-    ClothParams, Integrator, MassSpringSystem, Simulator, StepSettings, cloth_grid, grid_corner,
+    ClothParams, Integrator, MassSpringSystem, Simulator, StepSettings, cloth_grid,
+    pin_grid_corners,
 };
 
 fn cloth(n: usize) -> MassSpringSystem {
@@ -29,11 +30,7 @@ fn cloth(n: usize) -> MassSpringSystem {
         mass: 0.01,
     };
     let mut c = cloth_grid(n, n, 1.0, 1.0, &params).expect("valid cloth");
-    for corner in ["top-left", "top-right"] {
-        c.particles
-            .pin(grid_corner(corner, n, n).expect("corner"))
-            .expect("pin");
-    }
+    pin_grid_corners(&mut c, n, n, &["top-left", "top-right"]).expect("pins");
     c
 }
 

@@ -9,7 +9,7 @@ use std::time::Instant;
 use sinew::geometry::glam::DVec3;
 use sinew::solver::sim::{
     ClothParams, Collider, Integrator, MassSpringSystem, Shape, Simulator, StepSettings,
-    cloth_grid, grid_corner,
+    cloth_grid, pin_grid_corners,
 };
 
 fn scene() -> Result<MassSpringSystem, Box<dyn std::error::Error>> {
@@ -26,11 +26,7 @@ fn scene() -> Result<MassSpringSystem, Box<dyn std::error::Error>> {
     for p in cloth.particles.pos.iter_mut() {
         *p = DVec3::new(p.x - 0.5, 0.5, p.y + 0.5);
     }
-    for corner in ["top-left", "top-right"] {
-        cloth
-            .particles
-            .pin(grid_corner(corner, n, n).unwrap_or(0))?;
-    }
+    pin_grid_corners(&mut cloth, n, n, &["top-left", "top-right"])?;
     cloth.environment.drag = 0.001;
     cloth.colliders.push(
         Collider::new(Shape::Sphere {

@@ -15,7 +15,8 @@ use sinew::geometry::glam::{DVec3, Vec3};
 use sinew::solver::gpu::GpuContext;
 use sinew::solver::gpu::springs::{ExplicitSprings, ExplicitSpringsGpu, XpbdCloth, XpbdClothGpu};
 use sinew::solver::sim::{
-    ClothParams, Integrator, MassSpringSystem, Simulator, StepSettings, cloth_grid, grid_corner,
+    ClothParams, Integrator, MassSpringSystem, Simulator, StepSettings, cloth_grid,
+    pin_grid_corners,
 };
 
 /// Particles per side.
@@ -36,11 +37,7 @@ fn scene() -> Result<MassSpringSystem, Box<dyn std::error::Error>> {
     for p in cloth.particles.pos.iter_mut() {
         *p = DVec3::new(p.x - 0.5, 0.5, p.y + 0.5);
     }
-    for corner in ["top-left", "top-right"] {
-        cloth
-            .particles
-            .pin(grid_corner(corner, N, N).unwrap_or(0))?;
-    }
+    pin_grid_corners(&mut cloth, N, N, &["top-left", "top-right"])?;
     cloth.environment.drag = 0.001;
     Ok(cloth)
 }

@@ -25,7 +25,7 @@ use sinew_solver::gpu::springs::{
 };
 use sinew_solver::sim::{
     ClothParams, Collider, HandleTarget, Integrator, MassSpringSystem, Shape, Simulator,
-    StepSettings, cloth_grid, grid_corner,
+    StepSettings, cloth_grid, grid_corner, pin_grid_corners,
 };
 
 /// f32 against f64, after the steps of each test (see the module documentation).
@@ -41,12 +41,7 @@ fn pinned_cloth(size: usize, params: &ClothParams) -> MassSpringSystem {
         *p = DVec3::new(p.x, 0.0, p.y);
     }
     cloth.particles.prev_pos = cloth.particles.pos.clone();
-    for corner in ["top-left", "top-right"] {
-        cloth
-            .particles
-            .pin(grid_corner(corner, size, size).unwrap())
-            .unwrap();
-    }
+    pin_grid_corners(&mut cloth, size, size, &["top-left", "top-right"]).unwrap();
     cloth.environment.drag = 0.01;
     cloth
 }

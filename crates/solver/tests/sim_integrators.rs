@@ -6,7 +6,7 @@ use glam::DVec3;
 use sinew_solver::Error;
 use sinew_solver::sim::{
     ClothParams, Environment, Integrator, MassSpringSystem, Particles, Simulator, SpringKind,
-    Springs, StepSettings, cloth_grid, grid_corner,
+    Springs, StepSettings, cloth_grid, pin_grid_corners,
 };
 
 const REST: f64 = 1.0;
@@ -224,12 +224,7 @@ fn stiff_cloth() -> MassSpringSystem {
         mass: 0.01,
     };
     let mut cloth = cloth_grid(16, 16, 1.0, 1.0, &params).unwrap();
-    for corner in ["top-left", "top-right"] {
-        cloth
-            .particles
-            .pin(grid_corner(corner, 16, 16).unwrap())
-            .unwrap();
-    }
+    pin_grid_corners(&mut cloth, 16, 16, &["top-left", "top-right"]).unwrap();
     cloth
 }
 

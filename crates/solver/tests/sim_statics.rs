@@ -5,7 +5,7 @@ use glam::DVec3;
 use nalgebra::{DMatrix, DVector};
 use sinew_solver::sim::{
     ClothParams, Environment, Integrator, MassSpringSystem, Simulator, StepSettings, cloth_grid,
-    grid_corner, rope,
+    pin_grid_corners, rope,
 };
 
 const G: f64 = 9.81;
@@ -187,12 +187,7 @@ fn cloth_pinned_at_two_corners_comes_to_rest() {
         *p = DVec3::new(p.x, 0.0, p.y);
     }
     cloth.environment.drag = 0.01;
-    for corner in ["top-left", "top-right"] {
-        cloth
-            .particles
-            .pin(grid_corner(corner, c, r).unwrap())
-            .unwrap();
-    }
+    pin_grid_corners(&mut cloth, c, r, &["top-left", "top-right"]).unwrap();
     let settings = StepSettings {
         dt: 1.0 / 30.0,
         iterations: 5,

@@ -141,6 +141,42 @@ pub fn grid_corner(name: &str, columns: usize, rows: usize) -> Option<usize> {
     }
 }
 
+/// Pins the named corners ([`grid_corner`]) of a `columns x rows` grid cloth.
+///
+/// Errors: [`Error::InvalidParameter`] naming `corners` for an unknown corner name or a
+/// grid whose size is not the system's.
+///
+/// ```
+/// use sinew_solver::sim::{ClothParams, cloth_grid, pin_grid_corners};
+/// let mut cloth = cloth_grid(8, 4, 1.0, 0.5, &ClothParams::default()).unwrap();
+/// pin_grid_corners(&mut cloth, 8, 4, &["top-left", "top-right"]).unwrap();
+/// assert!(cloth.particles.is_pinned(0) && cloth.particles.is_pinned(7));
+/// assert!(pin_grid_corners(&mut cloth, 8, 4, &["middle"]).is_err());
+/// ```
+pub fn pin_grid_corners(
+    system: &mut MassSpringSystem,
+    columns: usize,
+    rows: usize,
+    corners: &[&str],
+) -> Result<()> {
+    if columns * rows != system.len() {
+        return Err(Error::invalid_parameter(
+            "corners",
+            format!(
+                "a {columns} x {rows} grid does not match the system's {} particles",
+                system.len()
+            ),
+        ));
+    }
+    for &name in corners {
+        let corner = grid_corner(name, columns, rows).ok_or_else(|| {
+            Error::invalid_parameter("corners", format!("unknown grid corner {name:?}"))
+        })?;
+        system.particles.pin(corner)?;
+    }
+    Ok(())
+}
+
 /// A cloth of `columns x rows` particles spanning `width x height` (m) in the x-y plane
 /// from the origin, rows along -y, vertex `row * columns + column` (the layout of
 /// [`generate::grid`], whose triangles draw it). Springs: structural between grid

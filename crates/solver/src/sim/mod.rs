@@ -39,7 +39,9 @@ mod springs;
 mod system;
 pub mod xpbd;
 
-pub use builders::{ClothParams, cloth_from_mesh, cloth_grid, grid_corner, rope, tet_springs};
+pub use builders::{
+    ClothParams, cloth_from_mesh, cloth_grid, grid_corner, pin_grid_corners, rope, tet_springs,
+};
 pub use contact::{Collider, Shape};
 pub use integrators::{Integrator, Simulator, StepReport, StepSettings};
 pub use particles::Particles;

@@ -365,7 +365,7 @@ impl Projective {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sim::{ClothParams, cloth_grid, grid_corner};
+    use crate::sim::{ClothParams, cloth_grid, pin_grid_corners};
 
     /// The four-lane spring terms give the bits of the one-spring formula, zero-length
     /// springs included.
@@ -433,12 +433,7 @@ mod tests {
         };
         let make = || {
             let mut cloth = cloth_grid(21, 21, 1.0, 1.0, &params).unwrap();
-            for corner in ["top-left", "top-right"] {
-                cloth
-                    .particles
-                    .pin(grid_corner(corner, 21, 21).unwrap())
-                    .unwrap();
-            }
+            pin_grid_corners(&mut cloth, 21, 21, &["top-left", "top-right"]).unwrap();
             cloth
         };
         let settings = StepSettings {

@@ -1331,7 +1331,7 @@ unsafe fn project_blocks_avx2(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sim::{ClothParams, Integrator, Shape, Simulator, cloth_grid, grid_corner};
+    use crate::sim::{ClothParams, Integrator, Shape, Simulator, cloth_grid, pin_grid_corners};
 
     /// The benchmark cloth: 1 m square, stiff stretch springs, light particles, pinned at
     /// the two top corners.
@@ -1344,12 +1344,7 @@ mod tests {
             mass: 0.01,
         };
         let mut cloth = cloth_grid(n, n, 1.0, 1.0, &params).unwrap();
-        for corner in ["top-left", "top-right"] {
-            cloth
-                .particles
-                .pin(grid_corner(corner, n, n).unwrap())
-                .unwrap();
-        }
+        pin_grid_corners(&mut cloth, n, n, &["top-left", "top-right"]).unwrap();
         cloth
     }
 
