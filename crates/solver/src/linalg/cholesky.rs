@@ -964,6 +964,23 @@ mod tests {
 
     /// `M - L` (barycentric mass, cotangent Laplacian) of a 30 x 30 grid, its grid and a
     /// three-column right-hand side.
+    /// `a` analysed with the given ordering, layout and sweep threads (the other
+    /// options at their defaults).
+    fn analysed(
+        a: &CsrMatrix<f64>,
+        ordering: Ordering,
+        layout: FactorLayout,
+        solve_threads: usize,
+    ) -> SparseCholesky {
+        let options = CholeskyOptions {
+            ordering,
+            layout,
+            solve_threads,
+            ..CholeskyOptions::default()
+        };
+        SparseCholesky::with_options(a, &options).unwrap()
+    }
+
     fn grid_system() -> (sinew_geometry::TriMesh, CsrMatrix<f64>, Vec<DVec3>) {
         let grid = sinew_geometry::generate::grid(30, 30, 1.0, 1.0).unwrap();
         let l = sinew_geometry::operators::cotangent_laplacian(&grid).unwrap();
@@ -1000,13 +1017,7 @@ mod tests {
                 (nd.clone(), 2),
                 (Ordering::Geometric(grid.positions().to_vec()), 2),
             ] {
-                let options = CholeskyOptions {
-                    ordering,
-                    layout,
-                    solve_threads,
-                    ..CholeskyOptions::default()
-                };
-                let mut chol = SparseCholesky::with_options(&a, &options).unwrap();
+                let mut chol = analysed(&a, ordering, layout, solve_threads);
                 splits += usize::from(chol.sweep_split.is_some());
                 let supernodal = matches!(chol.symbolic.raw(), SymbolicCholeskyRaw::Supernodal(_));
                 assert_eq!(supernodal, layout == FactorLayout::Supernodal);
@@ -1054,13 +1065,7 @@ mod tests {
                 (Ordering::Amd, 1),
                 (Ordering::Geometric(grid.positions().to_vec()), 2),
             ] {
-                let options = CholeskyOptions {
-                    ordering,
-                    layout,
-                    solve_threads,
-                    ..CholeskyOptions::default()
-                };
-                let mut chol = SparseCholesky::with_options(&a, &options).unwrap();
+                let mut chol = analysed(&a, ordering, layout, solve_threads);
                 let mut exact = vec![DVec3::ZERO; n];
                 chol.solve_vec3(&rhs, &mut exact).unwrap();
                 let scale = exact

@@ -47,3 +47,24 @@ pub use integrators::{Integrator, Simulator, StepReport, StepSettings};
 pub use particles::Particles;
 pub use springs::{SpringKind, Springs};
 pub use system::{Energy, Environment, Handle, HandleTarget, MassSpringSystem};
+
+/// The cloth the unit tests share.
+#[cfg(test)]
+pub(crate) mod test_cloth {
+    use super::{ClothParams, MassSpringSystem, cloth_grid, pin_grid_corners};
+
+    /// The benchmark cloth (`benches/sim.rs`) at `n x n` particles: 1 m square, stiff
+    /// stretch springs, light particles, pinned at the two top corners.
+    pub(crate) fn hanging(n: usize) -> MassSpringSystem {
+        let params = ClothParams {
+            stretch: 1000.0,
+            shear: 100.0,
+            bend: 1.0,
+            damping: 0.1,
+            mass: 0.01,
+        };
+        let mut cloth = cloth_grid(n, n, 1.0, 1.0, &params).unwrap();
+        pin_grid_corners(&mut cloth, n, n, &["top-left", "top-right"]).unwrap();
+        cloth
+    }
+}

@@ -365,7 +365,7 @@ impl Projective {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sim::{ClothParams, cloth_grid, pin_grid_corners};
+    use crate::sim::test_cloth::hanging;
 
     /// The four-lane spring terms give the bits of the one-spring formula, zero-length
     /// springs included.
@@ -424,18 +424,7 @@ mod tests {
     /// corrections of at most a centimetre, accumulated over the run (measured: 2e-9 m).
     #[test]
     fn f32_sweeps_follow_the_f64_sweeps() {
-        let params = ClothParams {
-            stretch: 1000.0,
-            shear: 100.0,
-            bend: 1.0,
-            damping: 0.1,
-            mass: 0.01,
-        };
-        let make = || {
-            let mut cloth = cloth_grid(21, 21, 1.0, 1.0, &params).unwrap();
-            pin_grid_corners(&mut cloth, 21, 21, &["top-left", "top-right"]).unwrap();
-            cloth
-        };
+        let make = || hanging(21);
         let settings = StepSettings {
             dt: 1.0 / 30.0,
             iterations: 10,

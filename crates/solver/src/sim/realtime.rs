@@ -1331,22 +1331,8 @@ unsafe fn project_blocks_avx2(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sim::{ClothParams, Integrator, Shape, Simulator, cloth_grid, pin_grid_corners};
-
-    /// The benchmark cloth: 1 m square, stiff stretch springs, light particles, pinned at
-    /// the two top corners.
-    fn hanging(n: usize) -> MassSpringSystem {
-        let params = ClothParams {
-            stretch: 1000.0,
-            shear: 100.0,
-            bend: 1.0,
-            damping: 0.1,
-            mass: 0.01,
-        };
-        let mut cloth = cloth_grid(n, n, 1.0, 1.0, &params).unwrap();
-        pin_grid_corners(&mut cloth, n, n, &["top-left", "top-right"]).unwrap();
-        cloth
-    }
+    use crate::sim::test_cloth::hanging;
+    use crate::sim::{Integrator, Shape, Simulator};
 
     fn max_deviation(a: &[Vec3A], b: &[DVec3]) -> f64 {
         a.iter()
