@@ -417,22 +417,26 @@ impl Lbfgs {
     }
 
     /// Refactors `H0` with the ground stiffness of the nodes in contact when that set
-    /// changed (see the module documentation).
+    /// changed (see the module documentation); returns whether it did. With `grow`, the
+    /// nodes already in the set stay in it (the updates during a solve: a set that
+    /// follows the iterates exactly thrashes, as the iterates cross the plane and back).
     fn update_contact(
         &mut self,
         system: &FemSystem,
         x: &[DVec3],
         inertia: Option<&Inertia>,
-    ) -> Result<()> {
+        grow: bool,
+    ) -> Result<bool> {
         let Some(ground) = system.ground() else {
-            return Ok(());
+            return Ok(false);
         };
         for v in 0..x.len() {
             let target_below = inertia.is_some_and(|i| i.target[v].y < ground.height);
-            self.next_contact[v] = !system.is_fixed(v) && (x[v].y < ground.height || target_below);
+            self.next_contact[v] = (grow && self.contact[v])
+                || (!system.is_fixed(v) && (x[v].y < ground.height || target_below));
         }
         if self.next_contact == self.contact {
-            return Ok(());
+            return Ok(false);
         }
         std::mem::swap(&mut self.contact, &mut self.next_contact);
         let diagonal = system.diagonal_indices();
@@ -443,7 +447,8 @@ impl Lbfgs {
                 values[diagonal[3 * v + 1]] += ground.stiffness;
             }
         }
-        self.cholesky.refactor(&self.h0)
+        self.cholesky.refactor(&self.h0)?;
+        Ok(true)
     }
 
     /// `direction = -H^-1 gradient` by the two-loop recursion.
@@ -486,7 +491,7 @@ impl Lbfgs {
         let m = self.s.len();
         self.stored = 0;
         system.apply_fixed(x);
-        self.update_contact(system, x, inertia)?;
+        self.update_contact(system, x, inertia, false)?;
         check_finite("positions", x)?;
         let mut energy = system.gradient(x, inertia, &mut self.gradient)?;
         system.zero_fixed(&mut self.gradient);
@@ -501,6 +506,7 @@ impl Lbfgs {
             initial_residual: r0,
             energy,
         };
+        let mut contact_updates = 0;
         while !converged(r, reference, o.tolerance, o.absolute_tolerance)
             && report.iterations < o.max_iterations
         {
@@ -559,6 +565,16 @@ impl Lbfgs {
             }
             r = dot(&self.gradient, &self.gradient).sqrt();
             report.iterations += 1;
+            // Nodes that reached the ground during the iterations: `H0` without their
+            // penalty stiffness is a poor model there (a bounce frame of the jelly took 93
+            // iterations with the set of the frame's start). The set only grows within a
+            // solve. The history pairs stay valid curvature information and are kept.
+            if contact_updates < MAX_CONTACT_UPDATES
+                && !converged(r, reference, o.tolerance, o.absolute_tolerance)
+                && self.update_contact(system, x, inertia, true)?
+            {
+                contact_updates += 1;
+            }
         }
         report.converged = converged(r, reference, o.tolerance, o.absolute_tolerance);
         report.residual = r;
@@ -566,3 +582,8 @@ impl Lbfgs {
         Ok(report)
     }
 }
+
+/// Refactorizations of `H0` for a changed contact set allowed within one L-BFGS solve
+/// (after the one at its start): a node hovering at the plane could otherwise trigger one
+/// per iteration.
+const MAX_CONTACT_UPDATES: usize = 3;
