@@ -85,13 +85,7 @@ fn assembly(c: &mut Criterion) {
         group.throughput(Throughput::Elements(tets as u64));
         for (threads, pool) in pools() {
             group.bench_function(BenchmarkId::new(format!("{threads}thr"), tets), |b| {
-                pool.install(|| {
-                    b.iter(|| {
-                        let e = sys.gradient(&x, None, &mut g).unwrap();
-                        sys.hessian(&x, None, true).unwrap();
-                        black_box(e)
-                    })
-                })
+                pool.install(|| b.iter(|| black_box(sys.assemble(&x, None, true, &mut g).unwrap())))
             });
         }
     }

@@ -41,6 +41,7 @@ use glam::{DMat3, DVec3};
 use nalgebra::{SMatrix, SymmetricEigen};
 
 use super::material::{Lame, Model};
+use super::system::{UPPER_LEN, element_stiffness_upper};
 use crate::error::{Error, Result};
 use crate::linalg::closest_rotation;
 
@@ -71,44 +72,122 @@ pub trait Hyperelastic: Sync {
     /// the singular-value frame by [`project_isotropic`] (every model here except the
     /// linear one, whose tangent is PSD, is isotropic).
     fn projected_dpdf(&self, f: DMat3) -> Result<Mat9, Undefined> {
-        let k = self.dpdf(f)?;
-        if is_positive_definite_shifted(&k, 1e-9 * self.modulus_scale()) {
-            return Ok(k);
+        let mut k = self.dpdf(f)?;
+        if !is_positive_definite_shifted(&k, 1e-9 * self.modulus_scale()) {
+            project_isotropic_in_place(self, f, &mut k)?;
         }
-        project_isotropic(self, f)
+        Ok(k)
+    }
+    /// `psi`, `P` and the tangent (definiteness-fixed when `projected`) in one call, for
+    /// assembly. The default evaluates them one by one; the Stable Neo-Hookean energies
+    /// share the invariants `I_C`, `J` and `cof F` between the three.
+    fn evaluate(&self, f: DMat3, projected: bool) -> Result<Evaluation, Undefined> {
+        Ok(Evaluation {
+            psi: self.psi(f),
+            pk1: self.pk1(f)?,
+            tangent: if projected {
+                self.projected_dpdf(f)?
+            } else {
+                self.dpdf(f)?
+            },
+        })
+    }
+    /// One linear tetrahedron's share of the assembly: returns `psi(F)` and `P(F)` and
+    /// writes the ten upper 3x3 blocks of its stiffness `W B^T K B` to `out` (`K` the
+    /// tangent, definiteness-fixed when `projected`; `g` the shape-function gradients and
+    /// `w` the rest volume; layout of [`element_stiffness_upper`]). The default goes
+    /// through the 9x9 tangent; the Stable Neo-Hookean energies contract their
+    /// closed-form tangent with the shape gradients directly where it is positive
+    /// definite ([`neo_hookean_like_stiffness`]).
+    fn element_terms(
+        &self,
+        f: DMat3,
+        g: &[DVec3; 4],
+        w: f64,
+        projected: bool,
+        out: &mut [f64; UPPER_LEN],
+    ) -> Result<(f64, DMat3), Undefined> {
+        let e = self.evaluate(f, projected)?;
+        element_stiffness_upper(&e.tangent, g, w, out);
+        Ok((e.psi, e.pk1))
     }
 }
 
+/// Everything assembly needs of one element state: [`Hyperelastic::evaluate`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Evaluation {
+    /// `psi(F)`.
+    pub psi: f64,
+    /// `P(F)`.
+    pub pk1: DMat3,
+    /// `dP/dF`, definiteness-fixed when asked for.
+    pub tangent: Mat9,
+}
+
+/// Whether the symmetric `k + delta I` is positive definite: a Cholesky factorization
+/// `L L^T` of the 9x9, written out (about 165 multiply-adds, nine square roots), stopped
+/// at the first pivot that is not positive (or NaN).
 fn is_positive_definite_shifted(k: &Mat9, delta: f64) -> bool {
-    let mut shifted = *k;
-    for i in 0..9 {
-        shifted[(i, i)] += delta;
+    let a = k.as_slice();
+    // Row-major lower triangle of L.
+    let mut l = [0.0f64; 81];
+    for j in 0..9 {
+        let lj = 9 * j;
+        let mut d = a[lj + j] + delta;
+        for p in 0..j {
+            d -= l[lj + p] * l[lj + p];
+        }
+        if !positive(d) {
+            return false;
+        }
+        let pivot = d.sqrt();
+        let inv = 1.0 / pivot;
+        l[lj + j] = pivot;
+        for i in j + 1..9 {
+            let li = 9 * i;
+            // Column j of the symmetric k (column-major): entries 9 j + i.
+            let mut v = a[lj + i];
+            for p in 0..j {
+                v -= l[li + p] * l[lj + p];
+            }
+            l[li + j] = v * inv;
+        }
     }
-    nalgebra::Cholesky::new(shifted).is_some()
+    true
 }
 
-/// Clamps the symmetric 2x2 matrix `[[a, b], [b, c]]` to its positive part.
-fn clamp2(a: f64, b: f64, c: f64) -> (f64, f64, f64) {
-    let m = 0.5 * (a + c);
-    let r = (0.25 * (a - c) * (a - c) + b * b).sqrt();
-    let (hi, lo) = (m + r, m - r);
-    if lo >= 0.0 {
-        return (a, b, c);
+/// `x > 0`, false for NaN: a pivot test.
+#[inline]
+fn positive(x: f64) -> bool {
+    x > 0.0
+}
+
+/// `k += c w w^T` for the 9-vector `w`.
+#[inline]
+fn add_rank_one(k: &mut Mat9, c: f64, w: &[f64; 9]) {
+    let ks = k.as_mut_slice();
+    for col in 0..9 {
+        let cw = c * w[col];
+        for row in 0..9 {
+            ks[9 * col + row] += cw * w[row];
+        }
     }
-    if hi <= 0.0 {
-        return (0.0, 0.0, 0.0);
+}
+
+/// `vec(U M V^T)` (column-major) for the matrix `M = sum_t m_t E_(a_t b_t)`, given as
+/// (row, column, coefficient) terms.
+#[inline]
+fn rotated_basis(u: DMat3, v: DMat3, terms: &[(usize, usize, f64)]) -> [f64; 9] {
+    let mut w = [0.0; 9];
+    for &(a, b, m) in terms {
+        let (ua, vb) = (u.col(a), v.col(b));
+        for col in 0..3 {
+            for row in 0..3 {
+                w[3 * col + row] += m * ua[row] * vb[col];
+            }
+        }
     }
-    // Keep hi v v^T, v the unit eigenvector of hi (the better conditioned of two forms).
-    let (v0, v1) = if (hi - c).abs() >= (hi - a).abs() {
-        (hi - c, b)
-    } else {
-        (b, hi - a)
-    };
-    let n2 = v0 * v0 + v1 * v1;
-    if n2 == 0.0 {
-        return (a.max(0.0), 0.0, c.max(0.0));
-    }
-    (hi * v0 * v0 / n2, hi * v0 * v1 / n2, hi * v1 * v1 / n2)
+    w
 }
 
 /// The PSD projection of an isotropic energy's tangent in its singular-value frame
@@ -117,49 +196,81 @@ fn clamp2(a: f64, b: f64, c: f64) -> (f64, f64, f64) {
 /// `dP/dF(F) = T K^ T^T` where `T = V (x) U` (the orthogonal map
 /// `vec(dF^) -> vec(U dF^ V^T)`) and `K^ = dP/dF(diag(sigma))` is block diagonal: a 3x3
 /// block on the diagonal entries `(00, 11, 22)` of `dF^` and 2x2 blocks on the pairs
-/// `(01, 10)`, `(02, 20)`, `(12, 21)`. Clamping the negative eigenvalues of those blocks
-/// (closed form for the 2x2 ones) and rotating back gives the same matrix as clamping the
-/// full 9x9, for a fraction of the work.
+/// `(01, 10)`, `(02, 20)`, `(12, 21)`. The eigenpairs of those blocks (closed form for
+/// the 2x2 ones, a 3x3 symmetric eigensolver only where the 3x3 block is indefinite) are
+/// eigenpairs `(l, vec(U dF^ V^T))` of the 9x9, so clamping its negative eigenvalues at
+/// zero is the sum of rank-one corrections `-l w w^T` over the negative ones: the same
+/// matrix as clamping the full 9x9, at the cost of the SVD and a few 9x9 rank-one
+/// updates (the eigenvectors are `vec(U (v0 E_ab + v1 E_ba) V^T)` for a 2x2 block, the
+/// twist and flip modes of Smith, de Goes and Kim 2019, and `vec(U diag(q) V^T)` for
+/// the 3x3 one).
 pub fn project_isotropic<E: Hyperelastic + ?Sized>(
     energy: &E,
     f: DMat3,
 ) -> Result<Mat9, Undefined> {
+    let mut k = energy.dpdf(f)?;
+    project_isotropic_in_place(energy, f, &mut k)?;
+    Ok(k)
+}
+
+/// [`project_isotropic`] of the tangent `k = dP/dF(F)` already evaluated.
+pub fn project_isotropic_in_place<E: Hyperelastic + ?Sized>(
+    energy: &E,
+    f: DMat3,
+    k: &mut Mat9,
+) -> Result<(), Undefined> {
     let svd = crate::linalg::svd3(f);
     let khat = energy.dpdf(DMat3::from_diagonal(svd.sigma))?;
-    let mut reduced = Mat9::zeros();
+    let (u, v) = (svd.u, svd.v);
     // Column-major vec: entry (a, b) is 3 b + a; diagonal entries 0, 4, 8.
     let diag = [0usize, 4, 8];
     let block = nalgebra::Matrix3::from_fn(|i, j| khat[(diag[i], diag[j])]);
-    let eig = nalgebra::SymmetricEigen::new(block);
-    let clamped = eig.eigenvectors
-        * nalgebra::Matrix3::from_diagonal(&eig.eigenvalues.map(|l| l.max(0.0)))
-        * eig.eigenvectors.transpose();
-    for i in 0..3 {
-        for j in 0..3 {
-            reduced[(diag[i], diag[j])] = clamped[(i, j)];
+    if nalgebra::Cholesky::new(block).is_none() {
+        let eig = nalgebra::SymmetricEigen::new(block);
+        for (l, q) in eig.eigenvalues.iter().zip(eig.eigenvectors.column_iter()) {
+            if *l < 0.0 {
+                let w = rotated_basis(u, v, &[(0, 0, q[0]), (1, 1, q[1]), (2, 2, q[2])]);
+                add_rank_one(k, -l, &w);
+            }
         }
     }
+    // The pairs (vec index of entry (a, b), of entry (b, a)).
     for (p, q) in [(3usize, 1usize), (6, 2), (7, 5)] {
-        let (a, b, c) = clamp2(
+        let (a, b, c) = (
             khat[(p, p)],
             0.5 * (khat[(p, q)] + khat[(q, p)]),
             khat[(q, q)],
         );
-        reduced[(p, p)] = a;
-        reduced[(p, q)] = b;
-        reduced[(q, p)] = b;
-        reduced[(q, q)] = c;
+        let m = 0.5 * (a + c);
+        let r = (0.25 * (a - c) * (a - c) + b * b).sqrt();
+        let (hi, lo) = (m + r, m - r);
+        if lo >= 0.0 {
+            continue;
+        }
+        // The unit eigenvector of lo (the better conditioned of two forms); hi's is
+        // orthogonal to it.
+        let (mut v0, mut v1) = if (lo - c).abs() >= (lo - a).abs() {
+            (lo - c, b)
+        } else {
+            (b, lo - a)
+        };
+        let n2 = v0 * v0 + v1 * v1;
+        if n2 == 0.0 {
+            // b = 0 and a = c = lo: the block is lo I.
+            (v0, v1) = (1.0, 0.0);
+        } else {
+            let inv = 1.0 / n2.sqrt();
+            (v0, v1) = (v0 * inv, v1 * inv);
+        }
+        let (row_p, col_p) = (p % 3, p / 3);
+        let mode =
+            |x0: f64, x1: f64| rotated_basis(u, v, &[(row_p, col_p, x0), (col_p, row_p, x1)]);
+        add_rank_one(k, -lo, &mode(v0, v1));
+        if hi < 0.0 {
+            add_rank_one(k, -hi, &mode(-v1, v0));
+        }
     }
-    // T[(3b + a, 3d + c)] = V[b][d] U[a][c].
-    let u = svd.u;
-    let v = svd.v;
-    let t = Mat9::from_fn(|r, col| {
-        let (a, b) = (r % 3, r / 3);
-        let (c, d) = (col % 3, col / 3);
-        v.col(d)[b] * u.col(c)[a]
-    });
-    let k = t * reduced * t.transpose();
-    Ok((k + k.transpose()) * 0.5)
+    Ok(())
 }
 
 /// Makes the symmetric `k` positive semi-definite in place: unchanged when `k + delta I`
@@ -256,14 +367,224 @@ fn add_det_hessian(k: &mut Mat9, f: DMat3, scale: f64) {
 /// with the caller's coefficients (Stable Neo-Hookean: `a = mu (1 - 1/(I_C + 1))`,
 /// `b = 2 mu / (I_C + 1)^2`; the simple variant: `a = mu`, `b = 0`).
 fn neo_hookean_like_tangent(f: DMat3, a: f64, b: f64, lambda: f64, dj: f64) -> Mat9 {
+    neo_hookean_like_tangent_with(f, cofactor(f), a, b, lambda, dj)
+}
+
+/// [`neo_hookean_like_tangent`] with `cof F` given.
+#[inline]
+fn neo_hookean_like_tangent_with(
+    f: DMat3,
+    cof: DMat3,
+    a: f64,
+    b: f64,
+    lambda: f64,
+    dj: f64,
+) -> Mat9 {
     let fv = f.to_cols_array();
-    let cv = cofactor(f).to_cols_array();
-    let mut k = Mat9::from_fn(|r, c| b * fv[r] * fv[c] + lambda * cv[r] * cv[c]);
-    for i in 0..9 {
-        k[(i, i)] += a;
+    let cv = cof.to_cols_array();
+    let mut k = [0.0f64; 81];
+    for c in 0..9 {
+        let (bf, lc) = (b * fv[c], lambda * cv[c]);
+        for r in 0..9 {
+            k[9 * c + r] = bf * fv[r] + lc * cv[r];
+        }
+        k[10 * c] += a;
     }
+    let mut k = Mat9::from_column_slice(&k);
     add_det_hessian(&mut k, f, lambda * dj);
     k
+}
+
+/// The element stiffness blocks (layout of [`element_stiffness_upper`]) of the tangent
+/// `K = a I + b vec(F) vec(F)^T + lambda vec(cof F) vec(cof F)^T + s d^2J/dF^2`
+/// contracted with the shape gradients in closed form, without forming `K`: with
+/// `p_i = F g_i`, `q_i = cof(F) g_i` and `r_ij = F (g_i x g_j)`,
+///
+/// ```text
+/// H_ij = W (a (g_i . g_j) I + b p_i p_j^T + lambda q_i q_j^T - s [r_ij]x)
+/// ```
+///
+/// (the last term from `d^2J/dF_am dF_bn = eps_abc eps_mnk F_ck`; `[v]x` the cross
+/// product matrix). About 400 multiply-adds against some 750 for forming `K` and
+/// contracting it.
+#[inline]
+#[allow(clippy::too_many_arguments)]
+pub fn neo_hookean_like_stiffness(
+    f: DMat3,
+    cof: DMat3,
+    a: f64,
+    b: f64,
+    lambda: f64,
+    s: f64,
+    g: &[DVec3; 4],
+    w: f64,
+    out: &mut [f64; UPPER_LEN],
+) {
+    let p = g.map(|gi| f * gi);
+    let q = g.map(|gi| cof * gi);
+    let mut block = 0;
+    for i in 0..4 {
+        let (pi, qi) = (p[i] * (b * w), q[i] * (lambda * w));
+        for j in i..4 {
+            let (pj, qj) = (p[j], q[j]);
+            let d = a * w * g[i].dot(g[j]);
+            let r = f * g[i].cross(g[j]) * (s * w);
+            let o = &mut out[9 * block..9 * block + 9];
+            for row in 0..3 {
+                for col in 0..3 {
+                    o[3 * row + col] = pi[row] * pj[col] + qi[row] * qj[col];
+                }
+            }
+            o[0] += d;
+            o[4] += d;
+            o[8] += d;
+            o[1] += r.z;
+            o[2] -= r.y;
+            o[3] -= r.z;
+            o[5] += r.x;
+            o[6] += r.y;
+            o[7] -= r.x;
+            block += 1;
+        }
+    }
+}
+
+/// The eigenvalues of the symmetric 3x3 `c`, largest first, in closed form (the
+/// trigonometric solution of the characteristic cubic; Smith 1961, "Eigenvalues of a
+/// symmetric 3 x 3 matrix").
+fn symmetric_eigenvalues3(c: DMat3) -> [f64; 3] {
+    let (c00, c11, c22) = (c.x_axis.x, c.y_axis.y, c.z_axis.z);
+    let (c01, c02, c12) = (c.y_axis.x, c.z_axis.x, c.z_axis.y);
+    let off = c01 * c01 + c02 * c02 + c12 * c12;
+    let q = (c00 + c11 + c22) / 3.0;
+    let (d0, d1, d2) = (c00 - q, c11 - q, c22 - q);
+    let p2 = d0 * d0 + d1 * d1 + d2 * d2 + 2.0 * off;
+    if p2 <= 0.0 {
+        return [q; 3];
+    }
+    let p = (p2 / 6.0).sqrt();
+    // det((C - q I) / p) / 2, in [-1, 1] up to rounding.
+    let det =
+        d0 * (d1 * d2 - c12 * c12) - c01 * (c01 * d2 - c12 * c02) + c02 * (c01 * c12 - d1 * c02);
+    let r = (det / (2.0 * p * p * p)).clamp(-1.0, 1.0);
+    let phi = r.acos() / 3.0;
+    let largest = q + 2.0 * p * phi.cos();
+    let smallest = q + 2.0 * p * (phi + 2.0 * std::f64::consts::FRAC_PI_3).cos();
+    [largest, 3.0 * q - largest - smallest, smallest]
+}
+
+/// Whether `a I + b vec(F) vec(F)^T + lambda vec(cof F) vec(cof F)^T + s d^2J/dF^2` has
+/// every eigenvalue above `delta`, from its eigenvalues in the singular-value frame
+/// (Smith, de Goes and Kim 2019): the twist and flip pairs `a +- s sigma_k` and the 3x3
+/// block `a I + b sigma sigma^T + lambda c c^T + s [[0, s2, s1], [s2, 0, s0], [s1, s0,
+/// 0]]` on the scaling modes (`c = (s1 s2, s0 s2, s0 s1)`), the singular values from
+/// the eigenvalues of `F^T F` (the smallest, signed, as `J / (s0 s1)`). No SVD. Answers
+/// false where it cannot tell (a caller then runs the exact test): the margin `delta`
+/// covers the rounding of the closed-form singular values.
+fn neo_hookean_like_definite(
+    f: DMat3,
+    j: f64,
+    a: f64,
+    b: f64,
+    lambda: f64,
+    s: f64,
+    delta: f64,
+) -> bool {
+    let [e0, e1, _] = symmetric_eigenvalues3(f.transpose() * f);
+    let (s0, s1) = (e0.max(0.0).sqrt(), e1.max(0.0).sqrt());
+    if !positive(s0 * s1) {
+        return false;
+    }
+    let s2 = j / (s0 * s1);
+    // Twist and flip: the smallest is a - |s| max |sigma_k| = a - |s| s0.
+    if !positive(a - s.abs() * s0 - delta) {
+        return false;
+    }
+    let sigma = [s0, s1, s2];
+    let c = [s1 * s2, s0 * s2, s0 * s1];
+    let hj = [[0.0, s2, s1], [s2, 0.0, s0], [s1, s0, 0.0]];
+    let m = |r: usize, k: usize| {
+        let diagonal = if r == k { a - delta } else { 0.0 };
+        diagonal + b * sigma[r] * sigma[k] + lambda * c[r] * c[k] + s * hj[r][k]
+    };
+    // Cholesky of the shifted 3x3, written out.
+    let l00 = m(0, 0);
+    if !positive(l00) {
+        return false;
+    }
+    let l00 = l00.sqrt();
+    let (l10, l20) = (m(1, 0) / l00, m(2, 0) / l00);
+    let d1 = m(1, 1) - l10 * l10;
+    if !positive(d1) {
+        return false;
+    }
+    let l11 = d1.sqrt();
+    let l21 = (m(2, 1) - l20 * l10) / l11;
+    m(2, 2) - l20 * l20 - l21 * l21 > 0.0
+}
+
+/// The closed-form definiteness test used by the Stable Neo-Hookean element kernels, for
+/// tests (`false` for the other energies).
+#[cfg(test)]
+pub(crate) fn tangent_is_definite(m: &Material, f: DMat3) -> bool {
+    let (ic, j) = (ddot(f, f), f.determinant());
+    let (coefficients, alpha) = match m {
+        Material::StableNeoHookean(e) => {
+            let inv = 1.0 / (ic + 1.0);
+            (
+                [
+                    e.lame.mu * (1.0 - inv),
+                    2.0 * e.lame.mu * inv * inv,
+                    e.lame.lambda,
+                ],
+                e.alpha,
+            )
+        }
+        Material::StableNeoHookeanSimple(e) => ([e.lame.mu, 0.0, e.lame.lambda], e.alpha),
+        _ => return false,
+    };
+    let [a, b, lambda] = coefficients;
+    neo_hookean_like_definite(
+        f,
+        j,
+        a,
+        b,
+        lambda,
+        lambda * (j - alpha),
+        1e-6 * m.modulus_scale(),
+    )
+}
+
+/// The stiffness blocks of a Stable Neo-Hookean-like element with the tangent
+/// coefficients `[a, b, lambda, J - alpha]` (see [`neo_hookean_like_tangent`]): in
+/// closed form ([`neo_hookean_like_stiffness`]) unless a projection is asked for and
+/// [`neo_hookean_like_definite`] cannot confirm the tangent positive definite; then the
+/// 9x9 goes through the exact test and, if needed, [`project_isotropic_in_place`].
+#[inline]
+#[allow(clippy::too_many_arguments)]
+fn neo_hookean_like_element<E: Hyperelastic>(
+    energy: &E,
+    f: DMat3,
+    cof: DMat3,
+    j: f64,
+    [a, b, lambda, dj]: [f64; 4],
+    g: &[DVec3; 4],
+    w: f64,
+    projected: bool,
+    out: &mut [f64; UPPER_LEN],
+) -> Result<(), Undefined> {
+    let s = lambda * dj;
+    let scale = energy.modulus_scale();
+    if !projected || neo_hookean_like_definite(f, j, a, b, lambda, s, 1e-6 * scale) {
+        neo_hookean_like_stiffness(f, cof, a, b, lambda, s, g, w, out);
+        return Ok(());
+    }
+    let mut k = neo_hookean_like_tangent_with(f, cof, a, b, lambda, dj);
+    if !is_positive_definite_shifted(&k, 1e-9 * scale) {
+        project_isotropic_in_place(energy, f, &mut k)?;
+    }
+    element_stiffness_upper(&k, g, w, out);
+    Ok(())
 }
 
 fn trace(a: DMat3) -> f64 {
@@ -500,6 +821,46 @@ impl Hyperelastic for StableNeoHookean {
     fn modulus_scale(&self) -> f64 {
         self.lame.lambda.abs() + self.lame.mu
     }
+    fn element_terms(
+        &self,
+        f: DMat3,
+        g: &[DVec3; 4],
+        w: f64,
+        projected: bool,
+        out: &mut [f64; UPPER_LEN],
+    ) -> Result<(f64, DMat3), Undefined> {
+        let Lame { lambda, mu } = self.lame;
+        let ic = ddot(f, f);
+        let cof = cofactor(f);
+        let j = f.z_axis.dot(cof.z_axis);
+        let dj = j - self.alpha;
+        let inv = 1.0 / (ic + 1.0);
+        let (a, b) = (mu * (1.0 - inv), 2.0 * mu * inv * inv);
+        neo_hookean_like_element(self, f, cof, j, [a, b, lambda, dj], g, w, projected, out)?;
+        Ok((
+            0.5 * mu * (ic - 3.0) + 0.5 * lambda * dj * dj - 0.5 * mu * (ic + 1.0).ln(),
+            f * a + cof * (lambda * dj),
+        ))
+    }
+    fn evaluate(&self, f: DMat3, projected: bool) -> Result<Evaluation, Undefined> {
+        let Lame { lambda, mu } = self.lame;
+        let ic = ddot(f, f);
+        let cof = cofactor(f);
+        // The same operations as `DMat3::determinant`: z . (x cross y).
+        let dj = f.z_axis.dot(cof.z_axis) - self.alpha;
+        let inv = 1.0 / (ic + 1.0);
+        let a = mu * (1.0 - inv);
+        let mut tangent =
+            neo_hookean_like_tangent_with(f, cof, a, 2.0 * mu * inv * inv, lambda, dj);
+        if projected && !is_positive_definite_shifted(&tangent, 1e-9 * self.modulus_scale()) {
+            project_isotropic_in_place(self, f, &mut tangent)?;
+        }
+        Ok(Evaluation {
+            psi: 0.5 * mu * (ic - 3.0) + 0.5 * lambda * dj * dj - 0.5 * mu * (ic + 1.0).ln(),
+            pk1: f * a + cof * (lambda * dj),
+            tangent,
+        })
+    }
 }
 
 /// The simple Stable Neo-Hookean energy (Smith et al. 2018, the variant without the log
@@ -549,6 +910,38 @@ impl Hyperelastic for StableNeoHookeanSimple {
     }
     fn modulus_scale(&self) -> f64 {
         self.lame.lambda.abs() + self.lame.mu
+    }
+    fn element_terms(
+        &self,
+        f: DMat3,
+        g: &[DVec3; 4],
+        w: f64,
+        projected: bool,
+        out: &mut [f64; UPPER_LEN],
+    ) -> Result<(f64, DMat3), Undefined> {
+        let Lame { lambda, mu } = self.lame;
+        let cof = cofactor(f);
+        let j = f.z_axis.dot(cof.z_axis);
+        let dj = j - self.alpha;
+        neo_hookean_like_element(self, f, cof, j, [mu, 0.0, lambda, dj], g, w, projected, out)?;
+        Ok((
+            0.5 * mu * (ddot(f, f) - 3.0) + 0.5 * lambda * dj * dj,
+            f * mu + cof * (lambda * dj),
+        ))
+    }
+    fn evaluate(&self, f: DMat3, projected: bool) -> Result<Evaluation, Undefined> {
+        let Lame { lambda, mu } = self.lame;
+        let cof = cofactor(f);
+        let dj = f.z_axis.dot(cof.z_axis) - self.alpha;
+        let mut tangent = neo_hookean_like_tangent_with(f, cof, mu, 0.0, lambda, dj);
+        if projected && !is_positive_definite_shifted(&tangent, 1e-9 * self.modulus_scale()) {
+            project_isotropic_in_place(self, f, &mut tangent)?;
+        }
+        Ok(Evaluation {
+            psi: 0.5 * mu * (ddot(f, f) - 3.0) + 0.5 * lambda * dj * dj,
+            pk1: f * mu + cof * (lambda * dj),
+            tangent,
+        })
     }
 }
 
@@ -637,5 +1030,26 @@ impl Hyperelastic for Material {
     }
     fn projected_dpdf(&self, f: DMat3) -> Result<Mat9, Undefined> {
         self.inner().projected_dpdf(f)
+    }
+    fn evaluate(&self, f: DMat3, projected: bool) -> Result<Evaluation, Undefined> {
+        self.inner().evaluate(f, projected)
+    }
+    fn element_terms(
+        &self,
+        f: DMat3,
+        g: &[DVec3; 4],
+        w: f64,
+        projected: bool,
+        out: &mut [f64; UPPER_LEN],
+    ) -> Result<(f64, DMat3), Undefined> {
+        // A match rather than `inner()`: the call is then static and inlines.
+        match self {
+            Material::Linear(m) => m.element_terms(f, g, w, projected, out),
+            Material::FixedCorotated(m) => m.element_terms(f, g, w, projected, out),
+            Material::Stvk(m) => m.element_terms(f, g, w, projected, out),
+            Material::NeoHookean(m) => m.element_terms(f, g, w, projected, out),
+            Material::StableNeoHookean(m) => m.element_terms(f, g, w, projected, out),
+            Material::StableNeoHookeanSimple(m) => m.element_terms(f, g, w, projected, out),
+        }
     }
 }

@@ -24,8 +24,8 @@ pub mod system;
 pub use dynamics::{Integrator, Simulation, SimulationOptions, StepReport};
 pub use element::TetElements;
 pub use energy::{
-    FixedCorotated, Hyperelastic, LinearElastic, Mat9, Material, NeoHookean, StVenantKirchhoff,
-    StableNeoHookean, StableNeoHookeanSimple, Undefined,
+    Evaluation, FixedCorotated, Hyperelastic, LinearElastic, Mat9, Material, NeoHookean,
+    StVenantKirchhoff, StableNeoHookean, StableNeoHookeanSimple, Undefined,
 };
 pub use material::{Lame, Model};
 pub use solve::{Lbfgs, LbfgsOptions, Newton, NewtonOptions, SolveReport};

@@ -107,13 +107,15 @@ pub struct FemSystem {
     fixed: Vec<Fixed>,
     is_fixed: Vec<bool>,
     hessian: CsrMatrix<f64>,
-    /// The scatter map inverted into a gather (a CSR of contributions): the Hessian value
-    /// `k` is the sum of the flat element-Hessian entries
-    /// `hessian_sources[hessian_source_offsets[k]..hessian_source_offsets[k + 1]]`
-    /// (index `90 e + 9 p + 3 a + b` for entry `(a, b)` of the upper block number `p` of
-    /// element `e`, see [`element_stiffness_upper`]), in element order.
-    hessian_source_offsets: Vec<usize>,
-    hessian_sources: Vec<u32>,
+    /// The scatter map inverted into a gather of 3x3 blocks (a CSR of contributions):
+    /// the Hessian block number `k` (node `v`'s blocks are `node_blocks[v]..node_blocks[v
+    /// + 1]`, one per neighbour in column order) is the sum of the element blocks
+    /// `block_sources[block_source_offsets[k]..block_source_offsets[k + 1]]`, in element
+    /// order. A source is `2 (10 e + p) + t`: upper block `p` (see [`upper_block`]) of
+    /// element `e`, transposed when `t = 1` (a block below the element's diagonal).
+    node_blocks: Vec<usize>,
+    block_source_offsets: Vec<usize>,
+    block_sources: Vec<u32>,
     /// The same for the gradient: node `v` sums the element-gradient entries
     /// `4 e + i` listed in `gradient_sources[gradient_source_offsets[v]..]`.
     gradient_source_offsets: Vec<usize>,
@@ -238,9 +240,7 @@ impl FemSystem {
             }
         }
         let m = elements.len();
-        if m.checked_mul(UPPER_LEN)
-            .is_none_or(|c| c > u32::MAX as usize)
-        {
+        if m.checked_mul(2 * 10).is_none_or(|c| c > u32::MAX as usize) {
             return Err(Error::invalid_parameter(
                 "mesh",
                 format!("{m} tetrahedra: too many for the 32-bit assembly map"),
@@ -260,44 +260,38 @@ impl FemSystem {
             }
             block_slot.push(slots);
         }
-        let value_index = |tet: &[u32; 4], slots: &[u32; 16], i: usize, a: usize, j: usize| {
-            offsets[3 * tet[i] as usize + a] + 3 * slots[4 * i + j] as usize
+        let mut node_blocks = Vec::with_capacity(n + 1);
+        node_blocks.push(0usize);
+        for list in &neighbours {
+            node_blocks.push(node_blocks.last().copied().unwrap_or(0) + list.len());
+        }
+        let blocks = node_blocks[n];
+        let block_of = |tet: &[u32; 4], slots: &[u32; 16], i: usize, j: usize| {
+            node_blocks[tet[i] as usize] + slots[4 * i + j] as usize
         };
-        let mut hessian_source_offsets = vec![0usize; nnz + 1];
+        let mut block_source_offsets = vec![0usize; blocks + 1];
         for (tet, slots) in elements.tets().iter().zip(&block_slot) {
             for i in 0..4 {
-                for a in 0..3 {
-                    for j in 0..4 {
-                        let base = value_index(tet, slots, i, a, j);
-                        for b in 0..3 {
-                            hessian_source_offsets[base + b + 1] += 1;
-                        }
-                    }
+                for j in 0..4 {
+                    block_source_offsets[block_of(tet, slots, i, j) + 1] += 1;
                 }
             }
         }
-        for k in 0..nnz {
-            hessian_source_offsets[k + 1] += hessian_source_offsets[k];
+        for k in 0..blocks {
+            block_source_offsets[k + 1] += block_source_offsets[k];
         }
-        let mut cursor = hessian_source_offsets.clone();
-        let mut hessian_sources = vec![0u32; 144 * m];
+        let mut cursor = block_source_offsets.clone();
+        let mut block_sources = vec![0u32; 16 * m];
         for (e, (tet, slots)) in elements.tets().iter().zip(&block_slot).enumerate() {
             for i in 0..4 {
-                for a in 0..3 {
-                    for j in 0..4 {
-                        let base = value_index(tet, slots, i, a, j);
-                        for b in 0..3 {
-                            // Entry (3i + a, 3j + b) lives in the upper block (i, j)
-                            // at (a, b), or transposed in the block (j, i) at (b, a).
-                            let local = if i <= j {
-                                UPPER_LEN * e + 9 * upper_block(i, j) + 3 * a + b
-                            } else {
-                                UPPER_LEN * e + 9 * upper_block(j, i) + 3 * b + a
-                            };
-                            hessian_sources[cursor[base + b]] = local as u32;
-                            cursor[base + b] += 1;
-                        }
-                    }
+                for j in 0..4 {
+                    let k = block_of(tet, slots, i, j);
+                    // Block (i, j) is the upper block (i, j), or the transpose of the
+                    // upper block (j, i).
+                    let source =
+                        2 * (10 * e + upper_block(i.min(j), i.max(j))) + usize::from(i > j);
+                    block_sources[cursor[k]] = source as u32;
+                    cursor[k] += 1;
                 }
             }
         }
@@ -333,8 +327,9 @@ impl FemSystem {
             fixed: fixed.to_vec(),
             is_fixed,
             hessian,
-            hessian_source_offsets,
-            hessian_sources,
+            node_blocks,
+            block_source_offsets,
+            block_sources,
             gradient_source_offsets,
             gradient_sources,
             diagonal,
@@ -526,9 +521,9 @@ impl FemSystem {
         Ok(if e.is_nan() { f64::INFINITY } else { e })
     }
 
-    /// The objective (as [`FemSystem::objective`]) and its gradient (written to `gradient`, fixed nodes included;
-    /// solvers ignore those). Fails with [`Error::InvertedElement`] where the material's
-    /// stress is undefined.
+    /// The objective (as [`FemSystem::objective`]) and its gradient (written to
+    /// `gradient`, fixed nodes included; solvers ignore those). Fails with
+    /// [`Error::InvertedElement`] where the material's stress is undefined.
     pub fn gradient(
         &mut self,
         x: &[DVec3],
@@ -548,16 +543,59 @@ impl FemSystem {
                 let f = el.deformation_gradient(e, x);
                 let w = el.volumes()[e];
                 *energy = w * (material.psi(f) - rest);
-                let p = material.pk1(f).map_err(|u| Error::InvertedElement {
-                    element: e,
-                    det: u.det,
-                })?;
-                let g = el.gradients(e);
-                for i in 0..4 {
-                    grad[i] = p * g[i] * w;
-                }
+                let p = material.pk1(f).map_err(|u| inverted(e, u))?;
+                element_forces(p, el.gradients(e), w, grad);
                 Ok::<(), Error>(())
             })?;
+        Ok(self.finish_gradient(x, inertia, gradient))
+    }
+
+    /// The objective, its gradient and its Hessian (definiteness-fixed element tangents
+    /// when `projected`) at `x` in one pass over the elements, which shares the
+    /// deformation gradient and the material's invariants between the three
+    /// ([`Hyperelastic::evaluate`]): what [`FemSystem::gradient`] followed by
+    /// [`FemSystem::hessian`] computes, for less.
+    pub fn assemble(
+        &mut self,
+        x: &[DVec3],
+        inertia: Option<&Inertia>,
+        projected: bool,
+        gradient: &mut [DVec3],
+    ) -> Result<f64> {
+        self.check_len("positions", x.len())?;
+        self.check_len("gradient", gradient.len())?;
+        let el = &self.elements;
+        let material = &self.material;
+        let rest = self.rest_density;
+        self.element_energy
+            .par_iter_mut()
+            .zip(self.element_gradient.par_iter_mut())
+            .zip(self.element_hessian.par_iter_mut())
+            .enumerate()
+            .try_for_each(|(e, ((energy, grad), block))| {
+                let f = el.deformation_gradient(e, x);
+                let w = el.volumes()[e];
+                let g = el.gradients(e);
+                let (psi, pk1) = material
+                    .element_terms(f, g, w, projected, block)
+                    .map_err(|u| inverted(e, u))?;
+                *energy = w * (psi - rest);
+                element_forces(pk1, g, w, grad);
+                Ok::<(), Error>(())
+            })?;
+        let energy = self.finish_gradient(x, inertia, gradient);
+        self.finish_hessian(x, inertia);
+        Ok(energy)
+    }
+
+    /// Sums the element energies and gathers the element forces into `gradient`, then
+    /// adds the external, ground and inertia terms; returns the objective.
+    fn finish_gradient(
+        &self,
+        x: &[DVec3],
+        inertia: Option<&Inertia>,
+        gradient: &mut [DVec3],
+    ) -> f64 {
         let mut energy: f64 = self.element_energy.iter().sum();
         let element_gradient = self.element_gradient.as_flattened();
         let (offsets, sources) = (&self.gradient_source_offsets, &self.gradient_sources);
@@ -588,7 +626,7 @@ impl FemSystem {
             }
             energy += self.inertia_energy(x, inertia);
         }
-        Ok(energy)
+        energy
     }
 
     /// Assembles the Hessian of the objective at `x` into [`FemSystem::hessian_matrix`]:
@@ -608,34 +646,64 @@ impl FemSystem {
             .enumerate()
             .try_for_each(|(e, block)| {
                 let f = el.deformation_gradient(e, x);
-                let k = if projected {
-                    material.projected_dpdf(f)
-                } else {
-                    material.dpdf(f)
-                }
-                .map_err(|u| Error::InvertedElement {
-                    element: e,
-                    det: u.det,
-                })?;
-                element_stiffness_upper(&k, el.gradients(e), el.volumes()[e], block);
+                // The element kernel of `assemble`; the energy and stress it returns are
+                // cheap next to the stiffness and not needed here.
+                material
+                    .element_terms(f, el.gradients(e), el.volumes()[e], projected, block)
+                    .map_err(|u| inverted(e, u))?;
                 Ok::<(), Error>(())
             })?;
-        // Gather (parallel, deterministic: each value sums its contributions in element
-        // order, the order of a sequential scatter).
+        self.finish_hessian(x, inertia);
+        Ok(())
+    }
+
+    /// Gathers the element blocks into the CSR values (parallel over nodes and
+    /// deterministic: each block sums its contributions in element order, the order of
+    /// a sequential scatter), then adds the ground and inertia diagonals and writes the
+    /// identity rows and columns of fixed nodes.
+    fn finish_hessian(&mut self, x: &[DVec3], inertia: Option<&Inertia>) {
         let blocks = self.element_hessian.as_flattened();
-        let (offsets, sources) = (&self.hessian_source_offsets, &self.hessian_sources);
-        let values = self.hessian.values_mut();
-        values
-            .par_iter_mut()
-            .with_min_len(4096)
-            .enumerate()
-            .for_each(|(k, out)| {
-                let mut sum = 0.0;
-                for &s in &sources[offsets[k]..offsets[k + 1]] {
-                    sum += blocks[s as usize];
+        let (node_blocks, offsets, sources) = (
+            &self.node_blocks,
+            &self.block_source_offsets,
+            &self.block_sources,
+        );
+        let (row_offsets, _, values) = self.hessian.csr_data_mut();
+        let values = crate::parallel::SharedSlice::new(values);
+        (0..node_blocks.len() - 1)
+            .into_par_iter()
+            .with_min_len(64)
+            .for_each(|v| {
+                let base = row_offsets[3 * v];
+                let row = row_offsets[3 * v + 1] - base;
+                // SAFETY: node v's three rows are the value range
+                // `row_offsets[3 v]..row_offsets[3 v + 3]`, disjoint from every other
+                // node's.
+                let out = unsafe { values.part(base..base + 3 * row) };
+                for (slot, k) in (node_blocks[v]..node_blocks[v + 1]).enumerate() {
+                    let mut sum = [0.0f64; 9];
+                    for &s in &sources[offsets[k]..offsets[k + 1]] {
+                        let start = 9 * (s as usize >> 1);
+                        let b = &blocks[start..start + 9];
+                        if s & 1 == 0 {
+                            for q in 0..9 {
+                                sum[q] += b[q];
+                            }
+                        } else {
+                            for a in 0..3 {
+                                for c in 0..3 {
+                                    sum[3 * a + c] += b[3 * c + a];
+                                }
+                            }
+                        }
+                    }
+                    for a in 0..3 {
+                        out[a * row + 3 * slot..a * row + 3 * slot + 3]
+                            .copy_from_slice(&sum[3 * a..3 * a + 3]);
+                    }
                 }
-                *out = sum;
             });
+        let values = self.hessian.values_mut();
         if let Some(g) = self.ground {
             for (v, p) in x.iter().enumerate() {
                 if g.height - p.y > 0.0 {
@@ -658,7 +726,6 @@ impl FemSystem {
                 values[self.diagonal[3 * f.vertex + a]] = 1.0;
             }
         }
-        Ok(())
     }
 
     /// Adds `amount` to the diagonal of the free rows of the assembled Hessian (a
@@ -707,6 +774,21 @@ impl FemSystem {
                     inverted: a.inverted + b.inverted,
                 },
             ))
+    }
+}
+
+fn inverted(element: usize, u: super::energy::Undefined) -> Error {
+    Error::InvertedElement {
+        element,
+        det: u.det,
+    }
+}
+
+/// The element forces `W P g_i` (the gradient of `W psi(F)` with respect to node `i`).
+#[inline]
+fn element_forces(p: DMat3, g: &[DVec3; 4], w: f64, out: &mut [DVec3; 4]) {
+    for i in 0..4 {
+        out[i] = p * g[i] * w;
     }
 }
 

@@ -634,3 +634,84 @@ fn element_stiffness_matches_the_dense_product() {
         }
     }
 }
+
+/// Every material's element kernel (`Hyperelastic::element_terms`: energy, stress and
+/// stiffness blocks in one call; closed form for the Stable Neo-Hookean energies) equals
+/// the 9x9 route `evaluate` + `element_stiffness_upper`, exact and projected, at rest,
+/// at random, compressed and inverted states.
+#[test]
+fn element_kernels_equal_the_tangent_route() {
+    let mut rng = Rng(41);
+    for m in all_materials() {
+        for trial in 0..40 {
+            let f = match trial % 4 {
+                0 if trial == 0 => DMat3::IDENTITY,
+                0 => random_f(&mut rng) * 0.9,
+                1 | 2 => random_f(&mut rng),
+                _ if m.model() == Model::NeoHookean => random_f(&mut rng) * 1.3,
+                _ => inverted_f(&mut rng),
+            };
+            let g1 = DVec3::new(rng.next(), rng.next(), rng.next());
+            let g2 = DVec3::new(rng.next(), rng.next(), rng.next());
+            let g3 = DVec3::new(rng.next(), rng.next(), rng.next());
+            let g = [-(g1 + g2 + g3), g1, g2, g3];
+            for projected in [false, true] {
+                let reference = m.evaluate(f, projected).unwrap();
+                let mut expected = [0.0; super::system::UPPER_LEN];
+                super::system::element_stiffness_upper(&reference.tangent, &g, 0.3, &mut expected);
+                let mut got = [0.0; super::system::UPPER_LEN];
+                let (psi, pk1) = m.element_terms(f, &g, 0.3, projected, &mut got).unwrap();
+                let scale = expected.iter().map(|v| v * v).sum::<f64>().sqrt();
+                let err = expected
+                    .iter()
+                    .zip(&got)
+                    .map(|(a, b)| (a - b) * (a - b))
+                    .sum::<f64>()
+                    .sqrt();
+                assert!(
+                    err <= 1e-12 * scale,
+                    "{:?} trial {trial} projected {projected}: {err:.1e} of {scale:.1e}",
+                    m.model()
+                );
+                assert!((psi - reference.psi).abs() <= 1e-12 * reference.psi.abs().max(1.0));
+                assert!(norm(pk1 - reference.pk1) <= 1e-12 * norm(reference.pk1).max(1.0));
+            }
+        }
+    }
+}
+
+/// The closed-form definiteness test of the Stable Neo-Hookean tangents never calls an
+/// indefinite tangent definite, and confirms most clearly definite ones (checked against
+/// the eigenvalues of the 9x9).
+#[test]
+fn closed_form_definiteness_test_is_conservative() {
+    let mut rng = Rng(43);
+    for model in [Model::StableNeoHookean, Model::StableNeoHookeanSimple] {
+        let m = Material::new(model, lame()).unwrap();
+        let (mut confirmed, mut definite) = (0, 0);
+        for trial in 0..400 {
+            let f = match trial % 3 {
+                0 => random_f(&mut rng) * (0.8 + 0.5 * (rng.next() + 1.0)),
+                1 => random_f(&mut rng),
+                _ => inverted_f(&mut rng),
+            };
+            let k = m.dpdf(f).unwrap();
+            let min = k.symmetric_eigenvalues().min();
+            let says = super::energy::tangent_is_definite(&m, f);
+            if says {
+                assert!(
+                    min > 0.0,
+                    "{model:?} trial {trial}: called definite at {min}"
+                );
+                confirmed += 1;
+            }
+            if min > 1e-3 * m.modulus_scale() {
+                definite += 1;
+            }
+        }
+        assert!(
+            confirmed >= definite * 9 / 10 && definite >= 20,
+            "{model:?}: confirmed {confirmed} of {definite} clearly definite"
+        );
+    }
+}
