@@ -490,7 +490,17 @@ fn neo_hookean_like_definite(
     s: f64,
     delta: f64,
 ) -> bool {
-    let [e0, e1, _] = symmetric_eigenvalues3(f.transpose() * f);
+    let c = f.transpose() * f;
+    // First a bound without the cubic: every eigenvalue is at least
+    // a - |s| max(sigma_max, rho(H^)), the b and lambda terms being PSD, with
+    // sigma_max^2 <= |C|_F and rho(H^) <= |H^|_F = (2 I_C)^(1/2). Enough in most
+    // stretched states; the exact test below decides the rest.
+    let ic = c.x_axis.x + c.y_axis.y + c.z_axis.z;
+    let c_norm = ddot(c, c).sqrt();
+    if positive(a - s.abs() * c_norm.sqrt().max((2.0 * ic).sqrt()) - delta) {
+        return true;
+    }
+    let [e0, e1, _] = symmetric_eigenvalues3(c);
     let (s0, s1) = (e0.max(0.0).sqrt(), e1.max(0.0).sqrt());
     if !positive(s0 * s1) {
         return false;

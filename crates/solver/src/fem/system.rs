@@ -128,6 +128,62 @@ pub struct FemSystem {
     element_gradient: Vec<[DVec3; 4]>,
     /// The ten upper 3x3 blocks of every element Hessian.
     element_hessian: Vec<[f64; UPPER_LEN]>,
+    /// Per element and node pair `(i, j)` (index `4 i + j`), the value index of entry
+    /// `(0, 0)` of its 3x3 block in the CSR values (rows of node `i` follow at the row
+    /// length of node `i`): the scatter map of [`FemSystem::owner_pass`].
+    value_base: Vec<[u32; 16]>,
+    /// The owner-computes partition for the current thread count, built on first use.
+    partition: Option<Partition>,
+}
+
+/// An owner-computes split of the assembly over `parts` workers: part `t` owns the nodes
+/// `nodes[t]..nodes[t + 1]` (their gradient entries and Hessian rows) and evaluates
+/// every element that touches one of them, in ascending order, adding only into what it
+/// owns. Every value then receives its contributions in element order, as in a
+/// sequential scatter, so the result does not depend on the split; elements on a
+/// boundary between parts are evaluated once per part that they touch.
+#[derive(Clone, Debug)]
+struct Partition {
+    parts: usize,
+    nodes: Vec<usize>,
+    elements: Vec<Vec<u32>>,
+    /// Whether the duplicated work is small enough for the split to pay (at most a
+    /// quarter more element evaluations than elements); otherwise the assembly runs in
+    /// the element-parallel pass and the gather.
+    usable: bool,
+}
+
+impl Partition {
+    fn new(tets: &[[u32; 4]], nodes: usize, parts: usize) -> Self {
+        let bounds: Vec<usize> = (0..=parts).map(|t| nodes * t / parts).collect();
+        let part_of = |v: u32| bounds.partition_point(|&b| b <= v as usize) - 1;
+        let mut elements = vec![Vec::new(); parts];
+        for (e, tet) in tets.iter().enumerate() {
+            let mut seen = [usize::MAX; 4];
+            for (k, &v) in tet.iter().enumerate() {
+                let t = part_of(v);
+                if !seen[..k].contains(&t) {
+                    elements[t].push(e as u32);
+                }
+                seen[k] = t;
+            }
+        }
+        let evaluated: usize = elements.iter().map(Vec::len).sum();
+        Partition {
+            parts,
+            nodes: bounds,
+            usable: 4 * evaluated <= 5 * tets.len(),
+            elements,
+        }
+    }
+}
+
+/// What an [`FemSystem::owner_pass`] computes.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Pass {
+    Gradient,
+    Hessian,
+    Both,
 }
 
 fn fixed_error(message: String) -> Error {
@@ -312,6 +368,22 @@ impl FemSystem {
                 cursor[v as usize] += 1;
             }
         }
+        if nnz > u32::MAX as usize {
+            return Err(Error::invalid_parameter(
+                "mesh",
+                format!("{nnz} Hessian entries: too many for the 32-bit assembly map"),
+            ));
+        }
+        let value_base = elements
+            .tets()
+            .iter()
+            .zip(&block_slot)
+            .map(|(tet, slots)| {
+                std::array::from_fn(|ij| {
+                    (offsets[3 * tet[ij / 4] as usize] + 3 * slots[ij] as usize) as u32
+                })
+            })
+            .collect();
         let hessian = CsrMatrix::try_from_csr_data(3 * n, 3 * n, offsets, columns, vec![0.0; nnz])
             .map_err(|e| Error::LinearAlgebra(format!("Hessian pattern: {e}")))?;
         let external = mass.iter().map(|&m| m * params.gravity).collect();
@@ -337,6 +409,8 @@ impl FemSystem {
             element_energy: vec![0.0; m],
             element_gradient: vec![[DVec3::ZERO; 4]; m],
             element_hessian: vec![[0.0; UPPER_LEN]; m],
+            value_base,
+            partition: None,
         })
     }
 
@@ -532,22 +606,27 @@ impl FemSystem {
     ) -> Result<f64> {
         self.check_len("positions", x.len())?;
         self.check_len("gradient", gradient.len())?;
-        let el = &self.elements;
-        let material = &self.material;
-        let rest = self.rest_density;
-        self.element_energy
-            .par_iter_mut()
-            .zip(self.element_gradient.par_iter_mut())
-            .enumerate()
-            .try_for_each(|(e, (energy, grad))| {
-                let f = el.deformation_gradient(e, x);
-                let w = el.volumes()[e];
-                *energy = w * (material.psi(f) - rest);
-                let p = material.pk1(f).map_err(|u| inverted(e, u))?;
-                element_forces(p, el.gradients(e), w, grad);
-                Ok::<(), Error>(())
-            })?;
-        Ok(self.finish_gradient(x, inertia, gradient))
+        if self.owner_partition() {
+            self.owner_pass(x, Pass::Gradient, false, gradient)?;
+        } else {
+            let el = &self.elements;
+            let material = &self.material;
+            let rest = self.rest_density;
+            self.element_energy
+                .par_iter_mut()
+                .zip(self.element_gradient.par_iter_mut())
+                .enumerate()
+                .try_for_each(|(e, (energy, grad))| {
+                    let f = el.deformation_gradient(e, x);
+                    let w = el.volumes()[e];
+                    *energy = w * (material.psi(f) - rest);
+                    let p = material.pk1(f).map_err(|u| inverted(e, u))?;
+                    element_forces(p, el.gradients(e), w, grad);
+                    Ok::<(), Error>(())
+                })?;
+            self.gather_gradient(gradient);
+        }
+        Ok(self.gradient_terms(x, inertia, gradient))
     }
 
     /// The objective, its gradient and its Hessian (definiteness-fixed element tangents
@@ -564,39 +643,155 @@ impl FemSystem {
     ) -> Result<f64> {
         self.check_len("positions", x.len())?;
         self.check_len("gradient", gradient.len())?;
-        let el = &self.elements;
-        let material = &self.material;
-        let rest = self.rest_density;
-        self.element_energy
-            .par_iter_mut()
-            .zip(self.element_gradient.par_iter_mut())
-            .zip(self.element_hessian.par_iter_mut())
-            .enumerate()
-            .try_for_each(|(e, ((energy, grad), block))| {
-                let f = el.deformation_gradient(e, x);
-                let w = el.volumes()[e];
-                let g = el.gradients(e);
-                let (psi, pk1) = material
-                    .element_terms(f, g, w, projected, block)
-                    .map_err(|u| inverted(e, u))?;
-                *energy = w * (psi - rest);
-                element_forces(pk1, g, w, grad);
-                Ok::<(), Error>(())
-            })?;
-        let energy = self.finish_gradient(x, inertia, gradient);
-        self.finish_hessian(x, inertia);
+        if self.owner_partition() {
+            self.owner_pass(x, Pass::Both, projected, gradient)?;
+        } else {
+            let el = &self.elements;
+            let material = &self.material;
+            let rest = self.rest_density;
+            self.element_energy
+                .par_iter_mut()
+                .zip(self.element_gradient.par_iter_mut())
+                .zip(self.element_hessian.par_iter_mut())
+                .enumerate()
+                .try_for_each(|(e, ((energy, grad), block))| {
+                    let f = el.deformation_gradient(e, x);
+                    let w = el.volumes()[e];
+                    let g = el.gradients(e);
+                    let (psi, pk1) = material
+                        .element_terms(f, g, w, projected, block)
+                        .map_err(|u| inverted(e, u))?;
+                    *energy = w * (psi - rest);
+                    element_forces(pk1, g, w, grad);
+                    Ok::<(), Error>(())
+                })?;
+            self.gather_gradient(gradient);
+            self.gather_hessian();
+        }
+        let energy = self.gradient_terms(x, inertia, gradient);
+        self.hessian_terms(x, inertia);
         Ok(energy)
     }
 
-    /// Sums the element energies and gathers the element forces into `gradient`, then
-    /// adds the external, ground and inertia terms; returns the objective.
-    fn finish_gradient(
-        &self,
+    /// Makes the following assemblies (on the current thread count) take the
+    /// element-parallel pass and the gather instead of the owner-computes split.
+    #[cfg(test)]
+    pub(crate) fn use_gather(&mut self) {
+        let parts = rayon::current_num_threads().max(1);
+        let mut partition = Partition::new(self.elements.tets(), self.rest.len(), parts);
+        partition.usable = false;
+        self.partition = Some(partition);
+    }
+
+    /// Builds the owner-computes partition for the current rayon thread count if there
+    /// is none for it (an allocation only when the count changes); whether to use it.
+    fn owner_partition(&mut self) -> bool {
+        let parts = rayon::current_num_threads().max(1);
+        if self.partition.as_ref().is_none_or(|p| p.parts != parts) {
+            self.partition = Some(Partition::new(self.elements.tets(), self.rest.len(), parts));
+        }
+        self.partition.as_ref().is_some_and(|p| p.usable)
+    }
+
+    /// The owner-computes assembly ([`Partition`]): every part evaluates its elements in
+    /// order and adds their forces and stiffness blocks straight into the gradient
+    /// entries and Hessian rows of the nodes it owns, with no intermediate element
+    /// buffers (the element energies are written by the part owning the element's first
+    /// node). The sums come out bit for bit as from the gather.
+    fn owner_pass(
+        &mut self,
         x: &[DVec3],
-        inertia: Option<&Inertia>,
+        pass: Pass,
+        projected: bool,
         gradient: &mut [DVec3],
-    ) -> f64 {
-        let mut energy: f64 = self.element_energy.iter().sum();
+    ) -> Result<()> {
+        let Some(partition) = self.partition.as_ref() else {
+            return Err(Error::LinearAlgebra("no assembly partition".into()));
+        };
+        let (want_gradient, want_hessian) = (pass != Pass::Hessian, pass != Pass::Gradient);
+        let el = &self.elements;
+        let material = &self.material;
+        let rest = self.rest_density;
+        let external = &self.external;
+        let value_base = &self.value_base;
+        let (row_offsets, _, values) = self.hessian.csr_data_mut();
+        let values = crate::parallel::SharedSlice::new(values);
+        let gradients = crate::parallel::SharedSlice::new(gradient);
+        let energies = crate::parallel::SharedSlice::new(&mut self.element_energy);
+        (0..partition.parts).into_par_iter().try_for_each(|t| {
+            let (lo, hi) = (partition.nodes[t], partition.nodes[t + 1]);
+            let value_lo = row_offsets[3 * lo];
+            // SAFETY: part t alone owns the nodes lo..hi, so their gradient entries and
+            // the values of their rows (`row_offsets[3 lo]..row_offsets[3 hi]`), and it
+            // alone writes the energies of the elements whose first node it owns.
+            let own_values = unsafe { values.part(value_lo..row_offsets[3 * hi]) };
+            let own_gradient: &mut [DVec3] = if want_gradient {
+                unsafe { gradients.part(lo..hi) }
+            } else {
+                &mut []
+            };
+            if want_hessian {
+                own_values.fill(0.0);
+            }
+            if want_gradient {
+                for (out, f) in own_gradient.iter_mut().zip(&external[lo..hi]) {
+                    *out = -*f;
+                }
+            }
+            let mut blocks = [0.0; UPPER_LEN];
+            for &e in &partition.elements[t] {
+                let e = e as usize;
+                let tet = el.tets()[e];
+                let f = el.deformation_gradient(e, x);
+                let w = el.volumes()[e];
+                let g = el.gradients(e);
+                let (psi, pk1) = if want_hessian {
+                    material.element_terms(f, g, w, projected, &mut blocks)
+                } else {
+                    material.pk1(f).map(|p| (material.psi(f), p))
+                }
+                .map_err(|u| inverted(e, u))?;
+                if want_gradient && (lo..hi).contains(&(tet[0] as usize)) {
+                    // SAFETY: see above; e is in range.
+                    unsafe { energies.write(e, w * (psi - rest)) };
+                }
+                for (i, &v) in tet.iter().enumerate() {
+                    let v = v as usize;
+                    if !(lo..hi).contains(&v) {
+                        continue;
+                    }
+                    if want_gradient {
+                        own_gradient[v - lo] += pk1 * g[i] * w;
+                    }
+                    if want_hessian {
+                        let stride = row_offsets[3 * v + 1] - row_offsets[3 * v];
+                        for j in 0..4 {
+                            let base = value_base[e][4 * i + j] as usize - value_lo;
+                            let start = 9 * upper_block(i.min(j), i.max(j));
+                            let b = &blocks[start..start + 9];
+                            for a in 0..3 {
+                                let row = &mut own_values[base + a * stride..base + a * stride + 3];
+                                if i <= j {
+                                    for c in 0..3 {
+                                        row[c] += b[3 * a + c];
+                                    }
+                                } else {
+                                    for c in 0..3 {
+                                        row[c] += b[3 * c + a];
+                                    }
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+            Ok(())
+        })
+    }
+
+    /// Gathers the element forces of the element-parallel pass into `gradient`, with
+    /// the external forces.
+    fn gather_gradient(&self, gradient: &mut [DVec3]) {
         let element_gradient = self.element_gradient.as_flattened();
         let (offsets, sources) = (&self.gradient_source_offsets, &self.gradient_sources);
         let external = &self.external;
@@ -611,6 +806,17 @@ impl FemSystem {
                 }
                 *out = sum;
             });
+    }
+
+    /// Sums the element energies and adds the external, ground and inertia terms to the
+    /// objective and to `gradient`; returns the objective.
+    fn gradient_terms(
+        &self,
+        x: &[DVec3],
+        inertia: Option<&Inertia>,
+        gradient: &mut [DVec3],
+    ) -> f64 {
+        let mut energy: f64 = self.element_energy.iter().sum();
         energy += self.external_energy(x);
         if let Some(g) = self.ground {
             for (v, p) in x.iter().enumerate() {
@@ -639,29 +845,34 @@ impl FemSystem {
         projected: bool,
     ) -> Result<()> {
         self.check_len("positions", x.len())?;
-        let el = &self.elements;
-        let material = &self.material;
-        self.element_hessian
-            .par_iter_mut()
-            .enumerate()
-            .try_for_each(|(e, block)| {
-                let f = el.deformation_gradient(e, x);
-                // The element kernel of `assemble`; the energy and stress it returns are
-                // cheap next to the stiffness and not needed here.
-                material
-                    .element_terms(f, el.gradients(e), el.volumes()[e], projected, block)
-                    .map_err(|u| inverted(e, u))?;
-                Ok::<(), Error>(())
-            })?;
-        self.finish_hessian(x, inertia);
+        if self.owner_partition() {
+            // The gradient is not computed in this pass: no slice is needed for it.
+            self.owner_pass(x, Pass::Hessian, projected, &mut [])?;
+        } else {
+            let el = &self.elements;
+            let material = &self.material;
+            self.element_hessian
+                .par_iter_mut()
+                .enumerate()
+                .try_for_each(|(e, block)| {
+                    let f = el.deformation_gradient(e, x);
+                    // The element kernel of `assemble`; the energy and stress it returns
+                    // are cheap next to the stiffness and not needed here.
+                    material
+                        .element_terms(f, el.gradients(e), el.volumes()[e], projected, block)
+                        .map_err(|u| inverted(e, u))?;
+                    Ok::<(), Error>(())
+                })?;
+            self.gather_hessian();
+        }
+        self.hessian_terms(x, inertia);
         Ok(())
     }
 
-    /// Gathers the element blocks into the CSR values (parallel over nodes and
-    /// deterministic: each block sums its contributions in element order, the order of
-    /// a sequential scatter), then adds the ground and inertia diagonals and writes the
-    /// identity rows and columns of fixed nodes.
-    fn finish_hessian(&mut self, x: &[DVec3], inertia: Option<&Inertia>) {
+    /// Gathers the element blocks of the element-parallel pass into the CSR values
+    /// (parallel over nodes and deterministic: each block sums its contributions in
+    /// element order, the order of a sequential scatter).
+    fn gather_hessian(&mut self) {
         let blocks = self.element_hessian.as_flattened();
         let (node_blocks, offsets, sources) = (
             &self.node_blocks,
@@ -703,6 +914,11 @@ impl FemSystem {
                     }
                 }
             });
+    }
+
+    /// Adds the ground and inertia diagonals to the assembled Hessian and writes the
+    /// identity rows and columns of fixed nodes.
+    fn hessian_terms(&mut self, x: &[DVec3], inertia: Option<&Inertia>) {
         let values = self.hessian.values_mut();
         if let Some(g) = self.ground {
             for (v, p) in x.iter().enumerate() {

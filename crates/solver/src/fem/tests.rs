@@ -715,3 +715,75 @@ fn closed_form_definiteness_test_is_conservative() {
         );
     }
 }
+
+/// The owner-computes assembly gives the same bits as the element-parallel pass with the
+/// gather, on 1, 2 and 3 threads, for `assemble`, `gradient` and `hessian`, with ground
+/// contact, inertia and fixed nodes in the system.
+#[test]
+fn owner_computes_assembly_equals_the_gather() {
+    let mesh = sinew_geometry::generate::tet_box(DVec3::new(1.0, 0.5, 0.5), [6, 3, 3]).unwrap();
+    let mut rng = Rng(57);
+    let x: Vec<DVec3> = mesh
+        .positions()
+        .iter()
+        .map(|p| {
+            *p * 0.95 + DVec3::new(rng.next(), rng.next(), rng.next()) * 0.02 - DVec3::Y * 0.01
+        })
+        .collect();
+    let target: Vec<DVec3> = x.iter().map(|p| *p + DVec3::X * 0.01).collect();
+    let inertia = Inertia {
+        target: &target,
+        weight: 1e4,
+    };
+    let fixed = [Fixed {
+        vertex: 0,
+        position: x[0],
+    }];
+    for model in [
+        Model::StableNeoHookean,
+        Model::NeoHookean,
+        Model::FixedCorotated,
+    ] {
+        let material = Material::new(model, Lame::from_young_poisson(1e4, 0.4).unwrap()).unwrap();
+        let params = FemParams {
+            density: 100.0,
+            gravity: DVec3::new(0.0, -9.81, 0.0),
+            ground: Some(Ground {
+                height: 0.0,
+                stiffness: 1e3,
+            }),
+        };
+        for threads in [1, 2, 3] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                let mut sys = FemSystem::new(&mesh, material, &params, &fixed).unwrap();
+                let run = |sys: &mut FemSystem| {
+                    let mut g = vec![DVec3::ZERO; x.len()];
+                    let e = sys.assemble(&x, Some(&inertia), true, &mut g).unwrap();
+                    let values = sys.hessian_matrix().values().to_vec();
+                    let mut g2 = vec![DVec3::ZERO; x.len()];
+                    let e2 = sys.gradient(&x, Some(&inertia), &mut g2).unwrap();
+                    sys.hessian(&x, Some(&inertia), true).unwrap();
+                    // One pass or two: the same values up to the rounding of the shared
+                    // invariants (the kernels form psi and P from the same formulas).
+                    assert!((e - e2).abs() <= 1e-13 * e.abs().max(1e-3));
+                    let scale = g.iter().map(|v| v.length()).fold(0.0, f64::max);
+                    for (a, b) in g.iter().zip(&g2) {
+                        assert!((*a - *b).length() <= 1e-13 * scale);
+                    }
+                    assert_eq!(values, sys.hessian_matrix().values());
+                    (e, g, values)
+                };
+                let owner = run(&mut sys);
+                sys.use_gather();
+                let gather = run(&mut sys);
+                assert_eq!(owner.0.to_bits(), gather.0.to_bits(), "{model:?} {threads}");
+                assert_eq!(owner.1, gather.1, "{model:?} {threads}");
+                assert_eq!(owner.2, gather.2, "{model:?} {threads}");
+            });
+        }
+    }
+}
