@@ -568,12 +568,14 @@ impl Lbfgs {
             // Nodes that reached the ground during the iterations: `H0` without their
             // penalty stiffness is a poor model there (a bounce frame of the jelly took 93
             // iterations with the set of the frame's start). The set only grows within a
-            // solve. The history pairs stay valid curvature information and are kept.
+            // solve. The history restarts: its pairs straddle the kink of the penalty
+            // (keeping them, the same bounce frame took 14 iterations instead of 4).
             if contact_updates < MAX_CONTACT_UPDATES
                 && !converged(r, reference, o.tolerance, o.absolute_tolerance)
                 && self.update_contact(system, x, inertia, true)?
             {
                 contact_updates += 1;
+                self.stored = 0;
             }
         }
         report.converged = converged(r, reference, o.tolerance, o.absolute_tolerance);
