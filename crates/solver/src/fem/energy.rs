@@ -78,6 +78,11 @@ pub trait Hyperelastic: Sync {
         }
         Ok(k)
     }
+    /// `psi(F)` and `P(F)` in one call (the gradient pass); the Stable Neo-Hookean
+    /// energies share `I_C`, `J` and `cof F` between the two.
+    fn energy_and_stress(&self, f: DMat3) -> Result<(f64, DMat3), Undefined> {
+        Ok((self.psi(f), self.pk1(f)?))
+    }
     /// `psi`, `P` and the tangent (definiteness-fixed when `projected`) in one call, for
     /// assembly. The default evaluates them one by one; the Stable Neo-Hookean energies
     /// share the invariants `I_C`, `J` and `cof F` between the three.
@@ -831,6 +836,17 @@ impl Hyperelastic for StableNeoHookean {
     fn modulus_scale(&self) -> f64 {
         self.lame.lambda.abs() + self.lame.mu
     }
+    fn energy_and_stress(&self, f: DMat3) -> Result<(f64, DMat3), Undefined> {
+        let Lame { lambda, mu } = self.lame;
+        let ic = ddot(f, f);
+        let cof = cofactor(f);
+        let dj = f.z_axis.dot(cof.z_axis) - self.alpha;
+        let a = mu * (1.0 - 1.0 / (ic + 1.0));
+        Ok((
+            0.5 * mu * (ic - 3.0) + 0.5 * lambda * dj * dj - 0.5 * mu * (ic + 1.0).ln(),
+            f * a + cof * (lambda * dj),
+        ))
+    }
     fn element_terms(
         &self,
         f: DMat3,
@@ -920,6 +936,15 @@ impl Hyperelastic for StableNeoHookeanSimple {
     }
     fn modulus_scale(&self) -> f64 {
         self.lame.lambda.abs() + self.lame.mu
+    }
+    fn energy_and_stress(&self, f: DMat3) -> Result<(f64, DMat3), Undefined> {
+        let Lame { lambda, mu } = self.lame;
+        let cof = cofactor(f);
+        let dj = f.z_axis.dot(cof.z_axis) - self.alpha;
+        Ok((
+            0.5 * mu * (ddot(f, f) - 3.0) + 0.5 * lambda * dj * dj,
+            f * mu + cof * (lambda * dj),
+        ))
     }
     fn element_terms(
         &self,
@@ -1043,6 +1068,16 @@ impl Hyperelastic for Material {
     }
     fn evaluate(&self, f: DMat3, projected: bool) -> Result<Evaluation, Undefined> {
         self.inner().evaluate(f, projected)
+    }
+    fn energy_and_stress(&self, f: DMat3) -> Result<(f64, DMat3), Undefined> {
+        match self {
+            Material::Linear(m) => m.energy_and_stress(f),
+            Material::FixedCorotated(m) => m.energy_and_stress(f),
+            Material::Stvk(m) => m.energy_and_stress(f),
+            Material::NeoHookean(m) => m.energy_and_stress(f),
+            Material::StableNeoHookean(m) => m.energy_and_stress(f),
+            Material::StableNeoHookeanSimple(m) => m.energy_and_stress(f),
+        }
     }
     fn element_terms(
         &self,

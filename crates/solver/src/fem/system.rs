@@ -619,8 +619,8 @@ impl FemSystem {
                 .try_for_each(|(e, (energy, grad))| {
                     let f = el.deformation_gradient(e, x);
                     let w = el.volumes()[e];
-                    *energy = w * (material.psi(f) - rest);
-                    let p = material.pk1(f).map_err(|u| inverted(e, u))?;
+                    let (psi, p) = material.energy_and_stress(f).map_err(|u| inverted(e, u))?;
+                    *energy = w * (psi - rest);
                     element_forces(p, el.gradients(e), w, grad);
                     Ok::<(), Error>(())
                 })?;
@@ -748,7 +748,7 @@ impl FemSystem {
                 let (psi, pk1) = if want_hessian {
                     material.element_terms(f, g, w, projected, &mut blocks)
                 } else {
-                    material.pk1(f).map(|p| (material.psi(f), p))
+                    material.energy_and_stress(f)
                 }
                 .map_err(|u| inverted(e, u))?;
                 if want_gradient && (lo..hi).contains(&(tet[0] as usize)) {

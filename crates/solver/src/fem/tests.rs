@@ -675,6 +675,9 @@ fn element_kernels_equal_the_tangent_route() {
                 );
                 assert!((psi - reference.psi).abs() <= 1e-12 * reference.psi.abs().max(1.0));
                 assert!(norm(pk1 - reference.pk1) <= 1e-12 * norm(reference.pk1).max(1.0));
+                let (psi, pk1) = m.energy_and_stress(f).unwrap();
+                assert!((psi - reference.psi).abs() <= 1e-12 * reference.psi.abs().max(1.0));
+                assert!(norm(pk1 - reference.pk1) <= 1e-12 * norm(reference.pk1).max(1.0));
             }
         }
     }
