@@ -33,9 +33,16 @@
 //! `dP/dF + delta I` with `delta = 1e-9 (|lambda| + mu)`), otherwise its eigenvalues are
 //! clamped at zero (Teran, Sifakis, Irving and Fedkiw 2005; Smith et al. 2018), in the
 //! singular-value frame where the 9x9 splits into a 3x3 and three 2x2 blocks
-//! ([`project_isotropic`]). The fully analytic eigensystems of Smith, de Goes and Kim
-//! (2019) are not used: the blocks come from the tangent at `diag(sigma)` and are clamped
-//! numerically (closed form for the 2x2 blocks). [`project_psd`] clamps a general 9x9.
+//! ([`project_isotropic`]): each negative eigenpair `(l, vec(U dF^ V^T))` of a block is
+//! removed by a rank-one correction. [`project_psd`] clamps a general 9x9.
+//!
+//! Assembly calls [`Hyperelastic::element_terms`], which gives `psi`, `P` and the element
+//! stiffness blocks at once. For the Stable Neo-Hookean energies it contracts the
+//! closed-form tangent with the shape gradients directly
+//! ([`neo_hookean_like_stiffness`]) wherever the tangent is confirmed positive definite
+//! from its eigenvalues in the singular-value frame (Smith, de Goes and Kim 2019: the
+//! twist and flip pairs `a +- s sigma_k` and a 3x3 scaling block), which needs neither
+//! the SVD nor the 9x9.
 
 use glam::{DMat3, DVec3};
 use nalgebra::{SMatrix, SymmetricEigen};
