@@ -129,8 +129,10 @@ pub struct FemSystem {
     /// Value indices of off-diagonal entries in a fixed row or a fixed column.
     constrained_entries: Vec<usize>,
     element_energy: Vec<f64>,
+    /// The element forces and the ten upper 3x3 blocks of every element Hessian, for
+    /// the gather: empty (720 bytes per element saved) unless a pass without the
+    /// owner-computes split has run.
     element_gradient: Vec<[DVec3; 4]>,
-    /// The ten upper 3x3 blocks of every element Hessian.
     element_hessian: Vec<[f64; UPPER_LEN]>,
     /// Per element and node pair `(i, j)` (index `4 i + j`), the value index of entry
     /// `(0, 0)` of its 3x3 block in the CSR values (rows of node `i` follow at the row
@@ -411,8 +413,8 @@ impl FemSystem {
             diagonal,
             constrained_entries,
             element_energy: vec![0.0; m],
-            element_gradient: vec![[DVec3::ZERO; 4]; m],
-            element_hessian: vec![[0.0; UPPER_LEN]; m],
+            element_gradient: Vec::new(),
+            element_hessian: Vec::new(),
             value_base,
             partition: None,
         })
@@ -613,6 +615,8 @@ impl FemSystem {
         if self.owner_partition() {
             self.owner_pass(x, Pass::Gradient, false, gradient)?;
         } else {
+            self.element_gradient
+                .resize(self.elements.len(), [DVec3::ZERO; 4]);
             let el = &self.elements;
             let material = &self.material;
             let rest = self.rest_density;
@@ -650,6 +654,10 @@ impl FemSystem {
         if self.owner_partition() {
             self.owner_pass(x, Pass::Both, projected, gradient)?;
         } else {
+            self.element_gradient
+                .resize(self.elements.len(), [DVec3::ZERO; 4]);
+            self.element_hessian
+                .resize(self.elements.len(), [0.0; UPPER_LEN]);
             let el = &self.elements;
             let material = &self.material;
             let rest = self.rest_density;
@@ -853,6 +861,8 @@ impl FemSystem {
             // The gradient is not computed in this pass: no slice is needed for it.
             self.owner_pass(x, Pass::Hessian, projected, &mut [])?;
         } else {
+            self.element_hessian
+                .resize(self.elements.len(), [0.0; UPPER_LEN]);
             let el = &self.elements;
             let material = &self.material;
             self.element_hessian
