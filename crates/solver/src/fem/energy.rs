@@ -577,36 +577,95 @@ pub(crate) fn tangent_is_definite(m: &Material, f: DMat3) -> bool {
     )
 }
 
-/// The stiffness blocks of a Stable Neo-Hookean-like element with the tangent
-/// coefficients `[a, b, lambda, J - alpha]` (see [`neo_hookean_like_tangent`]): in
-/// closed form ([`neo_hookean_like_stiffness`]) unless a projection is asked for and
-/// [`neo_hookean_like_definite`] cannot confirm the tangent positive definite; then the
-/// 9x9 goes through the exact test and, if needed, [`project_isotropic_in_place`].
-#[inline]
-#[allow(clippy::too_many_arguments)]
+/// The three evaluation methods of [`Hyperelastic`] for a Stable Neo-Hookean-like
+/// energy with a `state(f) -> NeoHookeanLike` method: energy and stress, the element
+/// kernel and the 9x9 route, all from one evaluation of the invariants.
+macro_rules! neo_hookean_like_methods {
+    () => {
+        fn energy_and_stress(&self, f: DMat3) -> Result<(f64, DMat3), Undefined> {
+            let state = self.state(f);
+            Ok((state.psi, state.pk1(f)))
+        }
+        fn element_terms(
+            &self,
+            f: DMat3,
+            g: &[DVec3; 4],
+            w: f64,
+            projected: bool,
+            out: &mut [f64; UPPER_LEN],
+        ) -> Result<(f64, DMat3), Undefined> {
+            neo_hookean_like_element(self, f, &self.state(f), g, w, projected, out)
+        }
+        fn evaluate(&self, f: DMat3, projected: bool) -> Result<Evaluation, Undefined> {
+            neo_hookean_like_evaluate(self, f, &self.state(f), projected)
+        }
+    };
+}
+
+/// A Stable Neo-Hookean-like energy evaluated at `F`: `cof F`, `J`, `psi(F)` and the
+/// coefficients `[a, b, lambda, J - alpha]` of its stress `P = a F + lambda (J - alpha)
+/// cof F` and tangent ([`neo_hookean_like_tangent`]), computed once for the energy, the
+/// stress and the stiffness.
+struct NeoHookeanLike {
+    cof: DMat3,
+    j: f64,
+    psi: f64,
+    coefficients: [f64; 4],
+}
+
+impl NeoHookeanLike {
+    fn pk1(&self, f: DMat3) -> DMat3 {
+        let [a, _, lambda, dj] = self.coefficients;
+        f * a + self.cof * (lambda * dj)
+    }
+}
+
+/// [`Hyperelastic::element_terms`] of a Stable Neo-Hookean-like energy: the stiffness
+/// blocks in closed form ([`neo_hookean_like_stiffness`]) unless a projection is asked
+/// for and [`neo_hookean_like_definite`] cannot confirm the tangent positive definite;
+/// then the 9x9 goes through the exact test and, if needed,
+/// [`project_isotropic_in_place`].
 fn neo_hookean_like_element<E: Hyperelastic>(
     energy: &E,
     f: DMat3,
-    cof: DMat3,
-    j: f64,
-    [a, b, lambda, dj]: [f64; 4],
+    state: &NeoHookeanLike,
     g: &[DVec3; 4],
     w: f64,
     projected: bool,
     out: &mut [f64; UPPER_LEN],
-) -> Result<(), Undefined> {
+) -> Result<(f64, DMat3), Undefined> {
+    let [a, b, lambda, dj] = state.coefficients;
     let s = lambda * dj;
     let scale = energy.modulus_scale();
-    if !projected || neo_hookean_like_definite(f, j, a, b, lambda, s, 1e-6 * scale) {
-        neo_hookean_like_stiffness(f, cof, a, b, lambda, s, g, w, out);
-        return Ok(());
+    if !projected || neo_hookean_like_definite(f, state.j, a, b, lambda, s, 1e-6 * scale) {
+        neo_hookean_like_stiffness(f, state.cof, a, b, lambda, s, g, w, out);
+    } else {
+        let mut k = neo_hookean_like_tangent_with(f, state.cof, a, b, lambda, dj);
+        if !is_positive_definite_shifted(&k, 1e-9 * scale) {
+            project_isotropic_in_place(energy, f, &mut k)?;
+        }
+        element_stiffness_upper(&k, g, w, out);
     }
-    let mut k = neo_hookean_like_tangent_with(f, cof, a, b, lambda, dj);
-    if !is_positive_definite_shifted(&k, 1e-9 * scale) {
-        project_isotropic_in_place(energy, f, &mut k)?;
+    Ok((state.psi, state.pk1(f)))
+}
+
+/// [`Hyperelastic::evaluate`] of a Stable Neo-Hookean-like energy.
+fn neo_hookean_like_evaluate<E: Hyperelastic>(
+    energy: &E,
+    f: DMat3,
+    state: &NeoHookeanLike,
+    projected: bool,
+) -> Result<Evaluation, Undefined> {
+    let [a, b, lambda, dj] = state.coefficients;
+    let mut tangent = neo_hookean_like_tangent_with(f, state.cof, a, b, lambda, dj);
+    if projected && !is_positive_definite_shifted(&tangent, 1e-9 * energy.modulus_scale()) {
+        project_isotropic_in_place(energy, f, &mut tangent)?;
     }
-    element_stiffness_upper(&k, g, w, out);
-    Ok(())
+    Ok(Evaluation {
+        psi: state.psi,
+        pk1: state.pk1(f),
+        tangent,
+    })
 }
 
 fn trace(a: DMat3) -> f64 {
@@ -843,56 +902,25 @@ impl Hyperelastic for StableNeoHookean {
     fn modulus_scale(&self) -> f64 {
         self.lame.lambda.abs() + self.lame.mu
     }
-    fn energy_and_stress(&self, f: DMat3) -> Result<(f64, DMat3), Undefined> {
-        let Lame { lambda, mu } = self.lame;
-        let ic = ddot(f, f);
-        let cof = cofactor(f);
-        let dj = f.z_axis.dot(cof.z_axis) - self.alpha;
-        let a = mu * (1.0 - 1.0 / (ic + 1.0));
-        Ok((
-            0.5 * mu * (ic - 3.0) + 0.5 * lambda * dj * dj - 0.5 * mu * (ic + 1.0).ln(),
-            f * a + cof * (lambda * dj),
-        ))
-    }
-    fn element_terms(
-        &self,
-        f: DMat3,
-        g: &[DVec3; 4],
-        w: f64,
-        projected: bool,
-        out: &mut [f64; UPPER_LEN],
-    ) -> Result<(f64, DMat3), Undefined> {
-        let Lame { lambda, mu } = self.lame;
-        let ic = ddot(f, f);
-        let cof = cofactor(f);
-        let j = f.z_axis.dot(cof.z_axis);
-        let dj = j - self.alpha;
-        let inv = 1.0 / (ic + 1.0);
-        let (a, b) = (mu * (1.0 - inv), 2.0 * mu * inv * inv);
-        neo_hookean_like_element(self, f, cof, j, [a, b, lambda, dj], g, w, projected, out)?;
-        Ok((
-            0.5 * mu * (ic - 3.0) + 0.5 * lambda * dj * dj - 0.5 * mu * (ic + 1.0).ln(),
-            f * a + cof * (lambda * dj),
-        ))
-    }
-    fn evaluate(&self, f: DMat3, projected: bool) -> Result<Evaluation, Undefined> {
+    neo_hookean_like_methods!();
+}
+
+impl StableNeoHookean {
+    /// The invariants and tangent coefficients at `F` (see [`NeoHookeanLike`]).
+    fn state(&self, f: DMat3) -> NeoHookeanLike {
         let Lame { lambda, mu } = self.lame;
         let ic = ddot(f, f);
         let cof = cofactor(f);
         // The same operations as `DMat3::determinant`: z . (x cross y).
-        let dj = f.z_axis.dot(cof.z_axis) - self.alpha;
+        let j = f.z_axis.dot(cof.z_axis);
+        let dj = j - self.alpha;
         let inv = 1.0 / (ic + 1.0);
-        let a = mu * (1.0 - inv);
-        let mut tangent =
-            neo_hookean_like_tangent_with(f, cof, a, 2.0 * mu * inv * inv, lambda, dj);
-        if projected && !is_positive_definite_shifted(&tangent, 1e-9 * self.modulus_scale()) {
-            project_isotropic_in_place(self, f, &mut tangent)?;
-        }
-        Ok(Evaluation {
+        NeoHookeanLike {
+            cof,
+            j,
             psi: 0.5 * mu * (ic - 3.0) + 0.5 * lambda * dj * dj - 0.5 * mu * (ic + 1.0).ln(),
-            pk1: f * a + cof * (lambda * dj),
-            tangent,
-        })
+            coefficients: [mu * (1.0 - inv), 2.0 * mu * inv * inv, lambda, dj],
+        }
     }
 }
 
@@ -944,46 +972,22 @@ impl Hyperelastic for StableNeoHookeanSimple {
     fn modulus_scale(&self) -> f64 {
         self.lame.lambda.abs() + self.lame.mu
     }
-    fn energy_and_stress(&self, f: DMat3) -> Result<(f64, DMat3), Undefined> {
-        let Lame { lambda, mu } = self.lame;
-        let cof = cofactor(f);
-        let dj = f.z_axis.dot(cof.z_axis) - self.alpha;
-        Ok((
-            0.5 * mu * (ddot(f, f) - 3.0) + 0.5 * lambda * dj * dj,
-            f * mu + cof * (lambda * dj),
-        ))
-    }
-    fn element_terms(
-        &self,
-        f: DMat3,
-        g: &[DVec3; 4],
-        w: f64,
-        projected: bool,
-        out: &mut [f64; UPPER_LEN],
-    ) -> Result<(f64, DMat3), Undefined> {
+    neo_hookean_like_methods!();
+}
+
+impl StableNeoHookeanSimple {
+    /// The invariants and tangent coefficients at `F` (see [`NeoHookeanLike`]).
+    fn state(&self, f: DMat3) -> NeoHookeanLike {
         let Lame { lambda, mu } = self.lame;
         let cof = cofactor(f);
         let j = f.z_axis.dot(cof.z_axis);
         let dj = j - self.alpha;
-        neo_hookean_like_element(self, f, cof, j, [mu, 0.0, lambda, dj], g, w, projected, out)?;
-        Ok((
-            0.5 * mu * (ddot(f, f) - 3.0) + 0.5 * lambda * dj * dj,
-            f * mu + cof * (lambda * dj),
-        ))
-    }
-    fn evaluate(&self, f: DMat3, projected: bool) -> Result<Evaluation, Undefined> {
-        let Lame { lambda, mu } = self.lame;
-        let cof = cofactor(f);
-        let dj = f.z_axis.dot(cof.z_axis) - self.alpha;
-        let mut tangent = neo_hookean_like_tangent_with(f, cof, mu, 0.0, lambda, dj);
-        if projected && !is_positive_definite_shifted(&tangent, 1e-9 * self.modulus_scale()) {
-            project_isotropic_in_place(self, f, &mut tangent)?;
-        }
-        Ok(Evaluation {
+        NeoHookeanLike {
+            cof,
+            j,
             psi: 0.5 * mu * (ddot(f, f) - 3.0) + 0.5 * lambda * dj * dj,
-            pk1: f * mu + cof * (lambda * dj),
-            tangent,
-        })
+            coefficients: [mu, 0.0, lambda, dj],
+        }
     }
 }
 

@@ -615,23 +615,7 @@ impl FemSystem {
         if self.owner_partition() {
             self.owner_pass(x, Pass::Gradient, false, gradient)?;
         } else {
-            self.element_gradient
-                .resize(self.elements.len(), [DVec3::ZERO; 4]);
-            let el = &self.elements;
-            let material = &self.material;
-            let rest = self.rest_density;
-            self.element_energy
-                .par_iter_mut()
-                .zip(self.element_gradient.par_iter_mut())
-                .enumerate()
-                .try_for_each(|(e, (energy, grad))| {
-                    let f = el.deformation_gradient(e, x);
-                    let w = el.volumes()[e];
-                    let (psi, p) = material.energy_and_stress(f).map_err(|u| inverted(e, u))?;
-                    *energy = w * (psi - rest);
-                    element_forces(p, el.gradients(e), w, grad);
-                    Ok::<(), Error>(())
-                })?;
+            self.element_pass(x, Pass::Gradient, false)?;
             self.gather_gradient(gradient);
         }
         Ok(self.gradient_terms(x, inertia, gradient))
@@ -654,29 +638,7 @@ impl FemSystem {
         if self.owner_partition() {
             self.owner_pass(x, Pass::Both, projected, gradient)?;
         } else {
-            self.element_gradient
-                .resize(self.elements.len(), [DVec3::ZERO; 4]);
-            self.element_hessian
-                .resize(self.elements.len(), [0.0; UPPER_LEN]);
-            let el = &self.elements;
-            let material = &self.material;
-            let rest = self.rest_density;
-            self.element_energy
-                .par_iter_mut()
-                .zip(self.element_gradient.par_iter_mut())
-                .zip(self.element_hessian.par_iter_mut())
-                .enumerate()
-                .try_for_each(|(e, ((energy, grad), block))| {
-                    let f = el.deformation_gradient(e, x);
-                    let w = el.volumes()[e];
-                    let g = el.gradients(e);
-                    let (psi, pk1) = material
-                        .element_terms(f, g, w, projected, block)
-                        .map_err(|u| inverted(e, u))?;
-                    *energy = w * (psi - rest);
-                    element_forces(pk1, g, w, grad);
-                    Ok::<(), Error>(())
-                })?;
+            self.element_pass(x, Pass::Both, projected)?;
             self.gather_gradient(gradient);
             self.gather_hessian();
         }
@@ -801,6 +763,46 @@ impl FemSystem {
         })
     }
 
+    /// The element-parallel pass of the gather: every element's energy and forces
+    /// (`Gradient`), stiffness blocks (`Hessian`) or all three into the element buffers
+    /// (allocated on first use).
+    fn element_pass(&mut self, x: &[DVec3], pass: Pass, projected: bool) -> Result<()> {
+        let (want_gradient, want_hessian) = (pass != Pass::Hessian, pass != Pass::Gradient);
+        let m = self.elements.len();
+        if want_gradient {
+            self.element_gradient.resize(m, [DVec3::ZERO; 4]);
+        }
+        if want_hessian {
+            self.element_hessian.resize(m, [0.0; UPPER_LEN]);
+        }
+        let el = &self.elements;
+        let material = &self.material;
+        let rest = self.rest_density;
+        let energies = crate::parallel::SharedSlice::new(&mut self.element_energy);
+        let forces = crate::parallel::SharedSlice::new(&mut self.element_gradient);
+        let blocks = crate::parallel::SharedSlice::new(&mut self.element_hessian);
+        (0..m).into_par_iter().with_min_len(64).try_for_each(|e| {
+            let f = el.deformation_gradient(e, x);
+            let (w, g) = (el.volumes()[e], el.gradients(e));
+            let (psi, pk1) = if want_hessian {
+                // SAFETY: element e's entries are written by this iteration alone.
+                let block = unsafe { &mut blocks.part(e..e + 1)[0] };
+                material.element_terms(f, g, w, projected, block)
+            } else {
+                material.energy_and_stress(f)
+            }
+            .map_err(|u| inverted(e, u))?;
+            if want_gradient {
+                // SAFETY: as above.
+                unsafe {
+                    energies.write(e, w * (psi - rest));
+                    element_forces(pk1, g, w, &mut forces.part(e..e + 1)[0]);
+                }
+            }
+            Ok(())
+        })
+    }
+
     /// Gathers the element forces of the element-parallel pass into `gradient`, with
     /// the external forces.
     fn gather_gradient(&self, gradient: &mut [DVec3]) {
@@ -861,22 +863,7 @@ impl FemSystem {
             // The gradient is not computed in this pass: no slice is needed for it.
             self.owner_pass(x, Pass::Hessian, projected, &mut [])?;
         } else {
-            self.element_hessian
-                .resize(self.elements.len(), [0.0; UPPER_LEN]);
-            let el = &self.elements;
-            let material = &self.material;
-            self.element_hessian
-                .par_iter_mut()
-                .enumerate()
-                .try_for_each(|(e, block)| {
-                    let f = el.deformation_gradient(e, x);
-                    // The element kernel of `assemble`; the energy and stress it returns
-                    // are cheap next to the stiffness and not needed here.
-                    material
-                        .element_terms(f, el.gradients(e), el.volumes()[e], projected, block)
-                        .map_err(|u| inverted(e, u))?;
-                    Ok::<(), Error>(())
-                })?;
+            self.element_pass(x, Pass::Hessian, projected)?;
             self.gather_hessian();
         }
         self.hessian_terms(x, inertia);
