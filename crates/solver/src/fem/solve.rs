@@ -28,6 +28,7 @@ use glam::DVec3;
 use super::system::{FemSystem, Inertia};
 use crate::error::{Error, Result};
 use crate::linalg::{CholeskyOptions, SparseCholesky};
+use crate::parallel::{Join, with_pair};
 
 /// What a minimization did.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -118,6 +119,7 @@ fn line_search(
     slope: f64,
     armijo: f64,
     max_backtracks: usize,
+    join: &impl Join,
 ) -> Result<Option<f64>> {
     let mut a = 1.0;
     for _ in 0..=max_backtracks {
@@ -128,7 +130,7 @@ fn line_search(
         // of L-BFGS and of Newton near convergence) are accepted and need the gradient
         // anyway, so a separate energy-only evaluation first would cost a pass per
         // iteration to save one on the rarer rejected trials.
-        match system.gradient(trial, inertia, trial_gradient) {
+        match system.gradient_joined(trial, inertia, trial_gradient, join) {
             Ok(e) => {
                 if !(e.is_finite() && e <= energy + 1e-12 * energy.abs()) {
                     a *= 0.5;
@@ -183,16 +185,30 @@ impl Newton {
 
     /// Minimizes the objective from the initial guess `x` (fixed nodes are first moved
     /// to their prescribed positions), leaving the minimizer in `x`.
+    ///
+    /// The assembly passes split over two threads through a spinning pair
+    /// ([`crate::parallel::with_pair`]) held for the whole solve, so that a pass does not
+    /// wait for a sleeping worker to wake.
     pub fn minimize(
         &mut self,
         system: &mut FemSystem,
         x: &mut [DVec3],
         inertia: Option<&Inertia>,
     ) -> Result<SolveReport> {
+        with_pair(|pair| self.minimize_joined(system, x, inertia, pair))
+    }
+
+    fn minimize_joined(
+        &mut self,
+        system: &mut FemSystem,
+        x: &mut [DVec3],
+        inertia: Option<&Inertia>,
+        join: &impl Join,
+    ) -> Result<SolveReport> {
         let o = self.options;
         system.apply_fixed(x);
         check_finite("positions", x)?;
-        let mut energy = system.gradient(x, inertia, &mut self.gradient)?;
+        let mut energy = system.gradient_joined(x, inertia, &mut self.gradient, join)?;
         system.zero_fixed(&mut self.gradient);
         check_finite("gradient", &self.gradient)?;
         let r0 = dot(&self.gradient, &self.gradient).sqrt();
@@ -211,7 +227,7 @@ impl Newton {
                 report.energy = energy;
                 return Ok(report);
             }
-            system.hessian(x, inertia, o.projected)?;
+            system.hessian_joined(x, inertia, o.projected, join)?;
             if o.regularization > 0.0 {
                 system.shift_diagonal(o.regularization);
             }
@@ -242,6 +258,7 @@ impl Newton {
                 slope,
                 o.armijo,
                 o.max_backtracks,
+                join,
             )?
             else {
                 // No decrease is measurable any more (rounding of the energy).
@@ -481,11 +498,23 @@ impl Lbfgs {
     }
 
     /// Minimizes the objective from the initial guess `x` (the history starts empty).
+    /// The gradient passes split over a spinning pair held for the solve, as in
+    /// [`Newton::minimize`].
     pub fn minimize(
         &mut self,
         system: &mut FemSystem,
         x: &mut [DVec3],
         inertia: Option<&Inertia>,
+    ) -> Result<SolveReport> {
+        with_pair(|pair| self.minimize_joined(system, x, inertia, pair))
+    }
+
+    fn minimize_joined(
+        &mut self,
+        system: &mut FemSystem,
+        x: &mut [DVec3],
+        inertia: Option<&Inertia>,
+        join: &impl Join,
     ) -> Result<SolveReport> {
         let o = self.options;
         let m = self.s.len();
@@ -493,7 +522,7 @@ impl Lbfgs {
         system.apply_fixed(x);
         self.update_contact(system, x, inertia, false)?;
         check_finite("positions", x)?;
-        let mut energy = system.gradient(x, inertia, &mut self.gradient)?;
+        let mut energy = system.gradient_joined(x, inertia, &mut self.gradient, join)?;
         system.zero_fixed(&mut self.gradient);
         check_finite("gradient", &self.gradient)?;
         let r0 = dot(&self.gradient, &self.gradient).sqrt();
@@ -528,6 +557,7 @@ impl Lbfgs {
                 slope,
                 o.armijo,
                 o.max_backtracks,
+                join,
             )?
             else {
                 if self.stored == 0 {

@@ -34,6 +34,7 @@ use sinew_geometry::TetMesh;
 use super::element::TetElements;
 use super::energy::{Hyperelastic, Material};
 use crate::error::{Error, Result};
+use crate::parallel::{Join, RayonJoin};
 
 /// A ground plane `y = height` pushing nodes up with a quadratic penalty.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -610,10 +611,21 @@ impl FemSystem {
         inertia: Option<&Inertia>,
         gradient: &mut [DVec3],
     ) -> Result<f64> {
+        self.gradient_joined(x, inertia, gradient, &RayonJoin)
+    }
+
+    /// [`FemSystem::gradient`] with a two-way split run by `join`.
+    pub(crate) fn gradient_joined(
+        &mut self,
+        x: &[DVec3],
+        inertia: Option<&Inertia>,
+        gradient: &mut [DVec3],
+        join: &impl Join,
+    ) -> Result<f64> {
         self.check_len("positions", x.len())?;
         self.check_len("gradient", gradient.len())?;
         if self.owner_partition() {
-            self.owner_pass(x, Pass::Gradient, false, gradient)?;
+            self.owner_pass(x, Pass::Gradient, false, gradient, join)?;
         } else {
             self.element_pass(x, Pass::Gradient, false)?;
             self.gather_gradient(gradient);
@@ -636,7 +648,7 @@ impl FemSystem {
         self.check_len("positions", x.len())?;
         self.check_len("gradient", gradient.len())?;
         if self.owner_partition() {
-            self.owner_pass(x, Pass::Both, projected, gradient)?;
+            self.owner_pass(x, Pass::Both, projected, gradient, &RayonJoin)?;
         } else {
             self.element_pass(x, Pass::Both, projected)?;
             self.gather_gradient(gradient);
@@ -678,6 +690,7 @@ impl FemSystem {
         pass: Pass,
         projected: bool,
         gradient: &mut [DVec3],
+        join: &impl Join,
     ) -> Result<()> {
         let Some(partition) = self.partition.as_ref() else {
             return Err(Error::LinearAlgebra("no assembly partition".into()));
@@ -692,7 +705,7 @@ impl FemSystem {
         let values = crate::parallel::SharedSlice::new(values);
         let gradients = crate::parallel::SharedSlice::new(gradient);
         let energies = crate::parallel::SharedSlice::new(&mut self.element_energy);
-        (0..partition.parts).into_par_iter().try_for_each(|t| {
+        let part = |t: usize| -> Result<()> {
             let (lo, hi) = (partition.nodes[t], partition.nodes[t + 1]);
             let value_lo = row_offsets[3 * lo];
             // SAFETY: part t alone owns the nodes lo..hi, so their gradient entries and
@@ -760,7 +773,15 @@ impl FemSystem {
                 }
             }
             Ok(())
-        })
+        };
+        // Two parts (two threads) through `join`: a solver's spinning pair, where the
+        // pass runs once per iteration, costs far less than waking a rayon worker.
+        if partition.parts == 2 {
+            let (a, b) = join.join(|| part(0), || part(1));
+            a.and(b)
+        } else {
+            (0..partition.parts).into_par_iter().try_for_each(part)
+        }
     }
 
     /// The element-parallel pass of the gather: every element's energy and forces
@@ -858,10 +879,21 @@ impl FemSystem {
         inertia: Option<&Inertia>,
         projected: bool,
     ) -> Result<()> {
+        self.hessian_joined(x, inertia, projected, &RayonJoin)
+    }
+
+    /// [`FemSystem::hessian`] with a two-way split run by `join`.
+    pub(crate) fn hessian_joined(
+        &mut self,
+        x: &[DVec3],
+        inertia: Option<&Inertia>,
+        projected: bool,
+        join: &impl Join,
+    ) -> Result<()> {
         self.check_len("positions", x.len())?;
         if self.owner_partition() {
             // The gradient is not computed in this pass: no slice is needed for it.
-            self.owner_pass(x, Pass::Hessian, projected, &mut [])?;
+            self.owner_pass(x, Pass::Hessian, projected, &mut [], join)?;
         } else {
             self.element_pass(x, Pass::Hessian, projected)?;
             self.gather_hessian();
