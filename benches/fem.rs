@@ -1,5 +1,6 @@
 //! FEM benchmarks (issue 7): assembly of energy, gradient and projected Hessian (Stable
-//! Neo-Hookean), one Newton iteration and one L-BFGS iteration of an implicit Euler
+//! Neo-Hookean; on a twisted and stretched state and on a compressed one), one Newton
+//! iteration and one L-BFGS iteration of an implicit Euler
 //! step, on `tet_box` meshes of about 1k, 10k and 50k tets, with 1 and 2 rayon threads.
 //!
 //! `cargo bench --bench fem`; `SINEW_BENCH_LARGE=0` skips the 50k mesh.
@@ -92,6 +93,29 @@ fn assembly(c: &mut Criterion) {
     group.finish();
 }
 
+/// The same assembly on the box compressed uniformly by 5%: there the Stable Neo-Hookean
+/// rotation (twist) modes have negative eigenvalues, so every element goes through the
+/// SVD and the projection rather than the closed-form definite path.
+fn assembly_compressed(c: &mut Criterion) {
+    let mut group = c.benchmark_group("fem_assembly_compressed");
+    group
+        .measurement_time(Duration::from_secs(3))
+        .sample_size(10);
+    for res in resolutions() {
+        let (mut sys, _) = setup(res);
+        let x: Vec<DVec3> = sys.rest_positions().iter().map(|p| *p * 0.95).collect();
+        let tets = sys.elements().len();
+        let mut g = vec![DVec3::ZERO; x.len()];
+        group.throughput(Throughput::Elements(tets as u64));
+        for (threads, pool) in pools() {
+            group.bench_function(BenchmarkId::new(format!("{threads}thr"), tets), |b| {
+                pool.install(|| b.iter(|| black_box(sys.assemble(&x, None, true, &mut g).unwrap())))
+            });
+        }
+    }
+    group.finish();
+}
+
 fn iterations(c: &mut Criterion) {
     let mut group = c.benchmark_group("fem_iteration");
     group
@@ -160,5 +184,5 @@ fn iterations(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, assembly, iterations);
+criterion_group!(benches, assembly, assembly_compressed, iterations);
 criterion_main!(benches);

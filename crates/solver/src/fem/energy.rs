@@ -637,16 +637,96 @@ fn neo_hookean_like_element<E: Hyperelastic>(
     let [a, b, lambda, dj] = state.coefficients;
     let s = lambda * dj;
     let scale = energy.modulus_scale();
-    if !projected || neo_hookean_like_definite(f, state.j, a, b, lambda, s, 1e-6 * scale) {
-        neo_hookean_like_stiffness(f, state.cof, a, b, lambda, s, g, w, out);
-    } else {
-        let mut k = neo_hookean_like_tangent_with(f, state.cof, a, b, lambda, dj);
-        if !is_positive_definite_shifted(&k, 1e-9 * scale) {
-            project_isotropic_in_place(energy, f, &mut k)?;
-        }
-        element_stiffness_upper(&k, g, w, out);
+    neo_hookean_like_stiffness(f, state.cof, a, b, lambda, s, g, w, out);
+    if projected && !neo_hookean_like_definite(f, state.j, a, b, lambda, s, 1e-6 * scale) {
+        project_neo_hookean_like(f, [a, b, lambda, s], 1e-9 * scale, g, w, out);
     }
     Ok((state.psi, state.pk1(f)))
+}
+
+/// The definiteness fix of [`neo_hookean_like_element`] in closed form, added to the
+/// stiffness blocks `out` of the unprojected tangent: with the signed SVD
+/// `F = U diag(sigma) V^T`, the tangent's eigenpairs are the flip and twist modes
+/// `(a -+ s sigma_k, vec(U (E_ij +- E_ji) V^T) / sqrt 2)` for the pairs `(i, j)` with
+/// `k` the third index, and the eigenpairs `(l, vec(U diag(q) V^T))` of the 3x3 scaling
+/// block of [`neo_hookean_like_definite`] (Smith, de Goes and Kim 2019). Clamping a
+/// negative eigenvalue `l` of mode `W` adds `-l W_e (W g_i)(W g_j)^T` to block `(i, j)`.
+/// As in [`Hyperelastic::projected_dpdf`], nothing changes when no eigenvalue is below
+/// `-delta`.
+fn project_neo_hookean_like(
+    f: DMat3,
+    [a, b, lambda, s]: [f64; 4],
+    delta: f64,
+    g: &[DVec3; 4],
+    w: f64,
+    out: &mut [f64; UPPER_LEN],
+) {
+    let svd = crate::linalg::svd3(f);
+    let (u, v) = (svd.u, svd.v);
+    let sigma = svd.sigma.to_array();
+    let pairs = [(0usize, 1usize, 2usize), (0, 2, 1), (1, 2, 0)];
+    // Scaling block, as in `neo_hookean_like_definite`.
+    let c = [
+        sigma[1] * sigma[2],
+        sigma[0] * sigma[2],
+        sigma[0] * sigma[1],
+    ];
+    let hj = [
+        [0.0, sigma[2], sigma[1]],
+        [sigma[2], 0.0, sigma[0]],
+        [sigma[1], sigma[0], 0.0],
+    ];
+    let block = nalgebra::Matrix3::from_fn(|r, k| {
+        let diagonal = if r == k { a } else { 0.0 };
+        diagonal + b * sigma[r] * sigma[k] + lambda * c[r] * c[k] + s * hj[r][k]
+    });
+    let shifted = block + nalgebra::Matrix3::identity() * delta;
+    let scaling_definite = nalgebra::Cholesky::new(shifted).is_some();
+    let twist_flip_min = pairs
+        .iter()
+        .map(|&(_, _, k)| a - (s * sigma[k]).abs())
+        .fold(f64::INFINITY, f64::min);
+    if scaling_definite && twist_flip_min >= -delta {
+        return;
+    }
+    let r = std::f64::consts::FRAC_1_SQRT_2;
+    for (i, j, k) in pairs {
+        for (eigenvalue, sign) in [(a - s * sigma[k], 1.0), (a + s * sigma[k], -1.0)] {
+            if eigenvalue < 0.0 {
+                let mode = rotated_basis(u, v, &[(i, j, r), (j, i, sign * r)]);
+                add_mode(out, -eigenvalue * w, &mode, g);
+            }
+        }
+    }
+    if !scaling_definite {
+        let eig = nalgebra::SymmetricEigen::new(block);
+        for (l, q) in eig.eigenvalues.iter().zip(eig.eigenvectors.column_iter()) {
+            if *l < 0.0 {
+                let mode = rotated_basis(u, v, &[(0, 0, q[0]), (1, 1, q[1]), (2, 2, q[2])]);
+                add_mode(out, -l * w, &mode, g);
+            }
+        }
+    }
+}
+
+/// Adds `c (M g_i)(M g_j)^T` to the upper stiffness blocks `out`, for the mode
+/// `vec(M)` (column-major): the element stiffness of the 9x9 term `c vec(M) vec(M)^T`.
+fn add_mode(out: &mut [f64; UPPER_LEN], c: f64, mode: &[f64; 9], g: &[DVec3; 4]) {
+    let m = DMat3::from_cols_array(mode);
+    let r = g.map(|gi| m * gi);
+    let mut block = 0;
+    for i in 0..4 {
+        let ri = r[i] * c;
+        for rj in &r[i..] {
+            let o = &mut out[9 * block..9 * block + 9];
+            for row in 0..3 {
+                for col in 0..3 {
+                    o[3 * row + col] += ri[row] * rj[col];
+                }
+            }
+            block += 1;
+        }
+    }
 }
 
 /// [`Hyperelastic::evaluate`] of a Stable Neo-Hookean-like energy.
