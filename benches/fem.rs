@@ -74,13 +74,20 @@ fn pools() -> Vec<(usize, rayon::ThreadPool)> {
         .collect()
 }
 
-fn assembly(c: &mut Criterion) {
-    let mut group = c.benchmark_group("fem_assembly");
+/// Energy + gradient + projected Hessian assembly in the group `name`, at the state
+/// `state(system, twisted state)` of each mesh.
+fn assembly_group(
+    c: &mut Criterion,
+    name: &str,
+    state: impl Fn(&FemSystem, Vec<DVec3>) -> Vec<DVec3>,
+) {
+    let mut group = c.benchmark_group(name);
     group
         .measurement_time(Duration::from_secs(3))
         .sample_size(10);
     for res in resolutions() {
-        let (mut sys, x) = setup(res);
+        let (mut sys, twisted) = setup(res);
+        let x = state(&sys, twisted);
         let tets = sys.elements().len();
         let mut g = vec![DVec3::ZERO; x.len()];
         group.throughput(Throughput::Elements(tets as u64));
@@ -93,27 +100,17 @@ fn assembly(c: &mut Criterion) {
     group.finish();
 }
 
+fn assembly(c: &mut Criterion) {
+    assembly_group(c, "fem_assembly", |_, twisted| twisted);
+}
+
 /// The same assembly on the box compressed uniformly by 5%: there the Stable Neo-Hookean
 /// rotation (twist) modes have negative eigenvalues, so every element goes through the
 /// SVD and the projection rather than the closed-form definite path.
 fn assembly_compressed(c: &mut Criterion) {
-    let mut group = c.benchmark_group("fem_assembly_compressed");
-    group
-        .measurement_time(Duration::from_secs(3))
-        .sample_size(10);
-    for res in resolutions() {
-        let (mut sys, _) = setup(res);
-        let x: Vec<DVec3> = sys.rest_positions().iter().map(|p| *p * 0.95).collect();
-        let tets = sys.elements().len();
-        let mut g = vec![DVec3::ZERO; x.len()];
-        group.throughput(Throughput::Elements(tets as u64));
-        for (threads, pool) in pools() {
-            group.bench_function(BenchmarkId::new(format!("{threads}thr"), tets), |b| {
-                pool.install(|| b.iter(|| black_box(sys.assemble(&x, None, true, &mut g).unwrap())))
-            });
-        }
-    }
-    group.finish();
+    assembly_group(c, "fem_assembly_compressed", |sys, _| {
+        sys.rest_positions().iter().map(|p| *p * 0.95).collect()
+    });
 }
 
 fn iterations(c: &mut Criterion) {
