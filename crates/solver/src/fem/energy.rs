@@ -42,7 +42,8 @@
 //! ([`neo_hookean_like_stiffness`]) wherever the tangent is confirmed positive definite
 //! from its eigenvalues in the singular-value frame (Smith, de Goes and Kim 2019: the
 //! twist and flip pairs `a +- s sigma_k` and a 3x3 scaling block), which needs neither
-//! the SVD nor the 9x9.
+//! the SVD nor the 9x9; where it is not, the negative modes are clamped in closed form
+//! too (the SVD, then rank-one stiffness terms per negative mode).
 
 use glam::{DMat3, DVec3};
 use nalgebra::{SMatrix, SymmetricEigen};
@@ -621,10 +622,10 @@ impl NeoHookeanLike {
 }
 
 /// [`Hyperelastic::element_terms`] of a Stable Neo-Hookean-like energy: the stiffness
-/// blocks in closed form ([`neo_hookean_like_stiffness`]) unless a projection is asked
-/// for and [`neo_hookean_like_definite`] cannot confirm the tangent positive definite;
-/// then the 9x9 goes through the exact test and, if needed,
-/// [`project_isotropic_in_place`].
+/// blocks in closed form ([`neo_hookean_like_stiffness`]), plus, when a projection is
+/// asked for and [`neo_hookean_like_definite`] cannot confirm the tangent positive
+/// definite, the closed-form clamp of its negative modes ([`project_neo_hookean_like`]).
+/// The 9x9 tangent is never formed.
 fn neo_hookean_like_element<E: Hyperelastic>(
     energy: &E,
     f: DMat3,
