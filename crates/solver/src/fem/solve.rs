@@ -187,7 +187,7 @@ impl Newton {
     /// to their prescribed positions), leaving the minimizer in `x`.
     ///
     /// The assembly passes split over two threads through a spinning pair
-    /// ([`crate::parallel::with_pair`]) held for the whole solve, so that a pass does not
+    /// (`crate::parallel::with_pair`) held for the whole solve, so that a pass does not
     /// wait for a sleeping worker to wake.
     pub fn minimize(
         &mut self,
