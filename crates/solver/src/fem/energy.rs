@@ -526,11 +526,16 @@ fn neo_hookean_like_definite(
     let sigma = [s0, s1, s2];
     let c = [s1 * s2, s0 * s2, s0 * s1];
     let hj = [[0.0, s2, s1], [s2, 0.0, s0], [s1, s0, 0.0]];
-    let m = |r: usize, k: usize| {
+    is_definite3(|r, k| {
         let diagonal = if r == k { a - delta } else { 0.0 };
         diagonal + b * sigma[r] * sigma[k] + lambda * c[r] * c[k] + s * hj[r][k]
-    };
-    // Cholesky of the shifted 3x3, written out.
+    })
+}
+
+/// Whether the symmetric 3x3 with entries `m(r, k)` is positive definite: its Cholesky
+/// factorization written out, stopped at the first pivot that is not positive.
+#[inline]
+fn is_definite3(m: impl Fn(usize, usize) -> f64) -> bool {
     let l00 = m(0, 0);
     if !positive(l00) {
         return false;
@@ -543,7 +548,7 @@ fn neo_hookean_like_definite(
     }
     let l11 = d1.sqrt();
     let l21 = (m(2, 1) - l20 * l10) / l11;
-    m(2, 2) - l20 * l20 - l21 * l21 > 0.0
+    positive(m(2, 2) - l20 * l20 - l21 * l21)
 }
 
 /// The closed-form definiteness test used by the Stable Neo-Hookean element kernels, for
@@ -677,12 +682,11 @@ fn project_neo_hookean_like(
         [sigma[2], 0.0, sigma[0]],
         [sigma[1], sigma[0], 0.0],
     ];
-    let block = nalgebra::Matrix3::from_fn(|r, k| {
+    let entry = |r: usize, k: usize| {
         let diagonal = if r == k { a } else { 0.0 };
         diagonal + b * sigma[r] * sigma[k] + lambda * c[r] * c[k] + s * hj[r][k]
-    });
-    let shifted = block + nalgebra::Matrix3::identity() * delta;
-    let scaling_definite = nalgebra::Cholesky::new(shifted).is_some();
+    };
+    let scaling_definite = is_definite3(|r, k| entry(r, k) + if r == k { delta } else { 0.0 });
     let twist_flip_min = pairs
         .iter()
         .map(|&(_, _, k)| a - (s * sigma[k]).abs())
@@ -690,31 +694,36 @@ fn project_neo_hookean_like(
     if scaling_definite && twist_flip_min >= -delta {
         return;
     }
-    let r = std::f64::consts::FRAC_1_SQRT_2;
+    // A mode M = U dF^ V^T acts on a shape gradient as M g = U dF^ (V^T g).
+    let vg = g.map(|gi| v.transpose() * gi);
+    let ucols = [u.x_axis, u.y_axis, u.z_axis];
+    let half = std::f64::consts::FRAC_1_SQRT_2;
     for (i, j, k) in pairs {
         for (eigenvalue, sign) in [(a - s * sigma[k], 1.0), (a + s * sigma[k], -1.0)] {
             if eigenvalue < 0.0 {
-                let mode = rotated_basis(u, v, &[(i, j, r), (j, i, sign * r)]);
-                add_mode(out, -eigenvalue * w, &mode, g);
+                // M = (u_i v_j^T + sign u_j v_i^T) / sqrt 2.
+                let r = vg.map(|x| (ucols[i] * x[j] + ucols[j] * (sign * x[i])) * half);
+                add_mode(out, -eigenvalue * w, &r);
             }
         }
     }
     if !scaling_definite {
+        let block = nalgebra::Matrix3::from_fn(entry);
         let eig = nalgebra::SymmetricEigen::new(block);
         for (l, q) in eig.eigenvalues.iter().zip(eig.eigenvectors.column_iter()) {
             if *l < 0.0 {
-                let mode = rotated_basis(u, v, &[(0, 0, q[0]), (1, 1, q[1]), (2, 2, q[2])]);
-                add_mode(out, -l * w, &mode, g);
+                // M = U diag(q) V^T.
+                let q = DVec3::new(q[0], q[1], q[2]);
+                let r = vg.map(|x| u * (q * x));
+                add_mode(out, -l * w, &r);
             }
         }
     }
 }
 
-/// Adds `c (M g_i)(M g_j)^T` to the upper stiffness blocks `out`, for the mode
-/// `vec(M)` (column-major): the element stiffness of the 9x9 term `c vec(M) vec(M)^T`.
-fn add_mode(out: &mut [f64; UPPER_LEN], c: f64, mode: &[f64; 9], g: &[DVec3; 4]) {
-    let m = DMat3::from_cols_array(mode);
-    let r = g.map(|gi| m * gi);
+/// Adds `c r_i r_j^T` to the upper stiffness blocks `out`, with `r_i = M g_i` for a mode
+/// `M`: the element stiffness of the 9x9 term `c vec(M) vec(M)^T`.
+fn add_mode(out: &mut [f64; UPPER_LEN], c: f64, r: &[DVec3; 4]) {
     let mut block = 0;
     for i in 0..4 {
         let ri = r[i] * c;
