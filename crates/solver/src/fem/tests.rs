@@ -790,3 +790,61 @@ fn owner_computes_assembly_equals_the_gather() {
         }
     }
 }
+
+/// The element kernels stay finite and, projected, positive semi-definite at degenerate
+/// states: zero, rank one, flat, inverted flat and isotropically crushed or stretched
+/// deformation gradients.
+#[test]
+fn element_kernels_are_finite_and_psd_at_degenerate_states() {
+    let mut rng = Rng(61);
+    let r = rng.rotation();
+    let states = [
+        DMat3::ZERO,
+        DMat3::from_cols(DVec3::new(1.0, 2.0, 0.5), DVec3::ZERO, DVec3::ZERO),
+        r * DMat3::from_diagonal(DVec3::new(1.2, 0.9, 0.0)),
+        r * DMat3::from_diagonal(DVec3::new(1.0, 1.0, -1e-9)),
+        r * 1e-3,
+        r * 3.0,
+        -DMat3::IDENTITY,
+    ];
+    let g = [DVec3::new(-1.0, -1.0, -1.0), DVec3::X, DVec3::Y, DVec3::Z];
+    for m in all_materials() {
+        for (n, &f) in states.iter().enumerate() {
+            if m.model() == Model::NeoHookean && f.determinant() <= 0.0 {
+                assert!(m.element_terms(f, &g, 1.0, true, &mut [0.0; 90]).is_err());
+                continue;
+            }
+            let mut upper = [0.0; super::system::UPPER_LEN];
+            let (psi, pk1) = m.element_terms(f, &g, 1.0, true, &mut upper).unwrap();
+            assert!(
+                psi.is_finite() && pk1.is_finite(),
+                "{:?} state {n}",
+                m.model()
+            );
+            assert!(
+                upper.iter().all(|v| v.is_finite()),
+                "{:?} state {n}",
+                m.model()
+            );
+            let mut k = nalgebra::SMatrix::<f64, 12, 12>::zeros();
+            for i in 0..4 {
+                for j in i..4 {
+                    let p = super::system::upper_block(i, j);
+                    for a in 0..3 {
+                        for b in 0..3 {
+                            k[(3 * i + a, 3 * j + b)] = upper[9 * p + 3 * a + b];
+                            k[(3 * j + b, 3 * i + a)] = upper[9 * p + 3 * a + b];
+                        }
+                    }
+                }
+            }
+            let min = k.symmetric_eigenvalues().min();
+            let scale = k.norm().max(m.modulus_scale());
+            assert!(
+                min >= -1e-9 * scale,
+                "{:?} state {n}: min eigenvalue {min:e} of {scale:e}",
+                m.model()
+            );
+        }
+    }
+}
