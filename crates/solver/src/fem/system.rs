@@ -143,16 +143,22 @@ pub struct FemSystem {
     partition: Option<Partition>,
 }
 
-/// An owner-computes split of the assembly over `parts` workers: part `t` owns the nodes
-/// `nodes[t]..nodes[t + 1]` (their gradient entries and Hessian rows) and evaluates
-/// every element that touches one of them, in ascending order, adding only into what it
-/// owns. Every value then receives its contributions in element order, as in a
-/// sequential scatter, so the result does not depend on the split; elements on a
-/// boundary between parts are evaluated once per part that they touch.
+/// An owner-computes split of the assembly over `parts` workers. The nodes are cut into
+/// `parts` slabs of equal count along the longest axis of the rest shape's bounding box
+/// (a spatial cut, so that few elements straddle two slabs whatever the node numbering:
+/// a mesher's order can be anything). Part `t` owns the nodes of its slab (their gradient
+/// entries and Hessian rows) and evaluates every element that touches one of them, in
+/// ascending order, adding only into what it owns. Every value then receives its
+/// contributions in element order, as in a sequential scatter, so the result does not
+/// depend on the split; elements on a slab boundary are evaluated once per part that they
+/// touch.
 #[derive(Clone, Debug)]
 struct Partition {
     parts: usize,
-    nodes: Vec<usize>,
+    /// The part owning each node.
+    owner: Vec<u32>,
+    /// The nodes each part owns, ascending.
+    nodes: Vec<Vec<u32>>,
     elements: Vec<Vec<u32>>,
     /// Whether the duplicated work is small enough for the split to pay (at most a
     /// quarter more element evaluations than elements); otherwise the assembly runs in
@@ -161,16 +167,44 @@ struct Partition {
 }
 
 impl Partition {
-    fn new(tets: &[[u32; 4]], nodes: usize, parts: usize) -> Self {
-        let bounds: Vec<usize> = (0..=parts).map(|t| nodes * t / parts).collect();
-        let part_of = |v: u32| bounds.partition_point(|&b| b <= v as usize) - 1;
+    fn new(tets: &[[u32; 4]], rest: &[DVec3], parts: usize) -> Self {
+        let n = rest.len();
+        let (lo, hi) = rest.iter().fold(
+            (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
+            |(lo, hi), p| (lo.min(*p), hi.max(*p)),
+        );
+        let extent = hi - lo;
+        let axis = if extent.x >= extent.y && extent.x >= extent.z {
+            0
+        } else if extent.y >= extent.z {
+            1
+        } else {
+            2
+        };
+        // Nodes by their coordinate on the axis (ties by index: deterministic).
+        let mut order: Vec<u32> = (0..n as u32).collect();
+        order.sort_by(|&a, &b| {
+            rest[a as usize][axis]
+                .total_cmp(&rest[b as usize][axis])
+                .then(a.cmp(&b))
+        });
+        let mut owner = vec![0u32; n];
+        let mut nodes = vec![Vec::new(); parts];
+        for (rank, &v) in order.iter().enumerate() {
+            let t = rank * parts / n.max(1);
+            owner[v as usize] = t as u32;
+            nodes[t].push(v);
+        }
+        for list in &mut nodes {
+            list.sort_unstable();
+        }
         let mut elements = vec![Vec::new(); parts];
         for (e, tet) in tets.iter().enumerate() {
-            let mut seen = [usize::MAX; 4];
+            let mut seen = [u32::MAX; 4];
             for (k, &v) in tet.iter().enumerate() {
-                let t = part_of(v);
+                let t = owner[v as usize];
                 if !seen[..k].contains(&t) {
-                    elements[t].push(e as u32);
+                    elements[t as usize].push(e as u32);
                 }
                 seen[k] = t;
             }
@@ -178,7 +212,8 @@ impl Partition {
         let evaluated: usize = elements.iter().map(Vec::len).sum();
         Partition {
             parts,
-            nodes: bounds,
+            owner,
+            nodes,
             usable: 4 * evaluated <= 5 * tets.len(),
             elements,
         }
@@ -664,9 +699,29 @@ impl FemSystem {
     #[cfg(test)]
     pub(crate) fn use_gather(&mut self) {
         let parts = rayon::current_num_threads().max(1);
-        let mut partition = Partition::new(self.elements.tets(), self.rest.len(), parts);
+        let mut partition = Partition::new(self.elements.tets(), &self.rest, parts);
         partition.usable = false;
         self.partition = Some(partition);
+    }
+
+    /// Makes the following assemblies (on the current thread count) take the
+    /// owner-computes split even where it duplicates much element work.
+    #[cfg(test)]
+    pub(crate) fn use_owner(&mut self) {
+        let parts = rayon::current_num_threads().max(1);
+        let mut partition = Partition::new(self.elements.tets(), &self.rest, parts);
+        partition.usable = true;
+        self.partition = Some(partition);
+    }
+
+    /// The owner-computes split's element evaluations per element on the current thread
+    /// count (1 means no element is evaluated twice).
+    #[cfg(test)]
+    pub(crate) fn owner_split_duplication(&mut self) -> f64 {
+        self.owner_partition();
+        self.partition.as_ref().map_or(0.0, |p| {
+            p.elements.iter().map(Vec::len).sum::<usize>() as f64 / self.elements.len() as f64
+        })
     }
 
     /// Builds the owner-computes partition for the current rayon thread count if there
@@ -674,7 +729,7 @@ impl FemSystem {
     fn owner_partition(&mut self) -> bool {
         let parts = rayon::current_num_threads().max(1);
         if self.partition.as_ref().is_none_or(|p| p.parts != parts) {
-            self.partition = Some(Partition::new(self.elements.tets(), self.rest.len(), parts));
+            self.partition = Some(Partition::new(self.elements.tets(), &self.rest, parts));
         }
         self.partition.as_ref().is_some_and(|p| p.usable)
     }
@@ -706,23 +761,22 @@ impl FemSystem {
         let gradients = crate::parallel::SharedSlice::new(gradient);
         let energies = crate::parallel::SharedSlice::new(&mut self.element_energy);
         let part = |t: usize| -> Result<()> {
-            let (lo, hi) = (partition.nodes[t], partition.nodes[t + 1]);
-            let value_lo = row_offsets[3 * lo];
-            // SAFETY: part t alone owns the nodes lo..hi, so their gradient entries and
-            // the values of their rows (`row_offsets[3 lo]..row_offsets[3 hi]`), and it
-            // alone writes the energies of the elements whose first node it owns.
-            let own_values = unsafe { values.part(value_lo..row_offsets[3 * hi]) };
-            let own_gradient: &mut [DVec3] = if want_gradient {
-                unsafe { gradients.part(lo..hi) }
-            } else {
-                &mut []
-            };
-            if want_hessian {
-                own_values.fill(0.0);
-            }
-            if want_gradient {
-                for (out, f) in own_gradient.iter_mut().zip(&external[lo..hi]) {
-                    *out = -*f;
+            let owner = &partition.owner;
+            let mine = t as u32;
+            // SAFETY (every `part` and `write` below): part t alone owns its nodes, so
+            // their gradient entries and the values of their rows
+            // (`row_offsets[3 v]..row_offsets[3 v + 3]`), and it alone writes the energies
+            // of the elements whose first node it owns; within the part, one node's rows
+            // are borrowed at a time.
+            let rows =
+                |v: usize| unsafe { values.part(row_offsets[3 * v]..row_offsets[3 * v + 3]) };
+            for &v in &partition.nodes[t] {
+                let v = v as usize;
+                if want_hessian {
+                    rows(v).fill(0.0);
+                }
+                if want_gradient {
+                    unsafe { gradients.write(v, -external[v]) };
                 }
             }
             let mut blocks = [0.0; UPPER_LEN];
@@ -738,26 +792,28 @@ impl FemSystem {
                     material.energy_and_stress(f)
                 }
                 .map_err(|u| inverted(e, u))?;
-                if want_gradient && (lo..hi).contains(&(tet[0] as usize)) {
-                    // SAFETY: see above; e is in range.
+                if want_gradient && owner[tet[0] as usize] == mine {
                     unsafe { energies.write(e, w * (psi - rest)) };
                 }
                 for (i, &v) in tet.iter().enumerate() {
                     let v = v as usize;
-                    if !(lo..hi).contains(&v) {
+                    if owner[v] != mine {
                         continue;
                     }
                     if want_gradient {
-                        own_gradient[v - lo] += pk1 * g[i] * w;
+                        let sum = unsafe { gradients.read(v) } + pk1 * g[i] * w;
+                        unsafe { gradients.write(v, sum) };
                     }
                     if want_hessian {
-                        let stride = row_offsets[3 * v + 1] - row_offsets[3 * v];
+                        let own = rows(v);
+                        let first = row_offsets[3 * v];
+                        let stride = row_offsets[3 * v + 1] - first;
                         for j in 0..4 {
-                            let base = value_base[e][4 * i + j] as usize - value_lo;
+                            let base = value_base[e][4 * i + j] as usize - first;
                             let start = 9 * upper_block(i.min(j), i.max(j));
                             let b = &blocks[start..start + 9];
                             for a in 0..3 {
-                                let row = &mut own_values[base + a * stride..base + a * stride + 3];
+                                let row = &mut own[base + a * stride..base + a * stride + 3];
                                 if i <= j {
                                     for c in 0..3 {
                                         row[c] += b[3 * a + c];

@@ -724,8 +724,27 @@ fn closed_form_definiteness_test_is_conservative() {
 /// contact, inertia and fixed nodes in the system.
 #[test]
 fn owner_computes_assembly_equals_the_gather() {
-    let mesh = sinew_geometry::generate::tet_box(DVec3::new(1.0, 0.5, 0.5), [6, 3, 3]).unwrap();
+    let boxed = sinew_geometry::generate::tet_box(DVec3::new(1.0, 0.5, 0.5), [6, 3, 3]).unwrap();
     let mut rng = Rng(57);
+    // Node numbering shuffled (as a mesher may leave it): the spatial split must not
+    // depend on it.
+    let n = boxed.vertex_count();
+    let mut order: Vec<usize> = (0..n).collect();
+    for i in (1..n).rev() {
+        let j = ((rng.next() + 1.0) * 0.5 * (i + 1) as f64) as usize % (i + 1);
+        order.swap(i, j);
+    }
+    let mut new_index = vec![0u32; n];
+    for (k, &v) in order.iter().enumerate() {
+        new_index[v] = k as u32;
+    }
+    let positions = order.iter().map(|&v| boxed.positions()[v]).collect();
+    let tets = boxed
+        .tets()
+        .iter()
+        .map(|t| t.map(|v| new_index[v as usize]))
+        .collect();
+    let mesh = sinew_geometry::TetMesh::new(positions, tets).unwrap();
     let x: Vec<DVec3> = mesh
         .positions()
         .iter()
@@ -780,6 +799,12 @@ fn owner_computes_assembly_equals_the_gather() {
                     assert_eq!(values, sys.hessian_matrix().values());
                     (e, g, values)
                 };
+                // One cut through the six cells: a sixth of the elements straddle it.
+                let duplication = sys.owner_split_duplication();
+                if threads == 2 {
+                    assert!(duplication <= 1.25, "{threads} threads: {duplication}");
+                }
+                sys.use_owner();
                 let owner = run(&mut sys);
                 sys.use_gather();
                 let gather = run(&mut sys);
