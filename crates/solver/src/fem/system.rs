@@ -14,14 +14,15 @@
 //! The Hessian's sparsity pattern (CSR, both triangles, 3x3 blocks per pair of nodes that
 //! share a tet) is built once, with a scatter map per element (for each of its 16 node
 //! pairs the value index of the block). Assembly is owner-computes (`Partition`): each
-//! rayon worker owns a range of nodes, evaluates every element touching one of them in
-//! element order (one call of [`Hyperelastic::element_terms`] gives the energy, the
-//! stress and the stiffness blocks) and adds into the gradient entries and Hessian rows
-//! it owns, so every value receives its contributions in element order, as in a
-//! sequential scatter: race-free, deterministic and independent of the thread count.
-//! Where the node numbering would make the workers evaluate too many elements twice,
-//! the elements are evaluated in parallel into a buffer instead and each 3x3 block
-//! gathers its contributions (the same sums in the same order). Fixed (Dirichlet) nodes
+//! rayon worker owns a slab of nodes (equal counts along the rest shape's longest axis),
+//! evaluates every element touching one of them in element order (one call of
+//! [`Hyperelastic::element_terms`] gives the energy, the stress and the stiffness
+//! blocks) and adds into the gradient entries and Hessian rows it owns, so every value
+//! receives its contributions in element order, as in a sequential scatter: race-free,
+//! deterministic and independent of the thread count. Where the slabs would make the
+//! workers evaluate too many elements twice (thin slabs on many threads), the elements
+//! are evaluated in parallel into a buffer instead and each 3x3 block gathers its
+//! contributions (the same sums in the same order). Fixed (Dirichlet) nodes
 //! keep their rows and columns in the pattern; [`FemSystem::hessian`] replaces them by
 //! identity rows and columns, so the matrix stays positive definite and the symbolic
 //! Cholesky analysis of the pattern is reused by every Newton step.
