@@ -555,32 +555,14 @@ fn is_definite3(m: impl Fn(usize, usize) -> f64) -> bool {
 /// tests (`false` for the other energies).
 #[cfg(test)]
 pub(crate) fn tangent_is_definite(m: &Material, f: DMat3) -> bool {
-    let (ic, j) = (ddot(f, f), f.determinant());
-    let (coefficients, alpha) = match m {
-        Material::StableNeoHookean(e) => {
-            let inv = 1.0 / (ic + 1.0);
-            (
-                [
-                    e.lame.mu * (1.0 - inv),
-                    2.0 * e.lame.mu * inv * inv,
-                    e.lame.lambda,
-                ],
-                e.alpha,
-            )
-        }
-        Material::StableNeoHookeanSimple(e) => ([e.lame.mu, 0.0, e.lame.lambda], e.alpha),
+    let state = match m {
+        Material::StableNeoHookean(e) => e.state(f),
+        Material::StableNeoHookeanSimple(e) => e.state(f),
         _ => return false,
     };
-    let [a, b, lambda] = coefficients;
-    neo_hookean_like_definite(
-        f,
-        j,
-        a,
-        b,
-        lambda,
-        lambda * (j - alpha),
-        1e-6 * m.modulus_scale(),
-    )
+    let [a, b, lambda, dj] = state.coefficients;
+    let delta = 1e-6 * m.modulus_scale();
+    neo_hookean_like_definite(f, state.j, a, b, lambda, lambda * dj, delta)
 }
 
 /// The three evaluation methods of [`Hyperelastic`] for a Stable Neo-Hookean-like

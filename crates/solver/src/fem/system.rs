@@ -339,6 +339,7 @@ impl FemSystem {
             }
         }
         let m = elements.len();
+        // A gather source is `2 (10 e + p) + t` (see `block_sources`).
         if m.checked_mul(2 * 10).is_none_or(|c| c > u32::MAX as usize) {
             return Err(Error::invalid_parameter(
                 "mesh",
@@ -672,7 +673,7 @@ impl FemSystem {
     /// The objective, its gradient and its Hessian (definiteness-fixed element tangents
     /// when `projected`) at `x` in one pass over the elements, which shares the
     /// deformation gradient and the material's invariants between the three
-    /// ([`Hyperelastic::evaluate`]): what [`FemSystem::gradient`] followed by
+    /// ([`Hyperelastic::element_terms`]): what [`FemSystem::gradient`] followed by
     /// [`FemSystem::hessian`] computes, for less.
     pub fn assemble(
         &mut self,
@@ -696,22 +697,13 @@ impl FemSystem {
     }
 
     /// Makes the following assemblies (on the current thread count) take the
-    /// element-parallel pass and the gather instead of the owner-computes split.
+    /// owner-computes split (`owner`, even where it duplicates much element work) or the
+    /// element-parallel pass and the gather.
     #[cfg(test)]
-    pub(crate) fn use_gather(&mut self) {
+    pub(crate) fn force_split(&mut self, owner: bool) {
         let parts = rayon::current_num_threads().max(1);
         let mut partition = Partition::new(self.elements.tets(), &self.rest, parts);
-        partition.usable = false;
-        self.partition = Some(partition);
-    }
-
-    /// Makes the following assemblies (on the current thread count) take the
-    /// owner-computes split even where it duplicates much element work.
-    #[cfg(test)]
-    pub(crate) fn use_owner(&mut self) {
-        let parts = rayon::current_num_threads().max(1);
-        let mut partition = Partition::new(self.elements.tets(), &self.rest, parts);
-        partition.usable = true;
+        partition.usable = owner;
         self.partition = Some(partition);
     }
 
@@ -812,17 +804,11 @@ impl FemSystem {
                         for j in 0..4 {
                             let base = value_base[e][4 * i + j] as usize - first;
                             let start = 9 * upper_block(i.min(j), i.max(j));
-                            let b = &blocks[start..start + 9];
+                            let b = oriented(&blocks[start..start + 9], i > j);
                             for a in 0..3 {
                                 let row = &mut own[base + a * stride..base + a * stride + 3];
-                                if i <= j {
-                                    for c in 0..3 {
-                                        row[c] += b[3 * a + c];
-                                    }
-                                } else {
-                                    for c in 0..3 {
-                                        row[c] += b[3 * c + a];
-                                    }
+                                for c in 0..3 {
+                                    row[c] += b[3 * a + c];
                                 }
                             }
                         }
@@ -985,17 +971,9 @@ impl FemSystem {
                     let mut sum = [0.0f64; 9];
                     for &s in &sources[offsets[k]..offsets[k + 1]] {
                         let start = 9 * (s as usize >> 1);
-                        let b = &blocks[start..start + 9];
-                        if s & 1 == 0 {
-                            for q in 0..9 {
-                                sum[q] += b[q];
-                            }
-                        } else {
-                            for a in 0..3 {
-                                for c in 0..3 {
-                                    sum[3 * a + c] += b[3 * c + a];
-                                }
-                            }
+                        let b = oriented(&blocks[start..start + 9], s & 1 == 1);
+                        for q in 0..9 {
+                            sum[q] += b[q];
                         }
                     }
                     for a in 0..3 {
@@ -1088,6 +1066,21 @@ fn inverted(element: usize, u: super::energy::Undefined) -> Error {
         element,
         det: u.det,
     }
+}
+
+/// A stored upper 3x3 block (row-major), or its transpose for the block below the
+/// element's diagonal: the block `(i, j)` of an element Hessian is the upper block
+/// `(min, max)`, transposed when `i > j`.
+#[inline]
+fn oriented(block: &[f64], transposed: bool) -> [f64; 9] {
+    std::array::from_fn(|q| {
+        let (a, c) = (q / 3, q % 3);
+        if transposed {
+            block[3 * c + a]
+        } else {
+            block[q]
+        }
+    })
 }
 
 /// The element forces `W P g_i` (the gradient of `W psi(F)` with respect to node `i`).

@@ -804,9 +804,9 @@ fn owner_computes_assembly_equals_the_gather() {
                 if threads == 2 {
                     assert!(duplication <= 1.25, "{threads} threads: {duplication}");
                 }
-                sys.use_owner();
+                sys.force_split(true);
                 let owner = run(&mut sys);
-                sys.use_gather();
+                sys.force_split(false);
                 let gather = run(&mut sys);
                 assert_eq!(owner.0.to_bits(), gather.0.to_bits(), "{model:?} {threads}");
                 assert_eq!(owner.1, gather.1, "{model:?} {threads}");
