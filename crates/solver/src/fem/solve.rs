@@ -27,7 +27,7 @@ use glam::DVec3;
 
 use super::system::{FemSystem, Inertia};
 use crate::error::{Error, Result};
-use crate::linalg::{CholeskyOptions, SparseCholesky};
+use crate::linalg::{CholeskyOptions, DiagonalUpdate, SparseCholesky};
 use crate::parallel::{Join, with_pair};
 
 /// What a minimization did.
@@ -350,9 +350,14 @@ pub struct Lbfgs {
     /// `H0` as assembled at rest, and the matrix refactored when the contact set changes.
     base_values: Vec<f64>,
     h0: nalgebra_sparse::CsrMatrix<f64>,
-    /// The nodes whose ground stiffness is in the current `H0`.
+    /// The nodes whose ground stiffness is in the factorization of `H0`.
+    factored_contact: Vec<bool>,
+    /// The nodes in contact now: their difference from `factored_contact` is applied to
+    /// the solves by `contact_update`.
     contact: Vec<bool>,
     next_contact: Vec<bool>,
+    contact_update: DiagonalUpdate,
+    contact_change: Vec<(usize, f64)>,
     s: Vec<Vec<DVec3>>,
     y: Vec<Vec<DVec3>>,
     rho: Vec<f64>,
@@ -395,13 +400,19 @@ impl Lbfgs {
         }
         let h0 = system.hessian_matrix().clone();
         let cholesky = SparseCholesky::with_options(&h0, &CholeskyOptions::default())?;
+        // A contact change of rank r adds about 2 r (3n) operations to each solve; keep
+        // that under half of the solve itself.
+        let max_rank = (cholesky.factor_nnz() / (3 * n).max(1)).clamp(8, MAX_CONTACT_RANK);
         let m = options.history;
         Ok(Lbfgs {
+            contact_update: DiagonalUpdate::new(3 * n, max_rank),
             cholesky,
             base_values: h0.values().to_vec(),
             h0,
+            factored_contact: vec![false; n],
             contact: vec![false; n],
             next_contact: vec![false; n],
+            contact_change: Vec::new(),
             s: vec![vec![DVec3::ZERO; n]; m],
             y: vec![vec![DVec3::ZERO; n]; m],
             rho: vec![0.0; m],
@@ -433,29 +444,38 @@ impl Lbfgs {
         self.options.absolute_tolerance = absolute_tolerance;
     }
 
-    /// Refactors `H0` with the ground stiffness of the nodes in contact when that set
-    /// changed (see the module documentation); returns whether it did. With `grow`, the
-    /// nodes already in the set stay in it (the updates during a solve: a set that
-    /// follows the iterates exactly thrashes, as the iterates cross the plane and back).
-    fn update_contact(
-        &mut self,
-        system: &FemSystem,
-        x: &[DVec3],
-        inertia: Option<&Inertia>,
-        grow: bool,
-    ) -> Result<bool> {
-        let Some(ground) = system.ground() else {
+    /// Brings `H0` to the ground stiffness of the nodes below the plane at `x` when that
+    /// set changed; returns whether it did. A change whose columns are cached or cheap
+    /// to solve goes to the solves as a diagonal update of the factored `H0` (see
+    /// [`DiagonalUpdate`]); a larger one refactors `H0` with the new set.
+    fn update_contact(&mut self, system: &FemSystem, x: &[DVec3]) -> Result<bool> {
+        let Some(ground) = system.ground().filter(|g| g.stiffness > 0.0) else {
             return Ok(false);
         };
-        for v in 0..x.len() {
-            let target_below = inertia.is_some_and(|i| i.target[v].y < ground.height);
-            self.next_contact[v] = (grow && self.contact[v])
-                || (!system.is_fixed(v) && (x[v].y < ground.height || target_below));
+        for (v, p) in x.iter().enumerate() {
+            self.next_contact[v] = !system.is_fixed(v) && p.y < ground.height;
         }
         if self.next_contact == self.contact {
             return Ok(false);
         }
         std::mem::swap(&mut self.contact, &mut self.next_contact);
+        self.contact_change.clear();
+        for (v, (&now, &factored)) in self.contact.iter().zip(&self.factored_contact).enumerate() {
+            if now != factored {
+                let sign = if now { 1.0 } else { -1.0 };
+                self.contact_change
+                    .push((3 * v + 1, sign * ground.stiffness));
+            }
+        }
+        let update = &mut self.contact_update;
+        let missing = update.missing(self.contact_change.iter().map(|c| c.0));
+        // New columns cost a solve each; past a refactorization's worth, refactor.
+        let affordable = missing as f64 * self.cholesky.solve_flops()
+            <= self.cholesky.factor_flops()
+            && update.cached() + missing <= update.capacity();
+        if affordable && update.set(&mut self.cholesky, &self.contact_change).is_ok() {
+            return Ok(true);
+        }
         let diagonal = system.diagonal_indices();
         let values = self.h0.values_mut();
         values.copy_from_slice(&self.base_values);
@@ -464,6 +484,8 @@ impl Lbfgs {
                 values[diagonal[3 * v + 1]] += ground.stiffness;
             }
         }
+        self.factored_contact.copy_from_slice(&self.contact);
+        self.contact_update.reset();
         self.cholesky.refactor(&self.h0)?;
         Ok(true)
     }
@@ -482,6 +504,7 @@ impl Lbfgs {
         }
         self.cholesky
             .solve_vector_in_place(flat(&mut self.direction))?;
+        self.contact_update.correct(flat(&mut self.direction));
         for k in (0..self.stored).rev() {
             let i = (self.newest + m - k) % m;
             let b = self.rho[i] * dot(&self.y[i], &self.direction);
@@ -520,7 +543,7 @@ impl Lbfgs {
         let m = self.s.len();
         self.stored = 0;
         system.apply_fixed(x);
-        self.update_contact(system, x, inertia, false)?;
+        self.update_contact(system, x)?;
         check_finite("positions", x)?;
         let mut energy = system.gradient_joined(x, inertia, &mut self.gradient, join)?;
         system.zero_fixed(&mut self.gradient);
@@ -595,14 +618,14 @@ impl Lbfgs {
             }
             r = dot(&self.gradient, &self.gradient).sqrt();
             report.iterations += 1;
-            // Nodes that reached the ground during the iterations: `H0` without their
-            // penalty stiffness is a poor model there (a bounce frame of the jelly took 93
-            // iterations with the set of the frame's start). The set only grows within a
-            // solve. The history restarts: its pairs straddle the kink of the penalty
-            // (keeping them, the same bounce frame took 14 iterations instead of 4).
+            // Nodes that reached or left the ground during the iterations: `H0` with the
+            // wrong penalty stiffness there is a poor model (a bounce frame of the jelly
+            // took 93 iterations with the set of the frame's start). The history
+            // restarts: its pairs straddle the kink of the penalty (keeping them, the
+            // same bounce frame took 14 iterations instead of 4).
             if contact_updates < MAX_CONTACT_UPDATES
                 && !converged(r, reference, o.tolerance, o.absolute_tolerance)
-                && self.update_contact(system, x, inertia, true)?
+                && self.update_contact(system, x)?
             {
                 contact_updates += 1;
                 self.stored = 0;
@@ -615,7 +638,106 @@ impl Lbfgs {
     }
 }
 
-/// Refactorizations of `H0` for a changed contact set allowed within one L-BFGS solve
-/// (after the one at its start): a node hovering at the plane could otherwise trigger one
-/// per iteration.
-const MAX_CONTACT_UPDATES: usize = 3;
+/// Contact-set changes allowed within one L-BFGS solve (after the one at its start),
+/// each of which restarts the history: a node hovering at the plane could otherwise
+/// trigger one per iteration. Past it the set stays as it is until the next solve.
+const MAX_CONTACT_UPDATES: usize = 8;
+
+/// The most columns of `H0^-1` cached for contact changes between refactorizations
+/// (`3n` values each).
+const MAX_CONTACT_RANK: usize = 128;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fem::{FemParams, Ground, Lame, Material, Model};
+
+    /// `-H0^-1 g` with `H0` assembled and factored afresh for the contact set `contact`.
+    fn refactored_direction(
+        system: &mut FemSystem,
+        weight: f64,
+        contact: &[bool],
+        g: &[DVec3],
+    ) -> Vec<DVec3> {
+        let rest = system.rest_positions().to_vec();
+        let inertia = Inertia {
+            target: &rest,
+            weight,
+        };
+        system.hessian(&rest, Some(&inertia), true).unwrap();
+        let mut h0 = system.hessian_matrix().clone();
+        let stiffness = system.ground().unwrap().stiffness;
+        let diagonal = system.diagonal_indices().to_vec();
+        for (v, &c) in contact.iter().enumerate() {
+            if c {
+                h0.values_mut()[diagonal[3 * v + 1]] += stiffness;
+            }
+        }
+        let mut cholesky = SparseCholesky::new(&h0).unwrap();
+        let mut d = g.to_vec();
+        cholesky.solve_vector_in_place(flat(&mut d)).unwrap();
+        d.iter().map(|v| -*v).collect()
+    }
+
+    /// The contact changes applied as diagonal updates of the factored `H0` give the
+    /// direction of a refactored `H0`, for additions, removals and both at once.
+    #[test]
+    fn contact_updates_equal_a_refactored_h0() {
+        let mesh = sinew_geometry::generate::tet_box(DVec3::splat(0.2), [4, 4, 4]).unwrap();
+        let params = FemParams {
+            density: 1000.0,
+            gravity: DVec3::new(0.0, -9.81, 0.0),
+            ground: Some(Ground {
+                height: 0.0,
+                stiffness: 1e4,
+            }),
+        };
+        let material = Material::new(
+            Model::StableNeoHookean,
+            Lame::from_young_poisson(1e5, 0.4).unwrap(),
+        )
+        .unwrap();
+        let mut system = FemSystem::new(&mesh, material, &params, &[]).unwrap();
+        let weight = 1e4;
+        let mut lbfgs = Lbfgs::new(&mut system, Some(weight), LbfgsOptions::default()).unwrap();
+        let n = system.node_count();
+        let bottom: Vec<usize> = (0..n)
+            .filter(|&v| system.rest_positions()[v].y == 0.0)
+            .collect();
+        assert_eq!(bottom.len(), 25);
+        let g: Vec<DVec3> = (0..n)
+            .map(|v| DVec3::new((v as f64).sin(), (0.7 * v as f64).cos(), 0.3))
+            .collect();
+        // Each state: which bottom nodes sit below the plane.
+        let states = [0..20, 0..17, 2..22, 0..20];
+        let mut ranks = Vec::new();
+        for below in states {
+            let mut x = system.rest_positions().to_vec();
+            for b in below {
+                x[bottom[b]].y = -1e-3;
+            }
+            assert!(lbfgs.update_contact(&system, &x).unwrap());
+            ranks.push(lbfgs.contact_update.rank());
+            lbfgs.gradient.copy_from_slice(&g);
+            lbfgs.stored = 0;
+            lbfgs.two_loop(&system).unwrap();
+            let contact = lbfgs.contact.clone();
+            let expected = refactored_direction(&mut system, weight, &contact, &g);
+            let scale = expected
+                .iter()
+                .fold(0.0f64, |m, v| m.max(v.abs().max_element()));
+            for (d, e) in lbfgs.direction.iter().zip(&expected) {
+                assert!((*d - *e).abs().max_element() <= 1e-10 * scale, "{d} vs {e}");
+            }
+        }
+        // The first state refactors (20 new columns cost more than a refactorization
+        // at this size); the next two are updates relative to it (3 removals; 2
+        // removals and 2 additions), the last is the factored set again.
+        let columns_per_refactor = lbfgs.cholesky.factor_flops() / lbfgs.cholesky.solve_flops();
+        assert_eq!(
+            ranks,
+            [0, 3, 4, 0],
+            "{columns_per_refactor} columns per refactorization"
+        );
+    }
+}

@@ -307,6 +307,35 @@ impl SparseCholesky {
         self.factor_values.len()
     }
 
+    /// Floating-point operations of one numeric factorization, counted from the
+    /// symbolic structure: a column with `c` entries below and on the diagonal costs
+    /// about `c^2` (its outer-product update of the trailing columns). Callers weigh
+    /// it against [`SparseCholesky::solve_flops`] to choose between refactoring and
+    /// updating a solve.
+    pub fn factor_flops(&self) -> f64 {
+        match self.symbolic.raw() {
+            SymbolicCholeskyRaw::Supernodal(sym) => (0..sym.n_supernodes())
+                .map(|s| {
+                    let supernode = sym.supernode(s);
+                    let width = sym.supernode_end()[s] - sym.supernode_begin()[s];
+                    let rows = width + supernode.pattern().len();
+                    (0..width).map(|k| ((rows - k) as f64).powi(2)).sum::<f64>()
+                })
+                .sum(),
+            SymbolicCholeskyRaw::Simplicial(sym) => sym
+                .col_ptr()
+                .windows(2)
+                .map(|w| ((w[1] - w[0]) as f64).powi(2))
+                .sum(),
+        }
+    }
+
+    /// Floating-point operations of one single-column solve: a multiply and an add per
+    /// factor entry in each of the two triangular sweeps.
+    pub fn solve_flops(&self) -> f64 {
+        4.0 * self.factor_values.len() as f64
+    }
+
     /// Recomputes the numeric factor for new values on the pattern given at
     /// construction. Fails with [`Error::PatternMismatch`] for another pattern and with
     /// [`Error::NotPositiveDefinite`] when a pivot is not positive (the factorization

@@ -1,13 +1,16 @@
-//! Sparse linear algebra: a prefactored sparse Cholesky solver, quadratic minimization
+//! Sparse linear algebra: a prefactored sparse Cholesky solver (with low-rank diagonal
+//! updates of its solves), quadratic minimization
 //! with fixed values, preconditioned conjugate gradients and 3x3 rotation fitting.
 
 mod cholesky;
+mod diagonal_update;
 mod fixed;
 mod ordering;
 mod pcg;
 pub mod rotation;
 
 pub use cholesky::{CholeskyOptions, FactorLayout, Ordering, SparseCholesky};
+pub use diagonal_update::DiagonalUpdate;
 pub use fixed::{FixedSolver, NullSpace};
 pub use ordering::nested_dissection;
 pub use pcg::{Pcg, PcgOptions, PcgReport};
