@@ -1,8 +1,13 @@
 //! A Stable Neo-Hookean jelly cube dropped on the ground, stepped by implicit Euler with
 //! two inner solvers: Newton (projected Hessian, Cholesky refactorization every
 //! iteration) and L-BFGS with a prefactored rest-shape Hessian (Liu, Bouaziz and Kavan
-//! 2017). Both solve every frame to the same absolute residual; the table prints per
-//! frame time, iterations and residual, and the ratio of the mean frame times.
+//! 2017). Both solve every frame to the same absolute residual.
+//!
+//! Each solver runs the whole drop on its own (as it would in an application: the other
+//! solver's data does not share its caches), five times, alternating; the figure is the
+//! median of the five mean frame times, which the machine's run-to-run noise moves
+//! less than any single run. The table prints per frame time, iterations and residual
+//! of the median runs.
 //!
 //! `cargo run --release --example 17_jelly [CELLS]` (default 8 cells per side).
 
@@ -12,7 +17,11 @@ use sinew::geometry::generate;
 use sinew::geometry::glam::DVec3;
 use sinew::solver::fem::{
     FemParams, FemSystem, Ground, Integrator, Lame, Material, Model, Simulation, SimulationOptions,
+    StepReport,
 };
+
+const FRAMES: usize = 40;
+const RUNS: usize = 5;
 
 fn jelly(
     cells: usize,
@@ -45,62 +54,119 @@ fn jelly(
     Ok(Simulation::new(sys, integrator, options)?)
 }
 
+/// One drop: per frame seconds and reports, the lowest node per frame, final positions.
+struct Run {
+    seconds: Vec<f64>,
+    reports: Vec<StepReport>,
+    lowest: Vec<f64>,
+    positions: Vec<DVec3>,
+}
+
+impl Run {
+    fn mean(&self) -> f64 {
+        self.seconds.iter().sum::<f64>() / self.seconds.len() as f64
+    }
+}
+
+fn drop_jelly(
+    cells: usize,
+    integrator: Integrator,
+    tolerance: f64,
+) -> Result<Run, Box<dyn std::error::Error>> {
+    let mut sim = jelly(cells, integrator, tolerance)?;
+    let mut run = Run {
+        seconds: Vec::with_capacity(FRAMES),
+        reports: Vec::with_capacity(FRAMES),
+        lowest: Vec::with_capacity(FRAMES),
+        positions: Vec::new(),
+    };
+    for frame in 0..FRAMES {
+        let start = Instant::now();
+        let report = sim.step()?;
+        run.seconds.push(start.elapsed().as_secs_f64());
+        if !report.converged {
+            println!("{integrator:?}, frame {frame}: not converged ({report:?})");
+        }
+        run.reports.push(report);
+        run.lowest.push(
+            sim.positions()
+                .iter()
+                .map(|p| p.y)
+                .fold(f64::INFINITY, f64::min),
+        );
+    }
+    run.positions = sim.positions().to_vec();
+    Ok(run)
+}
+
+/// The run with the median mean frame time.
+fn median(mut runs: Vec<Run>) -> Run {
+    runs.sort_by(|a, b| a.mean().total_cmp(&b.mean()));
+    runs.swap_remove(runs.len() / 2)
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let cells: usize = std::env::args().nth(1).map_or(Ok(8), |s| s.parse())?;
     let tolerance = 1e-6;
-    let mut newton = jelly(cells, Integrator::ImplicitEuler, tolerance)?;
-    let mut lbfgs = jelly(cells, Integrator::ImplicitEulerLbfgs, tolerance)?;
+    let probe = jelly(cells, Integrator::ImplicitEuler, tolerance)?;
     println!(
-        "jelly: {} nodes, {} tets, dt = 0.01 s, residual target {tolerance:e} N",
-        newton.system().node_count(),
-        newton.system().elements().len()
+        "jelly: {} nodes, {} tets, dt = 0.01 s, residual target {tolerance:e} N, {FRAMES} frames, median of {RUNS} runs per solver",
+        probe.system().node_count(),
+        probe.system().elements().len()
     );
+    let (mut newton_runs, mut lbfgs_runs) = (Vec::new(), Vec::new());
+    for _ in 0..RUNS {
+        newton_runs.push(drop_jelly(cells, Integrator::ImplicitEuler, tolerance)?);
+        lbfgs_runs.push(drop_jelly(
+            cells,
+            Integrator::ImplicitEulerLbfgs,
+            tolerance,
+        )?);
+    }
+    let means = |runs: &[Run]| {
+        runs.iter()
+            .map(|r| format!("{:.2}", 1e3 * r.mean()))
+            .collect::<Vec<_>>()
+            .join(" / ")
+    };
+    let (newton_means, lbfgs_means) = (means(&newton_runs), means(&lbfgs_runs));
+    let (newton, lbfgs) = (median(newton_runs), median(lbfgs_runs));
     println!(
         "{:>5} {:>10} {:>6} {:>9} {:>10} {:>6} {:>9} {:>9}",
         "frame", "newton ms", "iters", "residual", "lbfgs ms", "iters", "residual", "lowest y"
     );
-    let (mut t_newton, mut t_lbfgs) = (0.0, 0.0);
-    let frames = 40;
-    for frame in 0..frames {
-        let start = Instant::now();
-        let a = newton.step()?;
-        let ta = start.elapsed().as_secs_f64();
-        let start = Instant::now();
-        let b = lbfgs.step()?;
-        let tb = start.elapsed().as_secs_f64();
-        t_newton += ta;
-        t_lbfgs += tb;
-        let lowest = lbfgs
-            .positions()
-            .iter()
-            .map(|p| p.y)
-            .fold(f64::INFINITY, f64::min);
-        if frame % 4 == 0 || frame == frames - 1 {
+    for frame in 0..FRAMES {
+        if frame % 4 == 0 || frame == FRAMES - 1 {
+            let (a, b) = (&newton.reports[frame], &lbfgs.reports[frame]);
             println!(
-                "{frame:>5} {:>10.2} {:>6} {:>9.1e} {:>10.2} {:>6} {:>9.1e} {lowest:>9.4}",
-                1e3 * ta,
+                "{frame:>5} {:>10.2} {:>6} {:>9.1e} {:>10.2} {:>6} {:>9.1e} {:>9.4}",
+                1e3 * newton.seconds[frame],
                 a.iterations,
                 a.residual,
-                1e3 * tb,
+                1e3 * lbfgs.seconds[frame],
                 b.iterations,
-                b.residual
+                b.residual,
+                lbfgs.lowest[frame]
             );
         }
-        if !(a.converged && b.converged) {
-            println!("frame {frame}: not converged (newton {a:?}, lbfgs {b:?})");
-        }
     }
+    let iterations = |run: &Run| run.reports.iter().map(|r| r.iterations).sum::<usize>();
     let diff = newton
-        .positions()
+        .positions
         .iter()
-        .zip(lbfgs.positions())
+        .zip(&lbfgs.positions)
         .map(|(p, q)| (*p - *q).length())
         .fold(0.0, f64::max);
     println!(
-        "mean frame: Newton {:.2} ms, L-BFGS {:.2} ms, ratio Newton / L-BFGS = {:.2}; trajectories differ by {diff:.1e} m",
-        1e3 * t_newton / frames as f64,
-        1e3 * t_lbfgs / frames as f64,
-        t_newton / t_lbfgs
+        "mean frame, each run: Newton {newton_means} ms, L-BFGS {lbfgs_means} ms; iterations in all: Newton {}, L-BFGS {}",
+        iterations(&newton),
+        iterations(&lbfgs)
+    );
+    println!(
+        "median mean frame: Newton {:.2} ms, L-BFGS {:.2} ms, ratio Newton / L-BFGS = {:.2}; trajectories differ by {diff:.1e} m",
+        1e3 * newton.mean(),
+        1e3 * lbfgs.mean(),
+        newton.mean() / lbfgs.mean()
     );
     Ok(())
 }

@@ -81,11 +81,13 @@ impl TetElements {
     }
 
     /// The elements' vertex indices.
+    #[inline]
     pub fn tets(&self) -> &[[u32; 4]] {
         &self.tets
     }
 
     /// Rest volumes.
+    #[inline]
     pub fn volumes(&self) -> &[f64] {
         &self.volume
     }
@@ -96,6 +98,7 @@ impl TetElements {
     }
 
     /// Shape-function gradients `g_0..g_3` of element `e` (rest frame).
+    #[inline]
     pub fn gradients(&self, e: usize) -> &[DVec3; 4] {
         &self.gradients[e]
     }

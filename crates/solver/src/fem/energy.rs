@@ -325,11 +325,13 @@ fn tangent_from(dp: impl Fn(DMat3) -> DMat3) -> Mat9 {
 }
 
 /// Frobenius inner product `A : B`.
+#[inline]
 pub fn ddot(a: DMat3, b: DMat3) -> f64 {
     a.x_axis.dot(b.x_axis) + a.y_axis.dot(b.y_axis) + a.z_axis.dot(b.z_axis)
 }
 
 /// The cofactor matrix `cof F = dJ/dF = J F^-T`.
+#[inline]
 pub fn cofactor(f: DMat3) -> DMat3 {
     DMat3::from_cols(
         f.y_axis.cross(f.z_axis),
@@ -570,6 +572,7 @@ pub(crate) fn tangent_is_definite(m: &Material, f: DMat3) -> bool {
 /// kernel and the 9x9 route, all from one evaluation of the invariants.
 macro_rules! neo_hookean_like_methods {
     () => {
+        #[inline]
         fn energy_and_stress(&self, f: DMat3) -> Result<(f64, DMat3), Undefined> {
             let state = self.state(f);
             Ok((state.psi, state.pk1(f)))
@@ -602,6 +605,7 @@ struct NeoHookeanLike {
 }
 
 impl NeoHookeanLike {
+    #[inline]
     fn pk1(&self, f: DMat3) -> DMat3 {
         let [a, _, lambda, dj] = self.coefficients;
         f * a + self.cof * (lambda * dj)
@@ -979,6 +983,7 @@ impl Hyperelastic for StableNeoHookean {
 
 impl StableNeoHookean {
     /// The invariants and tangent coefficients at `F` (see [`NeoHookeanLike`]).
+    #[inline]
     fn state(&self, f: DMat3) -> NeoHookeanLike {
         let Lame { lambda, mu } = self.lame;
         let ic = ddot(f, f);
@@ -1049,6 +1054,7 @@ impl Hyperelastic for StableNeoHookeanSimple {
 
 impl StableNeoHookeanSimple {
     /// The invariants and tangent coefficients at `F` (see [`NeoHookeanLike`]).
+    #[inline]
     fn state(&self, f: DMat3) -> NeoHookeanLike {
         let Lame { lambda, mu } = self.lame;
         let cof = cofactor(f);
@@ -1152,6 +1158,7 @@ impl Hyperelastic for Material {
     fn evaluate(&self, f: DMat3, projected: bool) -> Result<Evaluation, Undefined> {
         self.inner().evaluate(f, projected)
     }
+    #[inline]
     fn energy_and_stress(&self, f: DMat3) -> Result<(f64, DMat3), Undefined> {
         match self {
             Material::Linear(m) => m.energy_and_stress(f),
