@@ -369,6 +369,14 @@ pub struct Lbfgs {
     previous_gradient: Vec<DVec3>,
     direction: Vec<DVec3>,
     trial: Vec<DVec3>,
+    /// The final iterate of the last solve, with its gradient and objective less the
+    /// inertia term, and the system's revision then (valid only after a solve that
+    /// returned): the next time step starts from that iterate, where only the inertia
+    /// term changed, so its gradient needs no pass over the elements.
+    last_x: Vec<DVec3>,
+    last_gradient: Vec<DVec3>,
+    last_energy: f64,
+    last_revision: Option<u64>,
     options: LbfgsOptions,
 }
 
@@ -423,6 +431,10 @@ impl Lbfgs {
             previous_gradient: vec![DVec3::ZERO; n],
             direction: vec![DVec3::ZERO; n],
             trial: vec![DVec3::ZERO; n],
+            last_x: vec![DVec3::ZERO; n],
+            last_gradient: vec![DVec3::ZERO; n],
+            last_energy: 0.0,
+            last_revision: None,
             options,
         })
     }
@@ -521,6 +533,9 @@ impl Lbfgs {
     }
 
     /// Minimizes the objective from the initial guess `x` (the history starts empty).
+    /// Where `x` is the result of the previous solve and the system has not changed
+    /// since (the next implicit Euler step), the gradient of that final iterate is
+    /// reused with the new inertia term, saving a pass over the elements.
     /// The gradient passes split over a spinning pair held for the solve, as in
     /// [`Newton::minimize`].
     pub fn minimize(
@@ -545,7 +560,14 @@ impl Lbfgs {
         system.apply_fixed(x);
         self.update_contact(system, x)?;
         check_finite("positions", x)?;
-        let mut energy = system.gradient_joined(x, inertia, &mut self.gradient, join)?;
+        let resumes = self.last_revision.take() == Some(system.revision()) && self.last_x == x;
+        let mut energy = if resumes {
+            self.gradient.copy_from_slice(&self.last_gradient);
+            self.last_energy
+                + inertia.map_or(0.0, |i| system.add_inertia(x, i, 1.0, &mut self.gradient))
+        } else {
+            system.gradient_joined(x, inertia, &mut self.gradient, join)?
+        };
         system.zero_fixed(&mut self.gradient);
         check_finite("gradient", &self.gradient)?;
         let r0 = dot(&self.gradient, &self.gradient).sqrt();
@@ -634,6 +656,13 @@ impl Lbfgs {
         report.converged = converged(r, reference, o.tolerance, o.absolute_tolerance);
         report.residual = r;
         report.energy = energy;
+        self.last_x.copy_from_slice(x);
+        self.last_gradient.copy_from_slice(&self.gradient);
+        self.last_energy = energy
+            + inertia.map_or(0.0, |i| {
+                system.add_inertia(x, i, -1.0, &mut self.last_gradient)
+            });
+        self.last_revision = Some(system.revision());
         Ok(report)
     }
 }
@@ -677,6 +706,79 @@ mod tests {
         let mut d = g.to_vec();
         cholesky.solve_vector_in_place(flat(&mut d)).unwrap();
         d.iter().map(|v| -*v).collect()
+    }
+
+    fn jelly_system(cells: usize) -> FemSystem {
+        let mut mesh = sinew_geometry::generate::tet_box(DVec3::splat(0.2), [cells; 3]).unwrap();
+        for p in mesh.positions_mut() {
+            p.y -= 0.002;
+        }
+        let params = FemParams {
+            density: 1000.0,
+            gravity: DVec3::new(0.0, -9.81, 0.0),
+            ground: Some(Ground {
+                height: 0.0,
+                stiffness: 1e4,
+            }),
+        };
+        let material = Material::new(
+            Model::StableNeoHookean,
+            Lame::from_young_poisson(1e5, 0.4).unwrap(),
+        )
+        .unwrap();
+        FemSystem::new(&mesh, material, &params, &[]).unwrap()
+    }
+
+    /// The free residual `||g_free||` of the objective at `x`, computed afresh.
+    fn fresh_residual(system: &mut FemSystem, x: &[DVec3], inertia: &Inertia) -> f64 {
+        let mut g = vec![DVec3::ZERO; x.len()];
+        system.gradient(x, Some(inertia), &mut g).unwrap();
+        system.zero_fixed(&mut g);
+        dot(&g, &g).sqrt()
+    }
+
+    /// A solve that starts where the last one ended reuses that iterate's gradient with
+    /// the new inertia term: its initial residual is the one computed afresh. A change of
+    /// the loads in between makes it compute the gradient again.
+    #[test]
+    fn a_resumed_solve_starts_from_the_exact_gradient() {
+        let mut system = jelly_system(3);
+        let weight = 1e4;
+        let options = LbfgsOptions {
+            tolerance: 0.0,
+            absolute_tolerance: 1e-9,
+            ..LbfgsOptions::default()
+        };
+        let mut lbfgs = Lbfgs::new(&mut system, Some(weight), options).unwrap();
+        let n = system.node_count();
+        let mut x = system.rest_positions().to_vec();
+        let mut target: Vec<DVec3> = x.iter().map(|p| *p + DVec3::new(0.0, -1e-3, 0.0)).collect();
+        for step in 0..3 {
+            let inertia = Inertia {
+                target: &target,
+                weight,
+            };
+            let expected = fresh_residual(&mut system, &x, &inertia);
+            let report = lbfgs.minimize(&mut system, &mut x, Some(&inertia)).unwrap();
+            assert!(report.converged);
+            let relative = (report.initial_residual - expected).abs() / expected;
+            assert!(
+                relative < 1e-12,
+                "step {step}: {} vs {expected}",
+                report.initial_residual
+            );
+            // The next step's target moves on from the new positions.
+            target = x
+                .iter()
+                .map(|p| *p + DVec3::new(1e-4, -1e-3, 0.0))
+                .collect();
+            if step == 1 {
+                let loads: Vec<DVec3> = (0..n)
+                    .map(|v| DVec3::new(0.01 * v as f64, 0.0, 0.0))
+                    .collect();
+                system.set_loads(&loads).unwrap();
+            }
+        }
     }
 
     /// The contact changes applied as diagonal updates of the factored `H0` give the

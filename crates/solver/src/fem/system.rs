@@ -142,6 +142,9 @@ pub struct FemSystem {
     value_base: Vec<[u32; 16]>,
     /// The owner-computes partition for the current thread count, built on first use.
     partition: Option<Partition>,
+    /// Counts the changes of the objective after construction (loads, Dirichlet
+    /// targets): a solver may reuse a gradient it computed at the same revision.
+    revision: u64,
 }
 
 /// An owner-computes split of the assembly over `parts` workers. The nodes are cut into
@@ -455,6 +458,7 @@ impl FemSystem {
             element_hessian: Vec::new(),
             value_base,
             partition: None,
+            revision: 0,
         })
     }
 
@@ -528,6 +532,7 @@ impl FemSystem {
         for v in 0..loads.len() {
             self.external[v] = self.mass[v] * self.gravity + loads[v];
         }
+        self.revision += 1;
         Ok(())
     }
 
@@ -566,6 +571,7 @@ impl FemSystem {
             .get_mut(k)
             .ok_or_else(|| fixed_error(format!("fixed[{k}] does not exist")))?;
         slot.position = position;
+        self.revision += 1;
         Ok(())
     }
 
@@ -606,6 +612,29 @@ impl FemSystem {
             }
         }
         e
+    }
+
+    /// The revision of the objective: it changes whenever the loads or a Dirichlet
+    /// target do, so an energy or gradient computed at the same revision and the same
+    /// positions (and inertia term) is still exact.
+    pub(crate) fn revision(&self) -> u64 {
+        self.revision
+    }
+
+    /// Adds `scale` times the inertia term's gradient `c M (x - z)` to `gradient` and
+    /// returns `scale` times its energy `c/2 ||x - z||_M^2`.
+    pub(crate) fn add_inertia(
+        &self,
+        x: &[DVec3],
+        inertia: &Inertia,
+        scale: f64,
+        gradient: &mut [DVec3],
+    ) -> f64 {
+        let weight = scale * inertia.weight;
+        for v in 0..x.len() {
+            gradient[v] += weight * self.mass[v] * (x[v] - inertia.target[v]);
+        }
+        scale * self.inertia_energy(x, Some(inertia))
     }
 
     fn inertia_energy(&self, x: &[DVec3], inertia: Option<&Inertia>) -> f64 {
@@ -905,10 +934,7 @@ impl FemSystem {
             }
         }
         if let Some(i) = inertia {
-            for v in 0..x.len() {
-                gradient[v] += i.weight * self.mass[v] * (x[v] - i.target[v]);
-            }
-            energy += self.inertia_energy(x, inertia);
+            energy += self.add_inertia(x, i, 1.0, gradient);
         }
         energy
     }
