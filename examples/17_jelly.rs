@@ -4,10 +4,11 @@
 //! 2017). Both solve every frame to the same absolute residual.
 //!
 //! Each solver runs the whole drop on its own (as it would in an application: the other
-//! solver's data does not share its caches), five times, alternating; the figure is the
-//! median of the five mean frame times, which the machine's run-to-run noise moves
-//! less than any single run. The table prints per frame time, iterations and residual
-//! of the median runs.
+//! solver's data does not share its caches), five times, alternating. A Newton run and
+//! the L-BFGS run right after it make a pair; the figure is the median over the pairs of
+//! the ratio of their mean frame times (two runs back to back see the same phase of a
+//! noisy machine). The table prints per frame time, iterations and residual of the runs
+//! with the median mean frame time.
 //!
 //! `cargo run --release --example 17_jelly [CELLS]` (default 8 cells per side).
 
@@ -130,6 +131,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             .join(" / ")
     };
     let (newton_means, lbfgs_means) = (means(&newton_runs), means(&lbfgs_runs));
+    let mut ratios: Vec<f64> = newton_runs
+        .iter()
+        .zip(&lbfgs_runs)
+        .map(|(a, b)| a.mean() / b.mean())
+        .collect();
+    ratios.sort_by(f64::total_cmp);
+    let pair_ratios = ratios
+        .iter()
+        .map(|r| format!("{r:.2}"))
+        .collect::<Vec<_>>()
+        .join(" ");
     let (newton, lbfgs) = (median(newton_runs), median(lbfgs_runs));
     println!(
         "{:>5} {:>10} {:>6} {:>9} {:>10} {:>6} {:>9} {:>9}",
@@ -163,10 +175,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         iterations(&lbfgs)
     );
     println!(
-        "median mean frame: Newton {:.2} ms, L-BFGS {:.2} ms, ratio Newton / L-BFGS = {:.2}; trajectories differ by {diff:.1e} m",
+        "median mean frame: Newton {:.2} ms, L-BFGS {:.2} ms; trajectories differ by {diff:.1e} m",
         1e3 * newton.mean(),
         1e3 * lbfgs.mean(),
-        newton.mean() / lbfgs.mean()
+    );
+    println!(
+        "ratio Newton / L-BFGS per pair: {pair_ratios}; median {:.2}",
+        ratios[ratios.len() / 2]
     );
     Ok(())
 }

@@ -327,6 +327,13 @@ pub struct LbfgsOptions {
     pub max_backtracks: usize,
     /// A constant added to the free diagonal of `H0` (floating bodies in a static solve).
     pub regularization: f64,
+    /// Apply `H0^-1` with its factor rounded to f32
+    /// ([`SparseCholesky::solve_in_place_f32`]): half the memory traffic of the solve,
+    /// which bounds an iteration once the factor leaves the caches (1.5x to 2x per
+    /// iteration on the 10k-tet jelly). `H0` only models the Hessian, and the f32 solve is
+    /// the solve with the nearby matrix `L32 L32^T`, so the iterations converge to the
+    /// same tolerance, in f64.
+    pub single_precision: bool,
 }
 
 impl Default for LbfgsOptions {
@@ -339,6 +346,7 @@ impl Default for LbfgsOptions {
             armijo: 1e-4,
             max_backtracks: 40,
             regularization: 0.0,
+            single_precision: true,
         }
     }
 }
@@ -358,6 +366,8 @@ pub struct Lbfgs {
     next_contact: Vec<bool>,
     contact_update: DiagonalUpdate,
     contact_change: Vec<(usize, f64)>,
+    /// Right-hand sides rounded to f32 for the solves with `H0` (`single_precision`).
+    single: Vec<f32>,
     s: Vec<Vec<DVec3>>,
     y: Vec<Vec<DVec3>>,
     rho: Vec<f64>,
@@ -421,6 +431,7 @@ impl Lbfgs {
             contact: vec![false; n],
             next_contact: vec![false; n],
             contact_change: Vec::new(),
+            single: Vec::new(),
             s: vec![vec![DVec3::ZERO; n]; m],
             y: vec![vec![DVec3::ZERO; n]; m],
             rho: vec![0.0; m],
@@ -485,7 +496,19 @@ impl Lbfgs {
         let affordable = missing as f64 * self.cholesky.solve_flops()
             <= self.cholesky.factor_flops()
             && update.cached() + missing <= update.capacity();
-        if affordable && update.set(&mut self.cholesky, &self.contact_change).is_ok() {
+        let (cholesky, single, f32) = (
+            &mut self.cholesky,
+            &mut self.single,
+            self.options.single_precision,
+        );
+        if affordable
+            && update
+                .set(
+                    |b, k| solve_h0(cholesky, single, f32, b, k),
+                    &self.contact_change,
+                )
+                .is_ok()
+        {
             return Ok(true);
         }
         let diagonal = system.diagonal_indices();
@@ -514,8 +537,13 @@ impl Lbfgs {
                 *q -= a * *y;
             }
         }
-        self.cholesky
-            .solve_vector_in_place(flat(&mut self.direction))?;
+        solve_h0(
+            &mut self.cholesky,
+            &mut self.single,
+            self.options.single_precision,
+            flat(&mut self.direction),
+            1,
+        )?;
         self.contact_update.correct(flat(&mut self.direction));
         for k in (0..self.stored).rev() {
             let i = (self.newest + m - k) % m;
@@ -667,6 +695,27 @@ impl Lbfgs {
     }
 }
 
+/// `b = H0^-1 b` for `columns` right-hand sides, in f32 when `single_precision` (through
+/// the reused buffer `single`).
+fn solve_h0(
+    cholesky: &mut SparseCholesky,
+    single: &mut Vec<f32>,
+    single_precision: bool,
+    b: &mut [f64],
+    columns: usize,
+) -> Result<()> {
+    if !single_precision {
+        return cholesky.solve_in_place(b, columns);
+    }
+    single.clear();
+    single.extend(b.iter().map(|&v| v as f32));
+    cholesky.solve_in_place_f32(single, columns)?;
+    for (v, &s) in b.iter_mut().zip(single.iter()) {
+        *v = f64::from(s);
+    }
+    Ok(())
+}
+
 /// Contact-set changes allowed within one L-BFGS solve (after the one at its start),
 /// each of which restarts the history: a node hovering at the plane could otherwise
 /// trigger one per iteration. Past it the set stays as it is until the next solve.
@@ -681,13 +730,14 @@ mod tests {
     use super::*;
     use crate::fem::{FemParams, Ground, Lame, Material, Model};
 
-    /// `-H0^-1 g` with `H0` assembled and factored afresh for the contact set `contact`.
+    /// `-H0^-1 g` with `H0` assembled and factored afresh for the contact set `contact`,
+    /// solved in f64 and in f32.
     fn refactored_direction(
         system: &mut FemSystem,
         weight: f64,
         contact: &[bool],
         g: &[DVec3],
-    ) -> Vec<DVec3> {
+    ) -> (Vec<DVec3>, Vec<DVec3>) {
         let rest = system.rest_positions().to_vec();
         let inertia = Inertia {
             target: &rest,
@@ -703,9 +753,12 @@ mod tests {
             }
         }
         let mut cholesky = SparseCholesky::new(&h0).unwrap();
-        let mut d = g.to_vec();
-        cholesky.solve_vector_in_place(flat(&mut d)).unwrap();
-        d.iter().map(|v| -*v).collect()
+        let mut exact = g.to_vec();
+        cholesky.solve_vector_in_place(flat(&mut exact)).unwrap();
+        let mut single = g.to_vec();
+        solve_h0(&mut cholesky, &mut Vec::new(), true, flat(&mut single), 1).unwrap();
+        let negate = |d: Vec<DVec3>| d.into_iter().map(|v| -v).collect();
+        (negate(exact), negate(single))
     }
 
     fn jelly_system(cells: usize) -> FemSystem {
@@ -782,9 +835,17 @@ mod tests {
     }
 
     /// The contact changes applied as diagonal updates of the factored `H0` give the
-    /// direction of a refactored `H0`, for additions, removals and both at once.
+    /// direction of a refactored `H0`, for additions, removals and both at once: to 1e-10
+    /// with f64 solves, and with f32 solves to within ten times the rounding error of an
+    /// f32 solve with the refactored `H0` itself.
     #[test]
     fn contact_updates_equal_a_refactored_h0() {
+        for single_precision in [false, true] {
+            contact_updates_equal_a_refactored_h0_in(single_precision);
+        }
+    }
+
+    fn contact_updates_equal_a_refactored_h0_in(single_precision: bool) {
         let mesh = sinew_geometry::generate::tet_box(DVec3::splat(0.2), [4, 4, 4]).unwrap();
         let params = FemParams {
             density: 1000.0,
@@ -801,7 +862,11 @@ mod tests {
         .unwrap();
         let mut system = FemSystem::new(&mesh, material, &params, &[]).unwrap();
         let weight = 1e4;
-        let mut lbfgs = Lbfgs::new(&mut system, Some(weight), LbfgsOptions::default()).unwrap();
+        let options = LbfgsOptions {
+            single_precision,
+            ..LbfgsOptions::default()
+        };
+        let mut lbfgs = Lbfgs::new(&mut system, Some(weight), options).unwrap();
         let n = system.node_count();
         let bottom: Vec<usize> = (0..n)
             .filter(|&v| system.rest_positions()[v].y == 0.0)
@@ -824,13 +889,26 @@ mod tests {
             lbfgs.stored = 0;
             lbfgs.two_loop(&system).unwrap();
             let contact = lbfgs.contact.clone();
-            let expected = refactored_direction(&mut system, weight, &contact, &g);
+            let (expected, single) = refactored_direction(&mut system, weight, &contact, &g);
+            let error = |d: &[DVec3]| {
+                d.iter()
+                    .zip(&expected)
+                    .map(|(d, e)| (*d - *e).abs().max_element())
+                    .fold(0.0, f64::max)
+            };
             let scale = expected
                 .iter()
                 .fold(0.0f64, |m, v| m.max(v.abs().max_element()));
-            for (d, e) in lbfgs.direction.iter().zip(&expected) {
-                assert!((*d - *e).abs().max_element() <= 1e-10 * scale, "{d} vs {e}");
-            }
+            let bound = if single_precision {
+                10.0 * error(&single)
+            } else {
+                1e-10 * scale
+            };
+            let got = error(&lbfgs.direction);
+            assert!(
+                got <= bound,
+                "f32 {single_precision}: error {got:e}, bound {bound:e} (scale {scale:e})"
+            );
         }
         // The first state refactors (20 new columns cost more than a refactorization
         // at this size); the next two are updates relative to it (3 removals; 2

@@ -375,13 +375,30 @@ impl SparseCholesky {
         Ok(())
     }
 
-    fn ensure_solve_workspace(&mut self, columns: usize) -> Result<()> {
+    /// Checks a `columns`-column right-hand side of length `len` and the factorization,
+    /// and grows the solve workspace (shared by the f64 and f32 solves) to `columns`.
+    fn prepare_solve(&mut self, len: usize, columns: usize) -> Result<()> {
+        if len != self.n * columns {
+            return Err(Error::DimensionMismatch {
+                what: "right-hand side length (dim * columns)",
+                expected: self.n * columns,
+                got: len,
+            });
+        }
+        if !self.factored {
+            return Err(Error::LinearAlgebra(
+                "solve called without a successful factorization".into(),
+            ));
+        }
         if columns > self.solve_columns {
-            self.solve_workspace = MemBuffer::try_new(
-                self.symbolic
-                    .solve_in_place_scratch::<f64>(columns, self.par),
-            )
-            .map_err(faer_error)?;
+            let f64_scratch = self
+                .symbolic
+                .solve_in_place_scratch::<f64>(columns, self.par);
+            let f32_scratch = self
+                .symbolic
+                .solve_in_place_scratch::<f32>(columns, self.par);
+            self.solve_workspace =
+                MemBuffer::try_new(f64_scratch.or(f32_scratch)).map_err(faer_error)?;
             self.solve_columns = columns;
         }
         Ok(())
@@ -391,19 +408,7 @@ impl SparseCholesky {
     /// `b` (`b.len() == dim * columns`). Allocation-free once the workspace has served
     /// that many columns.
     pub fn solve_in_place(&mut self, b: &mut [f64], columns: usize) -> Result<()> {
-        if b.len() != self.n * columns {
-            return Err(Error::DimensionMismatch {
-                what: "right-hand side length (dim * columns)",
-                expected: self.n * columns,
-                got: b.len(),
-            });
-        }
-        if !self.factored {
-            return Err(Error::LinearAlgebra(
-                "solve called without a successful factorization".into(),
-            ));
-        }
-        self.ensure_solve_workspace(columns)?;
+        self.prepare_solve(b.len(), columns)?;
         let rhs = MatMut::from_column_major_slice_mut(b, self.n, columns);
         LltRef::new(&self.symbolic, &self.factor_values).solve_in_place_with_conj(
             Conj::No,
@@ -412,6 +417,35 @@ impl SparseCholesky {
             MemStack::new(&mut self.solve_workspace),
         );
         Ok(())
+    }
+
+    /// [`SparseCholesky::solve_in_place`] in single precision, with the factor rounded
+    /// to f32 (once per factorization, on the first f32 solve). Half the memory traffic
+    /// of the f64 solve, which bounds a solve once the factor leaves the caches. It is
+    /// the solve with the nearby matrix `L32 L32^T` (up to the f32 rounding of the
+    /// sweeps): for an approximate inverse, such as the initial Hessian of a
+    /// quasi-Newton method, or a correction refined in f64.
+    pub fn solve_in_place_f32(&mut self, b: &mut [f32], columns: usize) -> Result<()> {
+        self.prepare_solve(b.len(), columns)?;
+        self.round_factor_to_f32();
+        let rhs = MatMut::from_column_major_slice_mut(b, self.n, columns);
+        LltRef::new(&self.symbolic, &self.factor_values_f32).solve_in_place_with_conj(
+            Conj::No,
+            rhs,
+            self.par,
+            MemStack::new(&mut self.solve_workspace),
+        );
+        Ok(())
+    }
+
+    /// Makes `factor_values_f32` the current factor rounded to f32.
+    fn round_factor_to_f32(&mut self) {
+        if !self.factor_f32_current {
+            self.factor_values_f32.clear();
+            self.factor_values_f32
+                .extend(self.factor_values.iter().map(|&v| v as f32));
+            self.factor_f32_current = true;
+        }
     }
 
     /// Solves `A x = b` for one right-hand side in place.
@@ -482,12 +516,7 @@ impl SparseCholesky {
         join: &impl Join,
     ) -> Result<()> {
         self.check_vec3_solve(rhs.len(), out.len())?;
-        if !self.factor_f32_current {
-            self.factor_values_f32.clear();
-            self.factor_values_f32
-                .extend(self.factor_values.iter().map(|&v| v as f32));
-            self.factor_f32_current = true;
-        }
+        self.round_factor_to_f32();
         permuted_solve_vec3(
             &self.symbolic,
             &self.factor_values_f32,
@@ -989,6 +1018,40 @@ mod tests {
             chol.solve_vector_in_place(&mut y).unwrap();
             assert!(residual(&a2, &y, &b[..n]) < 1e-12);
         }
+    }
+
+    /// The f32 solve agrees with the f64 one to single-precision rounding times the
+    /// condition number (about 9 here), on two columns, and follows a refactorization.
+    #[test]
+    fn single_precision_solves_follow_the_factor() {
+        let n = 300;
+        let a = poisson(n, 0.5);
+        let mut chol = SparseCholesky::new(&a).unwrap();
+        let b: Vec<f64> = (0..2 * n).map(|i| (i as f64 * 0.37).sin()).collect();
+        for shift in [0.5, 2.0] {
+            let a = poisson(n, shift);
+            chol.refactor(&a).unwrap();
+            let mut exact = b.clone();
+            chol.solve_in_place(&mut exact, 2).unwrap();
+            let mut single: Vec<f32> = b.iter().map(|&v| v as f32).collect();
+            chol.solve_in_place_f32(&mut single, 2).unwrap();
+            let scale = exact.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            let worst = exact
+                .iter()
+                .zip(&single)
+                .map(|(e, s)| (e - f64::from(*s)).abs())
+                .fold(0.0, f64::max);
+            assert!(
+                worst <= 1e-5 * scale,
+                "shift {shift}: {worst} against {scale}"
+            );
+            assert!(worst > 0.0, "the f32 solve rounds");
+        }
+        let mut short = vec![0.0f32; n - 1];
+        assert!(matches!(
+            chol.solve_in_place_f32(&mut short, 1),
+            Err(Error::DimensionMismatch { .. })
+        ));
     }
 
     /// `M - L` (barycentric mass, cotangent Laplacian) of a 30 x 30 grid, its grid and a

@@ -17,7 +17,6 @@
 //! the determinant lemma `det(A + D) = det(S) det(C) det(A)`). A solve then costs the one
 //! with `A` plus about `2 r n` operations.
 
-use super::SparseCholesky;
 use crate::error::{Error, Result};
 
 /// No cached column for an index.
@@ -93,19 +92,19 @@ impl DiagonalUpdate {
     }
 
     /// Replaces the change by `D = sum d e_i e_i^T` over `change` (`(i, d)` pairs,
-    /// distinct indices, `d != 0`). The columns not cached yet are solved with
-    /// `cholesky`, which must hold the factor of `A`. Fails on an index out of range, on
-    /// more columns than the capacity, and when `S` is numerically singular (`A + D` not
-    /// definite, or a `d` that cancels a diagonal entry); the change is then empty.
-    pub fn set(&mut self, cholesky: &mut SparseCholesky, change: &[(usize, f64)]) -> Result<()> {
+    /// distinct indices, `d != 0`). The columns not cached yet are computed by
+    /// `solve(b, k)`, which must overwrite the `k` columns of `b` (column-major, `n`
+    /// rows) with `A^-1 b`: the same solve that the corrected solves start from, so that
+    /// the identity holds for the operator actually applied (an f32 solve, say).
+    /// Fails on an index out of range, on more columns than the capacity, on a failed
+    /// solve, and when `S` is numerically singular (`A + D` not definite, or a `d` that
+    /// cancels a diagonal entry); the change is then empty.
+    pub fn set(
+        &mut self,
+        mut solve: impl FnMut(&mut [f64], usize) -> Result<()>,
+        change: &[(usize, f64)],
+    ) -> Result<()> {
         self.terms.clear();
-        if cholesky.dim() != self.n {
-            return Err(Error::DimensionMismatch {
-                what: "diagonal update dimension",
-                expected: self.n,
-                got: cholesky.dim(),
-            });
-        }
         if let Some(&(i, _)) = change.iter().find(|&&(i, _)| i >= self.n) {
             return Err(Error::invalid_parameter(
                 "diagonal update",
@@ -135,7 +134,7 @@ impl DiagonalUpdate {
         }
         if missing > 0 {
             let new = &mut self.columns[first * self.n..];
-            if let Err(e) = cholesky.solve_in_place(new, missing) {
+            if let Err(e) = solve(new, missing) {
                 self.reset();
                 return Err(e);
             }
@@ -231,7 +230,7 @@ impl DiagonalUpdate {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::linalg::CholeskyOptions;
+    use crate::linalg::{CholeskyOptions, SparseCholesky};
     use nalgebra_sparse::{CooMatrix, CsrMatrix};
 
     /// A 1D Poisson matrix plus `shift` on the diagonal.
@@ -276,7 +275,9 @@ mod tests {
         let expected = solve(&with_diagonal(&a, &change), &b);
         let mut chol = SparseCholesky::with_options(&a, &CholeskyOptions::default()).unwrap();
         let mut update = DiagonalUpdate::new(n, 8);
-        update.set(&mut chol, &change).unwrap();
+        update
+            .set(|b, k| chol.solve_in_place(b, k), &change)
+            .unwrap();
         assert_eq!((update.rank(), update.cached()), (5, 5));
         let mut x = b.clone();
         chol.solve_vector_in_place(&mut x).unwrap();
@@ -289,7 +290,9 @@ mod tests {
         // still equals the refactored solve.
         let change = [(17, -10.0), (4, 7.0), (30, 3.0)];
         assert_eq!(update.missing(change.iter().map(|c| c.0)), 1);
-        update.set(&mut chol, &change).unwrap();
+        update
+            .set(|b, k| chol.solve_in_place(b, k), &change)
+            .unwrap();
         assert_eq!((update.rank(), update.cached()), (3, 6));
         let expected = solve(&with_diagonal(&a, &change), &b);
         let mut x = b.clone();
@@ -299,7 +302,7 @@ mod tests {
             assert!((u - v).abs() <= 1e-12 * scale, "{u} vs {v}");
         }
         // The empty change leaves the solve alone.
-        update.set(&mut chol, &[]).unwrap();
+        update.set(|b, k| chol.solve_in_place(b, k), &[]).unwrap();
         let mut x = b.clone();
         chol.solve_vector_in_place(&mut x).unwrap();
         let plain = x.clone();
@@ -314,16 +317,27 @@ mod tests {
         let mut chol = SparseCholesky::with_options(&a, &CholeskyOptions::default()).unwrap();
         let mut update = DiagonalUpdate::new(n, 2);
         assert!(matches!(
-            update.set(&mut chol, &[(10, 1.0)]),
+            update.set(|b, k| chol.solve_in_place(b, k), &[(10, 1.0)]),
             Err(Error::InvalidParameter { .. })
         ));
         assert!(
             update
-                .set(&mut chol, &[(0, 1.0), (1, 1.0), (2, 1.0)])
+                .set(
+                    |b, k| chol.solve_in_place(b, k),
+                    &[(0, 1.0), (1, 1.0), (2, 1.0)]
+                )
                 .is_err()
         );
-        assert!(update.set(&mut chol, &[(0, 0.0)]).is_err());
-        assert!(update.set(&mut chol, &[(0, f64::NAN)]).is_err());
+        assert!(
+            update
+                .set(|b, k| chol.solve_in_place(b, k), &[(0, 0.0)])
+                .is_err()
+        );
+        assert!(
+            update
+                .set(|b, k| chol.solve_in_place(b, k), &[(0, f64::NAN)])
+                .is_err()
+        );
         // A removal that makes A + D exactly singular (S = 0) is refused.
         let singular = {
             let mut probe = vec![0.0; n];
@@ -332,7 +346,7 @@ mod tests {
             -1.0 / probe[0]
         };
         assert!(matches!(
-            update.set(&mut chol, &[(0, singular)]),
+            update.set(|b, k| chol.solve_in_place(b, k), &[(0, singular)]),
             Err(Error::NotPositiveDefinite { .. })
         ));
         assert_eq!(update.rank(), 0);
