@@ -22,6 +22,21 @@
 //! (`K_rest [+ c M]`), in the spirit of the paper's rest-shape Laplacian initialization.
 //! Each iteration costs one gradient, two triangular solves and the line search, no
 //! Hessian assembly and no factorization.
+//!
+//! - **Contact.** `H0` carries the ground stiffness `k` on the `y` entry of every node
+//!   below the plane, and that set follows the iterates (the history restarts when it
+//!   changes: its pairs straddle the kink of the penalty). A change against the set in
+//!   the factorization is applied to the solves as a diagonal update
+//!   ([`DiagonalUpdate`]: Woodbury's identity with cached columns of `H0^-1`), which
+//!   costs one solve per node never seen before instead of a refactorization; the
+//!   factorization is redone only when the new columns would cost more than it does
+//!   (counted in operations, [`SparseCholesky::factor_flops`]).
+//! - **Precision.** `H0^-1` is applied with the factor rounded to f32 by default
+//!   ([`LbfgsOptions::single_precision`]): the solve is bound by the factor's memory
+//!   traffic, and `H0` only models the Hessian; gradients, pairs and the convergence
+//!   test stay in f64.
+//! - **Time steps.** A solve that starts where the last one ended (the next implicit
+//!   Euler step) takes that iterate's gradient and changes only its inertia term.
 
 use glam::DVec3;
 
