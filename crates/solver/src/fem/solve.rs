@@ -776,10 +776,12 @@ mod tests {
         (negate(exact), negate(single))
     }
 
-    fn jelly_system(cells: usize) -> FemSystem {
+    /// A Stable Neo-Hookean box of 0.2 m with `cells` per side over the ground `y = 0`,
+    /// its bottom face at `y = bottom`.
+    fn box_on_ground(cells: usize, bottom: f64) -> FemSystem {
         let mut mesh = sinew_geometry::generate::tet_box(DVec3::splat(0.2), [cells; 3]).unwrap();
         for p in mesh.positions_mut() {
-            p.y -= 0.002;
+            p.y += bottom;
         }
         let params = FemParams {
             density: 1000.0,
@@ -810,7 +812,7 @@ mod tests {
     /// the loads in between makes it compute the gradient again.
     #[test]
     fn a_resumed_solve_starts_from_the_exact_gradient() {
-        let mut system = jelly_system(3);
+        let mut system = box_on_ground(3, -0.002);
         let weight = 1e4;
         let options = LbfgsOptions {
             tolerance: 0.0,
@@ -861,21 +863,7 @@ mod tests {
     }
 
     fn contact_updates_equal_a_refactored_h0_in(single_precision: bool) {
-        let mesh = sinew_geometry::generate::tet_box(DVec3::splat(0.2), [4, 4, 4]).unwrap();
-        let params = FemParams {
-            density: 1000.0,
-            gravity: DVec3::new(0.0, -9.81, 0.0),
-            ground: Some(Ground {
-                height: 0.0,
-                stiffness: 1e4,
-            }),
-        };
-        let material = Material::new(
-            Model::StableNeoHookean,
-            Lame::from_young_poisson(1e5, 0.4).unwrap(),
-        )
-        .unwrap();
-        let mut system = FemSystem::new(&mesh, material, &params, &[]).unwrap();
+        let mut system = box_on_ground(4, 0.0);
         let weight = 1e4;
         let options = LbfgsOptions {
             single_precision,

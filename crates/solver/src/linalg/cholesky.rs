@@ -963,12 +963,12 @@ fn simplicial_solve_vec3<T: SweepScalar>(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use nalgebra_sparse::CooMatrix;
 
     /// The 1D Poisson matrix tridiag(-1, 2, -1) plus `shift` on the diagonal.
-    fn poisson(n: usize, shift: f64) -> CsrMatrix<f64> {
+    pub(crate) fn poisson(n: usize, shift: f64) -> CsrMatrix<f64> {
         let mut coo = CooMatrix::new(n, n);
         for i in 0..n {
             coo.push(i, i, 2.0 + shift);

@@ -230,21 +230,9 @@ impl DiagonalUpdate {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::linalg::cholesky::tests::poisson;
     use crate::linalg::{CholeskyOptions, SparseCholesky};
-    use nalgebra_sparse::{CooMatrix, CsrMatrix};
-
-    /// A 1D Poisson matrix plus `shift` on the diagonal.
-    fn poisson(n: usize, shift: f64) -> CsrMatrix<f64> {
-        let mut coo = CooMatrix::new(n, n);
-        for i in 0..n {
-            coo.push(i, i, 2.0 + shift);
-            if i + 1 < n {
-                coo.push(i, i + 1, -1.0);
-                coo.push(i + 1, i, -1.0);
-            }
-        }
-        CsrMatrix::from(&coo)
-    }
+    use nalgebra_sparse::CsrMatrix;
 
     fn with_diagonal(a: &CsrMatrix<f64>, change: &[(usize, f64)]) -> CsrMatrix<f64> {
         let mut b = a.clone();
