@@ -809,7 +809,7 @@ mod tests {
 
     /// A solve that starts where the last one ended reuses that iterate's gradient with
     /// the new inertia term: its initial residual is the one computed afresh. A change of
-    /// the loads in between makes it compute the gradient again.
+    /// the loads in between, or another system, makes it compute the gradient again.
     #[test]
     fn a_resumed_solve_starts_from_the_exact_gradient() {
         let mut system = box_on_ground(3, -0.002);
@@ -849,6 +849,21 @@ mod tests {
                 system.set_loads(&loads).unwrap();
             }
         }
+        // The same positions handed with another system (another rest shape): its
+        // gradient is computed, not taken from the first system's last solve.
+        let mut other = box_on_ground(3, -0.003);
+        let inertia = Inertia {
+            target: &target,
+            weight,
+        };
+        let expected = fresh_residual(&mut other, &x, &inertia);
+        let report = lbfgs.minimize(&mut other, &mut x, Some(&inertia)).unwrap();
+        let relative = (report.initial_residual - expected).abs() / expected;
+        assert!(
+            relative < 1e-12,
+            "{} vs {expected}",
+            report.initial_residual
+        );
     }
 
     /// The contact changes applied as diagonal updates of the factored `H0` give the

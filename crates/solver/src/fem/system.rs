@@ -142,9 +142,18 @@ pub struct FemSystem {
     value_base: Vec<[u32; 16]>,
     /// The owner-computes partition for the current thread count, built on first use.
     partition: Option<Partition>,
-    /// Counts the changes of the objective after construction (loads, Dirichlet
-    /// targets): a solver may reuse a gradient it computed at the same revision.
+    /// A stamp of the objective, fresh from [`next_revision`] at construction and at
+    /// every change of the loads or a Dirichlet target: a solver may reuse a gradient it
+    /// computed at the same stamp (unique across systems, so one solver used with two
+    /// systems never mistakes one for the other; a clone shares the stamp only while it
+    /// has the same objective).
     revision: u64,
+}
+
+/// A process-wide counter of objective stamps ([`FemSystem`]'s `revision`).
+fn next_revision() -> u64 {
+    static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
 }
 
 /// An owner-computes split of the assembly over `parts` workers. The nodes are cut into
@@ -458,7 +467,7 @@ impl FemSystem {
             element_hessian: Vec::new(),
             value_base,
             partition: None,
-            revision: 0,
+            revision: next_revision(),
         })
     }
 
@@ -532,7 +541,7 @@ impl FemSystem {
         for v in 0..loads.len() {
             self.external[v] = self.mass[v] * self.gravity + loads[v];
         }
-        self.revision += 1;
+        self.revision = next_revision();
         Ok(())
     }
 
@@ -571,7 +580,7 @@ impl FemSystem {
             .get_mut(k)
             .ok_or_else(|| fixed_error(format!("fixed[{k}] does not exist")))?;
         slot.position = position;
-        self.revision += 1;
+        self.revision = next_revision();
         Ok(())
     }
 
@@ -614,8 +623,8 @@ impl FemSystem {
         e
     }
 
-    /// The revision of the objective: it changes whenever the loads or a Dirichlet
-    /// target do, so an energy or gradient computed at the same revision and the same
+    /// The stamp of the objective: it changes whenever the loads or a Dirichlet target
+    /// do, so an energy or gradient computed at the same stamp and the same
     /// positions (and inertia term) is still exact.
     pub(crate) fn revision(&self) -> u64 {
         self.revision
