@@ -143,10 +143,7 @@ fn iterations(c: &mut Criterion) {
             },
         )
         .unwrap();
-        let inertia = Inertia {
-            target: &target,
-            weight: 1.0 / (dt * dt),
-        };
+        let inertia = Inertia::new(&target, 1.0 / (dt * dt));
         let mut state = rest.clone();
         for (threads, pool) in pools() {
             group.bench_function(

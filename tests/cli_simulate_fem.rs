@@ -94,6 +94,9 @@ fn dynamic_integrators_write_one_obj_per_frame() {
         if integrator == "explicit" {
             doc["dt"] = serde_json::json!(1e-5);
         }
+        // Rayleigh damping, both parts, goes through every integrator.
+        doc["damping"] = serde_json::json!(0.5);
+        doc["stiffness_damping"] = serde_json::json!(1e-4);
         std::fs::write(&scene, doc.to_string()).unwrap();
         let frames = dir.join("frames");
         let stats = dir.join("stats.json");
@@ -215,6 +218,11 @@ fn errors_name_the_scene_field() {
             "integrator",
         ),
         ("dt", serde_json::json!({"dt": -1.0}), "dt"),
+        (
+            "stiffness_damping",
+            serde_json::json!({"integrator": "implicit-euler", "stiffness_damping": -0.01}),
+            "stiffness_damping",
+        ),
     ];
     for (name, patch, expected) in cases {
         let mut scene = beam_scene("static");

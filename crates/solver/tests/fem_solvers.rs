@@ -1,6 +1,6 @@
 //! Static and dynamic FEM solves against closed forms: the cantilever against
-//! Euler-Bernoulli, Stable Neo-Hookean recovering from a reflected mesh, and L-BFGS
-//! reaching Newton's residual on a dropped jelly block.
+//! Euler-Bernoulli, Stable Neo-Hookean recovering from a reflected mesh, L-BFGS
+//! reaching Newton's residual on a dropped jelly block, and Rayleigh stiffness damping.
 
 use glam::DVec3;
 use sinew_geometry::generate;
@@ -280,4 +280,90 @@ fn symplectic_euler_free_fall() {
             rest.y - p.y
         );
     }
+}
+
+/// A floating box released from a 5% stretch along x (no gravity, no ground), stepped
+/// `steps` times with stiffness damping `beta`; returns the simulation.
+fn released_box(integrator: Integrator, beta: f64, steps: usize) -> Simulation {
+    let mesh = generate::tet_box(DVec3::new(0.4, 0.1, 0.1), [8, 2, 2]).unwrap();
+    let params = FemParams {
+        density: 1000.0,
+        gravity: DVec3::ZERO,
+        ground: None,
+    };
+    let lame = Lame::from_young_poisson(1e5, 0.3).unwrap();
+    let sys = FemSystem::new(
+        &mesh,
+        Material::new(Model::StableNeoHookean, lame).unwrap(),
+        &params,
+        &[],
+    )
+    .unwrap();
+    let mut options = SimulationOptions {
+        dt: 1e-3,
+        stiffness_damping: beta,
+        ..SimulationOptions::default()
+    };
+    for tolerance in [&mut options.newton.tolerance, &mut options.lbfgs.tolerance] {
+        *tolerance = 0.0;
+    }
+    options.newton.absolute_tolerance = 1e-9;
+    options.lbfgs.absolute_tolerance = 1e-9;
+    options.lbfgs.max_iterations = 1000;
+    let mut sim = Simulation::new(sys, integrator, options).unwrap();
+    for p in sim.positions_mut() {
+        p.x *= 1.05;
+    }
+    for _ in 0..steps {
+        let report = sim.step().unwrap();
+        assert!(report.converged, "{report:?}");
+    }
+    sim
+}
+
+fn total_energy(sim: &Simulation) -> f64 {
+    sim.kinetic_energy() + sim.potential_energy().unwrap()
+}
+
+/// Stiffness-proportional Rayleigh damping takes energy out of the oscillation beyond
+/// implicit Euler's own numerical damping, the more the larger `beta`, for every
+/// integrator; Newton and L-BFGS agree on the damped trajectory.
+#[test]
+fn stiffness_damping_dissipates_energy() {
+    let steps = 40;
+    let start = total_energy(&released_box(Integrator::ImplicitEuler, 0.0, 0));
+    let mut previous = f64::INFINITY;
+    for beta in [0.0, 1e-4, 1e-3] {
+        let newton = released_box(Integrator::ImplicitEuler, beta, steps);
+        let lbfgs = released_box(Integrator::ImplicitEulerLbfgs, beta, steps);
+        let (en, el) = (total_energy(&newton), total_energy(&lbfgs));
+        println!("beta {beta:e}: energy {start:.6e} -> Newton {en:.6e}, L-BFGS {el:.6e}");
+        assert!(
+            en < start && en < previous,
+            "beta {beta}: {en} after {previous}"
+        );
+        assert!(
+            (en - el).abs() <= 1e-6 * start,
+            "beta {beta}: {en} against {el}"
+        );
+        let worst = newton
+            .positions()
+            .iter()
+            .zip(lbfgs.positions())
+            .map(|(a, b)| (*a - *b).length())
+            .fold(0.0, f64::max);
+        assert!(worst < 1e-8, "beta {beta}: trajectories differ by {worst}");
+        previous = en;
+    }
+    // Symplectic Euler with the damping force taken at the step's start: the undamped
+    // run keeps its energy within a few percent, the damped one loses some.
+    // (dt = 1e-3 s is below the elements' wave transit time, about 5e-3 s here.)
+    let explicit = |beta: f64| total_energy(&released_box(Integrator::SymplecticEuler, beta, 200));
+    let (undamped, damped) = (explicit(0.0), explicit(1e-4));
+    println!("symplectic: {start:.6e} -> {undamped:.6e} undamped, {damped:.6e} damped");
+    assert!(
+        (undamped - start).abs() < 0.05 * start,
+        "{undamped} against {start}"
+    );
+    assert!(damped < 0.9 * undamped, "{damped} against {undamped}");
 }

@@ -23,7 +23,8 @@
 //!   rest coordinate on `axis` is below `value`, held at rest.
 //! - `gravity` (default zero), `ground: {height, stiffness}` (stiffness in N/m per node,
 //!   default `10 E l` with `l` the mean rest edge length), `damping` (mass-proportional
-//!   Rayleigh coefficient, 1/s, default 0).
+//!   Rayleigh coefficient, 1/s, default 0), `stiffness_damping` (stiffness-proportional
+//!   Rayleigh coefficient `beta`, s, default 0: the force `-beta K v`).
 //! - `integrator`: `static`, `implicit-euler` (default), `lbfgs` (implicit Euler by
 //!   L-BFGS) or `explicit` (symplectic Euler); `dt` (default 0.01 s); `iterations` (the
 //!   solver's iteration limit per frame, default 50 for Newton, ten times that for
@@ -282,6 +283,7 @@ pub fn run(run: &Run) -> Result<(), Failure> {
         ),
     };
     let damping = optional_number(scene, "damping", "damping", 0.0)?;
+    let stiffness_damping = optional_number(scene, "stiffness_damping", "stiffness_damping", 0.0)?;
     if !(tolerance.is_finite() && tolerance >= 0.0) {
         return Err(field_error("tolerance", "must be non-negative"));
     }
@@ -297,6 +299,7 @@ pub fn run(run: &Run) -> Result<(), Failure> {
     let mut options = SimulationOptions {
         dt,
         damping,
+        stiffness_damping,
         ..SimulationOptions::default()
     };
     options.newton.tolerance = tolerance;

@@ -10,13 +10,19 @@
 //!
 //! (`Psi` includes `-f_ext . x` and the ground), whose stationarity condition
 //! `M (x - x_n - h v_n) / h^2 = -dPsi/dx` is exactly backward Euler; then
-//! `v_{n+1} = (x - x_n) / h`. Mass-proportional Rayleigh damping `-a M v` adds
-//! `a/(2h) ||x - x_n||_M^2`, which merges with the inertia term into one weight
-//! `c = 1/h^2 + a/h` and target `z = (x_pred / h^2 + a x_n / h) / c`. The minimization runs
-//! by Newton ([`Integrator::ImplicitEuler`]) or L-BFGS ([`Integrator::ImplicitEulerLbfgs`]).
+//! `v_{n+1} = (x - x_n) / h`. Rayleigh damping `-(a M + beta K) v` is the gradient of a
+//! dissipation potential evaluated at `v = (x - x_n) / h` (Kane et al. 2000, "Variational
+//! integrators and the Newmark algorithm"; Gast et al. 2015): the mass-proportional part
+//! adds `a/(2h) ||x - x_n||_M^2`, which merges with the inertia term into one weight
+//! `c = 1/h^2 + a/h` and target `z = (x_pred / h^2 + a x_n / h) / c`; the
+//! stiffness-proportional part adds `beta/(2h) (x - x_n)^T K_n (x - x_n)` with `K_n` the
+//! definiteness-fixed elastic stiffness at the step's start (assembled once per step, so
+//! the term is a convex quadratic: [`StiffnessDamping`]). The minimization runs by Newton
+//! ([`Integrator::ImplicitEuler`]) or L-BFGS ([`Integrator::ImplicitEulerLbfgs`]).
 //!
-//! **Symplectic Euler** ([`Integrator::SymplecticEuler`]): `v += h M^-1 f(x)`, `x += h v`,
-//! for comparison (conditionally stable: `h` below about the shortest element's wave
+//! **Symplectic Euler** ([`Integrator::SymplecticEuler`]): `v += h M^-1 f(x)`, `x += h v`
+//! (with the damping force at `v_n`: mass-proportional implicitly, `-beta K_n v_n`
+//! explicitly), for comparison (conditionally stable: `h` below about the shortest element's wave
 //! transit time).
 //!
 //! **Static** ([`Integrator::Static`]): every step solves the equilibrium `dPsi/dx = 0`
@@ -25,7 +31,7 @@
 use glam::DVec3;
 
 use super::solve::{Lbfgs, LbfgsOptions, Newton, NewtonOptions, SolveReport};
-use super::system::{FemSystem, Inertia};
+use super::system::{FemSystem, Inertia, StiffnessDamping};
 use crate::error::{Error, Result};
 
 /// How [`Simulation::step`] advances.
@@ -67,6 +73,10 @@ pub struct SimulationOptions {
     pub dt: f64,
     /// Mass-proportional Rayleigh damping `a` (1/s).
     pub damping: f64,
+    /// Stiffness-proportional Rayleigh damping `beta` (s): the damping force
+    /// `-beta K v`, which damps the fast (stiff) modes most. Costs an assembly of the
+    /// elastic stiffness per step.
+    pub stiffness_damping: f64,
     /// Newton options (static and implicit Euler).
     pub newton: NewtonOptions,
     /// L-BFGS options.
@@ -78,6 +88,7 @@ impl Default for SimulationOptions {
         SimulationOptions {
             dt: 0.01,
             damping: 0.0,
+            stiffness_damping: 0.0,
             newton: NewtonOptions::default(),
             lbfgs: LbfgsOptions::default(),
         }
@@ -98,6 +109,8 @@ pub struct Simulation {
     start: Vec<DVec3>,
     target: Vec<DVec3>,
     force: Vec<DVec3>,
+    /// `K_n` of the stiffness damping, on the Hessian pattern (empty without it).
+    stiffness: Vec<f64>,
     newton: Option<Newton>,
     lbfgs: Option<Lbfgs>,
     time: f64,
@@ -105,7 +118,7 @@ pub struct Simulation {
 
 impl Simulation {
     /// A simulation starting at rest in the rest shape (fixed nodes at their prescribed
-    /// positions). Errors name `dt` or `damping`.
+    /// positions). Errors name `dt`, `damping` or `stiffness_damping`.
     pub fn new(
         mut system: FemSystem,
         integrator: Integrator,
@@ -123,6 +136,12 @@ impl Simulation {
                 "damping must be finite and non-negative",
             ));
         }
+        if !(options.stiffness_damping.is_finite() && options.stiffness_damping >= 0.0) {
+            return Err(Error::invalid_parameter(
+                "stiffness_damping",
+                "stiffness damping must be finite and non-negative",
+            ));
+        }
         let n = system.node_count();
         let weight = 1.0 / (options.dt * options.dt) + options.damping / options.dt;
         let newton = match integrator {
@@ -132,9 +151,12 @@ impl Simulation {
             _ => None,
         };
         let lbfgs = match integrator {
-            Integrator::ImplicitEulerLbfgs => {
-                Some(Lbfgs::new(&mut system, Some(weight), options.lbfgs)?)
-            }
+            Integrator::ImplicitEulerLbfgs => Some(Lbfgs::for_time_step(
+                &mut system,
+                weight,
+                options.stiffness_damping / options.dt,
+                options.lbfgs,
+            )?),
             _ => None,
         };
         let mut positions = system.rest_positions().to_vec();
@@ -148,6 +170,7 @@ impl Simulation {
             start: vec![DVec3::ZERO; n],
             target: vec![DVec3::ZERO; n],
             force: vec![DVec3::ZERO; n],
+            stiffness: Vec::new(),
             newton,
             lbfgs,
             time: 0.0,
@@ -240,9 +263,19 @@ impl Simulation {
                     let predicted = self.start[v] + h * self.velocities[v];
                     self.target[v] = (predicted / (h * h) + self.start[v] * (a / h)) / weight;
                 }
+                let beta = self.options.stiffness_damping;
+                if beta > 0.0 {
+                    self.system
+                        .stiffness_values(&self.start, &mut self.stiffness)?;
+                }
                 let inertia = Inertia {
                     target: &self.target,
                     weight,
+                    damping: (beta > 0.0).then_some(StiffnessDamping {
+                        stiffness: &self.stiffness,
+                        start: &self.start,
+                        weight: beta / h,
+                    }),
                 };
                 let r = match self.integrator {
                     Integrator::ImplicitEuler => self
@@ -269,6 +302,21 @@ impl Simulation {
                 let energy = self
                     .system
                     .gradient(&self.positions, None, &mut self.force)?;
+                let beta = self.options.stiffness_damping;
+                if beta > 0.0 {
+                    // The damping force -beta K_n v_n joins the gradient as +beta K_n v_n
+                    // (the stiffness damping's gradient at `x - start = v`).
+                    self.system
+                        .stiffness_values(&self.positions, &mut self.stiffness)?;
+                    self.target.fill(DVec3::ZERO);
+                    let damping = StiffnessDamping {
+                        stiffness: &self.stiffness,
+                        start: &self.target,
+                        weight: beta,
+                    };
+                    self.system
+                        .add_damping(&self.velocities, &damping, &mut self.force);
+                }
                 let masses = self.system.masses();
                 for v in 0..self.positions.len() {
                     if self.system.is_fixed(v) || masses[v] <= 0.0 {

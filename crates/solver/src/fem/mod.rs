@@ -29,7 +29,7 @@ pub use energy::{
 };
 pub use material::{Lame, Model};
 pub use solve::{Lbfgs, LbfgsOptions, Newton, NewtonOptions, SolveReport};
-pub use system::{FemParams, FemSystem, Fixed, Ground, Inertia, StrainStats};
+pub use system::{FemParams, FemSystem, Fixed, Ground, Inertia, StiffnessDamping, StrainStats};
 
 #[cfg(test)]
 mod tests;

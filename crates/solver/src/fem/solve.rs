@@ -415,6 +415,27 @@ impl Lbfgs {
         inertia_weight: Option<f64>,
         options: LbfgsOptions,
     ) -> Result<Self> {
+        Self::with_h0(system, inertia_weight, 0.0, options)
+    }
+
+    /// [`Lbfgs::new`] for implicit Euler steps with stiffness damping of weight
+    /// `damping_weight = beta / h` ([`super::StiffnessDamping`]): `H0` is
+    /// `(1 + beta/h) K_rest + c M`, the objective's Hessian at rest with `K_n = K_rest`.
+    pub fn for_time_step(
+        system: &mut FemSystem,
+        inertia_weight: f64,
+        damping_weight: f64,
+        options: LbfgsOptions,
+    ) -> Result<Self> {
+        Self::with_h0(system, Some(inertia_weight), damping_weight, options)
+    }
+
+    fn with_h0(
+        system: &mut FemSystem,
+        inertia_weight: Option<f64>,
+        damping_weight: f64,
+        options: LbfgsOptions,
+    ) -> Result<Self> {
         if options.history == 0 {
             return Err(Error::invalid_parameter(
                 "history",
@@ -423,9 +444,18 @@ impl Lbfgs {
         }
         let n = system.node_count();
         let rest = system.rest_positions().to_vec();
+        let mut stiffness = Vec::new();
+        if damping_weight > 0.0 {
+            system.stiffness_values(&rest, &mut stiffness)?;
+        }
         let inertia = inertia_weight.map(|weight| Inertia {
             target: &rest,
             weight,
+            damping: (damping_weight > 0.0).then_some(super::StiffnessDamping {
+                stiffness: &stiffness,
+                start: &rest,
+                weight: damping_weight,
+            }),
         });
         system.hessian(&rest, inertia.as_ref(), true)?;
         if options.regularization > 0.0 {
@@ -754,10 +784,7 @@ mod tests {
         g: &[DVec3],
     ) -> (Vec<DVec3>, Vec<DVec3>) {
         let rest = system.rest_positions().to_vec();
-        let inertia = Inertia {
-            target: &rest,
-            weight,
-        };
+        let inertia = Inertia::new(&rest, weight);
         system.hessian(&rest, Some(&inertia), true).unwrap();
         let mut h0 = system.hessian_matrix().clone();
         let stiffness = system.ground().unwrap().stiffness;
@@ -824,10 +851,7 @@ mod tests {
         let mut x = system.rest_positions().to_vec();
         let mut target: Vec<DVec3> = x.iter().map(|p| *p + DVec3::new(0.0, -1e-3, 0.0)).collect();
         for step in 0..3 {
-            let inertia = Inertia {
-                target: &target,
-                weight,
-            };
+            let inertia = Inertia::new(&target, weight);
             let expected = fresh_residual(&mut system, &x, &inertia);
             let report = lbfgs.minimize(&mut system, &mut x, Some(&inertia)).unwrap();
             assert!(report.converged);
@@ -852,10 +876,7 @@ mod tests {
         // The same positions handed with another system (another rest shape): its
         // gradient is computed, not taken from the first system's last solve.
         let mut other = box_on_ground(3, -0.003);
-        let inertia = Inertia {
-            target: &target,
-            weight,
-        };
+        let inertia = Inertia::new(&target, weight);
         let expected = fresh_residual(&mut other, &x, &inertia);
         let report = lbfgs.minimize(&mut other, &mut x, Some(&inertia)).unwrap();
         let relative = (report.initial_residual - expected).abs() / expected;

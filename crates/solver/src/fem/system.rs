@@ -77,12 +77,41 @@ pub struct Fixed {
 }
 
 /// The inertia term of an incremental potential, `weight/2 sum_v m_v |x_v - target_v|^2`
-/// (implicit Euler: `weight = 1/h^2`, `target = x_n + h v_n`).
+/// (implicit Euler: `weight = 1/h^2`, `target = x_n + h v_n`), with an optional
+/// stiffness-proportional damping term.
 #[derive(Clone, Copy, Debug)]
 pub struct Inertia<'a> {
     /// Per node target positions.
     pub target: &'a [DVec3],
     /// Weight (1/s^2).
+    pub weight: f64,
+    /// Stiffness-proportional Rayleigh damping of the step, if any.
+    pub damping: Option<StiffnessDamping<'a>>,
+}
+
+impl<'a> Inertia<'a> {
+    /// The inertia term alone (no stiffness damping).
+    pub fn new(target: &'a [DVec3], weight: f64) -> Self {
+        Inertia {
+            target,
+            weight,
+            damping: None,
+        }
+    }
+}
+
+/// The dissipation of stiffness-proportional Rayleigh damping in an implicit Euler step,
+/// `weight/2 (x - start)^T K (x - start)` with `K` a fixed stiffness matrix on the
+/// system's Hessian pattern ([`FemSystem::stiffness_values`] at the step's start) and
+/// `weight = beta / h`: its gradient `weight K (x - start)` is the damping force
+/// `-beta K v` at `v = (x - start) / h`.
+#[derive(Clone, Copy, Debug)]
+pub struct StiffnessDamping<'a> {
+    /// The values of `K` on [`FemSystem::hessian_matrix`]'s pattern.
+    pub stiffness: &'a [f64],
+    /// The positions at the step's start.
+    pub start: &'a [DVec3],
+    /// `beta / h` (dimensionless).
     pub weight: f64,
 }
 
@@ -584,6 +613,25 @@ impl FemSystem {
         Ok(())
     }
 
+    /// The lengths of an inertia term's target and of its stiffness damping.
+    fn check_inertia(&self, inertia: Option<&Inertia>) -> Result<()> {
+        let Some(i) = inertia else {
+            return Ok(());
+        };
+        self.check_len("inertia target", i.target.len())?;
+        if let Some(d) = i.damping {
+            self.check_len("damping start positions", d.start.len())?;
+            if d.stiffness.len() != self.hessian.nnz() {
+                return Err(Error::DimensionMismatch {
+                    what: "damping stiffness values (the Hessian pattern)",
+                    expected: self.hessian.nnz(),
+                    got: d.stiffness.len(),
+                });
+            }
+        }
+        Ok(())
+    }
+
     fn check_len(&self, what: &'static str, len: usize) -> Result<()> {
         if len != self.rest.len() {
             return Err(Error::DimensionMismatch {
@@ -630,8 +678,8 @@ impl FemSystem {
         self.revision
     }
 
-    /// Adds `scale` times the inertia term's gradient `c M (x - z)` to `gradient` and
-    /// returns `scale` times its energy `c/2 ||x - z||_M^2`.
+    /// Adds `scale` times the inertia term's gradient `c M (x - z)` (and the stiffness
+    /// damping's `b K (x - x_n)`) to `gradient` and returns `scale` times their energy.
     pub(crate) fn add_inertia(
         &self,
         x: &[DVec3],
@@ -643,7 +691,51 @@ impl FemSystem {
         for v in 0..x.len() {
             gradient[v] += weight * self.mass[v] * (x[v] - inertia.target[v]);
         }
-        scale * self.inertia_energy(x, Some(inertia))
+        let mut energy = scale * self.inertia_energy(x, Some(inertia));
+        if let Some(d) = inertia.damping {
+            energy += scale * self.damping_terms(x, &d, Some((scale, gradient)));
+        }
+        energy
+    }
+
+    /// Adds the stiffness damping's gradient `b K (x - x_n)` to `gradient`.
+    pub(crate) fn add_damping(
+        &self,
+        x: &[DVec3],
+        damping: &StiffnessDamping,
+        gradient: &mut [DVec3],
+    ) {
+        self.damping_terms(x, damping, Some((1.0, gradient)));
+    }
+
+    /// The stiffness damping's energy `b/2 u^T K u`, `u = x - x_n`, adding
+    /// `scale b K u` to the gradient when one is given.
+    fn damping_terms(
+        &self,
+        x: &[DVec3],
+        d: &StiffnessDamping,
+        mut gradient: Option<(f64, &mut [DVec3])>,
+    ) -> f64 {
+        let offsets = self.hessian.row_offsets();
+        let columns = self.hessian.col_indices();
+        let mut energy = 0.0;
+        for v in 0..x.len() {
+            let mut ku = DVec3::ZERO;
+            for a in 0..3 {
+                let row = 3 * v + a;
+                let mut sum = 0.0;
+                for k in offsets[row]..offsets[row + 1] {
+                    let c = columns[k];
+                    sum += d.stiffness[k] * (x[c / 3][c % 3] - d.start[c / 3][c % 3]);
+                }
+                ku[a] = sum;
+            }
+            energy += 0.5 * d.weight * ku.dot(x[v] - d.start[v]);
+            if let Some((scale, g)) = gradient.as_mut() {
+                g[v] += *scale * d.weight * ku;
+            }
+        }
+        energy
     }
 
     fn inertia_energy(&self, x: &[DVec3], inertia: Option<&Inertia>) -> f64 {
@@ -656,6 +748,23 @@ impl FemSystem {
         })
     }
 
+    /// The definiteness-fixed elastic stiffness at `x` (element tangents only: no
+    /// ground, inertia or Dirichlet rows) written to `out` on the pattern of
+    /// [`FemSystem::hessian_matrix`]: the `K` of [`StiffnessDamping`]. Overwrites the
+    /// assembled Hessian, which the next assembly rebuilds.
+    pub fn stiffness_values(&mut self, x: &[DVec3], out: &mut Vec<f64>) -> Result<()> {
+        self.check_len("positions", x.len())?;
+        if self.owner_partition() {
+            self.owner_pass(x, Pass::Hessian, true, &mut [], &RayonJoin)?;
+        } else {
+            self.element_pass(x, Pass::Hessian, true)?;
+            self.gather_hessian();
+        }
+        out.clear();
+        out.extend_from_slice(self.hessian.values());
+        Ok(())
+    }
+
     /// The objective `Psi(x)` plus the inertia term: energy only (line searches).
     /// `+inf` where the material is undefined; never NaN for finite `x`.
     ///
@@ -666,6 +775,7 @@ impl FemSystem {
     /// Hessian are those of [`FemSystem::elastic_energy`] plus the external terms.
     pub fn objective(&self, x: &[DVec3], inertia: Option<&Inertia>) -> Result<f64> {
         self.check_len("positions", x.len())?;
+        self.check_inertia(inertia)?;
         let el = &self.elements;
         let material = &self.material;
         let rest = self.rest_density;
@@ -673,7 +783,10 @@ impl FemSystem {
             .into_par_iter()
             .map(|e| el.volumes()[e] * (material.psi(el.deformation_gradient(e, x)) - rest))
             .sum();
-        let e = elastic + self.external_energy(x) + self.inertia_energy(x, inertia);
+        let damping = inertia
+            .and_then(|i| i.damping)
+            .map_or(0.0, |d| self.damping_terms(x, &d, None));
+        let e = elastic + self.external_energy(x) + self.inertia_energy(x, inertia) + damping;
         Ok(if e.is_nan() { f64::INFINITY } else { e })
     }
 
@@ -698,6 +811,7 @@ impl FemSystem {
         join: &impl Join,
     ) -> Result<f64> {
         self.check_len("positions", x.len())?;
+        self.check_inertia(inertia)?;
         self.check_len("gradient", gradient.len())?;
         if self.owner_partition() {
             self.owner_pass(x, Pass::Gradient, false, gradient, join)?;
@@ -721,6 +835,7 @@ impl FemSystem {
         gradient: &mut [DVec3],
     ) -> Result<f64> {
         self.check_len("positions", x.len())?;
+        self.check_inertia(inertia)?;
         self.check_len("gradient", gradient.len())?;
         if self.owner_partition() {
             self.owner_pass(x, Pass::Both, projected, gradient, &RayonJoin)?;
@@ -969,6 +1084,7 @@ impl FemSystem {
         join: &impl Join,
     ) -> Result<()> {
         self.check_len("positions", x.len())?;
+        self.check_inertia(inertia)?;
         if self.owner_partition() {
             // The gradient is not computed in this pass: no slice is needed for it.
             self.owner_pass(x, Pass::Hessian, projected, &mut [], join)?;
@@ -1034,6 +1150,11 @@ impl FemSystem {
             for v in 0..x.len() {
                 for a in 0..3 {
                     values[self.diagonal[3 * v + a]] += i.weight * self.mass[v];
+                }
+            }
+            if let Some(d) = i.damping {
+                for (value, k) in values.iter_mut().zip(d.stiffness) {
+                    *value += d.weight * k;
                 }
             }
         }

@@ -6,7 +6,7 @@ use glam::{DMat3, DQuat, DVec3};
 use super::bar::{Bar, BarMaterial};
 use super::energy::{Hyperelastic, Mat9, Material};
 use super::material::{Lame, Model};
-use super::system::{FemParams, FemSystem, Fixed, Ground, Inertia};
+use super::system::{FemParams, FemSystem, Fixed, Ground, Inertia, StiffnessDamping};
 use crate::error::Error;
 
 /// A small deterministic generator (xorshift64*), uniform in [-1, 1).
@@ -270,8 +270,8 @@ fn perturbed_box(seed: u64) -> (sinew_geometry::TetMesh, Vec<DVec3>) {
     (mesh, x)
 }
 
-/// The assembled gradient and Hessian (elastic + gravity + ground + inertia) against
-/// central differences of the assembled objective and gradient.
+/// The assembled gradient and Hessian (elastic + gravity + ground + inertia + stiffness
+/// damping) against central differences of the assembled objective and gradient.
 #[test]
 fn assembled_gradient_and_hessian_match_finite_differences() {
     for model in Model::ALL {
@@ -287,9 +287,22 @@ fn assembled_gradient_and_hessian_match_finite_differences() {
         };
         let mut sys = FemSystem::new(&mesh, material, &params, &[]).unwrap();
         let target: Vec<DVec3> = mesh.positions().to_vec();
+        // Stiffness damping with `K` taken at another state than `x`.
+        let start: Vec<DVec3> = x
+            .iter()
+            .zip(&target)
+            .map(|(p, q)| 0.5 * (*p + *q))
+            .collect();
+        let mut stiffness = Vec::new();
+        sys.stiffness_values(&start, &mut stiffness).unwrap();
         let inertia = Inertia {
             target: &target,
             weight: 100.0,
+            damping: Some(StiffnessDamping {
+                stiffness: &stiffness,
+                start: &start,
+                weight: 0.3,
+            }),
         };
         let n = x.len();
         let mut g = vec![DVec3::ZERO; n];
@@ -753,10 +766,7 @@ fn owner_computes_assembly_equals_the_gather() {
         })
         .collect();
     let target: Vec<DVec3> = x.iter().map(|p| *p + DVec3::X * 0.01).collect();
-    let inertia = Inertia {
-        target: &target,
-        weight: 1e4,
-    };
+    let inertia = Inertia::new(&target, 1e4);
     let fixed = [Fixed {
         vertex: 0,
         position: x[0],
