@@ -461,7 +461,17 @@ impl Lbfgs {
         if options.regularization > 0.0 {
             system.shift_diagonal(options.regularization);
         }
-        let h0 = system.hessian_matrix().clone();
+        let mut h0 = system.hessian_matrix().clone();
+        // `H0` without the ground: the contact set adds it (the assembly counted it for
+        // nodes whose rest position is below the plane, which would count it twice).
+        if let Some(g) = system.ground() {
+            let diagonal = system.diagonal_indices();
+            for (v, p) in rest.iter().enumerate() {
+                if !system.is_fixed(v) && g.height - p.y > 0.0 {
+                    h0.values_mut()[diagonal[3 * v + 1]] -= g.stiffness;
+                }
+            }
+        }
         let cholesky = SparseCholesky::with_options(&h0, &CholeskyOptions::default())?;
         // A contact change of rank r adds about 2 r (3n) operations to each solve; keep
         // that under half of the solve itself.
