@@ -169,7 +169,6 @@ fn jelly(integrator: Integrator, tolerance: f64) -> Simulation {
     for p in mesh.positions_mut() {
         *p += DVec3::new(0.0, 0.05, 0.0);
     }
-    let lame = Lame::from_young_poisson(1e5, 0.4).unwrap();
     let params = FemParams {
         density: 1000.0,
         gravity: DVec3::new(0.0, -9.81, 0.0),
@@ -178,17 +177,34 @@ fn jelly(integrator: Integrator, tolerance: f64) -> Simulation {
             stiffness: 1e4,
         }),
     };
-    let sys = FemSystem::new(
-        &mesh,
-        Material::new(Model::StableNeoHookean, lame).unwrap(),
-        &params,
-        &[],
-    )
-    .unwrap();
-    let mut options = SimulationOptions {
+    let options = SimulationOptions {
         dt: 1.0 / 100.0,
         ..SimulationOptions::default()
     };
+    snh_simulation(&mesh, &params, 0.4, integrator, options, tolerance)
+}
+
+/// The largest distance between corresponding points.
+fn largest_distance(a: &[DVec3], b: &[DVec3]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(p, q)| (*p - *q).length())
+        .fold(0.0, f64::max)
+}
+
+/// A Stable Neo-Hookean body (E = 1e5, density from `params`) with both inner solvers
+/// set to the absolute residual `tolerance` (no relative one).
+fn snh_simulation(
+    mesh: &sinew_geometry::TetMesh,
+    params: &FemParams,
+    poisson_ratio: f64,
+    integrator: Integrator,
+    mut options: SimulationOptions,
+    tolerance: f64,
+) -> Simulation {
+    let lame = Lame::from_young_poisson(1e5, poisson_ratio).unwrap();
+    let material = Material::new(Model::StableNeoHookean, lame).unwrap();
+    let sys = FemSystem::new(mesh, material, params, &[]).unwrap();
     options.newton.absolute_tolerance = tolerance;
     options.newton.tolerance = 0.0;
     options.lbfgs.absolute_tolerance = tolerance;
@@ -217,12 +233,7 @@ fn lbfgs_reaches_the_newton_residual_on_the_jelly() {
         );
         assert!(b.residual <= tolerance);
     }
-    let worst = newton
-        .positions()
-        .iter()
-        .zip(lbfgs.positions())
-        .map(|(a, b)| (*a - *b).length())
-        .fold(0.0, f64::max);
+    let worst = largest_distance(newton.positions(), lbfgs.positions());
     assert!(worst < 1e-6, "trajectories differ by {worst}");
     // It fell and touched the ground, and nothing inverted.
     let lowest = newton
@@ -291,26 +302,12 @@ fn released_box(integrator: Integrator, beta: f64, steps: usize) -> Simulation {
         gravity: DVec3::ZERO,
         ground: None,
     };
-    let lame = Lame::from_young_poisson(1e5, 0.3).unwrap();
-    let sys = FemSystem::new(
-        &mesh,
-        Material::new(Model::StableNeoHookean, lame).unwrap(),
-        &params,
-        &[],
-    )
-    .unwrap();
-    let mut options = SimulationOptions {
+    let options = SimulationOptions {
         dt: 1e-3,
         stiffness_damping: beta,
         ..SimulationOptions::default()
     };
-    for tolerance in [&mut options.newton.tolerance, &mut options.lbfgs.tolerance] {
-        *tolerance = 0.0;
-    }
-    options.newton.absolute_tolerance = 1e-9;
-    options.lbfgs.absolute_tolerance = 1e-9;
-    options.lbfgs.max_iterations = 1000;
-    let mut sim = Simulation::new(sys, integrator, options).unwrap();
+    let mut sim = snh_simulation(&mesh, &params, 0.3, integrator, options, 1e-9);
     for p in sim.positions_mut() {
         p.x *= 1.05;
     }
@@ -346,12 +343,7 @@ fn stiffness_damping_dissipates_energy() {
             (en - el).abs() <= 1e-6 * start,
             "beta {beta}: {en} against {el}"
         );
-        let worst = newton
-            .positions()
-            .iter()
-            .zip(lbfgs.positions())
-            .map(|(a, b)| (*a - *b).length())
-            .fold(0.0, f64::max);
+        let worst = largest_distance(newton.positions(), lbfgs.positions());
         assert!(worst < 1e-8, "beta {beta}: trajectories differ by {worst}");
         previous = en;
     }

@@ -11,8 +11,9 @@
 //! (`Psi` includes `-f_ext . x` and the ground), whose stationarity condition
 //! `M (x - x_n - h v_n) / h^2 = -dPsi/dx` is exactly backward Euler; then
 //! `v_{n+1} = (x - x_n) / h`. Rayleigh damping `-(a M + beta K) v` is the gradient of a
-//! dissipation potential evaluated at `v = (x - x_n) / h` (Kane et al. 2000, "Variational
-//! integrators and the Newmark algorithm"; Gast et al. 2015): the mass-proportional part
+//! dissipation potential evaluated at `v = (x - x_n) / h` (Kane, Marsden, Ortiz and West
+//! 2000, "Variational integrators and the Newmark algorithm for conservative and
+//! dissipative mechanical systems"; Gast et al. 2015): the mass-proportional part
 //! adds `a/(2h) ||x - x_n||_M^2`, which merges with the inertia term into one weight
 //! `c = 1/h^2 + a/h` and target `z = (x_pred / h^2 + a x_n / h) / c`; the
 //! stiffness-proportional part adds `beta/(2h) (x - x_n)^T K_n (x - x_n)` with `K_n` the
@@ -22,8 +23,8 @@
 //!
 //! **Symplectic Euler** ([`Integrator::SymplecticEuler`]): `v += h M^-1 f(x)`, `x += h v`
 //! (with the damping force at `v_n`: mass-proportional implicitly, `-beta K_n v_n`
-//! explicitly), for comparison (conditionally stable: `h` below about the shortest element's wave
-//! transit time).
+//! explicitly), for comparison (conditionally stable: `h` below about the shortest
+//! element's wave transit time).
 //!
 //! **Static** ([`Integrator::Static`]): every step solves the equilibrium `dPsi/dx = 0`
 //! by Newton, starting from the current positions; velocities stay zero.
