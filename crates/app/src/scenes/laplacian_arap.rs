@@ -49,7 +49,7 @@ pub struct HandleLayout {
 
 impl HandleLayout {
     /// Anchors at the left edge (`x` within a cell of the minimum) and patches within
-    /// [`PATCH_RADIUS`] of the two right corners.
+    /// `PATCH_RADIUS` of the two right corners.
     pub fn for_sheet(mesh: &TriMesh) -> Self {
         let positions = mesh.positions();
         let (mut min_x, mut max_x, mut min_z, mut max_z) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);

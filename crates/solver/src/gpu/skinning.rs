@@ -26,7 +26,7 @@
 //!   singular blend) and it maps a triangle's `e1 x e2` to `(A e1) x (A e2)`, so it is
 //!   always the normal of the skinned triangle, with its winding.
 //! - DQS (Kavan, Collins, Zara, O'Sullivan 2008): each bone's 3x3 is split on the CPU by
-//!   a polar decomposition `A_b = R_b S_b` ([`closest_rotation`], f64), `S_b = R_b^T A_b`;
+//!   a polar decomposition `A_b = R_b S_b` ([`crate::linalg::closest_rotation`], f64), `S_b = R_b^T A_b`;
 //!   the kernel first applies the linearly blended `sum_b w_b S_b` (the paper's two-phase
 //!   method for scale and shear) and then the normalized blend of the unit dual
 //!   quaternions of the rigid parts `(R_b, t_b)`, each flipped into the hemisphere of the

@@ -54,7 +54,7 @@ pub struct PosedPrimitive {
 }
 
 /// One skinned primitive handed to the skinning step of
-/// [`GltfCharacter::evaluate_with`]: the morphed vertices, their influences, the skin's
+/// `GltfCharacter::evaluate_with`: the morphed vertices, their influences, the skin's
 /// matrices `M_j = W(joint j) * IBM_j`, and where the world-space result goes.
 pub struct SkinJob<'a> {
     /// Index of the primitive in [`GltfCharacter::primitives`].
