@@ -409,12 +409,13 @@ impl SparseCholesky {
     /// that many columns.
     pub fn solve_in_place(&mut self, b: &mut [f64], columns: usize) -> Result<()> {
         self.prepare_solve(b.len(), columns)?;
-        let rhs = MatMut::from_column_major_slice_mut(b, self.n, columns);
-        LltRef::new(&self.symbolic, &self.factor_values).solve_in_place_with_conj(
-            Conj::No,
-            rhs,
+        faer_solve(
+            &self.symbolic,
+            &self.factor_values,
+            b,
+            columns,
             self.par,
-            MemStack::new(&mut self.solve_workspace),
+            &mut self.solve_workspace,
         );
         Ok(())
     }
@@ -428,12 +429,13 @@ impl SparseCholesky {
     pub fn solve_in_place_f32(&mut self, b: &mut [f32], columns: usize) -> Result<()> {
         self.prepare_solve(b.len(), columns)?;
         self.round_factor_to_f32();
-        let rhs = MatMut::from_column_major_slice_mut(b, self.n, columns);
-        LltRef::new(&self.symbolic, &self.factor_values_f32).solve_in_place_with_conj(
-            Conj::No,
-            rhs,
+        faer_solve(
+            &self.symbolic,
+            &self.factor_values_f32,
+            b,
+            columns,
             self.par,
-            MemStack::new(&mut self.solve_workspace),
+            &mut self.solve_workspace,
         );
         Ok(())
     }
@@ -529,6 +531,25 @@ impl SparseCholesky {
         );
         Ok(())
     }
+}
+
+/// faer's supernodal or simplicial solve of `L L^T X = B` in place, `B` column-major
+/// with `columns` columns, in the factor's precision (`values`).
+fn faer_solve<T: faer::traits::ComplexField>(
+    symbolic: &SymbolicCholesky<usize>,
+    values: &[T],
+    b: &mut [T],
+    columns: usize,
+    par: Par,
+    workspace: &mut MemBuffer,
+) {
+    let rhs = MatMut::from_column_major_slice_mut(b, symbolic.nrows(), columns);
+    LltRef::new(symbolic, values).solve_in_place_with_conj(
+        Conj::No,
+        rhs,
+        par,
+        MemStack::new(workspace),
+    );
 }
 
 /// `A^-1 rhs` into `out` for interleaved rows: permute into `x` (the fill-reducing
