@@ -457,21 +457,13 @@ impl Lbfgs {
                 weight: damping_weight,
             }),
         });
-        system.hessian(&rest, inertia.as_ref(), true)?;
+        // Without the ground: the contact set adds it (for nodes whose rest position is
+        // below the plane it would count twice).
+        system.hessian_without_ground(&rest, inertia.as_ref(), true)?;
         if options.regularization > 0.0 {
             system.shift_diagonal(options.regularization);
         }
-        let mut h0 = system.hessian_matrix().clone();
-        // `H0` without the ground: the contact set adds it (the assembly counted it for
-        // nodes whose rest position is below the plane, which would count it twice).
-        if let Some(g) = system.ground() {
-            let diagonal = system.diagonal_indices();
-            for (v, p) in rest.iter().enumerate() {
-                if !system.is_fixed(v) && g.height - p.y > 0.0 {
-                    h0.values_mut()[diagonal[3 * v + 1]] -= g.stiffness;
-                }
-            }
-        }
+        let h0 = system.hessian_matrix().clone();
         let cholesky = SparseCholesky::with_options(&h0, &CholeskyOptions::default())?;
         // A contact change of rank r adds about 2 r (3n) operations to each solve; keep
         // that under half of the solve itself.
@@ -883,9 +875,11 @@ mod tests {
                 system.set_loads(&loads).unwrap();
             }
         }
-        // The same positions handed with another system (another rest shape): its
-        // gradient is computed, not taken from the first system's last solve.
+        // The same positions handed with another system (another rest shape, and the
+        // same history of changes, one load change): its gradient is computed, not taken
+        // from the first system's last solve.
         let mut other = box_on_ground(3, -0.003);
+        other.set_loads(&vec![DVec3::ZERO; n]).unwrap();
         let inertia = Inertia::new(&target, weight);
         let expected = fresh_residual(&mut other, &x, &inertia);
         let report = lbfgs.minimize(&mut other, &mut x, Some(&inertia)).unwrap();
@@ -895,6 +889,47 @@ mod tests {
             "{} vs {expected}",
             report.initial_residual
         );
+    }
+
+    /// A body whose rest shape reaches below the plane: `H0` with its contact set is the
+    /// objective's Hessian at rest as the system assembles it, with the ground counted
+    /// once.
+    #[test]
+    fn h0_counts_the_ground_once() {
+        let mut system = box_on_ground(3, -0.002);
+        let weight = 1e4;
+        let options = LbfgsOptions {
+            single_precision: false,
+            ..LbfgsOptions::default()
+        };
+        let mut lbfgs = Lbfgs::new(&mut system, Some(weight), options).unwrap();
+        let rest = system.rest_positions().to_vec();
+        assert!(lbfgs.update_contact(&system, &rest).unwrap());
+        assert_eq!(lbfgs.contact.iter().filter(|c| **c).count(), 16);
+        let g: Vec<DVec3> = (0..rest.len())
+            .map(|v| DVec3::new((v as f64).cos(), 1.0, (0.3 * v as f64).sin()))
+            .collect();
+        lbfgs.gradient.copy_from_slice(&g);
+        lbfgs.stored = 0;
+        lbfgs.two_loop(&system).unwrap();
+        system
+            .hessian(&rest, Some(&Inertia::new(&rest, weight)), true)
+            .unwrap();
+        let mut expected = g.clone();
+        SparseCholesky::new(system.hessian_matrix())
+            .unwrap()
+            .solve_vector_in_place(flat(&mut expected))
+            .unwrap();
+        let scale = expected
+            .iter()
+            .fold(0.0f64, |m, v| m.max(v.abs().max_element()));
+        for (d, e) in lbfgs.direction.iter().zip(&expected) {
+            assert!(
+                (*d + *e).abs().max_element() <= 1e-10 * scale,
+                "{d} vs {}",
+                -*e
+            );
+        }
     }
 
     /// The contact changes applied as diagonal updates of the factored `H0` give the

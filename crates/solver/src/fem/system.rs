@@ -754,12 +754,7 @@ impl FemSystem {
     /// assembled Hessian, which the next assembly rebuilds.
     pub fn stiffness_values(&mut self, x: &[DVec3], out: &mut Vec<f64>) -> Result<()> {
         self.check_len("positions", x.len())?;
-        if self.owner_partition() {
-            self.owner_pass(x, Pass::Hessian, true, &mut [], &RayonJoin)?;
-        } else {
-            self.element_pass(x, Pass::Hessian, true)?;
-            self.gather_hessian();
-        }
+        self.element_hessian(x, true, &RayonJoin)?;
         out.clear();
         out.extend_from_slice(self.hessian.values());
         Ok(())
@@ -845,7 +840,7 @@ impl FemSystem {
             self.gather_hessian();
         }
         let energy = self.gradient_terms(x, inertia, gradient);
-        self.hessian_terms(x, inertia);
+        self.hessian_terms(x, inertia, true);
         Ok(energy)
     }
 
@@ -1085,15 +1080,36 @@ impl FemSystem {
     ) -> Result<()> {
         self.check_len("positions", x.len())?;
         self.check_inertia(inertia)?;
+        self.element_hessian(x, projected, join)?;
+        self.hessian_terms(x, inertia, true);
+        Ok(())
+    }
+
+    /// [`FemSystem::hessian`] without the ground penalty: the matrix a solver that adds
+    /// the ground stiffness of its own contact set starts from.
+    pub(crate) fn hessian_without_ground(
+        &mut self,
+        x: &[DVec3],
+        inertia: Option<&Inertia>,
+        projected: bool,
+    ) -> Result<()> {
+        self.check_len("positions", x.len())?;
+        self.check_inertia(inertia)?;
+        self.element_hessian(x, projected, &RayonJoin)?;
+        self.hessian_terms(x, inertia, false);
+        Ok(())
+    }
+
+    /// The element tangents alone, assembled into the Hessian values.
+    fn element_hessian(&mut self, x: &[DVec3], projected: bool, join: &impl Join) -> Result<()> {
         if self.owner_partition() {
             // The gradient is not computed in this pass: no slice is needed for it.
-            self.owner_pass(x, Pass::Hessian, projected, &mut [], join)?;
+            self.owner_pass(x, Pass::Hessian, projected, &mut [], join)
         } else {
             self.element_pass(x, Pass::Hessian, projected)?;
             self.gather_hessian();
+            Ok(())
         }
-        self.hessian_terms(x, inertia);
-        Ok(())
     }
 
     /// Gathers the element blocks of the element-parallel pass into the CSR values
@@ -1137,9 +1153,9 @@ impl FemSystem {
 
     /// Adds the ground and inertia diagonals to the assembled Hessian and writes the
     /// identity rows and columns of fixed nodes.
-    fn hessian_terms(&mut self, x: &[DVec3], inertia: Option<&Inertia>) {
+    fn hessian_terms(&mut self, x: &[DVec3], inertia: Option<&Inertia>, ground: bool) {
         let values = self.hessian.values_mut();
-        if let Some(g) = self.ground {
+        if let Some(g) = self.ground.filter(|_| ground) {
             for (v, p) in x.iter().enumerate() {
                 if g.height - p.y > 0.0 {
                     values[self.diagonal[3 * v + 1]] += g.stiffness;
