@@ -1,9 +1,8 @@
 //! Fixed-width skin influences for the real-time (f32) skinning paths.
 //!
 //! Every vertex has the same number of slots `width`, each a joint index and a weight,
-//! in order of decreasing weight (the first slot is the vertex's strongest joint, which
-//! dual quaternion skinning uses as its hemisphere pivot); unused slots have weight 0 and
-//! joint 0. A fixed width keeps the per-vertex loop free
+//! in order of decreasing weight (the first slot is the vertex's strongest joint); unused
+//! slots have weight 0 and joint 0. A fixed width keeps the per-vertex loop free
 //! of branches and its data contiguous (`joints[width * v ..]`, `weights[width * v ..]`),
 //! which is what the CPU kernels and the GPU buffers want. Any width is allowed, so no
 //! influence is ever dropped unless the caller asks for it ([`Influences::from_sparse`]
@@ -23,6 +22,7 @@
 use sinew_geometry::io::gltf_skin::RawInfluences;
 
 use super::SkinWeights;
+use super::lane_groups::LaneGroups;
 use crate::error::{Error, Result};
 
 /// Weight sums further than this from 1 count as not normalized (f32 files round).
@@ -35,6 +35,8 @@ pub struct Influences {
     joint_count: usize,
     joints: Vec<u32>,
     weights: Vec<f32>,
+    /// The same influences regrouped for the SIMD kernels.
+    groups: LaneGroups,
 }
 
 /// What [`Influences::from_raw`] repaired.
@@ -126,7 +128,7 @@ impl Influences {
                 }
                 sum += w;
             }
-            // Largest weight first: the DQS hemisphere pivot is the strongest bone.
+            // Largest weight first.
             sort_slots(js, ws);
             if sum == 0.0 {
                 if joint_count == 0 {
@@ -149,12 +151,14 @@ impl Influences {
                 report.normalized += 1;
             }
         }
+        let groups = LaneGroups::new(width, &joints, &weights);
         Ok((
             Influences {
                 width,
                 joint_count,
                 joints,
                 weights,
+                groups,
             },
             report,
         ))
@@ -174,6 +178,7 @@ impl Influences {
             joint_count: weights.bone_count(),
             joints: vec![0; n * width],
             weights: vec![0.0; n * width],
+            groups: LaneGroups::default(),
         };
         let mut order: Vec<usize> = Vec::new();
         for v in 0..n {
@@ -194,6 +199,7 @@ impl Influences {
                 out.weights[v * width + slot] = (ws[k] * scale) as f32;
             }
         }
+        out.groups = LaneGroups::new(width, &out.joints, &out.weights);
         Ok(out)
     }
 
@@ -220,6 +226,11 @@ impl Influences {
     /// Weights of all slots, vertex after vertex.
     pub fn weights(&self) -> &[f32] {
         &self.weights
+    }
+
+    /// The influences grouped for the SIMD kernels.
+    pub(crate) fn lane_groups(&self) -> &LaneGroups {
+        &self.groups
     }
 
     /// Joints and weights of vertex `v`.

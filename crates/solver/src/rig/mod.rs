@@ -27,6 +27,7 @@ use crate::error::{Error, Result};
 mod blendshape;
 mod character;
 mod influences;
+mod lane_groups;
 #[cfg(target_arch = "x86_64")]
 pub(crate) mod simd;
 pub mod skinning;

@@ -15,9 +15,16 @@
 //! Kavan, Collins, Zara and O'Sullivan 2008 ("Geometric skinning with approximate dual
 //! quaternion blending"). Each bone's rigid motion is a unit dual quaternion
 //! `q_b = r_b + eps d_b`, `d_b = (t_b, 0) r_b / 2`; a vertex blends
-//! `q = sum_b s_b w_b q_b` with `s_b = sign(r_b . r_0)` (the hemisphere of its strongest
-//! joint), divides by `|r|` and applies the rigid motion of the result:
+//! `q = sum_b s_b w_b q_b` with `s_b = sign(r_b . r_p)`, divides by `|r|` and applies the
+//! rigid motion of the result:
 //! `p' = p + 2 r_v x (r_v x p + r_w p) + 2 (r_w d_v - d_w r_v + r_v x d_v)`.
+//!
+//! The hemisphere pivot `p` is the vertex's lowest-numbered joint of positive weight, as
+//! in the f64 path ([`super::dual_quaternion`]) and the GPU kernel, so that vertices
+//! with the same joints share it (see [`super::lane_groups`]). Any of the vertex's
+//! joints gives the same motion unless two of its bones are rotated by more than 180
+//! degrees relative to each other: with two bones the choice never matters, since
+//! flipping the pivot flips the whole blend, and `q` and `-q` are the same motion.
 //!
 //! Bone matrices with scale or shear are handled by the paper's two-phase method: the
 //! 3x3 part is split by the polar decomposition `A_b = R_b S_b` (`S_b` symmetric), the
@@ -33,8 +40,8 @@ use super::Influences;
 use crate::error::{Error, Result};
 use crate::linalg::rotation::closest_rotation;
 
-/// Vertices per parallel task.
-const VERTICES_PER_TASK: usize = 4096;
+/// Vertices per parallel task: a chunk of the SIMD kernels' lane groups.
+const VERTICES_PER_TASK: usize = super::lane_groups::CHUNK;
 
 /// `|S - I|` (largest entry) above which a bone counts as scaled.
 const SCALE_TOLERANCE: f32 = 1e-6;
@@ -95,20 +102,8 @@ pub fn linear_blend_skin(
     let width = influences.width();
     let (joints, weights) = (influences.joints(), influences.weights());
     #[cfg(target_arch = "x86_64")]
-    if super::simd::available() && (width == 4 || width == 8) {
-        for_blocks(out, None, |first, out, _| {
-            let range = first * width..(first + out.len()) * width;
-            let rest = &rest[first..first + out.len()];
-            let (js, ws) = (&joints[range.clone()], &weights[range]);
-            // SAFETY: AVX2 and FMA were detected just above.
-            unsafe {
-                if width == 4 {
-                    super::simd::lbs_positions::<4>(rest, js, ws, palette, out)
-                } else {
-                    super::simd::lbs_positions::<8>(rest, js, ws, palette, out)
-                }
-            }
-        });
+    if let Some(isa) = super::simd::Isa::best() {
+        lbs_grouped(isa, rest, influences, palette, out);
         return Ok(());
     }
     for_blocks(out, None, |first, out, _| match width {
@@ -117,6 +112,39 @@ pub fn linear_blend_skin(
         _ => lbs_positions_any(width, first, rest, joints, weights, palette, out),
     });
     Ok(())
+}
+
+/// LBS positions by the SIMD kernels of `isa`, over the influences' lane groups.
+#[cfg(target_arch = "x86_64")]
+fn lbs_grouped(
+    isa: super::simd::Isa,
+    rest: &[Vec3],
+    influences: &Influences,
+    palette: &[Affine3A],
+    out: &mut [Vec3],
+) {
+    let groups = influences.lane_groups();
+    for_blocks(out, None, |first, out, _| {
+        let chunk = groups.chunk(first / VERTICES_PER_TASK);
+        super::simd::lbs_chunk(isa, chunk, palette, &rest[first..first + out.len()], out);
+    });
+}
+
+/// Rigid DQS positions by the SIMD kernels of `isa`, over the influences' lane groups.
+#[cfg(target_arch = "x86_64")]
+fn dqs_grouped(
+    isa: super::simd::Isa,
+    rest: &[Vec3],
+    influences: &Influences,
+    palette: &DualQuatPalette,
+    out: &mut [Vec3],
+) {
+    let groups = influences.lane_groups();
+    for_blocks(out, None, |first, out, _| {
+        let chunk = groups.chunk(first / VERTICES_PER_TASK);
+        let rest = &rest[first..first + out.len()];
+        super::simd::dqs_chunk(isa, chunk, &palette.packed, rest, out);
+    });
 }
 
 /// One block of LBS positions with `K` slots per vertex (the compiler unrolls `K`).
@@ -279,23 +307,7 @@ pub struct DualQuatPalette {
     scaled: bool,
     /// `(r, d)` of each bone as eight floats (the SIMD kernels' layout).
     packed: Vec<[f32; 8]>,
-    /// `oriented[i * n + j] = sign(r_i . r_j) (r_j, d_j)`: bone `j`'s dual quaternion in
-    /// the hemisphere of pivot bone `i`, for palettes of at most
-    /// [`ORIENTED_TABLE_BONES`] bones (empty above), so that the SIMD blend loads it
-    /// without a sign lookup.
-    oriented: Vec<[f32; 8]>,
-    /// `signs[i * n + j] = sign(r_i . r_j)`, the same hemispheres as signs only, for
-    /// palettes of more than [`ORIENTED_TABLE_BONES`] and at most [`SIGN_TABLE_BONES`]
-    /// bones (empty otherwise).
-    signs: Vec<f32>,
 }
-
-/// Largest palette with a table of hemisphere signs (its size grows as bones^2).
-pub const SIGN_TABLE_BONES: usize = 512;
-
-/// Largest palette with a table of oriented dual quaternions (32 bytes per pair of
-/// bones: 512 KiB at 128 bones, rewritten every frame).
-pub const ORIENTED_TABLE_BONES: usize = 128;
 
 impl DualQuatPalette {
     /// A palette of `joints` identity transforms.
@@ -308,16 +320,6 @@ impl DualQuatPalette {
             scale: vec![Mat3A::IDENTITY; joints],
             scaled: false,
             packed: vec![packed; joints],
-            oriented: if joints <= ORIENTED_TABLE_BONES {
-                vec![packed; joints * joints]
-            } else {
-                Vec::new()
-            },
-            signs: if joints > ORIENTED_TABLE_BONES && joints <= SIGN_TABLE_BONES {
-                vec![1.0; joints * joints]
-            } else {
-                Vec::new()
-            },
         }
     }
 
@@ -360,24 +362,8 @@ impl DualQuatPalette {
         *r = Vec4::from(q);
         *d = Vec4::from(t * q) * 0.5;
         *s = Mat3A::IDENTITY;
-        let (r, d) = (*r, *d);
         self.packed[b][..4].copy_from_slice(&r.to_array());
         self.packed[b][4..].copy_from_slice(&d.to_array());
-        if !self.oriented.is_empty() {
-            let mine = self.packed[b];
-            for (j, other) in self.real.iter().enumerate() {
-                let sign = if other.dot(r) < 0.0 { -1.0 } else { 1.0 };
-                self.oriented[b * len + j] = self.packed[j].map(|v| sign * v);
-                self.oriented[j * len + b] = mine.map(|v| sign * v);
-            }
-        }
-        if !self.signs.is_empty() {
-            for (j, other) in self.real.iter().enumerate() {
-                let sign = if other.dot(r) < 0.0 { -1.0 } else { 1.0 };
-                self.signs[b * len + j] = sign;
-                self.signs[j * len + b] = sign;
-            }
-        }
         Ok(())
     }
 
@@ -421,6 +407,19 @@ impl DualQuatPalette {
     }
 }
 
+/// The hemisphere pivot of a vertex: its lowest-numbered joint of positive weight (its
+/// first slot's joint if none has a positive weight).
+#[inline]
+fn pivot_joint(joints: &[u32], weights: &[f32]) -> usize {
+    let lowest = joints
+        .iter()
+        .zip(weights)
+        .filter(|&(_, &w)| w > 0.0)
+        .map(|(&j, _)| j)
+        .min();
+    lowest.or(joints.first().copied()).unwrap_or(0) as usize
+}
+
 /// The blended, normalized dual quaternion of one vertex and (two-phase) its blended
 /// scale matrix.
 #[inline]
@@ -430,7 +429,7 @@ fn blend_dual(
     palette: &DualQuatPalette,
     scaled: bool,
 ) -> (Vec4, Vec4, Mat3A) {
-    let pivot = palette.real[joints[0] as usize];
+    let pivot = palette.real[pivot_joint(joints, weights)];
     let mut real = Vec4::ZERO;
     let mut dual = Vec4::ZERO;
     let mut scale = Mat3A::ZERO;
@@ -479,36 +478,10 @@ pub fn dual_quaternion_skin(
     let (joints, weights) = (influences.joints(), influences.weights());
     let scaled = palette.scaled;
     #[cfg(target_arch = "x86_64")]
-    if super::simd::available()
+    if let Some(isa) = super::simd::Isa::best()
         && !scaled
-        && (!palette.oriented.is_empty() || !palette.signs.is_empty())
-        && (width == 4 || width == 8)
     {
-        use super::simd::{Hemispheres, dqs_positions};
-        let hemispheres = if palette.oriented.is_empty() {
-            Hemispheres::Signs {
-                packed: &palette.packed,
-                signs: &palette.signs,
-            }
-        } else {
-            Hemispheres::Oriented {
-                oriented: &palette.oriented,
-            }
-        };
-        for_blocks(out, None, |first, out, _| {
-            let range = first * width..(first + out.len()) * width;
-            let rest = &rest[first..first + out.len()];
-            let (js, ws) = (&joints[range.clone()], &weights[range]);
-            let bones = palette.len();
-            // SAFETY: AVX2 and FMA were detected just above.
-            unsafe {
-                if width == 4 {
-                    dqs_positions::<4>(rest, js, ws, bones, hemispheres, out)
-                } else {
-                    dqs_positions::<8>(rest, js, ws, bones, hemispheres, out)
-                }
-            }
-        });
+        dqs_grouped(isa, rest, influences, palette, out);
         return Ok(());
     }
     for_blocks(out, None, |first, out, _| match (width, scaled) {
@@ -542,7 +515,7 @@ fn dqs_positions<const K: usize>(
     let joints = joints[first * K..(first + out.len()) * K].chunks_exact(K);
     let weights = weights[first * K..(first + out.len()) * K].chunks_exact(K);
     for (((o, &p), js), ws) in out.iter_mut().zip(rest).zip(joints).zip(weights) {
-        let pivot = palette.real[js[0] as usize];
+        let pivot = palette.real[pivot_joint(js, ws)];
         let mut real = Vec4::ZERO;
         let mut dual = Vec4::ZERO;
         for k in 0..K {
@@ -597,6 +570,7 @@ mod tests {
     use super::*;
     use crate::rig::{self, BoneTransform, SkinWeights};
     use glam::{DQuat, DVec3};
+    use sinew_geometry::io::gltf_skin::RawInfluences;
 
     /// A deterministic pseudo-random stream in [0, 1).
     fn stream(seed: u64) -> impl FnMut() -> f64 {
@@ -632,8 +606,7 @@ mod tests {
                 rotation: DQuat::from_axis_angle(
                     DVec3::new(rnd() - 0.5, rnd() - 0.5, rnd() - 0.5).normalize(),
                     // Below 1.2 rad every pair of bone quaternions has a positive dot
-                    // product, so the hemisphere pivot (strongest joint here, first
-                    // joint in the f64 path) cannot change the blend.
+                    // product, so the hemisphere signs are all +1.
                     1.2 * rnd(),
                 ),
                 translation: DVec3::new(rnd(), rnd(), rnd()) - 0.5,
@@ -735,11 +708,11 @@ mod tests {
     /// Two bones whose quaternions lie in opposite hemispheres (+0.2 rad about z, and
     /// -0.2 rad written as a 2 pi - 0.2 rad rotation, `w < 0`): a vertex weighted half
     /// and half must not move. Without the hemisphere alignment the blend would turn it
-    /// by 180 degrees. Checked on every path: the oriented table (4 bones), the sign
-    /// table (130 bones), and the portable loops.
+    /// by 180 degrees. Checked on the dispatched path (the SIMD kernel where available)
+    /// and the portable loops, for a small palette and one of 600 bones.
     #[test]
     fn opposite_hemispheres_are_aligned_on_every_path() {
-        for (bones, (a, b)) in [(4usize, (1usize, 2usize)), (130, (100, 129))] {
+        for (bones, (a, b)) in [(4usize, (1usize, 2usize)), (600, (100, 599))] {
             let n = 21;
             let rest: Vec<Vec3> = (0..n)
                 .map(|v| Vec3::new(1.0 + 0.1 * v as f32, 0.5, -0.2))
@@ -758,8 +731,6 @@ mod tests {
             dq.set_rigid(a, Quat::from_axis_angle(Vec3::Z, 0.2), Vec3::ZERO)
                 .unwrap();
             dq.set_rigid(b, minus, Vec3::ZERO).unwrap();
-            assert_eq!(dq.oriented.is_empty(), bones > ORIENTED_TABLE_BONES);
-            assert_eq!(dq.signs.is_empty(), bones <= ORIENTED_TABLE_BONES);
             let mut dispatched = vec![Vec3::NAN; n];
             dual_quaternion_skin(&rest, &influences, &dq, &mut dispatched).unwrap();
             let mut portable = vec![Vec3::NAN; n];
@@ -772,33 +743,116 @@ mod tests {
         }
     }
 
-    /// The portable loops (used where AVX2/FMA are missing) equal the dispatching entry
-    /// points (which take the SIMD kernels where available).
+    /// Influences of `n` vertices whose joints run along a chain of `bones` bones in
+    /// blocks (as on a character, so that vertices share their joints); in the second
+    /// half every seventh vertex has joints of its own, and a slot of zero weight comes
+    /// now and then.
+    fn chain_influences(n: usize, width: usize, bones: usize) -> Influences {
+        let mut rnd = stream(n as u64 + width as u64);
+        let (mut joints, mut weights) = (Vec::new(), Vec::new());
+        for v in 0..n {
+            let base = v * bones / n;
+            for k in 0..width {
+                // The first half in runs (full groups and pairs of them).
+                let j = if v % 7 == 3 && v > n / 2 {
+                    (v * 5 + k * 11) % bones
+                } else {
+                    (base + k) % bones
+                };
+                joints.push(j as u32);
+                let unused = (v + k) % 9 == 8 && v > n / 2;
+                weights.push(if unused { 0.0 } else { rnd() as f32 + 0.05 });
+            }
+        }
+        let raw = RawInfluences {
+            slots: width,
+            joints,
+            weights,
+        };
+        Influences::from_raw(&raw, bones).unwrap().0
+    }
+
+    /// The portable per-vertex loops (used where AVX2/FMA are missing) equal the
+    /// dispatching entry points (the grouped SIMD kernels where available): widths 1 to
+    /// 9, scattered and shared joints, full and partial groups over several chunks.
     #[test]
     fn portable_and_dispatched_kernels_agree() {
-        for width in [4, 8] {
-            let (rest, weights, bones) = fixture(width);
-            let influences = Influences::from_sparse(&weights, width).unwrap();
-            let rest: Vec<Vec3> = rest.iter().map(|p| p.as_vec3()).collect();
-            let palette: Vec<Affine3A> = bones.iter().map(affine).collect();
-            let matrices: Vec<Mat4> = palette.iter().map(|a| Mat4::from(*a)).collect();
-            let mut dq = DualQuatPalette::new(bones.len());
-            dq.set_from_matrices(&matrices).unwrap();
+        let mut rnd = stream(3);
+        let bones = 40;
+        let palette: Vec<Affine3A> = (0..bones)
+            .map(|_| {
+                Affine3A::from_rotation_translation(
+                    Quat::from_axis_angle(
+                        Vec3::new(rnd() as f32, rnd() as f32, rnd() as f32 + 0.1).normalize(),
+                        3.0 * rnd() as f32,
+                    ),
+                    Vec3::new(rnd() as f32, rnd() as f32, rnd() as f32),
+                )
+            })
+            .collect();
+        let matrices: Vec<Mat4> = palette.iter().map(|a| Mat4::from(*a)).collect();
+        let mut dq = DualQuatPalette::new(bones);
+        dq.set_from_matrices(&matrices).unwrap();
+        for (n, width) in [
+            (300, 1),
+            (VERTICES_PER_TASK + 333, 3),
+            (2 * VERTICES_PER_TASK + 5, 4),
+            (1000, 8),
+            (517, 9),
+        ] {
+            let influences = chain_influences(n, width, bones);
+            let rest: Vec<Vec3> = (0..n)
+                .map(|_| Vec3::new(rnd() as f32, rnd() as f32, rnd() as f32) - 0.5)
+                .collect();
             let (j, w) = (influences.joints(), influences.weights());
-            let n = rest.len();
-            let (mut a, mut b) = (vec![Vec3::ZERO; n], vec![Vec3::ZERO; n]);
+            let (mut a, mut b) = (vec![Vec3::NAN; n], vec![Vec3::NAN; n]);
             linear_blend_skin(&rest, &influences, &palette, &mut a).unwrap();
-            match width {
-                4 => lbs_positions::<4>(0, &rest, j, w, &palette, &mut b),
-                _ => lbs_positions::<8>(0, &rest, j, w, &palette, &mut b),
+            lbs_positions_any(width, 0, &rest, j, w, &palette, &mut b);
+            let close =
+                |a: &[Vec3], b: &[Vec3]| a.iter().zip(b).all(|(x, y)| (*x - *y).length() < 2e-6);
+            assert!(close(&a, &b), "LBS, {n} vertices of width {width}");
+            // Every instruction set of this CPU, not only the widest.
+            #[cfg(target_arch = "x86_64")]
+            for isa in crate::rig::simd::Isa::available() {
+                let mut c = vec![Vec3::NAN; n];
+                lbs_grouped(isa, &rest, &influences, &palette, &mut c);
+                assert!(
+                    close(&c, &b),
+                    "LBS on {isa:?}, {n} vertices of width {width}"
+                );
+                dqs_grouped(isa, &rest, &influences, &dq, &mut c);
+                let mut portable = vec![Vec3::NAN; n];
+                for (v, out) in portable.iter_mut().enumerate() {
+                    let range = v * width..(v + 1) * width;
+                    let (r, d, _) = blend_dual(&j[range.clone()], &w[range], &dq, false);
+                    *out = dual_apply(r, d, Vec3A::from(rest[v])).into();
+                }
+                assert!(
+                    close(&c, &portable),
+                    "DQS on {isa:?}, {n} vertices of width {width}"
+                );
             }
-            assert!(a.iter().zip(&b).all(|(x, y)| (*x - *y).length() < 1e-6));
+            if width == 4 || width == 8 {
+                match width {
+                    4 => lbs_positions::<4>(0, &rest, j, w, &palette, &mut b),
+                    _ => lbs_positions::<8>(0, &rest, j, w, &palette, &mut b),
+                }
+                assert!(close(&a, &b));
+            }
             dual_quaternion_skin(&rest, &influences, &dq, &mut a).unwrap();
-            match width {
-                4 => dqs_positions::<4>(0, &rest, j, w, &dq, &mut b),
-                _ => dqs_positions::<8>(0, &rest, j, w, &dq, &mut b),
+            for (v, out) in b.iter_mut().enumerate() {
+                let range = v * width..(v + 1) * width;
+                let (r, d, _) = blend_dual(&j[range.clone()], &w[range], &dq, false);
+                *out = dual_apply(r, d, Vec3A::from(rest[v])).into();
             }
-            assert!(a.iter().zip(&b).all(|(x, y)| (*x - *y).length() < 1e-6));
+            assert!(close(&a, &b), "DQS, {n} vertices of width {width}");
+            if width == 4 || width == 8 {
+                match width {
+                    4 => dqs_positions::<4>(0, &rest, j, w, &dq, &mut b),
+                    _ => dqs_positions::<8>(0, &rest, j, w, &dq, &mut b),
+                }
+                assert!(close(&a, &b));
+            }
         }
     }
 
