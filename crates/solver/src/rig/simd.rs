@@ -27,7 +27,7 @@
 
 use std::arch::x86_64::*;
 
-use glam::{Affine3A, Vec3};
+use glam::{Affine3A, Vec3, Vec4};
 
 use super::lane_groups::{ChunkGroups, LANES, LaneGroup};
 
@@ -238,15 +238,20 @@ macro_rules! lbs_slots {
 /// `r_x r_y r_z r_w d_x d_y d_z d_w`: each slot's `(r_j, d_j)` flipped into the
 /// hemisphere of the first slot's (the pivot's), times the slot's weights.
 macro_rules! dqs_slots {
-    ($v:ident, $slots:expr, $packed:expr, $weight:expr) => {{
+    ($v:ident, $slots:expr, $real:expr, $packed:expr, $weight:expr) => {{
         let mut acc = [$v::zero(); 8];
         if let Some(&pivot) = $slots.first() {
-            let pivot = &$packed[pivot as usize];
+            let pivot = $real[pivot as usize];
             for (s, &j) in $slots.iter().enumerate() {
                 let q: &[f32; 8] = &$packed[j as usize];
-                let dot = q[0] * pivot[0] + q[1] * pivot[1] + q[2] * pivot[2] + q[3] * pivot[3];
+                // The sign from the palette's separate copy of `r_j`, so that the
+                // components below are broadcast from memory, not from registers.
                 let w = $weight(s);
-                let w = if dot < 0.0 { $v::neg(w) } else { w };
+                let w = if $real[j as usize].dot(pivot) < 0.0 {
+                    $v::neg(w)
+                } else {
+                    w
+                };
                 for (c, acc) in acc.iter_mut().enumerate() {
                     *acc = $v::fmadd(w, $v::splat(q[c]), *acc);
                 }
@@ -267,7 +272,7 @@ macro_rules! dual_motion {
             rx,
             $v::fmadd(ry, ry, $v::fmadd(rz, rz, $v::mul(rw, rw))),
         );
-        let scale = $v::div($v::splat(2.0), norm2);
+        let scale = $v::twice_recip(norm2);
         // a = r_v x p + r_w p
         let ax = $v::fmadd(rw, px, $v::fmsub(ry, pz, $v::mul(rz, py)));
         let ay = $v::fmadd(rw, py, $v::fmsub(rz, px, $v::mul(rx, pz)));
@@ -307,6 +312,12 @@ mod v8 {
     pub fn neg(a: __m256) -> __m256 {
         _mm256_sub_ps(_mm256_setzero_ps(), a)
     }
+    /// `2 / a`.
+    #[target_feature(enable = "avx2,fma")]
+    #[inline]
+    pub fn twice_recip(a: __m256) -> __m256 {
+        _mm256_div_ps(_mm256_set1_ps(2.0), a)
+    }
     #[target_feature(enable = "avx2,fma")]
     #[inline]
     pub fn add(a: __m256, b: __m256) -> __m256 {
@@ -316,11 +327,6 @@ mod v8 {
     #[inline]
     pub fn mul(a: __m256, b: __m256) -> __m256 {
         _mm256_mul_ps(a, b)
-    }
-    #[target_feature(enable = "avx2,fma")]
-    #[inline]
-    pub fn div(a: __m256, b: __m256) -> __m256 {
-        _mm256_div_ps(a, b)
     }
     /// `a b + c`
     #[target_feature(enable = "avx2,fma")]
@@ -361,6 +367,15 @@ mod v16 {
     pub fn neg(a: __m512) -> __m512 {
         _mm512_sub_ps(_mm512_setzero_ps(), a)
     }
+    /// `2 / a`: the 14-bit reciprocal estimate and one Newton step,
+    /// `r' = r (2 - a r)` (relative error about 2^-28, below f32 rounding).
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    #[inline]
+    pub fn twice_recip(a: __m512) -> __m512 {
+        let r = _mm512_rcp14_ps(a);
+        let two = _mm512_set1_ps(2.0);
+        _mm512_mul_ps(two, _mm512_mul_ps(r, _mm512_fnmadd_ps(a, r, two)))
+    }
     #[target_feature(enable = "avx512f,avx2,fma")]
     #[inline]
     pub fn add(a: __m512, b: __m512) -> __m512 {
@@ -370,11 +385,6 @@ mod v16 {
     #[inline]
     pub fn mul(a: __m512, b: __m512) -> __m512 {
         _mm512_mul_ps(a, b)
-    }
-    #[target_feature(enable = "avx512f,avx2,fma")]
-    #[inline]
-    pub fn div(a: __m512, b: __m512) -> __m512 {
-        _mm512_div_ps(a, b)
     }
     /// `a b + c`
     #[target_feature(enable = "avx512f,avx2,fma")]
@@ -446,12 +456,13 @@ fn lbs_group(
 fn dqs_group(
     group: &LaneGroup,
     chunk: ChunkGroups<'_>,
+    real: &[Vec4],
     packed: &[[f32; 8]],
     rest: &[Vec3],
     out: &mut [Vec3],
 ) {
     let (joints, weights) = chunk.slots(group);
-    let q = dqs_slots!(v8, joints, packed, |s| weights8(weights, s));
+    let q = dqs_slots!(v8, joints, real, packed, |s| weights8(weights, s));
     let points = group_points(group, rest);
     write_group(group, out, dual_motion!(v8, q, points));
 }
@@ -536,6 +547,7 @@ fn lbs_pair(
 fn dqs_pair(
     (first, second): (&LaneGroup, &LaneGroup),
     chunk: ChunkGroups<'_>,
+    real: &[Vec4],
     packed: &[[f32; 8]],
     rest: &[Vec3],
     out: &mut [Vec3],
@@ -543,7 +555,7 @@ fn dqs_pair(
     let v = usize::from(first.vertices[0]);
     let (joints, w0) = chunk.slots(first);
     let (_, w1) = chunk.slots(second);
-    let q = dqs_slots!(v16, joints, packed, |s| weights16(w0, w1, s));
+    let q = dqs_slots!(v16, joints, real, packed, |s| weights16(w0, w1, s));
     let points = load_points16(&rest[v..v + 2 * LANES]);
     store_points16(&mut out[v..v + 2 * LANES], dual_motion!(v16, q, points));
 }
@@ -588,18 +600,30 @@ fn lbs_chunk_avx512(chunk: ChunkGroups<'_>, palette: &[Affine3A], rest: &[Vec3],
 }
 
 #[target_feature(enable = "avx2,fma")]
-fn dqs_chunk_avx2(chunk: ChunkGroups<'_>, packed: &[[f32; 8]], rest: &[Vec3], out: &mut [Vec3]) {
+fn dqs_chunk_avx2(
+    chunk: ChunkGroups<'_>,
+    real: &[Vec4],
+    packed: &[[f32; 8]],
+    rest: &[Vec3],
+    out: &mut [Vec3],
+) {
     for group in chunk.groups {
-        dqs_group(group, chunk, packed, rest, out);
+        dqs_group(group, chunk, real, packed, rest, out);
     }
 }
 
 #[target_feature(enable = "avx512f,avx2,fma")]
-fn dqs_chunk_avx512(chunk: ChunkGroups<'_>, packed: &[[f32; 8]], rest: &[Vec3], out: &mut [Vec3]) {
+fn dqs_chunk_avx512(
+    chunk: ChunkGroups<'_>,
+    real: &[Vec4],
+    packed: &[[f32; 8]],
+    rest: &[Vec3],
+    out: &mut [Vec3],
+) {
     for step in steps(chunk.groups) {
         match step {
-            Step::One(group) => dqs_group(group, chunk, packed, rest, out),
-            Step::Two(pair) => dqs_pair(pair, chunk, packed, rest, out),
+            Step::One(group) => dqs_group(group, chunk, real, packed, rest, out),
+            Step::Two(pair) => dqs_pair(pair, chunk, real, packed, rest, out),
         }
     }
 }
@@ -626,11 +650,13 @@ pub(crate) fn lbs_chunk(
     }
 }
 
-/// DQS positions (rigid palette, `packed[j] = (r_j, d_j)`) of one chunk's groups, as
+/// DQS positions (rigid palette: `packed[j] = (r_j, d_j)`, `real[j] = r_j`) of one
+/// chunk's groups, as
 /// [`lbs_chunk`] (see the module documentation).
 pub(crate) fn dqs_chunk(
     isa: Isa,
     chunk: ChunkGroups<'_>,
+    real: &[Vec4],
     packed: &[[f32; 8]],
     rest: &[Vec3],
     out: &mut [Vec3],
@@ -638,8 +664,8 @@ pub(crate) fn dqs_chunk(
     // SAFETY: as in `lbs_chunk`.
     unsafe {
         match isa.0 {
-            Level::Avx2 => dqs_chunk_avx2(chunk, packed, rest, out),
-            Level::Avx512 => dqs_chunk_avx512(chunk, packed, rest, out),
+            Level::Avx2 => dqs_chunk_avx2(chunk, real, packed, rest, out),
+            Level::Avx512 => dqs_chunk_avx512(chunk, real, packed, rest, out),
         }
     }
 }

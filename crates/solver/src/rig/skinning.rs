@@ -143,7 +143,7 @@ fn dqs_grouped(
     for_blocks(out, None, |first, out, _| {
         let chunk = groups.chunk(first / VERTICES_PER_TASK);
         let rest = &rest[first..first + out.len()];
-        super::simd::dqs_chunk(isa, chunk, &palette.packed, rest, out);
+        super::simd::dqs_chunk(isa, chunk, &palette.real, &palette.packed, rest, out);
     });
 }
 
