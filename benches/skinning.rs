@@ -7,6 +7,12 @@
 //! vertex: rest position in, skinned position out, u32 joint and f32 weight per slot),
 //! with the same threads. `BENCHMARKS.md` divides the two.
 //!
+//! Two more groups give the other side of the roofline and the bind-time cost:
+//! `skinning/fma_peak` runs independent chains of 256-bit fused multiply-adds on 1 and 2
+//! threads (throughput in f32 multiply-adds per second: LBS with `k` influences needs at
+//! least `12 k` per vertex, one per matrix entry and influence), and `skinning/bind`
+//! times `Influences::from_raw`, which also builds the lane groups the SIMD kernels use.
+//!
 //! `cargo bench --bench skinning` (all) or e.g. `cargo bench --bench skinning -- 1000000`.
 
 use std::hint::black_box;
@@ -79,6 +85,82 @@ fn triad(a: &mut [f32], b: &[f32], c: &[f32], s: f32) {
         });
 }
 
+/// `chains` independent multiply-add chains of eight lanes, `rounds` times.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn fma_chains(rounds: usize) -> f32 {
+    use std::arch::x86_64::*;
+    const CHAINS: usize = 12;
+    let (m, a) = (_mm256_set1_ps(0.999_999), _mm256_set1_ps(1e-7));
+    let mut acc = [_mm256_set1_ps(1.0); CHAINS];
+    for _ in 0..rounds {
+        for x in acc.iter_mut() {
+            *x = _mm256_fmadd_ps(*x, m, a);
+        }
+    }
+    let mut lanes = [0.0f32; 8];
+    let sum = acc
+        .iter()
+        .fold(_mm256_setzero_ps(), |s, &x| _mm256_add_ps(s, x));
+    // SAFETY: eight floats.
+    unsafe { _mm256_storeu_ps(lanes.as_mut_ptr(), sum) };
+    lanes.iter().sum()
+}
+
+/// The machine's multiply-add throughput on 1 and 2 threads.
+#[cfg(target_arch = "x86_64")]
+fn fma_peak(c: &mut Criterion) {
+    if !(is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma")) {
+        eprintln!("skinning/fma_peak skipped: the CPU has no AVX2/FMA");
+        return;
+    }
+    let rounds = 1 << 20;
+    let mut group = c.benchmark_group("skinning/fma_peak");
+    group.sample_size(10);
+    for threads in [1usize, 2] {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .expect("thread pool");
+        group.throughput(Throughput::Elements((rounds * 12 * 8 * threads) as u64));
+        group.bench_function(format!("t{threads}"), |bench| {
+            pool.install(|| {
+                bench.iter(|| {
+                    let sums: Vec<f32> = (0..threads)
+                        .into_par_iter()
+                        // SAFETY: AVX2 and FMA were detected above.
+                        .map(|_| unsafe { fma_chains(black_box(rounds)) })
+                        .collect();
+                    black_box(sums)
+                })
+            })
+        });
+    }
+    group.finish();
+}
+
+#[cfg(not(target_arch = "x86_64"))]
+fn fma_peak(_: &mut Criterion) {}
+
+/// Building the influences (repairs and lane groups) of 100k and 1M vertices.
+fn bind(c: &mut Criterion) {
+    let mut group = c.benchmark_group("skinning/bind");
+    group.sample_size(10);
+    for n in [100_000usize, 1_000_000] {
+        let (_, influences) = fixture(n, 4);
+        let raw = RawInfluences {
+            slots: 4,
+            joints: influences.joints().to_vec(),
+            weights: influences.weights().to_vec(),
+        };
+        group.throughput(Throughput::Elements(n as u64));
+        group.bench_function(format!("{n}/w4"), |bench| {
+            bench.iter(|| black_box(Influences::from_raw(&raw, BONES).expect("valid")))
+        });
+    }
+    group.finish();
+}
+
 fn bench(c: &mut Criterion) {
     let matrices = palette();
     let affine: Vec<Affine3A> = matrices.iter().map(|m| Affine3A::from_mat4(*m)).collect();
@@ -137,5 +219,5 @@ fn bench(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, bench);
+criterion_group!(benches, fma_peak, bind, bench);
 criterion_main!(benches);

@@ -229,6 +229,7 @@ impl Influences {
     }
 
     /// The influences grouped for the SIMD kernels.
+    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
     pub(crate) fn lane_groups(&self) -> &LaneGroups {
         &self.groups
     }

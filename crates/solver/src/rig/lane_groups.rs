@@ -123,7 +123,7 @@ fn vertex_key(joints: &[u32], weights: &[f32], key: &mut Vec<(u32, f32)>) {
 impl LaneGroups {
     /// Groups `width`-slot influences (`joints[width * v..]`, `weights[width * v..]`).
     pub(crate) fn new(width: usize, joints: &[u32], weights: &[f32]) -> Self {
-        let n = if width == 0 { 0 } else { joints.len() / width };
+        let n = joints.len().checked_div(width).unwrap_or(0);
         let mut out = LaneGroups {
             chunks: vec![0],
             ..LaneGroups::default()

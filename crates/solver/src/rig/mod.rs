@@ -8,8 +8,10 @@
 //!   ([`SkinWeights`]). [`tgf_forward_kinematics`] poses a libigl-style TGF skeleton.
 //! - [`skinning`] is the real-time path in f32 over fixed-width [`Influences`]:
 //!   positions and normals, affine palettes (LBS) and [`DualQuatPalette`]s with the
-//!   two-phase treatment of scale (DQS), parallel, allocation-free. The GPU kernels in
-//!   `crate::gpu` are checked against it.
+//!   two-phase treatment of scale (DQS), parallel, allocation-free. On x86-64 its
+//!   positions run through SIMD kernels that skin eight or sixteen vertices sharing the
+//!   same joints at once (the grouping is built with the [`Influences`]). The GPU kernels
+//!   in `crate::gpu` are checked against it.
 //!
 //! - **Linear blend skinning** (Magnenat-Thalmann et al. 1988; Lewis et al. 2000):
 //!   `x' = sum_b w_b (R_b x + t_b)`: exact for one bone, but blending rotation
@@ -27,6 +29,8 @@ use crate::error::{Error, Result};
 mod blendshape;
 mod character;
 mod influences;
+// Only the x86-64 SIMD kernels read the groups; elsewhere they are built and unused.
+#[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
 mod lane_groups;
 #[cfg(target_arch = "x86_64")]
 pub(crate) mod simd;
