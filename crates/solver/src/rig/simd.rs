@@ -273,18 +273,15 @@ macro_rules! dual_motion {
             $v::fmadd(ry, ry, $v::fmadd(rz, rz, $v::mul(rw, rw))),
         );
         let scale = $v::twice_recip(norm2);
-        // a = r_v x p + r_w p
-        let ax = $v::fmadd(rw, px, $v::fmsub(ry, pz, $v::mul(rz, py)));
-        let ay = $v::fmadd(rw, py, $v::fmsub(rz, px, $v::mul(rx, pz)));
-        let az = $v::fmadd(rw, pz, $v::fmsub(rx, py, $v::mul(ry, px)));
-        // q = r_v x a + r_w d_v - d_w r_v + r_v x d_v = r_v x (a + d_v) + r_w d_v - d_w r_v
-        let (sx, sy, sz) = ($v::add(ax, dx), $v::add(ay, dy), $v::add(az, dz));
-        let qx = $v::fmsub(ry, sz, $v::mul(rz, sy));
-        let qy = $v::fmsub(rz, sx, $v::mul(rx, sz));
-        let qz = $v::fmsub(rx, sy, $v::mul(ry, sx));
-        let qx = $v::fnmadd(dw, rx, $v::fmadd(rw, dx, qx));
-        let qy = $v::fnmadd(dw, ry, $v::fmadd(rw, dy, qy));
-        let qz = $v::fnmadd(dw, rz, $v::fmadd(rw, dz, qz));
+        // s = r_v x p + r_w p + d_v, three fused operations per component
+        let sx = $v::fnmadd(rz, py, $v::fmadd(ry, pz, $v::fmadd(rw, px, dx)));
+        let sy = $v::fnmadd(rx, pz, $v::fmadd(rz, px, $v::fmadd(rw, py, dy)));
+        let sz = $v::fnmadd(ry, px, $v::fmadd(rx, py, $v::fmadd(rw, pz, dz)));
+        // q = r_v x s + r_w d_v - d_w r_v
+        //   = r_v x (r_v x p + r_w p) + r_w d_v - d_w r_v + r_v x d_v
+        let qx = $v::fnmadd(dw, rx, $v::fmadd(rw, dx, $v::fmsub(ry, sz, $v::mul(rz, sy))));
+        let qy = $v::fnmadd(dw, ry, $v::fmadd(rw, dy, $v::fmsub(rz, sx, $v::mul(rx, sz))));
+        let qz = $v::fnmadd(dw, rz, $v::fmadd(rw, dz, $v::fmsub(rx, sy, $v::mul(ry, sx))));
         [
             $v::fmadd(scale, qx, px),
             $v::fmadd(scale, qy, py),
@@ -317,11 +314,6 @@ mod v8 {
     #[inline]
     pub fn twice_recip(a: __m256) -> __m256 {
         _mm256_div_ps(_mm256_set1_ps(2.0), a)
-    }
-    #[target_feature(enable = "avx2,fma")]
-    #[inline]
-    pub fn add(a: __m256, b: __m256) -> __m256 {
-        _mm256_add_ps(a, b)
     }
     #[target_feature(enable = "avx2,fma")]
     #[inline]
@@ -375,11 +367,6 @@ mod v16 {
         let r = _mm512_rcp14_ps(a);
         let two = _mm512_set1_ps(2.0);
         _mm512_mul_ps(two, _mm512_mul_ps(r, _mm512_fnmadd_ps(a, r, two)))
-    }
-    #[target_feature(enable = "avx512f,avx2,fma")]
-    #[inline]
-    pub fn add(a: __m512, b: __m512) -> __m512 {
-        _mm512_add_ps(a, b)
     }
     #[target_feature(enable = "avx512f,avx2,fma")]
     #[inline]
