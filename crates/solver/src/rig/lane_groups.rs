@@ -25,6 +25,12 @@
 //!
 //! The result of a group is the per-vertex formula with the same weights in another
 //! order of summation (equal up to f32 rounding).
+//!
+//! How full the groups are depends on the mesh. CesiumMan's 3273 vertices make 432
+//! groups, 95% of their lanes used, 2.34 slots per vertex for its 4-slot influences;
+//! RiggedFigure's 370 make 65 groups, 71% used. The worst case is a mesh whose every
+//! vertex has joints of its own: one lane per group, eight times the arithmetic of full
+//! groups.
 
 /// SIMD lanes per group (256-bit registers of f32).
 pub(crate) const LANES: usize = 8;

@@ -279,9 +279,21 @@ macro_rules! dual_motion {
         let sz = $v::fnmadd(ry, px, $v::fmadd(rx, py, $v::fmadd(rw, pz, dz)));
         // q = r_v x s + r_w d_v - d_w r_v
         //   = r_v x (r_v x p + r_w p) + r_w d_v - d_w r_v + r_v x d_v
-        let qx = $v::fnmadd(dw, rx, $v::fmadd(rw, dx, $v::fmsub(ry, sz, $v::mul(rz, sy))));
-        let qy = $v::fnmadd(dw, ry, $v::fmadd(rw, dy, $v::fmsub(rz, sx, $v::mul(rx, sz))));
-        let qz = $v::fnmadd(dw, rz, $v::fmadd(rw, dz, $v::fmsub(rx, sy, $v::mul(ry, sx))));
+        let qx = $v::fnmadd(
+            dw,
+            rx,
+            $v::fmadd(rw, dx, $v::fmsub(ry, sz, $v::mul(rz, sy))),
+        );
+        let qy = $v::fnmadd(
+            dw,
+            ry,
+            $v::fmadd(rw, dy, $v::fmsub(rz, sx, $v::mul(rx, sz))),
+        );
+        let qz = $v::fnmadd(
+            dw,
+            rz,
+            $v::fmadd(rw, dz, $v::fmsub(rx, sy, $v::mul(ry, sx))),
+        );
         [
             $v::fmadd(scale, qx, px),
             $v::fmadd(scale, qy, py),
