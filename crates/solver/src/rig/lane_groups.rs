@@ -38,6 +38,9 @@ pub(crate) const LANES: usize = 8;
 /// Vertices per parallel task of the skinning loops; groups never span two chunks.
 pub(crate) const CHUNK: usize = 4096;
 
+// Chunk-local vertices are `u16`.
+const _: () = assert!(CHUNK <= u16::MAX as usize + 1);
+
 /// Eight vertices of one chunk that share their joints.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(crate) struct LaneGroup {
@@ -154,7 +157,7 @@ impl LaneGroups {
                 keys[start..start + len].iter().map(|&(j, _)| j)
             };
             order.clear();
-            // CHUNK fits u16.
+            // Below CHUNK, so a u16 (asserted with CHUNK).
             order.extend((0..count).map(|v| v as u16));
             // Stable: vertices of one key stay in increasing order.
             order.sort_by(|&a, &b| joints_of(a).cmp(joints_of(b)));

@@ -72,7 +72,8 @@ impl BoneTransform {
 }
 
 /// Sparse skinning weights: for vertex `v`, bones `bones[offsets[v]..offsets[v + 1]]`
-/// with the matching `weights`. Any number of influences per vertex.
+/// with the matching `weights`, in increasing order of bone. Any number of influences
+/// per vertex.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SkinWeights {
     offsets: Vec<usize>,
@@ -130,7 +131,8 @@ impl SkinWeights {
     }
 
     /// From fixed-width influences: each vertex's positive-weight slots, repeated joints
-    /// merged.
+    /// merged, in increasing order of joint (the first is the dual quaternion hemisphere
+    /// pivot, as on the f32 path).
     pub fn from_influences(influences: &Influences) -> Self {
         let mut out = SkinWeights {
             offsets: vec![0],
@@ -151,6 +153,15 @@ impl SkinWeights {
                         out.bones.push(j);
                         out.weights.push(f64::from(w));
                     }
+                }
+            }
+            // Insertion sort by joint (a handful of entries).
+            for i in start + 1..out.bones.len() {
+                let mut k = i;
+                while k > start && out.bones[k - 1] > out.bones[k] {
+                    out.bones.swap(k - 1, k);
+                    out.weights.swap(k - 1, k);
+                    k -= 1;
                 }
             }
             out.offsets.push(out.bones.len());

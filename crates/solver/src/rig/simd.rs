@@ -1,26 +1,29 @@
-//! AVX2 + FMA skinning kernels for x86-64, chosen at run time
-//! (`is_x86_feature_detected!`); [`super::skinning`] falls back to its portable per-vertex
-//! loops elsewhere (other CPUs, wasm).
+//! SIMD skinning kernels for x86-64, chosen at run time (`is_x86_feature_detected!`,
+//! see [`Isa`]); [`super::skinning`] falls back to its portable per-vertex loops
+//! elsewhere (other CPUs, wasm).
 //!
-//! Both kernels skin one [`LaneGroup`] at a time: eight vertices that share their joints
-//! (see [`super::lane_groups`]), one per lane of a 256-bit register, with the rest
-//! points transposed into `x`, `y` and `z` registers.
+//! The kernels skin one [`LaneGroup`] at a time: eight vertices that share their joints
+//! (see [`super::lane_groups`]), one per lane of a 256-bit register (AVX2 and FMA), with
+//! the rest points transposed into `x`, `y` and `z` registers. With AVX-512F, two paired
+//! groups (sixteen consecutive vertices with the same joints) share one 512-bit register.
+//! The slot loops and the dual quaternion motion are written once, as macros over the
+//! vector operations of [`v8`] and [`v16`].
 //!
 //! # Linear blend skinning
 //!
 //! Per slot `s` of joint `j`, the bone's twelve matrix entries are broadcast and applied
-//! to the eight points, and the result is accumulated with the slot's eight weights:
-//! `x' += w_s (A_j x + t_j)`: twelve fused multiply-adds per slot for eight vertices,
-//! and no per-vertex load of the palette.
+//! to the lanes' points, and the result is accumulated with the slot's weights:
+//! `x' += w_s (A_j x + t_j)`: twelve fused multiply-adds per slot for eight (sixteen)
+//! vertices, and no per-vertex load of the palette.
 //!
 //! # Dual quaternion skinning
 //!
 //! Per slot, the bone's dual quaternion `(r_j, d_j)` is flipped into the pivot's
-//! hemisphere (`sign(r_pivot . r_j)`, once per group: the pivot is the group's first,
-//! lowest-numbered joint) and its eight components are accumulated with the slot's weights. The rigid
-//! motion of the blend is then applied to the eight points at once. The formula is
-//! quadratic in `(r, d)`, so instead of normalizing by `|r|` the quadratic terms are
-//! divided by `|r|^2`:
+//! hemisphere (`sign(r_pivot . r_j)`, one dot product per slot of the group; the pivot is
+//! the group's first, lowest-numbered joint) and its eight components are accumulated
+//! with the slot's weights. The rigid motion of the blend is then applied to the lanes'
+//! points. The formula is quadratic in `(r, d)`, so instead of normalizing by `|r|` the
+//! quadratic terms are divided by `|r|^2`:
 //! `p' = p + 2 / |r|^2 (r_v x (r_v x p + r_w p) + r_w d_v - d_w r_v + r_v x d_v)`.
 
 #![allow(unsafe_code)]

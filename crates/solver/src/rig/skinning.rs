@@ -21,9 +21,10 @@
 //!
 //! The hemisphere pivot `p` is the vertex's lowest-numbered joint of positive weight, as
 //! in the f64 path ([`super::dual_quaternion`]) and the GPU kernel, so that vertices
-//! with the same joints share it (see [`super::lane_groups`]). Any of the vertex's
-//! joints gives the same motion unless two of its bones are rotated by more than 180
-//! degrees relative to each other: with two bones the choice never matters, since
+//! with the same joints share it (the SIMD kernels skin them together). Any of the
+//! vertex's joints gives the same motion when every pair of its bones is rotated by less
+//! than 90 degrees relative to each other (their quaternions, flipped into any one's
+//! hemisphere, are then within 90 degrees of each other), and with two bones always:
 //! flipping the pivot flips the whole blend, and `q` and `-q` are the same motion.
 //!
 //! Bone matrices with scale or shear are handled by the paper's two-phase method: the
