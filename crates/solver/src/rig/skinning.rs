@@ -706,6 +706,92 @@ mod tests {
         assert!(dq.set_from_matrices(&[Mat4::NAN]).is_err());
     }
 
+    /// Three bones where the pivot matters: bone 1 turned by +160 degrees about z, bone 2
+    /// by -160 degrees, bone 0 not at all. Bone 1's and bone 2's quaternions are 160
+    /// degrees apart (dot product `cos 160`), each 80 degrees from bone 0's. With the
+    /// lowest joint (0) as pivot nothing is flipped; with the strongest (1) bone 2 would
+    /// be. Every path (f64 from dense weights and from the f32 influences, the dispatched
+    /// f32 kernels over a full pair of groups, the portable f32 loop) takes the lowest
+    /// joint and gives the closed form.
+    #[test]
+    fn the_pivot_is_the_lowest_joint_on_every_path() {
+        let turn = |deg: f64| DQuat::from_rotation_z(deg.to_radians());
+        let bones = [
+            BoneTransform::IDENTITY,
+            BoneTransform {
+                rotation: turn(160.0),
+                translation: DVec3::new(0.1, 0.0, 0.0),
+            },
+            BoneTransform {
+                rotation: turn(-160.0),
+                translation: DVec3::new(0.0, 0.2, 0.0),
+            },
+        ];
+        let n = 16;
+        let rest: Vec<DVec3> = (0..n)
+            .map(|v| DVec3::new(1.0 + 0.05 * v as f64, 0.3, -0.2))
+            .collect();
+        let (w0, w1, w2) = (0.2, 0.5, 0.3);
+        let dense: Vec<f64> = (0..n).flat_map(|_| [w0, w1, w2]).collect();
+        let weights = SkinWeights::from_dense(n, 3, &dense).unwrap();
+        // Closed form: blend the dual quaternions with the (signed) weights, normalize,
+        // apply `x -> r x r* + t` with `t = 2 d r*`.
+        let closed_form = |signed: [f64; 3], p: DVec3| {
+            let zero = DQuat::from_xyzw(0.0, 0.0, 0.0, 0.0);
+            let (mut r, mut d) = (zero, zero);
+            for (b, w) in bones.iter().zip(signed) {
+                let t = DQuat::from_xyzw(b.translation.x, b.translation.y, b.translation.z, 0.0);
+                r += b.rotation * w;
+                d += t * b.rotation * (0.5 * w);
+            }
+            let inv = 1.0 / r.length();
+            let (r, d) = (r * inv, d * inv);
+            let t = d * r.conjugate() * 2.0;
+            r * p + DVec3::new(t.x, t.y, t.z)
+        };
+        // Pivot 0 flips nothing: q0 . q1 = q0 . q2 = cos 80 > 0.
+        let expected: Vec<DVec3> = rest.iter().map(|&p| closed_form([w0, w1, w2], p)).collect();
+        let mut f64_out = vec![DVec3::ZERO; n];
+        rig::dual_quaternion(&rest, &weights, &bones, &mut f64_out).unwrap();
+        let influences = Influences::from_sparse(&weights, 4).unwrap();
+        assert_eq!(
+            influences.vertex(0).unwrap().0[0],
+            1,
+            "slot 0 is the strongest"
+        );
+        let rest32: Vec<Vec3> = rest.iter().map(|p| p.as_vec3()).collect();
+        let mut dq = DualQuatPalette::new(3);
+        for (j, b) in bones.iter().enumerate() {
+            dq.set_rigid(j, b.rotation.as_quat(), b.translation.as_vec3())
+                .unwrap();
+        }
+        // Sparse weights made back from the (strongest-first) influences.
+        let mut round_trip = vec![DVec3::ZERO; n];
+        let again = SkinWeights::from_influences(&influences);
+        rig::dual_quaternion(&rest, &again, &bones, &mut round_trip).unwrap();
+        let mut dispatched = vec![Vec3::NAN; n];
+        dual_quaternion_skin(&rest32, &influences, &dq, &mut dispatched).unwrap();
+        let mut portable = vec![Vec3::NAN; n];
+        let (j, w) = (influences.joints(), influences.weights());
+        dqs_positions::<4>(0, &rest32, j, w, &dq, &mut portable);
+        for v in 0..n {
+            let e = expected[v];
+            assert!((f64_out[v] - e).length() < 1e-12, "f64 {v}");
+            assert!(
+                (round_trip[v] - e).length() < 1e-6,
+                "f64 from influences {v}"
+            );
+            assert!(
+                (dispatched[v].as_dvec3() - e).length() < 1e-5,
+                "dispatched {v}"
+            );
+            assert!((portable[v].as_dvec3() - e).length() < 1e-5, "portable {v}");
+        }
+        // The pivot matters here: pivot 1 (the strongest) would flip bone 2.
+        let flipped = closed_form([w0, w1, -w2], rest[0]);
+        assert!((flipped - expected[0]).length() > 0.1);
+    }
+
     /// Two bones whose quaternions lie in opposite hemispheres (+0.2 rad about z, and
     /// -0.2 rad written as a 2 pi - 0.2 rad rotation, `w < 0`): a vertex weighted half
     /// and half must not move. Without the hemisphere alignment the blend would turn it
