@@ -13,6 +13,11 @@
 //! least `12 k` per vertex, one per matrix entry and influence), and `skinning/bind`
 //! times `Influences::from_raw`, which also builds the lane groups the SIMD kernels use.
 //!
+//! `skinning/cesium_man` skins a real character's influences: CesiumMan's 3273
+//! vertices (from `$SINEW_TESTDATA/assets/gltf/CesiumMan.glb`; skipped, saying so, when
+//! the variable is unset) repeated 300 times, about 1M vertices, under random rigid bone
+//! transforms.
+//!
 //! `cargo bench --bench skinning` (all) or e.g. `cargo bench --bench skinning -- 1000000`.
 
 use std::hint::black_box;
@@ -161,6 +166,70 @@ fn bind(c: &mut Criterion) {
     group.finish();
 }
 
+/// LBS and DQS of CesiumMan's influences, repeated to about 1M vertices.
+fn cesium_man(c: &mut Criterion) {
+    let Some(root) = std::env::var_os("SINEW_TESTDATA") else {
+        eprintln!("skinning/cesium_man skipped: SINEW_TESTDATA is not set");
+        return;
+    };
+    let path = std::path::Path::new(&root).join("assets/gltf/CesiumMan.glb");
+    let scene = sinew::geometry::io::gltf_skin::read(&path).expect("CesiumMan.glb");
+    let primitive = scene
+        .instances
+        .iter()
+        .flat_map(|i| &i.primitives)
+        .find(|p| p.influences.is_some())
+        .expect("a skinned primitive");
+    let one = primitive.influences.as_ref().expect("influences");
+    let copies = 300;
+    let joints_used = one.joints.iter().copied().max().unwrap_or(0) as usize + 1;
+    let raw = RawInfluences {
+        slots: one.slots,
+        joints: one.joints.repeat(copies),
+        weights: one.weights.repeat(copies),
+    };
+    let (influences, _) = Influences::from_raw(&raw, joints_used).expect("valid influences");
+    let rest: Vec<Vec3> = (0..copies)
+        .flat_map(|k| {
+            primitive
+                .positions
+                .iter()
+                .map(move |p| *p + Vec3::X * k as f32)
+        })
+        .collect();
+    let matrices: Vec<Mat4> = palette().into_iter().cycle().take(joints_used).collect();
+    let affine: Vec<Affine3A> = matrices.iter().map(|m| Affine3A::from_mat4(*m)).collect();
+    let mut dual = DualQuatPalette::new(joints_used);
+    dual.set_from_matrices(&matrices).expect("rigid palette");
+    let mut out = vec![Vec3::ZERO; rest.len()];
+    let mut group = c.benchmark_group("skinning/cesium_man");
+    group.sample_size(10);
+    group.throughput(Throughput::Elements(rest.len() as u64));
+    for threads in [1usize, 2] {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .expect("thread pool");
+        group.bench_function(BenchmarkId::new("lbs", format!("t{threads}")), |bench| {
+            pool.install(|| {
+                bench.iter(|| {
+                    linear_blend_skin(&rest, &influences, &affine, &mut out).unwrap();
+                    black_box(&out);
+                })
+            })
+        });
+        group.bench_function(BenchmarkId::new("dqs", format!("t{threads}")), |bench| {
+            pool.install(|| {
+                bench.iter(|| {
+                    dual_quaternion_skin(&rest, &influences, &dual, &mut out).unwrap();
+                    black_box(&out);
+                })
+            })
+        });
+    }
+    group.finish();
+}
+
 fn bench(c: &mut Criterion) {
     let matrices = palette();
     let affine: Vec<Affine3A> = matrices.iter().map(|m| Affine3A::from_mat4(*m)).collect();
@@ -219,5 +288,5 @@ fn bench(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, fma_peak, bind, bench);
+criterion_group!(benches, fma_peak, bind, cesium_man, bench);
 criterion_main!(benches);

@@ -30,7 +30,7 @@
 
 use std::arch::x86_64::*;
 
-use glam::{Affine3A, Vec3, Vec4};
+use glam::{Affine3A, Vec3, Vec3A, Vec4};
 
 use super::lane_groups::{ChunkGroups, LANES, LaneGroup};
 
@@ -117,94 +117,6 @@ fn store_points(out: &mut [Vec3], [x, y, z]: [__m256; 3]) {
         _mm256_storeu_ps(f, _mm256_permute2f128_ps::<0x20>(m03, m14));
         _mm256_storeu_ps(f.add(8), _mm256_permute2f128_ps::<0x30>(m25, m03));
         _mm256_storeu_ps(f.add(16), _mm256_permute2f128_ps::<0x31>(m14, m25));
-    }
-}
-
-/// The rest points of a group's lanes as `x`, `y` and `z` registers: three loads for
-/// eight consecutive vertices, else a masked three-float load per lane and a transpose.
-///
-/// # Panics
-/// If a lane's vertex is outside `rest`.
-#[target_feature(enable = "avx2,fma")]
-#[inline]
-fn group_points(group: &LaneGroup, rest: &[Vec3]) -> [__m256; 3] {
-    let first = usize::from(group.vertices[0]);
-    if group.contiguous {
-        load_points(&rest[first..first + LANES])
-    } else {
-        gather_group(group, rest)
-    }
-}
-
-/// [`group_points`] for lanes that are not eight consecutive vertices (out of line).
-#[target_feature(enable = "avx2,fma")]
-#[inline(never)]
-fn gather_group(group: &LaneGroup, rest: &[Vec3]) -> [__m256; 3] {
-    assert!(group.last_vertex() < rest.len(), "lane vertex out of range");
-    let xyz = _mm_set_epi32(0, -1, -1, -1);
-    let point = |lane: usize| {
-        let p: *const f32 = (&rest[usize::from(group.vertices[lane])] as *const Vec3).cast();
-        // SAFETY: `p` points at a live Vec3 (three floats); the mask reads only those.
-        unsafe { _mm_maskload_ps(p, xyz) }
-    };
-    // Lanes l and l + 4 share a register: (x y z 0)_l | (x y z 0)_{l+4}.
-    let r: [__m256; 4] = std::array::from_fn(|l| _mm256_set_m128(point(l + 4), point(l)));
-    let t0 = _mm256_unpacklo_ps(r[0], r[1]); // x0 x1 y0 y1
-    let t1 = _mm256_unpackhi_ps(r[0], r[1]); // z0 z1 0 0
-    let t2 = _mm256_unpacklo_ps(r[2], r[3]); // x2 x3 y2 y3
-    let t3 = _mm256_unpackhi_ps(r[2], r[3]); // z2 z3 0 0
-    [
-        _mm256_shuffle_ps::<0x44>(t0, t2),
-        _mm256_shuffle_ps::<0xEE>(t0, t2),
-        _mm256_shuffle_ps::<0x44>(t1, t3),
-    ]
-}
-
-/// Writes the group's real lanes of `x`, `y`, `z` to their vertices in `out` (the
-/// inverse of [`group_points`]; padding lanes are not written).
-///
-/// # Panics
-/// If a lane's vertex is outside `out`.
-#[target_feature(enable = "avx2,fma")]
-#[inline]
-fn write_group(group: &LaneGroup, out: &mut [Vec3], xyz: [__m256; 3]) {
-    if group.contiguous {
-        let first = usize::from(group.vertices[0]);
-        store_points(&mut out[first..first + LANES], xyz);
-    } else {
-        scatter_group(group, out, xyz);
-    }
-}
-
-/// [`write_group`] for lanes that are not eight consecutive vertices: one point at a
-/// time (kept out of line, so that the contiguous path stays small).
-#[target_feature(enable = "avx2,fma")]
-#[inline(never)]
-fn scatter_group(group: &LaneGroup, out: &mut [Vec3], [x, y, z]: [__m256; 3]) {
-    assert!(group.last_vertex() < out.len(), "lane vertex out of range");
-    let t0 = _mm256_unpacklo_ps(x, y); // x0 y0 x1 y1
-    let t1 = _mm256_unpackhi_ps(x, y); // x2 y2 x3 y3
-    let t2 = _mm256_unpacklo_ps(z, z); // z0 z0 z1 z1
-    let t3 = _mm256_unpackhi_ps(z, z); // z2 z2 z3 z3
-    // Register l holds lanes l (low half) and l + 4 (high half) as (x y z z).
-    let r = [
-        _mm256_shuffle_ps::<0x44>(t0, t2),
-        _mm256_shuffle_ps::<0xEE>(t0, t2),
-        _mm256_shuffle_ps::<0x44>(t1, t3),
-        _mm256_shuffle_ps::<0xEE>(t1, t3),
-    ];
-    for lane in 0..usize::from(group.lanes) {
-        let half = if lane < 4 {
-            _mm256_castps256_ps128(r[lane])
-        } else {
-            _mm256_extractf128_ps::<1>(r[lane - 4])
-        };
-        let o: *mut f32 = (&mut out[usize::from(group.vertices[lane])] as *mut Vec3).cast();
-        // SAFETY: `o` points at a live Vec3: eight bytes of x and y, then z.
-        unsafe {
-            _mm_storel_epi64(o.cast(), _mm_castps_si128(half));
-            _mm_store_ss(o.add(2), _mm_movehl_ps(half, half));
-        }
     }
 }
 
@@ -446,10 +358,10 @@ fn lbs_group(
     rest: &[Vec3],
     out: &mut [Vec3],
 ) {
-    let points = group_points(group, rest);
+    let points = load_points(&rest[group.vertices()]);
     let (joints, weights) = chunk.slots(group);
     let acc = lbs_slots!(v8, joints, palette, |s| weights8(weights, s), points);
-    write_group(group, out, acc);
+    store_points(&mut out[group.vertices()], acc);
 }
 
 /// DQS (rigid palette) of one group.
@@ -465,8 +377,8 @@ fn dqs_group(
 ) {
     let (joints, weights) = chunk.slots(group);
     let q = dqs_slots!(v8, joints, real, packed, |s| weights8(weights, s));
-    let points = group_points(group, rest);
-    write_group(group, out, dual_motion!(v8, q, points));
+    let points = load_points(&rest[group.vertices()]);
+    store_points(&mut out[group.vertices()], dual_motion!(v8, q, points));
 }
 
 /// Sixteen consecutive points (48 floats, three 512-bit loads) as the lanes of `x`, `y`
@@ -535,7 +447,7 @@ fn lbs_pair(
     rest: &[Vec3],
     out: &mut [Vec3],
 ) {
-    let v = usize::from(first.vertices[0]);
+    let v = first.vertices().start;
     let points = load_points16(&rest[v..v + 2 * LANES]);
     let (joints, w0) = chunk.slots(first);
     let (_, w1) = chunk.slots(second);
@@ -554,7 +466,7 @@ fn dqs_pair(
     rest: &[Vec3],
     out: &mut [Vec3],
 ) {
-    let v = usize::from(first.vertices[0]);
+    let v = first.vertices().start;
     let (joints, w0) = chunk.slots(first);
     let (_, w1) = chunk.slots(second);
     let q = dqs_slots!(v16, joints, real, packed, |s| weights16(w0, w1, s));
@@ -670,4 +582,263 @@ pub(crate) fn dqs_chunk(
             Level::Avx512 => dqs_chunk_avx512(chunk, real, packed, rest, out),
         }
     }
+}
+
+// Per-vertex kernels, for the vertices outside lane groups.
+
+/// Stores the low three lanes of `v` at `out`.
+#[inline(always)]
+unsafe fn store3(out: &mut Vec3, v: __m128) {
+    let mut lanes = [0.0f32; 4];
+    // SAFETY: `lanes` holds four floats.
+    unsafe { _mm_storeu_ps(lanes.as_mut_ptr(), v) };
+    *out = Vec3::new(lanes[0], lanes[1], lanes[2]);
+}
+
+/// LBS positions of consecutive vertices one at a time, `K` slots per vertex: each
+/// vertex blends its influences' matrices (two fused multiply-adds per influence on the
+/// halves `(c0, c1)` and `(c2, t)` of each palette entry) and applies the blend once.
+///
+/// # Safety
+/// The CPU must support AVX2 and FMA ([`available`]). Every joint index must be a valid
+/// index of `palette` (checked: an out-of-range index panics rather than reading out of
+/// bounds).
+#[target_feature(enable = "avx2,fma")]
+unsafe fn lbs_vertices<const K: usize>(
+    rest: &[Vec3],
+    joints: &[u32],
+    weights: &[f32],
+    palette: &[Affine3A],
+    out: &mut [Vec3],
+) {
+    let joints = joints.chunks_exact(K);
+    let weights = weights.chunks_exact(K);
+    for (((o, p), js), ws) in out.iter_mut().zip(rest).zip(joints).zip(weights) {
+        // Two chains of fused multiply-adds per half (even and odd slots): half the
+        // latency from the first influence to the blended matrix.
+        let mut acc_a = [_mm256_setzero_ps(); 2];
+        let mut acc_b = [_mm256_setzero_ps(); 2];
+        for k in 0..K {
+            let m: *const f32 = (&palette[js[k] as usize] as *const Affine3A).cast();
+            let w = _mm256_set1_ps(ws[k]);
+            // SAFETY: an Affine3A is 16 contiguous f32 (four 16-byte columns), `m`
+            // points at a live palette entry.
+            let (a, b) = unsafe { (_mm256_loadu_ps(m), _mm256_loadu_ps(m.add(8))) };
+            acc_a[k % 2] = _mm256_fmadd_ps(w, a, acc_a[k % 2]);
+            acc_b[k % 2] = _mm256_fmadd_ps(w, b, acc_b[k % 2]);
+        }
+        let acc_a = _mm256_add_ps(acc_a[0], acc_a[1]);
+        let acc_b = _mm256_add_ps(acc_b[0], acc_b[1]);
+        let xy = _mm256_set_m128(_mm_set1_ps(p.y), _mm_set1_ps(p.x));
+        let z1 = _mm256_set_m128(_mm_set1_ps(1.0), _mm_set1_ps(p.z));
+        let r = _mm256_fmadd_ps(acc_a, xy, _mm256_mul_ps(acc_b, z1));
+        let sum = _mm_add_ps(_mm256_castps256_ps128(r), _mm256_extractf128_ps::<1>(r));
+        // SAFETY: writes one Vec3.
+        unsafe { store3(o, sum) };
+    }
+}
+
+/// Where the SIMD DQS blend finds each bone's dual quaternion in the pivot's hemisphere
+/// (see [`super::DualQuatPalette`]).
+#[derive(Clone, Copy)]
+pub(crate) enum Hemispheres<'a> {
+    /// `oriented[p * bones + j] = sign(r_p . r_j) (r_j, d_j)`: one load per influence.
+    Oriented { oriented: &'a [[f32; 8]] },
+    /// `packed[j] = (r_j, d_j)` and `signs[p * bones + j] = sign(r_p . r_j)`.
+    Signs {
+        packed: &'a [[f32; 8]],
+        signs: &'a [f32],
+    },
+}
+
+impl Hemispheres<'_> {
+    /// Whether the tables have the sizes of a `bones`-bone palette.
+    fn fits(&self, bones: usize) -> bool {
+        match self {
+            Hemispheres::Oriented { oriented } => oriented.len() == bones * bones,
+            Hemispheres::Signs { packed, signs } => {
+                packed.len() == bones && signs.len() == bones * bones
+            }
+        }
+    }
+}
+
+/// The blended (unnormalized) dual quaternion `(r, d)` of one vertex, as eight lanes:
+/// `sum_k w_k s(pivot, j_k) (r, d)_{j_k}`, the pivot being the vertex's
+/// lowest-numbered joint of positive weight.
+///
+/// # Safety
+/// Every index in `js` must be below `bones`, and the tables must fit a `bones`-bone
+/// palette ([`Hemispheres::fits`]; the caller checks both once per block of vertices).
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+unsafe fn blend_dual<const K: usize>(
+    js: &[u32; K],
+    ws: &[f32; K],
+    hemispheres: Hemispheres<'_>,
+    bones: usize,
+) -> __m256 {
+    let row = super::skinning::pivot_joint(js, ws) * bones;
+    // Two chains of fused multiply-adds (even and odd slots) instead of one: half the
+    // latency from the first influence to the blend.
+    let mut acc = [_mm256_setzero_ps(); 2];
+    for k in 0..K {
+        let j = js[k] as usize;
+        // SAFETY: `j < bones` and `js[0] < bones` (the contract), so `row + j` is inside
+        // a `bones * bones` table and `j` inside `packed`; an entry is eight floats.
+        let (w, q) = unsafe {
+            match hemispheres {
+                Hemispheres::Oriented { oriented } => (
+                    _mm256_set1_ps(ws[k]),
+                    _mm256_loadu_ps(oriented.get_unchecked(row + j).as_ptr()),
+                ),
+                Hemispheres::Signs { packed, signs } => (
+                    _mm256_set1_ps(ws[k] * *signs.get_unchecked(row + j)),
+                    _mm256_loadu_ps(packed.get_unchecked(j).as_ptr()),
+                ),
+            }
+        };
+        acc[k % 2] = _mm256_fmadd_ps(w, q, acc[k % 2]);
+    }
+    _mm256_add_ps(acc[0], acc[1])
+}
+
+/// Whether every joint index in `js` is below `bones` (one vectorizable pass).
+#[inline]
+fn all_below(js: &[u32], bones: usize) -> bool {
+    js.iter().fold(0u32, |m, &j| m.max(j)) < u32::try_from(bones).unwrap_or(u32::MAX)
+}
+
+/// Transposes eight rows of eight lanes into eight columns.
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+fn transpose8(r: [__m256; 8]) -> [__m256; 8] {
+    let t0 = _mm256_unpacklo_ps(r[0], r[1]);
+    let t1 = _mm256_unpackhi_ps(r[0], r[1]);
+    let t2 = _mm256_unpacklo_ps(r[2], r[3]);
+    let t3 = _mm256_unpackhi_ps(r[2], r[3]);
+    let t4 = _mm256_unpacklo_ps(r[4], r[5]);
+    let t5 = _mm256_unpackhi_ps(r[4], r[5]);
+    let t6 = _mm256_unpacklo_ps(r[6], r[7]);
+    let t7 = _mm256_unpackhi_ps(r[6], r[7]);
+    let u0 = _mm256_shuffle_ps::<0x44>(t0, t2);
+    let u1 = _mm256_shuffle_ps::<0xEE>(t0, t2);
+    let u2 = _mm256_shuffle_ps::<0x44>(t1, t3);
+    let u3 = _mm256_shuffle_ps::<0xEE>(t1, t3);
+    let u4 = _mm256_shuffle_ps::<0x44>(t4, t6);
+    let u5 = _mm256_shuffle_ps::<0xEE>(t4, t6);
+    let u6 = _mm256_shuffle_ps::<0x44>(t5, t7);
+    let u7 = _mm256_shuffle_ps::<0xEE>(t5, t7);
+    [
+        _mm256_permute2f128_ps::<0x20>(u0, u4),
+        _mm256_permute2f128_ps::<0x20>(u1, u5),
+        _mm256_permute2f128_ps::<0x20>(u2, u6),
+        _mm256_permute2f128_ps::<0x20>(u3, u7),
+        _mm256_permute2f128_ps::<0x31>(u0, u4),
+        _mm256_permute2f128_ps::<0x31>(u1, u5),
+        _mm256_permute2f128_ps::<0x31>(u2, u6),
+        _mm256_permute2f128_ps::<0x31>(u3, u7),
+    ]
+}
+
+/// DQS positions (rigid palette) of consecutive vertices, `K` slots per vertex, with the
+/// hemisphere-aligned dual quaternions of a `bones`-bone palette from `hemispheres`.
+///
+/// Eight vertices at a time: each blends its dual quaternion in one register (one
+/// fused multiply-add per influence), the eight blends are transposed so that each
+/// register holds one component of eight vertices, and the rigid motion is applied to
+/// the eight vertices at once. The formula is quadratic in `(r, d)`, so instead of
+/// normalizing by `|r|` the quadratic terms are divided by `|r|^2`:
+/// `p' = p + 2 / |r|^2 (r_v x (r_v x p + r_w p) + r_w d_v - d_w r_v + r_v x d_v)`.
+///
+/// # Safety
+/// The CPU must support AVX2 and FMA. Indices and table sizes are checked (a panic, not
+/// an out-of-bounds read).
+#[target_feature(enable = "avx2,fma")]
+unsafe fn dqs_vertices<const K: usize>(
+    rest: &[Vec3],
+    joints: &[u32],
+    weights: &[f32],
+    bones: usize,
+    hemispheres: Hemispheres<'_>,
+    out: &mut [Vec3],
+) {
+    assert!(
+        hemispheres.fits(bones),
+        "hemisphere tables of another palette"
+    );
+    let n = out.len().min(rest.len());
+    let blocks = n / 8;
+    // Eight vertices' slots at a time, as fixed-size chunks (no bounds checks inside).
+    let joint_blocks = joints[..blocks * 8 * K].chunks_exact(8 * K);
+    let weight_blocks = weights[..blocks * 8 * K].chunks_exact(8 * K);
+    for (block, (js8, ws8)) in joint_blocks.zip(weight_blocks).enumerate() {
+        let first = block * 8;
+        assert!(all_below(js8, bones), "joint index out of range");
+        let mut rows = [_mm256_setzero_ps(); 8];
+        for (i, row) in rows.iter_mut().enumerate() {
+            let js: &[u32; K] = js8[i * K..(i + 1) * K].try_into().expect("K slots");
+            let ws: &[f32; K] = ws8[i * K..(i + 1) * K].try_into().expect("K slots");
+            // SAFETY: every index of the block is below `bones` (asserted above), and the
+            // table sizes are asserted at the top.
+            *row = unsafe { blend_dual::<K>(js, ws, hemispheres, bones) };
+        }
+        let [rx, ry, rz, rw, dx, dy, dz, dw] = transpose8(rows);
+        let points = load_points(&rest[first..first + 8]);
+        let moved = dual_motion!(v8, [rx, ry, rz, rw, dx, dy, dz, dw], points);
+        store_points(&mut out[first..first + 8], moved);
+    }
+    // The last vertices one at a time.
+    for v in blocks * 8..n {
+        let js: &[u32; K] = joints[v * K..(v + 1) * K].try_into().expect("K slots");
+        let ws: &[f32; K] = weights[v * K..(v + 1) * K].try_into().expect("K slots");
+        assert!(all_below(js, bones), "joint index out of range");
+        // SAFETY: the indices are below `bones` (asserted), the table sizes at the top.
+        let acc = unsafe { blend_dual::<K>(js, ws, hemispheres, bones) };
+        let real = _mm256_castps256_ps128(acc);
+        let dual = _mm256_extractf128_ps::<1>(acc);
+        let scale = 2.0 / _mm_cvtss_f32(_mm_dp_ps::<0xF1>(real, real));
+        let r = Vec4::from(real);
+        let d = Vec4::from(dual);
+        let rv = Vec3A::from_vec4(r);
+        let dv = Vec3A::from_vec4(d);
+        let p = Vec3A::from(rest[v]);
+        let quadratic = rv.cross(rv.cross(p) + r.w * p) + (r.w * dv - d.w * rv + rv.cross(dv));
+        out[v] = (p + scale * quadratic).into();
+    }
+}
+
+/// LBS positions of consecutive vertices outside lane groups (`rest`, `out` and the
+/// vertices' `K` slots each), one vertex at a time.
+///
+/// # Panics
+/// If a joint is outside `palette` (checked, never read out of bounds).
+pub(crate) fn lbs_singles<const K: usize>(
+    _isa: Isa,
+    rest: &[Vec3],
+    joints: &[u32],
+    weights: &[f32],
+    palette: &[Affine3A],
+    out: &mut [Vec3],
+) {
+    // SAFETY: every `Isa` has AVX2 and FMA.
+    unsafe { lbs_vertices::<K>(rest, joints, weights, palette, out) }
+}
+
+/// Rigid DQS positions of consecutive vertices outside lane groups, with the palette's
+/// hemisphere tables (see [`lbs_singles`]).
+///
+/// # Panics
+/// If a joint is outside the palette or the tables are not a `bones`-bone palette's.
+pub(crate) fn dqs_singles<const K: usize>(
+    _isa: Isa,
+    rest: &[Vec3],
+    joints: &[u32],
+    weights: &[f32],
+    bones: usize,
+    hemispheres: Hemispheres<'_>,
+    out: &mut [Vec3],
+) {
+    // SAFETY: every `Isa` has AVX2 and FMA; indices and tables are checked inside.
+    unsafe { dqs_vertices::<K>(rest, joints, weights, bones, hemispheres, out) }
 }

@@ -115,7 +115,32 @@ pub fn linear_blend_skin(
     Ok(())
 }
 
-/// LBS positions by the SIMD kernels of `isa`, over the influences' lane groups.
+/// Walks a chunk in vertex order: each stretch of lane groups, then the range of single
+/// vertices after it (chunk-local), so that memory is read front to back once (two
+/// passes, groups then singles, ran at half the speed once the mesh left the caches).
+#[cfg(target_arch = "x86_64")]
+fn for_segments<'a>(
+    chunk: super::lane_groups::ChunkGroups<'a>,
+    mut segment: impl FnMut(super::lane_groups::ChunkGroups<'a>, Option<std::ops::Range<usize>>),
+) {
+    let mut groups = chunk.groups;
+    for &(start, end) in chunk.singles {
+        let before = groups.partition_point(|g| g.first_vertex < start);
+        let (these, later) = groups.split_at(before);
+        segment(
+            super::lane_groups::ChunkGroups {
+                groups: these,
+                ..chunk
+            },
+            Some(usize::from(start)..usize::from(end)),
+        );
+        groups = later;
+    }
+    segment(super::lane_groups::ChunkGroups { groups, ..chunk }, None);
+}
+
+/// LBS positions by the SIMD kernels of `isa`: the influences' lane groups and, one at
+/// a time, the vertices outside them, in vertex order.
 #[cfg(target_arch = "x86_64")]
 fn lbs_grouped(
     isa: super::simd::Isa,
@@ -124,14 +149,36 @@ fn lbs_grouped(
     palette: &[Affine3A],
     out: &mut [Vec3],
 ) {
+    use super::simd::{lbs_chunk, lbs_singles};
     let groups = influences.lane_groups();
+    let (width, joints, weights) = (
+        influences.width(),
+        influences.joints(),
+        influences.weights(),
+    );
     for_blocks(out, None, |first, out, _| {
         let chunk = groups.chunk(first / VERTICES_PER_TASK);
-        super::simd::lbs_chunk(isa, chunk, palette, &rest[first..first + out.len()], out);
+        let chunk_rest = &rest[first..first + out.len()];
+        for_segments(chunk, |groups, singles| {
+            lbs_chunk(isa, groups, palette, chunk_rest, out);
+            let Some(local) = singles else { return };
+            let (a, b) = (first + local.start, first + local.end);
+            let (r, o) = (&rest[a..b], &mut out[local]);
+            let (js, ws) = (
+                &joints[a * width..b * width],
+                &weights[a * width..b * width],
+            );
+            match width {
+                4 => lbs_singles::<4>(isa, r, js, ws, palette, o),
+                8 => lbs_singles::<8>(isa, r, js, ws, palette, o),
+                _ => lbs_positions_any(width, a, rest, joints, weights, palette, o),
+            }
+        });
     });
 }
 
-/// Rigid DQS positions by the SIMD kernels of `isa`, over the influences' lane groups.
+/// Rigid DQS positions by the SIMD kernels of `isa`, as [`lbs_grouped`]; the vertices
+/// outside groups take the portable loop where the palette has no hemisphere table.
 #[cfg(target_arch = "x86_64")]
 fn dqs_grouped(
     isa: super::simd::Isa,
@@ -140,11 +187,44 @@ fn dqs_grouped(
     palette: &DualQuatPalette,
     out: &mut [Vec3],
 ) {
+    use super::simd::{Hemispheres, dqs_chunk, dqs_singles};
     let groups = influences.lane_groups();
+    let (width, joints, weights) = (
+        influences.width(),
+        influences.joints(),
+        influences.weights(),
+    );
+    let hemispheres = if !palette.oriented.is_empty() {
+        Some(Hemispheres::Oriented {
+            oriented: &palette.oriented,
+        })
+    } else if !palette.signs.is_empty() {
+        Some(Hemispheres::Signs {
+            packed: &palette.packed,
+            signs: &palette.signs,
+        })
+    } else {
+        None
+    };
+    let bones = palette.len();
     for_blocks(out, None, |first, out, _| {
         let chunk = groups.chunk(first / VERTICES_PER_TASK);
-        let rest = &rest[first..first + out.len()];
-        super::simd::dqs_chunk(isa, chunk, &palette.real, &palette.packed, rest, out);
+        let chunk_rest = &rest[first..first + out.len()];
+        for_segments(chunk, |groups, singles| {
+            dqs_chunk(isa, groups, &palette.real, &palette.packed, chunk_rest, out);
+            let Some(local) = singles else { return };
+            let (a, b) = (first + local.start, first + local.end);
+            let (r, o) = (&rest[a..b], &mut out[local]);
+            let (js, ws) = (
+                &joints[a * width..b * width],
+                &weights[a * width..b * width],
+            );
+            match (width, hemispheres) {
+                (4, Some(h)) => dqs_singles::<4>(isa, r, js, ws, bones, h, o),
+                (8, Some(h)) => dqs_singles::<8>(isa, r, js, ws, bones, h, o),
+                _ => dqs_positions_any(width, a, rest, joints, weights, palette, o),
+            }
+        });
     });
 }
 
@@ -308,7 +388,23 @@ pub struct DualQuatPalette {
     scaled: bool,
     /// `(r, d)` of each bone as eight floats (the SIMD kernels' layout).
     packed: Vec<[f32; 8]>,
+    /// `oriented[i * n + j] = sign(r_i . r_j) (r_j, d_j)`: bone `j`'s dual quaternion in
+    /// the hemisphere of pivot bone `i`, for palettes of at most
+    /// [`ORIENTED_TABLE_BONES`] bones (empty above), so that the SIMD blend loads it
+    /// without a sign lookup.
+    oriented: Vec<[f32; 8]>,
+    /// `signs[i * n + j] = sign(r_i . r_j)`, the same hemispheres as signs only, for
+    /// palettes of more than [`ORIENTED_TABLE_BONES`] and at most [`SIGN_TABLE_BONES`]
+    /// bones (empty otherwise).
+    signs: Vec<f32>,
 }
+
+/// Largest palette with a table of hemisphere signs (its size grows as bones^2).
+pub const SIGN_TABLE_BONES: usize = 512;
+
+/// Largest palette with a table of oriented dual quaternions (32 bytes per pair of
+/// bones: 512 KiB at 128 bones, rewritten every frame).
+pub const ORIENTED_TABLE_BONES: usize = 128;
 
 impl DualQuatPalette {
     /// A palette of `joints` identity transforms.
@@ -321,6 +417,16 @@ impl DualQuatPalette {
             scale: vec![Mat3A::IDENTITY; joints],
             scaled: false,
             packed: vec![packed; joints],
+            oriented: if joints <= ORIENTED_TABLE_BONES {
+                vec![packed; joints * joints]
+            } else {
+                Vec::new()
+            },
+            signs: if joints > ORIENTED_TABLE_BONES && joints <= SIGN_TABLE_BONES {
+                vec![1.0; joints * joints]
+            } else {
+                Vec::new()
+            },
         }
     }
 
@@ -363,8 +469,24 @@ impl DualQuatPalette {
         *r = Vec4::from(q);
         *d = Vec4::from(t * q) * 0.5;
         *s = Mat3A::IDENTITY;
+        let (r, d) = (*r, *d);
         self.packed[b][..4].copy_from_slice(&r.to_array());
         self.packed[b][4..].copy_from_slice(&d.to_array());
+        if !self.oriented.is_empty() {
+            let mine = self.packed[b];
+            for (j, other) in self.real.iter().enumerate() {
+                let sign = if other.dot(r) < 0.0 { -1.0 } else { 1.0 };
+                self.oriented[b * len + j] = self.packed[j].map(|v| sign * v);
+                self.oriented[j * len + b] = mine.map(|v| sign * v);
+            }
+        }
+        if !self.signs.is_empty() {
+            for (j, other) in self.real.iter().enumerate() {
+                let sign = if other.dot(r) < 0.0 { -1.0 } else { 1.0 };
+                self.signs[b * len + j] = sign;
+                self.signs[j * len + b] = sign;
+            }
+        }
         Ok(())
     }
 
@@ -411,7 +533,7 @@ impl DualQuatPalette {
 /// The hemisphere pivot of a vertex: its lowest-numbered joint of positive weight (its
 /// first slot's joint if none has a positive weight).
 #[inline]
-fn pivot_joint(joints: &[u32], weights: &[f32]) -> usize {
+pub(crate) fn pivot_joint(joints: &[u32], weights: &[f32]) -> usize {
     let lowest = joints
         .iter()
         .zip(weights)
@@ -501,6 +623,24 @@ pub fn dual_quaternion_skin(
         }
     });
     Ok(())
+}
+
+/// Rigid DQS positions of the vertices `first..first + out.len()`, any width.
+fn dqs_positions_any(
+    width: usize,
+    first: usize,
+    rest: &[Vec3],
+    joints: &[u32],
+    weights: &[f32],
+    palette: &DualQuatPalette,
+    out: &mut [Vec3],
+) {
+    for (i, o) in out.iter_mut().enumerate() {
+        let v = first + i;
+        let range = v * width..(v + 1) * width;
+        let (r, d, _) = blend_dual(&joints[range.clone()], &weights[range], palette, false);
+        *o = dual_apply(r, d, Vec3A::from(rest[v])).into();
+    }
 }
 
 /// One block of rigid DQS positions with `K` slots per vertex.
@@ -711,8 +851,8 @@ mod tests {
     /// degrees apart (dot product `cos 160`), each 80 degrees from bone 0's. With the
     /// lowest joint (0) as pivot nothing is flipped; with the strongest (1) bone 2 would
     /// be. Every path (f64 from dense weights and from the f32 influences, the dispatched
-    /// f32 kernels over a full pair of groups, the portable f32 loop) takes the lowest
-    /// joint and gives the closed form.
+    /// f32 kernels on a pair of lane groups and on five vertices alone, the portable f32
+    /// loop) takes the lowest joint and gives the closed form.
     #[test]
     fn the_pivot_is_the_lowest_joint_on_every_path() {
         let turn = |deg: f64| DQuat::from_rotation_z(deg.to_radians());
@@ -727,7 +867,7 @@ mod tests {
                 translation: DVec3::new(0.0, 0.2, 0.0),
             },
         ];
-        let n = 16;
+        let n = 21;
         let rest: Vec<DVec3> = (0..n)
             .map(|v| DVec3::new(1.0 + 0.05 * v as f64, 0.3, -0.2))
             .collect();
@@ -795,11 +935,16 @@ mod tests {
     /// Two bones whose quaternions lie in opposite hemispheres (+0.2 rad about z, and
     /// -0.2 rad written as a 2 pi - 0.2 rad rotation, `w < 0`): a vertex weighted half
     /// and half must not move. Without the hemisphere alignment the blend would turn it
-    /// by 180 degrees. Checked on the dispatched path (the SIMD kernel where available)
-    /// and the portable loops, for a small palette and one of 600 bones.
+    /// by 180 degrees. Checked on the dispatched path (16 vertices in lane groups, 5
+    /// alone) with the oriented table (4 bones), the sign table (130 bones) and no table
+    /// (600 bones), and on the portable loops.
     #[test]
     fn opposite_hemispheres_are_aligned_on_every_path() {
-        for (bones, (a, b)) in [(4usize, (1usize, 2usize)), (600, (100, 599))] {
+        for (bones, (a, b)) in [
+            (4usize, (1usize, 2usize)),
+            (130, (100, 129)),
+            (600, (100, 599)),
+        ] {
             let n = 21;
             let rest: Vec<Vec3> = (0..n)
                 .map(|v| Vec3::new(1.0 + 0.1 * v as f32, 0.5, -0.2))
