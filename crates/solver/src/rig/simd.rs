@@ -153,19 +153,24 @@ macro_rules! lbs_slots {
 /// `r_x r_y r_z r_w d_x d_y d_z d_w`: each slot's `(r_j, d_j)` flipped into the
 /// hemisphere of the first slot's (the pivot's), times the slot's weights.
 macro_rules! dqs_slots {
-    ($v:ident, $slots:expr, $real:expr, $packed:expr, $weight:expr) => {{
+    ($v:ident, $slots:expr, $tables:expr, $weight:expr) => {{
+        let tables: DualTables<'_> = $tables;
         let mut acc = [$v::zero(); 8];
         if let Some(&pivot) = $slots.first() {
-            let pivot = $real[pivot as usize];
+            let (pivot, bones) = (pivot as usize, tables.packed.len());
+            // The pivot's row of the oriented table (bones already in its hemisphere),
+            // or a sign from the palette's separate copy of `r_j`, so that the
+            // components below are broadcast from memory, not from registers.
+            let row = tables.oriented.get(pivot * bones..(pivot + 1) * bones);
+            let pivot_real = tables.real[pivot];
             for (s, &j) in $slots.iter().enumerate() {
-                let q: &[f32; 8] = &$packed[j as usize];
-                // The sign from the palette's separate copy of `r_j`, so that the
-                // components below are broadcast from memory, not from registers.
                 let w = $weight(s);
-                let w = if $real[j as usize].dot(pivot) < 0.0 {
-                    $v::neg(w)
-                } else {
-                    w
+                let (q, w): (&[f32; 8], _) = match row {
+                    Some(row) => (&row[j as usize], w),
+                    None if tables.real[j as usize].dot(pivot_real) < 0.0 => {
+                        (&tables.packed[j as usize], $v::neg(w))
+                    }
+                    None => (&tables.packed[j as usize], w),
                 };
                 for (c, acc) in acc.iter_mut().enumerate() {
                     *acc = $v::fmadd(w, $v::splat(q[c]), *acc);
@@ -174,6 +179,17 @@ macro_rules! dqs_slots {
         }
         acc
     }};
+}
+
+/// A rigid dual quaternion palette as the group kernels read it: `real[j] = r_j`,
+/// `packed[j] = (r_j, d_j)` and, for palettes of up to
+/// [`super::skinning::ORIENTED_TABLE_BONES`] bones, `oriented[p * bones + j]`, bone `j`
+/// flipped into pivot `p`'s hemisphere (empty otherwise).
+#[derive(Clone, Copy)]
+pub(crate) struct DualTables<'a> {
+    pub real: &'a [Vec4],
+    pub packed: &'a [[f32; 8]],
+    pub oriented: &'a [[f32; 8]],
 }
 
 /// The rigid motion of the blended (unnormalized) dual quaternions applied to the
@@ -370,13 +386,12 @@ fn lbs_group(
 fn dqs_group(
     group: &LaneGroup,
     chunk: ChunkGroups<'_>,
-    real: &[Vec4],
-    packed: &[[f32; 8]],
+    tables: DualTables<'_>,
     rest: &[Vec3],
     out: &mut [Vec3],
 ) {
     let (joints, weights) = chunk.slots(group);
-    let q = dqs_slots!(v8, joints, real, packed, |s| weights8(weights, s));
+    let q = dqs_slots!(v8, joints, tables, |s| weights8(weights, s));
     let points = load_points(&rest[group.vertices()]);
     store_points(&mut out[group.vertices()], dual_motion!(v8, q, points));
 }
@@ -461,15 +476,14 @@ fn lbs_pair(
 fn dqs_pair(
     (first, second): (&LaneGroup, &LaneGroup),
     chunk: ChunkGroups<'_>,
-    real: &[Vec4],
-    packed: &[[f32; 8]],
+    tables: DualTables<'_>,
     rest: &[Vec3],
     out: &mut [Vec3],
 ) {
     let v = first.vertices().start;
     let (joints, w0) = chunk.slots(first);
     let (_, w1) = chunk.slots(second);
-    let q = dqs_slots!(v16, joints, real, packed, |s| weights16(w0, w1, s));
+    let q = dqs_slots!(v16, joints, tables, |s| weights16(w0, w1, s));
     let points = load_points16(&rest[v..v + 2 * LANES]);
     store_points16(&mut out[v..v + 2 * LANES], dual_motion!(v16, q, points));
 }
@@ -514,30 +528,23 @@ fn lbs_chunk_avx512(chunk: ChunkGroups<'_>, palette: &[Affine3A], rest: &[Vec3],
 }
 
 #[target_feature(enable = "avx2,fma")]
-fn dqs_chunk_avx2(
-    chunk: ChunkGroups<'_>,
-    real: &[Vec4],
-    packed: &[[f32; 8]],
-    rest: &[Vec3],
-    out: &mut [Vec3],
-) {
+fn dqs_chunk_avx2(chunk: ChunkGroups<'_>, tables: DualTables<'_>, rest: &[Vec3], out: &mut [Vec3]) {
     for group in chunk.groups {
-        dqs_group(group, chunk, real, packed, rest, out);
+        dqs_group(group, chunk, tables, rest, out);
     }
 }
 
 #[target_feature(enable = "avx512f,avx2,fma")]
 fn dqs_chunk_avx512(
     chunk: ChunkGroups<'_>,
-    real: &[Vec4],
-    packed: &[[f32; 8]],
+    tables: DualTables<'_>,
     rest: &[Vec3],
     out: &mut [Vec3],
 ) {
     for step in steps(chunk.groups) {
         match step {
-            Step::One(group) => dqs_group(group, chunk, real, packed, rest, out),
-            Step::Two(pair) => dqs_pair(pair, chunk, real, packed, rest, out),
+            Step::One(group) => dqs_group(group, chunk, tables, rest, out),
+            Step::Two(pair) => dqs_pair(pair, chunk, tables, rest, out),
         }
     }
 }
@@ -564,22 +571,20 @@ pub(crate) fn lbs_chunk(
     }
 }
 
-/// DQS positions (rigid palette: `packed[j] = (r_j, d_j)`, `real[j] = r_j`) of one
-/// chunk's groups, as
+/// DQS positions (rigid palette, see [`DualTables`]) of one chunk's groups, as
 /// [`lbs_chunk`] (see the module documentation).
 pub(crate) fn dqs_chunk(
     isa: Isa,
     chunk: ChunkGroups<'_>,
-    real: &[Vec4],
-    packed: &[[f32; 8]],
+    tables: DualTables<'_>,
     rest: &[Vec3],
     out: &mut [Vec3],
 ) {
     // SAFETY: as in `lbs_chunk`.
     unsafe {
         match isa.0 {
-            Level::Avx2 => dqs_chunk_avx2(chunk, real, packed, rest, out),
-            Level::Avx512 => dqs_chunk_avx512(chunk, real, packed, rest, out),
+            Level::Avx2 => dqs_chunk_avx2(chunk, tables, rest, out),
+            Level::Avx512 => dqs_chunk_avx512(chunk, tables, rest, out),
         }
     }
 }

@@ -207,11 +207,16 @@ fn dqs_grouped(
         None
     };
     let bones = palette.len();
+    let tables = super::simd::DualTables {
+        real: &palette.real,
+        packed: &palette.packed,
+        oriented: &palette.oriented,
+    };
     for_blocks(out, None, |first, out, _| {
         let chunk = groups.chunk(first / VERTICES_PER_TASK);
         let chunk_rest = &rest[first..first + out.len()];
         for_segments(chunk, |groups, singles| {
-            dqs_chunk(isa, groups, &palette.real, &palette.packed, chunk_rest, out);
+            dqs_chunk(isa, groups, tables, chunk_rest, out);
             let Some(local) = singles else { return };
             let (a, b) = (first + local.start, first + local.end);
             let (r, o) = (&rest[a..b], &mut out[local]);
