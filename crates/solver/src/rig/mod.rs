@@ -9,9 +9,10 @@
 //! - [`skinning`] is the real-time path in f32 over fixed-width [`Influences`]:
 //!   positions and normals, affine palettes (LBS) and [`DualQuatPalette`]s with the
 //!   two-phase treatment of scale (DQS), parallel, allocation-free. On x86-64 its
-//!   positions run through SIMD kernels that skin eight or sixteen vertices sharing the
-//!   same joints at once (the grouping is built with the [`Influences`]). The GPU kernels
-//!   in `crate::gpu` are checked against it.
+//!   positions run through SIMD kernels that skin runs of eight or sixteen consecutive
+//!   vertices with the same joints at once (found when the [`Influences`] are built), and
+//!   the other vertices one at a time. The GPU kernels in `crate::gpu` are checked
+//!   against it.
 //!
 //! - **Linear blend skinning** (Magnenat-Thalmann et al. 1988; Lewis et al. 2000):
 //!   `x' = sum_b w_b (R_b x + t_b)`: exact for one bone, but blending rotation

@@ -2,12 +2,13 @@
 //! see [`Isa`]); [`super::skinning`] falls back to its portable per-vertex loops
 //! elsewhere (other CPUs, wasm).
 //!
-//! The kernels skin one [`LaneGroup`] at a time: eight vertices that share their joints
-//! (see [`super::lane_groups`]), one per lane of a 256-bit register (AVX2 and FMA), with
-//! the rest points transposed into `x`, `y` and `z` registers. With AVX-512F, two paired
-//! groups (sixteen consecutive vertices with the same joints) share one 512-bit register.
-//! The slot loops and the dual quaternion motion are written once, as macros over the
-//! vector operations of [`v8`] and [`v16`].
+//! The group kernels skin one [`LaneGroup`] at a time: eight consecutive vertices that
+//! share their joints (see [`super::lane_groups`]), one per lane of a 256-bit register
+//! (AVX2 and FMA), with the rest points transposed into `x`, `y` and `z` registers. With
+//! AVX-512F, two paired groups (sixteen vertices) share one 512-bit register. The slot
+//! loops and the dual quaternion motion are written once, as macros over the vector
+//! operations of [`v8`] and [`v16`]. The vertices outside groups go through per-vertex
+//! kernels (at the end of this file), which blend each vertex's palette entries.
 //!
 //! # Linear blend skinning
 //!

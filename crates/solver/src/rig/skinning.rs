@@ -615,15 +615,13 @@ pub fn dual_quaternion_skin(
     for_blocks(out, None, |first, out, _| match (width, scaled) {
         (4, false) => dqs_positions::<4>(first, rest, joints, weights, palette, out),
         (8, false) => dqs_positions::<8>(first, rest, joints, weights, palette, out),
-        _ => {
+        (_, false) => dqs_positions_any(width, first, rest, joints, weights, palette, out),
+        (_, true) => {
             for (i, o) in out.iter_mut().enumerate() {
                 let v = first + i;
                 let range = v * width..(v + 1) * width;
-                let (r, d, s) =
-                    blend_dual(&joints[range.clone()], &weights[range], palette, scaled);
-                let p = Vec3A::from(rest[v]);
-                let p = if scaled { s * p } else { p };
-                *o = dual_apply(r, d, p).into();
+                let (r, d, s) = blend_dual(&joints[range.clone()], &weights[range], palette, true);
+                *o = dual_apply(r, d, s * Vec3A::from(rest[v])).into();
             }
         }
     });
