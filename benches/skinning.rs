@@ -166,6 +166,33 @@ fn bind(c: &mut Criterion) {
     group.finish();
 }
 
+/// `lbs/t{threads}` and `dqs/t{threads}` of one mesh in `group`, on `pool`.
+fn lbs_and_dqs(
+    group: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
+    pool: &rayon::ThreadPool,
+    threads: usize,
+    (rest, influences): (&[Vec3], &Influences),
+    (affine, dual): (&[Affine3A], &DualQuatPalette),
+    out: &mut [Vec3],
+) {
+    group.bench_function(BenchmarkId::new("lbs", format!("t{threads}")), |bench| {
+        pool.install(|| {
+            bench.iter(|| {
+                linear_blend_skin(rest, influences, affine, out).unwrap();
+                black_box(&out);
+            })
+        })
+    });
+    group.bench_function(BenchmarkId::new("dqs", format!("t{threads}")), |bench| {
+        pool.install(|| {
+            bench.iter(|| {
+                dual_quaternion_skin(rest, influences, dual, out).unwrap();
+                black_box(&out);
+            })
+        })
+    });
+}
+
 /// LBS and DQS of CesiumMan's influences, repeated to about 1M vertices.
 fn cesium_man(c: &mut Criterion) {
     let Some(root) = std::env::var_os("SINEW_TESTDATA") else {
@@ -210,22 +237,15 @@ fn cesium_man(c: &mut Criterion) {
             .num_threads(threads)
             .build()
             .expect("thread pool");
-        group.bench_function(BenchmarkId::new("lbs", format!("t{threads}")), |bench| {
-            pool.install(|| {
-                bench.iter(|| {
-                    linear_blend_skin(&rest, &influences, &affine, &mut out).unwrap();
-                    black_box(&out);
-                })
-            })
-        });
-        group.bench_function(BenchmarkId::new("dqs", format!("t{threads}")), |bench| {
-            pool.install(|| {
-                bench.iter(|| {
-                    dual_quaternion_skin(&rest, &influences, &dual, &mut out).unwrap();
-                    black_box(&out);
-                })
-            })
-        });
+        let palettes = (affine.as_slice(), &dual);
+        lbs_and_dqs(
+            &mut group,
+            &pool,
+            threads,
+            (&rest, &influences),
+            palettes,
+            &mut out,
+        );
     }
     group.finish();
 }
@@ -257,22 +277,15 @@ fn bench(c: &mut Criterion) {
                     .build()
                     .expect("thread pool");
                 group.throughput(Throughput::Elements(n as u64));
-                group.bench_function(BenchmarkId::new("lbs", format!("t{threads}")), |bench| {
-                    pool.install(|| {
-                        bench.iter(|| {
-                            linear_blend_skin(&rest, &influences, &affine, &mut out).unwrap();
-                            black_box(&out);
-                        })
-                    })
-                });
-                group.bench_function(BenchmarkId::new("dqs", format!("t{threads}")), |bench| {
-                    pool.install(|| {
-                        bench.iter(|| {
-                            dual_quaternion_skin(&rest, &influences, &dual, &mut out).unwrap();
-                            black_box(&out);
-                        })
-                    })
-                });
+                let palettes = (affine.as_slice(), &dual);
+                lbs_and_dqs(
+                    &mut group,
+                    &pool,
+                    threads,
+                    (&rest, &influences),
+                    palettes,
+                    &mut out,
+                );
                 group.throughput(Throughput::Bytes((floats * 12) as u64));
                 group.bench_function(BenchmarkId::new("triad", format!("t{threads}")), |bench| {
                     pool.install(|| {

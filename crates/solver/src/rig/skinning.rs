@@ -139,6 +139,38 @@ fn for_segments<'a>(
     segment(super::lane_groups::ChunkGroups { groups, ..chunk }, None);
 }
 
+/// Runs `groups_kernel(groups, chunk_rest, chunk_out)` and
+/// `singles_kernel(first, rest, joints, weights, out)` (a range of single vertices from
+/// global vertex `first`, with their slots) over every chunk, in vertex order.
+#[cfg(target_arch = "x86_64")]
+fn skin_grouped(
+    rest: &[Vec3],
+    influences: &Influences,
+    out: &mut [Vec3],
+    groups_kernel: impl Fn(super::lane_groups::ChunkGroups<'_>, &[Vec3], &mut [Vec3]) + Sync,
+    singles_kernel: impl Fn(usize, &[Vec3], &[u32], &[f32], &mut [Vec3]) + Sync,
+) {
+    let groups = influences.lane_groups();
+    let (width, joints, weights) = (
+        influences.width(),
+        influences.joints(),
+        influences.weights(),
+    );
+    for_blocks(out, None, |first, out, _| {
+        let chunk = groups.chunk(first / VERTICES_PER_TASK);
+        let chunk_rest = &rest[first..first + out.len()];
+        for_segments(chunk, |groups, singles| {
+            groups_kernel(groups, chunk_rest, out);
+            if let Some(local) = singles {
+                let (a, b) = (first + local.start, first + local.end);
+                let slots = a * width..b * width;
+                let (js, ws) = (&joints[slots.clone()], &weights[slots]);
+                singles_kernel(a, &rest[a..b], js, ws, &mut out[local]);
+            }
+        });
+    });
+}
+
 /// LBS positions by the SIMD kernels of `isa`: the influences' lane groups and, one at
 /// a time, the vertices outside them, in vertex order.
 #[cfg(target_arch = "x86_64")]
@@ -150,31 +182,22 @@ fn lbs_grouped(
     out: &mut [Vec3],
 ) {
     use super::simd::{lbs_chunk, lbs_singles};
-    let groups = influences.lane_groups();
     let (width, joints, weights) = (
         influences.width(),
         influences.joints(),
         influences.weights(),
     );
-    for_blocks(out, None, |first, out, _| {
-        let chunk = groups.chunk(first / VERTICES_PER_TASK);
-        let chunk_rest = &rest[first..first + out.len()];
-        for_segments(chunk, |groups, singles| {
-            lbs_chunk(isa, groups, palette, chunk_rest, out);
-            let Some(local) = singles else { return };
-            let (a, b) = (first + local.start, first + local.end);
-            let (r, o) = (&rest[a..b], &mut out[local]);
-            let (js, ws) = (
-                &joints[a * width..b * width],
-                &weights[a * width..b * width],
-            );
-            match width {
-                4 => lbs_singles::<4>(isa, r, js, ws, palette, o),
-                8 => lbs_singles::<8>(isa, r, js, ws, palette, o),
-                _ => lbs_positions_any(width, a, rest, joints, weights, palette, o),
-            }
-        });
-    });
+    skin_grouped(
+        rest,
+        influences,
+        out,
+        |groups, r, o| lbs_chunk(isa, groups, palette, r, o),
+        |first, r, js, ws, o| match width {
+            4 => lbs_singles::<4>(isa, r, js, ws, palette, o),
+            8 => lbs_singles::<8>(isa, r, js, ws, palette, o),
+            _ => lbs_positions_any(width, first, rest, joints, weights, palette, o),
+        },
+    );
 }
 
 /// Rigid DQS positions by the SIMD kernels of `isa`, as [`lbs_grouped`]; the vertices
@@ -187,8 +210,7 @@ fn dqs_grouped(
     palette: &DualQuatPalette,
     out: &mut [Vec3],
 ) {
-    use super::simd::{Hemispheres, dqs_chunk, dqs_singles};
-    let groups = influences.lane_groups();
+    use super::simd::{DualTables, Hemispheres, dqs_chunk, dqs_singles};
     let (width, joints, weights) = (
         influences.width(),
         influences.joints(),
@@ -207,30 +229,22 @@ fn dqs_grouped(
         None
     };
     let bones = palette.len();
-    let tables = super::simd::DualTables {
+    let tables = DualTables {
         real: &palette.real,
         packed: &palette.packed,
         oriented: &palette.oriented,
     };
-    for_blocks(out, None, |first, out, _| {
-        let chunk = groups.chunk(first / VERTICES_PER_TASK);
-        let chunk_rest = &rest[first..first + out.len()];
-        for_segments(chunk, |groups, singles| {
-            dqs_chunk(isa, groups, tables, chunk_rest, out);
-            let Some(local) = singles else { return };
-            let (a, b) = (first + local.start, first + local.end);
-            let (r, o) = (&rest[a..b], &mut out[local]);
-            let (js, ws) = (
-                &joints[a * width..b * width],
-                &weights[a * width..b * width],
-            );
-            match (width, hemispheres) {
-                (4, Some(h)) => dqs_singles::<4>(isa, r, js, ws, bones, h, o),
-                (8, Some(h)) => dqs_singles::<8>(isa, r, js, ws, bones, h, o),
-                _ => dqs_positions_any(width, a, rest, joints, weights, palette, o),
-            }
-        });
-    });
+    skin_grouped(
+        rest,
+        influences,
+        out,
+        |groups, r, o| dqs_chunk(isa, groups, tables, r, o),
+        |first, r, js, ws, o| match (width, hemispheres) {
+            (4, Some(h)) => dqs_singles::<4>(isa, r, js, ws, bones, h, o),
+            (8, Some(h)) => dqs_singles::<8>(isa, r, js, ws, bones, h, o),
+            _ => dqs_positions_any(width, first, rest, joints, weights, palette, o),
+        },
+    );
 }
 
 /// One block of LBS positions with `K` slots per vertex (the compiler unrolls `K`).
