@@ -5,6 +5,9 @@
 //!
 //! - [`mesh`]: [`TriMesh`] and [`TetMesh`] with validation, normals and bounds.
 //! - [`topology`]: edges, one-rings, face adjacency, boundary loops, components.
+//! - [`defects`]: what is wrong with a mesh as scanned (unreferenced and duplicate
+//!   vertices, degenerate and duplicate faces, non-manifold edges and vertices, holes,
+//!   components, orientation), with the culprits.
 //! - [`generate`]: grids, spheres, cylinders, a capsule arm with a bone chain, tet boxes.
 //! - [`operators`]: uniform and cotangent Laplacians, lumped mass matrices.
 //! - [`io`]: OBJ, OFF, glTF/GLB, Medit, Gmsh, TetGen, Matrix Market, DMAT; BVH and glTF
@@ -21,6 +24,7 @@
 pub mod bvh;
 pub mod clip;
 pub mod curve;
+pub mod defects;
 pub mod error;
 pub mod generate;
 pub mod io;
@@ -30,6 +34,7 @@ pub mod skeleton;
 pub mod topology;
 pub mod transform;
 
+pub use defects::{MeshDefects, defects};
 pub use error::{Error, Result};
 pub use glam;
 pub use mesh::{Aabb, TetMesh, TriMesh, ValidationReport};

@@ -9,7 +9,9 @@
 //! relies on (indices in range, finite coordinates, no element repeating a vertex), so
 //! downstream code may index without bounds surprises. Softer problems that algorithms
 //! can live with (zero-area elements, unreferenced vertices, non-manifold edges) are
-//! reported by [`TriMesh::validate`] as warnings.
+//! reported by [`TriMesh::validate`] as warnings; [`crate::defects::defects`] lists every
+//! defect of a mesh as scanned (duplicate vertices and faces, non-manifold edges and
+//! vertices, holes, components, orientation) with the culprits.
 
 use glam::{DVec3, Vec3};
 

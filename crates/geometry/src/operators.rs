@@ -32,6 +32,28 @@
 //! Degenerate elements (area below `1e-14 l_max^2`, volume below `1e-14 l_max^3`)
 //! contribute nothing, so a zero-area triangle never produces an infinite or NaN weight;
 //! near-degenerate elements give their exact, finite cotangents.
+//!
+//! # Meshes as scanned
+//!
+//! Every operator here gives a defined, finite result on the defects that
+//! [`crate::defects::defects`] reports; none of them is an error:
+//!
+//! - **unreferenced vertices** keep their rows and columns, which are empty (the
+//!   Laplacians' diagonal entry is an explicit zero), and get zero mass and no gradient
+//!   column entries: restricted to the referenced vertices, each operator is exactly the
+//!   operator of the compacted mesh;
+//! - **zero-area (degenerate) triangles** give no cotangent weight, no mass and an empty
+//!   gradient row (no 0/0 cotangent): the cotangent Laplacian, the Voronoi mass, the
+//!   gradient's other rows and the divergence are those of the mesh without them. The
+//!   uniform Laplacian is the graph Laplacian of every edge, so a zero-area triangle's
+//!   edges count there like any other; the barycentric mass adds a third of its (zero or
+//!   round-off) area;
+//! - **holes** (boundary loops) are boundary edges with one triangle's cotangent;
+//! - **non-manifold edges** sum the weights of all their triangles (the uniform
+//!   Laplacian counts the edge once);
+//! - **duplicate (coincident) vertices** are separate vertices: merged back, their rows
+//!   sum to the row of the merged vertex;
+//! - **several components** give block-diagonal Laplacians and mass matrices.
 
 use glam::DVec3;
 use nalgebra_sparse::CsrMatrix;
