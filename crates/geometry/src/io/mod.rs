@@ -6,7 +6,9 @@
 //! | [`off`] | Object File Format (`.off`, `COFF`, `NOFF`, ...) | [`TriMesh`] | yes |
 //! | [`gltf`] | glTF 2.0 (`.gltf`, `.glb`) | [`TriMesh`] (all triangle primitives) | `.gltf` with an embedded buffer |
 //! | [`medit`] | Medit ASCII (`.mesh`) | [`MixedMesh`] (triangles and tets) | no |
-//! | [`gmsh`] | Gmsh ASCII 2.2 and 4.1 (`.msh`) | [`MixedMesh`] | no |
+//! | [`ply`] | Polygon File Format (`.ply`), ASCII and binary (both byte orders) | [`TriMesh`] | yes (all three encodings) |
+//! | [`stl`] | STL (`.stl`), ASCII and binary, corners welded into shared vertices | [`TriMesh`] | yes (ASCII and binary) |
+//! | [`gmsh`] | Gmsh 2.2 and 4.1 (`.msh`), ASCII and binary (both byte orders) | [`MixedMesh`] | yes (2.2 and 4.1, ASCII and binary) |
 //! | [`tetgen`] | TetGen (`.node` + `.ele`) | [`TetMesh`] | no |
 //! | [`mtx`] | Matrix Market coordinate (`.mtx`) | `CsrMatrix<f64>` | yes |
 //! | [`dmat`] | libigl DMAT, ASCII (`.dmat`) | [`dmat::DenseMatrix`] | yes |
@@ -42,6 +44,8 @@ pub mod medit;
 pub mod mtx;
 pub mod obj;
 pub mod off;
+pub mod ply;
+pub mod stl;
 pub mod tetgen;
 mod text;
 pub mod tgf;
@@ -116,8 +120,9 @@ fn extension(path: &Path) -> String {
         .to_ascii_lowercase()
 }
 
-/// Reads a mesh, choosing the format from the extension: `obj`, `off`, `gltf`, `glb` give
-/// [`Mesh::Tri`] (glTF with node transforms applied, see [`gltf::ReadOptions`]); `mesh`
+/// Reads a mesh, choosing the format from the extension: `obj`, `off`, `ply`, `stl`,
+/// `gltf`, `glb` give [`Mesh::Tri`] (glTF with node transforms applied, see
+/// [`gltf::ReadOptions`]; STL welded exactly, see [`stl::ReadOptions`]); `mesh`
 /// (Medit) and `msh` (Gmsh) give [`Mesh::Tet`] when the file has tetrahedra, else
 /// [`Mesh::Tri`]; `node` and `ele` read the TetGen pair as [`Mesh::Tet`], and so does any
 /// other path `x` for which `x.node` exists (TetGen names such as `mesh.1`).
@@ -125,13 +130,15 @@ pub fn read_mesh(path: &Path) -> Result<Mesh> {
     match extension(path).as_str() {
         "obj" => obj::read(path).map(Mesh::Tri),
         "off" => off::read(path).map(Mesh::Tri),
+        "ply" => ply::read(path).map(Mesh::Tri),
+        "stl" => stl::read(path).map(Mesh::Tri),
         "gltf" | "glb" => gltf::read(path, &gltf::ReadOptions::default()).map(Mesh::Tri),
         "mesh" => medit::read(path)?.into_mesh(),
         "msh" => gmsh::read(path)?.into_mesh(),
         "node" | "ele" => tetgen::read(path).map(Mesh::Tet),
         _ if tetgen::pair_paths(path).0.exists() => tetgen::read(path).map(Mesh::Tet),
         other => Err(Error::UnsupportedFormat(format!(
-            "{}: unknown mesh extension '{other}' (expected obj, off, gltf, glb, mesh, msh, node or ele)",
+            "{}: unknown mesh extension '{other}' (expected obj, off, ply, stl, gltf, glb, mesh, msh, node or ele)",
             path.display()
         ))),
     }
