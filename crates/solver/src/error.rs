@@ -96,6 +96,23 @@ pub enum Error {
         /// `det F` of the element.
         det: f64,
     },
+    /// No feasible path to the Dirichlet targets: the load (the prescribed displacement
+    /// of the fixed nodes) was ramped in steps whose increment was halved down to its
+    /// limit, and the next step still inverts `element`, where the material is undefined
+    /// (Neo-Hookean with `det F <= 0`). `fraction` is the part of the prescribed
+    /// displacement reached (the last accepted load step, in `[0, 1)`).
+    #[error(
+        "no feasible path to the prescribed positions: tetrahedron {element} inverts (det F = {det}) beyond {fraction} of the prescribed displacement"
+    )]
+    InfeasibleLoad {
+        /// The element that blocks the next load step: the smallest `det F` among the
+        /// elements where the material is undefined at that step's start.
+        element: usize,
+        /// Its `det F` in the rejected step.
+        det: f64,
+        /// Fraction of the prescribed displacement reached.
+        fraction: f64,
+    },
     /// A solver produced a non-finite state (it is reported rather than returned).
     #[error("the {what} became non-finite at node {node}")]
     NonFiniteState {

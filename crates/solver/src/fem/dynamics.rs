@@ -118,8 +118,10 @@ pub struct Simulation {
 }
 
 impl Simulation {
-    /// A simulation starting at rest in the rest shape (fixed nodes at their prescribed
-    /// positions). Errors name `dt`, `damping` or `stiffness_damping`.
+    /// A simulation starting at rest in the rest shape, the fixed nodes included: the
+    /// first step moves them to their prescribed positions (for the Newton and L-BFGS
+    /// integrators along the load path of [`super::continuation`], which carries the free
+    /// nodes with them). Errors name `dt`, `damping` or `stiffness_damping`.
     pub fn new(
         mut system: FemSystem,
         integrator: Integrator,
@@ -160,8 +162,10 @@ impl Simulation {
             )?),
             _ => None,
         };
-        let mut positions = system.rest_positions().to_vec();
-        system.apply_fixed(&mut positions);
+        // The fixed nodes start at rest too: the first step carries them to their
+        // targets along the solver's load path (the targets applied to the rest shape
+        // alone can invert the elements next to a moved band).
+        let positions = system.rest_positions().to_vec();
         Ok(Simulation {
             system,
             integrator,
@@ -183,7 +187,9 @@ impl Simulation {
         &self.system
     }
 
-    /// The system, mutable (to move Dirichlet targets between steps).
+    /// The system, mutable (to move Dirichlet targets between steps: the next step
+    /// reaches the new targets from the old ones along the solver's load path, so a
+    /// target that jumps within one step does not invert the elements next to it).
     pub fn system_mut(&mut self) -> &mut FemSystem {
         &mut self.system
     }
@@ -331,10 +337,9 @@ impl Simulation {
                 self.system.apply_fixed(&mut self.positions);
                 SolveReport {
                     converged: true,
-                    iterations: 0,
-                    residual: 0.0,
-                    initial_residual: 0.0,
                     energy,
+                    load_steps: 1,
+                    ..SolveReport::default()
                 }
             }
         };

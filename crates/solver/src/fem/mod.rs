@@ -9,24 +9,32 @@
 //!   lumped masses, gravity, ground contact, Dirichlet conditions.
 //! - [`solve`]: Newton's method with an Armijo line search and L-BFGS with a prefactored
 //!   initial Hessian (Liu, Bouaziz and Kavan 2017).
+//! - [`extension`]: the linear-elastic extension of a prescribed boundary displacement
+//!   to the free nodes (prefactored once per fixed set).
+//! - [`continuation`]: the load path of a solve whose Dirichlet targets moved: the
+//!   extension as initial guess, load steps by bisection where it is infeasible.
 //! - [`dynamics`]: implicit Euler as minimization of the incremental potential, and
 //!   symplectic Euler for comparison.
 //! - [`bar`]: the 1D bar (linear and nonlinear) with its closed-form solutions.
 
 pub mod bar;
+pub mod continuation;
 pub mod dynamics;
 pub mod element;
 pub mod energy;
+pub mod extension;
 pub mod material;
 pub mod solve;
 pub mod system;
 
+pub use continuation::LoadPathOptions;
 pub use dynamics::{Integrator, Simulation, SimulationOptions, StepReport};
 pub use element::TetElements;
 pub use energy::{
     Evaluation, FixedCorotated, Hyperelastic, LinearElastic, Mat9, Material, NeoHookean,
     StVenantKirchhoff, StableNeoHookean, StableNeoHookeanSimple, Undefined,
 };
+pub use extension::ElasticExtension;
 pub use material::{Lame, Model};
 pub use solve::{Lbfgs, LbfgsOptions, Newton, NewtonOptions, SolveReport};
 pub use system::{FemParams, FemSystem, Fixed, Ground, Inertia, StiffnessDamping, StrainStats};

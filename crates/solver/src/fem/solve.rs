@@ -37,9 +37,15 @@
 //!   test stay in f64.
 //! - **Time steps.** A solve that starts where the last one ended (the next implicit
 //!   Euler step) takes that iterate's gradient and changes only its inertia term.
+//!
+//! **Moved Dirichlet targets** (both minimizers): where the fixed nodes of the initial
+//! guess are not at their targets, the solve starts from the elastic extension of the
+//! prescribed displacement and steps the load where that guess inverts an element or the
+//! minimization fails ([`super::continuation`]); the report counts the load steps.
 
 use glam::DVec3;
 
+use super::continuation::{LoadPath, LoadPathOptions};
 use super::system::{FemSystem, Inertia};
 use crate::error::{Error, Result};
 use crate::linalg::{CholeskyOptions, DiagonalUpdate, SparseCholesky};
@@ -58,6 +64,15 @@ pub struct SolveReport {
     pub initial_residual: f64,
     /// Final objective value.
     pub energy: f64,
+    /// Load steps solved ([`super::continuation`]): 1 when the whole prescribed
+    /// displacement was taken at once, or when the Dirichlet targets did not move.
+    pub load_steps: usize,
+    /// Load steps tried and rejected (an infeasible guess, or no convergence), each
+    /// retried with half the increment.
+    pub rejected_load_steps: usize,
+    /// Whether the initial guess came from the elastic extension of the prescribed
+    /// displacement ([`super::extension`]): the targets moved and the extension was used.
+    pub extended: bool,
 }
 
 /// Options of [`Newton`].
@@ -80,6 +95,9 @@ pub struct NewtonOptions {
     /// Dirichlet conditions remove the rigid modes, a small positive value (relative to
     /// the stiffness) for floating bodies in a static solve.
     pub regularization: f64,
+    /// The load path taken when the Dirichlet targets moved ([`super::continuation`]);
+    /// `max_iterations` applies to each load step.
+    pub load_path: LoadPathOptions,
 }
 
 impl Default for NewtonOptions {
@@ -92,6 +110,7 @@ impl Default for NewtonOptions {
             max_backtracks: 40,
             projected: true,
             regularization: 0.0,
+            load_path: LoadPathOptions::default(),
         }
     }
 }
@@ -177,6 +196,7 @@ pub struct Newton {
     trial_gradient: Vec<DVec3>,
     direction: Vec<DVec3>,
     trial: Vec<DVec3>,
+    path: LoadPath,
     /// Options (may be changed between solves).
     pub options: NewtonOptions,
 }
@@ -194,12 +214,16 @@ impl Newton {
             trial_gradient: vec![DVec3::ZERO; n],
             direction: vec![DVec3::ZERO; n],
             trial: vec![DVec3::ZERO; n],
+            path: LoadPath::default(),
             options,
         })
     }
 
-    /// Minimizes the objective from the initial guess `x` (fixed nodes are first moved
-    /// to their prescribed positions), leaving the minimizer in `x`.
+    /// Minimizes the objective from the initial guess `x`, leaving the minimizer in `x`.
+    /// Where the fixed nodes of `x` are not at their targets, the solve follows the load
+    /// path of [`super::continuation`] from there (the elastic extension as guess, load
+    /// steps where needed), and fails with [`Error::InfeasibleLoad`] only when no
+    /// feasible path is found; otherwise it is one minimization from `x`.
     ///
     /// The assembly passes split over two threads through a spinning pair
     /// (`crate::parallel::with_pair`) held for the whole solve, so that a pass does not
@@ -210,9 +234,17 @@ impl Newton {
         x: &mut [DVec3],
         inertia: Option<&Inertia>,
     ) -> Result<SolveReport> {
-        with_pair(|pair| self.minimize_joined(system, x, inertia, pair))
+        with_pair(|pair| {
+            let mut path = std::mem::take(&mut self.path);
+            let result = path.solve(system, x, self.options.load_path, |system, x| {
+                self.minimize_joined(system, x, inertia, pair)
+            });
+            self.path = path;
+            result
+        })
     }
 
+    /// One minimization from `x` to the current targets.
     fn minimize_joined(
         &mut self,
         system: &mut FemSystem,
@@ -229,11 +261,10 @@ impl Newton {
         let r0 = dot(&self.gradient, &self.gradient).sqrt();
         let reference = r0.max(system.external_force_norm());
         let mut report = SolveReport {
-            converged: false,
-            iterations: 0,
             residual: r0,
             initial_residual: r0,
             energy,
+            ..SolveReport::default()
         };
         let mut r = r0;
         while !converged(r, reference, o.tolerance, o.absolute_tolerance) {
@@ -349,6 +380,9 @@ pub struct LbfgsOptions {
     /// the solve with the nearby matrix `L32 L32^T`, so the iterations converge to the
     /// same tolerance, in f64.
     pub single_precision: bool,
+    /// The load path taken when the Dirichlet targets moved ([`super::continuation`]);
+    /// `max_iterations` applies to each load step.
+    pub load_path: LoadPathOptions,
 }
 
 impl Default for LbfgsOptions {
@@ -362,6 +396,7 @@ impl Default for LbfgsOptions {
             max_backtracks: 40,
             regularization: 0.0,
             single_precision: true,
+            load_path: LoadPathOptions::default(),
         }
     }
 }
@@ -402,6 +437,7 @@ pub struct Lbfgs {
     last_gradient: Vec<DVec3>,
     last_energy: f64,
     last_revision: Option<u64>,
+    path: LoadPath,
     options: LbfgsOptions,
 }
 
@@ -493,6 +529,7 @@ impl Lbfgs {
             last_gradient: vec![DVec3::ZERO; n],
             last_energy: 0.0,
             last_revision: None,
+            path: LoadPath::default(),
             options,
         })
     }
@@ -612,14 +649,22 @@ impl Lbfgs {
     /// since (the next implicit Euler step), the gradient of that final iterate is
     /// reused with the new inertia term, saving a pass over the elements.
     /// The gradient passes split over a spinning pair held for the solve, as in
-    /// [`Newton::minimize`].
+    /// [`Newton::minimize`]. Moved Dirichlet targets are reached along the load path of
+    /// [`super::continuation`], as in [`Newton::minimize`].
     pub fn minimize(
         &mut self,
         system: &mut FemSystem,
         x: &mut [DVec3],
         inertia: Option<&Inertia>,
     ) -> Result<SolveReport> {
-        with_pair(|pair| self.minimize_joined(system, x, inertia, pair))
+        with_pair(|pair| {
+            let mut path = std::mem::take(&mut self.path);
+            let result = path.solve(system, x, self.options.load_path, |system, x| {
+                self.minimize_joined(system, x, inertia, pair)
+            });
+            self.path = path;
+            result
+        })
     }
 
     fn minimize_joined(
@@ -649,11 +694,10 @@ impl Lbfgs {
         let reference = r0.max(system.external_force_norm());
         let mut r = r0;
         let mut report = SolveReport {
-            converged: false,
-            iterations: 0,
             residual: r0,
             initial_residual: r0,
             energy,
+            ..SolveReport::default()
         };
         let mut contact_updates = 0;
         while !converged(r, reference, o.tolerance, o.absolute_tolerance)

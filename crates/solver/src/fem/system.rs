@@ -177,6 +177,10 @@ pub struct FemSystem {
     /// systems never mistakes one for the other; a clone shares the stamp only while it
     /// has the same objective).
     revision: u64,
+    /// A stamp of what a prefactored extension of the Dirichlet displacement depends on
+    /// (the rest shape, the material and the fixed set), fresh from [`next_revision`] at
+    /// construction only: none of them changes afterwards.
+    layout: u64,
 }
 
 /// A process-wide counter of objective stamps ([`FemSystem`]'s `revision`).
@@ -497,6 +501,7 @@ impl FemSystem {
             value_base,
             partition: None,
             revision: next_revision(),
+            layout: next_revision(),
         })
     }
 
@@ -595,6 +600,39 @@ impl FemSystem {
         for f in &self.fixed {
             x[f.vertex] = f.position;
         }
+    }
+
+    /// Moves every Dirichlet target to `from + t (to - from)` (one entry per condition,
+    /// in the order of [`FemSystem::fixed`]); `t >= 1` sets `to` exactly. The targets of
+    /// a load step at fraction `t` of a prescribed displacement.
+    pub(crate) fn set_fixed_between(&mut self, from: &[DVec3], to: &[DVec3], t: f64) {
+        for ((slot, &a), &b) in self.fixed.iter_mut().zip(from).zip(to) {
+            slot.position = if t >= 1.0 { b } else { a + t * (b - a) };
+        }
+        self.revision = next_revision();
+    }
+
+    /// The stamp of the rest shape, material and fixed set (see `layout`).
+    pub(crate) fn layout(&self) -> u64 {
+        self.layout
+    }
+
+    /// The element where the material is undefined at `x` (Neo-Hookean with
+    /// `det F <= 0`) with the smallest `det F`, and that `det F`; `None` when the energy
+    /// is defined everywhere (always, for the models defined under inversion). Ties go to
+    /// the lowest index, so the answer does not depend on the thread count.
+    pub fn most_inverted(&self, x: &[DVec3]) -> Result<Option<(usize, f64)>> {
+        self.check_len("positions", x.len())?;
+        let el = &self.elements;
+        let material = &self.material;
+        Ok((0..el.len())
+            .into_par_iter()
+            .with_min_len(256)
+            .filter_map(|e| {
+                let f = el.deformation_gradient(e, x);
+                (!material.psi(f).is_finite()).then(|| (e, f.determinant()))
+            })
+            .reduce_with(smaller_det))
     }
 
     /// Changes the prescribed position of the `k`-th Dirichlet condition.
@@ -1230,6 +1268,23 @@ impl FemSystem {
                     inverted: a.inverted + b.inverted,
                 },
             ))
+    }
+}
+
+/// The (element, det F) pair with the smaller `det F` (NaN counts as smallest), the
+/// lower index on ties.
+fn smaller_det(a: (usize, f64), b: (usize, f64)) -> (usize, f64) {
+    let key = |p: (usize, f64)| if p.1.is_nan() { f64::NEG_INFINITY } else { p.1 };
+    match key(a).total_cmp(&key(b)) {
+        std::cmp::Ordering::Less => a,
+        std::cmp::Ordering::Greater => b,
+        std::cmp::Ordering::Equal => {
+            if a.0 <= b.0 {
+                a
+            } else {
+                b
+            }
+        }
     }
 }
 
