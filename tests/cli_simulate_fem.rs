@@ -164,13 +164,31 @@ fn tet_file_relative_to_the_scene_with_prescribed_offsets() {
     });
     let path = dir.join("scene.json");
     std::fs::write(&path, scene.to_string()).unwrap();
-    let out = dir.join("out.obj");
-    let result = simulate(&path, 1, &["--out", out.to_str().unwrap()]);
+    let (out, stats) = (dir.join("out.obj"), dir.join("stats.json"));
+    let result = simulate(
+        &path,
+        1,
+        &[
+            "--out",
+            out.to_str().unwrap(),
+            "--stats",
+            stats.to_str().unwrap(),
+        ],
+    );
     assert!(
         result.status.success(),
         "{}",
         String::from_utf8_lossy(&result.stderr)
     );
+    // The frame moved the targets from rest: it started from the elastic extension of
+    // the offsets and reports its load steps.
+    let doc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
+    let frame = &doc["frames"][0];
+    assert_eq!(frame["extension"], true, "{frame}");
+    assert!(frame["load_steps"].as_u64().unwrap() >= 1, "{frame}");
+    assert!(frame["rejected_load_steps"].as_u64().is_some(), "{frame}");
+    assert_eq!(frame["converged"], true, "{frame}");
     let x = io::obj::read(&out).unwrap().positions().to_vec();
     for &v in &top {
         assert!((x[v] - (mesh.positions()[v] + DVec3::new(0.0, 0.02, 0.0))).length() < 1e-12);

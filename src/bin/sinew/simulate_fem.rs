@@ -32,6 +32,12 @@
 //!
 //! Per-frame statistics: `potential` is measured from the rest state (elastic energy less
 //! its rest value, work of gravity and loads from the rest positions, ground penalty).
+//! Frames whose Dirichlet targets moved (the first frame of a scene with `offset`s) reach
+//! them along the solver's load path: `extension` says whether the free nodes started from
+//! the elastic extension of the prescribed displacement, `load_steps` how many load steps
+//! the frame solved and `rejected_load_steps` how many it retried with half the
+//! increment (an inverted start, or no convergence). A frame that finds no feasible path
+//! fails with an error naming the element and the fraction of the load reached.
 
 use std::io::IsTerminal;
 use std::path::Path;
@@ -340,6 +346,9 @@ pub fn run(run: &Run) -> Result<(), Failure> {
             "converged": report.converged,
             "min_det_f": strain.min_det,
             "inverted": strain.inverted,
+            "load_steps": report.load_steps,
+            "rejected_load_steps": report.rejected_load_steps,
+            "extension": report.extended,
         }));
         if let Some(dir) = &args.out_dir {
             write_obj(
