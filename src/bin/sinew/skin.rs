@@ -13,16 +13,20 @@
 //!   vertices are all skinned; its boundary triangles are written as faces).
 //!
 //! The pose file has one relative bone rotation per line as `x y z w` (lines starting
-//! with `#` are comments); forward kinematics follows libigl's convention (see
-//! `sinew_solver::rig::tgf_forward_kinematics`). The output lists the skinned vertices in
-//! input order, then the faces.
+//! with `#` are comments), in the TGF's bone order, as are the weight columns; bones may
+//! be listed before their parents. Forward kinematics follows libigl's convention (see
+//! `sinew_solver::rig::tgf_forward_kinematics`). Weights are skinned as given, small
+//! negatives and row sums other than 1 included, as libigl does; a warning names the
+//! worst vertex (see `sinew_solver::rig::SkinWeights`), and `--normalize-weights`
+//! divides each row by its sum first. The output lists the skinned vertices in input
+//! order, then the faces.
 
 use std::path::{Path, PathBuf};
 
 use clap::{Args, ValueEnum};
 use sinew::geometry::glam::{DQuat, DVec3};
 use sinew::geometry::{TriMesh, io};
-use sinew::solver::rig::{self, GltfCharacter, SkinWeights, SkinningMethod};
+use sinew::solver::rig::{self, GltfCharacter, SkinWeights, SkinningMethod, WeightNormalization};
 
 use crate::Failure;
 
@@ -41,6 +45,9 @@ pub struct SkinArgs {
     /// Relative bone rotations, one `x y z w` line per bone; libigl form only.
     #[arg(long, requires_all = ["skeleton", "weights"])]
     pose: Option<PathBuf>,
+    /// libigl form: divide each vertex's weights by their sum (default: as given).
+    #[arg(long, requires = "weights")]
+    normalize_weights: bool,
     /// glTF: the animation to play, by name or index (default: the first).
     #[arg(long, conflicts_with = "rest")]
     clip: Option<String>,
@@ -191,6 +198,7 @@ fn run_libigl(
 ) -> Result<(), Failure> {
     let mesh = io::read_tri_mesh(&args.mesh)?;
     let skeleton = io::tgf::read(skeleton)?;
+    let weights_path = weights;
     let w = io::dmat::read(weights)?;
     if w.rows() != mesh.vertex_count() || w.cols() != skeleton.bones.len() {
         return Err(format!(
@@ -202,7 +210,16 @@ fn run_libigl(
         )
         .into());
     }
-    let weights = SkinWeights::from_dense(w.rows(), w.cols(), w.data())?;
+    let normalization = if args.normalize_weights {
+        WeightNormalization::DivideBySum
+    } else {
+        WeightNormalization::AsGiven
+    };
+    let (weights, report) =
+        SkinWeights::from_dense_with(w.rows(), w.cols(), w.data(), normalization)?;
+    for warning in report.warnings() {
+        eprintln!("warning: {}: {warning}", weights_path.display());
+    }
     let relative = read_pose(pose)?;
     let bones = rig::tgf_forward_kinematics(
         &skeleton.joints,

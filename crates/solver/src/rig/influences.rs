@@ -165,9 +165,10 @@ impl Influences {
     }
 
     /// From sparse weights (any number per vertex), keeping each vertex's `width`
-    /// largest weights and renormalizing them to sum to 1 when any were dropped. Weights
-    /// that sum to something else are kept as given when all fit (libigl's LBS does
-    /// not normalize either); `width = max_influences()` keeps everything.
+    /// weights of largest magnitude and rescaling them to the row's sum when any were
+    /// dropped. Weights are kept as given when all fit, negatives and sums other than 1
+    /// included (libigl's LBS does not normalize either; see [`SkinWeights`]);
+    /// `width = max_influences()` keeps everything.
     pub fn from_sparse(weights: &SkinWeights, width: usize) -> Result<Self> {
         if width == 0 {
             return Err(Error::invalid_parameter("width", "must be at least 1"));
@@ -185,11 +186,11 @@ impl Influences {
             let (bones, ws) = weights.vertex(v).unwrap_or((&[], &[]));
             order.clear();
             order.extend(0..bones.len());
-            order.sort_by(|&a, &b| ws[b].total_cmp(&ws[a]));
+            order.sort_by(|&a, &b| ws[b].abs().total_cmp(&ws[a].abs()));
             let kept = &order[..bones.len().min(width)];
             let total: f64 = ws.iter().sum();
             let kept_total: f64 = kept.iter().map(|&k| ws[k]).sum();
-            let scale = if kept.len() < bones.len() && kept_total > 0.0 {
+            let scale = if kept.len() < bones.len() && kept_total.abs() > 1e-12 {
                 total / kept_total
             } else {
                 1.0

@@ -97,16 +97,17 @@ impl<'a> ChunkGroups<'a> {
     }
 }
 
-/// A vertex's key: its positive-weight joints in increasing order, a repeated joint
-/// merged, each with its weight; a vertex without positive weights keeps its first slot
-/// (weight 0).
+/// A vertex's key: its non-zero-weight joints in increasing order, a repeated joint
+/// merged, each with its weight; a vertex without non-zero weights keeps its first slot
+/// (weight 0). Negative weights (bounded biharmonic weights have them) count as any
+/// other.
 fn vertex_key(joints: &[u32], weights: &[f32], key: &mut Vec<(u32, f32)>) {
     key.clear();
     key.extend(
         joints
             .iter()
             .zip(weights)
-            .filter(|&(_, &w)| w > 0.0)
+            .filter(|&(_, &w)| w != 0.0)
             .map(|(&j, &w)| (j, w)),
     );
     if key.is_empty() {

@@ -75,6 +75,25 @@ impl BoneTransform {
 /// Sparse skinning weights: for vertex `v`, bones `bones[offsets[v]..offsets[v + 1]]`
 /// with the matching `weights`, in increasing order of bone. Any number of influences
 /// per vertex.
+///
+/// # Weights as solvers and exporters write them
+///
+/// Weights are taken as given, as libigl's `lbs_matrix` and `dqs` take them: bounded
+/// biharmonic weights from an active-set solver come out with small negatives (down to
+/// about -0.004) and row sums off by a few 1e-9, and skinning them as they are is what
+/// reproduces the tool that made them. Only what cannot be skinned is an error:
+///
+/// - a weight that is not finite;
+/// - a weight outside `[-WEIGHT_BOUND, 1 + WEIGHT_BOUND]` ([`WEIGHT_BOUND`] = 1): no
+///   solver or exporter writes those, they are a wrong file or a wrong column order;
+/// - a vertex without any non-zero weight (it would collapse onto the origin under LBS
+///   and has no rotation to blend under DQS).
+///
+/// What was given but is unusual is reported in a [`WeightReport`]: a weight below
+/// `-WEIGHT_WARNING_TOLERANCE` or a row whose sum is further than
+/// [`WEIGHT_WARNING_TOLERANCE`] (1e-6) from 1 makes [`WeightReport::warnings`] name the
+/// worst vertex. Normalization is the caller's explicit choice
+/// ([`WeightNormalization::DivideBySum`]), never a silent change.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SkinWeights {
     offsets: Vec<usize>,
@@ -83,12 +102,89 @@ pub struct SkinWeights {
     bone_count: usize,
 }
 
+/// Weights outside `[-WEIGHT_BOUND, 1 + WEIGHT_BOUND]` are rejected by
+/// [`SkinWeights::from_dense`] (see [`SkinWeights`]).
+pub const WEIGHT_BOUND: f64 = 1.0;
+
+/// A weight below `-WEIGHT_WARNING_TOLERANCE`, or a row sum further than this from 1,
+/// makes [`WeightReport::warnings`] name the worst vertex. Bounded biharmonic weights
+/// (negatives of a few 1e-3) warn; their row sums (off by a few 1e-9) do not.
+pub const WEIGHT_WARNING_TOLERANCE: f64 = 1e-6;
+
+/// What [`SkinWeights::from_dense_with`] does with rows that do not sum to 1.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum WeightNormalization {
+    /// Keep every weight as given (libigl's convention; the default).
+    #[default]
+    AsGiven,
+    /// Divide each row by its sum (three.js's `normalizeSkinWeights`); a row whose sum
+    /// is not positive is an error.
+    DivideBySum,
+}
+
+/// What [`SkinWeights::from_dense_with`] found in the weights it was given.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct WeightReport {
+    /// Number of negative weights.
+    pub negative: usize,
+    /// The most negative weight: `(vertex, bone, weight)`.
+    pub most_negative: Option<(usize, usize, f64)>,
+    /// Number of rows whose sum is further than [`WEIGHT_WARNING_TOLERANCE`] from 1.
+    pub off_sum: usize,
+    /// The row whose sum is furthest from 1: `(vertex, sum)`.
+    pub worst_sum: Option<(usize, f64)>,
+    /// Rows that were divided by their sum ([`WeightNormalization::DivideBySum`]).
+    pub normalized: usize,
+}
+
+impl WeightReport {
+    /// Human-readable warnings naming the worst vertex (empty when the weights are
+    /// within [`WEIGHT_WARNING_TOLERANCE`] of non-negative rows summing to 1).
+    pub fn warnings(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        if let Some((v, b, w)) = self.most_negative
+            && w < -WEIGHT_WARNING_TOLERANCE
+        {
+            out.push(format!(
+                "{} negative skin weights, the most negative {w:e} (vertex {v}, bone {b}); \
+                 taken as given",
+                self.negative
+            ));
+        }
+        if let Some((v, sum)) = self.worst_sum
+            && (sum - 1.0).abs() > WEIGHT_WARNING_TOLERANCE
+        {
+            let what = if self.normalized > 0 {
+                "divided by their sums"
+            } else {
+                "taken as given"
+            };
+            out.push(format!(
+                "{} vertices have skin weights that do not sum to 1, the furthest vertex {v} \
+                 (sum {sum}); {what}",
+                self.off_sum
+            ));
+        }
+        out
+    }
+}
+
 impl SkinWeights {
-    /// From a dense row-major `vertices x bones` matrix (a libigl DMAT); zeros are dropped.
-    ///
-    /// Errors: a non-finite or negative weight, or a vertex whose weights sum to zero.
-    /// Weights that do not sum to 1 are kept as given (libigl does not normalize).
+    /// From a dense row-major `vertices x bones` matrix (a libigl DMAT), as given
+    /// ([`WeightNormalization::AsGiven`]); zeros are dropped. See [`SkinWeights`] for
+    /// what is accepted and [`SkinWeights::from_dense_with`] for the report.
     pub fn from_dense(vertices: usize, bones: usize, data: &[f64]) -> Result<Self> {
+        Self::from_dense_with(vertices, bones, data, WeightNormalization::AsGiven).map(|r| r.0)
+    }
+
+    /// [`SkinWeights::from_dense`] with an explicit normalization, and the report of
+    /// negative weights and row sums (measured on the weights as given).
+    pub fn from_dense_with(
+        vertices: usize,
+        bones: usize,
+        data: &[f64],
+        normalization: WeightNormalization,
+    ) -> Result<(Self, WeightReport)> {
         if data.len() != vertices * bones {
             return Err(Error::DimensionMismatch {
                 what: "dense weights (vertices * bones)",
@@ -102,17 +198,28 @@ impl SkinWeights {
             weights: Vec::new(),
             bone_count: bones,
         };
+        let mut report = WeightReport::default();
         for v in 0..vertices {
             let row = &data[v * bones..(v + 1) * bones];
+            let start = out.bones.len();
             let mut sum = 0.0;
             for (b, &w) in row.iter().enumerate() {
-                if !w.is_finite() || w < 0.0 {
+                if !w.is_finite() || !(-WEIGHT_BOUND..=1.0 + WEIGHT_BOUND).contains(&w) {
                     return Err(Error::invalid_parameter(
                         "weights",
                         format!(
-                            "vertex {v}, bone {b}: weight {w} (weights must be finite and non-negative)"
+                            "vertex {v}, bone {b}: weight {w} (weights must be finite and \
+                             within [{}, {}])",
+                            -WEIGHT_BOUND,
+                            1.0 + WEIGHT_BOUND
                         ),
                     ));
+                }
+                if w < 0.0 {
+                    report.negative += 1;
+                    if report.most_negative.is_none_or(|(_, _, m)| w < m) {
+                        report.most_negative = Some((v, b, w));
+                    }
                 }
                 if w != 0.0 {
                     out.bones.push(b as u32);
@@ -120,18 +227,37 @@ impl SkinWeights {
                     sum += w;
                 }
             }
-            if sum == 0.0 {
+            if out.bones.len() == start {
                 return Err(Error::invalid_parameter(
                     "weights",
-                    format!("vertex {v} has no bone with a positive weight"),
+                    format!("vertex {v} has no bone with a non-zero weight"),
                 ));
+            }
+            let off = (sum - 1.0).abs();
+            if off > WEIGHT_WARNING_TOLERANCE {
+                report.off_sum += 1;
+            }
+            if report.worst_sum.is_none_or(|(_, s)| off > (s - 1.0).abs()) {
+                report.worst_sum = Some((v, sum));
+            }
+            if normalization == WeightNormalization::DivideBySum {
+                if !(sum > 0.0) {
+                    return Err(Error::invalid_parameter(
+                        "weights",
+                        format!("vertex {v}: its weights sum to {sum}, which cannot be normalized"),
+                    ));
+                }
+                if sum != 1.0 {
+                    out.weights[start..].iter_mut().for_each(|w| *w /= sum);
+                    report.normalized += 1;
+                }
             }
             out.offsets.push(out.bones.len());
         }
-        Ok(out)
+        Ok((out, report))
     }
 
-    /// From fixed-width influences: each vertex's positive-weight slots, repeated joints
+    /// From fixed-width influences: each vertex's non-zero-weight slots, repeated joints
     /// merged, in increasing order of joint (the first is the dual quaternion hemisphere
     /// pivot, as on the f32 path).
     pub fn from_influences(influences: &Influences) -> Self {
@@ -145,7 +271,7 @@ impl SkinWeights {
             let (joints, weights) = influences.vertex(v).unwrap_or((&[], &[]));
             let start = out.bones.len();
             for (&j, &w) in joints.iter().zip(weights) {
-                if w <= 0.0 {
+                if w == 0.0 {
                     continue;
                 }
                 match out.bones[start..].iter().position(|&b| b == j) {
@@ -262,6 +388,14 @@ pub fn dual_quaternion(
             dual += d * s;
         }
         let length = real.length();
+        if !(length > 1e-12) {
+            return Err(Error::invalid_parameter(
+                "weights",
+                format!(
+                    "vertex {v}: its weighted bone rotations cancel (blended length {length:e})"
+                ),
+            ));
+        }
         let real = real * (1.0 / length);
         let dual = dual * (1.0 / length);
         // Translation of the normalized dual quaternion: t = 2 d conj(r).
@@ -274,8 +408,13 @@ pub fn dual_quaternion(
 /// Forward kinematics of a libigl TGF skeleton (libigl's `forward_kinematics`): bone `b`
 /// has the relative rotation `relative[b]` about its tail joint `c_b`. A root bone moves
 /// by `R = dQ`, `t = c - R c`; a child of bone `p` by `R = R_p dQ`,
-/// `t = t_p - R c + R_p c`. `bones` are `[tail, tip]` joint pairs and `parents` from
-/// [`sinew_geometry::io::tgf::Tgf::bone_parents`] must list parents before children.
+/// `t = t_p - R c + R_p c`. `bones` are `[tail, tip]` joint pairs and `parents` come from
+/// [`sinew_geometry::io::tgf::Tgf::bone_parents`].
+///
+/// Bones may come in any order (libigl's tutorial hand lists bones before their
+/// parents): they are posed in [`bone_order`], and the result, like `relative`, follows
+/// the file's bone order, so weight columns and pose lines keep their meaning. A cycle
+/// of parents is an error naming a bone on it.
 pub fn tgf_forward_kinematics(
     joints: &[DVec3],
     bones: &[[usize; 2]],
@@ -289,14 +428,13 @@ pub fn tgf_forward_kinematics(
             got: relative.len().min(parents.len()),
         });
     }
-    let mut out: Vec<BoneTransform> = Vec::with_capacity(bones.len());
-    for (b, (&[tail, _], &parent)) in bones.iter().zip(parents).enumerate() {
-        let c = *joints.get(tail).ok_or_else(|| {
-            Error::invalid_parameter(
+    for (b, &[tail, _]) in bones.iter().enumerate() {
+        if tail >= joints.len() {
+            return Err(Error::invalid_parameter(
                 "bones",
                 format!("bone {b} starts at joint {tail}, out of range"),
-            )
-        })?;
+            ));
+        }
         let dq = relative[b];
         if !dq.is_finite() || (dq.length() - 1.0).abs() > 1e-6 {
             return Err(Error::invalid_parameter(
@@ -304,12 +442,17 @@ pub fn tgf_forward_kinematics(
                 format!("rotation {b} is not a unit quaternion: {dq:?}"),
             ));
         }
-        let transform = match parent {
+    }
+    let mut out = vec![BoneTransform::IDENTITY; bones.len()];
+    for b in bone_order(parents)? {
+        let c = joints[bones[b][0]];
+        let dq = relative[b];
+        out[b] = match parents[b] {
             None => BoneTransform {
                 rotation: dq,
                 translation: c - dq * c,
             },
-            Some(p) if p < b => {
+            Some(p) => {
                 let parent = out[p];
                 let rotation = parent.rotation * dq;
                 BoneTransform {
@@ -317,16 +460,62 @@ pub fn tgf_forward_kinematics(
                     translation: parent.translation - rotation * c + parent.rotation * c,
                 }
             }
-            Some(p) => {
-                return Err(Error::invalid_parameter(
-                    "bones",
-                    format!("bone {b}'s parent {p} comes after it; list parents first"),
-                ));
-            }
         };
-        out.push(transform);
     }
     Ok(out)
+}
+
+/// An order of the bones (or joints) of a forest in which every parent comes before its
+/// children, whatever order `parents` lists them in: roots in increasing order, each
+/// followed depth first by its descendants. Errors: a parent index out of range, or a
+/// cycle (naming a bone on it).
+pub fn bone_order(parents: &[Option<usize>]) -> Result<Vec<usize>> {
+    let n = parents.len();
+    if let Some((b, p)) = parents
+        .iter()
+        .enumerate()
+        .find_map(|(b, p)| p.filter(|&p| p >= n || p == b).map(|p| (b, p)))
+    {
+        return Err(Error::invalid_parameter(
+            "parents",
+            format!("bone {b} has parent {p}, which is itself or out of range (0..{n})"),
+        ));
+    }
+    // Children lists in compressed form, then a depth-first walk from every root.
+    let mut start = vec![0usize; n + 1];
+    for p in parents.iter().flatten() {
+        start[p + 1] += 1;
+    }
+    for i in 0..n {
+        start[i + 1] += start[i];
+    }
+    let mut fill = start.clone();
+    let mut children = vec![0usize; start[n]];
+    for (b, p) in parents.iter().enumerate() {
+        if let Some(p) = *p {
+            children[fill[p]] = b;
+            fill[p] += 1;
+        }
+    }
+    let mut order = Vec::with_capacity(n);
+    let mut stack = Vec::new();
+    for root in (0..n).filter(|&b| parents[b].is_none()) {
+        stack.push(root);
+        while let Some(b) = stack.pop() {
+            order.push(b);
+            stack.extend(children[start[b]..start[b + 1]].iter().rev());
+        }
+    }
+    if order.len() < n {
+        let mut seen = vec![false; n];
+        order.iter().for_each(|&b| seen[b] = true);
+        let b = seen.iter().position(|&s| !s).unwrap_or(0);
+        return Err(Error::invalid_parameter(
+            "parents",
+            format!("bone {b} is on a cycle of parents: no bone of that cycle is a root"),
+        ));
+    }
+    Ok(order)
 }
 
 #[cfg(test)]
@@ -398,11 +587,99 @@ mod tests {
     #[test]
     fn bad_weights_are_rejected() {
         assert!(SkinWeights::from_dense(1, 2, &[0.5, f64::NAN]).is_err());
-        assert!(SkinWeights::from_dense(1, 2, &[0.5, -0.1]).is_err());
+        assert!(SkinWeights::from_dense(1, 2, &[0.5, -1.5]).is_err());
+        assert!(SkinWeights::from_dense(1, 2, &[2.5, 0.5]).is_err());
         assert!(SkinWeights::from_dense(1, 2, &[0.0, 0.0]).is_err());
+        let divide = WeightNormalization::DivideBySum;
+        assert!(SkinWeights::from_dense_with(1, 2, &[0.5, -0.5], divide).is_err());
         assert!(SkinWeights::from_dense(2, 2, &[1.0, 0.0]).is_err());
         let (rest, weights) = two_bone_weights();
         let mut out = vec![DVec3::ZERO; rest.len()];
         assert!(linear_blend(&rest, &weights, &[BoneTransform::IDENTITY], &mut out).is_err());
+    }
+
+    /// Bounded biharmonic weights as libigl's active-set solver writes them: small
+    /// negatives and row sums off by 5e-9 are skinned as given, with a warning naming the
+    /// most negative weight; the row sums alone do not warn.
+    #[test]
+    fn solver_weights_are_taken_as_given() {
+        let dense = [1.004, -0.004, 0.3, 0.7 + 5e-9, -0.002, 1.002];
+        let (w, report) =
+            SkinWeights::from_dense_with(3, 2, &dense, WeightNormalization::AsGiven).unwrap();
+        assert_eq!(w.vertex(0).unwrap(), (&[0u32, 1][..], &[1.004, -0.004][..]));
+        assert_eq!(report.negative, 2);
+        assert_eq!(report.most_negative, Some((0, 1, -0.004)));
+        assert_eq!(report.off_sum, 0);
+        let warnings = report.warnings();
+        assert_eq!(warnings.len(), 1, "{warnings:?}");
+        assert!(warnings[0].contains("vertex 0, bone 1"), "{warnings:?}");
+        // LBS is linear in the weights: x' = sum_b w_b (R_b x + t_b), negatives included.
+        let bones = [
+            BoneTransform::IDENTITY,
+            BoneTransform {
+                rotation: DQuat::IDENTITY,
+                translation: DVec3::X,
+            },
+        ];
+        let rest = [DVec3::ZERO; 3];
+        let mut out = [DVec3::ZERO; 3];
+        linear_blend(&rest, &w, &bones, &mut out).unwrap();
+        assert_eq!(out[0], DVec3::new(-0.004, 0.0, 0.0));
+        // Row sums far from 1 warn, and normalizing is an explicit choice.
+        let (w, report) =
+            SkinWeights::from_dense_with(1, 2, &[0.2, 0.3], WeightNormalization::DivideBySum)
+                .unwrap();
+        assert_eq!(w.vertex(0).unwrap().1, &[0.4, 0.6]);
+        assert_eq!((report.off_sum, report.normalized), (1, 1));
+        assert!(report.warnings()[0].contains("vertex 0 (sum 0.5)"));
+    }
+
+    /// Bones listed before their parents pose exactly as the same skeleton listed
+    /// parents first, in the file's bone order; a cycle is an error.
+    #[test]
+    fn tgf_bones_in_any_order() {
+        // A chain 0 -> 1 -> 2 -> 3 of joints along x, and a branch 1 -> 4.
+        let joints: Vec<DVec3> = [
+            [0.0, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [2.0, 0.0, 0.0],
+            [3.0, 0.0, 0.0],
+            [1.0, 1.0, 0.0],
+        ]
+        .map(DVec3::from_array)
+        .to_vec();
+        let ordered = [[0, 1], [1, 2], [2, 3], [1, 4]];
+        let rotations: Vec<DQuat> = (0..4)
+            .map(|b| {
+                DQuat::from_axis_angle(DVec3::new(1.0, b as f64, 2.0).normalize(), 0.3 + b as f64)
+            })
+            .collect();
+        let parents_of = |bones: &[[usize; 2]]| -> Vec<Option<usize>> {
+            bones
+                .iter()
+                .map(|&[tail, _]| bones.iter().position(|&[_, tip]| tip == tail))
+                .collect()
+        };
+        let expected =
+            tgf_forward_kinematics(&joints, &ordered, &parents_of(&ordered), &rotations).unwrap();
+        // Children first: the file order reversed.
+        let permutation = [2, 3, 1, 0];
+        let bones: Vec<[usize; 2]> = permutation.iter().map(|&b| ordered[b]).collect();
+        let relative: Vec<DQuat> = permutation.iter().map(|&b| rotations[b]).collect();
+        let parents = parents_of(&bones);
+        assert_eq!(parents, vec![Some(2), Some(3), Some(3), None]);
+        let posed = tgf_forward_kinematics(&joints, &bones, &parents, &relative).unwrap();
+        for (k, &b) in permutation.iter().enumerate() {
+            assert!((posed[k].rotation - expected[b].rotation).length() < 1e-15);
+            assert!((posed[k].translation - expected[b].translation).length() < 1e-15);
+        }
+        let cycle = [[0, 1], [1, 0]];
+        let err = tgf_forward_kinematics(&joints, &cycle, &parents_of(&cycle), &rotations[..2]);
+        assert!(format!("{}", err.unwrap_err()).contains("cycle"));
+        assert!(bone_order(&[Some(1), Some(2), Some(0)]).is_err());
+        assert_eq!(
+            bone_order(&[Some(2), None, Some(1), Some(1)]).unwrap(),
+            vec![1, 2, 0, 3]
+        );
     }
 }

@@ -549,14 +549,14 @@ impl DualQuatPalette {
     }
 }
 
-/// The hemisphere pivot of a vertex: its lowest-numbered joint of positive weight (its
-/// first slot's joint if none has a positive weight).
+/// The hemisphere pivot of a vertex: its lowest-numbered joint of non-zero weight (its
+/// first slot's joint if none has one), as on the f64 path.
 #[inline]
 pub(crate) fn pivot_joint(joints: &[u32], weights: &[f32]) -> usize {
     let lowest = joints
         .iter()
         .zip(weights)
-        .filter(|&(_, &w)| w > 0.0)
+        .filter(|&(_, &w)| w != 0.0)
         .map(|(&j, _)| j)
         .min();
     lowest.or(joints.first().copied()).unwrap_or(0) as usize
