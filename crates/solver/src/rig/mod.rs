@@ -241,7 +241,7 @@ impl SkinWeights {
                 report.worst_sum = Some((v, sum));
             }
             if normalization == WeightNormalization::DivideBySum {
-                if !(sum > 0.0) {
+                if sum <= 0.0 {
                     return Err(Error::invalid_parameter(
                         "weights",
                         format!("vertex {v}: its weights sum to {sum}, which cannot be normalized"),
@@ -388,7 +388,7 @@ pub fn dual_quaternion(
             dual += d * s;
         }
         let length = real.length();
-        if !(length > 1e-12) {
+        if length.is_nan() || length <= 1e-12 {
             return Err(Error::invalid_parameter(
                 "weights",
                 format!(
