@@ -75,6 +75,10 @@ pub enum Error {
     /// A glTF document is malformed or uses something this reader does not support.
     #[error("glTF: {0}")]
     Gltf(String),
+    /// A glTF document lists an extension in `extensionsRequired` that the reader does
+    /// not support (glTF 2.0 section 3.12: such a file must not be loaded).
+    #[error("glTF: the file requires the extension {0}, which this reader does not support")]
+    UnsupportedExtension(String),
     /// Reading or writing a file failed.
     #[error("{}: {source}", path.display())]
     Io {

@@ -15,18 +15,37 @@
 //! - Accessors: element `i` of an accessor starts at byte
 //!   `view.byteOffset + accessor.byteOffset + i * stride` of its buffer (stride =
 //!   `byteStride` or the element size); everything must lie inside the buffer view and
-//!   the view inside its buffer. Float and (normalised) integer components are read;
-//!   sparse accessors are applied over their base (or zeros).
+//!   the view inside its buffer. Float and (normalised) integer components are read
+//!   (section 3.6.2.2: a normalised signed value is `max(c / (2^(b-1) - 1), -1)`, an
+//!   unsigned one `c / (2^b - 1)`); sparse accessors (section 3.6.2.3) are applied over
+//!   their base, or over zeros when they have no buffer view.
 //! - Primitives: mode TRIANGLES, TRIANGLE_STRIP (triangle `i` is `v_i, v_{i+1+i%2},
 //!   v_{i+2-i%2}`, degenerate ones dropped) and TRIANGLE_FAN (`v_{i+1}, v_{i+2}, v_0`);
 //!   points and lines are skipped. Without indices, vertices `0..n` are used in order.
 //!
-//! With [`ReadOptions::apply_node_transforms`], the default scene (else scene 0, else all
-//! root nodes) is walked and each node's world matrix (`parent * T * R * S`, or its
+//! With [`ReadOptions::apply_node_transforms`], one scene (the one given to
+//! [`parse_scene`] / [`read_scene`], else the document's `scene`, else scene 0, else all
+//! root nodes; section 3.5.1) is walked and each node's world matrix (`parent * T * R * S`, or its
 //! `matrix`) is applied to the positions of its mesh; a mesh used by several nodes appears
 //! once per node. Skinned nodes are taken at their bind pose, in mesh coordinates: glTF
 //! ignores a skinned mesh node's own transform. Without it, each mesh is taken once, in
 //! mesh-index order, in its local coordinates.
+//!
+//! # Extensions
+//!
+//! glTF 2.0 section 3.12: an extension in `extensionsRequired` that a reader does not
+//! support must make it refuse the file, and one only in `extensionsUsed` may be ignored
+//! (the file then still holds everything without it). Every glTF reader of this crate
+//! does that: the first unsupported required extension is an
+//! [`Error::UnsupportedExtension`] naming it; each unsupported used one is a warning
+//! ([`GltfMesh::warnings`], [`super::gltf_animation::GltfAnimation::warnings`],
+//! [`super::gltf_skin::GltfScene::warnings`]). Supported are [`SUPPORTED_EXTENSIONS`]:
+//! `KHR_mesh_quantization` (positions, normals, texture coordinates and morph
+//! displacements as normalised or plain bytes and shorts, read like any accessor; the
+//! dequantization is the node transform, applied as any other). Extensions that only
+//! concern materials, textures, lights or metadata (`KHR_materials_*`, `KHR_texture_*`,
+//! `EXT_texture_*`, `MSFT_texture_*`, `KHR_lights_*`, `EXT_lights_*`, `KHR_xmp*`) cannot
+//! change what these readers return, which has none of those, and are accepted.
 //!
 //! # Writing
 //!
@@ -641,13 +660,26 @@ fn local_transform(node: &json::scene::Node, index: usize) -> Result<DMat4> {
     Ok(DMat4::from_scale_rotation_translation(s, r, t))
 }
 
+/// The scene to read: `requested` (which must exist), else the document's `scene`, else
+/// scene 0; `None` when the document has no scenes (then every root node is read).
+pub(crate) fn chosen_scene(root: &json::Root, requested: Option<usize>) -> Result<Option<usize>> {
+    if let Some(s) = requested {
+        if s >= root.scenes.len() {
+            return Err(gltf_error(format!(
+                "scene {s} was asked for, but the document has {} scenes",
+                root.scenes.len()
+            )));
+        }
+        return Ok(Some(s));
+    }
+    Ok(root
+        .scene
+        .map(|s| s.value())
+        .or((!root.scenes.is_empty()).then_some(0)))
+}
+
 /// The mesh instances to read, as (mesh index, transform) in scene order.
-fn instances(root: &json::Root) -> Result<Vec<(usize, DMat4)>> {
-    let scene = root.scene.map(|s| s.value()).or(if root.scenes.is_empty() {
-        None
-    } else {
-        Some(0)
-    });
+fn instances(root: &json::Root, scene: Option<usize>) -> Result<Vec<(usize, DMat4)>> {
     let roots: Vec<usize> = match scene {
         Some(s) => root
             .scenes
@@ -725,22 +757,83 @@ fn check_position_indices(root: &json::Root) -> Result<()> {
     Ok(())
 }
 
-/// Splits a GLB (or takes the JSON), deserialises the document, runs `precheck` on it,
-/// validates it and loads its buffers: what every glTF reader of this crate starts with.
+/// Extensions these readers implement: `KHR_mesh_quantization` (integer vertex
+/// attributes and morph deltas, which [`Data::accessor`] reads like any other component
+/// type; the dequantization is the node transform, or for skinned meshes the inverse
+/// bind matrices, which are applied as usual).
+pub const SUPPORTED_EXTENSIONS: &[&str] = &["KHR_mesh_quantization"];
+
+/// Extensions that only change what these readers do not return (materials, textures,
+/// lights, metadata): accepted even when required, without a warning.
+const NOT_APPLICABLE_PREFIXES: &[&str] = &[
+    "KHR_materials_",
+    "KHR_texture_",
+    "EXT_texture_",
+    "MSFT_texture_",
+    "KHR_lights_",
+    "EXT_lights_",
+    "KHR_xmp",
+];
+
+/// Whether an extension is implemented ([`SUPPORTED_EXTENSIONS`]) or cannot change what
+/// these readers return.
+fn extension_accepted(name: &str) -> bool {
+    SUPPORTED_EXTENSIONS.contains(&name)
+        || NOT_APPLICABLE_PREFIXES.iter().any(|p| name.starts_with(p))
+}
+
+/// glTF 2.0 section 3.12 (Specifying Extensions): a client must refuse a file that lists
+/// an extension it does not support in `extensionsRequired`, and may ignore one that is
+/// only in `extensionsUsed` (the file then has data that does not need it). Returns a
+/// warning for each extension that is ignored.
+fn check_extensions(root: &json::Root) -> Result<Vec<String>> {
+    if let Some(name) = root
+        .extensions_required
+        .iter()
+        .find(|e| !extension_accepted(e))
+    {
+        return Err(Error::UnsupportedExtension(name.clone()));
+    }
+    let mut warnings = Vec::new();
+    for name in &root.extensions_used {
+        if !extension_accepted(name) && !root.extensions_required.contains(name) {
+            warnings.push(format!(
+                "extension {name} is used but not supported: it is ignored, and the data that does not need it is read"
+            ));
+        }
+    }
+    Ok(warnings)
+}
+
+/// What [`open`] gives: the validated document, its buffers and its warnings.
+pub(crate) struct Opened<'a> {
+    pub(crate) root: json::Root,
+    pub(crate) buffers: Vec<Cow<'a, [u8]>>,
+    /// Extensions that were ignored (see [`check_extensions`]).
+    pub(crate) warnings: Vec<String>,
+}
+
+/// Splits a GLB (or takes the JSON), deserialises the document, checks its extensions,
+/// runs `precheck` on it, validates it and loads its buffers: what every glTF reader of
+/// this crate starts with.
 pub(crate) fn open<'a>(
     input: &'a [u8],
     base: Option<&Path>,
     precheck: &dyn Fn(&json::Root) -> Result<()>,
-) -> Result<(json::Root, Vec<Cow<'a, [u8]>>)> {
+) -> Result<Opened<'a>> {
     let (json_bytes, blob) = if input.starts_with(GLB_MAGIC) {
         split_glb(input)?
     } else {
         (input, None)
     };
-    let root: json::Root = json::deserialize::from_slice(json_bytes)
+    let mut root: json::Root = json::deserialize::from_slice(json_bytes)
         .map_err(|e| gltf_error(format!("invalid JSON: {e}")))?;
+    let warnings = check_extensions(&root)?;
     check_position_indices(&root)?;
     precheck(&root)?;
+    // `gltf`'s validation refuses every required extension it does not implement itself
+    // (KHR_mesh_quantization included); they were checked above.
+    let required = std::mem::take(&mut root.extensions_required);
     let document = ::gltf::Document::from_json(root).map_err(|e| match e {
         ::gltf::Error::Validation(errors) => {
             let shown: Vec<String> = errors
@@ -753,13 +846,27 @@ pub(crate) fn open<'a>(
         }
         other => gltf_error(other.to_string()),
     })?;
-    let root = document.into_json();
+    let mut root = document.into_json();
+    root.extensions_required = required;
     let buffers = load_buffers(&root, base, blob)?;
-    Ok((root, buffers))
+    Ok(Opened {
+        root,
+        buffers,
+        warnings,
+    })
 }
 
-fn parse_impl(input: &[u8], base: Option<&Path>, options: &ReadOptions) -> Result<TriMesh> {
-    let (root, buffers) = open(input, base, &|_| Ok(()))?;
+fn parse_impl(
+    input: &[u8],
+    base: Option<&Path>,
+    options: &ReadOptions,
+    scene: Option<usize>,
+) -> Result<GltfMesh> {
+    let Opened {
+        root,
+        buffers,
+        warnings,
+    } = open(input, base, &|_| Ok(()))?;
     let root = &root;
     let data = Data {
         root,
@@ -768,8 +875,9 @@ fn parse_impl(input: &[u8], base: Option<&Path>, options: &ReadOptions) -> Resul
     if root.meshes.is_empty() {
         return Err(gltf_error("the document has no meshes"));
     }
+    let scene = chosen_scene(root, scene)?;
     let instances = if options.apply_node_transforms {
-        instances(root)?
+        instances(root, scene)?
     } else {
         (0..root.meshes.len())
             .map(|m| (m, DMat4::IDENTITY))
@@ -801,22 +909,52 @@ fn parse_impl(input: &[u8], base: Option<&Path>, options: &ReadOptions) -> Resul
             "the document has no triangle mesh primitives"
         }));
     }
-    TriMesh::new(positions, triangles)
+    Ok(GltfMesh {
+        mesh: TriMesh::new(positions, triangles)?,
+        scene,
+        warnings,
+    })
+}
+
+/// A mesh read by [`parse_scene`] or [`read_scene`], with what the reader has to say.
+#[derive(Clone, Debug)]
+pub struct GltfMesh {
+    /// Every triangle primitive of the scene, merged.
+    pub mesh: TriMesh,
+    /// The scene that was walked (`None`: the document has none, so every root node was),
+    /// when [`ReadOptions::apply_node_transforms`] is set.
+    pub scene: Option<usize>,
+    /// Input that was read but not fully used, e.g. extensions in `extensionsUsed` that
+    /// are not supported and were skipped.
+    pub warnings: Vec<String>,
 }
 
 /// Parses a glTF JSON document or a GLB container from bytes. Buffers must be embedded
 /// (GLB `BIN` chunk or data URIs): external files cannot be found without a path.
 pub fn parse(input: &[u8], options: &ReadOptions) -> Result<TriMesh> {
-    parse_impl(input, None, options)
+    parse_impl(input, None, options, None).map(|m| m.mesh)
 }
 
 /// Reads a `.gltf` or `.glb` file; external buffers are resolved next to it.
 pub fn read(path: &Path, options: &ReadOptions) -> Result<TriMesh> {
+    read_scene(path, options, None).map(|m| m.mesh)
+}
+
+/// [`parse`] of scene `scene` (`None`: the document's `scene`, else scene 0), with the
+/// reader's warnings. glTF 2.0 section 3.5.1: a document may hold several scenes; the
+/// `scene` property names the one to show when none is asked for.
+pub fn parse_scene(input: &[u8], options: &ReadOptions, scene: Option<usize>) -> Result<GltfMesh> {
+    parse_impl(input, None, options, scene)
+}
+
+/// [`read`] of scene `scene`, with the reader's warnings (see [`parse_scene`]).
+pub fn read_scene(path: &Path, options: &ReadOptions, scene: Option<usize>) -> Result<GltfMesh> {
     let bytes = read_bytes(path)?;
     parse_impl(
         &bytes,
         Some(path.parent().unwrap_or(Path::new("."))),
         options,
+        scene,
     )
 }
 

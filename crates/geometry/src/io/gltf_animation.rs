@@ -36,7 +36,9 @@
 //! # Skins
 //!
 //! A [`Skin`] lists joint nodes, inverse bind matrices (the identity for each joint when
-//! the accessor is absent, as the specification says) and an optional skeleton root.
+//! the accessor is absent, as the specification says), the optional `skeleton` node and
+//! the skin's root ([`Skin::root`]: that node, else the closest common root of the
+//! joints). A document may have several skins, each mesh node naming its own.
 //! The skinning matrix of joint `k` is `W(joints[k]) * IBM_k`; the transform of the
 //! skinned mesh's own node (and of its parents) is ignored, as the specification
 //! requires, so [`GltfAnimation::skinning_matrices`] does not take it. Joints may lie
@@ -53,7 +55,7 @@ use json::animation::{Interpolation as GltfInterpolation, Property};
 use json::mesh::Semantic;
 use json::validation::Checked;
 
-use super::gltf::{Data, gltf_error, open};
+use super::gltf::{Data, Opened, gltf_error, open};
 use super::read_bytes;
 use crate::clip::{Clip, Pose};
 use crate::curve::{Animatable, Interpolation, Track};
@@ -72,6 +74,12 @@ pub struct Skin {
     pub inverse_bind: Vec<Mat4>,
     /// The `skeleton` node, if given.
     pub skeleton_root: Option<usize>,
+    /// The skin's root node: `skeleton_root` when the file gives one, else the closest
+    /// common root of the joints (the deepest node that is, or is an ancestor of, every
+    /// joint); `None` when the joints lie in different trees. glTF 2.0 section 5.28
+    /// (`skin.skeleton`): the skeleton MUST be that closest common root or one of its
+    /// ancestors; a file where it is not reads with a warning.
+    pub root: Option<usize>,
     /// Whether the file gave inverse bind matrices.
     pub has_inverse_bind_matrices: bool,
 }
@@ -111,7 +119,8 @@ pub struct GltfAnimation {
     morph: Vec<MorphWeights>,
     rest_weights: Vec<f32>,
     /// Messages about input that was read but is outside the specification's rules
-    /// (e.g. an animated node with a `matrix`).
+    /// (e.g. an animated node with a `matrix`), or that was skipped (an unsupported
+    /// extension that is only in `extensionsUsed`, see [`super::gltf`]).
     pub warnings: Vec<String>,
 }
 
@@ -254,6 +263,39 @@ fn node_local(
     Ok(Transform::new(t, r, s))
 }
 
+/// The path from the root of `node`'s tree down to `node` (the forest is acyclic).
+fn root_path(parent: &[Option<usize>], node: usize) -> Vec<usize> {
+    let mut path = vec![node];
+    let mut at = node;
+    while let Some(p) = parent.get(at).copied().flatten() {
+        if path.len() > parent.len() {
+            break;
+        }
+        path.push(p);
+        at = p;
+    }
+    path.reverse();
+    path
+}
+
+/// The closest common root of `joints`: the deepest node on the root path of every
+/// joint; `None` when they lie in different trees (or `joints` is empty).
+fn common_root(parent: &[Option<usize>], joints: &[usize]) -> Option<usize> {
+    let (&first, rest) = joints.split_first()?;
+    let mut common = root_path(parent, first);
+    for &j in rest {
+        let path = root_path(parent, j);
+        let shared = common.iter().zip(&path).take_while(|(a, b)| a == b).count();
+        common.truncate(shared);
+    }
+    common.last().copied()
+}
+
+/// Whether `ancestor` is `node` or one of its ancestors.
+fn is_ancestor_or_self(parent: &[Option<usize>], ancestor: usize, node: usize) -> bool {
+    root_path(parent, node).contains(&ancestor)
+}
+
 /// Builds a track from sampler data, naming the channel in errors.
 fn build_track<T: Animatable>(
     times: Vec<f32>,
@@ -305,17 +347,28 @@ fn check_count(
 }
 
 fn parse_impl(input: &[u8], base: Option<&Path>) -> Result<GltfAnimation> {
-    let (root, buffers) = open(input, base, &precheck)?;
+    let opened = open(input, base, &precheck)?;
     let data = Data {
-        root: &root,
-        buffers: &buffers,
+        root: &opened.root,
+        buffers: &opened.buffers,
     };
+    from_document(&data, opened.warnings)
+}
+
+/// Opens a document with the checks this module needs ([`open`] with its precheck).
+pub(crate) fn open_document<'a>(input: &'a [u8], base: Option<&Path>) -> Result<Opened<'a>> {
+    open(input, base, &precheck)
+}
+
+/// The nodes, skins and clips of an opened document; `warnings` (the document's) come
+/// first in [`GltfAnimation::warnings`].
+pub(crate) fn from_document(data: &Data<'_>, mut warnings: Vec<String>) -> Result<GltfAnimation> {
+    let root = data.root;
     let n = root.nodes.len();
     if n == 0 {
         return Err(gltf_error("the document has no nodes"));
     }
-    let mut warnings = Vec::new();
-    let parent = node_parents(&root)?;
+    let parent = node_parents(root)?;
 
     // Topological order: depth-first from the parentless nodes, children in order.
     let mut node_of_joint = Vec::with_capacity(n);
@@ -414,15 +467,25 @@ fn parse_impl(input: &[u8], base: Option<&Path>) -> Result<GltfAnimation> {
             }
             None => (vec![Mat4::IDENTITY; joints.len()], false),
         };
+        let common = common_root(&parent, &joints);
+        let skeleton_root = skin.skeleton.map(|r| r.value());
+        if let Some(r) = skeleton_root
+            && !common.is_some_and(|c| is_ancestor_or_self(&parent, r, c))
+        {
+            warnings.push(format!(
+                "skin {s}: its skeleton node {r} is not the common root of its joints or an ancestor of it"
+            ));
+        }
         skins.push(Skin {
             name: skin.name.clone().unwrap_or_else(|| format!("skin {s}")),
             joints,
             inverse_bind,
-            skeleton_root: skin.skeleton.map(|r| r.value()),
+            skeleton_root,
+            root: skeleton_root.or(common),
             has_inverse_bind_matrices: has,
         });
     }
-    check_skinned_meshes(&root, &data, &skins)?;
+    check_skinned_meshes(root, data, &skins)?;
 
     // Animations.
     let mut clips = Vec::with_capacity(root.animations.len());
@@ -583,11 +646,6 @@ fn check_skinned_meshes(root: &json::Root, data: &Data<'_>, skins: &[Skin]) -> R
 /// Parses a glTF document or GLB from bytes (buffers must be embedded).
 pub fn parse(input: &[u8]) -> Result<GltfAnimation> {
     parse_impl(input, None)
-}
-
-/// [`parse`] with external buffers resolved in `base` (when given).
-pub(crate) fn parse_with_base(input: &[u8], base: Option<&Path>) -> Result<GltfAnimation> {
-    parse_impl(input, base)
 }
 
 /// Reads a `.gltf` or `.glb` file; external buffers are resolved next to it.

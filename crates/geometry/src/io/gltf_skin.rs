@@ -1,40 +1,75 @@
-//! The mesh side of skinned and morphed glTF 2.0 characters: every mesh primitive of the
-//! default scene with its vertex attributes, skin influences and morph targets, beside
-//! the document's nodes, animations and skins ([`GltfAnimation`]).
+//! The mesh side of skinned and morphed glTF 2.0 characters: every mesh primitive of a
+//! scene with its vertex attributes, skin influences and morph targets, beside the
+//! document's nodes, animations and skins ([`GltfAnimation`]).
 //!
 //! # What is read
 //!
-//! The nodes of the default scene (else scene 0, else every node) that carry a mesh are
-//! taken in document (node index) order; each gives one [`MeshInstance`] with the
-//! triangle primitives of its mesh in order. A mesh used by two nodes appears twice.
-//! Points and lines primitives are skipped. For each primitive:
+//! The nodes of one scene (the one asked for with [`parse_scene`] / [`read_scene`], else
+//! the document's `scene`, else scene 0, else every node; glTF 2.0 section 3.5.1) that
+//! carry a mesh are taken in document (node index) order; each gives one
+//! [`MeshInstance`] with the triangle primitives of its mesh in order. A mesh used by
+//! two nodes appears twice. Points and lines primitives are skipped. Every skin of the
+//! document is read ([`GltfAnimation::skins`]); each instance names its own. For each
+//! primitive:
 //!
 //! - `POSITION` and, if present, `NORMAL` (VEC3), the triangles (as [`super::gltf`]
 //!   reads them: strips and fans are expanded), vertex order kept;
+//! - every `TEXCOORD_n` (VEC2), numbered from 0 without gaps;
 //! - every `JOINTS_n` / `WEIGHTS_n` pair (VEC4 each; unsigned byte or short joints;
-//!   float or normalized integer weights), as [`RawInfluences`]: glTF caps nothing, so
-//!   a vertex has `4 * sets` slots. A `JOINTS_n` without its `WEIGHTS_n` (or the
-//!   reverse) is an error naming the primitive;
-//! - every morph target's `POSITION` and `NORMAL` displacements (tangents are not used).
+//!   float or normalized unsigned byte or short weights, section 3.7.3.3), as
+//!   [`RawInfluences`]: glTF caps nothing, so a vertex has `4 * sets` slots. A
+//!   `JOINTS_n` without its `WEIGHTS_n` (or the reverse) is an error naming the
+//!   primitive, and so is a negative weight;
+//! - every morph target's `POSITION` and `NORMAL` displacements, either of which may be
+//!   absent (tangents are not used).
 //!
-//! Influences are *not* normalised here: the skinning code does that, with the
-//! warnings viewers give (see `sinew_solver::rig::Influences::from_raw`).
+//! Any attribute may be a sparse accessor (section 3.6.2.3), with or without a buffer
+//! view under it, and any component type the accessor allows: with
+//! `KHR_mesh_quantization`, positions, normals, texture coordinates and morph
+//! displacements may be (normalized) bytes or shorts. They are returned as the file
+//! gives them, in mesh coordinates: the extension puts the dequantization into the node
+//! transform, or for a skinned mesh into the inverse bind matrices, which are applied
+//! as usual when the character is posed.
+//!
+//! # Skin weights
+//!
+//! The specification says each vertex's weights sum to 1 (section 3.7.3.3). The reader
+//! divides each vertex's weights by their sum, as three.js does on load, and when a sum
+//! was further than [`WEIGHT_SUM_TOLERANCE`] from 1 it adds one warning per primitive to
+//! [`GltfScene::warnings`] with the number of such vertices and the worst one. A vertex
+//! whose weights are all zero stays zero: what that means is the skinning code's choice
+//! (see `sinew_solver::rig::Influences::from_raw`, which binds it to its first joint).
+//!
+//! # Extensions
+//!
+//! A file that requires an extension the reader does not support is refused
+//! ([`crate::Error::UnsupportedExtension`]); one that only uses it is read without it,
+//! with a warning (see [`super::gltf`]).
 
 use std::path::Path;
 
 use ::gltf::json;
-use glam::{DMat4, Vec3};
+use glam::{DMat4, Vec2, Vec3};
 use json::accessor::Type;
 use json::mesh::Semantic;
 use json::validation::Checked;
 
-use super::gltf::{Data, add_primitive, gltf_error, open};
+use super::gltf::{Data, add_primitive, chosen_scene, gltf_error};
 use super::gltf_animation::{self, GltfAnimation};
 use super::read_bytes;
 use crate::error::Result;
 
-/// Joint indices and weights of a primitive's vertices, as stored: vertex `v` has the
-/// slots `slots * v .. slots * (v + 1)` of `joints` and `weights`, `slots = 4 * sets`.
+/// A vertex whose skin weights sum to something further than this from 1 is named in a
+/// warning (its weights are normalized all the same). glTF 2.0 section 3.7.3.3: float
+/// weights SHOULD sum to 1 as closely as reasonably possible, and normalized unsigned
+/// byte or short weights MUST sum to exactly 255 or 65535; `2e-3` passes float rounding
+/// and an unsigned short off by up to 131, and warns for an unsigned byte off by one.
+pub const WEIGHT_SUM_TOLERANCE: f64 = 2e-3;
+
+/// Joint indices and weights of a primitive's vertices, in the file's slot order: vertex
+/// `v` has the slots `slots * v .. slots * (v + 1)` of `joints` and `weights`,
+/// `slots = 4 * sets`; each vertex's weights sum to 1 unless they are all zero (see the
+/// module documentation).
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct RawInfluences {
     /// Number of slots per vertex (4 per `JOINTS_n` / `WEIGHTS_n` set).
@@ -64,6 +99,9 @@ pub struct Primitive {
     pub positions: Vec<Vec3>,
     /// Vertex normals, when the file has them.
     pub normals: Option<Vec<Vec3>>,
+    /// Texture coordinates: `texcoords[n]` is `TEXCOORD_n`, one per vertex, as floats
+    /// (normalized integers divided out, as glTF specifies).
+    pub texcoords: Vec<Vec<Vec2>>,
     /// Triangles (indices into `positions`).
     pub triangles: Vec<[u32; 3]>,
     /// Skin influences (`JOINTS_n` / `WEIGHTS_n`), when the primitive has any.
@@ -91,28 +129,44 @@ pub struct MeshInstance {
 pub struct GltfScene {
     /// Nodes, clips, skins and morph weight slots.
     pub animation: GltfAnimation,
-    /// Mesh nodes of the default scene, in document order.
+    /// The scene that was read (`None`: the document has no scenes, so every node was).
+    pub scene: Option<usize>,
+    /// Mesh nodes of the scene, in document order.
     pub instances: Vec<MeshInstance>,
+    /// Everything the reader repaired or skipped: the document's and the animation's
+    /// warnings (the same as [`GltfAnimation::warnings`]: unsupported extensions in
+    /// `extensionsUsed`, nodes, channels, skins), then the meshes' (skin weights that did
+    /// not sum to 1).
+    pub warnings: Vec<String>,
 }
 
-/// Parses a glTF document or GLB container from bytes (buffers must be embedded).
+/// Parses a glTF document or GLB container from bytes (buffers must be embedded); the
+/// document's `scene` is read, else scene 0.
 pub fn parse(input: &[u8]) -> Result<GltfScene> {
-    parse_impl(input, None)
+    parse_impl(input, None, None)
 }
 
 /// Reads a `.gltf` or `.glb` file; external buffers are resolved next to it.
 pub fn read(path: &Path) -> Result<GltfScene> {
-    let bytes = read_bytes(path)?;
-    parse_impl(&bytes, Some(path.parent().unwrap_or(Path::new("."))))
+    read_scene(path, None)
 }
 
-/// The nodes of the default scene (else scene 0, else all nodes), as a membership mask.
-fn scene_nodes(root: &json::Root) -> Result<Vec<bool>> {
+/// [`parse`] of scene `scene` (`None`: the document's `scene`, else scene 0). glTF 2.0
+/// section 3.5.1: a document may hold several scenes, and `scene` names the one to show
+/// when none is asked for.
+pub fn parse_scene(input: &[u8], scene: Option<usize>) -> Result<GltfScene> {
+    parse_impl(input, None, scene)
+}
+
+/// [`read`] of scene `scene` (see [`parse_scene`]).
+pub fn read_scene(path: &Path, scene: Option<usize>) -> Result<GltfScene> {
+    let bytes = read_bytes(path)?;
+    parse_impl(&bytes, Some(path.parent().unwrap_or(Path::new("."))), scene)
+}
+
+/// The nodes of scene `scene` (`None`: all nodes), as a membership mask.
+fn scene_nodes(root: &json::Root, scene: Option<usize>) -> Result<Vec<bool>> {
     let n = root.nodes.len();
-    let scene = root
-        .scene
-        .map(|s| s.value())
-        .or((!root.scenes.is_empty()).then_some(0));
     let Some(s) = scene else {
         return Ok(vec![true; n]);
     };
@@ -150,6 +204,7 @@ fn read_primitive(
     data: &Data<'_>,
     (m, p): (usize, usize),
     prim: &json::mesh::Primitive,
+    warnings: &mut Vec<String>,
 ) -> Result<Option<Primitive>> {
     let what = format!("mesh {m} primitive {p}");
     let mut positions64 = Vec::new();
@@ -190,6 +245,38 @@ fn read_primitive(
         None => None,
     };
 
+    // TEXCOORD_0, TEXCOORD_1, ...: the sets must be numbered from 0 without gaps
+    // (glTF 2.0 section 3.7.2.1).
+    let mut uv_sets: Vec<u32> = prim
+        .attributes
+        .keys()
+        .filter_map(|k| match k {
+            Checked::Valid(Semantic::TexCoords(s)) => Some(*s),
+            _ => None,
+        })
+        .collect();
+    uv_sets.sort_unstable();
+    let mut texcoords = Vec::with_capacity(uv_sets.len());
+    for (k, &s) in uv_sets.iter().enumerate() {
+        if s as usize != k {
+            return Err(gltf_error(format!(
+                "{what}: TEXCOORD_{s} without TEXCOORD_{k} (sets must be numbered 0, 1, ...)"
+            )));
+        }
+        let name = format!("TEXCOORD_{s}");
+        let a = attribute(&Semantic::TexCoords(s)).unwrap_or_default();
+        let uv = sized(
+            data.accessor(a, Type::Vec2, &format!("{what} {name}"))?,
+            2,
+            &name,
+        )?;
+        texcoords.push(
+            uv.chunks_exact(2)
+                .map(|c| Vec2::new(c[0] as f32, c[1] as f32))
+                .collect(),
+        );
+    }
+
     // Every JOINTS_n / WEIGHTS_n pair, n = 0, 1, ...
     let mut sets = Vec::new();
     for k in prim.attributes.keys() {
@@ -209,6 +296,7 @@ fn read_primitive(
             joints: vec![0; n * slots],
             weights: vec![0.0; n * slots],
         };
+        let mut weights64 = vec![0.0f64; n * slots];
         for (k, &s) in sets.iter().enumerate() {
             let (Some(j), Some(w)) = (
                 attribute(&Semantic::Joints(s)),
@@ -236,10 +324,19 @@ fn read_primitive(
                             "{what}: JOINTS_{s} of vertex {v} holds {joint}, not a joint index"
                         )));
                     }
+                    let weight = weights[4 * v + c];
+                    if weight < 0.0 {
+                        return Err(gltf_error(format!(
+                            "{what}: WEIGHTS_{s} of vertex {v}, component {c}, is {weight} (weights must be finite and non-negative)"
+                        )));
+                    }
                     raw.joints[slots * v + 4 * k + c] = joint as u32;
-                    raw.weights[slots * v + 4 * k + c] = weights[4 * v + c] as f32;
+                    weights64[slots * v + 4 * k + c] = weight;
                 }
             }
+        }
+        if let Some(w) = normalize_weights(&weights64, slots, &mut raw.weights) {
+            warnings.push(format!("{what}: {w}"));
         }
         Some(raw)
     };
@@ -263,20 +360,56 @@ fn read_primitive(
         index: p,
         positions,
         normals,
+        texcoords,
         triangles,
         influences,
         targets,
     }))
 }
 
-fn parse_impl(input: &[u8], base: Option<&Path>) -> Result<GltfScene> {
-    let animation = gltf_animation::parse_with_base(input, base)?;
-    let (root, buffers) = open(input, base, &|_| Ok(()))?;
+/// Divides each vertex's weights (`slots` of them, from `weights`) by their sum into
+/// `out`; vertices whose weights are all zero stay zero. Returns a warning naming the
+/// worst vertex when some sum was further than [`WEIGHT_SUM_TOLERANCE`] from 1.
+fn normalize_weights(weights: &[f64], slots: usize, out: &mut [f32]) -> Option<String> {
+    let mut off = 0usize;
+    let mut worst: Option<(usize, f64)> = None;
+    for (v, (w, o)) in weights
+        .chunks_exact(slots)
+        .zip(out.chunks_exact_mut(slots))
+        .enumerate()
+    {
+        let sum: f64 = w.iter().sum();
+        if sum > 0.0 {
+            for (o, &w) in o.iter_mut().zip(w) {
+                *o = (w / sum) as f32;
+            }
+            let error = (sum - 1.0).abs();
+            if error > WEIGHT_SUM_TOLERANCE {
+                off += 1;
+                if worst.is_none_or(|(_, s)| error > (s - 1.0).abs()) {
+                    worst = Some((v, sum));
+                }
+            }
+        }
+    }
+    let (v, sum) = worst?;
+    Some(format!(
+        "the skin weights of {off} of {} vertices do not sum to 1 (by more than {WEIGHT_SUM_TOLERANCE}; the worst, vertex {v}, sums to {sum:.6}); every vertex's weights were normalized to sum to 1",
+        weights.len() / slots
+    ))
+}
+
+fn parse_impl(input: &[u8], base: Option<&Path>, scene: Option<usize>) -> Result<GltfScene> {
+    let opened = gltf_animation::open_document(input, base)?;
+    let root = &opened.root;
     let data = Data {
-        root: &root,
-        buffers: &buffers,
+        root,
+        buffers: &opened.buffers,
     };
-    let member = scene_nodes(&root)?;
+    let animation = gltf_animation::from_document(&data, opened.warnings)?;
+    let scene = chosen_scene(root, scene)?;
+    let member = scene_nodes(root, scene)?;
+    let mut warnings = animation.warnings.clone();
     let mut instances = Vec::new();
     for (i, node) in root.nodes.iter().enumerate() {
         let Some(mesh_index) = node.mesh.map(|m| m.value()) else {
@@ -292,7 +425,15 @@ fn parse_impl(input: &[u8], base: Option<&Path>) -> Result<GltfScene> {
         })?;
         let mut primitives = Vec::new();
         for (p, prim) in mesh.primitives.iter().enumerate() {
-            if let Some(primitive) = read_primitive(&data, (mesh_index, p), prim)? {
+            let mut found = Vec::new();
+            let read = read_primitive(&data, (mesh_index, p), prim, &mut found)?;
+            for w in found {
+                // A mesh drawn by several nodes is read (and warned about) once per node.
+                if !warnings.contains(&w) {
+                    warnings.push(w);
+                }
+            }
+            if let Some(primitive) = read {
                 primitives.push(primitive);
             }
         }
@@ -308,6 +449,8 @@ fn parse_impl(input: &[u8], base: Option<&Path>) -> Result<GltfScene> {
     }
     Ok(GltfScene {
         animation,
+        scene,
         instances,
+        warnings,
     })
 }

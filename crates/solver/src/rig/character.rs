@@ -122,7 +122,8 @@ impl GltfCharacter {
     /// whose morph target count differs from the node's weight count.
     pub fn new(scene: GltfScene) -> Result<Self> {
         let animation = &scene.animation;
-        let mut warnings = Vec::new();
+        // The reader's warnings first (skipped extensions, weights it normalized).
+        let mut warnings = scene.warnings.clone();
         let mut states = Vec::new();
         let mut posed = Vec::new();
         for (i, instance) in scene.instances.iter().enumerate() {
@@ -236,7 +237,8 @@ impl GltfCharacter {
         &self.scene
     }
 
-    /// What was repaired on load (normalized weights and such).
+    /// What was repaired or skipped on load: the reader's warnings
+    /// ([`GltfScene::warnings`]), then the influences' ([`Influences::from_raw`]).
     pub fn warnings(&self) -> &[String] {
         &self.warnings
     }
