@@ -294,7 +294,7 @@ fn weld(facets: &[[DVec3; 3]], tolerance: f64) -> Result<TriMesh> {
             for (slot, &p) in t.iter_mut().zip(facet) {
                 let next = u32::try_from(positions.len()).map_err(|_| too_many())?;
                 *slot = *index.entry(exact_key(p)).or_insert_with(|| {
-                    positions.push(p + DVec3::ZERO);
+                    positions.push(p);
                     next
                 });
             }
@@ -346,7 +346,7 @@ fn weld(facets: &[[DVec3; 3]], tolerance: f64) -> Result<TriMesh> {
                     Some(v) => v,
                     None => {
                         let v = u32::try_from(positions.len()).map_err(|_| too_many())?;
-                        positions.push(p + DVec3::ZERO);
+                        positions.push(p);
                         grid.entry(c).or_default().push(v);
                         v
                     }
