@@ -49,7 +49,9 @@ use sinew_geometry::operators;
 use sinew_geometry::topology::{self, Csr};
 
 use super::laplacian::outer;
-use super::{factor_options, negated, validate_handles, validate_output, validate_targets};
+use super::{
+    factor_options, loose_vertices, negated, validate_handles, validate_output, validate_targets,
+};
 use crate::error::{Error, Result};
 use crate::linalg::{FixedSolver, NullSpace, svd3_from};
 
@@ -132,6 +134,8 @@ pub struct ArapDeformer {
     rest: Vec<DVec3>,
     triangles: Vec<[u32; 3]>,
     handles: Vec<usize>,
+    /// Loose vertices (no cotangent weight to any other vertex), held at rest.
+    loose: Vec<usize>,
     energy: ArapEnergy,
     solver: FixedSolver,
     /// Spokes: the cotangent Laplacian's off-diagonal pattern and weights.
@@ -173,14 +177,21 @@ impl ArapDeformer {
     /// Precomputes the weights and factorizes `-L` with the `handles` eliminated.
     ///
     /// Errors: a handle out of range or listed twice, and [`Error::Unconstrained`] when
-    /// a connected component has no handle.
+    /// a connected component has no handle (naming its lowest-numbered vertex).
+    ///
+    /// Defects of scanned meshes (see [the module overview](super)): a loose vertex (an
+    /// unreferenced one, or one on degenerate triangles only) is held at its rest
+    /// position and adds nothing to the energy; degenerate triangles carry no weight.
     pub fn new(mesh: &TriMesh, handles: &[usize], options: &ArapOptions) -> Result<Self> {
         let n = mesh.vertex_count();
         validate_handles(handles, n)?;
         let l = operators::cotangent_laplacian(mesh)?;
+        let loose = loose_vertices(&l, handles);
+        let mut known = handles.to_vec();
+        known.extend_from_slice(&loose);
         let solver = FixedSolver::with_options(
             &negated(&l),
-            handles,
+            &known,
             NullSpace::ConstantPerComponent,
             &factor_options(mesh),
         )?;
@@ -246,10 +257,14 @@ impl ArapDeformer {
             }
         }
         let triangle_count = triangles.len();
+        // The known values: handle targets (set per solve), then the loose rest positions.
+        let mut targets = vec![DVec3::ZERO; handles.len()];
+        targets.extend(loose.iter().map(|&v| rest[v]));
         Ok(ArapDeformer {
             rest,
             triangles,
             handles: handles.to_vec(),
+            loose,
             energy: options.energy,
             solver,
             neighbors,
@@ -265,7 +280,7 @@ impl ArapDeformer {
             triangle_rotation_sums: vec![DMat3::ZERO; triangle_count],
             vertex_energy: vec![0.0; n],
             rhs: vec![DVec3::ZERO; n],
-            targets: vec![DVec3::ZERO; handles.len()],
+            targets,
         })
     }
 
@@ -314,9 +329,12 @@ impl ArapDeformer {
                 index,
             });
         }
-        self.targets.copy_from_slice(handle_positions);
+        self.targets[..self.handles.len()].copy_from_slice(handle_positions);
         for (&h, &t) in self.handles.iter().zip(handle_positions) {
             positions[h] = t;
+        }
+        for &v in &self.loose {
+            positions[v] = self.rest[v];
         }
         for _ in 0..iterations {
             report.energies.push(self.local_step(positions));

@@ -24,8 +24,8 @@ use sinew_geometry::TriMesh;
 use sinew_geometry::operators::{self, MassKind};
 
 use super::{
-    AffineDrag, LinearHandleSolve, factor_options, negated, validate_handles, validate_output,
-    validate_targets,
+    AffineDrag, LinearHandleSolve, factor_options, loose_vertices, negated, validate_handles,
+    validate_output, validate_targets,
 };
 use crate::error::{Error, Result};
 use crate::linalg::{FixedSolver, NullSpace};
@@ -72,6 +72,8 @@ pub struct HarmonicDeformer {
     rest: Vec<DVec3>,
     handles: Vec<usize>,
     solver: FixedSolver,
+    /// Displacements of the known vertices: the handles', then zero for every loose
+    /// vertex (held at rest).
     handle_displacements: Vec<DVec3>,
     displacement: Vec<DVec3>,
 }
@@ -81,15 +83,23 @@ impl HarmonicDeformer {
     /// block for the vertex indices in `handles`.
     ///
     /// Errors: `k == 0`, a handle out of range or listed twice, and
-    /// [`Error::Unconstrained`] when a connected component has no handle.
+    /// [`Error::Unconstrained`] when a connected component has no handle (naming its
+    /// lowest-numbered vertex).
+    ///
+    /// Defects of scanned meshes (see [the module overview](super)): a loose vertex (an
+    /// unreferenced one, or one on degenerate triangles only, which has zero mass) keeps
+    /// its rest position (zero displacement); degenerate triangles carry no weight.
     pub fn new(mesh: &TriMesh, k: u32, handles: &[usize]) -> Result<Self> {
         validate_handles(handles, mesh.vertex_count())?;
         let l = operators::cotangent_laplacian(mesh)?;
         let mass = operators::mass_diagonal(mesh, MassKind::Voronoi)?;
         let q = k_harmonic_operator(&l, &mass, k)?;
+        let loose = loose_vertices(&l, handles);
+        let mut known = handles.to_vec();
+        known.extend_from_slice(&loose);
         let solver = FixedSolver::with_options(
             &q,
-            handles,
+            &known,
             NullSpace::ConstantPerComponent,
             &factor_options(mesh),
         )?;
@@ -97,7 +107,7 @@ impl HarmonicDeformer {
             rest: mesh.positions().to_vec(),
             handles: handles.to_vec(),
             solver,
-            handle_displacements: vec![DVec3::ZERO; handles.len()],
+            handle_displacements: vec![DVec3::ZERO; known.len()],
             displacement: vec![DVec3::ZERO; mesh.vertex_count()],
         })
     }
@@ -155,8 +165,11 @@ impl LinearHandleSolve for HarmonicDeformer {
         if include_constant {
             return self.solve(handle_positions, out);
         }
-        // x(u) = rest + D (u - rest_h): the part linear in u is D u.
-        self.solver.solve_vec3(None, handle_positions, out)
+        // x(u) = rest + D (u - rest_h): the part linear in u is D u (loose rows stay 0).
+        validate_targets(handle_positions, self.handles.len())?;
+        self.handle_displacements[..self.handles.len()].copy_from_slice(handle_positions);
+        self.solver
+            .solve_vec3(None, &self.handle_displacements, out)
     }
 }
 

@@ -13,7 +13,8 @@
 //!    divided by the mass). On a mesh with boundary, the Neumann solution (the system as
 //!    is) and the Dirichlet solution (`u = 0` on every boundary vertex) are averaged, as
 //!    the paper recommends (section 3.2.5) and libigl does. The default time is
-//!    `t = h^2`, `h` the mean edge length ([`operators::mean_edge_length`]).
+//!    `t = h^2`, `h` the mean edge length ([`operators::mean_edge_length`]; only the
+//!    edges of non-degenerate triangles count, which on a clean mesh is all of them).
 //! 2. The unit field `X = -grad u / |grad u|` per face ([`operators::gradient`]), with the
 //!    norm computed as `m sqrt(sum (g_d / m)^2)`, `m = max |g_d|`, so that the tiny
 //!    gradients far from the sources (1e-300 and below) do not underflow; faces with a
@@ -37,6 +38,15 @@
 //! path (its "anchor", found once by Dijkstra), and a source at an inactive vertex emits
 //! its heat from that anchor; vertices that no path of edges and non-degenerate
 //! triangles connects to a source get `f64::INFINITY`. Nothing produces NaN.
+//!
+//! Meshes as scanned, in these terms: an unreferenced vertex is at `f64::INFINITY` (no
+//! edge reaches it); a vertex of another connected component than every source is at
+//! `f64::INFINITY`, and with a source in each component each gets the distances it
+//! gets alone; a zero-area triangle changes nothing (its edges count as boundary only
+//! where no non-degenerate triangle uses them, and then only through the triangles
+//! that do); holes are boundary (the Neumann and Dirichlet solutions are averaged);
+//! coincident (duplicate) vertices are separate vertices, so a seam of split vertices
+//! is a boundary; a non-manifold edge sums the weights of all its triangles.
 //!
 //! # Heat-diffusion weights
 //!
@@ -182,7 +192,8 @@ impl std::fmt::Debug for HeatGeodesic {
 impl HeatGeodesic {
     /// Builds the operators and factors the heat and Poisson systems. `time` is the heat
     /// flow time `t` (in squared length units); `None` takes `h^2`, `h` the mean edge
-    /// length. Fails on a mesh without any non-degenerate triangle, on a non-positive or
+    /// length (of the edges of non-degenerate triangles: a zero-area triangle does not
+    /// change it). Fails on a mesh without any non-degenerate triangle, on a non-positive or
     /// non-finite `time`, and on non-finite coordinates.
     pub fn new(mesh: &TriMesh, time: Option<f64>) -> Result<Self> {
         mesh.check_finite()?;
@@ -202,7 +213,9 @@ impl HeatGeodesic {
                     format!("must be positive and finite, got {t}"),
                 ));
             }
-            None => operators::mean_edge_length(mesh)?.powi(2),
+            // The mean length of the edges of non-degenerate triangles: on a clean mesh
+            // `operators::mean_edge_length`, and unchanged by zero-area triangles.
+            None => solid_mean_edge_length(mesh, &degenerate).powi(2),
         };
 
         // Active vertices and their components (through non-degenerate triangles).
@@ -234,8 +247,18 @@ impl HeatGeodesic {
 
         let edge_map = EdgeMap::new(mesh);
         let anchor = anchors(mesh, &edge_map, &active);
+        // Boundary edges: used by exactly one non-degenerate triangle (a zero-area face
+        // carries no weight, so it neither closes a hole nor opens one).
+        let mut solid_count = vec![0u32; edge_map.edges().len()];
+        for (t, &d) in degenerate.iter().enumerate() {
+            if !d {
+                for k in 0..3 {
+                    solid_count[edge_map.opposite_edge(t, k)] += 1;
+                }
+            }
+        }
         let mut boundary = vec![false; n];
-        for (e, &count) in edge_map.edges().iter().zip(edge_map.face_counts()) {
+        for (e, &count) in edge_map.edges().iter().zip(&solid_count) {
             if count == 1 {
                 boundary[e[0] as usize] = true;
                 boundary[e[1] as usize] = true;
@@ -423,6 +446,28 @@ impl HeatGeodesic {
         }
         Ok(())
     }
+}
+
+/// The mean length of the unique edges of the non-degenerate triangles (there is at
+/// least one).
+fn solid_mean_edge_length(mesh: &TriMesh, degenerate: &[bool]) -> f64 {
+    let edges = EdgeMap::new(mesh);
+    let mut solid = vec![false; edges.edges().len()];
+    for (t, &d) in degenerate.iter().enumerate() {
+        if !d {
+            for k in 0..3 {
+                solid[edges.opposite_edge(t, k)] = true;
+            }
+        }
+    }
+    let p = mesh.positions();
+    let (total, count) = edges.edges().iter().zip(&solid).filter(|(_, s)| **s).fold(
+        (0.0, 0usize),
+        |(total, count), (&[a, b], _)| {
+            (total + (p[a as usize] - p[b as usize]).length(), count + 1)
+        },
+    );
+    total / count as f64
 }
 
 /// For every vertex, the nearest active vertex along mesh edges and the path length
@@ -613,7 +658,17 @@ impl SparseWeights {
 ///
 /// Errors name the problem: no handle sets, an empty set, an out-of-range or repeated
 /// handle vertex, a handle on no non-degenerate triangle, a connected part of the mesh
-/// with no handle ([`Error::Unconstrained`]), a negative or non-finite strength.
+/// with no handle ([`Error::Unconstrained`], naming one of its vertices), a negative or
+/// non-finite strength.
+///
+/// Defects of scanned meshes: a vertex on degenerate triangles only takes the weights of
+/// the nearest vertex reached along mesh edges that is on a non-degenerate triangle; a
+/// vertex that reaches none (an **unreferenced vertex**, or a part of the mesh made of
+/// degenerate triangles only) is refused with [`Error::Unconstrained`] naming it (no
+/// handle can reach it, so it has no weights; remove unreferenced vertices first, e.g.
+/// after `sinew info` lists them). A connected component without a handle is refused the
+/// same way. Coincident vertices are separate vertices, holes and non-manifold edges need
+/// nothing special, and zero-area triangles change nothing (with the default time too).
 pub fn heat_weights(
     mesh: &TriMesh,
     handle_sets: &[Vec<usize>],

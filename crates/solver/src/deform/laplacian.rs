@@ -30,8 +30,8 @@ use sinew_geometry::TriMesh;
 use sinew_geometry::operators;
 
 use super::{
-    AffineDrag, LinearHandleSolve, factor_options, validate_handles, validate_output,
-    validate_targets,
+    AffineDrag, LinearHandleSolve, factor_options, loose_vertices, validate_handles,
+    validate_output, validate_targets,
 };
 use crate::error::{Error, Result};
 use crate::linalg::{FixedSolver, NullSpace, SparseCholesky, closest_rotation};
@@ -83,6 +83,10 @@ enum System {
 pub struct LaplacianEditor {
     rest: Vec<DVec3>,
     handles: Vec<usize>,
+    /// Loose vertices (no nonzero weight to any other vertex), held at rest.
+    loose: Vec<usize>,
+    /// Known values of the hard system: the handle targets, then the loose rest positions.
+    known_values: Vec<DVec3>,
     laplacian: CsrMatrix<f64>,
     delta: Vec<DVec3>,
     system: System,
@@ -118,7 +122,13 @@ impl LaplacianEditor {
     /// the normal equations for the vertex indices in `handles`.
     ///
     /// Errors: a handle out of range or listed twice, a non-positive soft weight, and
-    /// [`Error::Unconstrained`] when a connected component has no handle.
+    /// [`Error::Unconstrained`] when a connected component has no handle (naming its
+    /// lowest-numbered vertex).
+    ///
+    /// Defects of scanned meshes (see [the module overview](super)): a loose vertex (an
+    /// unreferenced one, or with cotangent weights one on degenerate triangles only) is
+    /// held at its rest position; zero-area triangles change nothing with cotangent
+    /// weights (with uniform weights their edges are edges of the graph like any other).
     pub fn new(mesh: &TriMesh, handles: &[usize], options: &LaplacianOptions) -> Result<Self> {
         let n = mesh.vertex_count();
         validate_handles(handles, n)?;
@@ -129,12 +139,15 @@ impl LaplacianEditor {
         let rest = mesh.positions().to_vec();
         let mut delta = vec![DVec3::ZERO; n];
         multiply_vec3(&laplacian, &rest, &mut delta);
+        let loose = loose_vertices(&laplacian, handles);
+        let mut known = handles.to_vec();
+        known.extend_from_slice(&loose);
         // L is symmetric, so L^T L = L L.
         let normal = &laplacian * &laplacian;
         let system = match options.constraints {
             HandleConstraints::Hard => System::Hard(Box::new(FixedSolver::with_options(
                 &normal,
-                handles,
+                &known,
                 NullSpace::ConstantPerComponent,
                 &factor_options(mesh),
             )?)),
@@ -146,10 +159,14 @@ impl LaplacianEditor {
                     ));
                 }
                 // Components without a handle would leave L^T L singular there.
-                FixedSolver::check_components(&normal, handles)?;
+                FixedSolver::check_components(&normal, &known)?;
                 let mut diagonal = vec![0.0; n];
                 for &h in handles {
                     diagonal[h] = weight * weight;
+                }
+                // A loose vertex's row is otherwise empty: `x_v = rest_v` exactly.
+                for &v in &loose {
+                    diagonal[v] = 1.0;
                 }
                 let a = &normal + &operators::diagonal_matrix(&diagonal);
                 System::Soft {
@@ -158,9 +175,13 @@ impl LaplacianEditor {
                 }
             }
         };
+        let mut known_values = vec![DVec3::ZERO; handles.len()];
+        known_values.extend(loose.iter().map(|&v| rest[v]));
         Ok(LaplacianEditor {
             rest,
             handles: handles.to_vec(),
+            loose,
+            known_values,
             laplacian,
             delta,
             system,
@@ -254,12 +275,25 @@ impl LaplacianEditor {
         } else {
             self.rhs.iter_mut().for_each(|r| *r = DVec3::ZERO);
         }
+        // Loose vertices sit at rest: a constant, so zero in the linear part alone.
+        let h = self.handles.len();
+        self.known_values[..h].copy_from_slice(handle_positions);
+        for (value, &v) in self.known_values[h..].iter_mut().zip(&self.loose) {
+            *value = if include_delta {
+                self.rest[v]
+            } else {
+                DVec3::ZERO
+            };
+        }
         match &mut self.system {
-            System::Hard(solver) => solver.solve_vec3(Some(&self.rhs), handle_positions, out),
+            System::Hard(solver) => solver.solve_vec3(Some(&self.rhs), &self.known_values, out),
             System::Soft { cholesky, weight } => {
                 let w2 = *weight * *weight;
                 for (&h, &u) in self.handles.iter().zip(handle_positions) {
                     self.rhs[h] += w2 * u;
+                }
+                for (&v, &value) in self.loose.iter().zip(&self.known_values[h..]) {
+                    self.rhs[v] += value;
                 }
                 cholesky.solve_vec3(&self.rhs, &mut self.solution)?;
                 out.copy_from_slice(&self.solution);

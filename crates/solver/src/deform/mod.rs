@@ -6,6 +6,26 @@
 //! - [`cage`]: mean value coordinates and cage deformation (Ju, Schaefer, Warren 2005).
 //! - [`heat`]: the heat method for geodesic distance (Crane et al. 2013) and heat-diffusion
 //!   weights from handles.
+//!
+//! # Meshes as scanned
+//!
+//! Real meshes carry unreferenced vertices, holes, duplicate (coincident) vertices,
+//! zero-area faces, non-manifold edges and several components. The handle-based
+//! deformers ([`laplacian`], [`arap`], [`harmonic`]) give them these defined results:
+//!
+//! - a **loose vertex**, one that no nonzero weight of the deformer's operator couples to
+//!   another vertex (an unreferenced vertex, or one whose triangles are all degenerate
+//!   under the cotangent weights), is **held at its rest position** (it may also be a
+//!   handle, and then goes where its handle goes);
+//! - a zero-area (degenerate) triangle carries no cotangent weight, so it changes nothing;
+//! - coincident (duplicate) vertices are separate vertices: a seam of split vertices can
+//!   open, each side deforms with the triangles that use it;
+//! - holes (boundary loops) and non-manifold edges need nothing special: the cotangent
+//!   weights are summed over every triangle on an edge;
+//! - a **connected component with no handle** (other than loose vertices) is refused with
+//!   [`Error::Unconstrained`], naming the lowest-numbered vertex of that component: the
+//!   system is singular there. Components that each have a handle are solved together
+//!   and give exactly what each would give alone.
 
 pub mod arap;
 pub mod cage;
@@ -39,6 +59,25 @@ pub(crate) fn validate_handles(handles: &[usize], vertex_count: usize) -> Result
         seen[h] = true;
     }
     Ok(())
+}
+
+/// The loose vertices of a system over a mesh's vertices (see the module
+/// documentation): those that are not handles and whose row of `a` has no nonzero
+/// off-diagonal entry. They are held at their rest positions.
+pub(crate) fn loose_vertices(a: &nalgebra_sparse::CsrMatrix<f64>, handles: &[usize]) -> Vec<usize> {
+    let mut is_handle = vec![false; a.nrows()];
+    for &h in handles {
+        if let Some(flag) = is_handle.get_mut(h) {
+            *flag = true;
+        }
+    }
+    let (offsets, columns, values) = a.csr_data();
+    (0..a.nrows())
+        .filter(|&i| {
+            !is_handle[i]
+                && (offsets[i]..offsets[i + 1]).all(|e| columns[e] == i || values[e] == 0.0)
+        })
+        .collect()
 }
 
 /// Meshes at least this large are factorized in a geometric nested-dissection order

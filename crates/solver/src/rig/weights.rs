@@ -193,9 +193,17 @@ pub fn inverse_distance_weights(
 
 /// Bone-heat weights (Baran and Popovic 2007; see the module documentation).
 ///
-/// Errors: no bones, non-finite bones, `strength <= 0`, degenerate mesh operators, or
-/// a connected part of the mesh from which no bone is visible
-/// ([`Error::Unconstrained`], naming one of its vertices).
+/// Errors: no bones, non-finite bones, `strength <= 0`, non-finite coordinates, or a
+/// connected part of the mesh (through nonzero cotangent weights) from which no bone is
+/// visible ([`Error::Unconstrained`], naming its lowest-numbered vertex).
+///
+/// Defects of scanned meshes: a *loose* vertex, one with no nonzero cotangent weight
+/// (an unreferenced vertex, or one whose triangles are all degenerate, so of zero
+/// mass), is not part of the heat system; it gets the weights of its nearest bone (bones
+/// within 1% of the nearest distance share them equally), visible or not, i.e. the limit
+/// of infinite heat. It does not count as unheated. Zero-area triangles carry no weight,
+/// coincident vertices are separate vertices, holes and non-manifold edges need nothing
+/// special, and each connected part is solved on its own.
 pub fn bone_heat_weights(
     mesh: &TriMesh,
     bones: &[BoneSegment],
@@ -219,6 +227,18 @@ pub fn bone_heat_weights(
         .map_or(1.0, |b| b.diagonal())
         .max(f64::MIN_POSITIVE);
 
+    let laplacian = operators::cotangent_laplacian(mesh)?;
+    let mass = operators::mass_diagonal(mesh, MassKind::Voronoi)?;
+    // Loose vertices (an empty row of L) and the parts that nonzero weights connect.
+    let mut loose = vec![true; n];
+    let mut coupled = Vec::new();
+    for (i, j, &value) in laplacian.triplet_iter() {
+        if i != j && value != 0.0 {
+            loose[i] = false;
+            coupled.push([i as u32, j as u32]);
+        }
+    }
+
     // Nearest visible bone(s) of every vertex: heat H_jj and the targets p_j^b.
     let mut heat = vec![0.0; n];
     let mut targets = vec![0.0; n * m];
@@ -230,8 +250,10 @@ pub fn bone_heat_weights(
         by_distance.extend(bones.iter().enumerate().map(|(b, s)| (s.distance(p), b)));
         by_distance.sort_by(|a, b| a.0.total_cmp(&b.0));
         let visible = |b: usize| {
-            bvh.as_ref()
-                .is_none_or(|bvh| !bvh.segment_hits(p, bones[b].closest_point(p), Some(v as u32)))
+            loose[v]
+                || bvh.as_ref().is_none_or(|bvh| {
+                    !bvh.segment_hits(p, bones[b].closest_point(p), Some(v as u32))
+                })
         };
         let Some(&(nearest, _)) = by_distance.iter().find(|&&(_, b)| visible(b)) else {
             unheated += 1;
@@ -250,33 +272,35 @@ pub fn bone_heat_weights(
     }
 
     // Every connected part needs a heated vertex, or its system is singular.
-    let (component, parts) = topology::mesh_components(mesh);
+    let (component, parts) = topology::connected_components(n, &coupled);
     let mut heated_part = vec![false; parts];
     for v in 0..n {
-        if heat[v] > 0.0 {
+        if heat[v] > 0.0 && !loose[v] {
             heated_part[component[v] as usize] = true;
         }
     }
-    if let Some(v) = (0..n).find(|&v| !heated_part[component[v] as usize]) {
+    if let Some(v) = (0..n).find(|&v| !loose[v] && !heated_part[component[v] as usize]) {
         return Err(Error::Unconstrained { vertex: v });
     }
 
-    let laplacian = operators::cotangent_laplacian(mesh)?;
-    let mass = operators::mass_diagonal(mesh, MassKind::Voronoi)?;
+    // A loose vertex's row is the identity with its targets as right-hand side.
     let mut coo = CooMatrix::new(n, n);
     for (i, j, &value) in laplacian.triplet_iter() {
-        coo.push(i, j, -value);
+        if !loose[i] {
+            coo.push(i, j, -value);
+        }
     }
     for v in 0..n {
-        coo.push(v, v, mass[v] * heat[v]);
+        coo.push(v, v, if loose[v] { 1.0 } else { mass[v] * heat[v] });
     }
     let system = CsrMatrix::from(&coo);
     let mut cholesky = SparseCholesky::new(&system)?;
     // Right-hand sides, column-major: column b is M H p_b.
     let mut rhs = vec![0.0; n * m];
     for v in 0..n {
+        let scale = if loose[v] { 1.0 } else { mass[v] * heat[v] };
         for b in 0..m {
-            rhs[b * n + v] = mass[v] * heat[v] * targets[v * m + b];
+            rhs[b * n + v] = scale * targets[v * m + b];
         }
     }
     cholesky.solve_in_place(&mut rhs, m)?;

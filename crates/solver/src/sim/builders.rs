@@ -222,17 +222,51 @@ pub fn cloth_grid(
 /// across every interior edge, between the two vertices opposite it (the hinge spring of
 /// Bridson et al. 2003's "simple" bending model). `params.shear` is unused: a triangle
 /// mesh's edges already resist shear.
+///
+/// Defects of scanned meshes have these defined results:
+/// - a degenerate (zero-area) triangle, in the sense of
+///   [`sinew_geometry::operators::degenerate_triangles`], makes no spring: its edges are
+///   springs only where a non-degenerate triangle also uses them (so no spring has a zero
+///   rest length), and it is not a bending hinge;
+/// - a vertex left with no spring at all (an unreferenced vertex, or one on degenerate
+///   triangles only) is a pinned particle (`inv_mass == 0`): it keeps its position;
+/// - a non-manifold edge (more than two triangles) is one structural spring and no
+///   bending spring; a boundary edge (a hole's rim) has no bending spring either;
+/// - coincident (duplicate) vertices are separate particles: a seam of split vertices
+///   is free to open;
+/// - several components are simulated together, each with its own springs.
+///
+/// Errors: invalid `params`, non-finite coordinates.
 pub fn cloth_from_mesh(mesh: &TriMesh, params: &ClothParams) -> Result<MassSpringSystem> {
+    let degenerate = sinew_geometry::operators::degenerate_triangles(mesh)?;
     let edges = EdgeMap::new(mesh);
+    let mut solid = vec![false; edges.edges().len()];
+    for t in 0..mesh.triangle_count() {
+        if !degenerate[t] {
+            for k in 0..3 {
+                solid[edges.opposite_edge(t, k)] = true;
+            }
+        }
+    }
     let mut list: Vec<([u32; 2], SpringKind)> = edges
         .edges()
         .iter()
-        .map(|&e| (e, SpringKind::Structural))
+        .zip(&solid)
+        .filter_map(|(&e, &s)| s.then_some((e, SpringKind::Structural)))
         .collect();
+    let mut has_spring = vec![false; mesh.vertex_count()];
+    for &([a, b], _) in &list {
+        has_spring[a as usize] = true;
+        has_spring[b as usize] = true;
+    }
     if params.bend > 0.0 {
-        // For every edge, the corners opposite it; an interior edge has two.
+        // For every edge, the corners opposite it in non-degenerate triangles; an
+        // interior edge has two.
         let mut opposite: Vec<Vec<u32>> = vec![Vec::new(); edges.edges().len()];
         for (t, tri) in mesh.triangles().iter().enumerate() {
+            if degenerate[t] {
+                continue;
+            }
             for k in 0..3 {
                 opposite[edges.opposite_edge(t, k)].push(tri[k]);
             }
@@ -249,7 +283,13 @@ pub fn cloth_from_mesh(mesh: &TriMesh, params: &ClothParams) -> Result<MassSprin
         }
         list.extend(bend.into_iter().map(|e| (e, SpringKind::Bend)));
     }
-    assemble(mesh.positions().to_vec(), list, params)
+    let mut system = assemble(mesh.positions().to_vec(), list, params)?;
+    for (v, &spring) in has_spring.iter().enumerate() {
+        if !spring {
+            system.particles.pin(v)?;
+        }
+    }
+    Ok(system)
 }
 
 /// A volumetric mass-spring body: one structural spring (stiffness `params.stretch`) per
