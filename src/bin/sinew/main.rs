@@ -1,6 +1,6 @@
 //! The `sinew` command-line tool.
 //!
-//! - `sinew info FILE [--json]`: format, counts, bounds and validation warnings.
+//! - `sinew info FILE [--json]`: format, counts, bounds and every mesh defect found.
 //! - `sinew laplacian MESH --kind cotan|uniform --out L.mtx [--mass voronoi|barycentric
 //!   --mass-out M.mtx] [--symmetric]`: Matrix Market files of the operators.
 //! - `sinew deform MESH --method laplacian|laplacian-soft|arap|harmonic|biharmonic|triharmonic
@@ -22,6 +22,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand, ValueEnum};
 mod deform;
 mod geodesic;
+mod info;
 mod mesh;
 mod pose;
 mod simulate;
@@ -133,7 +134,7 @@ fn main() -> ExitCode {
         Command::Deform(args) => deform::run(&args),
         Command::Skin(args) => skin::run(&args),
         Command::Simulate(args) => simulate::run(&args),
-        Command::Info { file, json } => mesh::info(&file, json),
+        Command::Info { file, json } => info::info(&file, json),
         Command::Laplacian {
             mesh,
             kind,

@@ -1,0 +1,171 @@
+//! `sinew info`: a mesh file's format, counts, bounds and every defect found.
+//!
+//! The analysis lives in the geometry library ([`sinew::geometry::defects`] for triangle
+//! meshes, [`sinew::geometry::TetMesh::validate`] for tet meshes); this command only
+//! prints it, as text or as one JSON object.
+
+use std::path::Path;
+
+use serde_json::{Value, json};
+use sinew::geometry::Aabb;
+use sinew::geometry::defects::{self, MeshDefects};
+use sinew::geometry::io::{self, Mesh};
+
+use crate::Failure;
+
+/// How many culprits of each kind the text output names.
+const SHOWN: usize = 8;
+
+fn format_name(path: &Path) -> String {
+    path.extension()
+        .map(|e| e.to_string_lossy().to_ascii_lowercase())
+        .unwrap_or_default()
+}
+
+/// The defects as JSON: every list in full, plus counts.
+fn defects_json(d: &MeshDefects) -> Value {
+    let extra_duplicates: usize = d.duplicate_vertices.iter().map(|g| g.len() - 1).sum();
+    json!({
+        "clean": d.is_clean(),
+        "unreferenced_vertices": {
+            "count": d.unreferenced_vertices.len(),
+            "indices": d.unreferenced_vertices,
+        },
+        "duplicate_vertices": {
+            "count": extra_duplicates,
+            "groups": d.duplicate_vertices,
+        },
+        "degenerate_faces": {
+            "count": d.degenerate_faces.len(),
+            "indices": d.degenerate_faces,
+        },
+        "duplicate_faces": {
+            "count": d.duplicate_faces.len(),
+            "pairs": d.duplicate_faces.iter().map(|f| json!({"face": f.face, "first": f.first})).collect::<Vec<_>>(),
+        },
+        "non_manifold_edges": {
+            "count": d.non_manifold_edges.len(),
+            "edges": d.non_manifold_edges.iter().map(|e| json!({"edge": e.edge, "faces": e.faces})).collect::<Vec<_>>(),
+        },
+        "non_manifold_vertices": {
+            "count": d.non_manifold_vertices.len(),
+            "indices": d.non_manifold_vertices,
+        },
+        "boundary_loops": {
+            "count": d.boundary_loops.len(),
+            "sizes": d.boundary_loop_sizes(),
+            "loops": d.boundary_loops,
+        },
+        "components": {
+            "count": d.components.len(),
+            "list": d.components.iter().map(|c| json!({"first_vertex": c.first_vertex, "vertices": c.vertices, "faces": c.faces})).collect::<Vec<_>>(),
+        },
+        "orientation": {
+            "consistent": d.is_consistently_oriented(),
+            "inconsistent_edges": d.inconsistent_edges,
+        },
+    })
+}
+
+pub fn info(file: &Path, json_output: bool) -> Result<(), Failure> {
+    let mesh = io::read_mesh(file)?;
+    let (kind, vertices, elements, bounds, defects, warnings, boundary): (
+        &str,
+        usize,
+        usize,
+        Option<Aabb>,
+        Option<MeshDefects>,
+        Vec<String>,
+        Option<usize>,
+    ) = match &mesh {
+        Mesh::Tri(m) => {
+            let d = defects::defects(m)?;
+            let lines = d.lines(SHOWN);
+            (
+                "triangle",
+                m.vertex_count(),
+                m.triangle_count(),
+                m.bounds(),
+                Some(d),
+                lines,
+                None,
+            )
+        }
+        Mesh::Tet(m) => (
+            "tetrahedral",
+            m.vertex_count(),
+            m.tet_count(),
+            m.bounds(),
+            None,
+            m.validate().warnings(),
+            Some(m.boundary_triangles().len()),
+        ),
+    };
+    let element_name = if kind == "triangle" {
+        "triangles"
+    } else {
+        "tetrahedra"
+    };
+    if json_output {
+        let bounds_json = bounds.map(|b| {
+            json!({"min": [b.min.x, b.min.y, b.min.z], "max": [b.max.x, b.max.y, b.max.z], "diagonal": b.diagonal()})
+        });
+        let mut object = json!({
+            "file": file.display().to_string(),
+            "format": format_name(file),
+            "mesh": kind,
+            "vertices": vertices,
+            element_name: elements,
+            "bounds": bounds_json,
+            "warnings": warnings,
+        });
+        if let Some(boundary) = boundary {
+            object["boundary_triangles"] = boundary.into();
+        }
+        if let Some(d) = &defects {
+            object["defects"] = defects_json(d);
+        }
+        println!("{}", serde_json::to_string_pretty(&object)?);
+    } else {
+        println!("file: {}", file.display());
+        println!("format: {}", format_name(file));
+        println!("mesh: {kind}");
+        println!("vertices: {vertices}");
+        println!("{element_name}: {elements}");
+        if let Some(boundary) = boundary {
+            println!("boundary triangles: {boundary}");
+        }
+        match bounds {
+            Some(b) => println!(
+                "bounds: [{}, {}, {}] .. [{}, {}, {}] (diagonal {})",
+                b.min.x,
+                b.min.y,
+                b.min.z,
+                b.max.x,
+                b.max.y,
+                b.max.z,
+                b.diagonal()
+            ),
+            None => println!("bounds: none (no vertices)"),
+        }
+        if let Some(d) = &defects {
+            println!("components: {}", d.components.len());
+            println!("boundary loops: {}", d.boundary_loops.len());
+            println!(
+                "orientation: {}",
+                if d.is_consistently_oriented() {
+                    "consistent"
+                } else {
+                    "inconsistent"
+                }
+            );
+        }
+        if warnings.is_empty() {
+            println!("validation: clean");
+        }
+        for w in &warnings {
+            println!("warning: {w}");
+        }
+    }
+    Ok(())
+}
