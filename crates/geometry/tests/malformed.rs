@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 
 use sinew_geometry::Error;
 use sinew_geometry::io::{
-    bvh, dmat, gltf, gltf_animation, gmsh, medit, mtx, obj, off, tetgen, tgf,
+    bvh, dmat, gltf, gltf_animation, gmsh, medit, mtx, obj, off, ply, stl, tetgen, tgf,
 };
 
 /// A reader under test: its name, and a call on the file's bytes that gives the error
@@ -52,6 +52,16 @@ fn readers() -> Vec<Reader> {
         ("bvh", |b| err(bvh::parse(b, &bvh::ReadOptions::default()))),
         ("gltf_animation", |b| err(gltf_animation::parse(b))),
         ("tgf", |b| err(tgf::parse(b))),
+        ("ply", |b| err(ply::parse(b))),
+        ("stl", |b| err(stl::parse(b))),
+        ("stl_tolerant", |b| {
+            err(stl::parse_with(
+                b,
+                &stl::ReadOptions {
+                    weld_tolerance: 1e-3,
+                },
+            ))
+        }),
     ]
 }
 
@@ -69,6 +79,8 @@ fn reader_for(extension: &str) -> Option<&'static str> {
         "dmat" => "dmat",
         "bvh" => "bvh",
         "tgf" => "tgf",
+        "ply" => "ply",
+        "stl" => "stl",
         _ => return None,
     })
 }
@@ -135,6 +147,21 @@ fn read(name: &str) -> Vec<u8> {
     std::fs::read(corpus_dir().join(name)).unwrap()
 }
 
+/// Asserts that `error` is a binary parse error at byte `offset` whose message contains
+/// `text`.
+fn assert_binary_error(error: Error, offset: usize, text: &str) {
+    match &error {
+        Error::ParseBinary {
+            offset: found,
+            message,
+            ..
+        } if *found == offset && message.contains(text) => {}
+        _ => panic!(
+            "expected a binary parse error at byte {offset} containing {text:?}, got: {error}"
+        ),
+    }
+}
+
 /// Asserts that `error` is a parse error at `line` whose message contains `text`.
 fn assert_parse_error(error: Error, line: usize, text: &str) {
     match &error {
@@ -182,10 +209,10 @@ fn messages_name_the_line_and_the_culprit() {
         13,
         "node tag 9",
     );
-    assert_parse_error(
+    assert_binary_error(
         gmsh::parse(&read("gmsh_binary.msh")).unwrap_err(),
-        2,
-        "binary",
+        47,
+        "the node count",
     );
     let nodes = tetgen::parse_node(VALID_NODES).unwrap();
     assert_parse_error(
@@ -219,5 +246,59 @@ fn messages_name_the_line_and_the_culprit() {
     assert!(
         matches!(&gltf_err, Error::Gltf(m) if m.contains("mesh 0 primitive 0") && m.contains("7")),
         "{gltf_err}"
+    );
+}
+
+#[test]
+fn binary_gmsh_ply_and_stl_errors_name_the_place() {
+    assert_binary_error(
+        gmsh::parse(&read("gmsh_bin_endianness_marker.msh")).unwrap_err(),
+        20,
+        "endianness",
+    );
+    assert_binary_error(
+        gmsh::parse(&read("gmsh_bin_huge_node_count.msh")).unwrap_err(),
+        47,
+        "do not fit",
+    );
+    assert!(
+        gmsh::parse(&read("gmsh_bin_nan.msh"))
+            .unwrap_err()
+            .to_string()
+            .contains("not finite")
+    );
+    assert!(
+        gmsh::parse(&read("gmsh_bin_v41_missing_node.msh"))
+            .unwrap_err()
+            .to_string()
+            .contains("node tag 5")
+    );
+    assert_parse_error(
+        ply::parse(&read("ply_huge_vertex_count.ply")).unwrap_err(),
+        3,
+        "32-bit",
+    );
+    assert_parse_error(
+        ply::parse(&read("ply_huge_count_u32.ply")).unwrap_err(),
+        3,
+        "more than the 0 bytes left",
+    );
+    assert_parse_error(
+        ply::parse(&read("ply_index_out_of_range.ply")).unwrap_err(),
+        13,
+        "face 0 refers to vertex 3 but there are 3 vertices",
+    );
+    let nan = read("ply_nan_binary.ply");
+    let body = nan.windows(11).position(|w| w == b"end_header\n").unwrap() + 11;
+    assert_binary_error(ply::parse(&nan).unwrap_err(), body + 12, "not finite");
+    assert_parse_error(
+        stl::parse(&read("stl_binary_solid_header_wrong_size.stl")).unwrap_err(),
+        1,
+        "as binary STL the file's length does not match its triangle count",
+    );
+    assert_parse_error(
+        stl::parse(&read("stl_ascii_four_vertices.stl")).unwrap_err(),
+        7,
+        "more than 3 vertices",
     );
 }

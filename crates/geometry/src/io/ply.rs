@@ -327,11 +327,14 @@ trait Source {
 struct Binary<'a> {
     data: &'a [u8],
     pos: usize,
+    /// Where the last value read starts (errors point there).
+    last: usize,
     big_endian: bool,
 }
 
 impl Binary<'_> {
     fn take<const N: usize>(&mut self, what: &dyn std::fmt::Display) -> Result<[u8; N]> {
+        self.last = self.pos;
         let Some(bytes) = self.data.get(self.pos..self.pos.saturating_add(N)) else {
             return Err(self.error(format!("the file ends inside {what}")));
         };
@@ -363,7 +366,7 @@ impl Source for Binary<'_> {
     fn error(&self, message: String) -> Error {
         Error::ParseBinary {
             format: FORMAT,
-            offset: self.pos,
+            offset: self.last,
             message,
         }
     }
@@ -376,6 +379,7 @@ impl Source for Binary<'_> {
         match count.checked_mul(bytes) {
             Some(n) if n <= self.remaining() => {
                 self.pos += n;
+                self.last = self.pos;
                 Ok(true)
             }
             _ => Err(self.error(format!(
@@ -499,15 +503,15 @@ fn read_body(src: &mut dyn Source, header: &Header, ascii: bool) -> Result<TriMe
             "the header declares two vertex elements",
         ));
     }
-    let nv = header
+    let (nv, vertex_line) = header
         .elements
         .iter()
         .find(|e| e.name == "vertex")
-        .map_or(0, |e| e.count);
+        .map_or((0, header.lines), |e| (e.count, e.line));
     if u32::try_from(nv).is_err() {
         return Err(Error::parse(
             FORMAT,
-            header.lines,
+            vertex_line,
             format!("{nv} vertices are more than 32-bit indices can address"),
         ));
     }
@@ -688,6 +692,7 @@ pub fn parse(input: &[u8]) -> Result<TriMesh> {
             let mut src = Binary {
                 data: input,
                 pos: header.body,
+                last: header.body,
                 big_endian: header.encoding == Encoding::BinaryBigEndian,
             };
             read_body(&mut src, &header, false)
