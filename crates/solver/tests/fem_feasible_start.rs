@@ -4,7 +4,9 @@
 //! armadillo tet mesh. The solves start from the elastic extension of the prescribed
 //! displacement and step the load where that guess still inverts an element.
 //!
-//! Tolerances (none of them loosened from an existing test):
+//! Tolerances (none of them loosened from an existing test). A load step's relative
+//! tolerance is against the larger of its initial residual and the linearized reaction of
+//! the whole load (see `sinew_solver::fem::continuation`).
 //! - static Newton: relative residual `1e-11` per load step; the final free residual must
 //!   be at most `1e-10` of the first load step's initial residual and of the reaction
 //!   force at the moved band;
@@ -550,5 +552,57 @@ fn the_extension_of_an_affine_displacement_is_affine() {
             .fold(0.0, f64::max);
         println!("{model}: affine extension error {worst:.2e}");
         assert!(worst <= 1e-12, "{model}: {worst:e}");
+    }
+}
+
+/// An iteration limit too small for any load step to converge (two Newton iterations a
+/// step): the increments are halved to the smallest, then the rest of the load is
+/// stepped for feasibility only. The solve ends at the targets with every `det F > 0`,
+/// and reports that it did not converge rather than failing.
+#[test]
+fn an_iteration_limited_solve_ends_feasible_at_the_targets() {
+    let s = sliver_column();
+    let mut system = s.system(Model::NeoHookean, STRETCH * s.height);
+    let options = NewtonOptions {
+        max_iterations: 2,
+        ..newton_options(1e-11)
+    };
+    let mut newton = Newton::new(&system, options).unwrap();
+    let mut x = s.mesh.positions().to_vec();
+    let report = newton.minimize(&mut system, &mut x, None).unwrap();
+    let min_det = assert_feasible_and_on_target(&system, &x, s.name);
+    print_report("sliver column, two iterations a step", &report, min_det);
+    assert!(!report.converged);
+    assert!(report.load_steps >= 1);
+    assert!(report.iterations <= 2 * (report.load_steps + report.rejected_load_steps));
+}
+
+/// The stretch swept from 1% to 15% of the height (and past it, to 50%), one static
+/// Newton solve each from the rest shape: every one ends feasible at the targets.
+#[test]
+fn stretches_from_one_to_fifty_percent() {
+    for s in scenarios() {
+        for stretch in [0.01, 0.05, 0.1, 0.15, 0.3, 0.5] {
+            let mut system = s.system(Model::NeoHookean, stretch * s.height);
+            let old = system
+                .strain_stats(&targets_on_rest(&system))
+                .unwrap()
+                .inverted;
+            let mut newton = Newton::new(&system, newton_options(1e-11)).unwrap();
+            let mut x = s.mesh.positions().to_vec();
+            let report = newton.minimize(&mut system, &mut x, None).unwrap();
+            let min_det = assert_feasible_and_on_target(&system, &x, s.name);
+            print_report(
+                &format!("{} {stretch}: old start {old} inverted", s.name),
+                &report,
+                min_det,
+            );
+            assert!(report.converged);
+            if s.name == "sliver column" && stretch == 0.5 {
+                // Here the extension itself inverts the sliver: the load is stepped from
+                // it (the whole load rejected, then halves).
+                assert!(report.extended && report.load_steps > 1 && report.rejected_load_steps > 0);
+            }
+        }
     }
 }

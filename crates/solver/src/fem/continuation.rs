@@ -21,6 +21,13 @@
 //! ([`super::extension`]): `x(t_i) + (t_{i+1} - t_i) u`, `u` the extension of `d_c` (the
 //! extension is linear in the displacement, so one extension serves every step).
 //!
+//! Each load step converges to the solver's relative tolerance against the larger of its
+//! initial residual and the force scale of the whole load, `||(K u)_c||`: the
+//! linearized reaction at the fixed nodes (`K` the rest stiffness, `u` the extension).
+//! A step that starts from a good guess (the extension is nearly the solution of a small
+//! stretch, and a short step from a converged state is nearly the next one) would
+//! otherwise be held to a tolerance below the rounding of its forces.
+//!
 //! The increments adapt by bisection with cutback: the first try is the whole load
 //! (`t_1 = 1`); an attempt whose guess makes the material undefined somewhere (an inverted
 //! Neo-Hookean element) or whose minimization does not converge is rejected and retried
@@ -99,7 +106,7 @@ impl LoadPath {
         system: &mut FemSystem,
         x: &mut [DVec3],
         options: LoadPathOptions,
-        mut inner: impl FnMut(&mut FemSystem, &mut [DVec3]) -> Result<SolveReport>,
+        mut inner: impl FnMut(&mut FemSystem, &mut [DVec3], f64) -> Result<SolveReport>,
     ) -> Result<SolveReport> {
         let n = system.node_count();
         if x.len() != n {
@@ -111,7 +118,7 @@ impl LoadPath {
         }
         let moved = system.fixed().iter().any(|f| x[f.vertex] != f.position);
         if !moved {
-            let mut report = inner(system, x)?;
+            let mut report = inner(system, x, 0.0)?;
             report.load_steps = 1;
             return Ok(report);
         }
@@ -132,6 +139,10 @@ impl LoadPath {
         if !extended {
             self.direction.copy_from_slice(&self.jump);
         }
+        let force_scale = match (&self.extension, options.extension) {
+            (Some(e), true) if e.fits(system) => e.reaction_norm(&self.direction)?,
+            _ => 0.0,
+        };
         self.base.resize(n, DVec3::ZERO);
         self.base.copy_from_slice(x);
 
@@ -156,7 +167,7 @@ impl LoadPath {
             system.apply_fixed(x);
             let attempt = match system.most_inverted(x)? {
                 Some((element, det)) => Err(Rejection::Infeasible { element, det }),
-                None => match inner(system, x) {
+                None => match inner(system, x, force_scale) {
                     Ok(r) if r.converged || relaxed => Ok(r),
                     Ok(r) => Err(Rejection::Unconverged(r)),
                     Err(Error::InvertedElement { element, det }) => {
@@ -172,6 +183,9 @@ impl LoadPath {
                 Ok(r) => r,
                 Err(rejection) => {
                     report.rejected_load_steps += 1;
+                    if let Rejection::Unconverged(r) = &rejection {
+                        report.iterations += r.iterations;
+                    }
                     if increment * 0.5 >= smallest {
                         increment *= 0.5;
                         x.copy_from_slice(&self.base);
@@ -191,6 +205,7 @@ impl LoadPath {
                         // step the rest for feasibility only.
                         Rejection::Unconverged(r) => {
                             report.rejected_load_steps -= 1;
+                            report.iterations -= r.iterations;
                             relaxed = true;
                             r
                         }

@@ -45,6 +45,8 @@ pub struct ElasticExtension {
     /// The fixed nodes, in ascending order (each once).
     fixed: Vec<usize>,
     known_values: Vec<f64>,
+    /// The rest stiffness `K` (no shift, no Dirichlet rows), for the reaction force.
+    stiffness: nalgebra_sparse::CsrMatrix<f64>,
 }
 
 impl ElasticExtension {
@@ -57,13 +59,14 @@ impl ElasticExtension {
             .iter()
             .flat_map(|&v| [3 * v, 3 * v + 1, 3 * v + 2])
             .collect();
+        let rest = system.rest_positions().to_vec();
+        let mut stiffness = Vec::new();
+        system.stiffness_values(&rest, &mut stiffness)?;
+        let unshifted = system.hessian_matrix().clone();
         let solver = if fixed.len() == n {
             None
         } else {
-            let rest = system.rest_positions().to_vec();
-            let mut stiffness = Vec::new();
-            system.stiffness_values(&rest, &mut stiffness)?;
-            let mut k = system.hessian_matrix().clone();
+            let mut k = unshifted.clone();
             let options = CholeskyOptions::default();
             match FixedSolver::with_options(&k, &known, NullSpace::Definite, &options) {
                 Ok(s) => Some(s),
@@ -93,12 +96,39 @@ impl ElasticExtension {
             solver,
             known_values: vec![0.0; known.len()],
             fixed,
+            stiffness: unshifted,
         })
     }
 
     /// Whether this extension was built for `system` (or a clone of it).
     pub fn fits(&self, system: &FemSystem) -> bool {
         self.layout == system.layout()
+    }
+
+    /// The norm of the linearized reaction `(K u)_c` at the fixed nodes of the
+    /// displacement `u` (one entry per node): the force that holds the boundary where `u`
+    /// puts it, to first order (N). Allocation-free.
+    pub fn reaction_norm(&self, u: &[DVec3]) -> Result<f64> {
+        let n = self.stiffness.nrows() / 3;
+        if u.len() != n {
+            return Err(Error::DimensionMismatch {
+                what: "displacement",
+                expected: n,
+                got: u.len(),
+            });
+        }
+        let flat: &[f64] = bytemuck::cast_slice(u);
+        let (offsets, columns, values) = self.stiffness.csr_data();
+        let mut sum = 0.0;
+        for &v in &self.fixed {
+            for row in 3 * v..3 * v + 3 {
+                let ku: f64 = (offsets[row]..offsets[row + 1])
+                    .map(|k| values[k] * flat[columns[k]])
+                    .sum();
+                sum += ku * ku;
+            }
+        }
+        Ok(sum.sqrt())
     }
 
     /// Writes to `out` (one entry per node) the extension `u` of the displacement that

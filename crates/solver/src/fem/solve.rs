@@ -56,11 +56,11 @@ use crate::parallel::{Join, with_pair};
 pub struct SolveReport {
     /// Whether the residual met the tolerance.
     pub converged: bool,
-    /// Iterations taken (accepted steps).
+    /// Iterations taken (accepted steps), over every load step, rejected ones included.
     pub iterations: usize,
     /// Final residual `||g_free||` (N).
     pub residual: f64,
-    /// Residual at the initial guess.
+    /// Residual at the initial guess (with load steps, that of the first accepted one).
     pub initial_residual: f64,
     /// Final objective value.
     pub energy: f64,
@@ -236,20 +236,28 @@ impl Newton {
     ) -> Result<SolveReport> {
         with_pair(|pair| {
             let mut path = std::mem::take(&mut self.path);
-            let result = path.solve(system, x, self.options.load_path, |system, x| {
-                self.minimize_joined(system, x, inertia, pair)
-            });
+            let result = path.solve(
+                system,
+                x,
+                self.options.load_path,
+                |system, x, force_scale| {
+                    self.minimize_joined(system, x, inertia, force_scale, pair)
+                },
+            );
             self.path = path;
             result
         })
     }
 
-    /// One minimization from `x` to the current targets.
+    /// One minimization from `x` to the current targets; `force_scale` (N) joins the
+    /// initial residual and the external forces as the reference of the relative
+    /// tolerance (a load step's: see [`super::continuation`]; zero otherwise).
     fn minimize_joined(
         &mut self,
         system: &mut FemSystem,
         x: &mut [DVec3],
         inertia: Option<&Inertia>,
+        force_scale: f64,
         join: &impl Join,
     ) -> Result<SolveReport> {
         let o = self.options;
@@ -259,7 +267,7 @@ impl Newton {
         system.zero_fixed(&mut self.gradient);
         check_finite("gradient", &self.gradient)?;
         let r0 = dot(&self.gradient, &self.gradient).sqrt();
-        let reference = r0.max(system.external_force_norm());
+        let reference = r0.max(system.external_force_norm()).max(force_scale);
         let mut report = SolveReport {
             residual: r0,
             initial_residual: r0,
@@ -659,9 +667,14 @@ impl Lbfgs {
     ) -> Result<SolveReport> {
         with_pair(|pair| {
             let mut path = std::mem::take(&mut self.path);
-            let result = path.solve(system, x, self.options.load_path, |system, x| {
-                self.minimize_joined(system, x, inertia, pair)
-            });
+            let result = path.solve(
+                system,
+                x,
+                self.options.load_path,
+                |system, x, force_scale| {
+                    self.minimize_joined(system, x, inertia, force_scale, pair)
+                },
+            );
             self.path = path;
             result
         })
@@ -672,6 +685,7 @@ impl Lbfgs {
         system: &mut FemSystem,
         x: &mut [DVec3],
         inertia: Option<&Inertia>,
+        force_scale: f64,
         join: &impl Join,
     ) -> Result<SolveReport> {
         let o = self.options;
@@ -691,7 +705,7 @@ impl Lbfgs {
         system.zero_fixed(&mut self.gradient);
         check_finite("gradient", &self.gradient)?;
         let r0 = dot(&self.gradient, &self.gradient).sqrt();
-        let reference = r0.max(system.external_force_norm());
+        let reference = r0.max(system.external_force_norm()).max(force_scale);
         let mut r = r0;
         let mut report = SolveReport {
             residual: r0,
