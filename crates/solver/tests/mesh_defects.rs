@@ -774,7 +774,7 @@ fn springs_of(system: &sinew_solver::sim::MassSpringSystem) -> Vec<([u32; 2], f6
         .zip(&system.springs.rest)
         .map(|(&e, &r)| (e, r))
         .collect();
-    s.sort_by(|a, b| a.0.cmp(&b.0));
+    s.sort_by_key(|a| a.0);
     s
 }
 
@@ -832,7 +832,7 @@ fn cloth_from_defective_meshes() {
                 )
             })
             .collect();
-        m.sort_by(|a, b| a.0.cmp(&b.0));
+        m.sort_by_key(|a| a.0);
         m
     };
     assert_eq!(springs_of(&cloth), mapped);

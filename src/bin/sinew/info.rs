@@ -67,39 +67,51 @@ fn defects_json(d: &MeshDefects) -> Value {
     })
 }
 
+/// What is printed about a mesh.
+struct Summary {
+    kind: &'static str,
+    vertices: usize,
+    elements: usize,
+    bounds: Option<Aabb>,
+    /// Triangle meshes only.
+    defects: Option<MeshDefects>,
+    warnings: Vec<String>,
+    /// Tet meshes only: the number of boundary triangles.
+    boundary: Option<usize>,
+}
+
 pub fn info(file: &Path, json_output: bool) -> Result<(), Failure> {
     let mesh = io::read_mesh(file)?;
-    let (kind, vertices, elements, bounds, defects, warnings, boundary): (
-        &str,
-        usize,
-        usize,
-        Option<Aabb>,
-        Option<MeshDefects>,
-        Vec<String>,
-        Option<usize>,
-    ) = match &mesh {
+    let Summary {
+        kind,
+        vertices,
+        elements,
+        bounds,
+        defects,
+        warnings,
+        boundary,
+    } = match &mesh {
         Mesh::Tri(m) => {
             let d = defects::defects(m)?;
-            let lines = d.lines(SHOWN);
-            (
-                "triangle",
-                m.vertex_count(),
-                m.triangle_count(),
-                m.bounds(),
-                Some(d),
-                lines,
-                None,
-            )
+            Summary {
+                kind: "triangle",
+                vertices: m.vertex_count(),
+                elements: m.triangle_count(),
+                bounds: m.bounds(),
+                warnings: d.lines(SHOWN),
+                defects: Some(d),
+                boundary: None,
+            }
         }
-        Mesh::Tet(m) => (
-            "tetrahedral",
-            m.vertex_count(),
-            m.tet_count(),
-            m.bounds(),
-            None,
-            m.validate().warnings(),
-            Some(m.boundary_triangles().len()),
-        ),
+        Mesh::Tet(m) => Summary {
+            kind: "tetrahedral",
+            vertices: m.vertex_count(),
+            elements: m.tet_count(),
+            bounds: m.bounds(),
+            defects: None,
+            warnings: m.validate().warnings(),
+            boundary: Some(m.boundary_triangles().len()),
+        },
     };
     let element_name = if kind == "triangle" {
         "triangles"
