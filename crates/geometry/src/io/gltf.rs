@@ -758,7 +758,7 @@ fn check_position_indices(root: &json::Root) -> Result<()> {
 }
 
 /// Extensions these readers implement: `KHR_mesh_quantization` (integer vertex
-/// attributes and morph deltas, which [`Data::accessor`] reads like any other component
+/// attributes and morph deltas, which the accessor reader reads like any other component
 /// type; the dequantization is the node transform, or for skinned meshes the inverse
 /// bind matrices, which are applied as usual).
 pub const SUPPORTED_EXTENSIONS: &[&str] = &["KHR_mesh_quantization"];

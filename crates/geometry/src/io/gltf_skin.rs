@@ -14,7 +14,9 @@
 //!
 //! - `POSITION` and, if present, `NORMAL` (VEC3), the triangles (as [`super::gltf`]
 //!   reads them: strips and fans are expanded), vertex order kept;
-//! - every `TEXCOORD_n` (VEC2), numbered from 0 without gaps;
+//! - every `TEXCOORD_n` (VEC2), numbered from 0 without gaps, as stored (a material's
+//!   `KHR_texture_transform`, which dequantizes plain integer coordinates, is not
+//!   applied: materials are not read);
 //! - every `JOINTS_n` / `WEIGHTS_n` pair (VEC4 each; unsigned byte or short joints;
 //!   float or normalized unsigned byte or short weights, section 3.7.3.3), as
 //!   [`RawInfluences`]: glTF caps nothing, so a vertex has `4 * sets` slots. A
