@@ -910,3 +910,56 @@ fn a_mesh_of_unreferenced_vertices_only() {
     let cloth = cloth_from_mesh(&mesh, &ClothParams::default()).unwrap();
     assert!((0..3).all(|i| cloth.particles.is_pinned(i)));
 }
+
+// ---------- mean value cage ----------
+
+/// A defective cage is refused with a typed error naming the defect (the cage must be a
+/// closed, consistently oriented, non-degenerate surface, every vertex used); the points
+/// it deforms may be any mesh's vertices, defects included (they are only points).
+#[test]
+fn mean_value_cage_on_defective_meshes() {
+    use sinew_solver::deform::cage::MeanValueCage;
+    let cage = generate::icosphere(1.0, 1).unwrap();
+    let points_of = |m: &TriMesh| -> Vec<DVec3> {
+        let s = 0.5 / m.bounds().unwrap().diagonal();
+        let c = m.bounds().unwrap().center();
+        m.positions().iter().map(|p| (*p - c) * s).collect()
+    };
+    let message = |m: &TriMesh| match MeanValueCage::new(m, &[DVec3::ZERO]) {
+        Err(Error::InvalidParameter {
+            name: "cage",
+            message,
+        }) => message,
+        other => panic!("expected a cage error, got {:?}", other.map(|_| ())),
+    };
+    let (holed, removed) = punch_holes(&cage, 1);
+    let [a, b, _] = cage.triangles()[removed[0]];
+    let text = message(&holed);
+    assert!(text.contains("no oppositely oriented twin"), "{text}");
+    assert!(text.contains(&a.to_string()) || text.contains(&b.to_string()));
+    let (padded, _, loose) = with_unreferenced(&cage, 3);
+    assert!(message(&padded).contains(&format!("vertex {}", loose[0])));
+    let (zero, added) = add_zero_area(&cage, 1);
+    assert!(message(&zero).contains(&format!("triangle {} is degenerate", added[0])));
+    let (fin, _) = add_fin(&cage);
+    assert!(message(&fin).contains("edge"));
+    let (split, _) = split_vertices(&cage, 1);
+    assert!(message(&split).contains("edge"));
+    // Points from defective meshes (unreferenced, duplicate, zero-area, fin vertices):
+    // finite, and the rest cage reproduces them.
+    let clean = base();
+    let (p1, _, _) = with_unreferenced(&clean, 20);
+    let (p2, _) = add_zero_area(&clean, 3);
+    let (p3, _) = add_fin(&clean);
+    let (p4, _) = split_vertices(&clean, 3);
+    for mesh in [&p1, &p2, &p3, &p4] {
+        let points = points_of(mesh);
+        let mvc = MeanValueCage::new(&cage, &points).unwrap();
+        let mut out = vec![DVec3::ZERO; points.len()];
+        mvc.deform(cage.positions(), &mut out).unwrap();
+        assert!(mvc.weights().iter().all(|w| w.is_finite()));
+        for (o, p) in out.iter().zip(&points) {
+            assert!((*o - *p).length() < 1e-9, "{o} vs {p}");
+        }
+    }
+}
