@@ -69,7 +69,7 @@
 //! counts; an unknown type is an error. Node tags, in any order and with gaps, are mapped
 //! to dense 0-based indices in file order. Version 4.0 is not supported.
 //!
-//! The writer ([`write`]) emits 2.2 or 4.1, ASCII or binary (little-endian), with node
+//! The writer ([`write()`]) emits 2.2 or 4.1, ASCII or binary (little-endian), with node
 //! tags `1..=n`, an `$Entities` section in 4.1 (one surface and one volume entity without
 //! bounding boxes of their own) and triangles and tetrahedra as element types 2 and 4.
 
@@ -1050,7 +1050,7 @@ pub fn read(path: &Path) -> Result<MixedMesh> {
 // ---------------------------------------------------------------------------------------
 // Writer
 
-/// The `.msh` layout [`write`] emits.
+/// The `.msh` layout [`write()`] emits.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum WriteVersion {
     /// Version 2.2: one record per node and per element.
@@ -1060,7 +1060,7 @@ pub enum WriteVersion {
     V41,
 }
 
-/// How [`write`] encodes the file.
+/// How [`write()`] encodes the file.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct WriteOptions {
     /// The layout version.

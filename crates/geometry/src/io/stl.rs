@@ -45,7 +45,7 @@
 //!
 //! # Writer
 //!
-//! [`write`] emits ASCII (`solid sinew` ... `endsolid sinew`, coordinates with full f64
+//! [`write()`] emits ASCII (`solid sinew` ... `endsolid sinew`, coordinates with full f64
 //! precision) or binary (an 80-byte header that does not start with `solid`, f32
 //! coordinates), with each facet's unit normal computed from its corners (zero for a
 //! degenerate facet).
@@ -93,7 +93,7 @@ impl Default for ReadOptions {
     }
 }
 
-/// The encoding [`write`] uses.
+/// The encoding [`write()`] uses.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum Encoding {
     /// `solid` ... `endsolid` text.
