@@ -506,9 +506,9 @@ fn arm() -> (GltfDocument, ArmTracks) {
     let mut weights = Vec::new();
     for v in 0..nv {
         let home = (v / 2).min(JOINTS - 1);
-        for s in 0..JOINTS {
+        for (s, &w) in base.iter().enumerate() {
             joints.push(((home + s) % JOINTS) as u32);
-            weights.push(base[s]);
+            weights.push(w);
         }
     }
     let target = MorphTarget {

@@ -456,11 +456,11 @@ impl GltfDocument {
     pub fn to_glb(&self) -> Result<(Vec<u8>, Vec<String>)> {
         let built = build(self, None)?;
         let mut json = built.json;
-        while json.len() % 4 != 0 {
+        while !json.len().is_multiple_of(4) {
             json.push(b' ');
         }
         let mut bin = built.bin;
-        while bin.len() % 4 != 0 {
+        while !bin.len().is_multiple_of(4) {
             bin.push(0);
         }
         let total = 12 + 8 + json.len() + if bin.is_empty() { 0 } else { 8 + bin.len() };
@@ -631,7 +631,7 @@ fn f32_value(x: f32) -> Value {
 impl Builder {
     /// Appends a buffer view holding `bytes` at a 4-byte boundary.
     fn view(&mut self, bytes: &[u8], target: Option<Target>) -> Index<json::buffer::View> {
-        while self.bin.len() % 4 != 0 {
+        while !self.bin.len().is_multiple_of(4) {
             self.bin.push(0);
         }
         let offset = self.bin.len();
@@ -1421,7 +1421,7 @@ fn build(doc: &GltfDocument, bin_uri: Option<&str>) -> Result<Built> {
     });
     b.root.scene = Some(scene);
 
-    while b.bin.len() % 4 != 0 {
+    while !b.bin.len().is_multiple_of(4) {
         b.bin.push(0);
     }
     if !b.bin.is_empty() {
