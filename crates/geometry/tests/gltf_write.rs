@@ -393,7 +393,8 @@ fn round_trip_of_every_sample_model() {
             );
             // The mesh reader too (node transforms applied).
             let opts = ReadOptions::default();
-            if let Ok(a) = gltf_mesh::read(&path, &opts) {
+            {
+                let a = gltf_mesh::read(&path, &opts).unwrap_or_else(|e| panic!("{rel}: {e}"));
                 let b = gltf_mesh::read(written, &opts).unwrap();
                 assert_eq!(a.triangles(), b.triangles(), "{rel}: mesh reader triangles");
                 for (k, (p, q)) in a.positions().iter().zip(b.positions()).enumerate() {
@@ -420,26 +421,32 @@ fn round_trip_of_every_sample_model() {
     }
 }
 
+/// RiggedFigure's and CesiumMan's weights do not sum to 1 in the files (the Khronos
+/// validator reports it); the reader normalizes them, and so the written files sum to 1.
 #[test]
-fn rigged_figure_weights_are_normalized() {
-    let Some(path) = testdata::file("assets/gltf/RiggedFigure.glb") else {
-        return;
-    };
-    let original = gltf_skin::read(&path).unwrap();
-    assert!(
-        original.warnings.iter().any(|w| w.contains("sum")),
-        "RiggedFigure's weights were expected not to sum to 1: {:?}",
-        original.warnings
-    );
-    let doc = GltfDocument::from_scene(&original).unwrap();
-    let (bytes, _) = doc.to_glb().unwrap();
-    let back = gltf_skin::parse(&bytes).unwrap();
-    for inst in &back.instances {
-        for p in &inst.primitives {
-            let inf = p.influences.as_ref().unwrap();
-            for v in 0..p.positions.len() {
-                let sum: f32 = inf.weights[v * inf.slots..(v + 1) * inf.slots].iter().sum();
-                assert!((sum - 1.0).abs() < 1e-6 || sum == 0.0, "vertex {v}: {sum}");
+fn weights_of_files_that_do_not_sum_to_one_are_written_normalized() {
+    for rel in ["assets/gltf/RiggedFigure.glb", "assets/gltf/CesiumMan.glb"] {
+        let Some(path) = testdata::file(rel) else {
+            return;
+        };
+        let original = gltf_skin::read(&path).unwrap();
+        assert!(
+            original.warnings.iter().any(|w| w.contains("sum")),
+            "{rel}: the weights were expected not to sum to 1: {:?}",
+            original.warnings
+        );
+        let doc = GltfDocument::from_scene(&original).unwrap();
+        let (bytes, warnings) = doc.to_glb().unwrap();
+        assert!(warnings.is_empty(), "{rel}: {warnings:?}");
+        let back = gltf_skin::parse(&bytes).unwrap();
+        assert!(back.warnings.is_empty(), "{rel}: {:?}", back.warnings);
+        for inst in &back.instances {
+            for p in &inst.primitives {
+                let inf = p.influences.as_ref().unwrap();
+                for v in 0..p.positions.len() {
+                    let sum: f32 = inf.weights[v * inf.slots..(v + 1) * inf.slots].iter().sum();
+                    assert!((sum - 1.0).abs() < 1e-6, "{rel}: vertex {v}: {sum}");
+                }
             }
         }
     }
@@ -1003,4 +1010,21 @@ fn key_samplers_from_tracks() {
         KeySampler::from_weight_tracks(&[&a, &c]),
         Err(Error::Gltf(_))
     ));
+}
+
+#[test]
+fn buffer_file_names_are_percent_encoded() {
+    let (doc, _) = arm();
+    let dir = out_dir("names");
+    let path = dir.join("my arm #1.gltf");
+    doc.write_gltf_file(&path).unwrap();
+    assert!(dir.join("my arm #1.bin").exists());
+    let json = std::fs::read_to_string(&path).unwrap();
+    assert!(json.contains("\"uri\":\"my%20arm%20%231.bin\""), "{json}");
+    let back = gltf_skin::read(&path).unwrap();
+    check_primitive(
+        "arm",
+        &doc.meshes[0].primitives[0],
+        &back.instances[0].primitives[0],
+    );
 }

@@ -6,7 +6,7 @@
 //! [`GltfDocument`] is plain data in glTF's own shape: [`DocumentNode`]s with a TRS
 //! transform and children (glTF 2.0 section 3.5), [`DocumentMesh`]es of triangle
 //! primitives (the readers' [`Primitive`], with [`RawInfluences`] and [`MorphTarget`]s;
-//! section 3.7), skins (the readers' [`Skin`]; section 3.8) and [`DocumentAnimation`]s
+//! section 3.7), skins (the readers' [`Skin`]; section 3.7.3) and [`DocumentAnimation`]s
 //! whose channels hold their key times and values in the layout of a sampler's output
 //! accessor ([`KeySampler`]; section 3.11). [`GltfDocument::from_scene`] builds one from
 //! what [`gltf_skin::read`] returns, and [`GltfDocument::read`] reads a file through the
@@ -23,7 +23,7 @@
 //!   `ARRAY_BUFFER`, indices `ELEMENT_ARRAY_BUFFER`; animation and skin data none.
 //! - Component types and types as section 3.7.2.1 allows them: `POSITION`, `NORMAL`
 //!   float VEC3; `TEXCOORD_n` float VEC2; `JOINTS_n` unsigned byte VEC4 (unsigned short
-//!   for skins of more than 256 joints); `WEIGHTS_n` float VEC4; indices unsigned short
+//!   when a primitive refers to a joint beyond 255); `WEIGHTS_n` float VEC4; indices unsigned short
 //!   (unsigned int beyond 65535 vertices), SCALAR; inverse bind matrices float MAT4;
 //!   key times float SCALAR; outputs float VEC3, VEC4 or SCALAR (section 3.11).
 //! - `POSITION` accessors (of primitives and of morph targets) and animation inputs carry
@@ -37,6 +37,8 @@
 //!   are divided by their sum, as three.js does on load; when some vertex's sum was
 //!   further than [`WEIGHT_SUM_TOLERANCE`] from 1, the writer returns a warning naming
 //!   the worst vertex (a vertex whose weights are all zero is kept, with a warning).
+//! - Not written: materials, textures, cameras, tangents, sparse accessors, extensions
+//!   (the readers do not return them).
 //! - Output is deterministic: the same document gives the same bytes (no hash-map
 //!   order, no time stamps).
 //!
@@ -73,7 +75,7 @@ use crate::curve::{Animatable, Interpolation, Track};
 use crate::error::{Error, Result};
 use crate::transform::Transform;
 
-/// `asset.generator` of every file this module writes (glTF 2.0 section 5.2).
+/// `asset.generator` of every file this module writes (glTF 2.0 section 5.9, `asset`).
 pub const GENERATOR: &str = concat!("Sinew ", env!("CARGO_PKG_VERSION"));
 
 /// A node: a TRS transform, children, and optionally a mesh with a skin (glTF 2.0
@@ -417,7 +419,8 @@ impl GltfDocument {
             node.mesh = Some(meshes.len());
             node.skin = inst.skin;
             let weights = slots_of(inst.node)
-                .map(|m| rest.weights[m.first..m.first + m.count].to_vec())
+                .and_then(|m| rest.weights.get(m.first..m.first + m.count))
+                .map(<[f32]>::to_vec)
                 .unwrap_or_default();
             meshes.push(DocumentMesh {
                 name: String::new(),
