@@ -1028,3 +1028,20 @@ fn buffer_file_names_are_percent_encoded() {
         &back.instances[0].primitives[0],
     );
 }
+
+#[test]
+fn write_file_chooses_the_container_from_the_extension() {
+    let (doc, _) = arm();
+    let dir = out_dir("by_extension");
+    doc.write_file(&dir.join("a.glb")).unwrap();
+    assert_eq!(&std::fs::read(dir.join("a.glb")).unwrap()[..4], b"glTF");
+    doc.write_file(&dir.join("b.gltf")).unwrap();
+    assert!(dir.join("b.bin").exists());
+    let a = gltf_skin::read(&dir.join("a.glb")).unwrap();
+    let b = gltf_skin::read(&dir.join("b.gltf")).unwrap();
+    check_scene("by extension", &a, &b);
+    assert!(matches!(
+        doc.write_file(&dir.join("c.obj")),
+        Err(Error::UnsupportedFormat(m)) if m.contains("c.obj")
+    ));
+}

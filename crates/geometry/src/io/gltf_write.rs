@@ -206,7 +206,7 @@ impl KeySampler {
     /// Catmull-Rom tracks as CUBICSPLINE with their tangents. Eased tracks have no glTF
     /// form and are refused. The track's extrapolation is not written (glTF holds the
     /// end values).
-    pub fn from_track<T: Animatable + Components>(track: &Track<T>) -> Result<Self> {
+    pub fn from_track<T: Animatable + KeyComponents>(track: &Track<T>) -> Result<Self> {
         let mut values = Vec::new();
         let interpolation = match track.interpolation() {
             Interpolation::Step | Interpolation::Linear => {
@@ -278,24 +278,24 @@ impl KeySampler {
 }
 
 /// Values that a [`KeySampler`] stores as floats.
-pub trait Components: Copy {
+pub trait KeyComponents: Copy {
     /// Appends the value's components in glTF order.
     fn push_components(&self, out: &mut Vec<f32>);
 }
 
-impl Components for f32 {
+impl KeyComponents for f32 {
     fn push_components(&self, out: &mut Vec<f32>) {
         out.push(*self);
     }
 }
 
-impl Components for Vec3 {
+impl KeyComponents for Vec3 {
     fn push_components(&self, out: &mut Vec<f32>) {
         out.extend_from_slice(&self.to_array());
     }
 }
 
-impl Components for Quat {
+impl KeyComponents for Quat {
     fn push_components(&self, out: &mut Vec<f32>) {
         out.extend_from_slice(&self.to_array());
     }
@@ -489,6 +489,20 @@ impl GltfDocument {
     pub fn to_gltf(&self, bin_uri: &str) -> Result<(Vec<u8>, Vec<u8>, Vec<String>)> {
         let built = build(self, Some(&percent_encode(bin_uri)))?;
         Ok((built.json, built.bin, built.warnings))
+    }
+
+    /// Writes the document to `path`, choosing the container from the extension: `glb`
+    /// ([`GltfDocument::write_glb_file`]) or `gltf` ([`GltfDocument::write_gltf_file`],
+    /// with the buffer beside it); any other extension is [`Error::UnsupportedFormat`].
+    pub fn write_file(&self, path: &Path) -> Result<Vec<String>> {
+        match super::extension(path).as_str() {
+            "glb" => self.write_glb_file(path),
+            "gltf" => self.write_gltf_file(path),
+            other => Err(Error::UnsupportedFormat(format!(
+                "{}: unknown glTF extension '{other}' (expected glb or gltf)",
+                path.display()
+            ))),
+        }
     }
 
     /// Writes the document as GLB to `path`; I/O errors name the path.
