@@ -829,8 +829,10 @@ fn weights_that_do_not_sum_to_one_are_normalized_with_a_warning() {
         weights,
     };
     // Eight slots: vertices 2 and 5 are off; six slots: every vertex (1/64 is missing).
+    let dir = out_dir("normalized");
     for (doc, off) in [(doc, 2), (six, nv)] {
         let (bytes, warnings) = doc.to_glb().unwrap();
+        std::fs::write(dir.join(format!("arm_{off}.glb")), &bytes).unwrap();
         assert_eq!(warnings.len(), 1, "{warnings:?}");
         assert!(
             warnings[0].contains("mesh 0 primitive 0") && warnings[0].contains("vertex 5"),
@@ -1044,4 +1046,31 @@ fn write_file_chooses_the_container_from_the_extension() {
         doc.write_file(&dir.join("c.obj")),
         Err(Error::UnsupportedFormat(m)) if m.contains("c.obj")
     ));
+}
+
+#[test]
+fn repeated_joints_are_merged_and_bad_normals_warned_about() {
+    let (mut doc, _) = arm();
+    let prim = &mut doc.meshes[0].primitives[0];
+    let inf = prim.influences.as_mut().unwrap();
+    // Vertex 3: slot 4 repeats the joint of slot 1.
+    inf.joints[8 * 3 + 4] = inf.joints[8 * 3 + 1];
+    prim.normals.as_mut().unwrap()[6] = Vec3::new(0.0, 0.0, 2.0);
+    let (bytes, warnings) = doc.to_glb().unwrap();
+    assert_eq!(warnings.len(), 2, "{warnings:?}");
+    assert!(warnings[0].contains("vertex 6"), "{}", warnings[0]);
+    assert!(
+        warnings[1].contains("1 slots") && warnings[1].contains("vertex is 3"),
+        "{}",
+        warnings[1]
+    );
+    let back = gltf_skin::parse(&bytes).unwrap();
+    let got = back.instances[0].primitives[0].influences.clone().unwrap();
+    let src = doc.meshes[0].primitives[0].influences.as_ref().unwrap();
+    let row = 8 * 3;
+    assert!(close(
+        got.weights[row + 1],
+        src.weights[row + 1] + src.weights[row + 4]
+    ));
+    assert_eq!((got.joints[row + 4], got.weights[row + 4]), (0, 0.0));
 }

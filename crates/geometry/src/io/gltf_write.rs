@@ -33,12 +33,15 @@
 //!   included. Default TRS components are omitted.
 //! - Skin weights: `4 * n` slots for `n` sets `JOINTS_n` / `WEIGHTS_n` (section
 //!   3.7.3.3), the last set padded with joint 0 and weight 0; every zero-weight slot gets
-//!   joint 0 (the specification asks for unused joints to be 0). Each vertex's weights
+//!   joint 0 (the specification asks for unused joints to be 0), and a joint that a
+//!   vertex lists twice is merged into its first slot, with a warning. Each vertex's weights
 //!   are divided by their sum, as three.js does on load; when some vertex's sum was
 //!   further than [`WEIGHT_SUM_TOLERANCE`] from 1, the writer returns a warning naming
 //!   the worst vertex (a vertex whose weights are all zero is kept, with a warning).
 //! - Not written: materials, textures, cameras, tangents, sparse accessors, extensions
 //!   (the readers do not return them).
+//! - Normals are written as given; normals that are not unit vectors (glTF requires
+//!   them) give a warning.
 //! - Output is deterministic: the same document gives the same bytes (no hash-map
 //!   order, no time stamps).
 //!
@@ -905,6 +908,8 @@ fn prepare_influences(
     let mut off = 0usize;
     let mut worst: Option<(usize, f64)> = None;
     let mut zero = Vec::new();
+    let mut merged: Option<usize> = None;
+    let mut merged_count = 0usize;
     for v in 0..vertices {
         let js = &inf.joints[v * slots..(v + 1) * slots];
         let ws = &inf.weights[v * slots..(v + 1) * slots];
@@ -935,13 +940,31 @@ fn prepare_influences(
                 }
             }
         }
-        for s in 0..slots {
-            let w = ws[s];
-            if w > 0.0 {
-                joints[v * padded + s] = js[s];
-                weights[v * padded + s] = (f64::from(w) / sum) as f32;
+        for (s, (&j, &w)) in js.iter().zip(ws).enumerate() {
+            if w == 0.0 {
+                continue;
+            }
+            // A joint listed twice gets one slot with the sum (glTF 2.0 section 3.7.3.3:
+            // a joint MUST NOT appear more than once with a non-zero weight).
+            let w = f64::from(w) / sum;
+            let row = v * padded;
+            match (0..s).find(|&e| weights[row + e] > 0.0 && joints[row + e] == j) {
+                Some(e) => {
+                    weights[row + e] = (f64::from(weights[row + e]) + w) as f32;
+                    merged.get_or_insert(v);
+                    merged_count += 1;
+                }
+                None => {
+                    joints[row + s] = j;
+                    weights[row + s] = w as f32;
+                }
             }
         }
+    }
+    if let Some(v) = merged {
+        warnings.push(format!(
+            "{what}: {merged_count} slots repeated a joint of their vertex and were merged into its first slot (the first such vertex is {v})"
+        ));
     }
     if let Some((v, e)) = worst {
         let sum: f32 = inf.weights[v * slots..(v + 1) * slots].iter().sum();
@@ -987,6 +1010,16 @@ fn build_primitive(
         let values = vec3s(normals);
         if let Some(v) = first_non_finite(&values, 3) {
             return Err(err(format!("{what}: vertex {v} has a non-finite normal")));
+        }
+        let off: Vec<usize> = (0..nv)
+            .filter(|&v| (normals[v].length() - 1.0).abs() > 1e-3)
+            .collect();
+        if let Some(&v) = off.first() {
+            warnings.push(format!(
+                "{what}: {} normals are not unit vectors, which glTF requires (the first is vertex {v}, of length {}); they are written as given",
+                off.len(),
+                normals[v].length()
+            ));
         }
         let a = b.floats(&values, 3, Type::Vec3, Some(Target::ArrayBuffer), false);
         attributes.insert(Checked::Valid(Semantic::Normals), a);
