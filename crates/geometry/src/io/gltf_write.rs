@@ -10,7 +10,8 @@
 //! whose channels hold their key times and values in the layout of a sampler's output
 //! accessor ([`KeySampler`]; section 3.11). [`GltfDocument::from_scene`] builds one from
 //! what [`gltf_skin::read`] returns, and [`GltfDocument::read`] reads a file through the
-//! readers, so converting a file is `write_glb_file(out, &GltfDocument::read(in)?)`.
+//! readers, so converting a file is `GltfDocument::read(input)?.write_file(output)`
+//! ([`GltfDocument::write_file`] picks GLB or `.gltf` from the extension).
 //!
 //! # Output
 //!
@@ -23,8 +24,8 @@
 //!   `ARRAY_BUFFER`, indices `ELEMENT_ARRAY_BUFFER`; animation and skin data none.
 //! - Component types and types as section 3.7.2.1 allows them: `POSITION`, `NORMAL`
 //!   float VEC3; `TEXCOORD_n` float VEC2; `JOINTS_n` unsigned byte VEC4 (unsigned short
-//!   when a primitive refers to a joint beyond 255); `WEIGHTS_n` float VEC4; indices unsigned short
-//!   (unsigned int beyond 65535 vertices), SCALAR; inverse bind matrices float MAT4;
+//!   when a primitive refers to a joint beyond 255); `WEIGHTS_n` float VEC4; indices
+//!   unsigned short (unsigned int beyond 65535 vertices), SCALAR; inverse bind matrices float MAT4;
 //!   key times float SCALAR; outputs float VEC3, VEC4 or SCALAR (section 3.11).
 //! - `POSITION` accessors (of primitives and of morph targets) and animation inputs carry
 //!   `min` and `max` (sections 3.6.2.5, 3.7.2.1, 3.11).
@@ -34,8 +35,8 @@
 //! - Skin weights: `4 * n` slots for `n` sets `JOINTS_n` / `WEIGHTS_n` (section
 //!   3.7.3.3), the last set padded with joint 0 and weight 0; every zero-weight slot gets
 //!   joint 0 (the specification asks for unused joints to be 0), and a joint that a
-//!   vertex lists twice is merged into its first slot, with a warning. Each vertex's weights
-//!   are divided by their sum, as three.js does on load; when some vertex's sum was
+//!   vertex lists twice is merged into its first slot, with a warning. Each vertex's
+//!   weights are divided by their sum, as three.js does on load; when some vertex's sum was
 //!   further than [`WEIGHT_SUM_TOLERANCE`] from 1, the writer returns a warning naming
 //!   the worst vertex (a vertex whose weights are all zero is kept, with a warning).
 //! - Not written: materials, textures, cameras, tangents, sparse accessors, extensions
@@ -451,7 +452,7 @@ impl GltfDocument {
     }
 
     /// Writes the document as GLB (glTF 2.0 section 4); returns the warnings (skin
-    /// weights that had to be normalized).
+    /// weights that had to be normalized or merged, normals that are not unit vectors).
     pub fn write_glb(&self, w: &mut impl Write) -> Result<Vec<String>> {
         let (bytes, warnings) = self.to_glb()?;
         w.write_all(&bytes).map_err(stream_error)?;
