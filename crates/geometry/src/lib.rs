@@ -5,7 +5,7 @@
 //!
 //! - [`mesh`]: [`TriMesh`] and [`TetMesh`] with validation, normals and bounds.
 //! - [`topology`]: edges, one-rings, face adjacency, boundary loops, components.
-//! - [`defects`]: what is wrong with a mesh as scanned (unreferenced and duplicate
+//! - [`defects`](mod@defects): what is wrong with a mesh as scanned (unreferenced and duplicate
 //!   vertices, degenerate and duplicate faces, non-manifold edges and vertices, holes,
 //!   components, orientation), with the culprits.
 //! - [`generate`]: grids, spheres, cylinders, a capsule arm with a bone chain, tet boxes.
