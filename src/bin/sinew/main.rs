@@ -15,11 +15,16 @@
 //!   world position and rotation of every joint at a frame or time.
 //! - `sinew simulate SCENE.json --frames N [--out OUT.obj | --out-dir DIR] [--stats S.json]`:
 //!   mass-spring and FEM scenes.
+//! - `sinew convert IN --out OUT.glb|OUT.gltf`: glTF re-export, static or tet meshes
+//!   (boundary surface, normals), BVH (`--mesh bones` adds a skinned bone mesh), or a
+//!   libigl rig: `MESH --skeleton S.tgf --weights W.dmat|bone-heat [--influences K]
+//!   [--pose P.txt ...] [--fps F]`, as a skinned glTF.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand, ValueEnum};
+mod convert;
 mod deform;
 mod geodesic;
 mod info;
@@ -44,6 +49,8 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Write glTF (GLB or .gltf) from glTF, a mesh, a BVH or a libigl rig.
+    Convert(convert::ConvertArgs),
     /// Deform a surface with handles: Laplacian editing, ARAP or k-harmonic fields.
     Deform(deform::DeformArgs),
     /// Pose a glTF character, or skin a mesh with a TGF skeleton, DMAT weights and a pose
@@ -131,6 +138,7 @@ pub type Failure = Box<dyn std::error::Error>;
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Convert(args) => convert::run(&args),
         Command::Deform(args) => deform::run(&args),
         Command::Skin(args) => skin::run(&args),
         Command::Simulate(args) => simulate::run(&args),
