@@ -346,6 +346,35 @@ fn bvh_motion_matches_forward_kinematics() {
                 for v in 0..p.positions.len() {
                     assert_eq!(inf.weights[v * inf.slots], 1.0);
                 }
+                // Skinned by Sinew's glTF character path, the bones follow the joints:
+                // every non-root joint (no position channels) has a bone tip on it.
+                let f = count / 2;
+                let t = (f as f64 * motion.frame_time()) as f32;
+                let obj = dir.join("bones-posed.obj");
+                let posed = skin_obj(&[
+                    os(&out_path),
+                    os("--clip"),
+                    os("0"),
+                    os("--time"),
+                    os(&t.to_string()),
+                    os("--out"),
+                    os(&obj),
+                ]);
+                let expected = motion.world_positions(f).unwrap();
+                let mut tip_error = 0.0f64;
+                for (j, joint) in motion.joints().iter().enumerate() {
+                    if joint.parent.is_none() || joint.channels.iter().any(|c| !c.is_rotation()) {
+                        continue;
+                    }
+                    let e = expected[j].as_dvec3();
+                    let nearest = posed
+                        .iter()
+                        .map(|v| (*v - e).length())
+                        .fold(f64::MAX, f64::min);
+                    tip_error = tip_error.max(nearest);
+                }
+                assert!(tip_error <= 1e-5 * f64::from(height), "{rel}: {tip_error}");
+                eprintln!("{rel}: bone tips off the joints by at most {tip_error:e}");
             }
         }
     }
