@@ -359,51 +359,6 @@ fn bvh_document(path: &Path, bones: bool) -> Result<GltfDocument, Failure> {
     Ok(doc)
 }
 
-/// Reads one unit quaternion per non-comment line; the file must have `bones` lines.
-fn read_pose(path: &Path, bones: usize) -> Result<Vec<DQuat>, Failure> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| format!("cannot read pose file {}: {e}", path.display()))?;
-    let mut rotations = Vec::new();
-    for (number, line) in text.lines().enumerate() {
-        let line = line.trim();
-        if line.is_empty() || line.starts_with('#') {
-            continue;
-        }
-        let values: Result<Vec<f64>, _> = line.split_whitespace().map(str::parse).collect();
-        match values {
-            Ok(q) if q.len() == 4 && q.iter().all(|v| v.is_finite()) => {
-                let q = DQuat::from_xyzw(q[0], q[1], q[2], q[3]);
-                if (q.length() - 1.0).abs() > 1e-6 {
-                    return Err(format!(
-                        "{}:{}: the rotation {line:?} is not a unit quaternion",
-                        path.display(),
-                        number + 1
-                    )
-                    .into());
-                }
-                rotations.push(q);
-            }
-            _ => {
-                return Err(format!(
-                    "{}:{}: expected four finite numbers `x y z w`, found {line:?}",
-                    path.display(),
-                    number + 1
-                )
-                .into());
-            }
-        }
-    }
-    if rotations.len() != bones {
-        return Err(format!(
-            "{}: {} rotations, but the skeleton has {bones} bones (one line per bone)",
-            path.display(),
-            rotations.len()
-        )
-        .into());
-    }
-    Ok(rotations)
-}
-
 /// The rig's skin weights: a DMAT or bone heat.
 fn rig_weights(
     mesh: &TriMesh,
@@ -528,7 +483,7 @@ fn rig_document(
     let poses: Vec<Vec<DQuat>> = args
         .pose
         .iter()
-        .map(|p| read_pose(p, m))
+        .map(|p| crate::skin::read_pose(p, m))
         .collect::<Result<_, _>>()?;
     let w = rig_weights(&mesh, &tgf, weights, args.influences)?;
     let head = |b: usize| tgf.joints[tgf.bones[b][0]];

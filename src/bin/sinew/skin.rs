@@ -74,8 +74,9 @@ enum Method {
     Dqs,
 }
 
-/// Reads one unit quaternion per non-comment line.
-fn read_pose(path: &Path) -> Result<Vec<DQuat>, Failure> {
+/// Reads one unit quaternion per non-comment line (`x y z w`); the file must have
+/// `bones` lines. Used by `skin` and `convert`.
+pub(crate) fn read_pose(path: &Path, bones: usize) -> Result<Vec<DQuat>, Failure> {
     let text = std::fs::read_to_string(path)
         .map_err(|e| format!("cannot read pose file {}: {e}", path.display()))?;
     let mut rotations = Vec::new();
@@ -87,7 +88,16 @@ fn read_pose(path: &Path) -> Result<Vec<DQuat>, Failure> {
         let values: Result<Vec<f64>, _> = line.split_whitespace().map(str::parse).collect();
         match values {
             Ok(q) if q.len() == 4 && q.iter().all(|v| v.is_finite()) => {
-                rotations.push(DQuat::from_xyzw(q[0], q[1], q[2], q[3]));
+                let q = DQuat::from_xyzw(q[0], q[1], q[2], q[3]);
+                if (q.length() - 1.0).abs() > 1e-6 {
+                    return Err(format!(
+                        "{}:{}: the rotation {line:?} is not a unit quaternion",
+                        path.display(),
+                        number + 1
+                    )
+                    .into());
+                }
+                rotations.push(q);
             }
             _ => {
                 return Err(format!(
@@ -98,6 +108,14 @@ fn read_pose(path: &Path) -> Result<Vec<DQuat>, Failure> {
                 .into());
             }
         }
+    }
+    if rotations.len() != bones {
+        return Err(format!(
+            "{}: {} rotations, but the skeleton has {bones} bones (one line per bone)",
+            path.display(),
+            rotations.len()
+        )
+        .into());
     }
     Ok(rotations)
 }
@@ -220,7 +238,7 @@ fn run_libigl(
     for warning in report.warnings() {
         eprintln!("warning: {}: {warning}", weights_path.display());
     }
-    let relative = read_pose(pose)?;
+    let relative = read_pose(pose, skeleton.bones.len())?;
     let bones = rig::tgf_forward_kinematics(
         &skeleton.joints,
         &skeleton.bones,
