@@ -111,6 +111,12 @@ impl MeshDefects {
         self.boundary_loops.iter().map(Vec::len).collect()
     }
 
+    /// The vertices that repeat another's position: every member of
+    /// [`MeshDefects::duplicate_vertices`] but the first of its group.
+    pub fn duplicate_vertex_count(&self) -> usize {
+        self.duplicate_vertices.iter().map(|g| g.len() - 1).sum()
+    }
+
     /// Whether every edge used by two faces is traversed in opposite directions.
     pub fn is_consistently_oriented(&self) -> bool {
         self.inconsistent_edges.is_empty()
@@ -120,7 +126,10 @@ impl MeshDefects {
     /// first few culprits (at most `shown` of them).
     pub fn lines(&self, shown: usize) -> Vec<String> {
         fn list<T: std::fmt::Debug>(items: &[T], shown: usize) -> String {
-            let head: Vec<String> = items.iter().take(shown).map(|i| format!("{i:?}")).collect();
+            list_with(items, shown, |i| format!("{i:?}"))
+        }
+        fn list_with<T>(items: &[T], shown: usize, show: impl Fn(&T) -> String) -> String {
+            let head: Vec<String> = items.iter().take(shown).map(show).collect();
             let more = if items.len() > shown { ", ..." } else { "" };
             format!("{}{more}", head.join(", "))
         }
@@ -133,10 +142,9 @@ impl MeshDefects {
             ));
         }
         if !self.duplicate_vertices.is_empty() {
-            let extra: usize = self.duplicate_vertices.iter().map(|g| g.len() - 1).sum();
             out.push(format!(
                 "{} duplicate vertices (coincident positions) in {} groups: {}",
-                extra,
+                self.duplicate_vertex_count(),
                 self.duplicate_vertices.len(),
                 list(&self.duplicate_vertices, shown)
             ));
@@ -149,39 +157,24 @@ impl MeshDefects {
             ));
         }
         if !self.duplicate_faces.is_empty() {
-            let pairs: Vec<String> = self
-                .duplicate_faces
-                .iter()
-                .map(|d| format!("{} repeats {}", d.face, d.first))
-                .collect();
             out.push(format!(
                 "{} duplicate faces: {}",
                 self.duplicate_faces.len(),
-                pairs
-                    .iter()
-                    .take(shown)
-                    .cloned()
-                    .collect::<Vec<_>>()
-                    .join(", ")
-                    + if pairs.len() > shown { ", ..." } else { "" }
+                list_with(&self.duplicate_faces, shown, |d| format!(
+                    "{} repeats {}",
+                    d.face, d.first
+                ))
             ));
         }
         if !self.non_manifold_edges.is_empty() {
-            let edges: Vec<String> = self
-                .non_manifold_edges
-                .iter()
-                .map(|e| format!("{:?} ({} faces)", e.edge, e.faces.len()))
-                .collect();
             out.push(format!(
                 "{} non-manifold edges (more than two faces): {}",
-                edges.len(),
-                edges
-                    .iter()
-                    .take(shown)
-                    .cloned()
-                    .collect::<Vec<_>>()
-                    .join(", ")
-                    + if edges.len() > shown { ", ..." } else { "" }
+                self.non_manifold_edges.len(),
+                list_with(&self.non_manifold_edges, shown, |e| format!(
+                    "{:?} ({} faces)",
+                    e.edge,
+                    e.faces.len()
+                ))
             ));
         }
         if !self.non_manifold_vertices.is_empty() {
@@ -236,10 +229,7 @@ pub fn defects(mesh: &TriMesh) -> Result<MeshDefects> {
         (0..n as u32).filter(|&v| !referenced[v as usize]).collect();
 
     // Coincident positions: sort by the coordinates' bit patterns (with -0.0 as 0.0).
-    let key = |v: u32| {
-        let p = mesh.positions()[v as usize];
-        [p.x, p.y, p.z].map(|c| if c == 0.0 { 0u64 } else { c.to_bits() })
-    };
+    let key = |v: u32| exact_key(mesh.positions()[v as usize]);
     let mut order: Vec<u32> = (0..n as u32).collect();
     order.sort_unstable_by_key(|&v| (key(v), v));
     let mut duplicate_vertices = Vec::new();
@@ -270,15 +260,14 @@ pub fn defects(mesh: &TriMesh) -> Result<MeshDefects> {
         .collect();
     sorted.sort_unstable();
     let mut duplicate_faces = Vec::new();
+    let mut group = 0;
     for w in 1..sorted.len() {
-        if sorted[w].0 == sorted[w - 1].0 {
-            let mut first = w - 1;
-            while first > 0 && sorted[first - 1].0 == sorted[w].0 {
-                first -= 1;
-            }
+        if sorted[w].0 != sorted[w - 1].0 {
+            group = w;
+        } else {
             duplicate_faces.push(DuplicateFace {
                 face: sorted[w].1,
-                first: sorted[first].1,
+                first: sorted[group].1,
             });
         }
     }
@@ -361,7 +350,9 @@ pub fn defects(mesh: &TriMesh) -> Result<MeshDefects> {
     for tri in tris {
         faces_of_label[label[tri[0] as usize] as usize] += 1;
     }
-    let mut components: Vec<Component> = (0..count)
+    // `connected_components` numbers components by their lowest vertex, so this keeps
+    // them in the order of `first_vertex`.
+    let components: Vec<Component> = (0..count)
         .filter(|&l| first_of_label[l] != u32::MAX)
         .map(|l| Component {
             first_vertex: first_of_label[l],
@@ -369,7 +360,6 @@ pub fn defects(mesh: &TriMesh) -> Result<MeshDefects> {
             faces: faces_of_label[l],
         })
         .collect();
-    components.sort_unstable_by_key(|c| c.first_vertex);
 
     Ok(MeshDefects {
         vertex_count: n,
@@ -384,6 +374,12 @@ pub fn defects(mesh: &TriMesh) -> Result<MeshDefects> {
         components,
         inconsistent_edges,
     })
+}
+
+/// The key of a position for exact coincidence: its coordinates' bits, with `-0.0` as
+/// `0.0` (shared with the STL reader's exact weld).
+pub(crate) fn exact_key(p: glam::DVec3) -> [u64; 3] {
+    p.to_array().map(|c| (c + 0.0).to_bits())
 }
 
 #[cfg(test)]

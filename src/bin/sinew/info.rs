@@ -24,7 +24,6 @@ fn format_name(path: &Path) -> String {
 
 /// The defects as JSON: every list in full, plus counts.
 fn defects_json(d: &MeshDefects) -> Value {
-    let extra_duplicates: usize = d.duplicate_vertices.iter().map(|g| g.len() - 1).sum();
     json!({
         "clean": d.is_clean(),
         "unreferenced_vertices": {
@@ -32,7 +31,7 @@ fn defects_json(d: &MeshDefects) -> Value {
             "indices": d.unreferenced_vertices,
         },
         "duplicate_vertices": {
-            "count": extra_duplicates,
+            "count": d.duplicate_vertex_count(),
             "groups": d.duplicate_vertices,
         },
         "degenerate_faces": {

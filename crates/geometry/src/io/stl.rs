@@ -270,11 +270,6 @@ fn parse_ascii(text: &str) -> Result<Vec<[DVec3; 3]>> {
     }
 }
 
-/// The key of a coordinate for exact welding: its bits, with `-0.0` as `0.0`.
-fn exact_key(p: DVec3) -> [u64; 3] {
-    p.to_array().map(|c| (c + 0.0).to_bits())
-}
-
 /// Merges corners into vertices (see the module documentation).
 fn weld(facets: &[[DVec3; 3]], tolerance: f64) -> Result<TriMesh> {
     if !(tolerance.is_finite() && tolerance >= 0.0) {
@@ -293,10 +288,12 @@ fn weld(facets: &[[DVec3; 3]], tolerance: f64) -> Result<TriMesh> {
             let mut t = [0u32; 3];
             for (slot, &p) in t.iter_mut().zip(facet) {
                 let next = u32::try_from(positions.len()).map_err(|_| too_many())?;
-                *slot = *index.entry(exact_key(p)).or_insert_with(|| {
-                    positions.push(p);
-                    next
-                });
+                *slot = *index
+                    .entry(crate::defects::exact_key(p))
+                    .or_insert_with(|| {
+                        positions.push(p);
+                        next
+                    });
             }
             if t[0] != t[1] && t[1] != t[2] && t[0] != t[2] {
                 triangles.push(t);
