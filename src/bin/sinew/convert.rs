@@ -349,7 +349,7 @@ fn bvh_document(path: &Path, bones: bool) -> Result<GltfDocument, Failure> {
         doc.skins.push(Skin {
             name: "skeleton".into(),
             joints: (0..n).collect(),
-            inverse_bind: world.iter().map(Mat4::inverse).collect(),
+            inverse_bind: skeleton.inverse_bind().to_vec(),
             skeleton_root: None,
             root: None,
             has_inverse_bind_matrices: true,
@@ -465,15 +465,6 @@ fn rig_document(
     let m = tgf.bones.len();
     if m == 0 {
         return Err(format!("{}: the skeleton has no bones", skeleton.display()).into());
-    }
-    for (b, &[tail, tip]) in tgf.bones.iter().enumerate() {
-        if tail >= tgf.joints.len() || tip >= tgf.joints.len() {
-            return Err(format!(
-                "{}: bone {b} refers to a joint out of range",
-                skeleton.display()
-            )
-            .into());
-        }
     }
     let parents = tgf.bone_parents();
     rig::bone_order(&parents).map_err(|e| format!("{}: {e}", skeleton.display()))?;
