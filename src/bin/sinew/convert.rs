@@ -106,7 +106,13 @@ pub fn run(args: &ConvertArgs) -> Result<(), Failure> {
                 return Err("--pose needs --skeleton and --weights".into());
             }
             match in_ext.as_str() {
-                "gltf" | "glb" => GltfDocument::read(&args.input)?,
+                "gltf" | "glb" => {
+                    let scene = io::gltf_skin::read(&args.input)?;
+                    for w in &scene.warnings {
+                        eprintln!("warning: {}: {w}", args.input.display());
+                    }
+                    GltfDocument::from_scene(&scene)?
+                }
                 "bvh" => bvh_document(&args.input, args.mesh.is_some())?,
                 _ => mesh_document(&args.input)?,
             }

@@ -133,6 +133,9 @@ pub struct GltfScene {
     pub animation: GltfAnimation,
     /// The scene that was read (`None`: the document has no scenes, so every node was).
     pub scene: Option<usize>,
+    /// The root nodes of that scene, in the scene's order (empty when the document has
+    /// no scenes).
+    pub scene_roots: Vec<usize>,
     /// Mesh nodes of the scene, in document order.
     pub instances: Vec<MeshInstance>,
     /// Everything the reader repaired or skipped: the document's and the animation's
@@ -449,9 +452,14 @@ fn parse_impl(input: &[u8], base: Option<&Path>, scene: Option<usize>) -> Result
     if instances.is_empty() {
         return Err(gltf_error("the scene has no mesh nodes"));
     }
+    let scene_roots = scene
+        .and_then(|s| root.scenes.get(s))
+        .map(|s| s.nodes.iter().map(|n| n.value()).collect())
+        .unwrap_or_default();
     Ok(GltfScene {
         animation,
         scene,
+        scene_roots,
         instances,
         warnings,
     })

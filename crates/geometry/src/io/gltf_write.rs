@@ -344,41 +344,24 @@ pub struct GltfDocument {
 
 impl GltfDocument {
     /// Reads a `.gltf` or `.glb` file through [`gltf_skin::read`] (see
-    /// [`GltfDocument::from_scene`]), keeping the root nodes of the scene read, in the
-    /// scene's order.
+    /// [`GltfDocument::from_scene`]).
     pub fn read(path: &Path) -> Result<Self> {
-        let bytes = super::read_bytes(path)?;
-        let scene = gltf_skin::read(path)?;
-        Self::with_scene_roots(Self::from_scene(&scene)?, &bytes, scene.scene)
+        Self::from_scene(&gltf_skin::read(path)?)
     }
 
     /// Parses a glTF or GLB with embedded buffers (see [`GltfDocument::read`]).
     pub fn parse(input: &[u8]) -> Result<Self> {
-        let scene = gltf_skin::parse(input)?;
-        Self::with_scene_roots(Self::from_scene(&scene)?, input, scene.scene)
-    }
-
-    /// `doc` with the root nodes of scene `scene` of the document `input`.
-    fn with_scene_roots(mut doc: Self, input: &[u8], scene: Option<usize>) -> Result<Self> {
-        let Some(s) = scene else {
-            return Ok(doc);
-        };
-        let parsed = ::gltf::Gltf::from_slice_without_validation(input)
-            .map_err(|e| Error::Gltf(format!("the document could not be parsed: {e}")))?;
-        if let Some(scene) = parsed.document.as_json().scenes.get(s) {
-            doc.scene_roots = scene.nodes.iter().map(|n| n.value()).collect();
-        }
-        Ok(doc)
+        Self::from_scene(&gltf_skin::parse(input)?)
     }
 
     /// The document of a scene read by [`gltf_skin`]: every node with its index, name,
     /// rest TRS and children; one mesh per mesh instance (a mesh drawn by two nodes is
     /// written twice), with the node's default morph weights; every skin; every clip as
     /// an animation, each track a channel (joint tracks in node order, then morph
-    /// weights). The scene lists every root node in index order ([`GltfDocument::read`]
-    /// keeps the file's scene instead). Channels of morph weights of nodes
-    /// whose mesh is not in the scene are dropped (the mesh is not read), and so are
-    /// clips left without channels.
+    /// weights). The scene keeps the root nodes of the scene read, in its order. Channels
+    /// of morph weights of nodes whose mesh is not in the scene are dropped (the mesh is
+    /// not read), and so are clips left without channels. The reader's warnings stay in
+    /// `scene.warnings`.
     pub fn from_scene(scene: &GltfScene) -> Result<Self> {
         let anim = &scene.animation;
         let skeleton = anim.nodes();
@@ -447,7 +430,7 @@ impl GltfDocument {
             meshes,
             skins: anim.skins.clone(),
             animations,
-            scene_roots: Vec::new(),
+            scene_roots: scene.scene_roots.clone(),
         })
     }
 
