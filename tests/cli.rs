@@ -1,7 +1,6 @@
 //! The `sinew` command-line tool, run as a user would.
 
-#[path = "common/testdata.rs"]
-mod testdata;
+use sinew_testsupport::testdata;
 
 use std::path::PathBuf;
 use std::process::Command;

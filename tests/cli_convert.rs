@@ -1,8 +1,7 @@
 //! `sinew convert`: every input kind written as glTF, read back with Sinew's readers and
 //! compared with an independent expectation, and its errors.
 
-#[path = "common/testdata.rs"]
-mod testdata;
+use sinew_testsupport::testdata;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};

@@ -1,8 +1,7 @@
 //! `sinew geodesic`, run as a user would: the written distances equal the library's,
 //! one per line in vertex order; `--time` is honoured; bad sources fail clearly.
 
-#[path = "common/testdata.rs"]
-mod testdata;
+use sinew_testsupport::testdata;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};

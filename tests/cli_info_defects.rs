@@ -7,8 +7,7 @@
 // Index loops over several parallel arrays read like the expectations they check.
 #![allow(clippy::needless_range_loop)]
 
-#[path = "common/testdata.rs"]
-mod testdata;
+use sinew_testsupport::testdata;
 
 use std::path::PathBuf;
 use std::process::Command;

@@ -2,8 +2,7 @@
 //! positions and hand-derived rotations for BVH, the specification-derived world
 //! matrices for glTF (see `crates/geometry/tests/data/`).
 
-#[path = "common/testdata.rs"]
-mod testdata;
+use sinew_testsupport::testdata;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};

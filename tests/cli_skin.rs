@@ -1,8 +1,7 @@
 //! `sinew skin` with libigl-style input on the arm (`$SINEW_TESTDATA/assets/skin`),
 //! against libigl's LBS and DQS results, and its errors.
 
-#[path = "common/testdata.rs"]
-mod testdata;
+use sinew_testsupport::testdata;
 
 use std::process::Command;
 

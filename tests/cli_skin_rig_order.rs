@@ -11,8 +11,7 @@
 //! them, the result matches libigl to 1e-6 of the bounding-box diagonal, and a warning
 //! names the most negative weight.
 
-#[path = "common/testdata.rs"]
-mod testdata;
+use sinew_testsupport::testdata;
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};

@@ -2,8 +2,7 @@
 //! k-harmonic fields and ARAP with the reference's handle set, plus the properties that
 //! hold on any mesh (rigid motions, unmoved handles) on the same real model.
 
-#[path = "common/testdata.rs"]
-mod testdata;
+use sinew_testsupport::testdata;
 
 use std::path::Path;
 

@@ -9,8 +9,7 @@
 //! 1e-4 of the model's bounding-box diagonal (both evaluate in f32; the tolerance leaves
 //! room for the order of operations, not for a different formula).
 
-#[path = "common/testdata.rs"]
-mod testdata;
+use sinew_testsupport::testdata;
 
 use serde_json::Value;
 use sinew::geometry::glam::Vec3;

@@ -5,8 +5,7 @@
 //! poses the rewritten file exactly as the original: the indices in `JOINTS_0` keep the
 //! file's meaning whatever order forward kinematics uses inside.
 
-#[path = "common/testdata.rs"]
-mod testdata;
+use sinew_testsupport::testdata;
 
 use std::path::Path;
 use std::process::Command;

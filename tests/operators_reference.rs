@@ -2,8 +2,7 @@
 //! (`$SINEW_TESTDATA/reference/knight_*`), entry by entry, within 1e-10 of the largest
 //! entry's magnitude.
 
-#[path = "common/testdata.rs"]
-mod testdata;
+use sinew_testsupport::testdata;
 
 use std::collections::BTreeMap;
 use std::path::Path;

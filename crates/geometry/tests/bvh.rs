@@ -11,8 +11,7 @@
 //! - poses -> Euler channels -> file -> poses reproduces every rotation.
 //! - Bad input gives line-numbered errors; extra motion rows give a warning.
 
-#[path = "../../../tests/common/testdata.rs"]
-mod testdata;
+use sinew_testsupport::testdata;
 
 use std::collections::BTreeMap;
 

@@ -5,8 +5,7 @@
 //! with "solid"; binary Gmsh 2.2 and 4.1 with sparse, shuffled node tags, physical tags,
 //! `$PhysicalNames`, `$Entities` and `$NodeData`, in both byte orders.
 
-#[path = "../../../tests/common/testdata.rs"]
-mod testdata;
+use sinew_testsupport::testdata;
 
 use std::path::PathBuf;
 

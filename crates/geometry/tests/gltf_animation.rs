@@ -13,8 +13,7 @@
 //!   are the identity), the joints-only skeleton reproduces the node world transforms.
 //! - Bad input: out-of-range joints, mismatched sampler lengths give clear errors.
 
-#[path = "../../../tests/common/testdata.rs"]
-mod testdata;
+use sinew_testsupport::testdata;
 
 use std::collections::BTreeMap;
 

@@ -8,8 +8,7 @@
 //! formulas (linear blend of `W(joint) * IBM` over the reader's influences; morphs
 //! `V + sum w_k D_k`), from what the readers return.
 
-#[path = "../../../tests/common/testdata.rs"]
-mod testdata;
+use sinew_testsupport::testdata;
 
 use ::gltf::json::Value;
 use sinew_geometry::Error;

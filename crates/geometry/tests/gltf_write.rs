@@ -16,8 +16,7 @@
 //! With `SINEW_GLTF_OUT` set, the files are written there (to be checked by an external
 //! validator), else to a temporary folder.
 
-#[path = "../../../tests/common/testdata.rs"]
-mod testdata;
+use sinew_testsupport::testdata;
 
 use std::path::{Path, PathBuf};
 

@@ -5,8 +5,7 @@
 //! missing file is a failure. The rule lives in `tests/common/testdata.rs`: a relative
 //! `SINEW_TESTDATA` is taken from the workspace root (CI sets it to `../shared`).
 
-#[path = "../../../tests/common/testdata.rs"]
-mod testdata;
+use sinew_testsupport::testdata;
 
 use std::path::{Path, PathBuf};
 

@@ -10,11 +10,9 @@
 // Index loops over several parallel arrays read like the expectations they check.
 #![allow(clippy::needless_range_loop)]
 
-#[path = "../../../tests/common/testdata.rs"]
-mod testdata;
+use sinew_testsupport::testdata;
 
-#[path = "../../../tests/common/scanned_mesh.rs"]
-mod scanned_mesh;
+use sinew_testsupport::scanned_mesh;
 
 use scanned_mesh::{
     add_fin, add_zero_area, punch_holes, split_vertices, two_components, with_unreferenced,

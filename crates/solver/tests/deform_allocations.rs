@@ -2,8 +2,8 @@
 //! k-harmonic and Laplacian solves, the affine drag, ARAP iterations (energies into a
 //! kept report), heat-method distances and cage deformation.
 
-#[path = "../../../tests/common/allocations.rs"]
-mod allocations;
+use sinew_testsupport::allocations;
+sinew_testsupport::count_allocations!();
 
 use allocations::allocations_during;
 use glam::{DAffine3, DVec3};

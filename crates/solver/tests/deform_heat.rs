@@ -2,8 +2,7 @@
 //! icospheres, bad input; heat-diffusion weights: partition of unity, bounds, handle
 //! values, the equilibrium residual, sparsification.
 
-#[path = "../../../tests/common/testdata.rs"]
-mod testdata;
+use sinew_testsupport::testdata;
 
 use glam::DVec3;
 use sinew_geometry::operators;

@@ -19,8 +19,7 @@
 //!   displacement equals the band's reaction force to `1e-5` relative (central difference
 //!   over `1e-3` of the displacement).
 
-#[path = "../../../tests/common/testdata.rs"]
-mod testdata;
+use sinew_testsupport::testdata;
 
 use glam::DVec3;
 use sinew_geometry::{TetMesh, generate, io};

@@ -1,8 +1,7 @@
 //! The hyperelastic energies against independent float64 numpy values
 //! (`$SINEW_TESTDATA/reference/fem_single_F.json`, `armadillo_4k_*`).
 
-#[path = "../../../tests/common/testdata.rs"]
-mod testdata;
+use sinew_testsupport::testdata;
 
 use glam::{DMat3, DVec3};
 use sinew_geometry::io;

@@ -7,8 +7,7 @@
 //! (inputs rounded to f32), the references in f64: the differences are f32 rounding of a
 //! few dozen operations, about 1e-7 relative.
 
-#[path = "../../../tests/common/gpu.rs"]
-mod gpu;
+use sinew_testsupport::gpu;
 
 use glam::{DMat3, DQuat, DVec3, Mat4, Quat, Vec3};
 use gpu::{context, wgsl_struct, wgsl_workgroup_size};

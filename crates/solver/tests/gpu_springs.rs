@@ -13,8 +13,7 @@
 //!   only where the driver fuses a multiply-add or rounds `sqrt` and division within the
 //!   2.5 ulp WGSL allows, a few 1e-8 per step.
 
-#[path = "../../../tests/common/gpu.rs"]
-mod gpu;
+use sinew_testsupport::gpu;
 
 use glam::{DVec3, Vec3};
 use gpu::{context, wgsl_struct, wgsl_workgroup_size};

@@ -1,8 +1,7 @@
 //! The transform kernel on a real wgpu adapter (lavapipe in CI) against its CPU twin,
 //! and its uniform mirror against naga's layout of the WGSL.
 
-#[path = "../../../tests/common/gpu.rs"]
-mod gpu;
+use sinew_testsupport::gpu;
 
 use glam::{Mat4, Quat, Vec3, Vec4};
 use gpu::context;

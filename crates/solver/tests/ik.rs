@@ -4,8 +4,8 @@
 //! differences, the skeleton adapter against the skeleton's own forward kinematics, typed
 //! errors, and allocation-free per-frame calls.
 
-#[path = "../../../tests/common/allocations.rs"]
-mod allocations;
+use sinew_testsupport::allocations;
+sinew_testsupport::count_allocations!();
 
 use allocations::allocations_during;
 

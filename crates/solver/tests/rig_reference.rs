@@ -1,8 +1,7 @@
 //! Skinning of libigl's arm (`$SINEW_TESTDATA/assets/skin/arm.*`) against libigl 2.5.1's
 //! `forward_kinematics`, `lbs_matrix` and `dqs` (`$SINEW_TESTDATA/reference/arm_pose_*`).
 
-#[path = "../../../tests/common/testdata.rs"]
-mod testdata;
+use sinew_testsupport::testdata;
 
 use glam::{DQuat, DVec3};
 use sinew_geometry::io;

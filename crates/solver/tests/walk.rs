@@ -3,8 +3,8 @@
 //! ground clearance, pelvis motion, periodicity, left-right symmetry, smoothness, knee
 //! direction, typed errors and allocation-free frames.
 
-#[path = "../../../tests/common/allocations.rs"]
-mod allocations;
+use sinew_testsupport::allocations;
+sinew_testsupport::count_allocations!();
 
 use allocations::allocations_during;
 

@@ -10,7 +10,7 @@ use super::mesh_buffers::{GpuMesh, MeshVertex};
 use super::overlay::{OverlayVertex, vertex_color_buffer_layout};
 
 /// The WGSL of the overlays (lines, point sprites, colour-mapped surfaces).
-pub const OVERLAY_WGSL: &str = include_str!("../../../../shaders/overlay.wgsl");
+pub const OVERLAY_WGSL: &str = sinew_shaders::OVERLAY;
 
 /// A vertex buffer that grows (doubling) when the data outgrow it and is otherwise
 /// rewritten in place, so steady per-frame overlays do not reallocate.
@@ -81,7 +81,7 @@ pub fn viewport_depth_format() -> Option<wgpu::TextureFormat> {
 }
 
 /// The WGSL of the viewport's drawing (the project keeps every WGSL file in `shaders/`).
-pub const RENDER_MESH_WGSL: &str = include_str!("../../../../shaders/render_mesh.wgsl");
+pub const RENDER_MESH_WGSL: &str = sinew_shaders::RENDER_MESH;
 
 /// How far wireframe vertices are pulled towards the eye, as a fraction of their distance
 /// to it, so edges on the visible side win the depth test against their own faces.

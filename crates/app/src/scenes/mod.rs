@@ -20,8 +20,7 @@ pub mod walk;
 /// The GPU tests' adapter rule, shared with the solver's suites: a real adapter, or a
 /// printed skip reason, or a failure under `SINEW_REQUIRE_GPU=1`.
 #[cfg(all(test, not(target_arch = "wasm32")))]
-#[path = "../../../../tests/common/gpu.rs"]
-pub(crate) mod test_gpu;
+pub(crate) use sinew_testsupport::gpu as test_gpu;
 
 use glam::{Mat4, Vec3};
 use sinew_geometry::TriMesh;

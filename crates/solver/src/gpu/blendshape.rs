@@ -38,7 +38,7 @@ use super::skinning::{
 use crate::error::{Error, Result};
 
 /// The kernel's source.
-pub const SOURCE: &str = include_str!("../../../../shaders/blendshape.wgsl");
+pub const SOURCE: &str = sinew_shaders::BLENDSHAPE;
 
 /// Invocations per workgroup; equals `WORKGROUP_SIZE` in the WGSL (tested).
 pub const WORKGROUP_SIZE: u32 = 64;

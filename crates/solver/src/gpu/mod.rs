@@ -34,10 +34,7 @@ pub use context::GpuContext;
 
 /// Every WGSL source of the project, by file name, for validation and for pipelines.
 pub const SHADERS: &[(&str, &str)] = &[
-    (
-        "transform_points.wgsl",
-        include_str!("../../../../shaders/transform_points.wgsl"),
-    ),
+    ("transform_points.wgsl", sinew_shaders::TRANSFORM_POINTS),
     ("skin_lbs.wgsl", skinning::LBS_SOURCE),
     ("skin_dqs.wgsl", skinning::DQS_SOURCE),
     ("blendshape.wgsl", blendshape::SOURCE),

@@ -47,10 +47,10 @@ pub use crate::rig::SkinningMethod;
 pub use crate::rig::skinning::BoneSplit;
 
 /// Source of the linear blend skinning kernel.
-pub const LBS_SOURCE: &str = include_str!("../../../../shaders/skin_lbs.wgsl");
+pub const LBS_SOURCE: &str = sinew_shaders::SKIN_LBS;
 
 /// Source of the dual quaternion skinning kernel.
-pub const DQS_SOURCE: &str = include_str!("../../../../shaders/skin_dqs.wgsl");
+pub const DQS_SOURCE: &str = sinew_shaders::SKIN_DQS;
 
 /// Invocations per workgroup of both skinning kernels; equals `WORKGROUP_SIZE` in each
 /// WGSL file (tested).

@@ -52,10 +52,10 @@ use crate::sim::xpbd::Xpbd;
 use crate::sim::{Collider, MassSpringSystem, Shape};
 
 /// Source of the explicit mass-spring kernel.
-pub const EXPLICIT_SOURCE: &str = include_str!("../../../../shaders/springs_explicit.wgsl");
+pub const EXPLICIT_SOURCE: &str = sinew_shaders::SPRINGS_EXPLICIT;
 
 /// Source of the XPBD kernels (entry points `predict`, `project`, `update_velocity`).
-pub const XPBD_SOURCE: &str = include_str!("../../../../shaders/xpbd_cloth.wgsl");
+pub const XPBD_SOURCE: &str = sinew_shaders::XPBD_CLOTH;
 
 /// Invocations per workgroup of both kernels; equals `WORKGROUP_SIZE` in each WGSL file
 /// (tested).

@@ -25,7 +25,7 @@ use super::{GpuContext, workgroup_count};
 use crate::error::{Error, Result};
 
 /// Source of the kernel.
-pub const SOURCE: &str = include_str!("../../../../shaders/particle_surface.wgsl");
+pub const SOURCE: &str = sinew_shaders::PARTICLE_SURFACE;
 
 /// Invocations per workgroup; equals `WORKGROUP_SIZE` in the WGSL (tested).
 pub const WORKGROUP_SIZE: u32 = 64;

@@ -10,7 +10,7 @@ use super::{GpuContext, workgroup_count};
 use crate::error::{Error, Result};
 
 /// The kernel's source.
-pub const SOURCE: &str = include_str!("../../../../shaders/transform_points.wgsl");
+pub const SOURCE: &str = sinew_shaders::TRANSFORM_POINTS;
 
 /// Invocations per workgroup; equals `WORKGROUP_SIZE` in the WGSL (tested).
 pub const WORKGROUP_SIZE: u32 = 64;

@@ -1,17 +1,13 @@
 //! Locating the shared third-party test data (`$SINEW_TESTDATA`).
 //!
-//! Included by the test suites of every crate with
-//! `#[path = ".../tests/common/testdata.rs"] mod testdata;` so the rule lives in one
-//! place: with `SINEW_TESTDATA` unset a test that needs the data says it was skipped and
-//! why; with it set, a missing file is a failure. A relative `SINEW_TESTDATA` is taken
+//! One rule for every crate's tests: with `SINEW_TESTDATA` unset a test that needs the
+//! data says it was skipped and why; with it set, a missing file is a failure. A relative `SINEW_TESTDATA` is taken
 //! relative to the workspace root (CI sets `SINEW_TESTDATA=../shared`), whichever crate's
 //! directory the test runs in.
 
-#![allow(dead_code)]
-
 use std::path::{Path, PathBuf};
 
-/// The workspace root: the nearest ancestor of the crate's manifest directory whose
+/// The workspace root: the nearest ancestor of this crate's manifest directory whose
 /// `Cargo.toml` declares `[workspace]`.
 pub fn workspace_root() -> PathBuf {
     let manifest = Path::new(env!("CARGO_MANIFEST_DIR"));

@@ -1,12 +1,10 @@
 //! Defective meshes as scanners and exporters leave them, built from a clean mesh:
 //! unreferenced vertices, holes, split (duplicate) vertices, zero-area faces, a
 //! non-manifold fin and a second component. Shared by the geometry and solver crates'
-//! `mesh_defects` tests (included with `#[path]`, like `testdata.rs`).
+//! `mesh_defects` tests.
 
-#![allow(dead_code)]
-
-use glam::DVec3;
 use sinew_geometry::TriMesh;
+use sinew_geometry::glam::DVec3;
 use sinew_geometry::topology;
 
 /// Inserts `count` unreferenced vertices between the original ones (and after them);

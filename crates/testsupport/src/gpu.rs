@@ -1,10 +1,7 @@
 //! Shared by the GPU test suites: the adapter rule and naga's view of WGSL layouts.
 //!
-//! Included with `#[path = ".../tests/common/gpu.rs"] mod gpu;` so the rule lives in one
-//! place: without an adapter a GPU test says it was skipped and why, unless
-//! `SINEW_REQUIRE_GPU=1` (set by `.ci/run`) makes that a failure.
-
-#![allow(dead_code)]
+//! One rule for every GPU suite: without an adapter a GPU test says it was skipped and
+//! why, unless `SINEW_REQUIRE_GPU=1` (set by `.ci/run`) makes that a failure.
 
 use sinew_solver::gpu::GpuContext;
 
