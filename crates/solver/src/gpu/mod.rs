@@ -23,6 +23,7 @@
 //! without blocking (the browser cannot wait for the GPU).
 
 pub mod blendshape;
+pub mod character;
 mod context;
 pub mod readback;
 pub mod skinning;
