@@ -8,6 +8,17 @@
 //! - [`scenes`]: the [`scenes::Scene`] trait and one file a scene.
 //! - [`cli`]: the native command line.
 //! - [`fonts`]: fonts registered by hand (eframe runs without default features).
+//!
+//! The scene list is data: each entry names a scene, builds it, and says which files it
+//! opens, so a dropped file goes to the scene that takes it:
+//!
+//! ```
+//! use sinew_app::scenes::{SCENES, find_scene, mocap::MocapScene};
+//!
+//! let mocap = find_scene(MocapScene::NAME).expect("the motion-capture scene");
+//! assert!(SCENES[mocap].extensions.contains(&"bvh"));
+//! assert_eq!(sinew_app::scene_for_file(0, "walk.BVH"), Some(mocap));
+//! ```
 
 #![warn(missing_docs)]
 

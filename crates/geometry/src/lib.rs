@@ -16,6 +16,24 @@
 //! - [`skeleton`]: joint hierarchies, inverse bind matrices, forward kinematics.
 //! - [`curve`]: keyframe tracks, interpolation (step to cubic, easing), extrapolation.
 //! - [`clip`]: animation clips, poses, crossfades, additive layers, masks, root motion.
+//!
+//! A mesh from a file's bytes (here an OFF tetrahedron), its cotangent Laplacian and
+//! lumped mass matrix, and the Laplacian's constant null space:
+//!
+//! ```
+//! use sinew_geometry::{io, operators};
+//!
+//! let off = b"OFF\n4 4 0\n0 0 0\n1 0 0\n0 1 0\n0 0 1\n3 0 2 1\n3 0 1 3\n3 0 3 2\n3 1 2 3\n";
+//! let mesh = io::off::parse(off)?;
+//! assert_eq!((mesh.vertex_count(), mesh.triangle_count()), (4, 4));
+//! let laplacian = operators::cotangent_laplacian(&mesh)?;
+//! let mass = operators::mass_matrix(&mesh, operators::MassKind::Voronoi)?;
+//! for row in laplacian.row_iter() {
+//!     assert!(row.values().iter().sum::<f64>().abs() < 1e-12);
+//! }
+//! assert_eq!(mass.nrows(), 4);
+//! # Ok::<(), sinew_geometry::Error>(())
+//! ```
 
 #![warn(missing_docs)]
 // Index loops over several parallel arrays read like the formulas they implement.
