@@ -21,4 +21,12 @@ pub mod rig;
 pub mod sim;
 
 pub use error::{Error, Result};
+
+/// The switch between the crate's spinning thread paths and plain rayon, for the thread
+/// measurements (`examples/threads.rs` of the facade crate). Not part of the supported
+/// API.
+#[doc(hidden)]
+pub mod threads {
+    pub use crate::parallel::{Strategy, cores, set_strategy, strategy};
+}
 pub use sinew_geometry as geometry;

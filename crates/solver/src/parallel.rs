@@ -9,48 +9,239 @@
 //! (`rayon::broadcast`) for the whole chain and separates the phases with a
 //! [`SpinBarrier`], which costs a few hundred nanoseconds when the threads are running.
 //!
-//! Every worker of the pool takes part: `rayon::broadcast` runs the job once on each,
-//! on distinct threads, so a barrier sized to the pool is always reached (a task-based
-//! scope could queue two tasks on one thread and spin forever). A barrier that has
-//! spun for a while yields the core, so an oversubscribed machine slows down instead of
-//! stalling. The price: `rayon::broadcast` allocates its per-thread job list (one small
-//! allocation a call), where a fork-join allocates nothing.
+//! The participants of a lock-step job are the pool's threads, capped by the work
+//! ([`lockstep_with`]): `rayon::broadcast` runs the job once on each, on distinct
+//! threads, so a barrier sized to them is always reached (a task-based scope could
+//! queue two tasks on one thread and spin forever). The price: `rayon::broadcast`
+//! allocates its per-thread job list (one small allocation a call), where a fork-join
+//! allocates nothing.
 //!
 //! [`with_pair`] is the fork-join form of the same idea for code that is mostly serial
 //! with a few two-way splits per step (the projective-dynamics iteration: a parallel
 //! local step, then triangular sweeps that split where the elimination tree forks):
 //! the caller's closure runs on one thread while a second thread spins, ready to take
 //! the other half of each [`Pair::join`].
+//!
+//! # When they spin
+//!
+//! Spinning only pays while every spinning thread has a core to itself, and it must
+//! never cost a machine with more cores than work. So:
+//!
+//! - a one-thread pool, or work too small to split ([`with_pair_if`], a
+//!   [`lockstep_with`] cap of one), runs inline: nothing waits;
+//! - the participants are capped by the work, so the rest of a large pool stays asleep;
+//! - a waiter spins for some microseconds, then yields, then sleeps on a condition
+//!   variable until it is woken ([`Backoff`]), so an idle spinner gives its core back;
+//! - where the pool has more threads than the process has cores (an oversubscribed
+//!   pool, a narrow `taskset`), nothing spins ([`spin_allowed`]): the pair's joins are
+//!   `rayon::join` and the barrier sleeps as an idle rayon worker does.
+//!
+//! The measurements behind these rules: `examples/threads.rs` of the facade crate,
+//! which switches between the paths with the hidden [`set_strategy`].
+//!
+//! # Partitioned writes
+//!
+//! [`PartitionedMut`] lets the threads of a parallel pass write disjoint parts of one
+//! slice without `unsafe` at the call site: the partition is validated once, each part
+//! is claimed by one thread at a time (an atomic claim bit), and the whole slice can be
+//! viewed for reading between the write phases. All `unsafe` of the crate's thread
+//! code lives in this module.
 
 #![allow(unsafe_code)]
 
 use std::cell::UnsafeCell;
+use std::marker::PhantomData;
+use std::ops::Range;
 use std::panic::{AssertUnwindSafe, catch_unwind, resume_unwind};
-use std::sync::Mutex;
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU8, AtomicU64, AtomicUsize, Ordering};
+use std::sync::{Condvar, Mutex, MutexGuard, OnceLock};
+use std::time::Duration;
 
-/// A reusable barrier for a fixed number of threads that spins (then yields) instead of
-/// sleeping: sense reversal through a generation counter.
+// ---------------------------------------------------------------------------------------
+// Strategy: when the spinning paths run, and the switch the measurements use.
+// ---------------------------------------------------------------------------------------
+
+/// How [`lockstep`] and [`with_pair`] wait for each other's threads.
+///
+/// Not part of the supported API: the thread measurements (`examples/threads.rs` of the
+/// facade crate) use it to time the spinning paths against plain rayon on the same work.
+#[doc(hidden)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u8)]
+pub enum Strategy {
+    /// The rule: spin when the pool has at least two threads, the work is large enough
+    /// to split and the pool has no more threads than the process has cores; otherwise
+    /// the plain path (see [`spin_allowed`]).
+    Auto = 0,
+    /// Always the spinning paths (where the pool has two threads or more).
+    Spin = 1,
+    /// Never spin: [`with_pair`]'s joins are `rayon::join`, and [`lockstep`]'s barrier
+    /// waits as an idle rayon worker does (a few yields, then it sleeps until woken), so
+    /// every phase costs what a rayon fork-join on sleeping workers costs.
+    Rayon = 2,
+}
+
+static STRATEGY: AtomicU8 = AtomicU8::new(Strategy::Auto as u8);
+
+/// Sets the process-wide [`Strategy`] (for measurements; the default is `Auto`).
+#[doc(hidden)]
+pub fn set_strategy(strategy: Strategy) {
+    STRATEGY.store(strategy as u8, Ordering::Relaxed);
+}
+
+/// The process-wide [`Strategy`].
+#[doc(hidden)]
+pub fn strategy() -> Strategy {
+    match STRATEGY.load(Ordering::Relaxed) {
+        1 => Strategy::Spin,
+        2 => Strategy::Rayon,
+        _ => Strategy::Auto,
+    }
+}
+
+/// The cores this process may run on (its affinity mask and CPU quota; read once).
+#[doc(hidden)]
+pub fn cores() -> usize {
+    static CORES: OnceLock<usize> = OnceLock::new();
+    *CORES.get_or_init(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+}
+
+/// Whether `threads` threads may spin waiting for each other. A spinner only pays when
+/// every spinning thread has a core of its own: with more threads than cores (an
+/// oversubscribed pool, a `taskset` narrower than the pool) the spinner takes the core
+/// from the thread it waits for, so the plain path runs instead.
+pub(crate) fn spin_allowed(threads: usize) -> bool {
+    spin_rule(strategy(), threads, cores())
+}
+
+/// [`spin_allowed`] for a given strategy and core count.
+fn spin_rule(strategy: Strategy, threads: usize, cores: usize) -> bool {
+    threads >= 2
+        && match strategy {
+            Strategy::Spin => true,
+            Strategy::Rayon => false,
+            Strategy::Auto => threads <= cores,
+        }
+}
+
+/// Busy-wait iterations before a waiter starts yielding its core (about 10-50 us).
+const SPINS_BEFORE_YIELD: u32 = 1 << 14;
+/// `yield_now` calls before a waiter goes to sleep on a condition variable.
+const YIELDS_BEFORE_SLEEP: u32 = 64;
+/// Yields of a waiter that does not spin ([`Strategy::Rayon`]): the idle rounds of a
+/// rayon worker before it sleeps.
+const RAYON_YIELDS: u32 = 32;
+/// A sleeping waiter re-checks at least this often (a safety net: every state change it
+/// waits for also notifies it).
+const SLEEP_SLICE: Duration = Duration::from_millis(1);
+
+/// Spin, then yield, then tell the caller to sleep.
+struct Backoff {
+    spins: u32,
+    yields: u32,
+}
+
+impl Backoff {
+    fn new(spin: bool) -> Self {
+        if spin {
+            Backoff {
+                spins: SPINS_BEFORE_YIELD,
+                yields: YIELDS_BEFORE_SLEEP,
+            }
+        } else {
+            Backoff {
+                spins: 0,
+                yields: RAYON_YIELDS,
+            }
+        }
+    }
+
+    /// Waits a little; false once the waiter should sleep instead.
+    #[inline]
+    fn snooze(&mut self) -> bool {
+        if self.spins > 0 {
+            self.spins -= 1;
+            std::hint::spin_loop();
+            true
+        } else if self.yields > 0 {
+            self.yields -= 1;
+            std::thread::yield_now();
+            true
+        } else {
+            false
+        }
+    }
+}
+
+/// Where waiters sleep once their backoff is spent: a mutex, a condition variable and
+/// the number of sleepers (so that a waker without sleepers takes no lock).
+#[derive(Debug, Default)]
+struct Sleep {
+    lock: Mutex<()>,
+    wake: Condvar,
+    sleepers: AtomicUsize,
+}
+
+impl Sleep {
+    /// Sleeps until `done()` holds. `done` must become true through a store that is
+    /// followed by [`Sleep::notify`] (both sequentially consistent), so that no wake-up
+    /// is lost: either this thread sees the store, or the waker sees it sleeping.
+    fn until(&self, done: impl Fn() -> bool) {
+        let mut guard = self.guard();
+        self.sleepers.fetch_add(1, Ordering::SeqCst);
+        while !done() {
+            guard = self
+                .wake
+                .wait_timeout(guard, SLEEP_SLICE)
+                .unwrap_or_else(|e| e.into_inner())
+                .0;
+        }
+        self.sleepers.fetch_sub(1, Ordering::SeqCst);
+    }
+
+    /// Wakes every sleeper (after the state change it waits for).
+    fn notify(&self) {
+        if self.sleepers.load(Ordering::SeqCst) > 0 {
+            let _guard = self.guard();
+            self.wake.notify_all();
+        }
+    }
+
+    fn guard(&self) -> MutexGuard<'_, ()> {
+        self.lock.lock().unwrap_or_else(|e| e.into_inner())
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// The lock-step loop and its barrier.
+// ---------------------------------------------------------------------------------------
+
+/// A reusable barrier for a fixed number of threads: sense reversal through a
+/// generation counter. A waiter spins, then yields, then sleeps until the last thread
+/// arrives; one that may not spin ([`spin_allowed`]) only yields a few times before it
+/// sleeps.
 #[derive(Debug)]
 pub(crate) struct SpinBarrier {
     threads: usize,
+    spin: bool,
     arrived: AtomicUsize,
     generation: AtomicUsize,
     /// Set when a participant panicked: the others would wait for it forever.
     poisoned: AtomicBool,
+    sleep: Sleep,
 }
 
-/// Spins before the barrier starts yielding the core (about 10-50 microseconds).
-const SPINS_BEFORE_YIELD: u32 = 1 << 14;
-
 impl SpinBarrier {
-    /// A barrier for `threads` participants (at least one).
-    pub(crate) fn new(threads: usize) -> Self {
+    /// A barrier for `threads` participants (at least one); `spin` as [`spin_allowed`]
+    /// decides it.
+    fn with_spin(threads: usize, spin: bool) -> Self {
         SpinBarrier {
             threads: threads.max(1),
+            spin,
             arrived: AtomicUsize::new(0),
             generation: AtomicUsize::new(0),
             poisoned: AtomicBool::new(false),
+            sleep: Sleep::default(),
         }
     }
 
@@ -64,38 +255,71 @@ impl SpinBarrier {
         let generation = self.generation.load(Ordering::Acquire);
         if self.arrived.fetch_add(1, Ordering::AcqRel) + 1 == self.threads {
             self.arrived.store(0, Ordering::Relaxed);
-            self.generation.fetch_add(1, Ordering::Release);
+            self.generation.fetch_add(1, Ordering::SeqCst);
+            self.sleep.notify();
             return;
         }
-        let mut spins = 0u32;
-        while self.generation.load(Ordering::Acquire) == generation {
-            if self.poisoned.load(Ordering::Relaxed) {
-                panic!("another thread of the lock-step job panicked");
+        let passed = || {
+            self.generation.load(Ordering::SeqCst) != generation
+                || self.poisoned.load(Ordering::SeqCst)
+        };
+        let mut backoff = Backoff::new(self.spin);
+        while !passed() {
+            if !backoff.snooze() {
+                self.sleep.until(&passed);
             }
-            if spins < SPINS_BEFORE_YIELD {
-                spins += 1;
-                std::hint::spin_loop();
-            } else {
-                std::thread::yield_now();
-            }
+        }
+        if self.generation.load(Ordering::Acquire) == generation {
+            panic!("another thread of the lock-step job panicked");
         }
     }
 
     /// Marks the barrier as broken: every waiting and later `wait` panics.
     fn poison(&self) {
-        self.poisoned.store(true, Ordering::Relaxed);
+        self.poisoned.store(true, Ordering::SeqCst);
+        self.sleep.notify();
     }
 }
 
+/// The number of threads a [`lockstep_with`] job of at most `max_threads` participants
+/// runs on: the pool size, capped by the work.
+pub(crate) fn participants(max_threads: usize) -> usize {
+    rayon::current_num_threads().min(max_threads).max(1)
+}
+
 /// Runs `job(thread, threads, barrier)` once on every thread of the current rayon pool
-/// and returns when all have finished. A panic in any thread's job reaches the caller
-/// (the barrier is poisoned so the other threads stop waiting). `thread` is in `0..threads`; the job separates
-/// its phases with `barrier.wait()`, which every thread must call equally often.
+/// and returns when all have finished; [`lockstep_with`] without a cap.
 pub(crate) fn lockstep(job: impl Fn(usize, usize, &SpinBarrier) + Sync) {
-    let threads = rayon::current_num_threads();
-    let barrier = SpinBarrier::new(threads);
+    lockstep_with(usize::MAX, job)
+}
+
+/// Runs `job(thread, threads, barrier)` on `threads = participants(max_threads)`
+/// threads of the current rayon pool and returns when all have finished. A caller caps
+/// `max_threads` by its work (items over the smallest chunk worth a thread), so that
+/// a small job does not keep the whole pool waiting at its barriers. One participant
+/// runs the job inline (no barrier wait ever blocks); more run it through
+/// `rayon::broadcast`, which starts it on distinct threads (so a barrier sized to the
+/// participants is always reached; the pool's other threads return at once).
+///
+/// A panic in any thread's job reaches the caller (the barrier is poisoned so the other
+/// threads stop waiting). `thread` is in `0..threads`; the job separates its phases with
+/// `barrier.wait()`, which every participant must call equally often.
+pub(crate) fn lockstep_with(max_threads: usize, job: impl Fn(usize, usize, &SpinBarrier) + Sync) {
+    let threads = participants(max_threads);
+    run_lockstep(threads, spin_allowed(threads), job)
+}
+
+/// [`lockstep_with`] on `threads` participants (at most the pool's), spinning or not.
+fn run_lockstep(threads: usize, spin: bool, job: impl Fn(usize, usize, &SpinBarrier) + Sync) {
+    debug_assert!(threads <= rayon::current_num_threads());
+    let barrier = SpinBarrier::with_spin(threads, spin);
+    if threads == 1 {
+        return job(0, 1, &barrier);
+    }
     rayon::broadcast(|ctx| {
-        debug_assert_eq!(ctx.num_threads(), threads);
+        if ctx.index() >= threads {
+            return;
+        }
         let run = catch_unwind(AssertUnwindSafe(|| job(ctx.index(), threads, &barrier)));
         if let Err(payload) = run {
             // The others would wait at the next barrier forever: make them panic too,
@@ -108,16 +332,16 @@ pub(crate) fn lockstep(job: impl Fn(usize, usize, &SpinBarrier) + Sync) {
 
 /// The part of `range` that thread `thread` of `threads` takes: contiguous, disjoint,
 /// covering `range`, balanced to within one element.
-pub(crate) fn share(
-    range: std::ops::Range<usize>,
-    thread: usize,
-    threads: usize,
-) -> std::ops::Range<usize> {
+pub(crate) fn share(range: Range<usize>, thread: usize, threads: usize) -> Range<usize> {
     let len = range.end - range.start;
     let lo = range.start + len * thread / threads;
     let hi = range.start + len * (thread + 1) / threads;
     lo..hi
 }
+
+// ---------------------------------------------------------------------------------------
+// Two-way joins.
+// ---------------------------------------------------------------------------------------
 
 /// A two-way fork-join: `(a(), b())`, possibly on two threads.
 pub(crate) trait Join {
@@ -159,19 +383,35 @@ const DONE: usize = 3;
 /// The erased second half of one [`Pair::join`].
 type Job = *mut (dyn FnMut() + Send);
 
+/// How a [`Pair`] runs the second half of a join.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum PairMode {
+    /// After the first, on the caller's thread: a one-thread pool or work too small.
+    Inline,
+    /// Through `rayon::join`: spinning is not allowed ([`spin_allowed`]).
+    Rayon,
+    /// Posted to the helper thread.
+    Helper,
+}
+
 /// A caller thread and one spinning helper thread (see [`with_pair`]).
 ///
 /// [`Pair::join`] posts its second closure in a one-job slot, runs the first itself,
 /// then either takes the second back (the helper had not started it: run inline) or
 /// waits until the helper has finished it. Claiming the slot is one compare-and-swap
 /// on each side, so the job runs exactly once, and a helper that never starts (its
-/// rayon task not stolen, a one-thread pool) only means everything runs inline.
+/// rayon task not stolen) only means everything runs inline. An idle helper spins,
+/// yields, then sleeps until the next post (so a long serial stretch of the caller
+/// does not hold a core).
 pub(crate) struct Pair {
+    mode: PairMode,
     state: AtomicUsize,
     job: UnsafeCell<Option<Job>>,
     /// A panic of the helper's job, resumed on the caller's thread.
     panic: Mutex<Option<Box<dyn std::any::Any + Send>>>,
     closed: AtomicBool,
+    /// The helper sleeps here waiting for a post, the caller waiting for DONE.
+    sleep: Sleep,
 }
 
 // SAFETY: `job` is written only by the caller while the slot is IDLE and read only by
@@ -180,18 +420,22 @@ pub(crate) struct Pair {
 unsafe impl Sync for Pair {}
 
 impl Pair {
-    fn new() -> Self {
+    fn new(mode: PairMode) -> Self {
         Pair {
+            mode,
             state: AtomicUsize::new(IDLE),
             job: UnsafeCell::new(None),
             panic: Mutex::new(None),
             closed: AtomicBool::new(false),
+            sleep: Sleep::default(),
         }
     }
 
     /// The helper's loop: run posted jobs until the caller closes the pair.
     fn serve(&self) {
-        let mut spins = 0u32;
+        let ready =
+            || self.closed.load(Ordering::SeqCst) || self.state.load(Ordering::SeqCst) == POSTED;
+        let mut backoff = Backoff::new(true);
         while !self.closed.load(Ordering::Acquire) {
             if self.state.load(Ordering::Relaxed) == POSTED
                 && self
@@ -209,13 +453,11 @@ impl Pair {
                         *self.panic.lock().unwrap_or_else(|e| e.into_inner()) = Some(payload);
                     }
                 }
-                self.state.store(DONE, Ordering::Release);
-                spins = 0;
-            } else if spins < SPINS_BEFORE_YIELD {
-                spins += 1;
-                std::hint::spin_loop();
-            } else {
-                std::thread::yield_now();
+                self.state.store(DONE, Ordering::SeqCst);
+                self.sleep.notify();
+                backoff = Backoff::new(true);
+            } else if !backoff.snooze() {
+                self.sleep.until(&ready);
             }
         }
     }
@@ -232,17 +474,21 @@ impl Pair {
             unsafe { *self.job.get() = None };
             return false;
         }
-        let mut spins = 0u32;
+        let done = || self.state.load(Ordering::SeqCst) == DONE;
+        let mut backoff = Backoff::new(true);
         while self.state.load(Ordering::Acquire) != DONE {
-            if spins < SPINS_BEFORE_YIELD {
-                spins += 1;
-                std::hint::spin_loop();
-            } else {
-                std::thread::yield_now();
+            if !backoff.snooze() {
+                self.sleep.until(&done);
             }
         }
         self.state.store(IDLE, Ordering::Relaxed);
         true
+    }
+
+    /// Stops the helper.
+    fn close(&self) {
+        self.closed.store(true, Ordering::SeqCst);
+        self.sleep.notify();
     }
 }
 
@@ -256,6 +502,11 @@ impl Join for Pair {
         RA: Send,
         RB: Send,
     {
+        match self.mode {
+            PairMode::Inline => return (a(), b()),
+            PairMode::Rayon => return rayon::join(a, b),
+            PairMode::Helper => {}
+        }
         let mut b = Some(b);
         let mut result_b = None;
         let mut second = || {
@@ -268,9 +519,10 @@ impl Join for Pair {
         // completion) before this frame is left, also when `a` panics (`Settle`).
         let erased: Job = unsafe { std::mem::transmute(erased as *mut (dyn FnMut() + Send + '_)) };
         // SAFETY: the slot is IDLE (every join settles before returning), so the helper
-        // does not read it until the release store below.
+        // does not read it until the store below.
         unsafe { *self.job.get() = Some(erased) };
-        self.state.store(POSTED, Ordering::Release);
+        self.state.store(POSTED, Ordering::SeqCst);
+        self.sleep.notify();
 
         /// Settles the slot if `a` unwinds, so the helper never outlives the job.
         struct Settle<'p>(&'p Pair, bool);
@@ -297,18 +549,38 @@ impl Join for Pair {
 /// Runs `main` with a [`Pair`] whose helper is a second rayon worker that spins for the
 /// whole call: a [`Pair::join`] then costs a few hundred nanoseconds instead of the
 /// tens of microseconds of waking a sleeping worker. With a one-thread pool (the
-/// browser) or when no worker is free, the joins run inline.
+/// browser) or when no worker is free, the joins run inline; where spinning is not
+/// allowed ([`spin_allowed`]: an oversubscribed pool) they are `rayon::join`.
 pub(crate) fn with_pair<R: Send>(main: impl FnOnce(&Pair) -> R + Send) -> R {
-    let pair = Pair::new();
-    if rayon::current_num_threads() < 2 {
-        pair.closed.store(true, Ordering::Release);
+    with_pair_if(true, main)
+}
+
+/// [`with_pair`] where `split` says the work is large enough to split; otherwise the
+/// joins run inline and no helper is started (a split shorter than a few microseconds
+/// saves less than a join costs, and its helper would only spin).
+pub(crate) fn with_pair_if<R: Send>(split: bool, main: impl FnOnce(&Pair) -> R + Send) -> R {
+    let mode = if rayon::current_num_threads() < 2 || !split {
+        PairMode::Inline
+    } else if spin_allowed(2) {
+        PairMode::Helper
+    } else {
+        PairMode::Rayon
+    };
+    pair_in(mode, main)
+}
+
+/// [`with_pair_if`] in a given mode.
+fn pair_in<R: Send>(mode: PairMode, main: impl FnOnce(&Pair) -> R + Send) -> R {
+    let pair = Pair::new(mode);
+    if mode != PairMode::Helper {
+        pair.close();
         return main(&pair);
     }
     /// Closes the pair when `main` returns or unwinds, so the helper stops.
     struct Close<'p>(&'p Pair);
     impl Drop for Close<'_> {
         fn drop(&mut self) {
-            self.0.closed.store(true, Ordering::Release);
+            self.0.close();
         }
     }
     let (result, ()) = rayon::join(
@@ -321,7 +593,348 @@ pub(crate) fn with_pair<R: Send>(main: impl FnOnce(&Pair) -> R + Send) -> R {
     result
 }
 
-/// A slice that the threads of a [`lockstep`] job write in disjoint parts.
+// ---------------------------------------------------------------------------------------
+// Partitioned writes.
+// ---------------------------------------------------------------------------------------
+
+/// How a [`PartitionedMut`] is cut into parts.
+#[derive(Clone, Copy, Debug)]
+enum Layout<'a> {
+    /// Part `k` of `parts`: the elements of chunks `share(0..chunks, k, parts)`, chunks
+    /// of `chunk` elements (the last one shorter).
+    Even { chunk: usize },
+    /// Part `k`: `bounds[k]..bounds[k + 1]`.
+    Bounds(&'a [usize]),
+    /// Groups of elements, group `g` owned by part `owner[g]`: the element `g` when
+    /// `bounds` is `None`, else `bounds[stride g]..bounds[stride (g + 1)]`.
+    Owned {
+        bounds: Option<(&'a [usize], usize)>,
+        owner: &'a [u32],
+    },
+}
+
+/// One claim bit per part: inline up to 64 parts (no allocation), then spilled.
+#[derive(Debug)]
+struct Claims {
+    inline: AtomicU64,
+    spill: Vec<AtomicU64>,
+}
+
+impl Claims {
+    fn new(parts: usize) -> Self {
+        Claims {
+            inline: AtomicU64::new(0),
+            spill: (0..parts.saturating_sub(1) / 64)
+                .map(|_| AtomicU64::new(0))
+                .collect(),
+        }
+    }
+
+    fn word(&self, k: usize) -> (&AtomicU64, u64) {
+        let word = if k < 64 {
+            &self.inline
+        } else {
+            &self.spill[k / 64 - 1]
+        };
+        (word, 1 << (k % 64))
+    }
+}
+
+/// A mutable slice cut into parts that threads write concurrently, each part through
+/// one [`PartMut`] at a time, without `unsafe` at the call site.
+///
+/// Built from `&'a mut [T]` and a partition that is validated once at construction
+/// (contiguous parts: monotone bounds covering the slice; owned groups: disjoint ranges,
+/// owners in range). [`PartitionedMut::claim`] hands out part `k` to one holder at a
+/// time (an atomic claim bit per part; a second claim panics), and
+/// [`PartitionedMut::view`] the whole slice for reading while no part is claimed (a
+/// claim during a view, or a view during a claim, panics). A lock-step job alternates
+/// the two across barriers: every thread reads the view, waits, writes its part, waits.
+/// Each claim and view is a few atomic operations; the accesses through them are plain.
+pub(crate) struct PartitionedMut<'a, T> {
+    ptr: *mut T,
+    len: usize,
+    parts: usize,
+    layout: Layout<'a>,
+    claims: Claims,
+    claimed: AtomicUsize,
+    readers: AtomicUsize,
+    _slice: PhantomData<&'a mut [T]>,
+}
+
+// SAFETY: the elements are reached only through a `PartMut` (one holder per part,
+// parts disjoint by the validated layout) or a `View` (while no part is claimed), so
+// threads sharing the `PartitionedMut` never access an element concurrently unless
+// all of them only read it; `T: Send` lets the elements be written from other threads,
+// `T: Sync` lets the views read them there.
+unsafe impl<T: Send + Sync> Sync for PartitionedMut<'_, T> {}
+// SAFETY: it stands for `&mut [T]`, which is `Send` for `T: Send`.
+unsafe impl<T: Send> Send for PartitionedMut<'_, T> {}
+
+impl<'a, T> PartitionedMut<'a, T> {
+    fn with_layout(slice: &'a mut [T], parts: usize, layout: Layout<'a>) -> Self {
+        PartitionedMut {
+            ptr: slice.as_mut_ptr(),
+            len: slice.len(),
+            parts,
+            layout,
+            claims: Claims::new(parts),
+            claimed: AtomicUsize::new(0),
+            readers: AtomicUsize::new(0),
+            _slice: PhantomData,
+        }
+    }
+
+    /// `parts` (at least one) contiguous parts of about equal length, cut at multiples
+    /// of `chunk` (at least one): part `k` holds the chunks `share(0..chunks, k, parts)`.
+    pub(crate) fn even(slice: &'a mut [T], parts: usize, chunk: usize) -> Self {
+        assert!(
+            parts >= 1 && chunk >= 1,
+            "a partition needs a part and a chunk"
+        );
+        Self::with_layout(slice, parts, Layout::Even { chunk })
+    }
+
+    /// Contiguous parts `bounds[k]..bounds[k + 1]`; `bounds` must start at 0, be
+    /// non-decreasing and end at the slice's length (panics otherwise).
+    pub(crate) fn ranges(slice: &'a mut [T], bounds: &'a [usize]) -> Self {
+        check_bounds(bounds.iter().copied(), slice.len());
+        Self::with_layout(slice, bounds.len() - 1, Layout::Bounds(bounds))
+    }
+
+    /// Element `i` belongs to part `owner[i]` (one owner per element, each below
+    /// `parts`; panics otherwise).
+    pub(crate) fn owned(slice: &'a mut [T], owner: &'a [u32], parts: usize) -> Self {
+        assert_eq!(owner.len(), slice.len(), "one owner per element");
+        check_owners(owner, parts);
+        Self::with_layout(
+            slice,
+            parts,
+            Layout::Owned {
+                bounds: None,
+                owner,
+            },
+        )
+    }
+
+    /// Group `g` (the elements `bounds[stride g]..bounds[stride (g + 1)]`, for `g` in
+    /// `0..owner.len()`) belongs to part `owner[g]`. Those bounds must start at 0, be
+    /// non-decreasing and end at the slice's length, and the owners be below `parts`
+    /// (panics otherwise). `stride` lets CSR row offsets serve as the bounds of blocks
+    /// of `stride` rows.
+    pub(crate) fn owned_groups(
+        slice: &'a mut [T],
+        bounds: &'a [usize],
+        stride: usize,
+        owner: &'a [u32],
+        parts: usize,
+    ) -> Self {
+        assert!(stride >= 1, "a group stride of at least one");
+        assert!(
+            bounds.len() > stride * owner.len(),
+            "group bounds shorter than the groups"
+        );
+        check_bounds((0..=owner.len()).map(|g| bounds[stride * g]), slice.len());
+        check_owners(owner, parts);
+        let bounds = Some((bounds, stride));
+        Self::with_layout(slice, parts, Layout::Owned { bounds, owner })
+    }
+
+    /// Number of parts.
+    pub(crate) fn parts(&self) -> usize {
+        self.parts
+    }
+
+    /// The elements of contiguous part `k`, or `None` for owned groups.
+    fn part_range(&self, k: usize) -> Option<Range<usize>> {
+        match self.layout {
+            Layout::Even { chunk } => {
+                let chunks = share(0..self.len.div_ceil(chunk), k, self.parts);
+                Some((chunks.start * chunk).min(self.len)..(chunks.end * chunk).min(self.len))
+            }
+            Layout::Bounds(bounds) => Some(bounds[k]..bounds[k + 1]),
+            Layout::Owned { .. } => None,
+        }
+    }
+
+    /// Part `k` for writing, until the returned handle is dropped.
+    ///
+    /// Panics if `k` is out of range, part `k` is claimed already, or a view is live.
+    pub(crate) fn claim(&self, k: usize) -> PartMut<'_, 'a, T> {
+        assert!(k < self.parts, "part {k} of {} claimed", self.parts);
+        let (word, bit) = self.claims.word(k);
+        if word.fetch_or(bit, Ordering::AcqRel) & bit != 0 {
+            panic!("part {k} claimed twice");
+        }
+        self.claimed.fetch_add(1, Ordering::SeqCst);
+        if self.readers.load(Ordering::SeqCst) != 0 {
+            self.release(k);
+            panic!("part {k} claimed while the slice is viewed");
+        }
+        PartMut {
+            whole: self,
+            part: k,
+            range: self.part_range(k),
+        }
+    }
+
+    fn release(&self, k: usize) {
+        self.claimed.fetch_sub(1, Ordering::SeqCst);
+        let (word, bit) = self.claims.word(k);
+        word.fetch_and(!bit, Ordering::AcqRel);
+    }
+
+    /// The whole slice for reading, until the returned handle is dropped.
+    ///
+    /// Panics if a part is claimed.
+    // Used by the tests now and by the real-time integrators once they move off
+    // `SharedSlice`.
+    #[allow(dead_code)]
+    pub(crate) fn view(&self) -> View<'_, T> {
+        self.readers.fetch_add(1, Ordering::SeqCst);
+        if self.claimed.load(Ordering::SeqCst) != 0 {
+            self.readers.fetch_sub(1, Ordering::SeqCst);
+            panic!("slice viewed while a part is claimed");
+        }
+        // SAFETY: the pointer and length come from the `&'a mut [T]` this value
+        // borrows; no part is claimed (checked above, after announcing the reader, so a
+        // concurrent claim sees the reader and backs off), so nothing writes while the
+        // view lives.
+        let slice = unsafe { std::slice::from_raw_parts(self.ptr, self.len) };
+        View {
+            slice,
+            readers: &self.readers,
+        }
+    }
+}
+
+/// Panics unless `bounds` starts at 0, does not decrease and ends at `len`.
+fn check_bounds(mut bounds: impl Iterator<Item = usize>, len: usize) {
+    let mut last = bounds.next().expect("partition bounds are empty");
+    assert_eq!(last, 0, "partition bounds start at 0");
+    for b in bounds {
+        assert!(b >= last, "partition bounds decrease");
+        last = b;
+    }
+    assert_eq!(last, len, "partition bounds end at the slice length");
+}
+
+/// Panics unless every owner is below `parts`.
+fn check_owners(owner: &[u32], parts: usize) {
+    assert!(
+        owner.iter().all(|&t| (t as usize) < parts),
+        "an owner out of 0..{parts}"
+    );
+}
+
+/// Part `part` of a [`PartitionedMut`], for writing.
+pub(crate) struct PartMut<'p, 'a, T> {
+    whole: &'p PartitionedMut<'a, T>,
+    part: usize,
+    /// The part's elements where the parts are contiguous.
+    range: Option<Range<usize>>,
+}
+
+impl<T> PartMut<'_, '_, T> {
+    /// The elements of a contiguous part (`even`, `ranges`), in the whole slice's
+    /// numbering. Panics for owned groups.
+    pub(crate) fn range(&self) -> Range<usize> {
+        self.range
+            .clone()
+            .expect("owned groups are not one contiguous range")
+    }
+
+    /// The elements of a contiguous part. Panics for owned groups.
+    pub(crate) fn slice(&mut self) -> &mut [T] {
+        let range = self.range();
+        // SAFETY: the range lies in the slice (validated layout) and belongs to this
+        // part alone, which this handle holds exclusively (claim bit); `&mut self`
+        // keeps the returned borrow unique.
+        unsafe { self.raw(range) }
+    }
+
+    /// Whether this part owns group `g` (always false past the groups).
+    pub(crate) fn owns(&self, g: usize) -> bool {
+        match self.whole.layout {
+            Layout::Owned { owner, .. } => owner.get(g).is_some_and(|&t| t as usize == self.part),
+            _ => self.range.as_ref().is_some_and(|r| r.contains(&g)),
+        }
+    }
+
+    /// Group `g` of owned groups, or element `g` of a contiguous part (a one-element
+    /// slice). Panics unless this part owns it.
+    pub(crate) fn group(&mut self, g: usize) -> &mut [T] {
+        assert!(self.owns(g), "part {} does not own {g}", self.part);
+        let range = match self.whole.layout {
+            Layout::Owned {
+                bounds: Some((bounds, stride)),
+                ..
+            } => bounds[stride * g]..bounds[stride * (g + 1)],
+            _ => g..g + 1,
+        };
+        // SAFETY: `owns` checked that the group (or element) belongs to this part, which
+        // this handle holds exclusively; groups are disjoint and in bounds (validated at
+        // construction).
+        unsafe { self.raw(range) }
+    }
+
+    /// Element `i` (an owned element, or one of a contiguous part). Panics unless this
+    /// part owns it; for owned groups of several elements use [`PartMut::group`].
+    pub(crate) fn get(&mut self, i: usize) -> &mut T {
+        assert!(
+            !matches!(
+                self.whole.layout,
+                Layout::Owned {
+                    bounds: Some(_),
+                    ..
+                }
+            ),
+            "elements of owned groups are reached through `group`"
+        );
+        &mut self.group(i)[0]
+    }
+
+    /// # Safety
+    /// `range` must lie in the slice and belong to this part.
+    unsafe fn raw(&mut self, range: Range<usize>) -> &mut [T] {
+        debug_assert!(range.start <= range.end && range.end <= self.whole.len);
+        // SAFETY: by the contract, in bounds and exclusive to this part's handle.
+        unsafe {
+            std::slice::from_raw_parts_mut(self.whole.ptr.add(range.start), range.end - range.start)
+        }
+    }
+}
+
+impl<T> Drop for PartMut<'_, '_, T> {
+    fn drop(&mut self) {
+        self.whole.release(self.part);
+    }
+}
+
+/// The whole slice of a [`PartitionedMut`], for reading while no part is claimed.
+#[allow(dead_code)]
+pub(crate) struct View<'p, T> {
+    slice: &'p [T],
+    readers: &'p AtomicUsize,
+}
+
+impl<T> std::ops::Deref for View<'_, T> {
+    type Target = [T];
+    fn deref(&self) -> &[T] {
+        self.slice
+    }
+}
+
+impl<T> Drop for View<'_, T> {
+    fn drop(&mut self) {
+        self.readers.fetch_sub(1, Ordering::SeqCst);
+    }
+}
+
+/// A slice that the threads of a [`lockstep`] job write in disjoint parts, with the
+/// disjointness a contract of its `unsafe` accessors. Superseded by [`PartitionedMut`];
+/// kept for the real-time integrators until they move to it (the scattered position
+/// accesses of the XPBD colour sweeps, disjoint by the colouring, still need it).
 #[derive(Clone, Copy)]
 pub(crate) struct SharedSlice<T> {
     ptr: *mut T,
@@ -410,7 +1023,6 @@ impl<T> SharedSlice<T> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::sync::atomic::AtomicU64;
 
     #[test]
     fn shares_cover_the_range_disjointly() {
@@ -518,5 +1130,314 @@ mod tests {
                 .all(|c| c.load(Ordering::Relaxed) == threads)
         );
         assert_eq!(seen_short.load(Ordering::Relaxed), 0);
+    }
+
+    fn pool(threads: usize) -> rayon::ThreadPool {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .expect("a thread pool")
+    }
+
+    /// A colour-sweep-like chain of phases: in phase p every thread adds to its share of
+    /// `data` the sum of the previous phase's values (read after the barrier), so a
+    /// missing barrier or a lost write changes the result.
+    fn chain(threads: usize, spin: bool) -> Vec<u64> {
+        const PHASES: usize = 50;
+        let mut data = vec![1u64; 37];
+        {
+            let parts = PartitionedMut::even(&mut data, threads, 4);
+            run_lockstep(threads, spin, |thread, n, barrier| {
+                assert_eq!(n, threads);
+                for _ in 0..PHASES {
+                    let total: u64 = parts.view().iter().sum();
+                    barrier.wait();
+                    let mut mine = parts.claim(thread);
+                    for v in mine.slice() {
+                        *v = (*v + total) % 1_000_003;
+                    }
+                    drop(mine);
+                    barrier.wait();
+                }
+            });
+        }
+        data
+    }
+
+    #[test]
+    fn lockstep_gives_the_same_result_on_1_2_and_4_threads() {
+        let reference = pool(1).install(|| chain(1, false));
+        for threads in [1, 2, 4] {
+            for spin in [false, true] {
+                let got = pool(threads).install(|| chain(threads, spin));
+                assert_eq!(got, reference, "{threads} threads, spin {spin}");
+            }
+        }
+    }
+
+    #[test]
+    fn lockstep_participants_are_capped_by_the_work() {
+        let p = pool(4);
+        p.install(|| {
+            assert_eq!(participants(usize::MAX), 4);
+            assert_eq!(participants(2), 2);
+            assert_eq!(participants(0), 1);
+            for cap in [1, 2, 3] {
+                let runs = AtomicUsize::new(0);
+                lockstep_with(cap, |thread, threads, barrier| {
+                    assert_eq!(threads, cap);
+                    assert!(thread < cap);
+                    runs.fetch_add(1, Ordering::Relaxed);
+                    barrier.wait();
+                    barrier.wait();
+                });
+                assert_eq!(runs.load(Ordering::Relaxed), cap);
+            }
+        });
+    }
+
+    #[test]
+    fn a_one_thread_lockstep_runs_inline() {
+        let caller = std::thread::current().id();
+        pool(3).install(|| {
+            let inside = std::thread::current().id();
+            assert_ne!(inside, caller);
+            lockstep_with(1, |thread, threads, barrier| {
+                assert_eq!((thread, threads), (0, 1));
+                assert_eq!(std::thread::current().id(), inside);
+                barrier.wait();
+            });
+        });
+    }
+
+    #[test]
+    fn a_panicking_participant_does_not_deadlock_the_others() {
+        for threads in [2, 4] {
+            for spin in [false, true] {
+                let result = std::panic::catch_unwind(|| {
+                    pool(threads).install(|| {
+                        run_lockstep(threads, spin, |thread, _, barrier| {
+                            for round in 0..10 {
+                                // Thread 1 fails late, after the others went to sleep.
+                                if thread == 1 && round == 3 {
+                                    std::thread::sleep(Duration::from_millis(20));
+                                    panic!("thread 1 fails");
+                                }
+                                barrier.wait();
+                            }
+                        })
+                    })
+                });
+                assert!(result.is_err(), "{threads} threads, spin {spin}");
+            }
+        }
+    }
+
+    #[test]
+    fn sleeping_waiters_are_woken() {
+        // A slow participant makes the others spend their backoff and sleep.
+        for spin in [false, true] {
+            let count = AtomicUsize::new(0);
+            pool(3).install(|| {
+                run_lockstep(3, spin, |thread, _, barrier| {
+                    for _ in 0..3 {
+                        if thread == 0 {
+                            std::thread::sleep(Duration::from_millis(15));
+                        }
+                        count.fetch_add(1, Ordering::Relaxed);
+                        barrier.wait();
+                    }
+                })
+            });
+            assert_eq!(count.load(Ordering::Relaxed), 9);
+        }
+    }
+
+    #[test]
+    fn pairs_join_correctly_in_every_mode_and_pool() {
+        for threads in [1, 2, 4] {
+            for mode in [PairMode::Inline, PairMode::Rayon, PairMode::Helper] {
+                let total = pool(threads).install(|| {
+                    pair_in(mode, |pair| {
+                        let mut total = 0u64;
+                        for k in 0..500u64 {
+                            if k % 100 == 0 {
+                                // Long enough for an idle helper to fall asleep.
+                                std::thread::sleep(Duration::from_millis(2));
+                            }
+                            let (a, b) = pair.join(|| k, || 2 * k);
+                            total += a + b;
+                        }
+                        total
+                    })
+                });
+                assert_eq!(total, 3 * (0..500u64).sum::<u64>(), "{threads} {mode:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_panic_in_the_first_half_settles_the_second() {
+        let ran = AtomicUsize::new(0);
+        let result = std::panic::catch_unwind(AssertUnwindSafe(|| {
+            pool(2).install(|| {
+                pair_in(PairMode::Helper, |pair| {
+                    pair.join(
+                        || -> u32 { panic!("first half") },
+                        || ran.fetch_add(1, Ordering::Relaxed),
+                    );
+                })
+            })
+        }));
+        assert!(result.is_err());
+        assert!(ran.load(Ordering::Relaxed) <= 1);
+    }
+
+    #[test]
+    fn small_work_joins_inline() {
+        let caller = AtomicUsize::new(0);
+        pool(2).install(|| {
+            with_pair_if(false, |pair| {
+                assert_eq!(pair.mode, PairMode::Inline);
+                let here = std::thread::current().id();
+                pair.join(
+                    || (),
+                    || {
+                        assert_eq!(std::thread::current().id(), here);
+                        caller.fetch_add(1, Ordering::Relaxed);
+                    },
+                );
+            })
+        });
+        assert_eq!(caller.load(Ordering::Relaxed), 1);
+    }
+
+    #[test]
+    fn the_spin_rule() {
+        use Strategy::*;
+        assert!(!spin_rule(Auto, 1, 16));
+        assert!(spin_rule(Auto, 2, 2));
+        assert!(!spin_rule(Auto, 2, 1), "oversubscribed");
+        assert!(!spin_rule(Auto, 4, 2), "oversubscribed");
+        assert!(spin_rule(Auto, 8, 16));
+        assert!(spin_rule(Spin, 4, 2));
+        assert!(!spin_rule(Spin, 1, 2));
+        assert!(!spin_rule(Rayon, 2, 16));
+        assert!(cores() >= 1);
+    }
+
+    #[test]
+    fn even_parts_cover_the_slice_in_chunks() {
+        for len in [0, 1, 7, 64, 100] {
+            for parts in [1, 2, 3, 5] {
+                for chunk in [1, 4, 64] {
+                    let mut data = vec![0usize; len];
+                    let p = PartitionedMut::even(&mut data, parts, chunk);
+                    assert_eq!(p.parts(), parts);
+                    let mut next = 0;
+                    for k in 0..parts {
+                        let mut part = p.claim(k);
+                        let r = part.range();
+                        assert_eq!(r.start, next);
+                        assert!(r.start == len || r.start % chunk == 0);
+                        next = r.end;
+                        part.slice().iter_mut().for_each(|v| *v = k + 1);
+                    }
+                    assert_eq!(next, len);
+                    drop(p);
+                    assert!(data.iter().all(|&v| v >= 1));
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn owned_parts_write_only_their_groups() {
+        // Groups of 3 elements bounded by every third entry of CSR-like offsets.
+        let offsets: Vec<usize> = (0..=12).map(|r| 2 * r).collect(); // 4 groups of 3 rows
+        let owner = [1u32, 0, 1, 0];
+        let mut values = vec![0u32; 24];
+        {
+            let p = PartitionedMut::owned_groups(&mut values, &offsets, 3, &owner, 2);
+            pool(2).install(|| {
+                run_lockstep(2, true, |thread, _, _| {
+                    let mut mine = p.claim(thread);
+                    for g in 0..4 {
+                        if mine.owns(g) {
+                            mine.group(g).fill(10 + g as u32);
+                        }
+                    }
+                })
+            });
+        }
+        for g in 0..4 {
+            assert!(values[6 * g..6 * g + 6].iter().all(|&v| v == 10 + g as u32));
+        }
+        let mut single = vec![0u8; 4];
+        let p = PartitionedMut::owned(&mut single, &owner, 2);
+        *p.claim(0).get(1) = 5;
+        *p.claim(1).get(2) = 6;
+        drop(p);
+        assert_eq!(single, [0, 5, 6, 0]);
+    }
+
+    fn panics(f: impl FnOnce()) -> bool {
+        std::panic::catch_unwind(AssertUnwindSafe(f)).is_err()
+    }
+
+    #[test]
+    fn partition_misuse_panics() {
+        let mut data = vec![0u8; 10];
+        assert!(panics(|| drop(PartitionedMut::ranges(
+            &mut data,
+            &[0, 5, 4, 10]
+        ))));
+        assert!(panics(|| drop(PartitionedMut::ranges(
+            &mut data,
+            &[0, 5, 9]
+        ))));
+        assert!(panics(|| drop(PartitionedMut::ranges(&mut data, &[1, 10]))));
+        assert!(panics(|| drop(PartitionedMut::owned(
+            &mut data, &[0; 10], 0
+        ))));
+        assert!(panics(|| drop(PartitionedMut::owned(
+            &mut data, &[0; 9], 1
+        ))));
+        let p = PartitionedMut::ranges(&mut data, &[0, 5, 10]);
+        let first = p.claim(0);
+        assert!(panics(|| drop(p.claim(0))), "claimed twice");
+        assert!(panics(|| drop(p.view())), "viewed while claimed");
+        assert!(panics(|| drop(p.claim(2))), "no such part");
+        let mut second = p.claim(1);
+        assert!(panics(|| drop(second.group(2))), "not its element");
+        second.group(7)[0] = 1;
+        drop((first, second));
+        let view = p.view();
+        assert!(panics(|| drop(p.claim(1))), "claimed while viewed");
+        assert_eq!(view[7], 1);
+        let again = p.view();
+        assert_eq!(again.len(), 10);
+        drop((view, again));
+        drop(p.claim(1));
+        let q = PartitionedMut::owned(&mut data, &[0, 1, 0, 1, 0, 1, 0, 1, 0, 1], 2);
+        assert!(
+            panics(|| drop(q.claim(0).range())),
+            "owned parts have no range"
+        );
+    }
+
+    #[test]
+    fn many_parts_spill_their_claim_bits() {
+        let mut data = vec![0u16; 200];
+        let p = PartitionedMut::even(&mut data, 130, 1);
+        let claims: Vec<_> = (0..130).map(|k| p.claim(k)).collect();
+        assert!(panics(|| drop(p.claim(129))));
+        assert!(panics(|| drop(p.claim(64))));
+        drop(claims);
+        for k in 0..130 {
+            p.claim(k).slice().iter_mut().for_each(|v| *v = k as u16);
+        }
+        drop(p);
+        assert_eq!(data[199], 129);
     }
 }

@@ -49,7 +49,7 @@ use super::continuation::{LoadPath, LoadPathOptions};
 use super::system::{FemSystem, Inertia};
 use crate::error::{Error, Result};
 use crate::linalg::{CholeskyOptions, DiagonalUpdate, SparseCholesky};
-use crate::parallel::{Join, with_pair};
+use crate::parallel::{Join, with_pair_if};
 
 /// What a minimization did.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -187,6 +187,10 @@ fn line_search(
     Ok(None)
 }
 
+/// Elements below which a solve does not start a spinning pair: its assembly passes
+/// are then a few microseconds, too short for a split to pay.
+const ELEMENTS_TO_PAIR: usize = 64;
+
 /// Newton's method; see the module documentation. Owns the Cholesky factorization whose
 /// symbolic analysis is done once for the system's Hessian pattern.
 #[derive(Debug)]
@@ -234,7 +238,7 @@ impl Newton {
         x: &mut [DVec3],
         inertia: Option<&Inertia>,
     ) -> Result<SolveReport> {
-        with_pair(|pair| {
+        with_pair_if(system.elements().len() >= ELEMENTS_TO_PAIR, |pair| {
             let mut path = std::mem::take(&mut self.path);
             let result = path.solve(
                 system,
@@ -665,7 +669,7 @@ impl Lbfgs {
         x: &mut [DVec3],
         inertia: Option<&Inertia>,
     ) -> Result<SolveReport> {
-        with_pair(|pair| {
+        with_pair_if(system.elements().len() >= ELEMENTS_TO_PAIR, |pair| {
             let mut path = std::mem::take(&mut self.path);
             let result = path.solve(
                 system,

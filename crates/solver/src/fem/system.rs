@@ -35,7 +35,7 @@ use sinew_geometry::TetMesh;
 use super::element::TetElements;
 use super::energy::{Hyperelastic, Material};
 use crate::error::{Error, Result};
-use crate::parallel::{Join, RayonJoin};
+use crate::parallel::{Join, PartitionedMut, RayonJoin};
 
 /// A ground plane `y = height` pushing nodes up with a quadratic penalty.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -206,6 +206,8 @@ struct Partition {
     /// The nodes each part owns, ascending.
     nodes: Vec<Vec<u32>>,
     elements: Vec<Vec<u32>>,
+    /// The part owning each element's first node: the one that writes its energy.
+    first_owner: Vec<u32>,
     /// Whether the duplicated work is small enough for the split to pay (at most a
     /// quarter more element evaluations than elements); otherwise the assembly runs in
     /// the element-parallel pass and the gather.
@@ -256,15 +258,22 @@ impl Partition {
             }
         }
         let evaluated: usize = elements.iter().map(Vec::len).sum();
+        let first_owner = tets.iter().map(|tet| owner[tet[0] as usize]).collect();
         Partition {
             parts,
             owner,
             nodes,
+            first_owner,
             usable: 4 * evaluated <= 5 * tets.len(),
             elements,
         }
     }
 }
+
+/// Elements per task of the element-parallel pass.
+const ELEMENT_CHUNK: usize = 64;
+/// Nodes per task of the Hessian gather.
+const NODE_CHUNK: usize = 64;
 
 /// What an [`FemSystem::owner_pass`] computes.
 #[derive(Clone, Copy, PartialEq, Eq)]
@@ -936,26 +945,28 @@ impl FemSystem {
         let external = &self.external;
         let value_base = &self.value_base;
         let (row_offsets, _, values) = self.hessian.csr_data_mut();
-        let values = crate::parallel::SharedSlice::new(values);
-        let gradients = crate::parallel::SharedSlice::new(gradient);
-        let energies = crate::parallel::SharedSlice::new(&mut self.element_energy);
+        // Node v's gradient entry and Hessian rows (`row_offsets[3 v]..row_offsets[3 v +
+        // 3]`) belong to the part owning v, element e's energy to the part owning its
+        // first node: each part claims its own and writes nothing else.
+        let owner = &partition.owner[..];
+        let parts = partition.parts;
+        let values = PartitionedMut::owned_groups(values, row_offsets, 3, owner, parts);
+        let gradients = want_gradient.then(|| PartitionedMut::owned(gradient, owner, parts));
+        let energies = want_gradient.then(|| {
+            PartitionedMut::owned(&mut self.element_energy, &partition.first_owner, parts)
+        });
         let part = |t: usize| -> Result<()> {
-            let owner = &partition.owner;
             let mine = t as u32;
-            // SAFETY (every `part` and `write` below): part t alone owns its nodes, so
-            // their gradient entries and the values of their rows
-            // (`row_offsets[3 v]..row_offsets[3 v + 3]`), and it alone writes the energies
-            // of the elements whose first node it owns; within the part, one node's rows
-            // are borrowed at a time.
-            let rows =
-                |v: usize| unsafe { values.part(row_offsets[3 * v]..row_offsets[3 * v + 3]) };
+            let mut rows = values.claim(t);
+            let mut gradients = gradients.as_ref().map(|g| g.claim(t));
+            let mut energies = energies.as_ref().map(|e| e.claim(t));
             for &v in &partition.nodes[t] {
                 let v = v as usize;
                 if want_hessian {
-                    rows(v).fill(0.0);
+                    rows.group(v).fill(0.0);
                 }
-                if want_gradient {
-                    unsafe { gradients.write(v, -external[v]) };
+                if let Some(gradients) = &mut gradients {
+                    *gradients.get(v) = -external[v];
                 }
             }
             let mut blocks = [0.0; UPPER_LEN];
@@ -971,20 +982,21 @@ impl FemSystem {
                     material.energy_and_stress(f)
                 }
                 .map_err(|u| inverted(e, u))?;
-                if want_gradient && owner[tet[0] as usize] == mine {
-                    unsafe { energies.write(e, w * (psi - rest)) };
+                if let Some(energies) = &mut energies
+                    && owner[tet[0] as usize] == mine
+                {
+                    *energies.get(e) = w * (psi - rest);
                 }
                 for (i, &v) in tet.iter().enumerate() {
                     let v = v as usize;
                     if owner[v] != mine {
                         continue;
                     }
-                    if want_gradient {
-                        let sum = unsafe { gradients.read(v) } + pk1 * g[i] * w;
-                        unsafe { gradients.write(v, sum) };
+                    if let Some(gradients) = &mut gradients {
+                        *gradients.get(v) += pk1 * g[i] * w;
                     }
                     if want_hessian {
-                        let own = rows(v);
+                        let own = rows.group(v);
                         let first = row_offsets[3 * v];
                         let stride = row_offsets[3 * v + 1] - first;
                         for j in 0..4 {
@@ -1028,25 +1040,37 @@ impl FemSystem {
         let el = &self.elements;
         let material = &self.material;
         let rest = self.rest_density;
-        let energies = crate::parallel::SharedSlice::new(&mut self.element_energy);
-        let forces = crate::parallel::SharedSlice::new(&mut self.element_gradient);
-        let blocks = crate::parallel::SharedSlice::new(&mut self.element_hessian);
-        (0..m).into_par_iter().with_min_len(64).try_for_each(|e| {
-            let f = el.deformation_gradient(e, x);
-            let (w, g) = (el.volumes()[e], el.gradients(e));
-            let (psi, pk1) = if want_hessian {
-                // SAFETY: element e's entries are written by this iteration alone.
-                let block = unsafe { &mut blocks.part(e..e + 1)[0] };
-                material.element_terms(f, g, w, projected, block)
-            } else {
-                material.energy_and_stress(f)
-            }
-            .map_err(|u| inverted(e, u))?;
-            if want_gradient {
-                // SAFETY: as above.
-                unsafe {
-                    energies.write(e, w * (psi - rest));
-                    element_forces(pk1, g, w, &mut forces.part(e..e + 1)[0]);
+        // Chunks of elements, each written by the one task that claims it.
+        let parts = m.div_ceil(ELEMENT_CHUNK).max(1);
+        let (gradients, hessians) = (
+            if want_gradient { m } else { 0 },
+            if want_hessian { m } else { 0 },
+        );
+        let energies = PartitionedMut::even(&mut self.element_energy, parts, ELEMENT_CHUNK);
+        let forces = PartitionedMut::even(
+            &mut self.element_gradient[..gradients],
+            parts,
+            ELEMENT_CHUNK,
+        );
+        let blocks =
+            PartitionedMut::even(&mut self.element_hessian[..hessians], parts, ELEMENT_CHUNK);
+        (0..parts).into_par_iter().try_for_each(|k| {
+            let (mut energy, mut force, mut block) =
+                (energies.claim(k), forces.claim(k), blocks.claim(k));
+            let elements = energy.range();
+            let (energy, force, block) = (energy.slice(), force.slice(), block.slice());
+            for (i, e) in elements.enumerate() {
+                let f = el.deformation_gradient(e, x);
+                let (w, g) = (el.volumes()[e], el.gradients(e));
+                let (psi, pk1) = if want_hessian {
+                    material.element_terms(f, g, w, projected, &mut block[i])
+                } else {
+                    material.energy_and_stress(f)
+                }
+                .map_err(|u| inverted(e, u))?;
+                if want_gradient {
+                    energy[i] = w * (psi - rest);
+                    element_forces(pk1, g, w, &mut force[i]);
                 }
             }
             Ok(())
@@ -1161,17 +1185,22 @@ impl FemSystem {
             &self.block_sources,
         );
         let (row_offsets, _, values) = self.hessian.csr_data_mut();
-        let values = crate::parallel::SharedSlice::new(values);
-        (0..node_blocks.len() - 1)
-            .into_par_iter()
-            .with_min_len(64)
-            .for_each(|v| {
+        // Chunks of nodes, each chunk's rows (a contiguous range of values) written by
+        // the one task that claims it.
+        let n = node_blocks.len() - 1;
+        let chunks: Vec<usize> = (0..=n.div_ceil(NODE_CHUNK))
+            .map(|c| row_offsets[3 * (c * NODE_CHUNK).min(n)])
+            .collect();
+        let values = PartitionedMut::ranges(values, &chunks);
+        (0..values.parts()).into_par_iter().for_each(|c| {
+            let mut part = values.claim(c);
+            let first = part.range().start;
+            let values = part.slice();
+            for v in c * NODE_CHUNK..((c + 1) * NODE_CHUNK).min(n) {
                 let base = row_offsets[3 * v];
                 let row = row_offsets[3 * v + 1] - base;
-                // SAFETY: node v's three rows are the value range
-                // `row_offsets[3 v]..row_offsets[3 v + 3]`, disjoint from every other
-                // node's.
-                let out = unsafe { values.part(base..base + 3 * row) };
+                // Node v's three rows.
+                let out = &mut values[base - first..base - first + 3 * row];
                 for (slot, k) in (node_blocks[v]..node_blocks[v + 1]).enumerate() {
                     let mut sum = [0.0f64; 9];
                     for &s in &sources[offsets[k]..offsets[k + 1]] {
@@ -1186,7 +1215,8 @@ impl FemSystem {
                             .copy_from_slice(&sum[3 * a..3 * a + 3]);
                     }
                 }
-            });
+            }
+        });
     }
 
     /// Adds the ground and inertia diagonals to the assembled Hessian and writes the

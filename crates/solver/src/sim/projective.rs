@@ -47,7 +47,7 @@ use super::integrators::StepSettings;
 use super::system::MassSpringSystem;
 use crate::error::Result;
 use crate::linalg::{CholeskyOptions, FixedSolver, NullSpace};
-use crate::parallel::{Join, with_pair};
+use crate::parallel::{Join, with_pair_if};
 
 /// The prefactored global step and work arrays.
 #[derive(Debug)]
@@ -169,6 +169,10 @@ unsafe fn spring_terms_avx2(springs: &[PackedSpring], x: &[DVec3], out: &mut [DV
     }
     spring_terms_one_at_a_time(four.remainder(), x, outs.into_remainder());
 }
+
+/// Particles below which the whole iteration runs on one thread: its sweeps are then a
+/// few microseconds, too short for a split to pay.
+const PARTICLES_TO_PAIR: usize = 256;
 
 /// Items below which a pass of the iteration runs on one thread.
 const ITEMS_PER_SPLIT: usize = 4096;
@@ -295,8 +299,10 @@ impl Projective {
         let springs = &system.springs;
         let p = &system.particles;
         // The iteration alternates short passes with the sweeps: one helper thread
-        // spins for the whole substep and takes half of each split.
-        with_pair(|pair| -> Result<()> {
+        // spins for the whole substep and takes half of each split (none for a system
+        // too small to split: there every join runs inline).
+        let split = self.x.len() >= PARTICLES_TO_PAIR;
+        with_pair_if(split, |pair| -> Result<()> {
             // The damping terms depend on the substep's start only: gathered once into
             // the constant part of the right-hand side.
             let packed = &self.packed;
