@@ -533,6 +533,32 @@ impl SparseCholesky {
     }
 }
 
+impl SparseCholesky {
+    /// `times` calls of [`SparseCholesky::solve_vec3_f32`] inside one
+    /// `crate::parallel::with_pair` (the split sweeps as the projective-dynamics
+    /// iteration runs them: a spinning pair, or `rayon::join` under
+    /// `threads::Strategy::Rayon`). For the thread measurements; not part of the
+    /// supported API.
+    #[doc(hidden)]
+    pub fn solve_vec3_f32_paired(
+        &mut self,
+        rhs: &[Vec3A],
+        out: &mut [Vec3A],
+        times: usize,
+    ) -> Result<()> {
+        crate::parallel::with_pair(|pair| {
+            (0..times).try_for_each(|_| self.solve_vec3_f32_joined(rhs, out, pair))
+        })
+    }
+
+    /// Whether the supernodal sweeps of the three-column solves split over two threads
+    /// (the elimination tree has a useful fork). For the thread measurements.
+    #[doc(hidden)]
+    pub fn sweeps_split(&self) -> bool {
+        self.sweep_split.is_some()
+    }
+}
+
 /// faer's supernodal or simplicial solve of `L L^T X = B` in place, `B` column-major
 /// with `columns` columns, in the factor's precision (`values`).
 fn faer_solve<T: faer::traits::ComplexField>(
