@@ -1409,7 +1409,12 @@ mod tests {
         assert!(panics(|| drop(p.view())), "viewed while claimed");
         assert!(panics(|| drop(p.claim(2))), "no such part");
         let mut second = p.claim(1);
-        assert!(panics(|| drop(second.group(2))), "not its element");
+        assert!(
+            panics(|| {
+                let _ = second.group(2);
+            }),
+            "not its element"
+        );
         second.group(7)[0] = 1;
         drop((first, second));
         let view = p.view();
