@@ -5,6 +5,10 @@
 //! - [`Particles`]: structure-of-arrays state (`pos`, `prev_pos`, `vel`, `inv_mass`,
 //!   inverse mass 0 = pinned), f64 throughout so convergence orders and equilibria can be
 //!   checked to tight tolerances.
+//! - [`model`]: the spring and constraint models, each defined once (the Hooke spring
+//!   with damping and its Jacobians, the XPBD distance constraint), generic over f32 and
+//!   f64; every integrator below, the real-time paths and the GPU kernels' CPU twins
+//!   evaluate them.
 //! - [`Springs`]: Hooke springs, their forces gathered per particle from a CSR
 //!   incidence list, their energy and analytic Jacobians.
 //! - [`MassSpringSystem`]: particles, springs, [`Environment`] (gravity, drag, wind),
@@ -32,6 +36,7 @@ mod builders;
 mod contact;
 pub mod implicit;
 mod integrators;
+pub mod model;
 mod particles;
 pub mod projective;
 pub mod realtime;

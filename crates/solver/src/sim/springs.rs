@@ -1,26 +1,10 @@
-//! Hooke springs with damping along the spring, and their analytic Jacobians.
+//! Hooke springs with damping along the spring: the spring sets of a mass-spring system,
+//! their per-particle force gathering, energy and Jacobians.
 //!
-//! A spring `s` joins particles `i` and `j` with rest length `L`, stiffness `k` (N/m)
-//! and damping `c` (N s/m). With `x_ij = x_i - x_j`, `l = |x_ij|`, `d = x_ij / l` and
-//! `v_ij = v_i - v_j`, the force on `i` is (the force on `j` is its negative)
-//!
-//! ```text
-//! F_i = -k (l - L) d  -  c (v_ij . d) d
-//! ```
-//!
-//! and the stored energy is `E = 1/2 k (l - L)^2`. The Jacobians used by the implicit
-//! integrator (Baraff and Witkin 1998, "Large steps in cloth simulation", section 4) are
-//!
-//! ```text
-//! dF_i/dx_i = -k [ d d^T + (1 - L/l) (I - d d^T) ]      (= -dF_i/dx_j)
-//! dF_i/dv_i = -c d d^T                                   (= -dF_i/dv_j)
-//! ```
-//!
-//! where `dF/dx` leaves out the derivative of the damping term's direction, as Baraff and
-//! Witkin do. The stiffness block is indefinite for a compressed spring (`l < L`); the
-//! [`Springs::stiffness_block_definite`] variant clamps `1 - L/l` at zero (Choi and Ko
-//! 2002, "Stable but responsive cloth"), which keeps the implicit system positive
-//! definite.
+//! The spring model itself (force `F_i = -k (l - L) d - c (v_ij . d) d`, energy
+//! `1/2 k (l - L)^2`, the Jacobians of Baraff and Witkin 1998 and the definite variant
+//! of Choi and Ko 2002) is defined once in [`super::model::spring`]; this module applies
+//! it to every spring of a set.
 //!
 //! Forces are gathered per particle from a CSR incidence list (each particle lists its
 //! springs and on which end it sits), so the accumulation needs neither atomics nor
@@ -29,6 +13,8 @@
 
 use glam::{DMat3, DVec3};
 use rayon::prelude::*;
+
+use super::model::spring;
 
 use crate::error::{Error, Result};
 
@@ -200,19 +186,18 @@ impl Springs {
         self.offsets.len() - 1
     }
 
-    /// The force of spring `s` on its end `i` (see the module documentation).
+    /// The force of spring `s` on its end `i` ([`spring::force`]).
     #[inline]
     pub fn force(&self, s: usize, pos: &[DVec3], vel: &[DVec3]) -> DVec3 {
         let [i, j] = self.ends[s];
         let (i, j) = (i as usize, j as usize);
-        let x = pos[i] - pos[j];
-        let l = x.length();
-        if l <= 0.0 {
-            return DVec3::ZERO;
-        }
-        let d = x * (1.0 / l);
-        let v = vel[i] - vel[j];
-        -(self.stiffness[s] * (l - self.rest[s]) + self.damping[s] * v.dot(d)) * d
+        spring::force(
+            pos[i] - pos[j],
+            vel[i] - vel[j],
+            self.rest[s],
+            self.stiffness[s],
+            self.damping[s],
+        )
     }
 
     /// Adds every spring's force to `forces` (one entry per particle), gathering per
@@ -267,14 +252,7 @@ impl Springs {
             .zip(&self.damping[first..last]);
         for (f, (((&[i, j], &rest), &k), &c)) in out.iter_mut().zip(per_spring) {
             let (i, j) = (i as usize, j as usize);
-            let x = pos[i] - pos[j];
-            let l = x.length();
-            *f = if l > 0.0 {
-                let d = x * (1.0 / l);
-                -(k * (l - rest) + c * (vel[i] - vel[j]).dot(d)) * d
-            } else {
-                DVec3::ZERO
-            };
+            *f = spring::force(pos[i] - pos[j], vel[i] - vel[j], rest, k, c);
         }
     }
 
@@ -310,10 +288,9 @@ impl Springs {
         let mut energy = 0.0;
         let mut strain: f64 = 0.0;
         let mut account = |s: usize, length: f64| {
-            let stretch = length - self.rest[s];
-            energy += 0.5 * self.stiffness[s] * stretch * stretch;
+            energy += spring::energy(length, self.rest[s], self.stiffness[s]);
             if self.kind[s] == SpringKind::Structural {
-                strain = strain.max((stretch / self.rest[s]).abs());
+                strain = strain.max(((length - self.rest[s]) / self.rest[s]).abs());
             }
         };
         let squared = |s: usize| {
@@ -351,33 +328,15 @@ impl Springs {
         self.stiffness_block_clamped(s, pos, true)
     }
 
-    fn stiffness_block_clamped(&self, s: usize, pos: &[DVec3], clamp: bool) -> DMat3 {
+    fn stiffness_block_clamped(&self, s: usize, pos: &[DVec3], definite: bool) -> DMat3 {
         let [i, j] = self.ends[s];
         let x = pos[i as usize] - pos[j as usize];
-        let l = x.length();
-        let k = self.stiffness[s];
-        if l <= 0.0 {
-            return DMat3::from_diagonal(DVec3::splat(-k));
-        }
-        let d = x / l;
-        let ddt = outer(d, d);
-        let mut ratio = 1.0 - self.rest[s] / l;
-        if clamp {
-            ratio = ratio.max(0.0);
-        }
-        -k * (ddt + ratio * (DMat3::IDENTITY - ddt))
+        spring::stiffness_jacobian(x, self.rest[s], self.stiffness[s], definite)
     }
 
     /// `dF_i/dv_i = -c d d^T` of spring `s`; `dF_i/dv_j` is its negative.
     pub fn damping_block(&self, s: usize, pos: &[DVec3]) -> DMat3 {
         let [i, j] = self.ends[s];
-        let d = (pos[i as usize] - pos[j as usize]).normalize_or_zero();
-        -self.damping[s] * outer(d, d)
+        spring::damping_jacobian(pos[i as usize] - pos[j as usize], self.damping[s])
     }
-}
-
-/// The outer product `a b^T`.
-#[inline]
-pub(crate) fn outer(a: DVec3, b: DVec3) -> DMat3 {
-    DMat3::from_cols(a * b.x, a * b.y, a * b.z)
 }

@@ -17,7 +17,8 @@
 //!    lambda += dlambda,  p_i += w_i dlambda n,  p_j -= w_j dlambda n
 //!    ```
 //!
-//!    (Macklin et al. 2016, equations 18 and 26);
+//!    (Macklin et al. 2016, equations 18 and 26; the projection is defined once in
+//!    [`super::model::distance`]);
 //! 3. `v = (p - x)/h`, `x = p`.
 //!
 //! The small-steps recipe is many substeps with one iteration each. The constraints are
@@ -29,6 +30,7 @@ use glam::DVec3;
 use rayon::prelude::*;
 
 use super::integrators::StepSettings;
+use super::model::distance::{self, Distance};
 use super::system::MassSpringSystem;
 use crate::error::Result;
 
@@ -239,7 +241,8 @@ fn two_mut(pos: &mut [DVec3], i: usize, j: usize) -> (&mut DVec3, &mut DVec3) {
     }
 }
 
-/// The XPBD update of one distance constraint (module documentation, step 2).
+/// The XPBD update of one distance constraint (module documentation, step 2): the
+/// projection of [`distance::project`] with this substep's constants.
 #[inline]
 #[allow(clippy::too_many_arguments)]
 fn project(
@@ -256,26 +259,12 @@ fn project(
     if wsum == 0.0 || con.compliance.is_infinite() {
         return;
     }
-    let d = *pi - *pj;
-    let l = d.length();
-    if l <= 0.0 {
-        return;
-    }
-    // One division, not three (`DVec3 / f64` divides per component).
-    let n = d * (1.0 / l);
-    let c = l - con.rest;
-    let alpha = con.compliance * inv_h2;
-    let (damping, gamma) = if con.damping > 0.0 {
-        let (i, j) = (con.i as usize, con.j as usize);
-        let gamma = con.compliance * con.damping * inv_h;
-        (gamma * n.dot((*pi - prev[i]) - (*pj - prev[j])), gamma)
-    } else {
-        (0.0, 0.0)
-    };
-    let dlambda = (-c - alpha * *lambda - damping) / ((1.0 + gamma) * wsum + alpha);
-    *lambda += dlambda;
-    *pi += wi * dlambda * n;
-    *pj -= wj * dlambda * n;
+    let constants = Distance::new(con.rest, con.compliance, con.damping, wsum, inv_h, inv_h2);
+    let (i, j) = (con.i as usize, con.j as usize);
+    let (a, b, dl) = distance::project(*pi, *pj, prev[i], prev[j], wi, wj, *lambda, &constants);
+    *lambda += dl;
+    *pi = a;
+    *pj = b;
 }
 
 #[cfg(test)]
