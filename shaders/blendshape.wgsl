@@ -17,7 +17,7 @@
 //   5: output   (read_write) array<f32>, 6 per vertex: px py pz nx ny nz (stride 24 bytes,
 //               the app's MeshVertex; also the input layout of skin_lbs / skin_dqs)
 
-const WORKGROUP_SIZE: u32 = 64u;
+// WORKGROUP_SIZE comes from shared/common.wgsl (composed in front of this file).
 
 struct MorphParams {
     vertex_count: u32,

@@ -19,7 +19,7 @@
 //   4: triangles (read) array<u32>, three vertex indices per triangle
 //   5: out       (read_write) array<f32>, six per vertex (the first vertex_count vertices)
 
-const WORKGROUP_SIZE: u32 = 64u;
+// WORKGROUP_SIZE comes from shared/common.wgsl (composed in front of this file).
 
 struct SurfaceParams {
     vertex_count: u32,

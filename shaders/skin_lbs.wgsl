@@ -19,7 +19,7 @@
 //   6: output   (read_write) array<f32>, 6 per vertex: px py pz nx ny nz (stride 24 bytes,
 //               the app's MeshVertex)
 
-const WORKGROUP_SIZE: u32 = 64u;
+// WORKGROUP_SIZE comes from shared/common.wgsl (composed in front of this file).
 
 struct SkinParams {
     vertex_count: u32,

@@ -15,6 +15,9 @@
 // end), with x_ij taken from the gathering particle, so the two ends see exactly opposite
 // forces.
 //
+// The spring force is spring_force of shared/springs.wgsl, composed in front of this
+// file with shared/common.wgsl (this file validates only once composed).
+//
 // CPU twin: sinew_solver::gpu::springs::springs_explicit_step_cpu (and, in f64,
 // sinew_solver::sim::Simulator with Integrator::SymplecticEuler).
 // Bindings (same order in the Rust layout, ExplicitSpringsGpu's buffers and the CPU twin):
@@ -28,7 +31,7 @@
 //   6: pos_out   (read_write) array<vec4<f32>>
 //   7: vel_out   (read_write) array<vec4<f32>>
 
-const WORKGROUP_SIZE: u32 = 64u;
+// WORKGROUP_SIZE comes from shared/common.wgsl (composed in front of this file).
 
 struct SpringParams {
     gravity: vec3<f32>,
@@ -77,12 +80,8 @@ fn main(@builtin(global_invocation_id) id: vec3<u32>) {
                 continue;
             }
             let xij = x - pos_in[s.other].xyz;
-            let l = length(xij);
-            if (l > 0.0) {
-                let d = xij * (1.0 / l);
-                let vij = v - vel_in[s.other].xyz;
-                f = f - (s.stiffness * (l - s.rest) + s.damping * dot(vij, d)) * d;
-            }
+            let vij = v - vel_in[s.other].xyz;
+            f = f + spring_force(xij, vij, s.rest, s.stiffness, s.damping);
         }
         v = v + params.h * (params.gravity + w * f);
     }

@@ -4,7 +4,7 @@
 // Bindings (same order in the Rust layout and the CPU arguments):
 //   0: params (uniform TransformParams), 1: input points (read), 2: output points (write).
 
-const WORKGROUP_SIZE: u32 = 64u;
+// WORKGROUP_SIZE comes from shared/common.wgsl (composed in front of this file).
 
 struct TransformParams {
     matrix: mat4x4<f32>,

@@ -10,6 +10,7 @@
 //   prev_i = x_i;  v_i += h (g - drag w_i (v_i - wind)) if w_i > 0;  x_i += h v_i
 //   lambda_k = 0
 // project (once per colour per iteration, one invocation per constraint of the colour):
+//   (distance_project of shared/springs.wgsl)
 //   C = |x_i - x_j| - L,  n = (x_i - x_j)/|x_i - x_j|,  alpha~ = alpha / h^2 (alpha = 1/k),
 //   gamma = alpha beta / h,  damp = gamma n . ((x_i - prev_i) - (x_j - prev_j)),
 //   dlambda = (-C - alpha~ lambda - damp) / ((1 + gamma)(w_i + w_j) + alpha~),
@@ -28,6 +29,9 @@
 // settle_handles (one invocation per handle; skipped without handles):
 //   x_p = target_p,  v_p = 0
 //
+// The projection is distance_project of shared/springs.wgsl, composed in front of this
+// file with shared/common.wgsl (this file validates only once composed).
+//
 // CPU twin: sinew_solver::gpu::springs::xpbd_substep_cpu (and, in f64,
 // sinew_solver::sim::Simulator with Integrator::Xpbd).
 // Bindings (same order in the Rust layout, XpbdClothGpu's buffers and the CPU twin):
@@ -42,7 +46,7 @@
 //   8: colliders   (read) array<Collider>, collider_count
 //   9: handles     (read) array<HandleTarget>, handle_count, this substep's targets
 
-const WORKGROUP_SIZE: u32 = 64u;
+// WORKGROUP_SIZE comes from shared/common.wgsl (composed in front of this file).
 
 struct XpbdParams {
     gravity: vec3<f32>,
@@ -163,26 +167,27 @@ fn project(@builtin(global_invocation_id) id: vec3<u32>) {
     if (wsum == 0.0) {
         return;
     }
-    let pi = pos[con.i].xyz;
-    let pj = pos[con.j].xyz;
-    let d = pi - pj;
-    let l = length(d);
-    if (l <= 0.0) {
-        return;
-    }
-    let n = d * (1.0 / l);
-    let c = l - con.rest;
-    let alpha = con.compliance * params.inv_h2;
-    var damp = 0.0;
-    var gamma = 0.0;
-    if (con.damping > 0.0) {
-        gamma = con.compliance * con.damping * params.inv_h;
-        damp = gamma * dot(n, (pi - prev[con.i].xyz) - (pj - prev[con.j].xyz));
-    }
-    let dlambda = (-c - alpha * lambda[k] - damp) / ((1.0 + gamma) * wsum + alpha);
-    lambda[k] = lambda[k] + dlambda;
-    pos[con.i] = vec4<f32>(pi + wi * dlambda * n, 0.0);
-    pos[con.j] = vec4<f32>(pj - wj * dlambda * n, 0.0);
+    let constants = distance_constants(
+        con.rest,
+        con.compliance,
+        con.damping,
+        wsum,
+        params.inv_h,
+        params.inv_h2,
+    );
+    let step = distance_project(
+        pos[con.i].xyz,
+        pos[con.j].xyz,
+        prev[con.i].xyz,
+        prev[con.j].xyz,
+        wi,
+        wj,
+        lambda[k],
+        constants,
+    );
+    lambda[k] = lambda[k] + step.delta_lambda;
+    pos[con.i] = vec4<f32>(step.xi, 0.0);
+    pos[con.j] = vec4<f32>(step.xj, 0.0);
 }
 
 @compute @workgroup_size(WORKGROUP_SIZE)

@@ -1,7 +1,11 @@
-//! Every WGSL file in `shaders/` parses and validates with naga, and every kernel the
-//! solver embeds is one of them.
+//! Every WGSL kernel parses and validates with naga as it is compiled (its file composed
+//! after the shared modules of `shaders/shared/`, which validate on their own), every
+//! compute entry point has the one workgroup size, and every kernel the solver embeds is
+//! its file on disk after shared modules.
 
 use std::path::Path;
+
+use sinew::solver::gpu::shaders;
 
 fn validate(name: &str, source: &str) -> Result<(), String> {
     let module = naga::front::wgsl::parse_str(source).map_err(|e| e.emit_to_string(source))?;
@@ -17,6 +21,23 @@ fn validate(name: &str, source: &str) -> Result<(), String> {
     Ok(())
 }
 
+/// The source a file on disk is validated as: a shared module on its own, a kernel as
+/// composed in `sinew_shaders::ALL` (a kernel file alone may use what the shared modules
+/// define).
+fn compiled_source(name: &str) -> Option<&'static str> {
+    if name.starts_with("shared") {
+        shaders::SHARED
+            .iter()
+            .find(|(n, _)| *n == name.replace('\\', "/"))
+            .map(|(_, s)| *s)
+    } else {
+        shaders::ALL
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map(|(_, s)| *s)
+    }
+}
+
 #[test]
 fn every_wgsl_file_validates() {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("shaders");
@@ -24,16 +45,34 @@ fn every_wgsl_file_validates() {
     files.sort();
     assert!(!files.is_empty(), "no WGSL files under {}", dir.display());
     let mut failures = Vec::new();
+    let mut names = Vec::new();
     for path in &files {
-        let source = std::fs::read_to_string(path).unwrap();
         let name = path
             .strip_prefix(&dir)
             .unwrap()
             .to_string_lossy()
             .into_owned();
-        match validate(&name, &source) {
+        let Some(source) = compiled_source(&name) else {
+            failures.push(format!("{name}: not in sinew_shaders::ALL or SHARED"));
+            continue;
+        };
+        // The embedded file is the file on disk.
+        let on_disk = std::fs::read_to_string(path).unwrap();
+        if !source.ends_with(&on_disk) {
+            failures.push(format!(
+                "{name}: the embedded source does not end with the file"
+            ));
+        }
+        match validate(&name, source) {
             Ok(()) => eprintln!("valid: {name}"),
             Err(e) => failures.push(format!("{name}:\n{e}")),
+        }
+        names.push(name.replace('\\', "/"));
+    }
+    // Every constant of the crate is a file on disk.
+    for (name, _) in shaders::ALL.iter().chain(shaders::SHARED) {
+        if !names.iter().any(|n| n == name) {
+            failures.push(format!("{name}: listed by sinew_shaders but not on disk"));
         }
     }
     assert!(
@@ -41,6 +80,64 @@ fn every_wgsl_file_validates() {
         "invalid WGSL:\n{}",
         failures.join("\n")
     );
+}
+
+/// Every compute entry point of every composed kernel runs `sinew_shaders::WORKGROUP_SIZE`
+/// invocations per workgroup (the constant the solver's dispatches divide by), declared
+/// through the shared `WORKGROUP_SIZE` of `shared/common.wgsl` and not as a literal; only
+/// that file defines the constant.
+#[test]
+fn every_compute_entry_point_has_the_one_workgroup_size() {
+    let expected = [shaders::WORKGROUP_SIZE, 1, 1];
+    assert_eq!(sinew::solver::gpu::WORKGROUP_SIZE, shaders::WORKGROUP_SIZE);
+    let mut compute_kernels = 0;
+    let mut failures = Vec::new();
+    for (name, source) in shaders::ALL {
+        let module = naga::front::wgsl::parse_str(source).unwrap();
+        let computes: Vec<_> = module
+            .entry_points
+            .iter()
+            .filter(|e| e.stage == naga::ShaderStage::Compute)
+            .collect();
+        if computes.is_empty() {
+            continue;
+        }
+        compute_kernels += 1;
+        for entry in computes {
+            if entry.workgroup_size != expected {
+                failures.push(format!(
+                    "{name}: {} has workgroup size {:?}",
+                    entry.name, entry.workgroup_size
+                ));
+            }
+        }
+        let own = std::fs::read_to_string(
+            Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("shaders")
+                .join(name),
+        )
+        .unwrap();
+        let declared = own.matches("@workgroup_size(").count();
+        let shared = own.matches("@workgroup_size(WORKGROUP_SIZE)").count();
+        if declared != shared || declared == 0 {
+            failures.push(format!(
+                "{name}: {shared} of {declared} workgroup sizes are the shared WORKGROUP_SIZE"
+            ));
+        }
+        if own.contains("const WORKGROUP_SIZE") {
+            failures.push(format!("{name}: defines its own WORKGROUP_SIZE"));
+        }
+    }
+    // transform_points, skin_lbs, skin_dqs, blendshape, springs_explicit, xpbd_cloth,
+    // particle_surface.
+    assert_eq!(compute_kernels, 7);
+    assert_eq!(
+        shaders::SHARED_COMMON
+            .matches("const WORKGROUP_SIZE")
+            .count(),
+        1
+    );
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
 
 /// Derivatives (`dpdx`, `dpdy`, `fwidth`) inside a branch or loop of a fragment entry
@@ -94,13 +191,11 @@ fn derivatives_in_branches(module: &naga::Module) -> Vec<String> {
 
 #[test]
 fn fragment_derivatives_are_in_uniform_control_flow() {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("shaders");
     let mut failures = Vec::new();
-    for path in walk(&dir) {
-        let source = std::fs::read_to_string(&path).unwrap();
-        let module = naga::front::wgsl::parse_str(&source).unwrap();
+    for (name, source) in shaders::ALL.iter().chain(shaders::SHARED) {
+        let module = naga::front::wgsl::parse_str(source).unwrap();
         for problem in derivatives_in_branches(&module) {
-            failures.push(format!("{}: {problem}", path.display()));
+            failures.push(format!("{name}: {problem}"));
         }
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
@@ -117,12 +212,31 @@ fn fragment_derivatives_are_in_uniform_control_flow() {
     assert_eq!(derivatives_in_branches(&branched).len(), 1);
 }
 
+/// Every kernel the solver embeds is its file on disk after a sequence of the shared
+/// modules on disk.
 #[test]
 fn embedded_kernels_are_the_files_on_disk() {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("shaders");
+    let shared: Vec<String> = shaders::SHARED
+        .iter()
+        .map(|(name, _)| std::fs::read_to_string(dir.join(name)).unwrap())
+        .collect();
     for (name, source) in sinew::solver::gpu::SHADERS {
         let on_disk = std::fs::read_to_string(dir.join(name)).unwrap();
-        assert_eq!(&on_disk, source, "{name}");
+        let mut prefix = source
+            .strip_suffix(on_disk.as_str())
+            .unwrap_or_else(|| panic!("{name}: the embedded source does not end with the file"));
+        while !prefix.is_empty() {
+            let part = shared
+                .iter()
+                .find(|s| prefix.starts_with(s.as_str()))
+                .unwrap_or_else(|| panic!("{name}: the prefix is not made of shared modules"));
+            prefix = &prefix[part.len()..];
+        }
+        assert!(
+            source.starts_with(shaders::SHARED_COMMON),
+            "{name}: a compute kernel starts with shared/common.wgsl"
+        );
     }
 }
 

@@ -40,8 +40,9 @@ use crate::error::{Error, Result};
 /// The kernel's source.
 pub const SOURCE: &str = sinew_shaders::BLENDSHAPE;
 
-/// Invocations per workgroup; equals `WORKGROUP_SIZE` in the WGSL (tested).
-pub const WORKGROUP_SIZE: u32 = 64;
+/// Invocations per workgroup: the one workgroup size of every kernel,
+/// [`sinew_shaders::WORKGROUP_SIZE`] (tested against each entry point).
+pub const WORKGROUP_SIZE: u32 = sinew_shaders::WORKGROUP_SIZE;
 
 /// Mirror of the WGSL `MorphParams` uniform (binding 0), 16 bytes.
 #[repr(C)]

@@ -31,8 +31,17 @@ pub mod surface;
 pub mod transform;
 
 pub use context::GpuContext;
+/// The shaders crate the kernels come from: each kernel as compiled
+/// ([`sinew_shaders::ALL`], composed with the shared modules), the shared modules
+/// ([`sinew_shaders::SHARED`]) and the one [`WORKGROUP_SIZE`].
+pub use sinew_shaders as shaders;
 
-/// Every WGSL source of the project, by file name, for validation and for pipelines.
+/// Invocations per workgroup of every compute kernel ([`sinew_shaders::WORKGROUP_SIZE`];
+/// each kernel module's `WORKGROUP_SIZE` is this constant).
+pub const WORKGROUP_SIZE: u32 = sinew_shaders::WORKGROUP_SIZE;
+
+/// Every compute kernel of the project as compiled (composed with the shared modules of
+/// the shaders crate's `shared/`), by its file name, for validation and for pipelines.
 pub const SHADERS: &[(&str, &str)] = &[
     ("transform_points.wgsl", sinew_shaders::TRANSFORM_POINTS),
     ("skin_lbs.wgsl", skinning::LBS_SOURCE),

@@ -52,9 +52,9 @@ pub const LBS_SOURCE: &str = sinew_shaders::SKIN_LBS;
 /// Source of the dual quaternion skinning kernel.
 pub const DQS_SOURCE: &str = sinew_shaders::SKIN_DQS;
 
-/// Invocations per workgroup of both skinning kernels; equals `WORKGROUP_SIZE` in each
-/// WGSL file (tested).
-pub const WORKGROUP_SIZE: u32 = 64;
+/// Invocations per workgroup: the one workgroup size of every kernel,
+/// [`sinew_shaders::WORKGROUP_SIZE`] (tested against each entry point).
+pub const WORKGROUP_SIZE: u32 = sinew_shaders::WORKGROUP_SIZE;
 
 /// Mirror of the WGSL `SkinParams` uniform (binding 0 of both kernels), 16 bytes.
 #[repr(C)]

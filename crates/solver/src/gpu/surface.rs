@@ -27,8 +27,9 @@ use crate::error::{Error, Result};
 /// Source of the kernel.
 pub const SOURCE: &str = sinew_shaders::PARTICLE_SURFACE;
 
-/// Invocations per workgroup; equals `WORKGROUP_SIZE` in the WGSL (tested).
-pub const WORKGROUP_SIZE: u32 = 64;
+/// Invocations per workgroup: the one workgroup size of every kernel,
+/// [`sinew_shaders::WORKGROUP_SIZE`] (tested against each entry point).
+pub const WORKGROUP_SIZE: u32 = sinew_shaders::WORKGROUP_SIZE;
 
 /// Mirror of the WGSL `SurfaceParams` uniform (binding 0), 16 bytes.
 #[repr(C)]

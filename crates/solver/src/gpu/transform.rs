@@ -12,8 +12,9 @@ use crate::error::{Error, Result};
 /// The kernel's source.
 pub const SOURCE: &str = sinew_shaders::TRANSFORM_POINTS;
 
-/// Invocations per workgroup; equals `WORKGROUP_SIZE` in the WGSL (tested).
-pub const WORKGROUP_SIZE: u32 = 64;
+/// Invocations per workgroup: the one workgroup size of every kernel,
+/// [`sinew_shaders::WORKGROUP_SIZE`] (tested against each entry point).
+pub const WORKGROUP_SIZE: u32 = sinew_shaders::WORKGROUP_SIZE;
 
 /// Mirror of the WGSL `TransformParams` uniform (80 bytes, std140-compatible).
 #[repr(C)]
