@@ -26,7 +26,7 @@
 //!   dispatch per colour projecting that colour's constraints with compliance
 //!   `alpha~ = 1/(k h^2)` and a per-constraint multiplier `lambda` accumulated across the
 //!   iterations of a substep, then `v = (x - x_prev)/h`. The colours and their order are
-//!   those of the CPU solver ([`Xpbd::sweep_order`]), so the GPU runs the same
+//!   those of the CPU solver ([`Xpbd::sweep_order`](crate::sim::xpbd::Xpbd::sweep_order)), so the GPU runs the same
 //!   Gauss-Seidel sweep as [`crate::sim::Simulator`] with [`crate::sim::Integrator::Xpbd`].
 //!
 //! The XPBD kernels also resolve contacts with the system's static colliders (planes,

@@ -82,6 +82,11 @@
 
 #![allow(unsafe_code)]
 
+#[cfg(doc)]
+use super::{Collider, MassSpringSystem};
+#[cfg(doc)]
+use crate::error::Error;
+
 mod explicit;
 #[cfg(target_arch = "x86_64")]
 mod lanes;
