@@ -266,7 +266,7 @@ impl SpinBarrier {
         let mut backoff = Backoff::new(self.spin);
         while !passed() {
             if !backoff.snooze() {
-                self.sleep.until(&passed);
+                self.sleep.until(passed);
             }
         }
         if self.generation.load(Ordering::Acquire) == generation {
@@ -457,7 +457,7 @@ impl Pair {
                 self.sleep.notify();
                 backoff = Backoff::new(true);
             } else if !backoff.snooze() {
-                self.sleep.until(&ready);
+                self.sleep.until(ready);
             }
         }
     }
@@ -478,7 +478,7 @@ impl Pair {
         let mut backoff = Backoff::new(true);
         while self.state.load(Ordering::Acquire) != DONE {
             if !backoff.snooze() {
-                self.sleep.until(&done);
+                self.sleep.until(done);
             }
         }
         self.state.store(IDLE, Ordering::Relaxed);
@@ -1339,7 +1339,7 @@ mod tests {
                         let mut part = p.claim(k);
                         let r = part.range();
                         assert_eq!(r.start, next);
-                        assert!(r.start == len || r.start % chunk == 0);
+                        assert!(r.start == len || r.start.is_multiple_of(chunk));
                         next = r.end;
                         part.slice().iter_mut().for_each(|v| *v = k + 1);
                     }
@@ -1426,7 +1426,9 @@ mod tests {
         drop(p.claim(1));
         let q = PartitionedMut::owned(&mut data, &[0, 1, 0, 1, 0, 1, 0, 1, 0, 1], 2);
         assert!(
-            panics(|| drop(q.claim(0).range())),
+            panics(|| {
+                let _ = q.claim(0).range();
+            }),
             "owned parts have no range"
         );
     }
