@@ -7,7 +7,7 @@
 //! The groups without a suffix measure the real-time f32 paths
 //! (`sim::realtime::{ExplicitClothF32, XpbdF32}`), the ones the targets are
 //! about; the `_f64` groups measure the same scenes through the f64 reference
-//! `Simulator`, whose every step also evaluates the energy and strain it reports.
+//! `MassSpringSimulation`, whose every step also evaluates the energy and strain it reports.
 //!
 //! `cargo bench --bench sim`
 
@@ -17,8 +17,8 @@ use std::time::Duration;
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use sinew::solver::sim::realtime::{ExplicitClothF32, XpbdF32};
 use sinew::solver::sim::{
-    ClothParams, Integrator, MassSpringSystem, Simulator, StepSettings, cloth_grid,
-    pin_grid_corners,
+    ClothParams, MassSpringIntegrator, MassSpringSimulation, MassSpringStepOptions,
+    MassSpringSystem, cloth_grid, pin_grid_corners,
 };
 
 fn cloth(n: usize) -> MassSpringSystem {
@@ -36,8 +36,8 @@ fn cloth(n: usize) -> MassSpringSystem {
 
 const SUBSTEPS: usize = 16;
 
-fn explicit_settings() -> StepSettings {
-    StepSettings {
+fn explicit_settings() -> MassSpringStepOptions {
+    MassSpringStepOptions {
         dt: SUBSTEPS as f64 * 2e-4,
         substeps: SUBSTEPS,
         ..Default::default()
@@ -67,8 +67,12 @@ fn explicit_cloth_f64(c: &mut Criterion) {
     for n in [128, 256] {
         let system = cloth(n);
         let springs = system.springs.len();
-        let mut sim = Simulator::new(system, Integrator::SymplecticEuler, explicit_settings())
-            .expect("simulator");
+        let mut sim = MassSpringSimulation::new(
+            system,
+            MassSpringIntegrator::SymplecticEuler,
+            explicit_settings(),
+        )
+        .expect("simulator");
         println!("explicit f64 cloth {n}x{n}: {springs} springs");
         group.throughput(Throughput::Elements((springs * SUBSTEPS) as u64));
         group.bench_function(format!("{n}x{n}"), |b| {
@@ -80,8 +84,8 @@ fn explicit_cloth_f64(c: &mut Criterion) {
 
 const SWEEPS: usize = 20;
 
-fn xpbd_settings() -> StepSettings {
-    StepSettings {
+fn xpbd_settings() -> MassSpringStepOptions {
+    MassSpringStepOptions {
         dt: 1.0 / 60.0,
         substeps: 1,
         iterations: SWEEPS,
@@ -112,7 +116,9 @@ fn xpbd_f64(c: &mut Criterion) {
     for n in [128, 256] {
         let system = cloth(n);
         let springs = system.springs.len();
-        let mut sim = Simulator::new(system, Integrator::Xpbd, xpbd_settings()).expect("simulator");
+        let mut sim =
+            MassSpringSimulation::new(system, MassSpringIntegrator::Xpbd, xpbd_settings())
+                .expect("simulator");
         println!("xpbd f64 cloth {n}x{n}: {springs} constraints, {SWEEPS} sweeps per frame");
         group.throughput(Throughput::Elements((springs * SWEEPS) as u64));
         group.bench_function(format!("{n}x{n}"), |b| {
@@ -126,12 +132,13 @@ fn projective(c: &mut Criterion) {
     let mut group = c.benchmark_group("sim/projective_frame");
     group.sample_size(10);
     let system = cloth(81);
-    let settings = StepSettings {
+    let settings = MassSpringStepOptions {
         dt: 1.0 / 30.0,
         iterations: 10,
         ..Default::default()
     };
-    let mut sim = Simulator::new(system, Integrator::Projective, settings).expect("simulator");
+    let mut sim = MassSpringSimulation::new(system, MassSpringIntegrator::Projective, settings)
+        .expect("simulator");
     group.bench_function("81x81_10_iterations", |b| {
         b.iter(|| black_box(sim.step().expect("pd")))
     });

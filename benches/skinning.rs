@@ -23,10 +23,10 @@
 use std::hint::black_box;
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
-use glam::{Affine3A, Mat4, Quat, Vec3};
+use glam::{Mat4, Quat, Vec3};
 use rayon::prelude::*;
 use sinew::geometry::io::gltf_skin::RawInfluences;
-use sinew::solver::rig::{DualQuatPalette, Influences, dual_quaternion_skin, linear_blend_skin};
+use sinew::solver::rig::{BonePalette, Influences, dual_quaternion_skin, linear_blend_skin};
 
 const BONES: usize = 64;
 const SIZES: [usize; 3] = [100_000, 1_000_000, 10_000_000];
@@ -172,13 +172,13 @@ fn lbs_and_dqs(
     pool: &rayon::ThreadPool,
     threads: usize,
     (rest, influences): (&[Vec3], &Influences),
-    (affine, dual): (&[Affine3A], &DualQuatPalette),
+    palette: &BonePalette,
     out: &mut [Vec3],
 ) {
     group.bench_function(BenchmarkId::new("lbs", format!("t{threads}")), |bench| {
         pool.install(|| {
             bench.iter(|| {
-                linear_blend_skin(rest, influences, affine, out).unwrap();
+                linear_blend_skin(rest, influences, palette, out).unwrap();
                 black_box(&out);
             })
         })
@@ -186,7 +186,7 @@ fn lbs_and_dqs(
     group.bench_function(BenchmarkId::new("dqs", format!("t{threads}")), |bench| {
         pool.install(|| {
             bench.iter(|| {
-                dual_quaternion_skin(rest, influences, dual, out).unwrap();
+                dual_quaternion_skin(rest, influences, palette, out).unwrap();
                 black_box(&out);
             })
         })
@@ -225,9 +225,8 @@ fn cesium_man(c: &mut Criterion) {
         })
         .collect();
     let matrices: Vec<Mat4> = palette().into_iter().cycle().take(joints_used).collect();
-    let affine: Vec<Affine3A> = matrices.iter().map(|m| Affine3A::from_mat4(*m)).collect();
-    let mut dual = DualQuatPalette::new(joints_used);
-    dual.set_from_matrices(&matrices).expect("rigid palette");
+    let mut palette = BonePalette::new(joints_used);
+    palette.set_matrices(&matrices).expect("rigid palette");
     let mut out = vec![Vec3::ZERO; rest.len()];
     let mut group = c.benchmark_group("skinning/cesium_man");
     group.sample_size(10);
@@ -237,13 +236,12 @@ fn cesium_man(c: &mut Criterion) {
             .num_threads(threads)
             .build()
             .expect("thread pool");
-        let palettes = (affine.as_slice(), &dual);
         lbs_and_dqs(
             &mut group,
             &pool,
             threads,
             (&rest, &influences),
-            palettes,
+            &palette,
             &mut out,
         );
     }
@@ -252,9 +250,8 @@ fn cesium_man(c: &mut Criterion) {
 
 fn bench(c: &mut Criterion) {
     let matrices = palette();
-    let affine: Vec<Affine3A> = matrices.iter().map(|m| Affine3A::from_mat4(*m)).collect();
-    let mut dual = DualQuatPalette::new(BONES);
-    dual.set_from_matrices(&matrices).expect("rigid palette");
+    let mut palette = BonePalette::new(BONES);
+    palette.set_matrices(&matrices).expect("rigid palette");
     for &n in &SIZES {
         for width in [4usize, 8] {
             let (rest, influences) = fixture(n, width);
@@ -277,13 +274,12 @@ fn bench(c: &mut Criterion) {
                     .build()
                     .expect("thread pool");
                 group.throughput(Throughput::Elements(n as u64));
-                let palettes = (affine.as_slice(), &dual);
                 lbs_and_dqs(
                     &mut group,
                     &pool,
                     threads,
                     (&rest, &influences),
-                    palettes,
+                    &palette,
                     &mut out,
                 );
                 group.throughput(Throughput::Bytes((floats * 12) as u64));

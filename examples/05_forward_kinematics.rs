@@ -95,7 +95,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
 
     // Mocap playback through the same forward kinematics.
     if let Some(path) = std::env::args().nth(1) {
-        let motion = bvh::read(std::path::Path::new(&path), &bvh::ReadOptions::default())?;
+        let motion = bvh::read(std::path::Path::new(&path), &bvh::BvhReadOptions::default())?;
         for w in &motion.warnings {
             println!("warning: {w}");
         }

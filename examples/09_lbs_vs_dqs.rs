@@ -6,11 +6,11 @@
 //! `cargo run --release --example 09_lbs_vs_dqs [-- OUT_DIR]` (with a folder, writes the
 //! 180-degree LBS and DQS arms as OBJ).
 
-use sinew::geometry::glam::{Affine3A, DVec3, Mat4, Quat, Vec3};
+use sinew::geometry::glam::{DVec3, Mat4, Quat, Vec3};
 use sinew::geometry::{TriMesh, generate, io};
 use sinew::solver::rig::{
-    BoneHeatOptions, BoneSegment, DualQuatPalette, Influences, bone_heat_weights,
-    dual_quaternion_skin, linear_blend_skin,
+    BoneHeatOptions, BonePalette, BoneSegment, Influences, bone_heat_weights, dual_quaternion_skin,
+    linear_blend_skin,
 };
 
 /// Signed volume enclosed by a closed triangle mesh (divergence theorem).
@@ -74,11 +74,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             Mat4::IDENTITY,
             Mat4::from_quat(Quat::from_rotation_x(degrees.to_radians())),
         ];
-        let palette = matrices.map(Affine3A::from_mat4);
-        let mut dual = DualQuatPalette::new(2);
-        dual.set_from_matrices(&matrices)?;
+        // One palette, filled once, feeds both methods.
+        let mut palette = BonePalette::new(2);
+        palette.set_matrices(&matrices)?;
         linear_blend_skin(&rest, &influences, &palette, &mut lbs)?;
-        dual_quaternion_skin(&rest, &influences, &dual, &mut dqs)?;
+        dual_quaternion_skin(&rest, &influences, &palette, &mut dqs)?;
         println!(
             "{degrees:>11.0} | {:>17.4} | {:>6.4} | {:>14.4} | {:>6.4}",
             section_area(&ring(&lbs)) / rest_area,

@@ -15,7 +15,7 @@ use sinew::geometry::generate;
 use sinew::geometry::glam::{DQuat, DVec3, Mat4, Vec3};
 use sinew::solver::gpu::GpuContext;
 use sinew::solver::gpu::blendshape::{
-    BlendshapeMeshGpu, BlendshapePipeline, MorphTarget, blend_shapes_cpu,
+    BlendshapeMeshGpu, BlendshapePipeline, SparseMorphTarget, blend_shapes_cpu,
 };
 use sinew::solver::gpu::skinning::{
     SkinnedMeshGpu, SkinnedVertex, SkinningMethod, SkinningPipeline, skin_dqs_cpu,
@@ -140,7 +140,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
 
     // Morph, then skin: a bulge target on the biceps (sparse: only the vertices it
     // moves), weight 0.7, then DQS, in one command encoder.
-    let mut bulge = MorphTarget::default();
+    let mut bulge = SparseMorphTarget::default();
     for (v, p) in rest64.iter().enumerate() {
         let s = (p.x - 0.25) / 0.12;
         if s.abs() < 1.0 {

@@ -6,7 +6,9 @@
 //! `cargo run --release --example 12_rope`
 
 use sinew::geometry::glam::DVec3;
-use sinew::solver::sim::{ClothParams, Integrator, Simulator, StepSettings, rope};
+use sinew::solver::sim::{
+    ClothParams, MassSpringIntegrator, MassSpringSimulation, MassSpringStepOptions, rope,
+};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let (segments, length) = (20, 1.0);
@@ -20,12 +22,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut system = rope(segments, length, &params)?;
     system.particles.pin(0)?;
     system.environment.drag = 0.02;
-    let settings = StepSettings {
+    let settings = MassSpringStepOptions {
         dt: 1.0 / 120.0,
         iterations: 10,
         ..Default::default()
     };
-    let mut sim = Simulator::new(system, Integrator::ImplicitEuler, settings)?;
+    let mut sim = MassSpringSimulation::new(system, MassSpringIntegrator::ImplicitEuler, settings)?;
     println!("  time   tip x    tip y    kinetic (J)  potential (J)");
     for frame in 1..=120 * 20 {
         let report = sim.step()?;

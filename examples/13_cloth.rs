@@ -8,8 +8,8 @@ use std::time::Instant;
 
 use sinew::geometry::glam::DVec3;
 use sinew::solver::sim::{
-    ClothParams, Collider, Integrator, MassSpringSystem, Shape, Simulator, StepSettings,
-    cloth_grid, pin_grid_corners,
+    ClothParams, Collider, MassSpringIntegrator, MassSpringSimulation, MassSpringStepOptions,
+    MassSpringSystem, Shape, cloth_grid, pin_grid_corners,
 };
 
 fn scene() -> Result<MassSpringSystem, Box<dyn std::error::Error>> {
@@ -44,17 +44,17 @@ fn scene() -> Result<MassSpringSystem, Box<dyn std::error::Error>> {
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     for (integrator, substeps, iterations) in [
-        (Integrator::ImplicitEuler, 1, 5),
-        (Integrator::Xpbd, 10, 1),
-        (Integrator::Projective, 1, 10),
+        (MassSpringIntegrator::ImplicitEuler, 1, 5),
+        (MassSpringIntegrator::Xpbd, 10, 1),
+        (MassSpringIntegrator::Projective, 1, 10),
     ] {
-        let settings = StepSettings {
+        let settings = MassSpringStepOptions {
             dt: 1.0 / 30.0,
             substeps,
             iterations,
             ..Default::default()
         };
-        let mut sim = Simulator::new(scene()?, integrator, settings)?;
+        let mut sim = MassSpringSimulation::new(scene()?, integrator, settings)?;
         println!(
             "{} ({substeps} substeps, {iterations} iterations)",
             integrator.name()

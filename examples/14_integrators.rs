@@ -7,7 +7,8 @@
 
 use sinew::solver::Error;
 use sinew::solver::sim::{
-    ClothParams, Integrator, MassSpringSystem, Simulator, StepSettings, rope,
+    ClothParams, MassSpringIntegrator, MassSpringSimulation, MassSpringStepOptions,
+    MassSpringSystem, rope,
 };
 
 fn chain() -> Result<MassSpringSystem, Error> {
@@ -33,15 +34,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     println!();
     println!("{}", "-".repeat(18 + steps.len() * 17));
-    for integrator in Integrator::ALL {
+    for integrator in MassSpringIntegrator::ALL {
         print!("{:18}", integrator.name());
         for dt in steps {
-            let settings = StepSettings {
+            let settings = MassSpringStepOptions {
                 dt,
                 iterations: 10,
                 ..Default::default()
             };
-            let mut sim = Simulator::new(chain()?, integrator, settings)?;
+            let mut sim = MassSpringSimulation::new(chain()?, integrator, settings)?;
             let e0 = sim.system.energy().total;
             let frames = (5.0 / dt).round() as usize;
             let mut cell = String::new();

@@ -17,8 +17,8 @@ use std::time::Instant;
 use sinew::geometry::generate;
 use sinew::geometry::glam::DVec3;
 use sinew::solver::fem::{
-    FemParams, FemSystem, Ground, Integrator, Lame, Material, Model, Simulation, SimulationOptions,
-    StepReport,
+    FemIntegrator, FemParams, FemSimulation, FemStepOptions, FemStepReport, FemSystem, Ground,
+    Lame, Material, Model,
 };
 
 const FRAMES: usize = 40;
@@ -26,9 +26,9 @@ const RUNS: usize = 5;
 
 fn jelly(
     cells: usize,
-    integrator: Integrator,
+    integrator: FemIntegrator,
     tolerance: f64,
-) -> Result<Simulation, Box<dyn std::error::Error>> {
+) -> Result<FemSimulation, Box<dyn std::error::Error>> {
     let mut mesh = generate::tet_box(DVec3::splat(0.2), [cells; 3])?;
     for p in mesh.positions_mut() {
         p.y += 0.05;
@@ -43,22 +43,22 @@ fn jelly(
     };
     let material = Material::new(Model::StableNeoHookean, Lame::from_young_poisson(1e5, 0.4)?)?;
     let sys = FemSystem::new(&mesh, material, &params, &[])?;
-    let mut options = SimulationOptions {
+    let mut options = FemStepOptions {
         dt: 0.01,
-        ..SimulationOptions::default()
+        ..FemStepOptions::default()
     };
     options.newton.tolerance = 0.0;
     options.newton.absolute_tolerance = tolerance;
     options.lbfgs.tolerance = 0.0;
     options.lbfgs.absolute_tolerance = tolerance;
     options.lbfgs.max_iterations = 2000;
-    Ok(Simulation::new(sys, integrator, options)?)
+    Ok(FemSimulation::new(sys, integrator, options)?)
 }
 
 /// One drop: per frame seconds and reports, the lowest node per frame, final positions.
 struct Run {
     seconds: Vec<f64>,
-    reports: Vec<StepReport>,
+    reports: Vec<FemStepReport>,
     lowest: Vec<f64>,
     positions: Vec<DVec3>,
 }
@@ -71,7 +71,7 @@ impl Run {
 
 fn drop_jelly(
     cells: usize,
-    integrator: Integrator,
+    integrator: FemIntegrator,
     tolerance: f64,
 ) -> Result<Run, Box<dyn std::error::Error>> {
     let mut sim = jelly(cells, integrator, tolerance)?;
@@ -109,7 +109,7 @@ fn median(mut runs: Vec<Run>) -> Run {
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let cells: usize = std::env::args().nth(1).map_or(Ok(8), |s| s.parse())?;
     let tolerance = 1e-6;
-    let probe = jelly(cells, Integrator::ImplicitEuler, tolerance)?;
+    let probe = jelly(cells, FemIntegrator::ImplicitEuler, tolerance)?;
     println!(
         "jelly: {} nodes, {} tets, dt = 0.01 s, residual target {tolerance:e} N, {FRAMES} frames, median of {RUNS} runs per solver",
         probe.system().node_count(),
@@ -117,10 +117,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     );
     let (mut newton_runs, mut lbfgs_runs) = (Vec::new(), Vec::new());
     for _ in 0..RUNS {
-        newton_runs.push(drop_jelly(cells, Integrator::ImplicitEuler, tolerance)?);
+        newton_runs.push(drop_jelly(cells, FemIntegrator::ImplicitEuler, tolerance)?);
         lbfgs_runs.push(drop_jelly(
             cells,
-            Integrator::ImplicitEulerLbfgs,
+            FemIntegrator::ImplicitEulerLbfgs,
             tolerance,
         )?);
     }

@@ -1,7 +1,7 @@
 //! Cloth on the GPU, headless: a 64 x 64 cloth pinned at two corners falls and swings,
 //! stepped for one second by the XPBD kernels (`xpbd_cloth.wgsl`) and by the explicit
 //! spring kernel (`springs_explicit.wgsl`) on whatever wgpu adapter is present, and by
-//! the CPU (the f64 `Simulator` and the kernels' f32 twins). Prints the largest
+//! the CPU (the f64 `MassSpringSimulation` and the kernels' f32 twins). Prints the largest
 //! difference between GPU and CPU positions and the time per simulated second.
 //!
 //! Timings on a software driver (lavapipe, llvmpipe, SwiftShader) measure the CPU that
@@ -15,8 +15,8 @@ use sinew::geometry::glam::{DVec3, Vec3};
 use sinew::solver::gpu::GpuContext;
 use sinew::solver::gpu::springs::{ExplicitSprings, ExplicitSpringsGpu, XpbdCloth, XpbdClothGpu};
 use sinew::solver::sim::{
-    ClothParams, Integrator, MassSpringSystem, Simulator, StepSettings, cloth_grid,
-    pin_grid_corners,
+    ClothParams, MassSpringIntegrator, MassSpringSimulation, MassSpringStepOptions,
+    MassSpringSystem, cloth_grid, pin_grid_corners,
 };
 
 /// Particles per side.
@@ -53,7 +53,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let ctx = match GpuContext::headless() {
         Ok(ctx) => ctx,
         Err(e) => {
-            println!("no GPU adapter ({e}); nothing to run (the CPU path is sim::Simulator)");
+            println!(
+                "no GPU adapter ({e}); nothing to run (the CPU path is sim::MassSpringSimulation)"
+            );
             return Ok(());
         }
     };
@@ -73,13 +75,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     );
 
     // XPBD: the small-steps recipe, 10 substeps of one iteration per frame.
-    let settings = StepSettings {
+    let settings = MassSpringStepOptions {
         dt: 1.0 / 60.0,
         substeps: 10,
         iterations: 1,
         ..Default::default()
     };
-    let mut sim = Simulator::new(scene()?, Integrator::Xpbd, settings)?;
+    let mut sim = MassSpringSimulation::new(scene()?, MassSpringIntegrator::Xpbd, settings)?;
     let start = Instant::now();
     for _ in 0..FRAMES {
         sim.step()?;
@@ -112,7 +114,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     );
 
     // How the f32 / f64 difference grows: the two in lockstep, frame by frame.
-    let mut sim = Simulator::new(scene()?, Integrator::Xpbd, settings)?;
+    let mut sim = MassSpringSimulation::new(scene()?, MassSpringIntegrator::Xpbd, settings)?;
     let mut twin = XpbdCloth::new(&cloth, settings.h(), settings.iterations)?;
     let mut growth = Vec::new();
     for frame in 1..=FRAMES {
@@ -128,10 +130,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     // Explicit springs: symplectic Euler at half the critical step.
     let h = 0.5 * cloth.critical_time_step();
     let steps = ((1.0 / h).ceil() as usize).max(1);
-    let mut sim = Simulator::new(
+    let mut sim = MassSpringSimulation::new(
         scene()?,
-        Integrator::SymplecticEuler,
-        StepSettings {
+        MassSpringIntegrator::SymplecticEuler,
+        MassSpringStepOptions {
             dt: h,
             ..Default::default()
         },

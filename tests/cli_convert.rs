@@ -305,7 +305,7 @@ fn bvh_motion_matches_forward_kinematics() {
         let Some(file) = testdata::file(rel) else {
             return;
         };
-        let motion = bvh::read(&file, &bvh::ReadOptions::default()).unwrap();
+        let motion = bvh::read(&file, &bvh::BvhReadOptions::default()).unwrap();
         for bones in [false, true] {
             let out_path = dir.join(format!("{}-{bones}.glb", motion.joints()[0].name));
             let mut args = vec![os(&file), os("--out"), os(&out_path)];

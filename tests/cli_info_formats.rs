@@ -66,9 +66,9 @@ fn info_reads_ply_in_every_encoding() {
     let dir = scratch("ply");
     let sphere = generate::icosphere(1.0, 2).unwrap();
     for encoding in [
-        ply::Encoding::Ascii,
-        ply::Encoding::BinaryLittleEndian,
-        ply::Encoding::BinaryBigEndian,
+        ply::PlyEncoding::Ascii,
+        ply::PlyEncoding::BinaryLittleEndian,
+        ply::PlyEncoding::BinaryBigEndian,
     ] {
         let path = dir.join(format!("sphere-{encoding:?}.ply"));
         ply::write_file(&path, &sphere, encoding).unwrap();
@@ -87,9 +87,9 @@ fn info_reads_stl_welded() {
     let dir = scratch("stl");
     let sphere = generate::icosphere(1.0, 2).unwrap();
     let ascii = dir.join("sphere-ascii.stl");
-    stl::write_file(&ascii, &sphere, stl::Encoding::Ascii).unwrap();
+    stl::write_file(&ascii, &sphere, stl::StlEncoding::Ascii).unwrap();
     let binary = dir.join("sphere-binary.stl");
-    stl::write_file(&binary, &sphere, stl::Encoding::Binary).unwrap();
+    stl::write_file(&binary, &sphere, stl::StlEncoding::Binary).unwrap();
     // A CAD-style binary file whose header starts with "solid".
     let cad = dir.join("sphere-cad.stl");
     let mut bytes = std::fs::read(&binary).unwrap();

@@ -262,13 +262,19 @@ fn realtime_path_takes_negative_weights_as_given() {
             )
         })
         .collect();
-    let mut palette = rig::DualQuatPalette::new(rig.bones);
+    let mut palette = rig::BonePalette::new(rig.bones);
     for (k, b) in bones.iter().enumerate() {
         let r: Quat = b.rotation.as_quat();
         palette.set_rigid(k, r, b.translation.as_vec3()).unwrap();
     }
+    let mut linear = rig::BonePalette::linear_only(rig.bones);
+    let matrices: Vec<_> = affine
+        .iter()
+        .map(|a| sinew::geometry::glam::Mat4::from(*a))
+        .collect();
+    linear.set_matrices(&matrices).unwrap();
     let mut out = vec![Vec3::ZERO; n];
-    rig::linear_blend_skin(&rest, &influences, &affine, &mut out).unwrap();
+    rig::linear_blend_skin(&rest, &influences, &linear, &mut out).unwrap();
     let lbs_error = out
         .iter()
         .zip(&lbs)

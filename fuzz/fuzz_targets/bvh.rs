@@ -3,15 +3,15 @@
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
-use sinew_geometry::io::bvh::{self, ReadOptions};
+use sinew_geometry::io::bvh::{self, BvhReadOptions};
 
 fuzz_target!(|data: &[u8]| {
-    let Ok(motion) = bvh::parse(data, &ReadOptions::default()) else {
+    let Ok(motion) = bvh::parse(data, &BvhReadOptions::default()) else {
         return;
     };
     let mut bytes = Vec::new();
     bvh::write(&mut bytes, &motion).expect("an accepted file can be written");
-    let back = bvh::parse(&bytes, &ReadOptions::default()).expect("the written file reads back");
+    let back = bvh::parse(&bytes, &BvhReadOptions::default()).expect("the written file reads back");
     assert_eq!(back.joints(), motion.joints());
     assert_eq!(back.end_sites(), motion.end_sites());
     assert_eq!(back.frame_count(), motion.frame_count());

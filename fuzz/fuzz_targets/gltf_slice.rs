@@ -3,13 +3,13 @@
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
-use sinew_geometry::io::gltf::{self, ReadOptions};
+use sinew_geometry::io::gltf::{self, GltfReadOptions};
 
 fuzz_target!(|data: &[u8]| {
     for apply_node_transforms in [true, false] {
         let _ = gltf::parse(
             data,
-            &ReadOptions {
+            &GltfReadOptions {
                 apply_node_transforms,
             },
         );

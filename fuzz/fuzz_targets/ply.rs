@@ -8,9 +8,9 @@ use sinew_geometry::io::ply;
 fuzz_target!(|data: &[u8]| {
     if let Ok(mesh) = ply::parse(data) {
         for encoding in [
-            ply::Encoding::Ascii,
-            ply::Encoding::BinaryLittleEndian,
-            ply::Encoding::BinaryBigEndian,
+            ply::PlyEncoding::Ascii,
+            ply::PlyEncoding::BinaryLittleEndian,
+            ply::PlyEncoding::BinaryBigEndian,
         ] {
             let mut out = Vec::new();
             ply::write(&mut out, &mesh, encoding).expect("writing to memory succeeds");

@@ -8,13 +8,13 @@ use sinew_geometry::io::stl;
 fuzz_target!(|data: &[u8]| {
     let _ = stl::parse_with(
         data,
-        &stl::ReadOptions {
+        &stl::StlReadOptions {
             weld_tolerance: 1e-3,
         },
     );
     if let Ok(mesh) = stl::parse(data) {
         let mut out = Vec::new();
-        stl::write(&mut out, &mesh, stl::Encoding::Ascii).expect("writing to memory succeeds");
+        stl::write(&mut out, &mesh, stl::StlEncoding::Ascii).expect("writing to memory succeeds");
         let back = stl::parse(&out).expect("the writer's output parses");
         assert_eq!(back.triangle_count(), mesh.triangle_count());
     }

@@ -10,6 +10,7 @@
 //!   components, orientation), with the culprits.
 //! - [`generate`]: grids, spheres, cylinders, a capsule arm with a bone chain, tet boxes.
 //! - [`operators`]: uniform and cotangent Laplacians, lumped mass matrices.
+//! - [`aabb_tree`]: an axis-aligned bounding box tree over triangles (segment queries).
 //! - [`io`]: OBJ, OFF, glTF/GLB, Medit, Gmsh, TetGen, Matrix Market, DMAT; BVH and glTF
 //!   animation.
 //! - [`transform`]: translation-rotation-scale transforms of joints and nodes.
@@ -21,7 +22,7 @@
 // Index loops over several parallel arrays read like the formulas they implement.
 #![allow(clippy::needless_range_loop)]
 
-pub mod bvh;
+pub mod aabb_tree;
 pub mod clip;
 pub mod curve;
 pub mod defects;
@@ -41,3 +42,11 @@ pub use mesh::{Aabb, TetMesh, TriMesh, ValidationReport};
 pub use nalgebra_sparse;
 pub use skeleton::Skeleton;
 pub use transform::Transform;
+
+/// The bounding-volume tree under its old name.
+#[deprecated(since = "0.2.0", note = "renamed to `aabb_tree`")]
+pub mod bvh {
+    /// Renamed to [`TriangleAabbTree`](crate::aabb_tree::TriangleAabbTree).
+    #[deprecated(since = "0.2.0", note = "renamed to `aabb_tree::TriangleAabbTree`")]
+    pub type TriangleBvh = crate::aabb_tree::TriangleAabbTree;
+}

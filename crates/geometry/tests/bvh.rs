@@ -17,14 +17,14 @@ use std::collections::BTreeMap;
 
 use sinew_geometry::Error;
 use sinew_geometry::glam::{Mat4, Quat, Vec3};
-use sinew_geometry::io::bvh::{self, Bvh, ReadOptions};
+use sinew_geometry::io::bvh::{self, Bvh, BvhReadOptions};
 use sinew_geometry::transform::Transform;
 
 const FILES: [&str; 3] = ["01_01.bvh", "bvhio_example.bvh", "sinusoidal.bvh"];
 
 fn load(name: &str) -> Option<Bvh> {
     let path = testdata::file(&format!("assets/bvh/{name}"))?;
-    Some(bvh::read(&path, &ReadOptions::default()).unwrap())
+    Some(bvh::read(&path, &BvhReadOptions::default()).unwrap())
 }
 
 /// `(file, frame) -> [(joint, position)]` from the bvhio reference file.
@@ -115,11 +115,11 @@ fn import_export_import_reproduces_every_channel() {
                 first.clone()
             } else {
                 let path = testdata::file(&format!("assets/bvh/{name}")).unwrap();
-                bvh::read(&path, &ReadOptions { scale }).unwrap()
+                bvh::read(&path, &BvhReadOptions { scale }).unwrap()
             };
             let mut bytes = Vec::new();
             bvh::write(&mut bytes, &a).unwrap();
-            let b = bvh::parse(&bytes, &ReadOptions::default()).unwrap();
+            let b = bvh::parse(&bytes, &BvhReadOptions::default()).unwrap();
             assert_eq!(a.joints(), b.joints(), "{name}: hierarchy");
             assert_eq!(a.end_sites(), b.end_sites(), "{name}: end sites");
             assert_eq!(a.frame_count(), b.frame_count());
@@ -135,7 +135,7 @@ fn import_export_import_reproduces_every_channel() {
         }
         // The scale applies to offsets and position channels only.
         let path = testdata::file(&format!("assets/bvh/{name}")).unwrap();
-        let cm = bvh::read(&path, &ReadOptions { scale: 0.01 }).unwrap();
+        let cm = bvh::read(&path, &BvhReadOptions { scale: 0.01 }).unwrap();
         let p1 = first.world_positions(0).unwrap();
         let p2 = cm.world_positions(0).unwrap();
         for (a, b) in p1.iter().zip(&p2) {
@@ -168,7 +168,7 @@ fn poses_survive_euler_export() {
         let rebuilt = a.with_poses(&poses, a.frame_time()).unwrap();
         let mut bytes = Vec::new();
         bvh::write(&mut bytes, &rebuilt).unwrap();
-        let b = bvh::parse(&bytes, &ReadOptions::default()).unwrap();
+        let b = bvh::parse(&bytes, &BvhReadOptions::default()).unwrap();
         assert_eq!(b.frame_count(), frames.len());
         for (k, pose) in poses.iter().enumerate() {
             let mut back = vec![Transform::IDENTITY; n];
@@ -245,7 +245,7 @@ Frame Time: 0.5
 ";
 
 fn parse(text: &str) -> sinew_geometry::Result<Bvh> {
-    bvh::parse(text.as_bytes(), &ReadOptions::default())
+    bvh::parse(text.as_bytes(), &BvhReadOptions::default())
 }
 
 fn expect_line(text: &str, line: usize, needle: &str) {
@@ -373,7 +373,7 @@ fn mutated_files_never_panic_and_accepted_ones_round_trip() {
                 _ => bytes.insert(at, alphabet[next(alphabet.len())]),
             }
         }
-        let result = std::panic::catch_unwind(|| bvh::parse(&bytes, &ReadOptions::default()));
+        let result = std::panic::catch_unwind(|| bvh::parse(&bytes, &BvhReadOptions::default()));
         let parsed = result.unwrap_or_else(|_| {
             panic!(
                 "the parser panicked on {:?}",
@@ -384,7 +384,7 @@ fn mutated_files_never_panic_and_accepted_ones_round_trip() {
             accepted += 1;
             let mut out = Vec::new();
             bvh::write(&mut out, &a).unwrap();
-            let b = bvh::parse(&out, &ReadOptions::default()).unwrap();
+            let b = bvh::parse(&out, &BvhReadOptions::default()).unwrap();
             assert_eq!(a.joints(), b.joints());
             assert_eq!(a.frames(), b.frames());
             if a.frame_count() > 0 {
@@ -418,7 +418,7 @@ fn a_skeleton_and_its_poses_export_to_bvh() {
     let out = layout.with_poses(&poses, a.frame_time()).unwrap();
     let mut bytes = Vec::new();
     bvh::write(&mut bytes, &out).unwrap();
-    let b = bvh::parse(&bytes, &ReadOptions::default()).unwrap();
+    let b = bvh::parse(&bytes, &BvhReadOptions::default()).unwrap();
     assert_eq!(b.joints()[0].channels.len(), 6);
     assert_eq!(b.joints()[1].channels.len(), 3);
     for f in 0..a.frame_count() {

@@ -74,16 +74,16 @@ fn cube() -> TriMesh {
     TriMesh::new(p, t).unwrap()
 }
 
-fn ply_bytes(mesh: &TriMesh, encoding: ply::Encoding) -> Vec<u8> {
+fn ply_bytes(mesh: &TriMesh, encoding: ply::PlyEncoding) -> Vec<u8> {
     let mut out = Vec::new();
     ply::write(&mut out, mesh, encoding).unwrap();
     out
 }
 
-const PLY_ENCODINGS: [ply::Encoding; 3] = [
-    ply::Encoding::Ascii,
-    ply::Encoding::BinaryLittleEndian,
-    ply::Encoding::BinaryBigEndian,
+const PLY_ENCODINGS: [ply::PlyEncoding; 3] = [
+    ply::PlyEncoding::Ascii,
+    ply::PlyEncoding::BinaryLittleEndian,
+    ply::PlyEncoding::BinaryBigEndian,
 ];
 
 /// The shared bunny (OFF), or `None` with a printed reason when the data is not set up.
@@ -113,7 +113,7 @@ fn ply_round_trips_bit_exact_in_every_encoding() {
     let dir = temp_dir("ply");
     let path = dir.join("sphere.ply");
     let sphere = generate::uv_sphere(2.0, 12, 7).unwrap();
-    ply::write_file(&path, &sphere, ply::Encoding::BinaryBigEndian).unwrap();
+    ply::write_file(&path, &sphere, ply::PlyEncoding::BinaryBigEndian).unwrap();
     let Mesh::Tri(back) = io::read_mesh(&path).unwrap() else {
         panic!("a PLY file reads as a surface");
     };
@@ -152,16 +152,16 @@ fn ply_scalar(out: &mut Vec<u8>, ty: &str, v: f64, big: bool) {
 /// where `quads` pairs up consecutive triangles, and an extra `material` element.
 fn stanford_ply(
     mesh: &TriMesh,
-    encoding: ply::Encoding,
+    encoding: ply::PlyEncoding,
     xyz_type: &str,
     count_type: &str,
     index_type: &str,
 ) -> Vec<u8> {
-    let big = encoding == ply::Encoding::BinaryBigEndian;
+    let big = encoding == ply::PlyEncoding::BinaryBigEndian;
     let format = match encoding {
-        ply::Encoding::Ascii => "ascii",
-        ply::Encoding::BinaryLittleEndian => "binary_little_endian",
-        ply::Encoding::BinaryBigEndian => "binary_big_endian",
+        ply::PlyEncoding::Ascii => "ascii",
+        ply::PlyEncoding::BinaryLittleEndian => "binary_little_endian",
+        ply::PlyEncoding::BinaryBigEndian => "binary_big_endian",
     };
     let normals = mesh.vertex_normals();
     let mut out = format!(
@@ -175,7 +175,7 @@ fn stanford_ply(
         mesh.triangle_count()
     )
     .into_bytes();
-    let ascii = encoding == ply::Encoding::Ascii;
+    let ascii = encoding == ply::PlyEncoding::Ascii;
     let put = |out: &mut Vec<u8>, ty: &str, v: f64| {
         if ascii {
             out.extend_from_slice(format!("{v} ").as_bytes());
@@ -278,7 +278,7 @@ fn ply_bunny_as_a_big_endian_scan_matches_the_off() {
     let Some(bunny) = bunny() else { return };
     let bytes = stanford_ply(
         &bunny,
-        ply::Encoding::BinaryBigEndian,
+        ply::PlyEncoding::BinaryBigEndian,
         "float",
         "uchar",
         "int",
@@ -290,7 +290,10 @@ fn ply_bunny_as_a_big_endian_scan_matches_the_off() {
         assert_eq!(*p, q.as_vec3().as_dvec3());
     }
     // Doubles and the ASCII encoding keep the OFF's values exactly.
-    for encoding in [ply::Encoding::Ascii, ply::Encoding::BinaryLittleEndian] {
+    for encoding in [
+        ply::PlyEncoding::Ascii,
+        ply::PlyEncoding::BinaryLittleEndian,
+    ] {
         let bytes = stanford_ply(&bunny, encoding, "double", "uchar", "int");
         let back = ply::parse(&bytes).unwrap();
         assert_bits_equal(back.positions(), bunny.positions());
@@ -301,7 +304,7 @@ fn ply_bunny_as_a_big_endian_scan_matches_the_off() {
 // ---------------------------------------------------------------------------------------
 // STL
 
-fn stl_bytes(mesh: &TriMesh, encoding: stl::Encoding) -> Vec<u8> {
+fn stl_bytes(mesh: &TriMesh, encoding: stl::StlEncoding) -> Vec<u8> {
     let mut out = Vec::new();
     stl::write(&mut out, mesh, encoding).unwrap();
     out
@@ -317,8 +320,8 @@ fn corners(mesh: &TriMesh) -> Vec<[DVec3; 3]> {
 #[test]
 fn stl_cube_welds_to_eight_vertices_with_unit_normals() {
     let cube = cube();
-    let ascii = stl_bytes(&cube, stl::Encoding::Ascii);
-    let binary = stl_bytes(&cube, stl::Encoding::Binary);
+    let ascii = stl_bytes(&cube, stl::StlEncoding::Ascii);
+    let binary = stl_bytes(&cube, stl::StlEncoding::Binary);
     assert_eq!(binary.len(), 84 + 12 * 50);
     assert!(!binary.starts_with(b"solid"));
     for bytes in [&ascii, &binary] {
@@ -340,7 +343,7 @@ fn stl_cube_welds_to_eight_vertices_with_unit_normals() {
 fn stl_round_trips_and_read_mesh_picks_it() {
     // Vertices come out in order of first use; the corners keep every bit in ASCII.
     let mesh = awkward_mesh();
-    let back = stl::parse(&stl_bytes(&mesh, stl::Encoding::Ascii)).unwrap();
+    let back = stl::parse(&stl_bytes(&mesh, stl::StlEncoding::Ascii)).unwrap();
     assert_eq!(back.vertex_count(), mesh.vertex_count());
     for (a, b) in corners(&back).iter().zip(corners(&mesh)) {
         assert_bits_equal(a, &b);
@@ -350,17 +353,17 @@ fn stl_round_trips_and_read_mesh_picks_it() {
         .iter()
         .map(|c| c.map(|p| p.as_vec3().as_dvec3()))
         .collect();
-    let back = stl::parse(&stl_bytes(&sphere, stl::Encoding::Binary)).unwrap();
+    let back = stl::parse(&stl_bytes(&sphere, stl::StlEncoding::Binary)).unwrap();
     assert_eq!(back.vertex_count(), sphere.vertex_count());
     assert_eq!(corners(&back), f32_corners);
     let dir = temp_dir("stl");
     let path = dir.join("sphere.STL");
-    stl::write_file(&path, &sphere, stl::Encoding::Ascii).unwrap();
+    stl::write_file(&path, &sphere, stl::StlEncoding::Ascii).unwrap();
     let back = io::read_tri_mesh(&path).unwrap();
     assert_eq!(back.vertex_count(), sphere.vertex_count());
     assert_eq!(corners(&back), corners(&sphere));
     assert_eq!(
-        stl::read_with(&path, &stl::ReadOptions::default()).unwrap(),
+        stl::read_with(&path, &stl::StlReadOptions::default()).unwrap(),
         back
     );
 }
@@ -368,7 +371,7 @@ fn stl_round_trips_and_read_mesh_picks_it() {
 #[test]
 fn stl_binary_with_a_solid_header_is_detected_by_its_size() {
     let sphere = generate::icosphere(1.0, 1).unwrap();
-    let mut bytes = stl_bytes(&sphere, stl::Encoding::Binary);
+    let mut bytes = stl_bytes(&sphere, stl::StlEncoding::Binary);
     let header = b"solid part exported by a CAD tool";
     bytes[..header.len()].copy_from_slice(header);
     let back = stl::parse(&bytes).unwrap();
@@ -390,10 +393,10 @@ fn stl_bunny_welds_back_to_the_off() {
             .for_each(|&v| used[v as usize] = true);
         used.iter().filter(|&&u| u).count()
     };
-    let mut binary = stl_bytes(&bunny, stl::Encoding::Binary);
+    let mut binary = stl_bytes(&bunny, stl::StlEncoding::Binary);
     binary[..11].copy_from_slice(b"solid bunny");
     for (bytes, exact) in [
-        (stl_bytes(&bunny, stl::Encoding::Ascii), true),
+        (stl_bytes(&bunny, stl::StlEncoding::Ascii), true),
         (binary, false),
     ] {
         let back = stl::parse(&bytes).unwrap();
@@ -411,10 +414,10 @@ fn stl_bunny_welds_back_to_the_off() {
         }
     }
     // A tolerance of 1e-9 of the diagonal welds nothing more on a clean scan.
-    let ascii = stl_bytes(&bunny, stl::Encoding::Ascii);
+    let ascii = stl_bytes(&bunny, stl::StlEncoding::Ascii);
     let tolerant = stl::parse_with(
         &ascii,
-        &stl::ReadOptions {
+        &stl::StlReadOptions {
             weld_tolerance: 1e-9,
         },
     )

@@ -13,7 +13,7 @@ use sinew_testsupport::testdata;
 use ::gltf::json::Value;
 use sinew_geometry::Error;
 use sinew_geometry::glam::{Mat4, Vec2, Vec3};
-use sinew_geometry::io::gltf::{self as gltf_mesh, ReadOptions};
+use sinew_geometry::io::gltf::{self as gltf_mesh, GltfReadOptions};
 use sinew_geometry::io::gltf_animation;
 use sinew_geometry::io::gltf_skin::{self, GltfScene, Primitive};
 
@@ -384,8 +384,9 @@ fn sparse_positions_morph_deltas_and_animation_outputs() {
     for t in [0.0, 0.7, 1.3, 2.9, 4.2] {
         assert_eq!(posed(&got, Some(0), t), posed(&want, Some(0), t), "t = {t}");
     }
-    let mesh = gltf_mesh::parse(&g.bytes(), &ReadOptions::default()).unwrap();
-    let mesh_want = gltf_mesh::parse(&original_bytes(&original), &ReadOptions::default()).unwrap();
+    let mesh = gltf_mesh::parse(&g.bytes(), &GltfReadOptions::default()).unwrap();
+    let mesh_want =
+        gltf_mesh::parse(&original_bytes(&original), &GltfReadOptions::default()).unwrap();
     assert_eq!(mesh.positions(), mesh_want.positions());
 }
 
@@ -569,10 +570,10 @@ fn quantized_morphed_mesh_matches_the_original() {
         .fold(0.0, f32::max);
     assert!(normal_error < 1e-4, "{normal_error}");
     // The mesh reader applies the node transform, which dequantizes.
-    let mesh = gltf_mesh::parse(&bytes, &ReadOptions::default()).unwrap();
+    let mesh = gltf_mesh::parse(&bytes, &GltfReadOptions::default()).unwrap();
     let mesh_want = gltf_mesh::parse(
         &original_bytes(&Glb::load("AnimatedMorphCube.glb").unwrap()),
-        &ReadOptions::default(),
+        &GltfReadOptions::default(),
     )
     .unwrap();
     let worst = mesh
@@ -646,7 +647,7 @@ fn several_skins_and_scenes() {
         "{e}"
     );
     // The mesh reader picks scenes the same way (skinned meshes at their bind pose).
-    let options = ReadOptions::default();
+    let options = GltfReadOptions::default();
     assert_eq!(
         gltf_mesh::parse(&bytes, &options).unwrap().vertex_count(),
         3
@@ -941,7 +942,7 @@ fn a_required_unsupported_extension_is_refused_by_name() {
         named(gltf_animation::parse(&bytes).unwrap_err()),
         "KHR_draco_mesh_compression"
     );
-    let e = gltf_mesh::parse(&bytes, &ReadOptions::default()).unwrap_err();
+    let e = gltf_mesh::parse(&bytes, &GltfReadOptions::default()).unwrap_err();
     assert!(e.to_string().contains("KHR_draco_mesh_compression"), "{e}");
     // Required extensions that are supported, or only about materials, are accepted.
     g.json["extensionsRequired"] = v(r#"["KHR_mesh_quantization","KHR_materials_unlit"]"#);
@@ -967,7 +968,7 @@ fn an_optional_unsupported_extension_is_skipped_with_a_warning() {
     assert_eq!(posed(&got, Some(0), 1.0), posed(&want, Some(0), 1.0));
     let a = gltf_animation::parse(&bytes).unwrap();
     assert!(a.warnings[0].contains("EXT_mesh_gpu_instancing"));
-    let m = gltf_mesh::parse_scene(&bytes, &ReadOptions::default(), None).unwrap();
+    let m = gltf_mesh::parse_scene(&bytes, &GltfReadOptions::default(), None).unwrap();
     assert!(m.warnings[0].contains("EXT_mesh_gpu_instancing"));
 }
 

@@ -24,7 +24,7 @@ use sinew_geometry::Error;
 use sinew_geometry::Transform;
 use sinew_geometry::curve::{Interpolation, Track};
 use sinew_geometry::glam::{Mat4, Quat, Vec2, Vec3};
-use sinew_geometry::io::gltf::{self as gltf_mesh, ReadOptions};
+use sinew_geometry::io::gltf::{self as gltf_mesh, GltfReadOptions};
 use sinew_geometry::io::gltf_animation::{GltfAnimation, Skin};
 use sinew_geometry::io::gltf_skin::{self, GltfScene, MorphTarget, Primitive, RawInfluences};
 use sinew_geometry::io::gltf_write::{
@@ -391,7 +391,7 @@ fn round_trip_of_every_sample_model() {
                 back.warnings
             );
             // The mesh reader too (node transforms applied).
-            let opts = ReadOptions::default();
+            let opts = GltfReadOptions::default();
             {
                 let a = gltf_mesh::read(&path, &opts).unwrap_or_else(|e| panic!("{rel}: {e}"));
                 let b = gltf_mesh::read(written, &opts).unwrap();

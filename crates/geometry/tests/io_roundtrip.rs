@@ -110,7 +110,7 @@ fn gltf_round_trips_to_f32_precision() {
     for apply_node_transforms in [true, false] {
         let back = gltf::parse(
             &bytes,
-            &gltf::ReadOptions {
+            &gltf::GltfReadOptions {
                 apply_node_transforms,
             },
         )
@@ -159,10 +159,10 @@ fn gltf_node_transforms_are_baked_per_instance() {
         "\"nodes\":[{{\"children\":[1,2],\"translation\":[1,2,3]}},{{\"mesh\":0,\"scale\":[2,2,2]}},{{\"mesh\":0,\"rotation\":[0,0,{s},{s}]}}]"
     );
     let text = text.replace("\"nodes\":[{\"mesh\":0}]", &nodes);
-    let scene = gltf::parse(text.as_bytes(), &gltf::ReadOptions::default()).unwrap();
+    let scene = gltf::parse(text.as_bytes(), &gltf::GltfReadOptions::default()).unwrap();
     let local = gltf::parse(
         text.as_bytes(),
-        &gltf::ReadOptions {
+        &gltf::GltfReadOptions {
             apply_node_transforms: false,
         },
     )
@@ -605,7 +605,7 @@ fn gltf_oracle(path: &Path, scene: bool) -> (Vec<DVec3>, usize) {
 fn check_gltf(rel: &str, vertices: usize, triangles: usize) -> Option<TriMesh> {
     let path = testdata::file(rel)?;
     for scene in [false, true] {
-        let options = gltf::ReadOptions {
+        let options = gltf::GltfReadOptions {
             apply_node_transforms: scene,
         };
         let m = gltf::read(&path, &options).unwrap();
@@ -629,11 +629,11 @@ fn check_gltf(rel: &str, vertices: usize, triangles: usize) -> Option<TriMesh> {
     }
     // The byte-slice reader gives the same for self-contained files.
     let bytes = std::fs::read(&path).unwrap();
-    match gltf::parse(&bytes, &gltf::ReadOptions::default()) {
+    match gltf::parse(&bytes, &gltf::GltfReadOptions::default()) {
         Ok(m) => assert_eq!(m.vertex_count(), vertices),
         Err(e) => assert!(e.to_string().contains("external file"), "{rel}: {e}"),
     }
-    Some(gltf::read(&path, &gltf::ReadOptions::default()).unwrap())
+    Some(gltf::read(&path, &gltf::GltfReadOptions::default()).unwrap())
 }
 
 #[test]

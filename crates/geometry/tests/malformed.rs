@@ -39,17 +39,19 @@ fn readers() -> Vec<Reader> {
         }),
         ("tetgen_pair", |b| err(tetgen::parse(b, b))),
         ("gltf", |b| {
-            err(gltf::parse(b, &gltf::ReadOptions::default()))
+            err(gltf::parse(b, &gltf::GltfReadOptions::default()))
         }),
         ("gltf_local", |b| {
-            let options = gltf::ReadOptions {
+            let options = gltf::GltfReadOptions {
                 apply_node_transforms: false,
             };
             err(gltf::parse(b, &options))
         }),
         ("mtx", |b| err(mtx::parse(b))),
         ("dmat", |b| err(dmat::parse(b))),
-        ("bvh", |b| err(bvh::parse(b, &bvh::ReadOptions::default()))),
+        ("bvh", |b| {
+            err(bvh::parse(b, &bvh::BvhReadOptions::default()))
+        }),
         ("gltf_animation", |b| err(gltf_animation::parse(b))),
         ("tgf", |b| err(tgf::parse(b))),
         ("ply", |b| err(ply::parse(b))),
@@ -57,7 +59,7 @@ fn readers() -> Vec<Reader> {
         ("stl_tolerant", |b| {
             err(stl::parse_with(
                 b,
-                &stl::ReadOptions {
+                &stl::StlReadOptions {
                     weld_tolerance: 1e-3,
                 },
             ))

@@ -25,8 +25,8 @@ use glam::DVec3;
 use sinew_geometry::{TetMesh, generate, io};
 use sinew_solver::Error;
 use sinew_solver::fem::{
-    ElasticExtension, FemParams, FemSystem, Fixed, Integrator, Lame, Lbfgs, LbfgsOptions,
-    LoadPathOptions, Material, Model, Newton, NewtonOptions, Simulation, SimulationOptions,
+    ElasticExtension, FemIntegrator, FemParams, FemSimulation, FemStepOptions, FemSystem, Fixed,
+    Lame, Lbfgs, LbfgsOptions, LoadPathOptions, Material, Model, Newton, NewtonOptions,
     SolveReport,
 };
 
@@ -343,15 +343,18 @@ fn implicit_euler_and_lbfgs_take_the_same_stretch() {
         assert!(report.converged && report.extended);
 
         // Implicit Euler, one frame of 10 ms, Newton and L-BFGS.
-        for integrator in [Integrator::ImplicitEuler, Integrator::ImplicitEulerLbfgs] {
-            let mut options = SimulationOptions {
+        for integrator in [
+            FemIntegrator::ImplicitEuler,
+            FemIntegrator::ImplicitEulerLbfgs,
+        ] {
+            let mut options = FemStepOptions {
                 dt: 0.01,
-                ..SimulationOptions::default()
+                ..FemStepOptions::default()
             };
             options.newton.tolerance = 1e-10;
             options.lbfgs.max_iterations = 5000;
             let system = s.system(Model::NeoHookean, lift);
-            let mut sim = Simulation::new(system, integrator, options).unwrap();
+            let mut sim = FemSimulation::new(system, integrator, options).unwrap();
             // The simulation starts in the rest shape, fixed nodes included.
             assert_eq!(sim.positions(), s.mesh.positions());
             let report = sim.step().unwrap();
@@ -377,13 +380,13 @@ fn targets_moved_between_frames_stay_feasible() {
     let s = sliver_column();
     let lift = STRETCH * s.height;
     let system = s.system(Model::NeoHookean, 0.0);
-    let mut options = SimulationOptions {
+    let mut options = FemStepOptions {
         dt: 0.01,
-        ..SimulationOptions::default()
+        ..FemStepOptions::default()
     };
     // At rest the residual is rounding (2e-13 N), which no relative tolerance reduces.
     options.newton.absolute_tolerance = 1e-9;
-    let mut sim = Simulation::new(system, Integrator::ImplicitEuler, options).unwrap();
+    let mut sim = FemSimulation::new(system, FemIntegrator::ImplicitEuler, options).unwrap();
     let first = sim.step().unwrap();
     assert!(first.converged && !first.extended, "{first:?}");
     let targets = s.fixed(lift);

@@ -6,8 +6,8 @@ use glam::DVec3;
 use sinew_geometry::generate;
 use sinew_solver::Error;
 use sinew_solver::fem::{
-    FemParams, FemSystem, Fixed, Ground, Integrator, Lame, Material, Model, Newton, NewtonOptions,
-    Simulation, SimulationOptions,
+    FemIntegrator, FemParams, FemSimulation, FemStepOptions, FemSystem, Fixed, Ground, Lame,
+    Material, Model, Newton, NewtonOptions,
 };
 
 /// Tip deflection of a clamped linear-elastic beam `[0, L] x [0, h] x [0, h]` (clamped
@@ -164,7 +164,7 @@ fn neo_hookean_reports_an_inverted_element() {
     }
 }
 
-fn jelly(integrator: Integrator, tolerance: f64) -> Simulation {
+fn jelly(integrator: FemIntegrator, tolerance: f64) -> FemSimulation {
     let mut mesh = generate::tet_box(DVec3::splat(0.2), [4, 4, 4]).unwrap();
     for p in mesh.positions_mut() {
         *p += DVec3::new(0.0, 0.05, 0.0);
@@ -177,9 +177,9 @@ fn jelly(integrator: Integrator, tolerance: f64) -> Simulation {
             stiffness: 1e4,
         }),
     };
-    let options = SimulationOptions {
+    let options = FemStepOptions {
         dt: 1.0 / 100.0,
-        ..SimulationOptions::default()
+        ..FemStepOptions::default()
     };
     snh_simulation(&mesh, &params, 0.4, integrator, options, tolerance)
 }
@@ -198,10 +198,10 @@ fn snh_simulation(
     mesh: &sinew_geometry::TetMesh,
     params: &FemParams,
     poisson_ratio: f64,
-    integrator: Integrator,
-    mut options: SimulationOptions,
+    integrator: FemIntegrator,
+    mut options: FemStepOptions,
     tolerance: f64,
-) -> Simulation {
+) -> FemSimulation {
     let lame = Lame::from_young_poisson(1e5, poisson_ratio).unwrap();
     let material = Material::new(Model::StableNeoHookean, lame).unwrap();
     let sys = FemSystem::new(mesh, material, params, &[]).unwrap();
@@ -210,7 +210,7 @@ fn snh_simulation(
     options.lbfgs.absolute_tolerance = tolerance;
     options.lbfgs.tolerance = 0.0;
     options.lbfgs.max_iterations = 1000;
-    Simulation::new(sys, integrator, options).unwrap()
+    FemSimulation::new(sys, integrator, options).unwrap()
 }
 
 /// The jelly dropped on the ground: L-BFGS converges to the same absolute residual as
@@ -218,8 +218,8 @@ fn snh_simulation(
 #[test]
 fn lbfgs_reaches_the_newton_residual_on_the_jelly() {
     let tolerance = 1e-6;
-    let mut newton = jelly(Integrator::ImplicitEuler, tolerance);
-    let mut lbfgs = jelly(Integrator::ImplicitEulerLbfgs, tolerance);
+    let mut newton = jelly(FemIntegrator::ImplicitEuler, tolerance);
+    let mut lbfgs = jelly(FemIntegrator::ImplicitEulerLbfgs, tolerance);
     for frame in 0..15 {
         let a = newton.step().unwrap();
         let b = lbfgs.step().unwrap();
@@ -270,12 +270,12 @@ fn symplectic_euler_free_fall() {
     )
     .unwrap();
     let h = 1e-3;
-    let mut sim = Simulation::new(
+    let mut sim = FemSimulation::new(
         sys,
-        Integrator::SymplecticEuler,
-        SimulationOptions {
+        FemIntegrator::SymplecticEuler,
+        FemStepOptions {
             dt: h,
-            ..SimulationOptions::default()
+            ..FemStepOptions::default()
         },
     )
     .unwrap();
@@ -295,17 +295,17 @@ fn symplectic_euler_free_fall() {
 
 /// A floating box released from a 5% stretch along x (no gravity, no ground), stepped
 /// `steps` times with stiffness damping `beta`; returns the simulation.
-fn released_box(integrator: Integrator, beta: f64, steps: usize) -> Simulation {
+fn released_box(integrator: FemIntegrator, beta: f64, steps: usize) -> FemSimulation {
     let mesh = generate::tet_box(DVec3::new(0.4, 0.1, 0.1), [8, 2, 2]).unwrap();
     let params = FemParams {
         density: 1000.0,
         gravity: DVec3::ZERO,
         ground: None,
     };
-    let options = SimulationOptions {
+    let options = FemStepOptions {
         dt: 1e-3,
         stiffness_damping: beta,
-        ..SimulationOptions::default()
+        ..FemStepOptions::default()
     };
     let mut sim = snh_simulation(&mesh, &params, 0.3, integrator, options, 1e-9);
     for p in sim.positions_mut() {
@@ -318,7 +318,7 @@ fn released_box(integrator: Integrator, beta: f64, steps: usize) -> Simulation {
     sim
 }
 
-fn total_energy(sim: &Simulation) -> f64 {
+fn total_energy(sim: &FemSimulation) -> f64 {
     sim.kinetic_energy() + sim.potential_energy().unwrap()
 }
 
@@ -328,11 +328,11 @@ fn total_energy(sim: &Simulation) -> f64 {
 #[test]
 fn stiffness_damping_dissipates_energy() {
     let steps = 40;
-    let start = total_energy(&released_box(Integrator::ImplicitEuler, 0.0, 0));
+    let start = total_energy(&released_box(FemIntegrator::ImplicitEuler, 0.0, 0));
     let mut previous = f64::INFINITY;
     for beta in [0.0, 1e-4, 1e-3] {
-        let newton = released_box(Integrator::ImplicitEuler, beta, steps);
-        let lbfgs = released_box(Integrator::ImplicitEulerLbfgs, beta, steps);
+        let newton = released_box(FemIntegrator::ImplicitEuler, beta, steps);
+        let lbfgs = released_box(FemIntegrator::ImplicitEulerLbfgs, beta, steps);
         let (en, el) = (total_energy(&newton), total_energy(&lbfgs));
         println!("beta {beta:e}: energy {start:.6e} -> Newton {en:.6e}, L-BFGS {el:.6e}");
         assert!(
@@ -350,7 +350,8 @@ fn stiffness_damping_dissipates_energy() {
     // Symplectic Euler with the damping force taken at the step's start: the undamped
     // run keeps its energy within a few percent, the damped one loses some.
     // (dt = 1e-3 s is below the elements' wave transit time, about 5e-3 s here.)
-    let explicit = |beta: f64| total_energy(&released_box(Integrator::SymplecticEuler, beta, 200));
+    let explicit =
+        |beta: f64| total_energy(&released_box(FemIntegrator::SymplecticEuler, beta, 200));
     let (undamped, damped) = (explicit(0.0), explicit(1e-4));
     println!("symplectic: {start:.6e} -> {undamped:.6e} undamped, {damped:.6e} damped");
     assert!(

@@ -15,7 +15,7 @@ use sinew_solver::Error;
 use sinew_solver::geometry::generate;
 use sinew_solver::gpu::GpuContext;
 use sinew_solver::gpu::blendshape::{
-    self, BlendshapeMeshGpu, BlendshapePipeline, MorphDelta, MorphParams, MorphTarget,
+    self, BlendshapeMeshGpu, BlendshapePipeline, MorphDelta, MorphParams, SparseMorphTarget,
     blend_shapes_cpu,
 };
 use sinew_solver::gpu::skinning::{
@@ -390,11 +390,11 @@ fn dqs_keeps_the_radius_under_a_twist() {
 
 /// Sparse morph targets (some with normal deltas, some without), fractional and
 /// negative weights; the targets cover overlapping random subsets of the vertices.
-fn morph_targets(f: &Fixture) -> Vec<MorphTarget> {
+fn morph_targets(f: &Fixture) -> Vec<SparseMorphTarget> {
     let mut rng = Rng(23);
     (0..5)
         .map(|t| {
-            let mut target = MorphTarget::default();
+            let mut target = SparseMorphTarget::default();
             for v in 0..f.positions.len() {
                 if rng.below(10) < 3 {
                     target.indices.push(v as u32);
@@ -785,7 +785,7 @@ fn bad_input_is_an_error_not_a_panic() {
             index: 2
         })
     ));
-    let bad = MorphTarget {
+    let bad = SparseMorphTarget {
         indices: vec![u32::MAX],
         position_deltas: vec![Vec3::X],
         normal_deltas: vec![],

@@ -1,5 +1,5 @@
 //! The mass-spring kernels (`springs_explicit.wgsl`, `xpbd_cloth.wgsl`) on a real wgpu
-//! adapter (lavapipe in CI) against the f64 [`Simulator`] of `sinew_solver::sim` and the
+//! adapter (lavapipe in CI) against the f64 [`MassSpringSimulation`] of `sinew_solver::sim` and the
 //! kernels' f32 CPU twins, their `#[repr(C)]` mirrors against naga's layout of the WGSL,
 //! and their refusals of bad input.
 //!
@@ -23,8 +23,8 @@ use sinew_solver::gpu::springs::{
     GpuHandleTarget, Incidence, SpringParams, XpbdCloth, XpbdClothGpu, XpbdParams,
 };
 use sinew_solver::sim::{
-    ClothParams, Collider, HandleTarget, Integrator, MassSpringSystem, Shape, Simulator,
-    StepSettings, cloth_grid, grid_corner, pin_grid_corners,
+    ClothParams, Collider, HandleTarget, MassSpringIntegrator, MassSpringSimulation,
+    MassSpringStepOptions, MassSpringSystem, Shape, cloth_grid, grid_corner, pin_grid_corners,
 };
 
 /// f32 against f64, after the steps of each test (see the module documentation).
@@ -258,8 +258,8 @@ fn xpbd_cloth() -> MassSpringSystem {
 }
 
 /// Settings of the XPBD comparisons: 100 steps of 1/60 s, 4 substeps, 2 iterations.
-fn xpbd_settings() -> StepSettings {
-    StepSettings {
+fn xpbd_settings() -> MassSpringStepOptions {
+    MassSpringStepOptions {
         dt: 1.0 / 60.0,
         substeps: 4,
         iterations: 2,
@@ -269,7 +269,8 @@ fn xpbd_settings() -> StepSettings {
 
 /// The f64 reference: the CPU XPBD simulator, `steps` steps.
 fn xpbd_reference(cloth: MassSpringSystem, steps: usize) -> Vec<DVec3> {
-    let mut sim = Simulator::new(cloth, Integrator::Xpbd, xpbd_settings()).unwrap();
+    let mut sim =
+        MassSpringSimulation::new(cloth, MassSpringIntegrator::Xpbd, xpbd_settings()).unwrap();
     for _ in 0..steps {
         sim.step().unwrap();
     }
@@ -298,11 +299,12 @@ fn explicit_h(cloth: &MassSpringSystem) -> f64 {
 
 /// The f64 reference: the CPU symplectic Euler simulator, `steps` steps of `h`.
 fn explicit_reference(cloth: MassSpringSystem, h: f64, steps: usize) -> Vec<DVec3> {
-    let settings = StepSettings {
+    let settings = MassSpringStepOptions {
         dt: h,
         ..Default::default()
     };
-    let mut sim = Simulator::new(cloth, Integrator::SymplecticEuler, settings).unwrap();
+    let mut sim =
+        MassSpringSimulation::new(cloth, MassSpringIntegrator::SymplecticEuler, settings).unwrap();
     for _ in 0..steps {
         sim.step().unwrap();
     }
@@ -399,7 +401,7 @@ fn gpu_xpbd_matches_the_cpu_on_a_large_cloth() {
             ..Default::default()
         },
     );
-    let settings = StepSettings {
+    let settings = MassSpringStepOptions {
         dt: 1.0 / 60.0,
         substeps: 10,
         iterations: 1,
@@ -412,7 +414,7 @@ fn gpu_xpbd_matches_the_cpu_on_a_large_cloth() {
     gpu.step(&ctx, 10 * settings.substeps).unwrap();
     let positions = gpu.positions(&ctx).unwrap();
     model.substep_cpu(10 * settings.substeps).unwrap();
-    let mut sim = Simulator::new(cloth, Integrator::Xpbd, settings).unwrap();
+    let mut sim = MassSpringSimulation::new(cloth, MassSpringIntegrator::Xpbd, settings).unwrap();
     for _ in 0..10 {
         sim.step().unwrap();
     }
@@ -657,7 +659,9 @@ fn xpbd_twin_with_colliders_and_a_moving_handle_matches_the_f64_simulator() {
     let settings = xpbd_settings();
     let mut model = XpbdCloth::new(&cloth, settings.h(), settings.iterations).unwrap();
     step_with_moving_handles(&cloth, &mut model, None, 100);
-    let mut sim = Simulator::new(cloth_with_colliders(), Integrator::Xpbd, settings).unwrap();
+    let mut sim =
+        MassSpringSimulation::new(cloth_with_colliders(), MassSpringIntegrator::Xpbd, settings)
+            .unwrap();
     let mut contacts = [0usize; 3];
     for _ in 0..100 {
         sim.step().unwrap();
@@ -694,7 +698,9 @@ fn gpu_xpbd_with_colliders_and_a_moving_handle_matches_the_cpu() {
     step_with_moving_handles(&cloth, &mut model.clone(), Some((&ctx, &gpu)), 100);
     let positions = gpu.positions(&ctx).unwrap();
     step_with_moving_handles(&cloth, &mut model, None, 100);
-    let mut sim = Simulator::new(cloth_with_colliders(), Integrator::Xpbd, settings).unwrap();
+    let mut sim =
+        MassSpringSimulation::new(cloth_with_colliders(), MassSpringIntegrator::Xpbd, settings)
+            .unwrap();
     for _ in 0..100 {
         sim.step().unwrap();
     }

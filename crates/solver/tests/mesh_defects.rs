@@ -33,7 +33,9 @@ use sinew_solver::deform::laplacian::{
 use sinew_solver::rig::weights::{
     BoneHeatOptions, BoneSegment, bone_heat_weights, inverse_distance_weights,
 };
-use sinew_solver::sim::{ClothParams, Integrator, Simulator, StepSettings, cloth_from_mesh};
+use sinew_solver::sim::{
+    ClothParams, MassSpringIntegrator, MassSpringSimulation, MassSpringStepOptions, cloth_from_mesh,
+};
 
 /// The clean mesh every case starts from.
 fn base() -> TriMesh {
@@ -609,7 +611,7 @@ fn springs_of(system: &sinew_solver::sim::MassSpringSystem) -> Vec<([u32; 2], f6
 
 /// A few steps of every integrator: finite, pinned particles unmoved.
 fn simulate(mesh: &TriMesh, system: &sinew_solver::sim::MassSpringSystem) {
-    for integrator in Integrator::ALL {
+    for integrator in MassSpringIntegrator::ALL {
         let params = ClothParams {
             stretch: 50.0,
             shear: 5.0,
@@ -620,11 +622,11 @@ fn simulate(mesh: &TriMesh, system: &sinew_solver::sim::MassSpringSystem) {
         let mut s = cloth_from_mesh(mesh, &params).unwrap();
         assert_eq!(s.len(), system.len());
         let pinned: Vec<usize> = (0..s.len()).filter(|&i| s.particles.is_pinned(i)).collect();
-        let settings = StepSettings {
+        let settings = MassSpringStepOptions {
             dt: 1.0 / 240.0,
-            ..StepSettings::default()
+            ..MassSpringStepOptions::default()
         };
-        let mut sim = Simulator::new(s, integrator, settings).unwrap();
+        let mut sim = MassSpringSimulation::new(s, integrator, settings).unwrap();
         for _ in 0..3 {
             sim.step().unwrap();
         }

@@ -4,11 +4,11 @@
 //! `cos^2(theta / 2)` where the weights are 1/2 (the blend of `p` and `R p` has radius
 //! `r cos(theta / 2)`) and collapses at 180 degrees.
 
-use glam::{Affine3A, Mat4, Quat, Vec3};
+use glam::{Mat4, Quat, Vec3};
 use sinew_geometry::generate;
 use sinew_solver::rig::{
-    BoneHeatOptions, BoneSegment, DualQuatPalette, Influences, bone_heat_weights,
-    dual_quaternion_skin, linear_blend_skin,
+    BoneHeatOptions, BonePalette, BoneSegment, Influences, bone_heat_weights, dual_quaternion_skin,
+    linear_blend_skin,
 };
 
 /// Area of the polygon `ring` (in order) projected on the y-z plane.
@@ -60,12 +60,11 @@ fn dqs_keeps_the_cross_section_where_lbs_collapses() {
     for degrees in [90.0f32, 180.0] {
         let twist = Mat4::from_quat(Quat::from_rotation_x(degrees.to_radians()));
         let matrices = [Mat4::IDENTITY, twist];
-        let affine = matrices.map(Affine3A::from_mat4);
-        let mut dual = DualQuatPalette::new(2);
-        dual.set_from_matrices(&matrices).unwrap();
-        linear_blend_skin(&rest, &influences, &affine, &mut out).unwrap();
+        let mut palette = BonePalette::new(2);
+        palette.set_matrices(&matrices).unwrap();
+        linear_blend_skin(&rest, &influences, &palette, &mut out).unwrap();
         let lbs = yz_area(&ring.iter().map(|&v| out[v]).collect::<Vec<_>>()) / rest_area;
-        dual_quaternion_skin(&rest, &influences, &dual, &mut out).unwrap();
+        dual_quaternion_skin(&rest, &influences, &palette, &mut out).unwrap();
         let dqs = yz_area(&ring.iter().map(|&v| out[v]).collect::<Vec<_>>()) / rest_area;
         // LBS at weight w on the twisted bone: |(1 - w) + w e^{i theta}|^2.
         let theta = degrees.to_radians();

@@ -5,9 +5,9 @@ use glam::{DMat3, DVec3};
 use sinew_solver::Error;
 use sinew_solver::geometry::generate;
 use sinew_solver::sim::{
-    ClothParams, Collider, Environment, HandleTarget, Integrator, MassSpringSystem, Particles,
-    Shape, Simulator, SpringKind, Springs, StepSettings, cloth_from_mesh, cloth_grid, grid_corner,
-    rope,
+    ClothParams, Collider, Environment, HandleTarget, MassSpringIntegrator, MassSpringSimulation,
+    MassSpringStepOptions, MassSpringSystem, Particles, Shape, SpringKind, Springs,
+    cloth_from_mesh, cloth_grid, grid_corner, rope,
 };
 
 /// A small deterministic generator (xorshift) for test configurations.
@@ -287,11 +287,12 @@ fn cloth_falling_on_a_sphere_and_ground_stays_outside() {
         })
         .unwrap(),
     );
-    let settings = StepSettings {
+    let settings = MassSpringStepOptions {
         dt: 1.0 / 60.0,
         ..Default::default()
     };
-    let mut sim = Simulator::new(cloth, Integrator::ImplicitEuler, settings).unwrap();
+    let mut sim =
+        MassSpringSimulation::new(cloth, MassSpringIntegrator::ImplicitEuler, settings).unwrap();
     for _ in 0..120 {
         sim.step().unwrap();
         for c in &sim.system.colliders {
@@ -325,7 +326,7 @@ fn keyframed_handle_drags_its_particle_exactly() {
         HandleTarget::Function(Box::new(|t| DVec3::new(1.0, 0.0, -t))),
     )
     .unwrap();
-    for integrator in Integrator::ALL {
+    for integrator in MassSpringIntegrator::ALL {
         let r2 = {
             let mut r2 = rope(4, 1.0, &ClothParams::default()).unwrap();
             r2.add_handle(
@@ -340,11 +341,11 @@ fn keyframed_handle_drags_its_particle_exactly() {
             .unwrap();
             r2
         };
-        let settings = StepSettings {
+        let settings = MassSpringStepOptions {
             dt: 0.01,
             ..Default::default()
         };
-        let mut sim = Simulator::new(r2, integrator, settings).unwrap();
+        let mut sim = MassSpringSimulation::new(r2, integrator, settings).unwrap();
         for _ in 0..50 {
             sim.step().unwrap();
         }
@@ -415,18 +416,19 @@ fn bad_parameters_name_their_field() {
     );
     let cloth = || cloth_grid(3, 3, 1.0, 1.0, &ClothParams::default()).unwrap();
     for dt in [0.0, -1.0, f64::NAN] {
-        let settings = StepSettings {
+        let settings = MassSpringStepOptions {
             dt,
             ..Default::default()
         };
-        let e = Simulator::new(cloth(), Integrator::Verlet, settings).unwrap_err();
+        let e =
+            MassSpringSimulation::new(cloth(), MassSpringIntegrator::Verlet, settings).unwrap_err();
         assert_eq!(name(e), "dt");
     }
     let mut c = cloth();
     assert_eq!(name(c.particles.pin(9).unwrap_err()), "pin");
-    assert!(Integrator::from_name("leapfrog").is_none());
-    for i in Integrator::ALL {
-        assert_eq!(Integrator::from_name(i.name()), Some(i));
+    assert!(MassSpringIntegrator::from_name("leapfrog").is_none());
+    for i in MassSpringIntegrator::ALL {
+        assert_eq!(MassSpringIntegrator::from_name(i.name()), Some(i));
     }
 }
 
@@ -464,13 +466,13 @@ fn tet_spring_body_has_one_spring_per_edge_and_lands_on_the_ground() {
         })
         .unwrap(),
     );
-    let settings = StepSettings {
+    let settings = MassSpringStepOptions {
         dt: 1.0 / 60.0,
         substeps: 10,
         iterations: 1,
         ..Default::default()
     };
-    let mut sim = Simulator::new(body, Integrator::Xpbd, settings).unwrap();
+    let mut sim = MassSpringSimulation::new(body, MassSpringIntegrator::Xpbd, settings).unwrap();
     for _ in 0..120 {
         assert!(sim.step().unwrap().finite);
     }

@@ -5,8 +5,8 @@
 use glam::DVec3;
 use sinew_solver::Error;
 use sinew_solver::sim::{
-    ClothParams, Environment, Integrator, MassSpringSystem, Particles, Simulator, SpringKind,
-    Springs, StepSettings, cloth_grid, pin_grid_corners,
+    ClothParams, Environment, MassSpringIntegrator, MassSpringSimulation, MassSpringStepOptions,
+    MassSpringSystem, Particles, SpringKind, Springs, cloth_grid, pin_grid_corners,
 };
 
 const REST: f64 = 1.0;
@@ -36,18 +36,22 @@ fn oscillator(k: f64, m: f64) -> MassSpringSystem {
     system
 }
 
-fn simulator(system: MassSpringSystem, integrator: Integrator, dt: f64) -> Simulator {
-    let settings = StepSettings {
+fn simulator(
+    system: MassSpringSystem,
+    integrator: MassSpringIntegrator,
+    dt: f64,
+) -> MassSpringSimulation {
+    let settings = MassSpringStepOptions {
         dt,
         iterations: 20,
         tolerance: 1e-13,
         ..Default::default()
     };
-    Simulator::new(system, integrator, settings).unwrap()
+    MassSpringSimulation::new(system, integrator, settings).unwrap()
 }
 
 /// Position error at `t_end` against `REST + A cos(omega t)`.
-fn error_at(integrator: Integrator, omega: f64, h: f64, t_end: f64) -> f64 {
+fn error_at(integrator: MassSpringIntegrator, omega: f64, h: f64, t_end: f64) -> f64 {
     let mut sim = simulator(oscillator(omega * omega, 1.0), integrator, h);
     let steps = (t_end / h).round() as usize;
     for _ in 0..steps {
@@ -60,7 +64,7 @@ fn error_at(integrator: Integrator, omega: f64, h: f64, t_end: f64) -> f64 {
 }
 
 /// Observed order from errors at h, h/2, h/4: the mean of the two log2 ratios.
-fn observed_order(integrator: Integrator, h: f64) -> f64 {
+fn observed_order(integrator: MassSpringIntegrator, h: f64) -> f64 {
     let omega = 2.0;
     let e: Vec<f64> = [h, h / 2.0, h / 4.0]
         .iter()
@@ -78,11 +82,11 @@ fn observed_order(integrator: Integrator, h: f64) -> f64 {
 #[test]
 fn convergence_orders_on_the_harmonic_oscillator() {
     for (integrator, h, expected) in [
-        (Integrator::ExplicitEuler, 0.01, 1.0),
-        (Integrator::SymplecticEuler, 0.01, 1.0),
-        (Integrator::ImplicitEuler, 0.01, 1.0),
-        (Integrator::Verlet, 0.01, 2.0),
-        (Integrator::Rk4, 0.05, 4.0),
+        (MassSpringIntegrator::ExplicitEuler, 0.01, 1.0),
+        (MassSpringIntegrator::SymplecticEuler, 0.01, 1.0),
+        (MassSpringIntegrator::ImplicitEuler, 0.01, 1.0),
+        (MassSpringIntegrator::Verlet, 0.01, 2.0),
+        (MassSpringIntegrator::Rk4, 0.05, 4.0),
     ] {
         let order = observed_order(integrator, h);
         assert!(
@@ -94,7 +98,7 @@ fn convergence_orders_on_the_harmonic_oscillator() {
 }
 
 /// Total energy after each of `steps` steps.
-fn energy_history(integrator: Integrator, omega: f64, h: f64, steps: usize) -> Vec<f64> {
+fn energy_history(integrator: MassSpringIntegrator, omega: f64, h: f64, steps: usize) -> Vec<f64> {
     let mut sim = simulator(oscillator(omega * omega, 1.0), integrator, h);
     (0..steps)
         .map(|_| sim.step().unwrap().energy.total)
@@ -106,7 +110,10 @@ fn symplectic_schemes_keep_energy_bounded_over_a_hundred_thousand_steps() {
     let omega = 2.0;
     let h = 0.01;
     let e0 = 0.5 * omega * omega * AMPLITUDE * AMPLITUDE;
-    for integrator in [Integrator::SymplecticEuler, Integrator::Verlet] {
+    for integrator in [
+        MassSpringIntegrator::SymplecticEuler,
+        MassSpringIntegrator::Verlet,
+    ] {
         let history = energy_history(integrator, omega, h, 100_000);
         let deviation = |window: &[f64]| {
             window
@@ -122,7 +129,7 @@ fn symplectic_schemes_keep_energy_bounded_over_a_hundred_thousand_steps() {
         );
         // Symplectic Euler's energy oscillates by O(h omega), Verlet's by O((h omega)^2);
         // neither drifts: the last window deviates no more than the first.
-        let bound = if integrator == Integrator::Verlet {
+        let bound = if integrator == MassSpringIntegrator::Verlet {
             (h * omega).powi(2)
         } else {
             h * omega
@@ -142,10 +149,10 @@ fn explicit_euler_gains_and_implicit_euler_loses_energy_at_the_closed_form_rate(
     let steps = 100_000;
     let e0 = 0.5 * omega * omega * AMPLITUDE * AMPLITUDE;
     let factor = 1.0 + (h * omega).powi(2);
-    let explicit = *energy_history(Integrator::ExplicitEuler, omega, h, steps)
+    let explicit = *energy_history(MassSpringIntegrator::ExplicitEuler, omega, h, steps)
         .last()
         .unwrap();
-    let implicit = *energy_history(Integrator::ImplicitEuler, omega, h, steps)
+    let implicit = *energy_history(MassSpringIntegrator::ImplicitEuler, omega, h, steps)
         .last()
         .unwrap();
     let expected_gain = factor.powi(steps as i32);
@@ -171,7 +178,7 @@ fn critical_time_step_is_two_over_omega_on_the_oscillator() {
     // Symplectic Euler just below the limit stays bounded...
     let mut sim = simulator(
         oscillator(omega * omega, 1.0),
-        Integrator::SymplecticEuler,
+        MassSpringIntegrator::SymplecticEuler,
         0.99 * true_limit,
     );
     for _ in 0..10_000 {
@@ -180,9 +187,9 @@ fn critical_time_step_is_two_over_omega_on_the_oscillator() {
     }
     // ...and just above it is stopped with the critical time step in the error.
     for (integrator, dt) in [
-        (Integrator::SymplecticEuler, 1.05 * true_limit),
-        (Integrator::ExplicitEuler, 1.05 * true_limit),
-        (Integrator::Verlet, 1.05 * true_limit),
+        (MassSpringIntegrator::SymplecticEuler, 1.05 * true_limit),
+        (MassSpringIntegrator::ExplicitEuler, 1.05 * true_limit),
+        (MassSpringIntegrator::Verlet, 1.05 * true_limit),
     ] {
         let mut sim = simulator(oscillator(omega * omega, 1.0), integrator, dt);
         let error = (0..100_000)
@@ -236,7 +243,7 @@ fn stiff_cloth_at_a_thirtieth_of_a_second() {
     println!("stiff cloth: estimated critical dt {dt_crit:.3e} s");
     assert!(dt > 10.0 * dt_crit);
 
-    let mut explicit = simulator(stiff_cloth(), Integrator::ExplicitEuler, dt);
+    let mut explicit = simulator(stiff_cloth(), MassSpringIntegrator::ExplicitEuler, dt);
     let error = (0..100).find_map(|_| explicit.step().err());
     assert!(
         matches!(error, Some(Error::Unstable { .. })),
@@ -244,21 +251,21 @@ fn stiff_cloth_at_a_thirtieth_of_a_second() {
     );
 
     for integrator in [
-        Integrator::ImplicitEuler,
-        Integrator::Xpbd,
-        Integrator::Projective,
+        MassSpringIntegrator::ImplicitEuler,
+        MassSpringIntegrator::Xpbd,
+        MassSpringIntegrator::Projective,
     ] {
-        let settings = StepSettings {
+        let settings = MassSpringStepOptions {
             dt,
             iterations: 10,
-            substeps: if integrator == Integrator::Xpbd {
+            substeps: if integrator == MassSpringIntegrator::Xpbd {
                 10
             } else {
                 1
             },
             ..Default::default()
         };
-        let mut sim = Simulator::new(stiff_cloth(), integrator, settings).unwrap();
+        let mut sim = MassSpringSimulation::new(stiff_cloth(), integrator, settings).unwrap();
         let mut last = None;
         for _ in 0..60 {
             let report = sim.step().unwrap();

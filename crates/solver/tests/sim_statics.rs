@@ -4,8 +4,8 @@
 use glam::DVec3;
 use nalgebra::{DMatrix, DVector};
 use sinew_solver::sim::{
-    ClothParams, Environment, Integrator, MassSpringSystem, Simulator, StepSettings, cloth_grid,
-    pin_grid_corners, rope,
+    ClothParams, Environment, MassSpringIntegrator, MassSpringSimulation, MassSpringStepOptions,
+    MassSpringSystem, cloth_grid, pin_grid_corners, rope,
 };
 
 const G: f64 = 9.81;
@@ -83,7 +83,7 @@ fn hanging_rope(segments: usize, k: f64, m: f64, damping: f64) -> MassSpringSyst
     r
 }
 
-fn run_to_rest(mut sim: Simulator, max_steps: usize) -> Vec<DVec3> {
+fn run_to_rest(mut sim: MassSpringSimulation, max_steps: usize) -> Vec<DVec3> {
     for _ in 0..max_steps {
         let report = sim.step().unwrap();
         if report.energy.kinetic < 1e-26 {
@@ -133,10 +133,13 @@ fn hanging_rope_matches_the_discrete_equilibrium() {
         }
         let expected = newton_equilibrium(guess, &pinned, k, rest, m);
 
-        for integrator in [Integrator::ImplicitEuler, Integrator::Projective] {
-            let settings = StepSettings {
+        for integrator in [
+            MassSpringIntegrator::ImplicitEuler,
+            MassSpringIntegrator::Projective,
+        ] {
+            let settings = MassSpringStepOptions {
                 dt: 0.02,
-                iterations: if integrator == Integrator::Projective {
+                iterations: if integrator == MassSpringIntegrator::Projective {
                     50
                 } else {
                     20
@@ -146,7 +149,7 @@ fn hanging_rope_matches_the_discrete_equilibrium() {
             };
             let mut copy = hanging_rope(segments, k, m, 2.0);
             copy.particles = system.particles.clone();
-            let sim = Simulator::new(copy, integrator, settings).unwrap();
+            let sim = MassSpringSimulation::new(copy, integrator, settings).unwrap();
             let got = run_to_rest(sim, 20_000);
             let error = got
                 .iter()
@@ -188,12 +191,13 @@ fn cloth_pinned_at_two_corners_comes_to_rest() {
     }
     cloth.environment.drag = 0.01;
     pin_grid_corners(&mut cloth, c, r, &["top-left", "top-right"]).unwrap();
-    let settings = StepSettings {
+    let settings = MassSpringStepOptions {
         dt: 1.0 / 30.0,
         iterations: 5,
         ..Default::default()
     };
-    let mut sim = Simulator::new(cloth, Integrator::ImplicitEuler, settings).unwrap();
+    let mut sim =
+        MassSpringSimulation::new(cloth, MassSpringIntegrator::ImplicitEuler, settings).unwrap();
     let mut peak: f64 = 0.0;
     let mut at_20 = 0.0;
     let mut last = 0.0;

@@ -249,7 +249,7 @@ fn rigid_influences(joints: &[u32]) -> RawInfluences {
 
 /// A BVH's skeleton and motion (see the module documentation).
 fn bvh_document(path: &Path, bones: bool) -> Result<GltfDocument, Failure> {
-    let motion = bvh::read(path, &bvh::ReadOptions::default())?;
+    let motion = bvh::read(path, &bvh::BvhReadOptions::default())?;
     for w in &motion.warnings {
         eprintln!("warning: {}: {w}", path.display());
     }

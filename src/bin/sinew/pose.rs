@@ -98,7 +98,7 @@ fn bvh_pose(
     clip: Option<&str>,
     at: At,
 ) -> Result<(Vec<JointPose>, Vec<String>), Failure> {
-    let motion = bvh::read(file, &bvh::ReadOptions::default())?;
+    let motion = bvh::read(file, &bvh::BvhReadOptions::default())?;
     if let Some(c) = clip
         && c != "0"
     {

@@ -44,12 +44,12 @@ pub struct Run<'a> {
 }
 
 /// Which simulator a scene's `object` selects.
-enum Simulator {
+enum MassSpringSimulation {
     Springs,
     Fem,
 }
 
-fn simulator_for(scene: &serde_json::Value) -> Result<Simulator, Failure> {
+fn simulator_for(scene: &serde_json::Value) -> Result<MassSpringSimulation, Failure> {
     let object = scene
         .get("object")
         .and_then(|o| o.as_object())
@@ -59,8 +59,8 @@ fn simulator_for(scene: &serde_json::Value) -> Result<Simulator, Failure> {
         .next()
         .ok_or("scene: `object` is empty; give one of cloth, rope, mesh, tet_mesh, beam")?;
     match kind.as_str() {
-        "cloth" | "rope" | "mesh" | "tet_springs" => Ok(Simulator::Springs),
-        "tet_mesh" | "beam" => Ok(Simulator::Fem),
+        "cloth" | "rope" | "mesh" | "tet_springs" => Ok(MassSpringSimulation::Springs),
+        "tet_mesh" | "beam" => Ok(MassSpringSimulation::Fem),
         other => Err(format!(
             "scene: unknown `object` kind `{other}`; expected cloth, rope, mesh, tet_springs, tet_mesh or beam"
         )
@@ -88,7 +88,7 @@ pub fn run(args: &SimulateArgs) -> Result<(), Failure> {
         args,
     };
     match simulator_for(&scene)? {
-        Simulator::Springs => crate::simulate_springs::run(&run),
-        Simulator::Fem => crate::simulate_fem::run(&run),
+        MassSpringSimulation::Springs => crate::simulate_springs::run(&run),
+        MassSpringSimulation::Fem => crate::simulate_fem::run(&run),
     }
 }

@@ -47,8 +47,8 @@ use sinew::geometry::glam::DVec3;
 use sinew::geometry::{TetMesh, TriMesh, generate, io};
 use sinew::solver::Error as SolverError;
 use sinew::solver::fem::{
-    FemParams, FemSystem, Fixed, Ground, Integrator, Lame, Material, Model, Simulation,
-    SimulationOptions,
+    FemIntegrator, FemParams, FemSimulation, FemStepOptions, FemSystem, Fixed, Ground, Lame,
+    Material, Model,
 };
 
 use crate::Failure;
@@ -269,12 +269,12 @@ pub fn run(run: &Run) -> Result<(), Failure> {
         }),
     };
     let integrator = match scene.get("integrator") {
-        None => Integrator::ImplicitEuler,
+        None => FemIntegrator::ImplicitEuler,
         Some(v) => {
             let name = v
                 .as_str()
                 .ok_or_else(|| field_error("integrator", "expected a name"))?;
-            Integrator::parse(name, "integrator").map_err(|e| field_error("integrator", e))?
+            FemIntegrator::parse(name, "integrator").map_err(|e| field_error("integrator", e))?
         }
     };
     let dt = optional_number(scene, "dt", "dt", 0.01)?;
@@ -302,17 +302,17 @@ pub fn run(run: &Run) -> Result<(), Failure> {
         SolverError::InvalidParameter { name, message } => field_error(name, message),
         other => field_error("object", other),
     })?;
-    let mut options = SimulationOptions {
+    let mut options = FemStepOptions {
         dt,
         damping,
         stiffness_damping,
-        ..SimulationOptions::default()
+        ..FemStepOptions::default()
     };
     options.newton.tolerance = tolerance;
     options.newton.max_iterations = iterations.unwrap_or(50);
     options.lbfgs.tolerance = tolerance;
     options.lbfgs.max_iterations = iterations.map_or(500, |n| 10 * n);
-    let mut sim = Simulation::new(system, integrator, options).map_err(|e| match e {
+    let mut sim = FemSimulation::new(system, integrator, options).map_err(|e| match e {
         SolverError::InvalidParameter { name, message } => field_error(name, message),
         other => other.into(),
     })?;

@@ -15,8 +15,9 @@ use sinew::geometry::glam::DVec3;
 use sinew::geometry::{generate, io};
 use sinew::solver::Error as SolverError;
 use sinew::solver::sim::{
-    ClothParams, Collider, Integrator, MassSpringSystem, Shape, Simulator, StepReport,
-    StepSettings, cloth_from_mesh, cloth_grid, grid_corner, rope, tet_springs,
+    ClothParams, Collider, MassSpringIntegrator, MassSpringSimulation, MassSpringStepOptions,
+    MassSpringStepReport, MassSpringSystem, Shape, cloth_from_mesh, cloth_grid, grid_corner, rope,
+    tet_springs,
 };
 
 use crate::Failure;
@@ -300,19 +301,19 @@ fn colliders(scene: &Value) -> Result<Vec<Collider>, Failure> {
 }
 
 /// `integrator`, `dt`, `substeps`, `iterations`.
-fn stepping(scene: &Value) -> Result<(Integrator, StepSettings), Failure> {
+fn stepping(scene: &Value) -> Result<(MassSpringIntegrator, MassSpringStepOptions), Failure> {
     let name = match scene.get("integrator") {
         Some(v) => v.as_str().ok_or("scene: `integrator` must be a string")?,
         None => "implicit-euler",
     };
-    let integrator = Integrator::from_name(name).ok_or_else(|| {
-        let known: Vec<&str> = Integrator::ALL.iter().map(|i| i.name()).collect();
+    let integrator = MassSpringIntegrator::from_name(name).ok_or_else(|| {
+        let known: Vec<&str> = MassSpringIntegrator::ALL.iter().map(|i| i.name()).collect();
         format!(
             "scene: `integrator`: unknown integrator `{name}` (expected one of {})",
             known.join(", ")
         )
     })?;
-    let defaults = StepSettings::default();
+    let defaults = MassSpringStepOptions::default();
     let map = scene.as_object().ok_or("scene must be a JSON object")?;
     let dt = opt_number(map, "dt", "dt", defaults.dt)?;
     if !(dt.is_finite() && dt > 0.0) {
@@ -326,7 +327,7 @@ fn stepping(scene: &Value) -> Result<(Integrator, StepSettings), Failure> {
         Some(v) => count(v, "iterations")?,
         None => defaults.iterations,
     };
-    let settings = StepSettings {
+    let settings = MassSpringStepOptions {
         dt,
         substeps,
         iterations,
@@ -385,7 +386,7 @@ fn write_obj(path: &Path, positions: &[DVec3], faces: &[[u32; 3]]) -> Result<(),
     write().map_err(|e| format!("{}: {e}", path.display()).into())
 }
 
-fn write_stats(path: &Path, frames: &[StepReport]) -> Result<(), Failure> {
+fn write_stats(path: &Path, frames: &[MassSpringStepReport]) -> Result<(), Failure> {
     let frames: Vec<Value> = frames
         .iter()
         .map(|r| {
@@ -427,8 +428,8 @@ pub fn run(run: &Run) -> Result<(), Failure> {
     body.system.colliders = colliders(scene)?;
     environment(scene, &mut body.system)?;
     let faces = std::mem::take(&mut body.faces);
-    let mut sim =
-        Simulator::new(body.system, integrator, settings).map_err(|e| format!("scene: {e}"))?;
+    let mut sim = MassSpringSimulation::new(body.system, integrator, settings)
+        .map_err(|e| format!("scene: {e}"))?;
 
     let args = run.args;
     if let Some(dir) = &args.out_dir {

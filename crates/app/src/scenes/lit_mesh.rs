@@ -26,7 +26,7 @@ pub fn parse_mesh_file(name: &str, bytes: &[u8]) -> Result<TriMesh, String> {
     let mesh = match extension.as_str() {
         "obj" => io::obj::parse(bytes),
         "off" => io::off::parse(bytes),
-        "gltf" | "glb" => io::gltf::parse(bytes, &io::gltf::ReadOptions::default()),
+        "gltf" | "glb" => io::gltf::parse(bytes, &io::gltf::GltfReadOptions::default()),
         "mesh" => mixed(io::medit::parse(bytes)),
         "msh" => mixed(io::gmsh::parse(bytes)),
         other => return Err(format!("unsupported mesh format .{other}")),

@@ -26,8 +26,8 @@ use sinew_solver::gpu::readback::AsyncReadback;
 use sinew_solver::gpu::springs::{GpuHandleTarget, XpbdCloth, XpbdClothGpu};
 use sinew_solver::gpu::surface::{ParticleSurface, ParticleSurfaceGpu};
 use sinew_solver::sim::{
-    ClothParams, Collider, HandleTarget, Integrator, MassSpringSystem, Shape, Simulator,
-    StepSettings, cloth_grid, grid_corner, rope,
+    ClothParams, Collider, HandleTarget, MassSpringIntegrator, MassSpringSimulation,
+    MassSpringStepOptions, MassSpringSystem, Shape, cloth_grid, grid_corner, rope,
 };
 
 use super::{Overlay, Scene};
@@ -39,14 +39,18 @@ pub const GPU_STATUS: &str =
     "GPU compute on the app's device (XPBD kernel), drawn from the compute buffer";
 
 /// Whether a simulation runs on the GPU: `Ok(())`, or why it runs on the CPU.
-pub fn gpu_choice(has_compute: bool, use_gpu: bool, integrator: Integrator) -> Result<(), String> {
+pub fn gpu_choice(
+    has_compute: bool,
+    use_gpu: bool,
+    integrator: MassSpringIntegrator,
+) -> Result<(), String> {
     if !has_compute {
         return Err("the app's device has no compute shaders (WebGL2?)".to_owned());
     }
     if !use_gpu {
         return Err("GPU simulation is switched off".to_owned());
     }
-    if integrator != Integrator::Xpbd {
+    if integrator != MassSpringIntegrator::Xpbd {
         return Err(format!(
             "the GPU kernel is XPBD; {} runs on the CPU only",
             integrator.name()
@@ -80,7 +84,7 @@ impl GpuSimulation {
     fn new(
         ctx: &GpuContext,
         system: &MassSpringSystem,
-        settings: &StepSettings,
+        settings: &MassSpringStepOptions,
         cloth_surface: Option<(&[[u32; 3]], &TriMesh)>,
     ) -> sinew_solver::Result<Self> {
         let model = XpbdCloth::new(system, settings.h(), settings.iterations)?;
@@ -133,7 +137,7 @@ impl GpuSimulation {
         &mut self,
         ctx: &GpuContext,
         system: &MassSpringSystem,
-        settings: &StepSettings,
+        settings: &MassSpringStepOptions,
         steps: usize,
     ) -> sinew_solver::Result<()> {
         let substeps = steps * settings.substeps;
@@ -232,11 +236,11 @@ const SPHERE_RADIUS: f64 = 0.3;
 /// The scene.
 pub struct MassSpringScene {
     setup: SpringSetup,
-    integrator: Integrator,
+    integrator: MassSpringIntegrator,
     dt: f64,
     substeps: usize,
     iterations: usize,
-    sim: Option<Simulator>,
+    sim: Option<MassSpringSimulation>,
     /// Seconds of wall-clock time not yet simulated.
     pending: f64,
     /// `(kinetic, potential, total)` per step, newest last.
@@ -285,7 +289,7 @@ impl MassSpringScene {
     pub fn new() -> Self {
         let mut scene = MassSpringScene {
             setup: SpringSetup::Cloth,
-            integrator: Integrator::Xpbd,
+            integrator: MassSpringIntegrator::Xpbd,
             dt: 1.0 / 60.0,
             substeps: 10,
             iterations: 1,
@@ -390,15 +394,15 @@ impl MassSpringScene {
                 .collect(),
             Err(_) => Vec::new(),
         };
-        let settings = StepSettings {
+        let settings = MassSpringStepOptions {
             dt: self.dt,
             substeps: self.substeps,
             iterations: self.iterations,
-            ..StepSettings::default()
+            ..MassSpringStepOptions::default()
         };
         match self
             .build_system()
-            .and_then(|system| Simulator::new(system, self.integrator, settings))
+            .and_then(|system| MassSpringSimulation::new(system, self.integrator, settings))
         {
             Ok(sim) => {
                 self.sim = Some(sim);
@@ -433,7 +437,7 @@ impl MassSpringScene {
         };
         let surface = (self.setup == SpringSetup::Cloth)
             .then_some((self.cloth_triangles.as_slice(), &self.mesh));
-        match GpuSimulation::new(ctx, &sim.system, sim.settings(), surface) {
+        match GpuSimulation::new(ctx, &sim.system, sim.options(), surface) {
             Ok(gpu) => {
                 self.gpu = Some(gpu);
                 self.gpu_status = GPU_STATUS.to_owned();
@@ -486,7 +490,7 @@ impl MassSpringScene {
             return;
         }
         if let (Some(ctx), Some(gpu), Some(sim)) = (&self.gpu_ctx, &mut self.gpu, &self.sim) {
-            if let Err(error) = gpu.advance(ctx, &sim.system, sim.settings(), steps) {
+            if let Err(error) = gpu.advance(ctx, &sim.system, sim.options(), steps) {
                 self.blow_up = Some(format!("GPU step: {error}"));
             }
             return;
@@ -618,7 +622,7 @@ impl Scene for MassSpringScene {
         egui::ComboBox::from_label("Integrator")
             .selected_text(self.integrator.name())
             .show_ui(ui, |ui| {
-                for integrator in Integrator::ALL {
+                for integrator in MassSpringIntegrator::ALL {
                     reset |= ui
                         .selectable_value(&mut self.integrator, integrator, integrator.name())
                         .changed();
@@ -794,7 +798,7 @@ mod tests {
     fn explicit_euler_past_its_critical_step_blows_up_and_is_reported() {
         let mut scene = MassSpringScene::new();
         scene.setup = SpringSetup::Rope;
-        scene.integrator = Integrator::ExplicitEuler;
+        scene.integrator = MassSpringIntegrator::ExplicitEuler;
         scene.dt = 1.0 / 15.0;
         scene.reset();
         for _ in 0..500 {
@@ -810,13 +814,13 @@ mod tests {
 
     #[test]
     fn the_gpu_runs_xpbd_only_and_the_reason_is_given_otherwise() {
-        assert_eq!(gpu_choice(true, true, Integrator::Xpbd), Ok(()));
-        let no_device = gpu_choice(false, true, Integrator::Xpbd).unwrap_err();
+        assert_eq!(gpu_choice(true, true, MassSpringIntegrator::Xpbd), Ok(()));
+        let no_device = gpu_choice(false, true, MassSpringIntegrator::Xpbd).unwrap_err();
         assert!(no_device.contains("no compute"), "{no_device}");
-        let off = gpu_choice(true, false, Integrator::Xpbd).unwrap_err();
+        let off = gpu_choice(true, false, MassSpringIntegrator::Xpbd).unwrap_err();
         assert!(off.contains("switched off"), "{off}");
-        for integrator in Integrator::ALL {
-            if integrator != Integrator::Xpbd {
+        for integrator in MassSpringIntegrator::ALL {
+            if integrator != MassSpringIntegrator::Xpbd {
                 let reason = gpu_choice(true, true, integrator).unwrap_err();
                 assert!(reason.contains(integrator.name()), "{reason}");
             }
@@ -863,9 +867,10 @@ mod tests {
         assert!(scene.on_gpu(), "{}", scene.compute_path());
         assert_eq!(scene.compute_path(), GPU_STATUS);
         let system = scene.build_system().unwrap();
-        let settings = *scene.sim.as_ref().unwrap().settings();
+        let settings = *scene.sim.as_ref().unwrap().options();
         let mut twin = XpbdCloth::new(&system, settings.h(), settings.iterations).unwrap();
-        let mut reference = Simulator::new(system, Integrator::Xpbd, settings).unwrap();
+        let mut reference =
+            MassSpringSimulation::new(system, MassSpringIntegrator::Xpbd, settings).unwrap();
         let start = reference.system.particles.pos.clone();
         let mut done = 0;
         let mut positions = Vec::new();
@@ -987,10 +992,10 @@ mod tests {
         scene.advance(10);
         let gpu = scene.gpu.as_ref().unwrap();
         let tip = gpu.cloth.positions(&ctx).unwrap()[29];
-        let mut reference = Simulator::new(
+        let mut reference = MassSpringSimulation::new(
             scene.build_system().unwrap(),
-            Integrator::Xpbd,
-            *scene.sim.as_ref().unwrap().settings(),
+            MassSpringIntegrator::Xpbd,
+            *scene.sim.as_ref().unwrap().options(),
         )
         .unwrap();
         for _ in 0..10 {
@@ -1011,17 +1016,17 @@ mod tests {
             "below the ground: {lowest}"
         );
 
-        scene.integrator = Integrator::SymplecticEuler;
+        scene.integrator = MassSpringIntegrator::SymplecticEuler;
         scene.reset();
         assert!(!scene.on_gpu());
         assert!(
             scene
                 .compute_path()
-                .contains(Integrator::SymplecticEuler.name()),
+                .contains(MassSpringIntegrator::SymplecticEuler.name()),
             "{}",
             scene.compute_path()
         );
-        scene.integrator = Integrator::Xpbd;
+        scene.integrator = MassSpringIntegrator::Xpbd;
         scene.use_gpu = false;
         scene.reset();
         assert!(!scene.on_gpu());
@@ -1060,10 +1065,10 @@ mod tests {
         let mut scene = MassSpringScene::new();
         scene.attach_gpu(&ctx);
         assert!(scene.on_gpu(), "{}", scene.compute_path());
-        let mut reference = Simulator::new(
+        let mut reference = MassSpringSimulation::new(
             scene.build_system().unwrap(),
-            Integrator::Xpbd,
-            *scene.sim.as_ref().unwrap().settings(),
+            MassSpringIntegrator::Xpbd,
+            *scene.sim.as_ref().unwrap().options(),
         )
         .unwrap();
         for drag in [

@@ -7,7 +7,7 @@ use std::f64::consts::PI;
 use std::fmt::Write as _;
 
 use glam::{DVec3, Mat4, Vec3};
-use sinew_geometry::io::bvh::{self, Bvh, ReadOptions};
+use sinew_geometry::io::bvh::{self, Bvh, BvhReadOptions};
 use sinew_geometry::{Skeleton, Transform, TriMesh};
 
 use super::default_mesh::bone_mesh;
@@ -159,7 +159,7 @@ impl MocapScene {
     /// Parses and loads a BVH clip (metres: offsets in centimetres are scaled when the
     /// figure is taller than 10 units).
     fn load(&mut self, name: &str, bytes: &[u8]) -> Result<String, String> {
-        let probe = bvh::parse(bytes, &ReadOptions::default()).map_err(|e| e.to_string())?;
+        let probe = bvh::parse(bytes, &BvhReadOptions::default()).map_err(|e| e.to_string())?;
         let height = probe
             .world_positions(0)
             .map_err(|e| e.to_string())?
@@ -167,7 +167,7 @@ impl MocapScene {
             .map(|p| p.y)
             .fold(0.0f32, f32::max);
         let scale = if height > 10.0 { 0.01 } else { 1.0 };
-        let bvh = bvh::parse(bytes, &ReadOptions { scale }).map_err(|e| e.to_string())?;
+        let bvh = bvh::parse(bytes, &BvhReadOptions { scale }).map_err(|e| e.to_string())?;
         let skeleton = bvh.skeleton().map_err(|e| e.to_string())?;
         let summary = format!(
             "{name}: {} joints, {} frames at {:.0} fps",

@@ -17,13 +17,13 @@
 //! asynchronously, a frame or more late; nothing waits for the GPU. Without compute
 //! (WebGL2) the CPU kernels run and the panel says so.
 
-use glam::{Affine3A, DVec3, Mat4, Quat, Vec3};
+use glam::{DVec3, Mat4, Quat, Vec3};
 use sinew_geometry::TriMesh;
 use sinew_geometry::generate::{Arm, capsule_arm};
 use sinew_solver::gpu::readback::AsyncReadback;
 use sinew_solver::gpu::skinning::{SkinnedMeshGpu, SkinnedVertex, SkinningPipeline};
 use sinew_solver::rig::{
-    BoneHeatOptions, BoneSegment, DualQuatPalette, Influences, InverseDistanceOptions, SkinWeights,
+    BoneHeatOptions, BonePalette, BoneSegment, Influences, InverseDistanceOptions, SkinWeights,
     SkinningMethod, bone_heat_weights, dual_quaternion_skin, inverse_distance_weights,
     linear_blend_skin,
 };
@@ -128,8 +128,8 @@ pub struct SkinningScene {
     shown_bone: usize,
     lbs: Vec<Vec3>,
     dqs: Vec<Vec3>,
-    dq_palette: DualQuatPalette,
-    palette: Vec<Affine3A>,
+    /// The bone palette both CPU methods read.
+    palette: BonePalette,
     joints_world: Vec<Vec3>,
     mesh: TriMesh,
     field: ScalarField,
@@ -188,8 +188,7 @@ impl SkinningScene {
             shown_bone: 1,
             lbs: vec![Vec3::ZERO; n],
             dqs: vec![Vec3::ZERO; n],
-            dq_palette: DualQuatPalette::new(bone_count),
-            palette: vec![Affine3A::IDENTITY; bone_count],
+            palette: BonePalette::new(bone_count),
             joints_world: Vec::new(),
             mesh: TriMesh::default(),
             field: ScalarField::auto_range("weight", Vec::new()),
@@ -406,9 +405,6 @@ impl SkinningScene {
     /// Skins both copies for the current pose.
     pub fn pose(&mut self) {
         let matrices = self.pose_matrices();
-        for (p, m) in self.palette.iter_mut().zip(&matrices) {
-            *p = Affine3A::from_mat4(*m);
-        }
         self.poll_readback();
         let on_gpu = self.use_gpu && self.gpu.is_some() && self.skin_on_gpu(&matrices);
         self.drawn_on_gpu = on_gpu;
@@ -418,10 +414,13 @@ impl SkinningScene {
         let result = if on_gpu {
             Ok(())
         } else {
-            linear_blend_skin(&self.rest, influences, &self.palette, &mut self.lbs)
-                .and_then(|()| self.dq_palette.set_from_matrices(&matrices))
+            self.palette
+                .set_matrices(&matrices)
                 .and_then(|()| {
-                    dual_quaternion_skin(&self.rest, influences, &self.dq_palette, &mut self.dqs)
+                    linear_blend_skin(&self.rest, influences, &self.palette, &mut self.lbs)
+                })
+                .and_then(|()| {
+                    dual_quaternion_skin(&self.rest, influences, &self.palette, &mut self.dqs)
                 })
         };
         // Otherwise the status keeps the reason the GPU path is unavailable.
@@ -675,12 +674,11 @@ mod tests {
             .iter()
             .map(|m| Mat4::from_translation(offset) * *m)
             .collect();
-        let palette: Vec<Affine3A> = matrices.iter().map(|m| Affine3A::from_mat4(*m)).collect();
         let influences = scene.influences.as_ref().expect("influences");
         let mut lbs = vec![Vec3::ZERO; scene.rest.len()];
-        linear_blend_skin(&scene.rest, influences, &palette, &mut lbs).unwrap();
-        let mut dq = DualQuatPalette::new(matrices.len());
-        dq.set_from_matrices(&matrices).unwrap();
+        let mut dq = BonePalette::new(matrices.len());
+        dq.set_matrices(&matrices).unwrap();
+        linear_blend_skin(&scene.rest, influences, &dq, &mut lbs).unwrap();
         let mut dqs = vec![Vec3::ZERO; scene.rest.len()];
         dual_quaternion_skin(&scene.rest, influences, &dq, &mut dqs).unwrap();
         for v in 0..scene.rest.len() {

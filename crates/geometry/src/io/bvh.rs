@@ -44,7 +44,7 @@
 //!
 //! These are the conventions of the `bvhio` Python package (checked in its source), which
 //! the tests use as an independent evaluator. Euler angles are converted to quaternions
-//! here, in f64, and exist nowhere else in Sinew. [`ReadOptions::scale`] multiplies
+//! here, in f64, and exist nowhere else in Sinew. [`BvhReadOptions::scale`] multiplies
 //! offsets and position channels (e.g. `0.01` for centimetres to metres, `0.0254` for
 //! inches); the axes are taken as they are (BVH files are usually Y up, like Sinew).
 //!
@@ -155,7 +155,7 @@ pub struct BvhJoint {
     pub name: String,
     /// The parent joint (`None` for a `ROOT`); parents come first.
     pub parent: Option<usize>,
-    /// `OFFSET`, scaled by [`ReadOptions::scale`].
+    /// `OFFSET`, scaled by [`BvhReadOptions::scale`].
     pub offset: DVec3,
     /// `CHANNELS`, in file order.
     pub channels: Vec<Channel>,
@@ -166,20 +166,24 @@ pub struct BvhJoint {
 pub struct EndSite {
     /// The joint it belongs to.
     pub parent: usize,
-    /// `OFFSET`, scaled by [`ReadOptions::scale`].
+    /// `OFFSET`, scaled by [`BvhReadOptions::scale`].
     pub offset: DVec3,
 }
 
+/// Renamed to [`BvhReadOptions`].
+#[deprecated(since = "0.2.0", note = "renamed to `BvhReadOptions`")]
+pub type ReadOptions = BvhReadOptions;
+
 /// Options of the BVH reader.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct ReadOptions {
+pub struct BvhReadOptions {
     /// Factor applied to offsets and position channels (default 1: the file's units).
     pub scale: f64,
 }
 
-impl Default for ReadOptions {
+impl Default for BvhReadOptions {
     fn default() -> Self {
-        ReadOptions { scale: 1.0 }
+        BvhReadOptions { scale: 1.0 }
     }
 }
 
@@ -870,7 +874,7 @@ fn parse_hierarchy(cursor: &mut Cursor<'_>, scale: f64) -> Result<(Vec<BvhJoint>
 }
 
 /// Parses BVH text (see the module documentation).
-pub fn parse(input: &[u8], options: &ReadOptions) -> Result<Bvh> {
+pub fn parse(input: &[u8], options: &BvhReadOptions) -> Result<Bvh> {
     let scale = options.scale;
     if !(scale.is_finite() && scale > 0.0) {
         return Err(Error::invalid_parameter(
@@ -980,7 +984,7 @@ pub fn parse(input: &[u8], options: &ReadOptions) -> Result<Bvh> {
 }
 
 /// Reads a `.bvh` file.
-pub fn read(path: &Path, options: &ReadOptions) -> Result<Bvh> {
+pub fn read(path: &Path, options: &BvhReadOptions) -> Result<Bvh> {
     parse(&read_bytes(path)?, options)
 }
 

@@ -23,7 +23,7 @@
 //!   v_{i+2-i%2}`, degenerate ones dropped) and TRIANGLE_FAN (`v_{i+1}, v_{i+2}, v_0`);
 //!   points and lines are skipped. Without indices, vertices `0..n` are used in order.
 //!
-//! With [`ReadOptions::apply_node_transforms`], one scene (the one given to
+//! With [`GltfReadOptions::apply_node_transforms`], one scene (the one given to
 //! [`parse_scene`] / [`read_scene`], else the document's `scene`, else scene 0, else all
 //! root nodes; section 3.5.1) is walked and each node's world matrix (`parent * T * R * S`, or its
 //! `matrix`) is applied to the positions of its mesh; a mesh used by several nodes appears
@@ -67,17 +67,21 @@ use super::{read_bytes, stream_error, with_path};
 use crate::error::{Error, Result};
 use crate::mesh::TriMesh;
 
+/// Renamed to [`GltfReadOptions`].
+#[deprecated(since = "0.2.0", note = "renamed to `GltfReadOptions`")]
+pub type ReadOptions = GltfReadOptions;
+
 /// Options of the glTF reader.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct ReadOptions {
+pub struct GltfReadOptions {
     /// Walk the scene and bake each node's world transform into its mesh's positions
     /// (default `true`); when `false`, take every mesh once at its local coordinates.
     pub apply_node_transforms: bool,
 }
 
-impl Default for ReadOptions {
+impl Default for GltfReadOptions {
     fn default() -> Self {
-        ReadOptions {
+        GltfReadOptions {
             apply_node_transforms: true,
         }
     }
@@ -859,7 +863,7 @@ pub(crate) fn open<'a>(
 fn parse_impl(
     input: &[u8],
     base: Option<&Path>,
-    options: &ReadOptions,
+    options: &GltfReadOptions,
     scene: Option<usize>,
 ) -> Result<GltfMesh> {
     let Opened {
@@ -922,7 +926,7 @@ pub struct GltfMesh {
     /// Every triangle primitive of the scene, merged.
     pub mesh: TriMesh,
     /// The scene that was walked (`None`: the document has none, so every root node was),
-    /// when [`ReadOptions::apply_node_transforms`] is set.
+    /// when [`GltfReadOptions::apply_node_transforms`] is set.
     pub scene: Option<usize>,
     /// Input that was read but not fully used, e.g. extensions in `extensionsUsed` that
     /// are not supported and were skipped.
@@ -931,24 +935,32 @@ pub struct GltfMesh {
 
 /// Parses a glTF JSON document or a GLB container from bytes. Buffers must be embedded
 /// (GLB `BIN` chunk or data URIs): external files cannot be found without a path.
-pub fn parse(input: &[u8], options: &ReadOptions) -> Result<TriMesh> {
+pub fn parse(input: &[u8], options: &GltfReadOptions) -> Result<TriMesh> {
     parse_impl(input, None, options, None).map(|m| m.mesh)
 }
 
 /// Reads a `.gltf` or `.glb` file; external buffers are resolved next to it.
-pub fn read(path: &Path, options: &ReadOptions) -> Result<TriMesh> {
+pub fn read(path: &Path, options: &GltfReadOptions) -> Result<TriMesh> {
     read_scene(path, options, None).map(|m| m.mesh)
 }
 
 /// [`parse`] of scene `scene` (`None`: the document's `scene`, else scene 0), with the
 /// reader's warnings. glTF 2.0 section 3.5.1: a document may hold several scenes; the
 /// `scene` property names the one to show when none is asked for.
-pub fn parse_scene(input: &[u8], options: &ReadOptions, scene: Option<usize>) -> Result<GltfMesh> {
+pub fn parse_scene(
+    input: &[u8],
+    options: &GltfReadOptions,
+    scene: Option<usize>,
+) -> Result<GltfMesh> {
     parse_impl(input, None, options, scene)
 }
 
 /// [`read`] of scene `scene`, with the reader's warnings (see [`parse_scene`]).
-pub fn read_scene(path: &Path, options: &ReadOptions, scene: Option<usize>) -> Result<GltfMesh> {
+pub fn read_scene(
+    path: &Path,
+    options: &GltfReadOptions,
+    scene: Option<usize>,
+) -> Result<GltfMesh> {
     let bytes = read_bytes(path)?;
     parse_impl(
         &bytes,
@@ -1061,7 +1073,7 @@ mod tests {
             b"glTF\x01\0\0\0\x0c\0\0\0",
         ] {
             assert!(matches!(
-                parse(data, &ReadOptions::default()),
+                parse(data, &GltfReadOptions::default()),
                 Err(Error::ParseBinary { .. })
             ));
         }

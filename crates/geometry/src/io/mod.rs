@@ -124,7 +124,7 @@ fn extension(path: &Path) -> String {
 
 /// Reads a mesh, choosing the format from the extension: `obj`, `off`, `ply`, `stl`,
 /// `gltf`, `glb` give [`Mesh::Tri`] (glTF with node transforms applied, see
-/// [`gltf::ReadOptions`]; STL welded exactly, see [`stl::ReadOptions`]); `mesh`
+/// [`gltf::GltfReadOptions`]; STL welded exactly, see [`stl::StlReadOptions`]); `mesh`
 /// (Medit) and `msh` (Gmsh) give [`Mesh::Tet`] when the file has tetrahedra, else
 /// [`Mesh::Tri`]; `node` and `ele` read the TetGen pair as [`Mesh::Tet`], and so does any
 /// other path `x` for which `x.node` exists (TetGen names such as `mesh.1`).
@@ -134,7 +134,7 @@ pub fn read_mesh(path: &Path) -> Result<Mesh> {
         "off" => off::read(path).map(Mesh::Tri),
         "ply" => ply::read(path).map(Mesh::Tri),
         "stl" => stl::read(path).map(Mesh::Tri),
-        "gltf" | "glb" => gltf::read(path, &gltf::ReadOptions::default()).map(Mesh::Tri),
+        "gltf" | "glb" => gltf::read(path, &gltf::GltfReadOptions::default()).map(Mesh::Tri),
         "mesh" => medit::read(path)?.into_mesh(),
         "msh" => gmsh::read(path)?.into_mesh(),
         "node" | "ele" => tetgen::read(path).map(Mesh::Tet),

@@ -64,9 +64,13 @@ use crate::mesh::TriMesh;
 
 const FORMAT: &str = "PLY";
 
+/// Renamed to [`PlyEncoding`].
+#[deprecated(since = "0.2.0", note = "renamed to `PlyEncoding`")]
+pub type Encoding = PlyEncoding;
+
 /// The data encoding of a PLY file.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub enum Encoding {
+pub enum PlyEncoding {
     /// `format ascii 1.0`.
     #[default]
     Ascii,
@@ -76,12 +80,12 @@ pub enum Encoding {
     BinaryBigEndian,
 }
 
-impl Encoding {
+impl PlyEncoding {
     fn keyword(self) -> &'static str {
         match self {
-            Encoding::Ascii => "ascii",
-            Encoding::BinaryLittleEndian => "binary_little_endian",
-            Encoding::BinaryBigEndian => "binary_big_endian",
+            PlyEncoding::Ascii => "ascii",
+            PlyEncoding::BinaryLittleEndian => "binary_little_endian",
+            PlyEncoding::BinaryBigEndian => "binary_big_endian",
         }
     }
 }
@@ -164,7 +168,7 @@ struct Element {
 
 #[derive(Debug)]
 struct Header {
-    encoding: Encoding,
+    encoding: PlyEncoding,
     elements: Vec<Element>,
     /// Byte offset of the first byte after `end_header` and its line break.
     body: usize,
@@ -223,9 +227,9 @@ fn parse_header(input: &[u8]) -> Result<Header> {
                     return Err(err("a second format line".into()));
                 }
                 let e = match words.next() {
-                    Some("ascii") => Encoding::Ascii,
-                    Some("binary_little_endian") => Encoding::BinaryLittleEndian,
-                    Some("binary_big_endian") => Encoding::BinaryBigEndian,
+                    Some("ascii") => PlyEncoding::Ascii,
+                    Some("binary_little_endian") => PlyEncoding::BinaryLittleEndian,
+                    Some("binary_big_endian") => PlyEncoding::BinaryBigEndian,
                     other => {
                         return Err(err(format!(
                             "expected ascii, binary_little_endian or binary_big_endian, found {}",
@@ -670,7 +674,7 @@ pub fn parse(input: &[u8]) -> Result<TriMesh> {
     let header = parse_header(input)?;
     let body = input.get(header.body..).unwrap_or_default();
     match header.encoding {
-        Encoding::Ascii => {
+        PlyEncoding::Ascii => {
             let text = std::str::from_utf8(body).map_err(|e| {
                 let line = body
                     .get(..e.valid_up_to())
@@ -688,12 +692,12 @@ pub fn parse(input: &[u8]) -> Result<TriMesh> {
             };
             read_body(&mut src, &header, true)
         }
-        Encoding::BinaryLittleEndian | Encoding::BinaryBigEndian => {
+        PlyEncoding::BinaryLittleEndian | PlyEncoding::BinaryBigEndian => {
             let mut src = Binary {
                 data: input,
                 pos: header.body,
                 last: header.body,
-                big_endian: header.encoding == Encoding::BinaryBigEndian,
+                big_endian: header.encoding == PlyEncoding::BinaryBigEndian,
             };
             read_body(&mut src, &header, false)
         }
@@ -707,11 +711,11 @@ pub fn read(path: &Path) -> Result<TriMesh> {
 
 /// Writes `mesh` as PLY in `encoding`: `x y z` as `double`, faces as
 /// `list uchar int vertex_indices` (`uint` indices beyond `i32::MAX` vertices).
-pub fn write(w: &mut impl Write, mesh: &TriMesh, encoding: Encoding) -> Result<()> {
+pub fn write(w: &mut impl Write, mesh: &TriMesh, encoding: PlyEncoding) -> Result<()> {
     write_io(w, mesh, encoding).map_err(stream_error)
 }
 
-fn write_io(w: &mut impl Write, mesh: &TriMesh, encoding: Encoding) -> std::io::Result<()> {
+fn write_io(w: &mut impl Write, mesh: &TriMesh, encoding: PlyEncoding) -> std::io::Result<()> {
     let wide = mesh.vertex_count() > i32::MAX as usize;
     write!(
         w,
@@ -723,7 +727,7 @@ fn write_io(w: &mut impl Write, mesh: &TriMesh, encoding: Encoding) -> std::io::
         mesh.triangle_count(),
         if wide { "uint" } else { "int" }
     )?;
-    let big = encoding == Encoding::BinaryBigEndian;
+    let big = encoding == PlyEncoding::BinaryBigEndian;
     let f64_bytes = |x: f64| {
         if big {
             x.to_be_bytes()
@@ -739,7 +743,7 @@ fn write_io(w: &mut impl Write, mesh: &TriMesh, encoding: Encoding) -> std::io::
         }
     };
     match encoding {
-        Encoding::Ascii => {
+        PlyEncoding::Ascii => {
             for p in mesh.positions() {
                 writeln!(w, "{} {} {}", fmt_f64(p.x), fmt_f64(p.y), fmt_f64(p.z))?;
             }
@@ -747,7 +751,7 @@ fn write_io(w: &mut impl Write, mesh: &TriMesh, encoding: Encoding) -> std::io::
                 writeln!(w, "3 {a} {b} {c}")?;
             }
         }
-        Encoding::BinaryLittleEndian | Encoding::BinaryBigEndian => {
+        PlyEncoding::BinaryLittleEndian | PlyEncoding::BinaryBigEndian => {
             for p in mesh.positions() {
                 for c in p.to_array() {
                     w.write_all(&f64_bytes(c))?;
@@ -765,7 +769,7 @@ fn write_io(w: &mut impl Write, mesh: &TriMesh, encoding: Encoding) -> std::io::
 }
 
 /// Writes `mesh` to a PLY file (see [`write()`]); I/O errors name the path.
-pub fn write_file(path: &Path, mesh: &TriMesh, encoding: Encoding) -> Result<()> {
+pub fn write_file(path: &Path, mesh: &TriMesh, encoding: PlyEncoding) -> Result<()> {
     with_path(path, |w| write(w, mesh, encoding))
 }
 

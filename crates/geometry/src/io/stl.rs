@@ -34,7 +34,7 @@
 //!
 //! STL stores three corners per facet and no indices; the reader merges equal corners
 //! into shared vertices, in order of first appearance. With the default
-//! [`ReadOptions::weld_tolerance`] of 0, corners are merged when their coordinates are
+//! [`StlReadOptions::weld_tolerance`] of 0, corners are merged when their coordinates are
 //! exactly equal (`-0.0` equals `0.0`): exporters write a shared vertex as the same
 //! bits in every facet, so this recovers the mesh's connectivity without moving any
 //! vertex. A positive tolerance `t` merges a corner into the first earlier vertex within
@@ -76,26 +76,34 @@ const BINARY_PREFIX: usize = 84;
 /// Size of one binary facet record.
 const RECORD: usize = 50;
 
+/// Renamed to [`StlReadOptions`].
+#[deprecated(since = "0.2.0", note = "renamed to `StlReadOptions`")]
+pub type ReadOptions = StlReadOptions;
+
 /// Options of the STL reader.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct ReadOptions {
+pub struct StlReadOptions {
     /// Corners closer than this fraction of the bounding-box diagonal are welded into one
     /// vertex; 0 (the default) welds only exactly equal corners. Must be finite and not
     /// negative.
     pub weld_tolerance: f64,
 }
 
-impl Default for ReadOptions {
+impl Default for StlReadOptions {
     fn default() -> Self {
-        ReadOptions {
+        StlReadOptions {
             weld_tolerance: 0.0,
         }
     }
 }
 
+/// Renamed to [`StlEncoding`].
+#[deprecated(since = "0.2.0", note = "renamed to `StlEncoding`")]
+pub type Encoding = StlEncoding;
+
 /// The encoding [`write()`] uses.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub enum Encoding {
+pub enum StlEncoding {
     /// `solid` ... `endsolid` text.
     Ascii,
     /// 80-byte header, count and 50-byte records (f32 coordinates).
@@ -359,14 +367,14 @@ fn weld(facets: &[[DVec3; 3]], tolerance: f64) -> Result<TriMesh> {
 
 /// Parses an STL file (ASCII or binary, see the module documentation) and welds it with
 /// `options`.
-pub fn parse_with(input: &[u8], options: &ReadOptions) -> Result<TriMesh> {
+pub fn parse_with(input: &[u8], options: &StlReadOptions) -> Result<TriMesh> {
     let facets = parse_corners(input)?;
     weld(&facets, options.weld_tolerance)
 }
 
 /// Parses an STL file with the default options (exact welding).
 pub fn parse(input: &[u8]) -> Result<TriMesh> {
-    parse_with(input, &ReadOptions::default())
+    parse_with(input, &StlReadOptions::default())
 }
 
 /// Reads an STL file with the default options (see [`parse`]).
@@ -375,7 +383,7 @@ pub fn read(path: &Path) -> Result<TriMesh> {
 }
 
 /// Reads an STL file with `options` (see [`parse_with`]).
-pub fn read_with(path: &Path, options: &ReadOptions) -> Result<TriMesh> {
+pub fn read_with(path: &Path, options: &StlReadOptions) -> Result<TriMesh> {
     parse_with(&read_bytes(path)?, options)
 }
 
@@ -386,15 +394,20 @@ fn facet_normal([a, b, c]: [DVec3; 3]) -> DVec3 {
 
 /// Writes `mesh` as STL in `encoding` (see the module documentation). Binary STL holds at
 /// most `u32::MAX` facets; more is an [`Error::InvalidParameter`].
-pub fn write(w: &mut impl Write, mesh: &TriMesh, encoding: Encoding) -> Result<()> {
+pub fn write(w: &mut impl Write, mesh: &TriMesh, encoding: StlEncoding) -> Result<()> {
     let n = u32::try_from(mesh.triangle_count())
         .map_err(|_| Error::invalid_parameter("mesh", "more triangles than binary STL can hold"))?;
     write_io(w, mesh, encoding, n).map_err(stream_error)
 }
 
-fn write_io(w: &mut impl Write, mesh: &TriMesh, encoding: Encoding, n: u32) -> std::io::Result<()> {
+fn write_io(
+    w: &mut impl Write,
+    mesh: &TriMesh,
+    encoding: StlEncoding,
+    n: u32,
+) -> std::io::Result<()> {
     match encoding {
-        Encoding::Ascii => {
+        StlEncoding::Ascii => {
             writeln!(w, "solid sinew")?;
             for t in 0..mesh.triangle_count() {
                 let corners = mesh.corners(t);
@@ -419,7 +432,7 @@ fn write_io(w: &mut impl Write, mesh: &TriMesh, encoding: Encoding, n: u32) -> s
             }
             writeln!(w, "endsolid sinew")
         }
-        Encoding::Binary => {
+        StlEncoding::Binary => {
             let mut header = [b' '; 80];
             let title = b"binary STL written by sinew-geometry";
             header[..title.len()].copy_from_slice(title);
@@ -443,7 +456,7 @@ fn write_io(w: &mut impl Write, mesh: &TriMesh, encoding: Encoding, n: u32) -> s
 }
 
 /// Writes `mesh` to an STL file (see [`write()`]); I/O errors name the path.
-pub fn write_file(path: &Path, mesh: &TriMesh, encoding: Encoding) -> Result<()> {
+pub fn write_file(path: &Path, mesh: &TriMesh, encoding: StlEncoding) -> Result<()> {
     with_path(path, |w| write(w, mesh, encoding))
 }
 
@@ -459,7 +472,7 @@ mod tests {
         assert_eq!(m.vertex_count(), 4);
         assert_eq!(m.triangle_count(), 4);
         let mut bin = Vec::new();
-        write(&mut bin, &m, Encoding::Binary).unwrap();
+        write(&mut bin, &m, StlEncoding::Binary).unwrap();
         assert_eq!(bin.len(), 84 + 4 * 50);
         let back = parse(&bin).unwrap();
         assert_eq!(back.triangles(), m.triangles());
@@ -472,7 +485,7 @@ mod tests {
             "vertex 0 0 1.0000001\nvertex 0 1 0",
         );
         assert_eq!(parse(near.as_bytes()).unwrap().vertex_count(), 5);
-        let options = ReadOptions {
+        let options = StlReadOptions {
             weld_tolerance: 1e-6,
         };
         assert_eq!(
@@ -481,7 +494,7 @@ mod tests {
                 .vertex_count(),
             4
         );
-        let bad = ReadOptions {
+        let bad = StlReadOptions {
             weld_tolerance: -1.0,
         };
         assert!(parse_with(TETRA.as_bytes(), &bad).is_err());

@@ -19,14 +19,14 @@
 //! stiffness-proportional part adds `beta/(2h) (x - x_n)^T K_n (x - x_n)` with `K_n` the
 //! definiteness-fixed elastic stiffness at the step's start (assembled once per step, so
 //! the term is a convex quadratic: [`StiffnessDamping`]). The minimization runs by Newton
-//! ([`Integrator::ImplicitEuler`]) or L-BFGS ([`Integrator::ImplicitEulerLbfgs`]).
+//! ([`FemIntegrator::ImplicitEuler`]) or L-BFGS ([`FemIntegrator::ImplicitEulerLbfgs`]).
 //!
-//! **Symplectic Euler** ([`Integrator::SymplecticEuler`]): `v += h M^-1 f(x)`, `x += h v`
+//! **Symplectic Euler** ([`FemIntegrator::SymplecticEuler`]): `v += h M^-1 f(x)`, `x += h v`
 //! (with the damping force at `v_n`: mass-proportional implicitly, `-beta K_n v_n`
 //! explicitly), for comparison (conditionally stable: `h` below about the shortest
 //! element's wave transit time).
 //!
-//! **Static** ([`Integrator::Static`]): every step solves the equilibrium `dPsi/dx = 0`
+//! **Static** ([`FemIntegrator::Static`]): every step solves the equilibrium `dPsi/dx = 0`
 //! by Newton, starting from the current positions; velocities stay zero.
 
 use glam::DVec3;
@@ -35,9 +35,9 @@ use super::solve::{Lbfgs, LbfgsOptions, Newton, NewtonOptions, SolveReport};
 use super::system::{FemSystem, Inertia, StiffnessDamping};
 use crate::error::{Error, Result};
 
-/// How [`Simulation::step`] advances.
+/// How [`FemSimulation::step`] advances.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Integrator {
+pub enum FemIntegrator {
     /// Static equilibrium by Newton, once per step.
     Static,
     /// Implicit Euler, inner solve by Newton.
@@ -48,15 +48,15 @@ pub enum Integrator {
     SymplecticEuler,
 }
 
-impl Integrator {
+impl FemIntegrator {
     /// Parses the scene names `static`, `implicit-euler`, `lbfgs`, `explicit`; errors
     /// name `field`.
     pub fn parse(name: &str, field: &'static str) -> Result<Self> {
         match name {
-            "static" => Ok(Integrator::Static),
-            "implicit-euler" | "implicit_euler" => Ok(Integrator::ImplicitEuler),
-            "lbfgs" | "l-bfgs" => Ok(Integrator::ImplicitEulerLbfgs),
-            "explicit" | "symplectic-euler" => Ok(Integrator::SymplecticEuler),
+            "static" => Ok(FemIntegrator::Static),
+            "implicit-euler" | "implicit_euler" => Ok(FemIntegrator::ImplicitEuler),
+            "lbfgs" | "l-bfgs" => Ok(FemIntegrator::ImplicitEulerLbfgs),
+            "explicit" | "symplectic-euler" => Ok(FemIntegrator::SymplecticEuler),
             other => Err(Error::InvalidParameter {
                 name: field,
                 message: format!(
@@ -67,9 +67,9 @@ impl Integrator {
     }
 }
 
-/// Options of [`Simulation::new`].
+/// Options of [`FemSimulation::new`].
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct SimulationOptions {
+pub struct FemStepOptions {
     /// Time step (s).
     pub dt: f64,
     /// Mass-proportional Rayleigh damping `a` (1/s).
@@ -84,9 +84,9 @@ pub struct SimulationOptions {
     pub lbfgs: LbfgsOptions,
 }
 
-impl Default for SimulationOptions {
+impl Default for FemStepOptions {
     fn default() -> Self {
-        SimulationOptions {
+        FemStepOptions {
             dt: 0.01,
             damping: 0.0,
             stiffness_damping: 0.0,
@@ -97,14 +97,14 @@ impl Default for SimulationOptions {
 }
 
 /// What one step did.
-pub type StepReport = SolveReport;
+pub type FemStepReport = SolveReport;
 
 /// A time-stepped FEM body: state, integrator and its solver, all preallocated.
 #[derive(Debug)]
-pub struct Simulation {
+pub struct FemSimulation {
     system: FemSystem,
-    integrator: Integrator,
-    options: SimulationOptions,
+    integrator: FemIntegrator,
+    options: FemStepOptions,
     positions: Vec<DVec3>,
     velocities: Vec<DVec3>,
     start: Vec<DVec3>,
@@ -117,15 +117,15 @@ pub struct Simulation {
     time: f64,
 }
 
-impl Simulation {
+impl FemSimulation {
     /// A simulation starting at rest in the rest shape, the fixed nodes included: the
     /// first step moves them to their prescribed positions (for the Newton and L-BFGS
     /// integrators along the load path of [`super::continuation`], which carries the free
     /// nodes with them). Errors name `dt`, `damping` or `stiffness_damping`.
     pub fn new(
         mut system: FemSystem,
-        integrator: Integrator,
-        options: SimulationOptions,
+        integrator: FemIntegrator,
+        options: FemStepOptions,
     ) -> Result<Self> {
         if !(options.dt.is_finite() && options.dt > 0.0) {
             return Err(Error::invalid_parameter(
@@ -148,13 +148,13 @@ impl Simulation {
         let n = system.node_count();
         let weight = 1.0 / (options.dt * options.dt) + options.damping / options.dt;
         let newton = match integrator {
-            Integrator::Static | Integrator::ImplicitEuler => {
+            FemIntegrator::Static | FemIntegrator::ImplicitEuler => {
                 Some(Newton::new(&system, options.newton)?)
             }
             _ => None,
         };
         let lbfgs = match integrator {
-            Integrator::ImplicitEulerLbfgs => Some(Lbfgs::for_time_step(
+            FemIntegrator::ImplicitEulerLbfgs => Some(Lbfgs::for_time_step(
                 &mut system,
                 weight,
                 options.stiffness_damping / options.dt,
@@ -166,7 +166,7 @@ impl Simulation {
         // targets along the solver's load path (the targets applied to the rest shape
         // alone can invert the elements next to a moved band).
         let positions = system.rest_positions().to_vec();
-        Ok(Simulation {
+        Ok(FemSimulation {
             system,
             integrator,
             options,
@@ -220,8 +220,13 @@ impl Simulation {
     }
 
     /// The integrator.
-    pub fn integrator(&self) -> Integrator {
+    pub fn integrator(&self) -> FemIntegrator {
         self.integrator
+    }
+
+    /// The step options.
+    pub fn options(&self) -> &FemStepOptions {
+        &self.options
     }
 
     /// The Newton solver, when the integrator uses one.
@@ -250,11 +255,11 @@ impl Simulation {
 
     /// Advances one time step `dt`. A non-finite state is an error
     /// ([`Error::NonFiniteState`]), never returned silently.
-    pub fn step(&mut self) -> Result<StepReport> {
+    pub fn step(&mut self) -> Result<FemStepReport> {
         let h = self.options.dt;
         let a = self.options.damping;
         let report = match self.integrator {
-            Integrator::Static => {
+            FemIntegrator::Static => {
                 let newton = self
                     .newton
                     .as_mut()
@@ -263,7 +268,7 @@ impl Simulation {
                 self.velocities.fill(DVec3::ZERO);
                 r
             }
-            Integrator::ImplicitEuler | Integrator::ImplicitEulerLbfgs => {
+            FemIntegrator::ImplicitEuler | FemIntegrator::ImplicitEulerLbfgs => {
                 self.start.copy_from_slice(&self.positions);
                 let weight = 1.0 / (h * h) + a / h;
                 for v in 0..self.positions.len() {
@@ -285,7 +290,7 @@ impl Simulation {
                     }),
                 };
                 let r = match self.integrator {
-                    Integrator::ImplicitEuler => self
+                    FemIntegrator::ImplicitEuler => self
                         .newton
                         .as_mut()
                         .ok_or_else(|| Error::LinearAlgebra("no Newton solver".into()))?
@@ -305,7 +310,7 @@ impl Simulation {
                 }
                 r
             }
-            Integrator::SymplecticEuler => {
+            FemIntegrator::SymplecticEuler => {
                 let energy = self
                     .system
                     .gradient(&self.positions, None, &mut self.force)?;
@@ -355,3 +360,19 @@ impl Simulation {
         Ok(report)
     }
 }
+
+/// Renamed to [`FemSimulation`].
+#[deprecated(since = "0.2.0", note = "renamed to `FemSimulation`")]
+pub type Simulation = FemSimulation;
+
+/// Renamed to [`FemStepOptions`].
+#[deprecated(since = "0.2.0", note = "renamed to `FemStepOptions`")]
+pub type SimulationOptions = FemStepOptions;
+
+/// Renamed to [`FemStepReport`].
+#[deprecated(since = "0.2.0", note = "renamed to `FemStepReport`")]
+pub type StepReport = FemStepReport;
+
+/// Renamed to [`FemIntegrator`].
+#[deprecated(since = "0.2.0", note = "renamed to `FemIntegrator`")]
+pub type Integrator = FemIntegrator;

@@ -39,7 +39,7 @@
 //! Assembly calls [`Hyperelastic::element_terms`], which gives `psi`, `P` and the element
 //! stiffness blocks at once. For the Stable Neo-Hookean energies it contracts the
 //! closed-form tangent with the shape gradients directly
-//! ([`neo_hookean_like_stiffness`]) wherever the tangent is confirmed positive definite
+//! (`neo_hookean_like_stiffness`) wherever the tangent is confirmed positive definite
 //! from its eigenvalues in the singular-value frame (Smith, de Goes and Kim 2019: the
 //! twist and flip pairs `a +- s sigma_k` and a 3x3 scaling block), which needs neither
 //! the SVD nor the 9x9; where it is not, the negative modes are clamped in closed form
@@ -48,7 +48,10 @@
 use glam::{DMat3, DVec3};
 use nalgebra::{SMatrix, SymmetricEigen};
 
-use super::material::{Lame, Model};
+use super::material::Lame;
+// `Material` moved to `super::material`; the old path is kept for one release.
+#[doc(hidden)]
+pub use super::material::Material;
 use super::system::{UPPER_LEN, element_stiffness_upper};
 use crate::error::{Error, Result};
 use crate::linalg::closest_rotation;
@@ -108,10 +111,14 @@ pub trait Hyperelastic: Sync {
     /// One linear tetrahedron's share of the assembly: returns `psi(F)` and `P(F)` and
     /// writes the ten upper 3x3 blocks of its stiffness `W B^T K B` to `out` (`K` the
     /// tangent, definiteness-fixed when `projected`; `g` the shape-function gradients and
-    /// `w` the rest volume; layout of [`element_stiffness_upper`]). The default goes
+    /// `w` the rest volume; layout of `element_stiffness_upper`). The default goes
     /// through the 9x9 tangent; the Stable Neo-Hookean energies contract their
     /// closed-form tangent with the shape gradients directly where it is positive
-    /// definite ([`neo_hookean_like_stiffness`]).
+    /// definite (`neo_hookean_like_stiffness`).
+    ///
+    /// An assembly hook with the crate's internal block layout: implementations of
+    /// other energies keep the default, and callers go through [`super::FemSystem`].
+    #[doc(hidden)]
     fn element_terms(
         &self,
         f: DMat3,
@@ -227,7 +234,7 @@ pub fn project_isotropic<E: Hyperelastic + ?Sized>(
 }
 
 /// [`project_isotropic`] of the tangent `k = dP/dF(F)` already evaluated.
-pub fn project_isotropic_in_place<E: Hyperelastic + ?Sized>(
+pub(crate) fn project_isotropic_in_place<E: Hyperelastic + ?Sized>(
     energy: &E,
     f: DMat3,
     k: &mut Mat9,
@@ -326,13 +333,13 @@ fn tangent_from(dp: impl Fn(DMat3) -> DMat3) -> Mat9 {
 
 /// Frobenius inner product `A : B`.
 #[inline]
-pub fn ddot(a: DMat3, b: DMat3) -> f64 {
+pub(crate) fn ddot(a: DMat3, b: DMat3) -> f64 {
     a.x_axis.dot(b.x_axis) + a.y_axis.dot(b.y_axis) + a.z_axis.dot(b.z_axis)
 }
 
 /// The cofactor matrix `cof F = dJ/dF = J F^-T`.
 #[inline]
-pub fn cofactor(f: DMat3) -> DMat3 {
+pub(crate) fn cofactor(f: DMat3) -> DMat3 {
     DMat3::from_cols(
         f.y_axis.cross(f.z_axis),
         f.z_axis.cross(f.x_axis),
@@ -424,7 +431,7 @@ fn neo_hookean_like_tangent_with(
 /// contracting it.
 #[inline]
 #[allow(clippy::too_many_arguments)]
-pub fn neo_hookean_like_stiffness(
+pub(crate) fn neo_hookean_like_stiffness(
     f: DMat3,
     cof: DMat3,
     a: f64,
@@ -1065,76 +1072,6 @@ impl StableNeoHookeanSimple {
             j,
             psi: 0.5 * mu * (ddot(f, f) - 3.0) + 0.5 * lambda * dj * dj,
             coefficients: [mu, 0.0, lambda, dj],
-        }
-    }
-}
-
-/// One of the six energies, chosen at run time (a scene file's `model`).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum Material {
-    /// [`LinearElastic`].
-    Linear(LinearElastic),
-    /// [`FixedCorotated`].
-    FixedCorotated(FixedCorotated),
-    /// [`StVenantKirchhoff`].
-    Stvk(StVenantKirchhoff),
-    /// [`NeoHookean`].
-    NeoHookean(NeoHookean),
-    /// [`StableNeoHookean`].
-    StableNeoHookean(StableNeoHookean),
-    /// [`StableNeoHookeanSimple`].
-    StableNeoHookeanSimple(StableNeoHookeanSimple),
-}
-
-impl Material {
-    /// The energy of `model` with the Lamé parameters used as given in its formula.
-    pub fn new(model: Model, lame: Lame) -> Result<Self> {
-        Ok(match model {
-            Model::Linear => Material::Linear(LinearElastic { lame }),
-            Model::FixedCorotated => Material::FixedCorotated(FixedCorotated { lame }),
-            Model::Stvk => Material::Stvk(StVenantKirchhoff { lame }),
-            Model::NeoHookean => Material::NeoHookean(NeoHookean { lame }),
-            Model::StableNeoHookean => Material::StableNeoHookean(StableNeoHookean::new(lame)?),
-            Model::StableNeoHookeanSimple => {
-                Material::StableNeoHookeanSimple(StableNeoHookeanSimple::new(lame)?)
-            }
-        })
-    }
-
-    /// The energy of `model` whose linearization at rest is linear elasticity with
-    /// `lame`: the Stable Neo-Hookean energies get the reparametrizations
-    /// [`Lame::stable_neo_hookean_mapping`] and [`Lame::stable_neo_hookean_simple_mapping`];
-    /// the others linearize to it already.
-    pub fn linearizing_to(model: Model, lame: Lame) -> Result<Self> {
-        match model {
-            Model::StableNeoHookean => Material::new(model, lame.stable_neo_hookean_mapping()),
-            Model::StableNeoHookeanSimple => {
-                Material::new(model, lame.stable_neo_hookean_simple_mapping())
-            }
-            _ => Material::new(model, lame),
-        }
-    }
-
-    /// Which model this is.
-    pub fn model(&self) -> Model {
-        match self {
-            Material::Linear(_) => Model::Linear,
-            Material::FixedCorotated(_) => Model::FixedCorotated,
-            Material::Stvk(_) => Model::Stvk,
-            Material::NeoHookean(_) => Model::NeoHookean,
-            Material::StableNeoHookean(_) => Model::StableNeoHookean,
-            Material::StableNeoHookeanSimple(_) => Model::StableNeoHookeanSimple,
-        }
-    }
-
-    fn inner(&self) -> &dyn Hyperelastic {
-        match self {
-            Material::Linear(m) => m,
-            Material::FixedCorotated(m) => m,
-            Material::Stvk(m) => m,
-            Material::NeoHookean(m) => m,
-            Material::StableNeoHookean(m) => m,
-            Material::StableNeoHookeanSimple(m) => m,
         }
     }
 }

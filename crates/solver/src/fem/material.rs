@@ -1,5 +1,6 @@
-//! Material parameters: Lamé parameters from Young's modulus and Poisson's ratio, and the
-//! names of the hyperelastic models.
+//! Materials: Lamé parameters from Young's modulus and Poisson's ratio, the names of the
+//! hyperelastic models, and [`Material`], one of the models' energies chosen at run time
+//! (its energy density, stress and tangent are in [`super::energy`]).
 //!
 //! For an isotropic linear-elastic solid with Young's modulus `E` and Poisson's ratio
 //! `nu`, the Lamé parameters are
@@ -16,6 +17,10 @@
 use std::fmt;
 use std::str::FromStr;
 
+use super::energy::{
+    FixedCorotated, Hyperelastic, LinearElastic, NeoHookean, StVenantKirchhoff, StableNeoHookean,
+    StableNeoHookeanSimple,
+};
 use crate::error::{Error, Result};
 
 /// Poisson ratios above this trigger a warning: `lambda / mu` exceeds about 50 and
@@ -177,6 +182,77 @@ impl FromStr for Model {
     type Err = Error;
     fn from_str(s: &str) -> Result<Self> {
         Model::parse(s, "model")
+    }
+}
+
+/// One of the six energies, chosen at run time (a scene file's `model`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Material {
+    /// [`LinearElastic`].
+    Linear(LinearElastic),
+    /// [`FixedCorotated`].
+    FixedCorotated(FixedCorotated),
+    /// [`StVenantKirchhoff`].
+    Stvk(StVenantKirchhoff),
+    /// [`NeoHookean`].
+    NeoHookean(NeoHookean),
+    /// [`StableNeoHookean`].
+    StableNeoHookean(StableNeoHookean),
+    /// [`StableNeoHookeanSimple`].
+    StableNeoHookeanSimple(StableNeoHookeanSimple),
+}
+
+impl Material {
+    /// The energy of `model` with the Lamé parameters used as given in its formula.
+    pub fn new(model: Model, lame: Lame) -> Result<Self> {
+        Ok(match model {
+            Model::Linear => Material::Linear(LinearElastic { lame }),
+            Model::FixedCorotated => Material::FixedCorotated(FixedCorotated { lame }),
+            Model::Stvk => Material::Stvk(StVenantKirchhoff { lame }),
+            Model::NeoHookean => Material::NeoHookean(NeoHookean { lame }),
+            Model::StableNeoHookean => Material::StableNeoHookean(StableNeoHookean::new(lame)?),
+            Model::StableNeoHookeanSimple => {
+                Material::StableNeoHookeanSimple(StableNeoHookeanSimple::new(lame)?)
+            }
+        })
+    }
+
+    /// The energy of `model` whose linearization at rest is linear elasticity with
+    /// `lame`: the Stable Neo-Hookean energies get the reparametrizations
+    /// [`Lame::stable_neo_hookean_mapping`] and [`Lame::stable_neo_hookean_simple_mapping`];
+    /// the others linearize to it already.
+    pub fn linearizing_to(model: Model, lame: Lame) -> Result<Self> {
+        match model {
+            Model::StableNeoHookean => Material::new(model, lame.stable_neo_hookean_mapping()),
+            Model::StableNeoHookeanSimple => {
+                Material::new(model, lame.stable_neo_hookean_simple_mapping())
+            }
+            _ => Material::new(model, lame),
+        }
+    }
+
+    /// Which model this is.
+    pub fn model(&self) -> Model {
+        match self {
+            Material::Linear(_) => Model::Linear,
+            Material::FixedCorotated(_) => Model::FixedCorotated,
+            Material::Stvk(_) => Model::Stvk,
+            Material::NeoHookean(_) => Model::NeoHookean,
+            Material::StableNeoHookean(_) => Model::StableNeoHookean,
+            Material::StableNeoHookeanSimple(_) => Model::StableNeoHookeanSimple,
+        }
+    }
+
+    /// The energy behind the enum, for the calls that need no static dispatch.
+    pub(super) fn inner(&self) -> &dyn Hyperelastic {
+        match self {
+            Material::Linear(m) => m,
+            Material::FixedCorotated(m) => m,
+            Material::Stvk(m) => m,
+            Material::NeoHookean(m) => m,
+            Material::StableNeoHookean(m) => m,
+            Material::StableNeoHookeanSimple(m) => m,
+        }
     }
 }
 

@@ -1,6 +1,7 @@
 //! Hyperelastic finite elements on linear tetrahedra.
 //!
-//! - [`material`]: Lamé parameters from Young's modulus and Poisson's ratio, model names.
+//! - [`material`]: Lamé parameters from Young's modulus and Poisson's ratio, model names,
+//!   and [`Material`], the model chosen at run time.
 //! - [`energy`]: the energy densities `psi(F)` with their stress `P(F)`, tangent `dP/dF`
 //!   and definiteness-fixed tangent (linear, fixed corotated, StVK, Neo-Hookean, Stable
 //!   Neo-Hookean and its simple variant).
@@ -28,16 +29,32 @@ pub mod solve;
 pub mod system;
 
 pub use continuation::LoadPathOptions;
-pub use dynamics::{Integrator, Simulation, SimulationOptions, StepReport};
+pub use dynamics::{FemIntegrator, FemSimulation, FemStepOptions, FemStepReport};
 pub use element::TetElements;
 pub use energy::{
-    Evaluation, FixedCorotated, Hyperelastic, LinearElastic, Mat9, Material, NeoHookean,
-    StVenantKirchhoff, StableNeoHookean, StableNeoHookeanSimple, Undefined,
+    Evaluation, FixedCorotated, Hyperelastic, LinearElastic, Mat9, NeoHookean, StVenantKirchhoff,
+    StableNeoHookean, StableNeoHookeanSimple, Undefined,
 };
 pub use extension::ElasticExtension;
-pub use material::{Lame, Model};
+pub use material::{Lame, Material, Model};
 pub use solve::{Lbfgs, LbfgsOptions, Newton, NewtonOptions, SolveReport};
 pub use system::{FemParams, FemSystem, Fixed, Ground, Inertia, StiffnessDamping, StrainStats};
+
+/// Renamed to [`FemSimulation`].
+#[deprecated(since = "0.2.0", note = "renamed to `FemSimulation`")]
+pub type Simulation = FemSimulation;
+
+/// Renamed to [`FemStepOptions`].
+#[deprecated(since = "0.2.0", note = "renamed to `FemStepOptions`")]
+pub type SimulationOptions = FemStepOptions;
+
+/// Renamed to [`FemStepReport`].
+#[deprecated(since = "0.2.0", note = "renamed to `FemStepReport`")]
+pub type StepReport = FemStepReport;
+
+/// Renamed to [`FemIntegrator`].
+#[deprecated(since = "0.2.0", note = "renamed to `FemIntegrator`")]
+pub type Integrator = FemIntegrator;
 
 #[cfg(test)]
 mod tests;

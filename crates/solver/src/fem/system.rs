@@ -33,7 +33,8 @@ use rayon::prelude::*;
 use sinew_geometry::TetMesh;
 
 use super::element::TetElements;
-use super::energy::{Hyperelastic, Material};
+use super::energy::Hyperelastic;
+use super::material::Material;
 use crate::error::{Error, Result};
 use crate::parallel::{Join, RayonJoin};
 
@@ -266,7 +267,7 @@ impl Partition {
     }
 }
 
-/// What an [`FemSystem::owner_pass`] computes.
+/// What a [`FemSystem::owner_pass`] computes.
 #[derive(Clone, Copy, PartialEq, Eq)]
 enum Pass {
     Gradient,
@@ -1320,20 +1321,26 @@ fn element_forces(p: DMat3, g: &[DVec3; 4], w: f64, out: &mut [DVec3; 4]) {
 
 /// Number of stored entries of an element Hessian in [`element_stiffness_upper`]: ten
 /// 3x3 blocks.
-pub const UPPER_LEN: usize = 90;
+pub(crate) const UPPER_LEN: usize = 90;
 
 /// The number `p` of the upper block `(i, j)`, `i <= j < 4`, of an element Hessian:
 /// `(0,0), (0,1), (0,2), (0,3), (1,1), (1,2), (1,3), (2,2), (2,3), (3,3)`.
 #[inline]
-pub const fn upper_block(i: usize, j: usize) -> usize {
+pub(crate) const fn upper_block(i: usize, j: usize) -> usize {
     // Row i starts after the 4 + 3 + ... + (5 - i) blocks of the rows above.
     i * 4 - i * (i.saturating_sub(1)) / 2 + (j - i)
 }
 
 /// The element stiffness `W B^T K B` (12x12, row-major into `out`) from the 9x9 tangent
 /// `k` over column-major `vec(F)` and the shape-function gradients `g`: the blocks of
-/// [`element_stiffness_upper`], mirrored.
-pub fn element_stiffness(k: &super::energy::Mat9, g: &[DVec3; 4], w: f64, out: &mut [f64; 144]) {
+/// [`element_stiffness_upper`], mirrored. For tests.
+#[cfg(test)]
+pub(crate) fn element_stiffness(
+    k: &super::energy::Mat9,
+    g: &[DVec3; 4],
+    w: f64,
+    out: &mut [f64; 144],
+) {
     let mut upper = [0.0; UPPER_LEN];
     element_stiffness_upper(k, g, w, &mut upper);
     for i in 0..4 {
@@ -1361,7 +1368,7 @@ pub fn element_stiffness(k: &super::energy::Mat9, g: &[DVec3; 4], w: f64, out: &
 /// t_3)` because `g_0 = -(g_1 + g_2 + g_3)`) and `H_ij[a][a'] = W sum_b' t_i[a][3b' + a']
 /// g_j[b']`, for the ten blocks `i <= j` only: `H` is symmetric when `K` is, and the
 /// blocks `j < i` are the transposes.
-pub fn element_stiffness_upper(
+pub(crate) fn element_stiffness_upper(
     k: &super::energy::Mat9,
     g: &[DVec3; 4],
     w: f64,

@@ -4,8 +4,8 @@
 use glam::{DMat3, DQuat, DVec3};
 
 use super::bar::{Bar, BarMaterial};
-use super::energy::{Hyperelastic, Mat9, Material};
-use super::material::{Lame, Model};
+use super::energy::{Hyperelastic, Mat9};
+use super::material::{Lame, Material, Model};
 use super::system::{FemParams, FemSystem, Fixed, Ground, Inertia, StiffnessDamping};
 use crate::error::Error;
 

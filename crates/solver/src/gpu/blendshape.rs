@@ -11,7 +11,7 @@
 //! glTF adds the weighted normal deltas to the base normal; the sum is not of unit
 //! length, so it is renormalized (a zero sum stays zero).
 //!
-//! Targets are sparse ([`MorphTarget`]: the vertices it moves and their deltas, as a
+//! Targets are sparse ([`SparseMorphTarget`]: the vertices it moves and their deltas, as a
 //! glTF sparse accessor stores them). [`BlendshapeMeshGpu::new`] regroups them once into
 //! a per-vertex CSR of `(target, position delta, normal delta)` entries, so each GPU
 //! invocation loops over its own vertex's entries only; per frame only the weights are
@@ -67,10 +67,14 @@ pub struct MorphDelta {
     pub normal: [f32; 3],
 }
 
+/// Renamed to [`SparseMorphTarget`].
+#[deprecated(since = "0.2.0", note = "renamed to `SparseMorphTarget`")]
+pub type MorphTarget = SparseMorphTarget;
+
 /// One sparse morph target: the vertices it moves and, for each, a position delta and
 /// optionally a normal delta.
 #[derive(Clone, Debug, Default, PartialEq)]
-pub struct MorphTarget {
+pub struct SparseMorphTarget {
     /// Vertex indices, each at most once.
     pub indices: Vec<u32>,
     /// Position deltas, one per index.
@@ -79,7 +83,7 @@ pub struct MorphTarget {
     pub normal_deltas: Vec<Vec3>,
 }
 
-impl MorphTarget {
+impl SparseMorphTarget {
     /// Checks the target against a mesh of `vertex_count` vertices; `t` names it in
     /// errors.
     fn validate(&self, t: usize, vertex_count: usize) -> Result<()> {
@@ -175,7 +179,7 @@ impl BlendshapeMeshGpu {
         pipeline: &BlendshapePipeline,
         base_positions: &[Vec3],
         base_normals: &[Vec3],
-        targets: &[MorphTarget],
+        targets: &[SparseMorphTarget],
     ) -> Result<Self> {
         require_compute(ctx)?;
         let base = interleave(
@@ -375,7 +379,7 @@ impl BlendshapeMeshGpu {
 pub fn blend_shapes_cpu(
     base_positions: &[Vec3],
     base_normals: &[Vec3],
-    targets: &[MorphTarget],
+    targets: &[SparseMorphTarget],
     weights: &[f32],
     out: &mut [SkinnedVertex],
 ) -> Result<()> {
@@ -426,12 +430,12 @@ mod tests {
         let base = [Vec3::ZERO, Vec3::X];
         let normals = [Vec3::Y, Vec3::Y];
         let targets = [
-            MorphTarget {
+            SparseMorphTarget {
                 indices: vec![1],
                 position_deltas: vec![Vec3::new(0.0, 1.0, 0.0)],
                 normal_deltas: vec![Vec3::new(1.0, 0.0, 0.0)],
             },
-            MorphTarget {
+            SparseMorphTarget {
                 indices: vec![0, 1],
                 position_deltas: vec![Vec3::Z, Vec3::Z],
                 normal_deltas: vec![],
@@ -453,27 +457,27 @@ mod tests {
         let normals = [Vec3::Y; 3];
         let mut out = [SkinnedVertex::default(); 3];
         let bad = [
-            MorphTarget {
+            SparseMorphTarget {
                 indices: vec![3],
                 position_deltas: vec![Vec3::X],
                 normal_deltas: vec![],
             },
-            MorphTarget {
+            SparseMorphTarget {
                 indices: vec![1, 1],
                 position_deltas: vec![Vec3::X, Vec3::X],
                 normal_deltas: vec![],
             },
-            MorphTarget {
+            SparseMorphTarget {
                 indices: vec![1],
                 position_deltas: vec![Vec3::NAN],
                 normal_deltas: vec![],
             },
-            MorphTarget {
+            SparseMorphTarget {
                 indices: vec![1],
                 position_deltas: vec![],
                 normal_deltas: vec![],
             },
-            MorphTarget {
+            SparseMorphTarget {
                 indices: vec![1],
                 position_deltas: vec![Vec3::X],
                 normal_deltas: vec![Vec3::X, Vec3::Y],

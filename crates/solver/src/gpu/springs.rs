@@ -13,7 +13,7 @@
 //! device, reading back only when asked.
 //!
 //! - **Explicit springs** (symplectic Euler, the scheme of
-//!   [`Integrator::SymplecticEuler`](crate::sim::Integrator)): per particle,
+//!   [`MassSpringIntegrator::SymplecticEuler`](crate::sim::MassSpringIntegrator)): per particle,
 //!   `f_i = sum_s [-k (l - L) d - c (v_ij . d) d] - drag (v_i - wind)`, gathered from a
 //!   per-particle CSR incidence (each particle lists its springs' other ends), so no
 //!   atomics; then `v += h (g + w f)`, `x += h v`; a pinned particle (`w = 0`) keeps its
@@ -27,7 +27,7 @@
 //!   `alpha~ = 1/(k h^2)` and a per-constraint multiplier `lambda` accumulated across the
 //!   iterations of a substep, then `v = (x - x_prev)/h`. The colours and their order are
 //!   those of the CPU solver ([`Xpbd::sweep_order`]), so the GPU runs the same
-//!   Gauss-Seidel sweep as [`crate::sim::Simulator`] with [`crate::sim::Integrator::Xpbd`].
+//!   Gauss-Seidel sweep as [`crate::sim::MassSpringSimulation`] with [`crate::sim::MassSpringIntegrator::Xpbd`].
 //!
 //! The XPBD kernels also resolve contacts with the system's static colliders (planes,
 //! spheres, capsules: the `collide` kernel after each substep applies
@@ -35,7 +35,7 @@
 //! drive its animated handles (pinned particles whose target positions the caller writes
 //! before each substep, [`XpbdCloth::set_handle_targets`] and
 //! [`XpbdClothGpu::write_handles`]; the `drive_handles` and `settle_handles` kernels do
-//! what [`crate::sim::Simulator`] does to a handle particle at the start and the end of a
+//! what [`crate::sim::MassSpringSimulation`] does to a handle particle at the start and the end of a
 //! substep). The explicit kernel does neither; it refuses systems with colliders or
 //! handles ([`Error::InvalidParameter`]). Pins (inverse mass 0) are supported by both.
 //!
@@ -626,7 +626,7 @@ impl XpbdCloth {
 
     /// Sets every handle's target to where `system`'s handle of the same number is at time
     /// `t` (s): call it with the end time of the next substep before stepping it (the
-    /// targets of [`crate::sim::Simulator`] at a substep from `t - h` to `t`).
+    /// targets of [`crate::sim::MassSpringSimulation`] at a substep from `t - h` to `t`).
     /// Allocation-free.
     ///
     /// Errors: [`Error::DimensionMismatch`] when `system` has a different number of

@@ -21,8 +21,7 @@ use sinew_geometry::io::gltf_skin::{GltfScene, Primitive};
 
 use super::skinning::cofactor;
 use super::{
-    Blendshapes, DualQuatPalette, Influences, dual_quaternion_skin_normals,
-    linear_blend_skin_normals,
+    Blendshapes, BonePalette, Influences, dual_quaternion_skin_normals, linear_blend_skin_normals,
 };
 use crate::error::{Error, Result};
 
@@ -92,8 +91,9 @@ struct PrimitiveState {
 #[derive(Clone, Debug)]
 struct SkinState {
     matrices: Vec<Mat4>,
-    affine: Vec<Affine3A>,
-    dual: DualQuatPalette,
+    /// The palette of linear blend skinning (no dual quaternion work per frame).
+    linear: BonePalette,
+    dual: BonePalette,
 }
 
 /// A glTF character ready to be posed (see the module documentation).
@@ -213,8 +213,8 @@ impl GltfCharacter {
             .iter()
             .map(|s| SkinState {
                 matrices: vec![Mat4::IDENTITY; s.joints.len()],
-                affine: vec![Affine3A::IDENTITY; s.joints.len()],
-                dual: DualQuatPalette::new(s.joints.len()),
+                linear: BonePalette::linear_only(s.joints.len()),
+                dual: BonePalette::new(s.joints.len()),
             })
             .collect();
         let pose = animation.rest_pose();
@@ -292,12 +292,8 @@ impl GltfCharacter {
                 continue;
             }
             match method {
-                SkinningMethod::Linear => {
-                    for (a, m) in state.affine.iter_mut().zip(&state.matrices) {
-                        *a = Affine3A::from_mat4(*m);
-                    }
-                }
-                SkinningMethod::DualQuaternion => state.dual.set_from_matrices(&state.matrices)?,
+                SkinningMethod::Linear => state.linear.set_matrices(&state.matrices)?,
+                SkinningMethod::DualQuaternion => state.dual.set_matrices(&state.matrices)?,
             }
         }
         for (index, (state, out)) in self
@@ -341,7 +337,7 @@ impl GltfCharacter {
                             positions,
                             normals,
                             influences,
-                            &skin.affine,
+                            &skin.linear,
                             &mut out.positions,
                             &mut out.normals,
                         )?,

@@ -7,11 +7,11 @@
 //!   motions (unit quaternion and translation), per-vertex sparse weights
 //!   ([`SkinWeights`]). [`tgf_forward_kinematics`] poses a libigl-style TGF skeleton.
 //! - [`skinning`] is the real-time path in f32 over fixed-width [`Influences`]:
-//!   positions and normals, affine palettes (LBS) and [`DualQuatPalette`]s with the
-//!   two-phase treatment of scale (DQS), parallel, allocation-free. On x86-64 its
-//!   positions run through SIMD kernels that skin runs of eight or sixteen consecutive
-//!   vertices with the same joints at once (found when the [`Influences`] are built), and
-//!   the other vertices one at a time. The GPU kernels in `crate::gpu` are checked
+//!   positions and normals, both methods reading one per-frame [`BonePalette`] (affine
+//!   matrices for LBS; dual quaternions with the two-phase treatment of scale for DQS),
+//!   parallel, allocation-free. On x86-64 its positions run through SIMD kernels that
+//!   skin runs of eight or sixteen consecutive vertices with the same joints at once
+//!   (found when the [`Influences`] are built), and the other vertices one at a time. The GPU kernels in `crate::gpu` are checked
 //!   against it.
 //!
 //! - **Linear blend skinning** (Magnenat-Thalmann et al. 1988; Lewis et al. 2000):
@@ -42,9 +42,13 @@ pub use blendshape::Blendshapes;
 pub use character::{GltfCharacter, PosedPrimitive, SkinJob, SkinStep, SkinningMethod};
 pub use influences::{InfluenceReport, Influences, NORMALIZATION_TOLERANCE};
 pub use skinning::{
-    DualQuatPalette, dual_quaternion_skin, dual_quaternion_skin_normals, linear_blend_skin,
+    BonePalette, dual_quaternion_skin, dual_quaternion_skin_normals, linear_blend_skin,
     linear_blend_skin_normals,
 };
+/// Renamed to [`BonePalette`], which now feeds both skinning methods.
+#[deprecated(since = "0.2.0", note = "renamed to `BonePalette`")]
+pub type DualQuatPalette = BonePalette;
+
 pub use weights::{
     BoneHeatOptions, BoneHeatReport, BoneSegment, InverseDistanceOptions, bone_heat_weights,
     inverse_distance_weights,

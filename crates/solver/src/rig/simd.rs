@@ -645,7 +645,7 @@ unsafe fn lbs_vertices<const K: usize>(
 }
 
 /// Where the SIMD DQS blend finds each bone's dual quaternion in the pivot's hemisphere
-/// (see [`super::DualQuatPalette`]).
+/// (see [`super::BonePalette`]).
 #[derive(Clone, Copy)]
 pub(crate) enum Hemispheres<'a> {
     /// `oriented[p * bones + j] = sign(r_p . r_j) (r_j, d_j)`: one load per influence.

@@ -33,6 +33,19 @@
 //! blended dual quaternion of the rigid parts `(R_b, t_b)`. For rigid palettes `S_b = I`
 //! and the first phase is skipped. A bone matrix with a reflection (`det A_b < 0`) has no
 //! dual quaternion and is refused.
+//!
+//! # Bone palettes
+//!
+//! Both methods take their bone transforms the same way: one [`BonePalette`], sized once
+//! for the skin's joints and filled once per frame from the skinning matrices
+//! ([`BonePalette::set_matrices`], the `&[Mat4]` that [`crate::gpu::skinning`] uploads
+//! too), then passed by reference to [`linear_blend_skin`], [`dual_quaternion_skin`] and
+//! their `_normals` variants. Filling it does the per-joint work of both methods (the
+//! affine copy for LBS; the polar split, the dual quaternion and the hemisphere tables
+//! for DQS), so the per-vertex kernels read ready-made entries and nothing is converted
+//! per vertex or allocated per frame. A palette that only ever feeds LBS is made with
+//! [`BonePalette::linear_only`]: it skips the dual quaternion work (and so accepts
+//! reflections), and DQS refuses it with an error.
 
 use glam::{Affine3A, DMat3, DMat4, DQuat, DVec3, Mat3A, Mat4, Quat, Vec3, Vec3A, Vec4};
 use rayon::prelude::*;
@@ -96,9 +109,10 @@ fn for_blocks(
 pub fn linear_blend_skin(
     rest: &[Vec3],
     influences: &Influences,
-    palette: &[Affine3A],
+    palette: &BonePalette,
     out: &mut [Vec3],
 ) -> Result<()> {
+    let palette = palette.affine.as_slice();
     check_common(rest.len(), influences, palette.len(), out.len())?;
     let width = influences.width();
     let (joints, weights) = (influences.joints(), influences.weights());
@@ -207,7 +221,7 @@ fn dqs_grouped(
     isa: super::simd::Isa,
     rest: &[Vec3],
     influences: &Influences,
-    palette: &DualQuatPalette,
+    palette: &BonePalette,
     out: &mut [Vec3],
 ) {
     use super::simd::{DualTables, Hemispheres, dqs_chunk, dqs_singles};
@@ -309,10 +323,11 @@ pub fn linear_blend_skin_normals(
     rest: &[Vec3],
     rest_normals: &[Vec3],
     influences: &Influences,
-    palette: &[Affine3A],
+    palette: &BonePalette,
     out: &mut [Vec3],
     out_normals: &mut [Vec3],
 ) -> Result<()> {
+    let palette = palette.affine.as_slice();
     check_common(rest.len(), influences, palette.len(), out.len())?;
     check("rest normals", rest.len(), rest_normals.len())?;
     check("output normals", rest.len(), out_normals.len())?;
@@ -395,12 +410,22 @@ impl BoneSplit {
     }
 }
 
-/// Per-frame dual quaternion palette: each joint's rigid part as a unit dual quaternion
-/// (real and dual parts as `x y z w`) and, for the two-phase method, its symmetric
-/// scale/shear factor (see the module documentation). Sized once; updating allocates
-/// nothing.
+/// Renamed to [`BonePalette`], which now feeds both skinning methods.
+#[deprecated(since = "0.2.0", note = "renamed to `BonePalette`")]
+pub type DualQuatPalette = BonePalette;
+
+/// The per-frame bone transforms of both skinning methods (see the module
+/// documentation, "Bone palettes"): each joint's skinning matrix as an affine transform
+/// (what linear blend skinning reads) and, unless the palette was made with
+/// [`BonePalette::linear_only`], its rigid part as a unit dual quaternion (real and dual
+/// parts as `x y z w`) with, for the two-phase method, its symmetric scale/shear factor
+/// (what dual quaternion skinning reads). Sized once; updating allocates nothing.
 #[derive(Clone, Debug, PartialEq)]
-pub struct DualQuatPalette {
+pub struct BonePalette {
+    /// `M_b` of every joint (linear blend skinning).
+    affine: Vec<Affine3A>,
+    /// Whether the dual quaternion form below is kept (empty vectors otherwise).
+    dual_quaternions: bool,
     real: Vec<Vec4>,
     dual: Vec<Vec4>,
     scale: Vec<Mat3A>,
@@ -419,18 +444,24 @@ pub struct DualQuatPalette {
 }
 
 /// Largest palette with a table of hemisphere signs (its size grows as bones^2).
-pub const SIGN_TABLE_BONES: usize = 512;
+pub(crate) const SIGN_TABLE_BONES: usize = 512;
 
 /// Largest palette with a table of oriented dual quaternions (32 bytes per pair of
 /// bones: 512 KiB at 128 bones, rewritten every frame).
-pub const ORIENTED_TABLE_BONES: usize = 128;
+pub(crate) const ORIENTED_TABLE_BONES: usize = 128;
 
-impl DualQuatPalette {
-    /// A palette of `joints` identity transforms.
+impl BonePalette {
+    /// A palette of `joints` identity transforms for both methods: [`set_matrices`]
+    /// fills the affine form and splits every matrix into its dual quaternion and
+    /// scale (a reflection is then an error).
+    ///
+    /// [`set_matrices`]: BonePalette::set_matrices
     pub fn new(joints: usize) -> Self {
         let mut packed = [0.0f32; 8];
         packed[3] = 1.0;
-        DualQuatPalette {
+        BonePalette {
+            affine: vec![Affine3A::IDENTITY; joints],
+            dual_quaternions: true,
             real: vec![Vec4::W; joints],
             dual: vec![Vec4::ZERO; joints],
             scale: vec![Mat3A::IDENTITY; joints],
@@ -449,14 +480,43 @@ impl DualQuatPalette {
         }
     }
 
+    /// A palette of `joints` identity transforms for linear blend skinning only: it keeps
+    /// no dual quaternions, so [`BonePalette::set_matrices`] costs a copy per joint and
+    /// accepts any affine matrix (reflections included), and [`dual_quaternion_skin`]
+    /// refuses it.
+    pub fn linear_only(joints: usize) -> Self {
+        BonePalette {
+            affine: vec![Affine3A::IDENTITY; joints],
+            dual_quaternions: false,
+            real: Vec::new(),
+            dual: Vec::new(),
+            scale: Vec::new(),
+            scaled: false,
+            packed: Vec::new(),
+            oriented: Vec::new(),
+            signs: Vec::new(),
+        }
+    }
+
     /// Number of joints.
     pub fn len(&self) -> usize {
-        self.real.len()
+        self.affine.len()
     }
 
     /// Whether the palette has no joints.
     pub fn is_empty(&self) -> bool {
-        self.real.is_empty()
+        self.affine.is_empty()
+    }
+
+    /// Whether the palette keeps the dual quaternion form (made by [`BonePalette::new`],
+    /// not [`BonePalette::linear_only`]).
+    pub fn has_dual_quaternions(&self) -> bool {
+        self.dual_quaternions
+    }
+
+    /// The skinning matrices as affine transforms (what linear blend skinning blends).
+    pub fn affine(&self) -> &[Affine3A] {
+        &self.affine
     }
 
     /// Whether any joint has scale or shear (the two-phase path runs).
@@ -464,19 +524,16 @@ impl DualQuatPalette {
         self.scaled
     }
 
-    /// Sets joint `b` to the rigid motion `x -> rotation * x + translation`.
+    /// Sets joint `b` to the rigid motion `x -> rotation * x + translation` (the
+    /// rotation normalized).
     pub fn set_rigid(&mut self, b: usize, rotation: Quat, translation: Vec3) -> Result<()> {
-        let len = self.real.len();
-        let (Some(r), Some(d), Some(s)) = (
-            self.real.get_mut(b),
-            self.dual.get_mut(b),
-            self.scale.get_mut(b),
-        ) else {
+        let len = self.affine.len();
+        if b >= len {
             return Err(Error::invalid_parameter(
                 "joint",
                 format!("joint {b} is out of range ({len} joints)"),
             ));
-        };
+        }
         let q = rotation.normalize();
         if !q.is_finite() || !translation.is_finite() {
             return Err(Error::NonFinite {
@@ -484,6 +541,18 @@ impl DualQuatPalette {
                 index: b,
             });
         }
+        self.affine[b] = Affine3A::from_rotation_translation(q, translation);
+        if self.dual_quaternions {
+            self.set_dual(b, q, translation);
+        }
+        Ok(())
+    }
+
+    /// The dual quaternion form of joint `b` (in range) from the unit quaternion `q` and
+    /// the translation, with the hemisphere tables.
+    fn set_dual(&mut self, b: usize, q: Quat, translation: Vec3) {
+        let len = self.real.len();
+        let (r, d, s) = (&mut self.real[b], &mut self.dual[b], &mut self.scale[b]);
         let t = Quat::from_xyzw(translation.x, translation.y, translation.z, 0.0);
         *r = Vec4::from(q);
         *d = Vec4::from(t * q) * 0.5;
@@ -506,15 +575,18 @@ impl DualQuatPalette {
                 self.signs[j * len + b] = sign;
             }
         }
-        Ok(())
     }
 
-    /// Sets every joint from its skinning matrix (affine; the last row is ignored),
-    /// splitting off scale and shear for the two-phase method.
+    /// Sets every joint from its skinning matrix (affine; the last row is ignored): the
+    /// affine form, and unless the palette is [`BonePalette::linear_only`] the dual
+    /// quaternion of its rigid part with scale and shear split off for the two-phase
+    /// method. Allocation-free; the per-joint work is done here, once per frame, never
+    /// per vertex.
     ///
-    /// Errors: a matrix with a reflection or a singular 3x3 part, or non-finite entries.
-    pub fn set_from_matrices(&mut self, matrices: &[Mat4]) -> Result<()> {
-        check("skinning matrices", self.real.len(), matrices.len())?;
+    /// Errors: the wrong number of matrices, non-finite entries, and (with the dual
+    /// quaternion form) a matrix with a reflection or a singular 3x3 part.
+    pub fn set_matrices(&mut self, matrices: &[Mat4]) -> Result<()> {
+        check("skinning matrices", self.affine.len(), matrices.len())?;
         self.scaled = false;
         for (b, m) in matrices.iter().enumerate() {
             if !m.is_finite() {
@@ -522,6 +594,10 @@ impl DualQuatPalette {
                     what: "skinning matrix",
                     index: b,
                 });
+            }
+            self.affine[b] = Affine3A::from_mat4(*m);
+            if !self.dual_quaternions {
+                continue;
             }
             let split = BoneSplit::from_matrix(*m)?;
             let det = split.scale.determinant();
@@ -533,7 +609,17 @@ impl DualQuatPalette {
                     ),
                 ));
             }
-            self.set_rigid(b, split.rotation.as_quat(), split.translation.as_vec3())?;
+            let (q, t) = (
+                split.rotation.as_quat().normalize(),
+                split.translation.as_vec3(),
+            );
+            if !q.is_finite() || !t.is_finite() {
+                return Err(Error::NonFinite {
+                    what: "bone transform",
+                    index: b,
+                });
+            }
+            self.set_dual(b, q, t);
             // Symmetrize: the polar factor is symmetric up to rounding.
             let s = Mat3A::from(((split.scale + split.scale.transpose()) * 0.5).as_mat3());
             let deviation = (s - Mat3A::IDENTITY)
@@ -546,6 +632,24 @@ impl DualQuatPalette {
             self.scale[b] = s;
         }
         Ok(())
+    }
+
+    /// An error unless the palette keeps the dual quaternion form.
+    fn check_dual_quaternions(&self) -> Result<()> {
+        if self.dual_quaternions {
+            Ok(())
+        } else {
+            Err(Error::invalid_parameter(
+                "palette",
+                "made with BonePalette::linear_only, it keeps no dual quaternions; make it with BonePalette::new for dual quaternion skinning",
+            ))
+        }
+    }
+
+    /// Sets every joint from its skinning matrix.
+    #[deprecated(since = "0.2.0", note = "renamed to `set_matrices`")]
+    pub fn set_from_matrices(&mut self, matrices: &[Mat4]) -> Result<()> {
+        self.set_matrices(matrices)
     }
 }
 
@@ -568,7 +672,7 @@ pub(crate) fn pivot_joint(joints: &[u32], weights: &[f32]) -> usize {
 fn blend_dual(
     joints: &[u32],
     weights: &[f32],
-    palette: &DualQuatPalette,
+    palette: &BonePalette,
     scaled: bool,
 ) -> (Vec4, Vec4, Mat3A) {
     let pivot = palette.real[pivot_joint(joints, weights)];
@@ -612,9 +716,10 @@ fn rotate(r: Vec4, n: Vec3A) -> Vec3A {
 pub fn dual_quaternion_skin(
     rest: &[Vec3],
     influences: &Influences,
-    palette: &DualQuatPalette,
+    palette: &BonePalette,
     out: &mut [Vec3],
 ) -> Result<()> {
+    palette.check_dual_quaternions()?;
     check_common(rest.len(), influences, palette.len(), out.len())?;
     let width = influences.width();
     let (joints, weights) = (influences.joints(), influences.weights());
@@ -649,7 +754,7 @@ fn dqs_positions_any(
     rest: &[Vec3],
     joints: &[u32],
     weights: &[f32],
-    palette: &DualQuatPalette,
+    palette: &BonePalette,
     out: &mut [Vec3],
 ) {
     for (i, o) in out.iter_mut().enumerate() {
@@ -666,7 +771,7 @@ fn dqs_positions<const K: usize>(
     rest: &[Vec3],
     joints: &[u32],
     weights: &[f32],
-    palette: &DualQuatPalette,
+    palette: &BonePalette,
     out: &mut [Vec3],
 ) {
     let rest = &rest[first..first + out.len()];
@@ -694,10 +799,11 @@ pub fn dual_quaternion_skin_normals(
     rest: &[Vec3],
     rest_normals: &[Vec3],
     influences: &Influences,
-    palette: &DualQuatPalette,
+    palette: &BonePalette,
     out: &mut [Vec3],
     out_normals: &mut [Vec3],
 ) -> Result<()> {
+    palette.check_dual_quaternions()?;
     check_common(rest.len(), influences, palette.len(), out.len())?;
     check("rest normals", rest.len(), rest_normals.len())?;
     check("output normals", rest.len(), out_normals.len())?;
@@ -777,6 +883,16 @@ mod tests {
         Affine3A::from_rotation_translation(b.rotation.as_quat(), b.translation.as_vec3())
     }
 
+    /// A linear-only palette holding exactly `affine` (the round trip through `Mat4`
+    /// copies the columns).
+    fn lbs_palette(affine: &[Affine3A]) -> BonePalette {
+        let mut palette = BonePalette::linear_only(affine.len());
+        let matrices: Vec<Mat4> = affine.iter().map(|a| Mat4::from(*a)).collect();
+        palette.set_matrices(&matrices).unwrap();
+        assert_eq!(palette.affine(), affine);
+        palette
+    }
+
     /// The f32 kernels (every width path) agree with the f64 reference path.
     #[test]
     fn f32_paths_match_the_f64_reference() {
@@ -785,9 +901,9 @@ mod tests {
             let influences = Influences::from_sparse(&weights, width).unwrap();
             let rest32: Vec<Vec3> = rest.iter().map(|p| p.as_vec3()).collect();
             let palette: Vec<Affine3A> = bones.iter().map(affine).collect();
-            let mut dq = DualQuatPalette::new(bones.len());
+            let mut dq = BonePalette::new(bones.len());
             let matrices: Vec<Mat4> = palette.iter().map(|a| Mat4::from(*a)).collect();
-            dq.set_from_matrices(&matrices).unwrap();
+            dq.set_matrices(&matrices).unwrap();
             assert!(!dq.is_scaled());
             let mut expected = vec![DVec3::ZERO; rest.len()];
             let mut out = vec![Vec3::ZERO; rest.len()];
@@ -795,12 +911,12 @@ mod tests {
             let mut out_n = vec![Vec3::ZERO; rest.len()];
             let mut out2 = vec![Vec3::ZERO; rest.len()];
             rig::linear_blend(&rest, &weights, &bones, &mut expected).unwrap();
-            linear_blend_skin(&rest32, &influences, &palette, &mut out).unwrap();
+            linear_blend_skin(&rest32, &influences, &lbs_palette(&palette), &mut out).unwrap();
             linear_blend_skin_normals(
                 &rest32,
                 &normals,
                 &influences,
-                &palette,
+                &lbs_palette(&palette),
                 &mut out2,
                 &mut out_n,
             )
@@ -842,14 +958,15 @@ mod tests {
         );
         let palette = [Affine3A::from_mat4(m)];
         let (mut p, mut n) = ([Vec3::ZERO; 2], [Vec3::ZERO; 2]);
-        linear_blend_skin_normals(&rest, &normals, &influences, &palette, &mut p, &mut n).unwrap();
+        let lbs = lbs_palette(&palette);
+        linear_blend_skin_normals(&rest, &normals, &influences, &lbs, &mut p, &mut n).unwrap();
         let normal_matrix = glam::Mat3::from_mat4(m).inverse().transpose();
         for i in 0..2 {
             assert!((p[i] - m.transform_point3(rest[i])).length() < 1e-6);
             assert!((n[i] - (normal_matrix * normals[i]).normalize()).length() < 1e-6);
         }
-        let mut dq = DualQuatPalette::new(1);
-        dq.set_from_matrices(&[m]).unwrap();
+        let mut dq = BonePalette::new(1);
+        dq.set_matrices(&[m]).unwrap();
         assert!(dq.is_scaled());
         let (mut p2, mut n2) = ([Vec3::ZERO; 2], [Vec3::ZERO; 2]);
         dual_quaternion_skin_normals(&rest, &normals, &influences, &dq, &mut p2, &mut n2).unwrap();
@@ -859,8 +976,8 @@ mod tests {
         }
         // A reflection is refused.
         let mirror = Mat4::from_scale(Vec3::new(-1.0, 1.0, 1.0));
-        assert!(dq.set_from_matrices(&[mirror]).is_err());
-        assert!(dq.set_from_matrices(&[Mat4::NAN]).is_err());
+        assert!(dq.set_matrices(&[mirror]).is_err());
+        assert!(dq.set_matrices(&[Mat4::NAN]).is_err());
     }
 
     /// Three bones where the pivot matters: bone 1 turned by +160 degrees about z, bone 2
@@ -917,7 +1034,7 @@ mod tests {
             "slot 0 is the strongest"
         );
         let rest32: Vec<Vec3> = rest.iter().map(|p| p.as_vec3()).collect();
-        let mut dq = DualQuatPalette::new(3);
+        let mut dq = BonePalette::new(3);
         for (j, b) in bones.iter().enumerate() {
             dq.set_rigid(j, b.rotation.as_quat(), b.translation.as_vec3())
                 .unwrap();
@@ -973,7 +1090,7 @@ mod tests {
             }
             let weights = SkinWeights::from_dense(n, bones, &dense).unwrap();
             let influences = Influences::from_sparse(&weights, 4).unwrap();
-            let mut dq = DualQuatPalette::new(bones);
+            let mut dq = BonePalette::new(bones);
             let tau = std::f32::consts::TAU;
             let minus = Quat::from_axis_angle(Vec3::Z, tau - 0.2);
             assert!(minus.w < 0.0);
@@ -1040,8 +1157,8 @@ mod tests {
             })
             .collect();
         let matrices: Vec<Mat4> = palette.iter().map(|a| Mat4::from(*a)).collect();
-        let mut dq = DualQuatPalette::new(bones);
-        dq.set_from_matrices(&matrices).unwrap();
+        let mut dq = BonePalette::new(bones);
+        dq.set_matrices(&matrices).unwrap();
         for (n, width) in [
             (300, 1),
             (VERTICES_PER_TASK + 333, 3),
@@ -1055,7 +1172,7 @@ mod tests {
                 .collect();
             let (j, w) = (influences.joints(), influences.weights());
             let (mut a, mut b) = (vec![Vec3::NAN; n], vec![Vec3::NAN; n]);
-            linear_blend_skin(&rest, &influences, &palette, &mut a).unwrap();
+            linear_blend_skin(&rest, &influences, &lbs_palette(&palette), &mut a).unwrap();
             lbs_positions_any(width, 0, &rest, j, w, &palette, &mut b);
             let close =
                 |a: &[Vec3], b: &[Vec3]| a.iter().zip(b).all(|(x, y)| (*x - *y).length() < 2e-6);
@@ -1111,11 +1228,36 @@ mod tests {
         let influences = Influences::from_sparse(&w, 2).unwrap();
         let rest = [Vec3::ZERO; 2];
         let mut out = [Vec3::ZERO; 2];
-        assert!(linear_blend_skin(&rest, &influences, &[Affine3A::IDENTITY], &mut out).is_err());
+        let one = BonePalette::linear_only(1);
+        assert!(linear_blend_skin(&rest, &influences, &one, &mut out).is_err());
         assert!(
-            linear_blend_skin(&rest[..1], &influences, &[Affine3A::IDENTITY; 2], &mut out).is_err()
+            linear_blend_skin(&rest[..1], &influences, &BonePalette::new(2), &mut out).is_err()
         );
-        let dq = DualQuatPalette::new(3);
+        let dq = BonePalette::new(3);
         assert!(dual_quaternion_skin(&rest, &influences, &dq, &mut out).is_err());
+    }
+
+    /// One palette type for both methods: a linear-only palette takes a mirror and is
+    /// refused by DQS; a full one refuses the mirror; both hold the same affine form.
+    #[test]
+    fn one_palette_for_both_methods() {
+        let w = SkinWeights::from_dense(1, 1, &[1.0]).unwrap();
+        let influences = Influences::from_sparse(&w, 1).unwrap();
+        let rest = [Vec3::new(0.3, -0.2, 0.5)];
+        let mut out = [Vec3::ZERO];
+        let mirror = Mat4::from_scale(Vec3::new(-1.0, 1.0, 1.0));
+        let mut linear = BonePalette::linear_only(1);
+        assert!(!linear.has_dual_quaternions());
+        linear.set_matrices(&[mirror]).unwrap();
+        linear_blend_skin(&rest, &influences, &linear, &mut out).unwrap();
+        assert!((out[0] - Vec3::new(-0.3, -0.2, 0.5)).length() < 1e-6);
+        assert!(dual_quaternion_skin(&rest, &influences, &linear, &mut out).is_err());
+        let mut both = BonePalette::new(1);
+        assert!(both.set_matrices(&[mirror]).is_err());
+        let m = Mat4::from_rotation_translation(Quat::from_rotation_z(0.4), Vec3::X);
+        both.set_matrices(&[m]).unwrap();
+        linear.set_matrices(&[m]).unwrap();
+        assert_eq!(both.affine(), linear.affine());
+        assert!(linear.set_matrices(&[Mat4::NAN]).is_err());
     }
 }

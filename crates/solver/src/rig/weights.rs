@@ -23,7 +23,7 @@
 
 use glam::DVec3;
 use sinew_geometry::TriMesh;
-use sinew_geometry::bvh::TriangleBvh;
+use sinew_geometry::aabb_tree::TriangleAabbTree;
 use sinew_geometry::nalgebra_sparse::{CooMatrix, CsrMatrix};
 use sinew_geometry::operators::{self, MassKind};
 use sinew_geometry::topology;
@@ -221,7 +221,7 @@ pub fn bone_heat_weights(
     let positions = mesh.positions();
     let bvh = options
         .visibility
-        .then(|| TriangleBvh::new(positions, mesh.triangles()));
+        .then(|| TriangleAabbTree::new(positions, mesh.triangles()));
     let scale = mesh
         .bounds()
         .map_or(1.0, |b| b.diagonal())

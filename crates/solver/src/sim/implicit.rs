@@ -20,7 +20,7 @@
 //! numerical damping grows with `h omega`). The stiffness part uses the clamped spring
 //! Jacobian ([`super::Springs::stiffness_block_definite`]) so the matrix is symmetric
 //! positive definite (springs with zero damping keep it so); the iteration stops when
-//! `|g| <= tolerance |g_0|` or after [`super::StepSettings::iterations`] iterations.
+//! `|g| <= tolerance |g_0|` or after [`super::MassSpringStepOptions::iterations`] iterations.
 //! Pinned particles keep the velocity their handle gave them (their rows are the
 //! identity and their columns are dropped).
 //!
@@ -30,7 +30,7 @@
 use glam::{DMat3, DVec3};
 use nalgebra_sparse::{CsrMatrix, pattern::SparsityPattern};
 
-use super::integrators::StepSettings;
+use super::integrators::MassSpringStepOptions;
 use super::system::MassSpringSystem;
 use crate::error::{Error, Result};
 use crate::linalg::{Pcg, PcgOptions};
@@ -224,7 +224,7 @@ impl ImplicitEuler {
         &mut self,
         system: &mut MassSpringSystem,
         h: f64,
-        settings: &StepSettings,
+        settings: &MassSpringStepOptions,
     ) -> Result<()> {
         self.v_new.copy_from_slice(&system.particles.vel);
         // Inexact Newton (Dembo, Eisenstat and Steihaug 1982): each linear solve only

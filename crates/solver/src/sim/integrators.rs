@@ -1,5 +1,5 @@
 //! Time integration: seven schemes on one [`MassSpringSystem`], selected by
-//! [`Integrator`], stepped by a [`Simulator`].
+//! [`MassSpringIntegrator`], stepped by a [`MassSpringSimulation`].
 //!
 //! With `a(x, v) = M^-1 F(x, v)` and a (sub)step `h`:
 //!
@@ -24,7 +24,7 @@
 //!
 //! Every step reports the kinetic, potential and total energy. The four explicit
 //! schemes watch for blow-up: a non-finite state, or a total energy that has moved away
-//! from its initial value by more than [`StepSettings::blowup_factor`] times the system's
+//! from its initial value by more than [`MassSpringStepOptions::blowup_factor`] times the system's
 //! energy scale, stops the run with [`Error::Unstable`], which names the estimated
 //! critical time step `2 / omega_max` ([`MassSpringSystem::critical_time_step`]).
 
@@ -38,7 +38,7 @@ use crate::error::{Error, Result};
 
 /// A time-integration scheme (see the module documentation).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Integrator {
+pub enum MassSpringIntegrator {
     /// Forward Euler.
     ExplicitEuler,
     /// Semi-implicit (symplectic) Euler.
@@ -55,53 +55,55 @@ pub enum Integrator {
     Projective,
 }
 
-impl Integrator {
+impl MassSpringIntegrator {
     /// Every scheme, in the order of the module documentation.
-    pub const ALL: [Integrator; 7] = [
-        Integrator::ExplicitEuler,
-        Integrator::SymplecticEuler,
-        Integrator::Verlet,
-        Integrator::Rk4,
-        Integrator::ImplicitEuler,
-        Integrator::Xpbd,
-        Integrator::Projective,
+    pub const ALL: [MassSpringIntegrator; 7] = [
+        MassSpringIntegrator::ExplicitEuler,
+        MassSpringIntegrator::SymplecticEuler,
+        MassSpringIntegrator::Verlet,
+        MassSpringIntegrator::Rk4,
+        MassSpringIntegrator::ImplicitEuler,
+        MassSpringIntegrator::Xpbd,
+        MassSpringIntegrator::Projective,
     ];
 
     /// The scheme's name in scene files (`explicit-euler`, `symplectic-euler`, `verlet`,
     /// `rk4`, `implicit-euler`, `xpbd`, `projective`).
     pub fn name(self) -> &'static str {
         match self {
-            Integrator::ExplicitEuler => "explicit-euler",
-            Integrator::SymplecticEuler => "symplectic-euler",
-            Integrator::Verlet => "verlet",
-            Integrator::Rk4 => "rk4",
-            Integrator::ImplicitEuler => "implicit-euler",
-            Integrator::Xpbd => "xpbd",
-            Integrator::Projective => "projective",
+            MassSpringIntegrator::ExplicitEuler => "explicit-euler",
+            MassSpringIntegrator::SymplecticEuler => "symplectic-euler",
+            MassSpringIntegrator::Verlet => "verlet",
+            MassSpringIntegrator::Rk4 => "rk4",
+            MassSpringIntegrator::ImplicitEuler => "implicit-euler",
+            MassSpringIntegrator::Xpbd => "xpbd",
+            MassSpringIntegrator::Projective => "projective",
         }
     }
 
-    /// The scheme named `name` (see [`Integrator::name`]).
+    /// The scheme named `name` (see [`MassSpringIntegrator::name`]).
     pub fn from_name(name: &str) -> Option<Self> {
-        Integrator::ALL.into_iter().find(|i| i.name() == name)
+        MassSpringIntegrator::ALL
+            .into_iter()
+            .find(|i| i.name() == name)
     }
 
     /// Whether the scheme is explicit (conditionally stable, watched for blow-up).
     pub fn is_explicit(self) -> bool {
         matches!(
             self,
-            Integrator::ExplicitEuler
-                | Integrator::SymplecticEuler
-                | Integrator::Verlet
-                | Integrator::Rk4
+            MassSpringIntegrator::ExplicitEuler
+                | MassSpringIntegrator::SymplecticEuler
+                | MassSpringIntegrator::Verlet
+                | MassSpringIntegrator::Rk4
         )
     }
 }
 
-/// Time-step settings of a [`Simulator`].
+/// Step options of a [`MassSpringSimulation`] (the counterpart of `fem::FemStepOptions`).
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct StepSettings {
-    /// Time advanced by one [`Simulator::step`] (s). Default 1/60.
+pub struct MassSpringStepOptions {
+    /// Time advanced by one [`MassSpringSimulation::step`] (s). Default 1/60.
     pub dt: f64,
     /// Substeps per step (each advances `dt / substeps`). Default 1.
     pub substeps: usize,
@@ -116,9 +118,9 @@ pub struct StepSettings {
     pub blowup_factor: f64,
 }
 
-impl Default for StepSettings {
+impl Default for MassSpringStepOptions {
     fn default() -> Self {
-        StepSettings {
+        MassSpringStepOptions {
             dt: 1.0 / 60.0,
             substeps: 1,
             iterations: 10,
@@ -128,7 +130,7 @@ impl Default for StepSettings {
     }
 }
 
-impl StepSettings {
+impl MassSpringStepOptions {
     /// Checks the ranges; errors name the field (`dt`, `substeps`, `iterations`,
     /// `tolerance`, `blowup_factor`).
     pub fn validate(&self) -> Result<()> {
@@ -165,9 +167,9 @@ impl StepSettings {
     }
 }
 
-/// What one [`Simulator::step`] did.
+/// What one [`MassSpringSimulation::step`] did.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct StepReport {
+pub struct MassSpringStepReport {
     /// Simulated time after the step (s).
     pub time: f64,
     /// Energy after the step.
@@ -188,7 +190,7 @@ struct Work {
     kv: [Vec<DVec3>; 4],
 }
 
-/// The scheme-specific solver a [`Simulator`] owns.
+/// The scheme-specific solver a [`MassSpringSimulation`] owns.
 #[derive(Debug)]
 enum Scheme {
     Explicit,
@@ -197,17 +199,17 @@ enum Scheme {
     Projective(Box<Projective>),
 }
 
-/// Steps a [`MassSpringSystem`] with one [`Integrator`]. The constructor does the
+/// Steps a [`MassSpringSystem`] with one [`MassSpringIntegrator`]. The constructor does the
 /// topology-dependent work (the implicit solver's matrix pattern, XPBD's constraint
-/// colouring, projective dynamics' factorization); [`Simulator::step`] allocates nothing.
+/// colouring, projective dynamics' factorization); [`MassSpringSimulation::step`] allocates nothing.
 #[derive(Debug)]
-pub struct Simulator {
+pub struct MassSpringSimulation {
     /// The system; its state (positions, velocities) may be edited between steps, its
     /// topology and masses not (for projective dynamics the factorization depends on
     /// them).
     pub system: MassSpringSystem,
-    integrator: Integrator,
-    settings: StepSettings,
+    integrator: MassSpringIntegrator,
+    settings: MassSpringStepOptions,
     time: f64,
     steps: usize,
     initial_energy: f64,
@@ -216,12 +218,12 @@ pub struct Simulator {
     scheme: Scheme,
 }
 
-impl Simulator {
+impl MassSpringSimulation {
     /// A simulator for `system` with `integrator` and `settings` (checked).
     pub fn new(
         system: MassSpringSystem,
-        integrator: Integrator,
-        settings: StepSettings,
+        integrator: MassSpringIntegrator,
+        settings: MassSpringStepOptions,
     ) -> Result<Self> {
         settings.validate()?;
         let n = system.len();
@@ -231,12 +233,12 @@ impl Simulator {
                 acc: zeros(),
                 x1: zeros(),
                 v1: zeros(),
-                kx: if integrator == Integrator::Rk4 {
+                kx: if integrator == MassSpringIntegrator::Rk4 {
                     [zeros(), zeros(), zeros(), zeros()]
                 } else {
                     Default::default()
                 },
-                kv: if integrator == Integrator::Rk4 {
+                kv: if integrator == MassSpringIntegrator::Rk4 {
                     [zeros(), zeros(), zeros(), zeros()]
                 } else {
                     Default::default()
@@ -246,14 +248,16 @@ impl Simulator {
             Work::default()
         };
         let scheme = match integrator {
-            Integrator::ImplicitEuler => Scheme::Implicit(Box::new(ImplicitEuler::new(&system)?)),
-            Integrator::Xpbd => Scheme::Xpbd(Box::new(Xpbd::new(&system)?)),
-            Integrator::Projective => {
+            MassSpringIntegrator::ImplicitEuler => {
+                Scheme::Implicit(Box::new(ImplicitEuler::new(&system)?))
+            }
+            MassSpringIntegrator::Xpbd => Scheme::Xpbd(Box::new(Xpbd::new(&system)?)),
+            MassSpringIntegrator::Projective => {
                 Scheme::Projective(Box::new(Projective::new(&system, settings.h())?))
             }
             _ => Scheme::Explicit,
         };
-        let mut sim = Simulator {
+        let mut sim = MassSpringSimulation {
             system,
             integrator,
             settings,
@@ -298,13 +302,29 @@ impl Simulator {
     }
 
     /// The scheme.
-    pub fn integrator(&self) -> Integrator {
+    pub fn integrator(&self) -> MassSpringIntegrator {
         self.integrator
     }
 
-    /// The settings.
-    pub fn settings(&self) -> &StepSettings {
+    /// The step options.
+    pub fn options(&self) -> &MassSpringStepOptions {
         &self.settings
+    }
+
+    /// The step options.
+    #[deprecated(since = "0.2.0", note = "renamed to `options`")]
+    pub fn settings(&self) -> &MassSpringStepOptions {
+        self.options()
+    }
+
+    /// The system (also the public field [`MassSpringSimulation::system`]).
+    pub fn system(&self) -> &MassSpringSystem {
+        &self.system
+    }
+
+    /// The system, mutable: its state may be edited between steps (see the field).
+    pub fn system_mut(&mut self) -> &mut MassSpringSystem {
+        &mut self.system
     }
 
     /// Simulated time (s).
@@ -317,7 +337,7 @@ impl Simulator {
     /// Errors: [`Error::Unstable`] from the explicit schemes when the state blows up (see
     /// the module documentation); the state is then left as the failing step made it.
     /// Linear-algebra failures of the implicit schemes.
-    pub fn step(&mut self) -> Result<StepReport> {
+    pub fn step(&mut self) -> Result<MassSpringStepReport> {
         let h = self.settings.h();
         for _ in 0..self.settings.substeps {
             self.system.drive_handles(self.time, h);
@@ -361,7 +381,7 @@ impl Simulator {
                 });
             }
         }
-        Ok(StepReport {
+        Ok(MassSpringStepReport {
             time: self.time,
             energy,
             max_strain,
@@ -373,9 +393,9 @@ impl Simulator {
         let sys = &mut self.system;
         let w = &mut self.work;
         match self.integrator {
-            Integrator::ExplicitEuler => sys.euler_substep(h, false),
-            Integrator::SymplecticEuler => sys.euler_substep(h, true),
-            Integrator::Verlet => {
+            MassSpringIntegrator::ExplicitEuler => sys.euler_substep(h, false),
+            MassSpringIntegrator::SymplecticEuler => sys.euler_substep(h, true),
+            MassSpringIntegrator::Verlet => {
                 let p = &sys.particles;
                 for i in 0..p.pos.len() {
                     w.x1[i] = p.pos[i] + 0.5 * h * p.vel[i];
@@ -387,7 +407,7 @@ impl Simulator {
                     p.pos[i] = w.x1[i] + 0.5 * h * p.vel[i];
                 }
             }
-            Integrator::Rk4 => {
+            MassSpringIntegrator::Rk4 => {
                 // Stage s evaluates the derivative at (x + c_s h kx_{s-1}, v + c_s h kv_{s-1}).
                 let n = sys.len();
                 let c = [0.0, 0.5, 0.5, 1.0];

@@ -10,7 +10,7 @@
 //! - [`MassSpringSystem`]: particles, springs, [`Environment`] (gravity, drag, wind),
 //!   [`Collider`]s and [`Handle`]s; forces, energies and the critical time step.
 //! - Builders: [`rope`], [`cloth_grid`], [`cloth_from_mesh`], [`tet_springs`].
-//! - [`Simulator`]: steps a system with an [`Integrator`] (explicit Euler, symplectic
+//! - [`MassSpringSimulation`]: steps a system with a [`MassSpringIntegrator`] (explicit Euler, symplectic
 //!   Euler, Verlet, RK4, implicit Euler, XPBD, projective dynamics), reporting energy
 //!   and stopping explicit schemes that blow up with [`crate::Error::Unstable`].
 //! - [`realtime`]: f32 stepping paths for real-time cloth, symplectic Euler springs
@@ -18,12 +18,12 @@
 //!   the f64 integrators.
 //!
 //! ```
-//! use sinew_solver::sim::{ClothParams, Integrator, Simulator, StepSettings, cloth_grid};
+//! use sinew_solver::sim::{ClothParams, MassSpringIntegrator, MassSpringSimulation, MassSpringStepOptions, cloth_grid};
 //! let mut cloth = cloth_grid(8, 8, 1.0, 1.0, &ClothParams::default()).unwrap();
 //! cloth.particles.pin(0).unwrap();
 //! cloth.particles.pin(7).unwrap();
-//! let settings = StepSettings { dt: 1.0 / 30.0, ..Default::default() };
-//! let mut sim = Simulator::new(cloth, Integrator::ImplicitEuler, settings).unwrap();
+//! let settings = MassSpringStepOptions { dt: 1.0 / 30.0, ..Default::default() };
+//! let mut sim = MassSpringSimulation::new(cloth, MassSpringIntegrator::ImplicitEuler, settings).unwrap();
 //! let report = sim.step().unwrap();
 //! assert!(report.finite && report.energy.kinetic > 0.0);
 //! ```
@@ -43,10 +43,28 @@ pub use builders::{
     ClothParams, cloth_from_mesh, cloth_grid, grid_corner, pin_grid_corners, rope, tet_springs,
 };
 pub use contact::{Collider, Shape};
-pub use integrators::{Integrator, Simulator, StepReport, StepSettings};
+pub use integrators::{
+    MassSpringIntegrator, MassSpringSimulation, MassSpringStepOptions, MassSpringStepReport,
+};
 pub use particles::Particles;
 pub use springs::{SpringKind, Springs};
 pub use system::{Energy, Environment, Handle, HandleTarget, MassSpringSystem};
+
+/// Renamed to [`MassSpringSimulation`].
+#[deprecated(since = "0.2.0", note = "renamed to `MassSpringSimulation`")]
+pub type Simulator = MassSpringSimulation;
+
+/// Renamed to [`MassSpringStepOptions`].
+#[deprecated(since = "0.2.0", note = "renamed to `MassSpringStepOptions`")]
+pub type StepSettings = MassSpringStepOptions;
+
+/// Renamed to [`MassSpringStepReport`].
+#[deprecated(since = "0.2.0", note = "renamed to `MassSpringStepReport`")]
+pub type StepReport = MassSpringStepReport;
+
+/// Renamed to [`MassSpringIntegrator`].
+#[deprecated(since = "0.2.0", note = "renamed to `MassSpringIntegrator`")]
+pub type Integrator = MassSpringIntegrator;
 
 /// The cloth the unit tests share.
 #[cfg(test)]

@@ -43,7 +43,7 @@
 use glam::DVec3;
 use nalgebra_sparse::{CooMatrix, CsrMatrix};
 
-use super::integrators::StepSettings;
+use super::integrators::MassSpringStepOptions;
 use super::system::MassSpringSystem;
 use crate::error::Result;
 use crate::linalg::{CholeskyOptions, FixedSolver, NullSpace};
@@ -275,7 +275,7 @@ impl Projective {
         &mut self,
         system: &mut MassSpringSystem,
         h: f64,
-        settings: &StepSettings,
+        settings: &MassSpringStepOptions,
     ) -> Result<()> {
         debug_assert!((h - self.h).abs() <= 1e-12 * self.h);
         let env = system.environment;
@@ -425,10 +425,10 @@ mod tests {
     #[test]
     fn f32_sweeps_follow_the_f64_sweeps() {
         let make = || hanging(21);
-        let settings = StepSettings {
+        let settings = MassSpringStepOptions {
             dt: 1.0 / 30.0,
             iterations: 10,
-            ..StepSettings::default()
+            ..MassSpringStepOptions::default()
         };
         let h = settings.h();
         let mut single = make();

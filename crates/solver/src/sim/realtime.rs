@@ -7,7 +7,7 @@
 //! array of structs (both ends, rest length, stiffness or compliance, damping and, for
 //! XPBD, the end inverse masses) so a sweep streams one array and gathers only positions.
 //! Half the bytes of the f64 state and twice the SIMD width; the f64 integrators of
-//! [`super::Simulator`] remain the reference the tests compare against.
+//! [`super::MassSpringSimulation`] remain the reference the tests compare against.
 //!
 //! Positions and velocities are `Vec3A` (four f32 lanes, 16 bytes: one SSE register on
 //! x86-64, and the stride of a WGSL `array<vec3<f32>>`), so every vector operation of the
@@ -71,7 +71,7 @@
 //! handled as in the f64 integrators. Animated handles are refused
 //! ([`Error::InvalidParameter`] naming `handles`): their targets are closures owned by
 //! the system. Blow-up is detected only as a non-finite state ([`Error::Unstable`]), not
-//! by the energy test of [`super::Simulator`], which would cost a pass over the springs
+//! by the energy test of [`super::MassSpringSimulation`], which would cost a pass over the springs
 //! every step; [`ExplicitClothF32::energy`] computes the energy on request.
 
 #![allow(unsafe_code)]
@@ -80,7 +80,7 @@ use glam::{DVec3, Vec3A};
 use rayon::prelude::*;
 
 use super::contact::Collider;
-use super::integrators::StepSettings;
+use super::integrators::MassSpringStepOptions;
 use super::system::{Energy, MassSpringSystem};
 use super::xpbd::Xpbd;
 use crate::error::{Error, Result};
@@ -139,7 +139,7 @@ impl StateF32 {
             return Err(Error::invalid_parameter(
                 "handles",
                 format!(
-                    "the f32 real-time paths do not drive animated handles ({} present); pin the particles instead or use the f64 Simulator",
+                    "the f32 real-time paths do not drive animated handles ({} present); pin the particles instead or use the f64 MassSpringSimulation",
                     system.handles().len()
                 ),
             ));
@@ -360,11 +360,11 @@ struct ForceRun {
 /// Symplectic Euler spring cloth in f32 (see the module documentation).
 ///
 /// ```
-/// use sinew_solver::sim::{ClothParams, StepSettings, cloth_grid};
+/// use sinew_solver::sim::{ClothParams, MassSpringStepOptions, cloth_grid};
 /// use sinew_solver::sim::realtime::ExplicitClothF32;
 /// let mut cloth = cloth_grid(16, 16, 1.0, 1.0, &ClothParams::default()).unwrap();
 /// cloth.particles.pin(0).unwrap();
-/// let settings = StepSettings { dt: 1.0 / 60.0, substeps: 40, ..Default::default() };
+/// let settings = MassSpringStepOptions { dt: 1.0 / 60.0, substeps: 40, ..Default::default() };
 /// let mut fast = ExplicitClothF32::new(&cloth, settings).unwrap();
 /// fast.step().unwrap();
 /// assert!(fast.velocities()[255].y < 0.0); // falling
@@ -375,7 +375,7 @@ pub struct ExplicitClothF32 {
     /// The springs sorted by lower end, then one sentinel (in no run).
     springs: Vec<SpringF32>,
     runs: Vec<ForceRun>,
-    settings: StepSettings,
+    settings: MassSpringStepOptions,
     time: f64,
     steps: usize,
     dt_critical: f64,
@@ -388,7 +388,7 @@ impl ExplicitClothF32 {
     ///
     /// Errors: invalid settings (the field is named), animated handles (`handles`),
     /// values that do not fit in f32.
-    pub fn new(system: &MassSpringSystem, settings: StepSettings) -> Result<Self> {
+    pub fn new(system: &MassSpringSystem, settings: MassSpringStepOptions) -> Result<Self> {
         settings.validate()?;
         let state = StateF32::from_system(system)?;
         let s = &system.springs;
@@ -481,7 +481,7 @@ impl ExplicitClothF32 {
     }
 
     /// The settings.
-    pub fn settings(&self) -> &StepSettings {
+    pub fn settings(&self) -> &MassSpringStepOptions {
         &self.settings
     }
 
@@ -870,11 +870,11 @@ impl ConstraintBlock {
 /// XPBD distance constraints in f32 (see the module documentation).
 ///
 /// ```
-/// use sinew_solver::sim::{ClothParams, StepSettings, cloth_grid};
+/// use sinew_solver::sim::{ClothParams, MassSpringStepOptions, cloth_grid};
 /// use sinew_solver::sim::realtime::XpbdF32;
 /// let mut cloth = cloth_grid(16, 16, 1.0, 1.0, &ClothParams::default()).unwrap();
 /// cloth.particles.pin(0).unwrap();
-/// let settings = StepSettings { dt: 1.0 / 60.0, substeps: 4, iterations: 2, ..Default::default() };
+/// let settings = MassSpringStepOptions { dt: 1.0 / 60.0, substeps: 4, iterations: 2, ..Default::default() };
 /// let mut fast = XpbdF32::new(&cloth, settings).unwrap();
 /// fast.step().unwrap();
 /// assert!(fast.velocities()[255].y < 0.0); // falling
@@ -893,7 +893,7 @@ pub struct XpbdF32 {
     lambda: Vec<[f32; LANES]>,
     /// Ends, rest length and stiffness of every spring, for [`XpbdF32::energy`].
     springs: Vec<(u32, u32, f64, f64)>,
-    settings: StepSettings,
+    settings: MassSpringStepOptions,
     time: f64,
     steps: usize,
 }
@@ -904,7 +904,7 @@ impl XpbdF32 {
     /// `settings.iterations` sweeps run per substep.
     ///
     /// Errors: as [`ExplicitClothF32::new`].
-    pub fn new(system: &MassSpringSystem, settings: StepSettings) -> Result<Self> {
+    pub fn new(system: &MassSpringSystem, settings: MassSpringStepOptions) -> Result<Self> {
         settings.validate()?;
         let state = StateF32::from_system(system)?;
         let xpbd = Xpbd::new(system)?;
@@ -1010,7 +1010,7 @@ impl XpbdF32 {
     }
 
     /// The settings.
-    pub fn settings(&self) -> &StepSettings {
+    pub fn settings(&self) -> &MassSpringStepOptions {
         &self.settings
     }
 
@@ -1332,7 +1332,7 @@ unsafe fn project_blocks_avx2(
 mod tests {
     use super::*;
     use crate::sim::test_cloth::hanging;
-    use crate::sim::{Integrator, Shape, Simulator};
+    use crate::sim::{MassSpringIntegrator, MassSpringSimulation, Shape};
 
     fn max_deviation(a: &[Vec3A], b: &[DVec3]) -> f64 {
         a.iter()
@@ -1350,8 +1350,8 @@ mod tests {
     /// centimetres.
     const RELATIVE: f64 = 1e-4;
 
-    fn settings(dt: f64, substeps: usize, iterations: usize) -> StepSettings {
-        StepSettings {
+    fn settings(dt: f64, substeps: usize, iterations: usize) -> MassSpringStepOptions {
+        MassSpringStepOptions {
             dt,
             substeps,
             iterations,
@@ -1368,7 +1368,8 @@ mod tests {
         let start: Vec<DVec3> = cloth.particles.pos.clone();
         let s = settings(0.004, 20, 1);
         let mut fast = ExplicitClothF32::new(&cloth, s).unwrap();
-        let mut reference = Simulator::new(cloth, Integrator::SymplecticEuler, s).unwrap();
+        let mut reference =
+            MassSpringSimulation::new(cloth, MassSpringIntegrator::SymplecticEuler, s).unwrap();
         let scale = {
             let e = reference.system.energy();
             e.kinetic.abs() + e.potential.abs() + 0.01 * 144.0 * 9.81
@@ -1404,7 +1405,8 @@ mod tests {
         if rayon::current_num_threads() > 1 {
             assert!(fast.runs.len() > 1);
         }
-        let mut reference = Simulator::new(cloth, Integrator::SymplecticEuler, s).unwrap();
+        let mut reference =
+            MassSpringSimulation::new(cloth, MassSpringIntegrator::SymplecticEuler, s).unwrap();
         for _ in 0..20 {
             fast.step().unwrap();
             reference.step().unwrap();
@@ -1421,7 +1423,8 @@ mod tests {
         let start = cloth.particles.pos.clone();
         let s = settings(1.0 / 60.0, 5, 4);
         let mut fast = XpbdF32::new(&cloth, s).unwrap();
-        let mut reference = Simulator::new(cloth, Integrator::Xpbd, s).unwrap();
+        let mut reference =
+            MassSpringSimulation::new(cloth, MassSpringIntegrator::Xpbd, s).unwrap();
         for _ in 0..30 {
             fast.step().unwrap();
             reference.step().unwrap();
@@ -1476,16 +1479,19 @@ mod tests {
                 }
             }
         };
-        for integrator in [Integrator::SymplecticEuler, Integrator::Xpbd] {
-            let s = if integrator == Integrator::Xpbd {
+        for integrator in [
+            MassSpringIntegrator::SymplecticEuler,
+            MassSpringIntegrator::Xpbd,
+        ] {
+            let s = if integrator == MassSpringIntegrator::Xpbd {
                 settings(1.0 / 60.0, 10, 2)
             } else {
                 settings(0.004, 20, 1)
             };
             let mut copy = clone_system(&cloth);
             copy.colliders = cloth.colliders.clone();
-            let mut reference = Simulator::new(copy, integrator, s).unwrap();
-            let (mut explicit, mut xpbd) = if integrator == Integrator::Xpbd {
+            let mut reference = MassSpringSimulation::new(copy, integrator, s).unwrap();
+            let (mut explicit, mut xpbd) = if integrator == MassSpringIntegrator::Xpbd {
                 (None, Some(XpbdF32::new(&cloth, s).unwrap()))
             } else {
                 (Some(ExplicitClothF32::new(&cloth, s).unwrap()), None)
@@ -1539,7 +1545,7 @@ mod tests {
                 "{}: largest deviation through contact {worst:e} m (bound for symplectic Euler {bound:e})",
                 integrator.name()
             );
-            if integrator == Integrator::SymplecticEuler {
+            if integrator == MassSpringIntegrator::SymplecticEuler {
                 assert!(
                     worst <= bound,
                     "{}: differs by {worst:e} m",
@@ -1752,7 +1758,7 @@ mod tests {
                 ..
             }
         ));
-        let bad = StepSettings { dt: -1.0, ..s };
+        let bad = MassSpringStepOptions { dt: -1.0, ..s };
         assert!(matches!(
             XpbdF32::new(&hanging(4), bad).unwrap_err(),
             Error::InvalidParameter { name: "dt", .. }

@@ -97,7 +97,7 @@ pub struct Handle {
 }
 
 /// Particles, springs, external forces, colliders and handles: the system model shared
-/// by all integrators of [`super::Simulator`].
+/// by all integrators of [`super::MassSpringSimulation`].
 #[derive(Debug)]
 pub struct MassSpringSystem {
     /// The state.

@@ -28,7 +28,7 @@
 use glam::DVec3;
 use rayon::prelude::*;
 
-use super::integrators::StepSettings;
+use super::integrators::MassSpringStepOptions;
 use super::system::MassSpringSystem;
 use crate::error::Result;
 
@@ -170,7 +170,7 @@ impl Xpbd {
         &mut self,
         system: &mut MassSpringSystem,
         h: f64,
-        settings: &StepSettings,
+        settings: &MassSpringStepOptions,
     ) {
         let env = system.environment;
         let p = &mut system.particles;

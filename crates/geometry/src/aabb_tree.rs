@@ -1,8 +1,10 @@
-//! A bounding volume hierarchy over a triangle mesh, for segment and ray queries
-//! (visibility tests of automatic skin weights, picking).
+//! An axis-aligned bounding box tree (a bounding volume hierarchy of boxes) over a
+//! triangle mesh, for segment and ray queries (visibility tests of automatic skin weights,
+//! picking). Named for what it is: in Sinew `bvh` is the Biovision motion format
+//! ([`crate::io::bvh`]).
 //!
 //! Built top-down: each node's triangles are split at the median of their centroids
-//! along the longest axis of the centroid bounds, down to [`LEAF_SIZE`] triangles per
+//! along the longest axis of the centroid bounds, down to `LEAF_SIZE` (4) triangles per
 //! leaf; nodes are stored depth-first with the left child next to its parent. A segment
 //! query walks the tree with the slab test against each box and runs the
 //! Moller-Trumbore ray-triangle test (Moller and Trumbore 1997) in the leaves.
@@ -10,7 +12,7 @@
 use glam::DVec3;
 
 /// Triangles per leaf at most.
-pub const LEAF_SIZE: usize = 4;
+pub(crate) const LEAF_SIZE: usize = 4;
 
 #[derive(Clone, Copy, Debug)]
 struct Node {
@@ -22,9 +24,9 @@ struct Node {
     count: u32,
 }
 
-/// A bounding volume hierarchy of triangles (see the module documentation).
+/// An axis-aligned bounding box tree of triangles (see the module documentation).
 #[derive(Clone, Debug)]
-pub struct TriangleBvh {
+pub struct TriangleAabbTree {
     corners: Vec<[DVec3; 3]>,
     vertices: Vec<[u32; 3]>,
     order: Vec<u32>,
@@ -38,7 +40,7 @@ fn bounds(points: impl Iterator<Item = DVec3>) -> (DVec3, DVec3) {
     )
 }
 
-impl TriangleBvh {
+impl TriangleAabbTree {
     /// Builds the hierarchy over `triangles` of `positions` (indices are not checked
     /// here beyond being in range: out-of-range triangles are left out).
     pub fn new(positions: &[DVec3], triangles: &[[u32; 3]]) -> Self {
@@ -54,7 +56,7 @@ impl TriangleBvh {
                 vertices.push(*t);
             }
         }
-        let mut bvh = TriangleBvh {
+        let mut bvh = TriangleAabbTree {
             order: (0..corners.len() as u32).collect(),
             corners,
             vertices,
@@ -194,11 +196,11 @@ mod tests {
 
     /// Segments against an icosphere: through it hits, beside it misses, from a surface
     /// vertex to the centre is free (the vertex's own triangles are skipped), and the
-    /// BVH agrees with testing every triangle.
+    /// tree agrees with testing every triangle.
     #[test]
     fn segments_against_a_sphere() {
         let sphere = generate::icosphere(1.0, 2).unwrap();
-        let bvh = TriangleBvh::new(sphere.positions(), sphere.triangles());
+        let bvh = TriangleAabbTree::new(sphere.positions(), sphere.triangles());
         assert_eq!(bvh.triangle_count(), sphere.triangle_count());
         assert!(bvh.segment_hits(
             DVec3::new(-2.0, 0.1, 0.05),
