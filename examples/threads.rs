@@ -51,8 +51,8 @@ use sinew::solver::fem::{
 use sinew::solver::linalg::{CholeskyOptions, Ordering, SparseCholesky};
 use sinew::solver::sim::realtime::{ExplicitClothF32, XpbdF32};
 use sinew::solver::sim::{
-    ClothParams, Integrator, MassSpringSystem, Simulator, StepSettings, cloth_grid,
-    pin_grid_corners,
+    ClothParams, MassSpringIntegrator, MassSpringSimulation, MassSpringStepOptions,
+    MassSpringSystem, cloth_grid, pin_grid_corners,
 };
 use sinew::solver::threads::{self, Strategy};
 
@@ -146,7 +146,7 @@ fn cloth(n: usize) -> Result<MassSpringSystem, Error> {
 
 fn explicit(config: &Config, n: usize) -> Result<(), Error> {
     const SUBSTEPS: usize = 16;
-    let settings = StepSettings {
+    let settings = MassSpringStepOptions {
         dt: SUBSTEPS as f64 * 2e-4,
         substeps: SUBSTEPS,
         ..Default::default()
@@ -160,7 +160,7 @@ fn explicit(config: &Config, n: usize) -> Result<(), Error> {
 }
 
 fn xpbd(config: &Config, n: usize) -> Result<(), Error> {
-    let settings = StepSettings {
+    let settings = MassSpringStepOptions {
         dt: 1.0 / 60.0,
         substeps: 1,
         iterations: 20,
@@ -175,12 +175,12 @@ fn xpbd(config: &Config, n: usize) -> Result<(), Error> {
 }
 
 fn projective(config: &Config, n: usize) -> Result<(), Error> {
-    let settings = StepSettings {
+    let settings = MassSpringStepOptions {
         dt: 1.0 / 30.0,
         iterations: 10,
         ..Default::default()
     };
-    let mut sim = Simulator::new(cloth(n)?, Integrator::Projective, settings)?;
+    let mut sim = MassSpringSimulation::new(cloth(n)?, MassSpringIntegrator::Projective, settings)?;
     let work = format!("projective_{n}x{n}");
     for strategy in STRATEGIES {
         measure(config, &work, strategy, || {

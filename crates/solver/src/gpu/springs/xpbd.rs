@@ -260,7 +260,7 @@ impl XpbdCloth {
 
     /// Sets every handle's target to where `system`'s handle of the same number is at time
     /// `t` (s): call it with the end time of the next substep before stepping it (the
-    /// targets of [`crate::sim::Simulator`] at a substep from `t - h` to `t`).
+    /// targets of [`crate::sim::MassSpringSimulation`] at a substep from `t - h` to `t`).
     /// Allocation-free.
     ///
     /// Errors: [`Error::DimensionMismatch`] when `system` has a different number of

@@ -5,7 +5,7 @@
 //! - [`distance`]: the XPBD distance constraint with compliance and damping (Macklin,
 //!   Muller and Chentanez 2016, equations 18 and 26).
 //!
-//! Every path evaluates these functions: the f64 integrators of [`super::Simulator`]
+//! Every path evaluates these functions: the f64 integrators of [`super::MassSpringSimulation`]
 //! (the reference the others are tested against), the f32 real-time paths of
 //! [`super::realtime`] (one lane at a time and eight lanes at a time on AVX2), and the
 //! CPU twins of the WGSL kernels in `crate::gpu::springs` (whose WGSL counterparts are

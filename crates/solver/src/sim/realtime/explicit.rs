@@ -9,7 +9,7 @@ use super::state::{EnvironmentF32, StateF32, for_each_block, resolve_particle_co
 use super::{LANES, PARTICLES_PER_TASK};
 use crate::error::{Error, Result};
 use crate::parallel::{SharedSlice, lockstep, share};
-use crate::sim::integrators::StepSettings;
+use crate::sim::integrators::MassSpringStepOptions;
 use crate::sim::model::spring;
 use crate::sim::system::{Energy, MassSpringSystem};
 
@@ -42,11 +42,11 @@ struct ForceRun {
 /// Symplectic Euler spring cloth in f32 (see the module documentation).
 ///
 /// ```
-/// use sinew_solver::sim::{ClothParams, StepSettings, cloth_grid};
+/// use sinew_solver::sim::{ClothParams, MassSpringStepOptions, cloth_grid};
 /// use sinew_solver::sim::realtime::ExplicitClothF32;
 /// let mut cloth = cloth_grid(16, 16, 1.0, 1.0, &ClothParams::default()).unwrap();
 /// cloth.particles.pin(0).unwrap();
-/// let settings = StepSettings { dt: 1.0 / 60.0, substeps: 40, ..Default::default() };
+/// let settings = MassSpringStepOptions { dt: 1.0 / 60.0, substeps: 40, ..Default::default() };
 /// let mut fast = ExplicitClothF32::new(&cloth, settings).unwrap();
 /// fast.step().unwrap();
 /// assert!(fast.velocities()[255].y < 0.0); // falling
@@ -57,7 +57,7 @@ pub struct ExplicitClothF32 {
     /// The springs sorted by lower end, then one sentinel (in no run).
     springs: Vec<SpringF32>,
     runs: Vec<ForceRun>,
-    settings: StepSettings,
+    settings: MassSpringStepOptions,
     time: f64,
     steps: usize,
     dt_critical: f64,
@@ -70,7 +70,7 @@ impl ExplicitClothF32 {
     ///
     /// Errors: invalid settings (the field is named), animated handles (`handles`),
     /// values that do not fit in f32.
-    pub fn new(system: &MassSpringSystem, settings: StepSettings) -> Result<Self> {
+    pub fn new(system: &MassSpringSystem, settings: MassSpringStepOptions) -> Result<Self> {
         settings.validate()?;
         let state = StateF32::from_system(system)?;
         let s = &system.springs;
@@ -163,7 +163,7 @@ impl ExplicitClothF32 {
     }
 
     /// The settings.
-    pub fn settings(&self) -> &StepSettings {
+    pub fn settings(&self) -> &MassSpringStepOptions {
         &self.settings
     }
 
@@ -466,7 +466,7 @@ mod tests {
     use super::super::tests::{RELATIVE, max_deviation, settings};
     use super::*;
     use crate::sim::test_cloth::hanging;
-    use crate::sim::{Integrator, Simulator};
+    use crate::sim::{MassSpringIntegrator, MassSpringSimulation};
     use glam::DVec3;
 
     /// Symplectic Euler in f32 follows the f64 integrator over 0.4 s of a swinging,
@@ -478,7 +478,8 @@ mod tests {
         let start: Vec<DVec3> = cloth.particles.pos.clone();
         let s = settings(0.004, 20, 1);
         let mut fast = ExplicitClothF32::new(&cloth, s).unwrap();
-        let mut reference = Simulator::new(cloth, Integrator::SymplecticEuler, s).unwrap();
+        let mut reference =
+            MassSpringSimulation::new(cloth, MassSpringIntegrator::SymplecticEuler, s).unwrap();
         let scale = {
             let e = reference.system.energy();
             e.kinetic.abs() + e.potential.abs() + 0.01 * 144.0 * 9.81
@@ -514,7 +515,8 @@ mod tests {
         if rayon::current_num_threads() > 1 {
             assert!(fast.runs.len() > 1);
         }
-        let mut reference = Simulator::new(cloth, Integrator::SymplecticEuler, s).unwrap();
+        let mut reference =
+            MassSpringSimulation::new(cloth, MassSpringIntegrator::SymplecticEuler, s).unwrap();
         for _ in 0..20 {
             fast.step().unwrap();
             reference.step().unwrap();

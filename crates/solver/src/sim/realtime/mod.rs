@@ -7,7 +7,7 @@
 //! array of structs (both ends, rest length, stiffness or compliance, damping and, for
 //! XPBD, the end inverse masses) so a sweep streams one array and gathers only positions.
 //! Half the bytes of the f64 state and twice the SIMD width; the f64 integrators of
-//! [`super::Simulator`] remain the reference the tests compare against.
+//! [`super::MassSpringSimulation`] remain the reference the tests compare against.
 //!
 //! Positions and velocities are `Vec3A` (four f32 lanes, 16 bytes: one SSE register on
 //! x86-64, and the stride of a WGSL `array<vec3<f32>>`), so every vector operation of the
@@ -77,7 +77,7 @@
 //! handled as in the f64 integrators. Animated handles are refused
 //! ([`Error::InvalidParameter`] naming `handles`): their targets are closures owned by
 //! the system. Blow-up is detected only as a non-finite state ([`Error::Unstable`]), not
-//! by the energy test of [`super::Simulator`], which would cost a pass over the springs
+//! by the energy test of [`super::MassSpringSimulation`], which would cost a pass over the springs
 //! every step; [`ExplicitClothF32::energy`] computes the energy on request.
 
 #![allow(unsafe_code)]
@@ -111,7 +111,10 @@ mod tests {
     use super::*;
     use crate::error::Error;
     use crate::sim::test_cloth::hanging;
-    use crate::sim::{Collider, Integrator, MassSpringSystem, Shape, Simulator, StepSettings};
+    use crate::sim::{
+        Collider, MassSpringIntegrator, MassSpringSimulation, MassSpringStepOptions,
+        MassSpringSystem, Shape,
+    };
 
     pub(super) fn max_deviation(a: &[Vec3A], b: &[DVec3]) -> f64 {
         a.iter()
@@ -129,8 +132,8 @@ mod tests {
     /// centimetres.
     pub(super) const RELATIVE: f64 = 1e-4;
 
-    pub(super) fn settings(dt: f64, substeps: usize, iterations: usize) -> StepSettings {
-        StepSettings {
+    pub(super) fn settings(dt: f64, substeps: usize, iterations: usize) -> MassSpringStepOptions {
+        MassSpringStepOptions {
             dt,
             substeps,
             iterations,
@@ -171,16 +174,19 @@ mod tests {
                 }
             }
         };
-        for integrator in [Integrator::SymplecticEuler, Integrator::Xpbd] {
-            let s = if integrator == Integrator::Xpbd {
+        for integrator in [
+            MassSpringIntegrator::SymplecticEuler,
+            MassSpringIntegrator::Xpbd,
+        ] {
+            let s = if integrator == MassSpringIntegrator::Xpbd {
                 settings(1.0 / 60.0, 10, 2)
             } else {
                 settings(0.004, 20, 1)
             };
             let mut copy = clone_system(&cloth);
             copy.colliders = cloth.colliders.clone();
-            let mut reference = Simulator::new(copy, integrator, s).unwrap();
-            let (mut explicit, mut xpbd) = if integrator == Integrator::Xpbd {
+            let mut reference = MassSpringSimulation::new(copy, integrator, s).unwrap();
+            let (mut explicit, mut xpbd) = if integrator == MassSpringIntegrator::Xpbd {
                 (None, Some(XpbdF32::new(&cloth, s).unwrap()))
             } else {
                 (Some(ExplicitClothF32::new(&cloth, s).unwrap()), None)
@@ -234,7 +240,7 @@ mod tests {
                 "{}: largest deviation through contact {worst:e} m (bound for symplectic Euler {bound:e})",
                 integrator.name()
             );
-            if integrator == Integrator::SymplecticEuler {
+            if integrator == MassSpringIntegrator::SymplecticEuler {
                 assert!(
                     worst <= bound,
                     "{}: differs by {worst:e} m",
@@ -281,7 +287,7 @@ mod tests {
                 ..
             }
         ));
-        let bad = StepSettings { dt: -1.0, ..s };
+        let bad = MassSpringStepOptions { dt: -1.0, ..s };
         assert!(matches!(
             XpbdF32::new(&hanging(4), bad).unwrap_err(),
             Error::InvalidParameter { name: "dt", .. }

@@ -57,7 +57,7 @@ impl StateF32 {
             return Err(Error::invalid_parameter(
                 "handles",
                 format!(
-                    "the f32 real-time paths do not drive animated handles ({} present); pin the particles instead or use the f64 Simulator",
+                    "the f32 real-time paths do not drive animated handles ({} present); pin the particles instead or use the f64 MassSpringSimulation",
                     system.handles().len()
                 ),
             ));

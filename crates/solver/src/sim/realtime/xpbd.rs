@@ -8,7 +8,7 @@ use super::LANES;
 use super::state::{StateF32, for_each_particle, to_f32};
 use crate::error::{Error, Result};
 use crate::parallel::{SharedSlice, lockstep, share};
-use crate::sim::integrators::StepSettings;
+use crate::sim::integrators::MassSpringStepOptions;
 use crate::sim::model::distance::{self, Distance};
 use crate::sim::system::{Energy, MassSpringSystem};
 use crate::sim::xpbd::Xpbd;
@@ -71,11 +71,11 @@ impl ConstraintBlock {
 /// XPBD distance constraints in f32 (see the module documentation).
 ///
 /// ```
-/// use sinew_solver::sim::{ClothParams, StepSettings, cloth_grid};
+/// use sinew_solver::sim::{ClothParams, MassSpringStepOptions, cloth_grid};
 /// use sinew_solver::sim::realtime::XpbdF32;
 /// let mut cloth = cloth_grid(16, 16, 1.0, 1.0, &ClothParams::default()).unwrap();
 /// cloth.particles.pin(0).unwrap();
-/// let settings = StepSettings { dt: 1.0 / 60.0, substeps: 4, iterations: 2, ..Default::default() };
+/// let settings = MassSpringStepOptions { dt: 1.0 / 60.0, substeps: 4, iterations: 2, ..Default::default() };
 /// let mut fast = XpbdF32::new(&cloth, settings).unwrap();
 /// fast.step().unwrap();
 /// assert!(fast.velocities()[255].y < 0.0); // falling
@@ -94,7 +94,7 @@ pub struct XpbdF32 {
     lambda: Vec<[f32; LANES]>,
     /// Ends, rest length and stiffness of every spring, for [`XpbdF32::energy`].
     springs: Vec<(u32, u32, f64, f64)>,
-    settings: StepSettings,
+    settings: MassSpringStepOptions,
     time: f64,
     steps: usize,
 }
@@ -105,7 +105,7 @@ impl XpbdF32 {
     /// `settings.iterations` sweeps run per substep.
     ///
     /// Errors: as [`ExplicitClothF32::new`].
-    pub fn new(system: &MassSpringSystem, settings: StepSettings) -> Result<Self> {
+    pub fn new(system: &MassSpringSystem, settings: MassSpringStepOptions) -> Result<Self> {
         settings.validate()?;
         let state = StateF32::from_system(system)?;
         let xpbd = Xpbd::new(system)?;
@@ -215,7 +215,7 @@ impl XpbdF32 {
     }
 
     /// The settings.
-    pub fn settings(&self) -> &StepSettings {
+    pub fn settings(&self) -> &MassSpringStepOptions {
         &self.settings
     }
 
@@ -490,7 +490,7 @@ mod tests {
     use super::super::tests::{RELATIVE, max_deviation, settings};
     use super::*;
     use crate::sim::test_cloth::hanging;
-    use crate::sim::{Integrator, Simulator};
+    use crate::sim::{MassSpringIntegrator, MassSpringSimulation};
 
     /// XPBD in f32 follows the f64 XPBD in the same Gauss-Seidel order (0.5 s, 5 substeps
     /// of 4 sweeps per frame).
@@ -500,7 +500,8 @@ mod tests {
         let start = cloth.particles.pos.clone();
         let s = settings(1.0 / 60.0, 5, 4);
         let mut fast = XpbdF32::new(&cloth, s).unwrap();
-        let mut reference = Simulator::new(cloth, Integrator::Xpbd, s).unwrap();
+        let mut reference =
+            MassSpringSimulation::new(cloth, MassSpringIntegrator::Xpbd, s).unwrap();
         for _ in 0..30 {
             fast.step().unwrap();
             reference.step().unwrap();
