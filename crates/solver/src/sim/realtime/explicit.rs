@@ -162,7 +162,13 @@ impl ExplicitClothF32 {
         self.time
     }
 
-    /// The settings.
+    /// The step options.
+    pub fn options(&self) -> &MassSpringStepOptions {
+        &self.settings
+    }
+
+    /// The step options.
+    #[deprecated(since = "0.2.0", note = "renamed to `options`")]
     pub fn settings(&self) -> &MassSpringStepOptions {
         &self.settings
     }
