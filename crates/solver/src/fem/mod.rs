@@ -6,7 +6,8 @@
 //!   Neo-Hookean and its simple variant).
 //! - [`element`]: rest data of linear tetrahedra (`Dm^-1`, volumes, shape gradients).
 //! - [`system`]: assembly of energy, forces and the sparse Hessian on a fixed pattern,
-//!   lumped masses, gravity, ground contact, Dirichlet conditions.
+//!   lumped masses, gravity, ground contact, Dirichlet conditions; measures of a
+//!   deformed state (`det F` and Green strain per element or vertex, mean displacements).
 //! - [`solve`]: Newton's method with an Armijo line search and L-BFGS with a prefactored
 //!   initial Hessian (Liu, Bouaziz and Kavan 2017).
 //! - [`extension`]: the linear-elastic extension of a prescribed boundary displacement
@@ -15,7 +16,9 @@
 //!   extension as initial guess, load steps by bisection where it is infeasible.
 //! - [`dynamics`]: implicit Euler as minimization of the incremental potential, and
 //!   symplectic Euler for comparison.
-//! - [`bar`]: the 1D bar (linear and nonlinear) with its closed-form solutions.
+//! - [`bar`]: the 1D bar (linear and nonlinear) with its closed-form and quadrature
+//!   reference solutions, the max and L2 errors of a FEM solution against them,
+//!   convergence studies with observed orders, and the Euler-Bernoulli cantilever.
 
 pub mod bar;
 pub mod continuation;

@@ -1418,3 +1418,192 @@ pub(crate) fn element_stiffness_dense(
     }
     b.transpose() * k * b * w
 }
+
+/// Per-element and per-vertex measures of a deformed state (what a viewer colours or
+/// reports), beside the statistics of [`FemSystem::strain_stats`].
+impl FemSystem {
+    /// `det F` of every element at `x`: the ratio `J = v / V` of its deformed to its rest
+    /// volume (for a linear tet `F = Ds Dm^-1`, so `det F = det Ds / det Dm`; Bonet and
+    /// Wood 2008, ch. 3, volume change). `J < 0`: the element is inverted.
+    pub fn element_det_f(&self, x: &[DVec3]) -> Result<Vec<f64>> {
+        self.check_len("positions", x.len())?;
+        let el = &self.elements;
+        Ok((0..el.len())
+            .into_par_iter()
+            .with_min_len(256)
+            .map(|e| el.deformation_gradient(e, x).determinant())
+            .collect())
+    }
+
+    /// The Frobenius norm `|E|` of the Green strain `E = (F^T F - I) / 2` of every
+    /// element at `x` (zero for every rigid motion).
+    pub fn element_green_strain(&self, x: &[DVec3]) -> Result<Vec<f64>> {
+        self.check_len("positions", x.len())?;
+        let el = &self.elements;
+        Ok((0..el.len())
+            .into_par_iter()
+            .with_min_len(256)
+            .map(|e| {
+                let f = el.deformation_gradient(e, x);
+                let green = (f.transpose() * f - DMat3::IDENTITY) * 0.5;
+                super::energy::ddot(green, green).sqrt()
+            })
+            .collect())
+    }
+
+    /// Per-element values carried to the vertices: at every vertex the unweighted mean of
+    /// the values of its elements (in element order, so the result does not depend on
+    /// the thread count); `isolated` at a vertex in no element. `per_element` holds one
+    /// value per element, as [`FemSystem::element_det_f`] gives.
+    pub fn vertex_average(&self, per_element: &[f64], isolated: f64) -> Result<Vec<f64>> {
+        let el = &self.elements;
+        if per_element.len() != el.len() {
+            return Err(Error::DimensionMismatch {
+                what: "per-element values",
+                expected: el.len(),
+                got: per_element.len(),
+            });
+        }
+        let n = self.rest.len();
+        let (mut sum, mut count) = (vec![0.0; n], vec![0u32; n]);
+        for (tet, &value) in el.tets().iter().zip(per_element) {
+            for &v in tet {
+                sum[v as usize] += value;
+                count[v as usize] += 1;
+            }
+        }
+        Ok(sum
+            .iter()
+            .zip(&count)
+            .map(|(&s, &c)| if c > 0 { s / f64::from(c) } else { isolated })
+            .collect())
+    }
+
+    /// `det F` at the vertices: [`FemSystem::vertex_average`] of
+    /// [`FemSystem::element_det_f`], 1 (no volume change) at a vertex in no element.
+    pub fn vertex_det_f(&self, x: &[DVec3]) -> Result<Vec<f64>> {
+        self.vertex_average(&self.element_det_f(x)?, 1.0)
+    }
+
+    /// The mean displacement `1/|S| sum_{v in S} (x_v - X_v)` of the vertex set `S`
+    /// (`vertices`, not empty) from the rest shape: the deflection of a beam's tip, say.
+    pub fn mean_displacement(&self, x: &[DVec3], vertices: &[usize]) -> Result<DVec3> {
+        self.check_len("positions", x.len())?;
+        if vertices.is_empty() {
+            return Err(Error::invalid_parameter(
+                "vertices",
+                "the mean displacement needs at least one vertex",
+            ));
+        }
+        let mut sum = DVec3::ZERO;
+        for &v in vertices {
+            let (Some(&p), Some(&rest)) = (x.get(v), self.rest.get(v)) else {
+                return Err(Error::invalid_parameter(
+                    "vertices",
+                    format!("vertex {v} is out of range ({} nodes)", self.rest.len()),
+                ));
+            };
+            sum += p - rest;
+        }
+        Ok(sum / vertices.len() as f64)
+    }
+}
+
+#[cfg(test)]
+mod measure_tests {
+    use super::*;
+    use crate::fem::{Lame, Model};
+    use sinew_geometry::generate::tet_box;
+
+    fn unit_box() -> (TetMesh, FemSystem) {
+        let mesh = tet_box(DVec3::ONE, [2, 2, 2]).expect("box");
+        let lame = Lame::from_young_poisson(1e6, 0.3).expect("Lamé");
+        let material = Material::new(Model::Linear, lame).expect("material");
+        let system = FemSystem::new(&mesh, material, &FemParams::default(), &[]).expect("system");
+        (mesh, system)
+    }
+
+    #[test]
+    fn det_f_is_one_at_rest_and_the_volume_ratio_of_a_scaling() {
+        let (mesh, system) = unit_box();
+        let rest = mesh.positions().to_vec();
+        let map = |scale: DVec3| -> Vec<DVec3> { rest.iter().map(|p| *p * scale).collect() };
+        for (x, ratio) in [
+            (rest.clone(), 1.0),
+            (map(DVec3::new(2.0, 1.0, 0.5)), 1.0),
+            (map(DVec3::new(2.0, 1.5, 1.0)), 3.0),
+        ] {
+            let per_element = system.element_det_f(&x).expect("det F");
+            assert_eq!(per_element.len(), mesh.tet_count());
+            assert!(per_element.iter().all(|d| (d - ratio).abs() < 1e-12));
+            let per_vertex = system.vertex_det_f(&x).expect("det F");
+            assert_eq!(per_vertex.len(), mesh.vertex_count());
+            assert!(per_vertex.iter().all(|d| (d - ratio).abs() < 1e-12));
+            let stats = system.strain_stats(&x).expect("stats");
+            assert!((stats.min_det - ratio).abs() < 1e-12);
+        }
+        // A reflection inverts every element.
+        let mirrored = map(DVec3::new(-1.0, 1.0, 1.0));
+        let det = system.element_det_f(&mirrored).expect("det F");
+        assert!(det.iter().all(|d| (d + 1.0).abs() < 1e-12));
+        assert!(system.element_det_f(&rest[1..]).is_err());
+    }
+
+    #[test]
+    fn green_strain_vanishes_under_rotation_and_is_exact_for_a_stretch() {
+        let (mesh, system) = unit_box();
+        let rotation = DMat3::from_rotation_y(0.7) * DMat3::from_rotation_x(-0.4);
+        let rotated: Vec<DVec3> = mesh
+            .positions()
+            .iter()
+            .map(|p| rotation * *p + DVec3::new(1.0, 2.0, 3.0))
+            .collect();
+        let strain = system.element_green_strain(&rotated).expect("strain");
+        assert!(strain.iter().all(|e| e.abs() < 1e-12), "{strain:?}");
+        // x -> (s x, y, z): E = diag((s^2 - 1) / 2, 0, 0).
+        let s = 1.3;
+        let stretched: Vec<DVec3> = mesh
+            .positions()
+            .iter()
+            .map(|p| DVec3::new(s * p.x, p.y, p.z))
+            .collect();
+        let strain = system.element_green_strain(&stretched).expect("strain");
+        let exact = 0.5 * (s * s - 1.0);
+        assert!(strain.iter().all(|e| (e - exact).abs() < 1e-12));
+        let stats = system.strain_stats(&stretched).expect("stats");
+        assert!((stats.max_strain - exact).abs() < 1e-12);
+    }
+
+    #[test]
+    fn vertex_averages_and_mean_displacements() {
+        let (mesh, system) = unit_box();
+        // Element e carries e: every vertex gets the mean index of its elements.
+        let values: Vec<f64> = (0..mesh.tet_count()).map(|e| e as f64).collect();
+        let averaged = system.vertex_average(&values, -1.0).expect("average");
+        for (v, &a) in averaged.iter().enumerate() {
+            let incident: Vec<f64> = mesh
+                .tets()
+                .iter()
+                .enumerate()
+                .filter(|(_, t)| t.contains(&(v as u32)))
+                .map(|(e, _)| e as f64)
+                .collect();
+            let mean = incident.iter().sum::<f64>() / incident.len() as f64;
+            assert!((a - mean).abs() < 1e-12, "vertex {v}: {a} vs {mean}");
+        }
+        assert!(matches!(
+            system.vertex_average(&values[1..], 0.0),
+            Err(Error::DimensionMismatch { .. })
+        ));
+        let shift = DVec3::new(0.1, -0.2, 0.3);
+        let moved: Vec<DVec3> = mesh.positions().iter().map(|p| *p + shift).collect();
+        let mean = system.mean_displacement(&moved, &[0, 3, 7]).expect("mean");
+        assert!((mean - shift).length() < 1e-15);
+        assert!(system.mean_displacement(&moved, &[]).is_err());
+        assert!(
+            system
+                .mean_displacement(&moved, &[mesh.vertex_count()])
+                .is_err()
+        );
+    }
+}
