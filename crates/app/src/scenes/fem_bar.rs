@@ -3,38 +3,28 @@
 //! uniform body load `q` per length (its weight `rho g A`, say), or both, and solved with
 //! `n` two-node linear elements ([`sinew_solver::fem::bar`]).
 //!
-//! For the linear material the exact displacement of the uniform bar is the closed form
-//!
-//! `u(x) = (P x + q (L x - x^2 / 2)) / (E A)`
-//!
-//! (integrate `E A u'' = -q` with `u(0) = 0` and `E A u'(L) = P`). Linear elements hit it
-//! exactly at the nodes on any mesh; between the nodes the piecewise linear interpolant
-//! misses the parabola by `q h^2 / (8 E A)` at each element's midpoint, so the max error
-//! is that and the L2 error is `q h^2 sqrt(L / 30) / (2 E A)` (the integral of the
-//! squared interpolation error `q / (2 E A) (x - x_a) (x_b - x)` over every element),
-//! both second order in `h = L / n`. Under the end force alone the exact solution is
-//! linear and the error is rounding on every mesh.
-//!
-//! For the nonlinear bar materials (StVK, Neo-Hookean) the reference is
-//! `x(X) = int_0^X s(Y) dY` with the stretch `s(Y)` solving `P(s) = N(Y)`,
-//! `N(Y) = (P + q (L - Y)) / A` (the bar module's bisection), integrated by Simpson's rule
-//! on a fine table and interpolated by cubic Hermite pieces (fourth order, far below the
-//! FEM error shown).
+//! The solver's bar module does all the numbers: the FEM solve, the reference solution
+//! (the closed form `u(x) = (P x + q (L x - x^2 / 2)) / (E A)` for the linear material,
+//! a Simpson quadrature of the exact stretch with cubic Hermite interpolation for the
+//! nonlinear ones), the max and L2 errors, the convergence sweep and its observed orders
+//! ([`sinew_solver::fem::bar::BarStudy`]). The scene converts the panel's forces to the
+//! solver's traction `P / A` and body force `q / A`, and draws.
 //!
 //! The viewport shows the bar as a tube deformed by the FEM displacement (optionally
 //! exaggerated), coloured by the axial strain `du/dX` of every element (constant per
 //! element, dots at the nodes), and beside it the reference bar with its smoothly varying
 //! strain. The panel plots `u(x)` of the FEM against the reference, the error
-//! `u_h - u` along the bar, and tabulates the max and L2 errors against `n` with the
-//! observed orders. The bar module has no dynamics and only linear elements, so the scene
+//! `u_h - u` along the bar and the max and L2 errors against `n` on log-log axes, and
+//! tabulates those errors with the observed orders. The bar module has no dynamics and only linear elements, so the scene
 //! is static.
 
+use egui_plot::{Legend, Line, Points};
 use glam::{DVec3, Vec3};
 use sinew_geometry::TriMesh;
 use sinew_solver::fem::Lame;
-use sinew_solver::fem::bar::{Bar, BarMaterial};
+use sinew_solver::fem::bar::{BarErrors, BarMaterial, BarStudy, ERROR_SAMPLES};
 
-use super::{Overlay, ScalarField, Scene};
+use super::{Overlay, ScalarField, Scene, side_plot};
 
 /// The most elements the slider offers.
 pub const MAX_ELEMENTS: usize = 200;
@@ -42,17 +32,22 @@ pub const MAX_ELEMENTS: usize = 200;
 /// Element counts of the convergence table.
 const SWEEP: [usize; 8] = [1, 2, 4, 8, 16, 32, 64, 128];
 
-/// Intervals of the nonlinear reference table.
-const REFERENCE_INTERVALS: usize = 256;
+/// Samples of the reference curve in the displacement plot.
+const PLOT_SAMPLES: usize = 200;
 
-/// Samples per element where the max error is looked for (the midpoint included).
-const ERROR_SAMPLES: usize = 8;
+/// Most nodes drawn as dots in the displacement plot.
+const MAX_DOTS: usize = 65;
 
 /// Sides of the drawn tubes.
 const TUBE_SIDES: usize = 16;
 
 /// Pieces of the drawn reference bar.
 const EXACT_SEGMENTS: usize = 64;
+
+/// Colours of the plots: the reference, the FEM solution and its error.
+const REFERENCE_COLOR: egui::Color32 = egui::Color32::from_rgb(200, 200, 200);
+const FEM_COLOR: egui::Color32 = egui::Color32::from_rgb(240, 120, 90);
+const ERROR_COLOR: egui::Color32 = egui::Color32::from_rgb(110, 160, 240);
 
 /// Distance of either bar's axis from the middle, in tube radii.
 const FEM_OFFSET: f64 = 2.0;
@@ -267,246 +262,21 @@ impl BarParams {
     }
 }
 
-/// The reference displacement of the bar: the closed form for the linear material, a
-/// quadrature of the exact stretch for the nonlinear ones.
-#[derive(Clone, Debug, PartialEq)]
-pub enum Reference {
-    /// `u(x) = (t x + b (L x - x^2 / 2)) / E` with `t = P / A`, `b = q / A`.
-    ClosedForm {
-        /// End traction `P / A`, Pa.
-        traction: f64,
-        /// Body force `q / A`, N/m^3.
-        body_force: f64,
-        /// Length, m.
-        length: f64,
-        /// Young's modulus, Pa.
-        youngs_modulus: f64,
-    },
-    /// `u` and `u' = s - 1` on `REFERENCE_INTERVALS + 1` equally spaced points of
-    /// `[0, L]`, interpolated by cubic Hermite pieces.
-    Table {
-        /// Length, m.
-        length: f64,
-        /// `u` at the table points.
-        displacement: Vec<f64>,
-        /// `du/dX = s - 1` at the table points.
-        strain: Vec<f64>,
-    },
-}
-
-impl Reference {
-    /// The reference for `params` (validated).
-    pub fn new(params: &BarParams, material: &BarMaterial) -> Result<Self, String> {
-        let (p, q) = params.loads();
-        let (traction, body_force) = (p / params.area, q / params.area);
-        let length = params.length;
-        if params.model == BarModel::Linear {
-            return Ok(Reference::ClosedForm {
-                traction,
-                body_force,
-                length,
-                youngs_modulus: params.youngs_modulus,
-            });
-        }
-        // Simpson's rule per interval, with the stretch at both ends and the midpoint.
-        let m = REFERENCE_INTERVALS;
-        let h = length / m as f64;
-        let strain_at = |x: f64| -> Result<f64, String> {
-            material
-                .exact_stretch(traction + body_force * (length - x))
-                .map(|s| s - 1.0)
-                .map_err(|e| format!("reference solution: {e}"))
-        };
-        let mut displacement = Vec::with_capacity(m + 1);
-        let mut strain = Vec::with_capacity(m + 1);
-        displacement.push(0.0);
-        strain.push(strain_at(0.0)?);
-        for k in 0..m {
-            let x = k as f64 * h;
-            let mid = strain_at(x + 0.5 * h)?;
-            let end = strain_at(x + h)?;
-            let u = displacement[k] + h / 6.0 * (strain[k] + 4.0 * mid + end);
-            displacement.push(u);
-            strain.push(end);
-        }
-        Ok(Reference::Table {
-            length,
-            displacement,
-            strain,
-        })
-    }
-
-    /// The reference displacement at `x` in `[0, L]`.
-    pub fn displacement(&self, x: f64) -> f64 {
-        match self {
-            Reference::ClosedForm {
-                traction,
-                body_force,
-                length,
-                youngs_modulus,
-            } => (traction * x + body_force * (length * x - 0.5 * x * x)) / youngs_modulus,
-            Reference::Table {
-                length,
-                displacement,
-                strain,
-            } => {
-                let m = displacement.len().saturating_sub(1);
-                if m == 0 || strain.len() != displacement.len() {
-                    return f64::NAN;
-                }
-                let h = length / m as f64;
-                let k = ((x / h).floor().max(0.0) as usize).min(m - 1);
-                let t = (x - k as f64 * h) / h;
-                // Cubic Hermite basis on [0, 1].
-                let t2 = t * t;
-                let t3 = t2 * t;
-                let h00 = 2.0 * t3 - 3.0 * t2 + 1.0;
-                let h10 = t3 - 2.0 * t2 + t;
-                let h01 = -2.0 * t3 + 3.0 * t2;
-                let h11 = t3 - t2;
-                h00 * displacement[k]
-                    + h10 * h * strain[k]
-                    + h01 * displacement[k + 1]
-                    + h11 * h * strain[k + 1]
-            }
-        }
-    }
-
-    /// The reference strain `du/dx` at `x` in `[0, L]` (the table's linearly
-    /// interpolated, for drawing).
-    pub fn strain(&self, x: f64) -> f64 {
-        match self {
-            Reference::ClosedForm {
-                traction,
-                body_force,
-                length,
-                youngs_modulus,
-            } => (traction + body_force * (length - x)) / youngs_modulus,
-            Reference::Table { length, strain, .. } => {
-                let m = strain.len().saturating_sub(1);
-                if m == 0 {
-                    return f64::NAN;
-                }
-                let h = length / m as f64;
-                let k = ((x / h).floor().max(0.0) as usize).min(m - 1);
-                let t = (x - k as f64 * h) / h;
-                strain[k] + t * (strain[k + 1] - strain[k])
-            }
-        }
-    }
-
-    /// Whether this is the closed form of the linear bar.
-    pub fn is_closed_form(&self) -> bool {
-        matches!(self, Reference::ClosedForm { .. })
-    }
-}
-
-/// The errors of a FEM displacement against the reference.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct BarErrors {
-    /// Number of elements.
-    pub elements: usize,
-    /// `max |u_h - u|` over the bar (nodes and `ERROR_SAMPLES` points per element), m.
-    pub max: f64,
-    /// `sqrt(int_0^L (u_h - u)^2 dx)` by four-point Gauss-Legendre per element, m^1.5.
-    pub l2: f64,
-    /// `max |u_h - u|` at the nodes only, m.
-    pub nodal: f64,
-}
-
-/// Four-point Gauss-Legendre nodes and weights on `[-1, 1]`.
-const GAUSS4: [(f64, f64); 4] = [
-    (-0.861_136_311_594_052_6, 0.347_854_845_137_453_85),
-    (-0.339_981_043_584_856_26, 0.652_145_154_862_546_1),
-    (0.339_981_043_584_856_26, 0.652_145_154_862_546_1),
-    (0.861_136_311_594_052_6, 0.347_854_845_137_453_85),
-];
-
-/// The errors of the piecewise linear `displacements` on `nodes` against `reference`.
-pub fn errors(nodes: &[f64], displacements: &[f64], reference: &Reference) -> BarErrors {
-    let (mut max, mut squared, mut nodal) = (0.0f64, 0.0, 0.0f64);
-    for (&x, &u) in nodes.iter().zip(displacements) {
-        nodal = nodal.max((u - reference.displacement(x)).abs());
-    }
-    for (x, u) in nodes.windows(2).zip(displacements.windows(2)) {
-        let h = x[1] - x[0];
-        let at = |t: f64| {
-            let uh = u[0] + t * (u[1] - u[0]);
-            uh - reference.displacement(x[0] + t * h)
-        };
-        for k in 0..=ERROR_SAMPLES {
-            max = max.max(at(k as f64 / ERROR_SAMPLES as f64).abs());
-        }
-        for (xi, w) in GAUSS4 {
-            let e = at(0.5 * (xi + 1.0));
-            squared += 0.5 * h * w * e * e;
-        }
-    }
-    BarErrors {
-        elements: nodes.len().saturating_sub(1),
-        max,
-        l2: squared.sqrt(),
-        nodal,
-    }
-}
-
-/// The FEM solution of the bar with its errors.
-#[derive(Clone, Debug, PartialEq)]
-pub struct BarAnalysis {
-    /// Rest node coordinates `x_i`, m.
-    pub nodes: Vec<f64>,
-    /// FEM nodal displacements `u_i`, m.
-    pub displacements: Vec<f64>,
-    /// Axial strain `du/dx` of every element.
-    pub strains: Vec<f64>,
-    /// Newton iterations of the solve.
-    pub iterations: usize,
-    /// The reference solution.
-    pub reference: Reference,
-    /// Errors of this solution.
-    pub errors: BarErrors,
-    /// Errors of the same bar on the meshes of the convergence table.
-    pub convergence: Vec<BarErrors>,
-}
-
-/// Solves the bar of `params` and measures it against the reference.
-pub fn analyse(params: &BarParams) -> Result<BarAnalysis, String> {
+/// Solves the bar of `params` and measures it against the solver's reference
+/// ([`BarStudy::run`] with the traction `P / A` and the body force `q / A`).
+pub fn analyse(params: &BarParams) -> Result<BarStudy, String> {
     params.validate()?;
     let material = params.material()?;
-    let reference = Reference::new(params, &material)?;
     let (p, q) = params.loads();
-    let solve = |elements: usize| -> Result<(Vec<f64>, Vec<f64>, usize), String> {
-        let bar = Bar::uniform(params.length, elements, material).map_err(|e| e.to_string())?;
-        let solution = bar
-            .solve_with_body_force(p / params.area, q / params.area)
-            .map_err(|e| e.to_string())?;
-        Ok((
-            bar.nodes().to_vec(),
-            solution.displacements,
-            solution.iterations,
-        ))
-    };
-    let (nodes, displacements, iterations) = solve(params.elements)?;
-    let strains = nodes
-        .windows(2)
-        .zip(displacements.windows(2))
-        .map(|(x, u)| (u[1] - u[0]) / (x[1] - x[0]))
-        .collect();
-    let measured = errors(&nodes, &displacements, &reference);
-    let mut convergence = Vec::with_capacity(SWEEP.len());
-    for n in SWEEP {
-        let (x, u, _) = solve(n)?;
-        convergence.push(errors(&x, &u, &reference));
-    }
-    Ok(BarAnalysis {
-        nodes,
-        displacements,
-        strains,
-        iterations,
-        reference,
-        errors: measured,
-        convergence,
-    })
+    BarStudy::run(
+        material,
+        params.length,
+        params.elements,
+        p / params.area,
+        q / params.area,
+        &SWEEP,
+    )
+    .map_err(|e| e.to_string())
 }
 
 /// The scene.
@@ -514,7 +284,7 @@ pub struct FemBarScene {
     params: BarParams,
     /// The parameters of [`FemBarScene::analysis`], what the viewport shows.
     shown: BarParams,
-    analysis: Option<BarAnalysis>,
+    analysis: Option<BarStudy>,
     mesh: TriMesh,
     field: ScalarField,
     revision: u64,
@@ -559,7 +329,7 @@ impl FemBarScene {
     }
 
     /// The last good solution.
-    pub fn analysis(&self) -> Option<&BarAnalysis> {
+    pub fn analysis(&self) -> Option<&BarStudy> {
         self.analysis.as_ref()
     }
 
@@ -612,7 +382,7 @@ impl FemBarScene {
                         self.axis_point(
                             -FEM_OFFSET * r,
                             analysis.nodes[i],
-                            analysis.displacements[i],
+                            analysis.solution.displacements[i],
                         )
                     }),
                     values: [strain; 2],
@@ -658,103 +428,52 @@ impl FemBarScene {
         let Some(analysis) = &self.analysis else {
             return;
         };
-        let (rect, _) = ui.allocate_exact_size(
-            egui::vec2(ui.available_width(), 160.0),
-            egui::Sense::hover(),
-        );
-        let painter = ui.painter_at(rect);
-        painter.rect_filled(rect, 2.0, egui::Color32::from_gray(24));
         let length = self.shown.length;
-        let samples = 200;
-        let exact: Vec<(f64, f64)> = (0..=samples)
+        let reference: Vec<[f64; 2]> = (0..=PLOT_SAMPLES)
             .map(|k| {
-                let x = length * k as f64 / samples as f64;
-                (x, analysis.reference.displacement(x))
+                let x = length * k as f64 / PLOT_SAMPLES as f64;
+                [x, analysis.reference.displacement(x)]
             })
             .collect();
-        let (lo, hi) = exact
-            .iter()
-            .map(|&(_, u)| u)
-            .chain(analysis.displacements.iter().copied())
-            .chain([0.0])
-            .filter(|u| u.is_finite())
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), u| {
-                (a.min(u), b.max(u))
-            });
-        let span = (hi - lo).max(1e-12);
-        let (lo, hi) = (lo - 0.08 * span, hi + 0.08 * span);
-        let inner = rect.shrink2(egui::vec2(6.0, 4.0));
-        let to_screen = |x: f64, u: f64| {
-            egui::pos2(
-                inner.left() + inner.width() * (x / length) as f32,
-                inner.bottom() - inner.height() * ((u - lo) / (hi - lo)) as f32,
-            )
-        };
-        let zero = to_screen(0.0, 0.0).y;
-        painter.line_segment(
-            [
-                egui::pos2(rect.left(), zero),
-                egui::pos2(rect.right(), zero),
-            ],
-            egui::Stroke::new(1.0, egui::Color32::from_gray(70)),
-        );
-        let exact_color = egui::Color32::from_rgb(200, 200, 200);
-        let fem_color = egui::Color32::from_rgb(240, 120, 90);
-        painter.add(egui::Shape::line(
-            exact.iter().map(|&(x, u)| to_screen(x, u)).collect(),
-            egui::Stroke::new(3.0, exact_color),
-        ));
-        let fem: Vec<egui::Pos2> = analysis
+        let fem: Vec<[f64; 2]> = analysis
             .nodes
             .iter()
-            .zip(&analysis.displacements)
-            .map(|(&x, &u)| to_screen(x, u))
+            .zip(&analysis.solution.displacements)
+            .map(|(&x, &u)| [x, u])
             .collect();
-        painter.add(egui::Shape::line(
-            fem.clone(),
-            egui::Stroke::new(1.5, fem_color),
-        ));
-        if fem.len() <= 65 {
-            for p in fem {
-                painter.circle_filled(p, 2.5, fem_color);
-            }
-        }
-        let font = egui::FontId::proportional(11.0);
-        painter.text(
-            rect.left_top() + egui::vec2(4.0, 2.0),
-            egui::Align2::LEFT_TOP,
-            format!("u = {hi:.3e} m"),
-            font.clone(),
-            egui::Color32::GRAY,
-        );
-        painter.text(
-            rect.left_bottom() + egui::vec2(4.0, -2.0),
-            egui::Align2::LEFT_BOTTOM,
-            format!("u = {lo:.3e} m"),
-            font.clone(),
-            egui::Color32::GRAY,
-        );
-        painter.text(
-            rect.right_bottom() + egui::vec2(-4.0, -2.0),
-            egui::Align2::RIGHT_BOTTOM,
-            format!("x = L = {length:.2} m"),
-            font,
-            egui::Color32::GRAY,
-        );
-        ui.horizontal(|ui| {
-            ui.colored_label(
-                fem_color,
-                format!("FEM, {} elements", analysis.strains.len()),
-            );
-            ui.colored_label(
-                exact_color,
-                if analysis.reference.is_closed_form() {
-                    "exact (closed form)"
-                } else {
-                    "reference (quadrature of the exact stretch)"
-                },
-            );
-        });
+        let reference_name = if analysis.reference.is_closed_form() {
+            "exact (closed form)"
+        } else {
+            "reference (quadrature of the exact stretch)"
+        };
+        let fem_name = format!("FEM, {} elements", analysis.strains.len());
+        side_plot("fem_bar_displacement", 160.0)
+            .x_axis_label("x, m")
+            .y_axis_label("u, m")
+            .include_x(0.0)
+            .include_x(length)
+            .include_y(0.0)
+            .legend(Legend::default())
+            .show(ui, |plot| {
+                plot.line(
+                    Line::new(reference_name, reference)
+                        .color(REFERENCE_COLOR)
+                        .width(3.0),
+                );
+                let dots = fem.len() <= MAX_DOTS;
+                plot.line(
+                    Line::new(fem_name.as_str(), fem.clone())
+                        .color(FEM_COLOR)
+                        .width(1.5),
+                );
+                if dots {
+                    plot.points(
+                        Points::new(fem_name.as_str(), fem)
+                            .color(FEM_COLOR)
+                            .radius(2.5),
+                    );
+                }
+            });
     }
 
     /// The error `u_h(x) - u(x)` along the bar (zero at the nodes for the linear bar).
@@ -762,56 +481,60 @@ impl FemBarScene {
         let Some(analysis) = &self.analysis else {
             return;
         };
-        let mut points = Vec::with_capacity(analysis.strains.len() * ERROR_SAMPLES + 1);
-        for (x, u) in analysis
-            .nodes
-            .windows(2)
-            .zip(analysis.displacements.windows(2))
-        {
-            for k in 0..ERROR_SAMPLES {
-                let t = k as f64 / ERROR_SAMPLES as f64;
-                let at = x[0] + t * (x[1] - x[0]);
-                points.push((
-                    at,
-                    u[0] + t * (u[1] - u[0]) - analysis.reference.displacement(at),
-                ));
-            }
-        }
-        if let (Some(&x), Some(&u)) = (analysis.nodes.last(), analysis.displacements.last()) {
-            points.push((x, u - analysis.reference.displacement(x)));
-        }
-        let reach = points.iter().fold(0.0f64, |m, &(_, e)| m.max(e.abs()));
-        let (rect, _) =
-            ui.allocate_exact_size(egui::vec2(ui.available_width(), 70.0), egui::Sense::hover());
-        let painter = ui.painter_at(rect);
-        painter.rect_filled(rect, 2.0, egui::Color32::from_gray(24));
-        let inner = rect.shrink2(egui::vec2(6.0, 4.0));
-        let length = self.shown.length;
-        let reach_drawn = reach.max(1e-300);
-        let to_screen = |x: f64, e: f64| {
-            egui::pos2(
-                inner.left() + inner.width() * (x / length) as f32,
-                inner.center().y - 0.5 * inner.height() * (e / reach_drawn) as f32,
-            )
+        let Ok(points) = analysis.reference.error_curve(
+            &analysis.nodes,
+            &analysis.solution.displacements,
+            ERROR_SAMPLES,
+        ) else {
+            return;
         };
-        painter.line_segment(
-            [
-                egui::pos2(rect.left(), inner.center().y),
-                egui::pos2(rect.right(), inner.center().y),
-            ],
-            egui::Stroke::new(1.0, egui::Color32::from_gray(70)),
-        );
-        painter.add(egui::Shape::line(
-            points.iter().map(|&(x, e)| to_screen(x, e)).collect(),
-            egui::Stroke::new(1.5, egui::Color32::from_rgb(110, 160, 240)),
-        ));
-        painter.text(
-            rect.left_top() + egui::vec2(4.0, 2.0),
-            egui::Align2::LEFT_TOP,
-            format!("u_h - u, scale +-{reach:.2e} m"),
-            egui::FontId::proportional(11.0),
-            egui::Color32::GRAY,
-        );
+        side_plot("fem_bar_error", 100.0)
+            .x_axis_label("x, m")
+            .y_axis_label("u_h - u, m")
+            .include_x(0.0)
+            .include_x(self.shown.length)
+            .include_y(0.0)
+            .legend(Legend::default())
+            .show(ui, |plot| {
+                plot.line(Line::new("u_h - u", points).color(ERROR_COLOR).width(1.5));
+            });
+    }
+
+    /// The max and L2 errors against the element count on log-log axes (the slope is the
+    /// order); errors at the rounding floor have no logarithm worth showing and are left
+    /// out.
+    fn convergence_plot(&self, ui: &mut egui::Ui) {
+        let Some(analysis) = &self.analysis else {
+            return;
+        };
+        let floor = analysis.rounding_floor();
+        let series = |error: fn(&BarErrors) -> f64| -> Vec<[f64; 2]> {
+            analysis
+                .convergence
+                .iter()
+                .filter(|row| error(row) > floor)
+                .map(|row| [(row.elements as f64).log10(), error(row).log10()])
+                .collect()
+        };
+        let (max, l2) = (series(|row| row.max), series(|row| row.l2));
+        if max.is_empty() && l2.is_empty() {
+            return;
+        }
+        side_plot("fem_bar_convergence", 130.0)
+            .x_axis_label("elements n")
+            .y_axis_label("error")
+            .x_axis_formatter(|mark, _| decade(mark.value, false))
+            .y_axis_formatter(|mark, _| decade(mark.value, true))
+            .legend(Legend::default())
+            .show(ui, |plot| {
+                for (name, points, color) in [
+                    ("max error, m", max, FEM_COLOR),
+                    ("L2 error, m^1.5", l2, ERROR_COLOR),
+                ] {
+                    plot.line(Line::new(name, points.clone()).color(color).width(1.5));
+                    plot.points(Points::new(name, points).color(color).radius(2.5));
+                }
+            });
     }
 
     /// The error table against the element count, with the observed orders.
@@ -824,13 +547,7 @@ impl FemBarScene {
             "{} elements: max error {:.3e} m, L2 error {:.3e} m^1.5, at the nodes {:.3e} m",
             errors.elements, errors.max, errors.l2, errors.nodal
         ));
-        let u_scale = analysis
-            .displacements
-            .iter()
-            .fold(0.0f64, |m, u| m.max(u.abs()))
-            .max(1e-300);
-        // Below this the error is rounding and has no order.
-        let floor = 1e-10 * u_scale;
+        let orders = analysis.orders();
         egui::Grid::new("fem_bar_errors")
             .striped(true)
             .show(ui, |ui| {
@@ -838,25 +555,20 @@ impl FemBarScene {
                     ui.strong(heading);
                 }
                 ui.end_row();
-                let order = |coarse: f64, fine: f64| {
-                    if coarse > floor && fine > floor {
-                        format!("{:.2}", (coarse / fine).log2())
-                    } else {
-                        "-".to_owned()
-                    }
-                };
-                let mut previous: Option<&BarErrors> = None;
-                for row in &analysis.convergence {
+                let order =
+                    |order: Option<f64>| order.map_or("-".to_owned(), |o| format!("{o:.2}"));
+                for (k, row) in analysis.convergence.iter().enumerate() {
+                    // Row k's orders are from row k - 1; the first row has none.
+                    let observed = k.checked_sub(1).and_then(|k| orders.get(k));
                     ui.label(row.elements.to_string());
                     ui.label(format!("{:.2e}", row.max));
-                    ui.label(previous.map_or("".to_owned(), |p| order(p.max, row.max)));
+                    ui.label(observed.map_or(String::new(), |o| order(o.max)));
                     ui.label(format!("{:.2e}", row.l2));
-                    ui.label(previous.map_or("".to_owned(), |p| order(p.l2, row.l2)));
+                    ui.label(observed.map_or(String::new(), |o| order(o.l2)));
                     ui.end_row();
-                    previous = Some(row);
                 }
             });
-        if analysis.convergence.iter().all(|row| row.max <= floor) {
+        if analysis.is_exact_on_every_mesh() {
             ui.small("Exact to rounding on every mesh: linear elements represent this solution.");
         } else if analysis.reference.is_closed_form() {
             ui.small(
@@ -869,6 +581,18 @@ impl FemBarScene {
     }
 }
 
+/// The label of a tick at `k` on a log10 axis: `10^k` at the decades (as `1e-5` when
+/// `scientific`, else as a plain number), nothing between them.
+fn decade(exponent: f64, scientific: bool) -> String {
+    let k = exponent.round();
+    if (exponent - k).abs() > 1e-9 {
+        String::new()
+    } else if scientific || k < 0.0 {
+        format!("1e{}", k as i64)
+    } else {
+        format!("{}", 10f64.powi(k as i32))
+    }
+}
 impl Scene for FemBarScene {
     fn name(&self) -> &'static str {
         Self::NAME
@@ -946,21 +670,27 @@ impl Scene for FemBarScene {
             );
         }
         if let Some(analysis) = &self.analysis {
-            let last = analysis.displacements.len() - 1;
+            let tip = analysis
+                .solution
+                .displacements
+                .last()
+                .copied()
+                .unwrap_or(0.0);
             ui.label(format!(
                 "u(L): FEM {:.6e} m, {} {:.6e} m ({} Newton iterations)",
-                analysis.displacements[last],
+                tip,
                 if analysis.reference.is_closed_form() {
                     "exact"
                 } else {
                     "reference"
                 },
                 analysis.reference.displacement(self.shown.length),
-                analysis.iterations
+                analysis.solution.iterations
             ));
         }
         self.plot(ui);
         self.error_plot(ui);
+        self.convergence_plot(ui);
         self.error_table(ui);
     }
 
@@ -1010,7 +740,7 @@ impl Scene for FemBarScene {
         for y in [top, top - length] {
             overlay.line(at(side - 0.5 * r, y), at(side + 0.5 * r, y), rest);
         }
-        for (&x, &u) in analysis.nodes.iter().zip(&analysis.displacements) {
+        for (&x, &u) in analysis.nodes.iter().zip(&analysis.solution.displacements) {
             let p = self.axis_point(-FEM_OFFSET * r, x, u);
             overlay.point(p.as_vec3(), Vec3::splat(0.95), 5.0);
         }
@@ -1021,15 +751,6 @@ impl Scene for FemBarScene {
 mod tests {
     use super::*;
 
-    fn linear(load: BarLoad, elements: usize) -> BarParams {
-        BarParams {
-            load,
-            elements,
-            model: BarModel::Linear,
-            ..BarParams::default()
-        }
-    }
-
     /// `u(x) = (P x + q (L x - x^2 / 2)) / (E A)`, written out independently of the scene.
     fn closed_form(params: &BarParams, x: f64) -> f64 {
         let (p, q) = params.loads();
@@ -1037,135 +758,51 @@ mod tests {
         (p * x + q * (l * x - 0.5 * x * x)) / (params.youngs_modulus * params.area)
     }
 
+    /// The scene hands the solver the traction `P / A` and the body force `q / A` of the
+    /// chosen loads (the solver's tests check the numbers against the closed forms).
     #[test]
-    fn linear_nodal_displacements_match_the_closed_form() {
+    fn the_scene_solves_the_panels_bar_in_the_solvers_units() {
         for load in BarLoad::ALL {
-            for elements in [1, 3, 7, 50, MAX_ELEMENTS] {
+            for model in BarModel::ALL {
                 let params = BarParams {
                     length: 2.5,
                     area: 3e-4,
                     youngs_modulus: 7e7,
                     end_force: 120.0,
                     body_load: -40.0,
-                    ..linear(load, elements)
+                    elements: 7,
+                    load,
+                    model,
+                    ..BarParams::default()
                 };
                 let mut scene = FemBarScene::new();
                 scene.set_params(params);
                 assert!(scene.error().is_none(), "{:?}", scene.error());
                 let analysis = scene.analysis().expect("solved");
-                assert_eq!(analysis.nodes.len(), elements + 1);
-                let scale = (0..=100)
-                    .map(|k| closed_form(&params, params.length * k as f64 / 100.0).abs())
-                    .fold(0.0, f64::max);
-                assert!(scale > 0.0);
-                for (&x, &u) in analysis.nodes.iter().zip(&analysis.displacements) {
-                    let exact = closed_form(&params, x);
+                let (p, q) = params.loads();
+                let direct = BarStudy::run(
+                    params.material().expect("material"),
+                    params.length,
+                    params.elements,
+                    p / params.area,
+                    q / params.area,
+                    &SWEEP,
+                )
+                .expect("solved");
+                assert_eq!(analysis, &direct);
+                assert_eq!(
+                    analysis.reference.is_closed_form(),
+                    model == BarModel::Linear
+                );
+                if model == BarModel::Linear {
+                    let tip = closed_form(&params, params.length);
+                    let u = analysis.solution.displacements[params.elements];
                     assert!(
-                        (u - exact).abs() <= 1e-10 * scale,
-                        "{load:?}, n = {elements}: u({x}) = {u}, exact {exact}"
+                        (u - tip).abs() <= 1e-10 * tip.abs(),
+                        "{load:?}: {u} vs {tip}"
                     );
                 }
-                assert!(analysis.errors.nodal <= 1e-10 * scale);
             }
-        }
-    }
-
-    #[test]
-    fn errors_are_rounding_under_an_end_force_and_second_order_under_a_body_load() {
-        let end = analyse(&linear(BarLoad::EndForce, 5)).expect("solved");
-        let tip = closed_form(&linear(BarLoad::EndForce, 5), 1.0);
-        for row in &end.convergence {
-            assert!(row.max <= 1e-10 * tip && row.l2 <= 1e-10 * tip, "{row:?}");
-        }
-        // Under q alone: max error q h^2 / (8 E A), L2 error q h^2 sqrt(L / 30) / (2 E A).
-        let params = linear(BarLoad::BodyLoad, 5);
-        let body = analyse(&params).expect("solved");
-        let ea = params.youngs_modulus * params.area;
-        let tip = closed_form(&params, params.length);
-        for pair in body.convergence.windows(2) {
-            assert!(pair[1].max < pair[0].max && pair[1].l2 < pair[0].l2);
-            let ratio = pair[0].l2 / pair[1].l2;
-            assert!((ratio - 4.0).abs() < 1e-4, "L2 order 2: ratio {ratio}");
-        }
-        // Up to the rounding of the nodal values (the bound of the nodal test above).
-        for row in &body.convergence {
-            let h = params.length / row.elements as f64;
-            let max = params.body_load * h * h / (8.0 * ea);
-            let l2 = params.body_load * h * h * (params.length / 30.0).sqrt() / (2.0 * ea);
-            assert!((row.max - max).abs() <= 1e-10 * tip, "{row:?} vs max {max}");
-            assert!((row.l2 - l2).abs() <= 1e-10 * tip, "{row:?} vs L2 {l2}");
-        }
-    }
-
-    #[test]
-    fn nonlinear_errors_shrink_at_second_order() {
-        for model in [BarModel::Stvk, BarModel::NeoHookean] {
-            let params = BarParams {
-                model,
-                youngs_modulus: 2e6,
-                load: BarLoad::Both,
-                ..BarParams::default()
-            };
-            let analysis = analyse(&params).expect("solved");
-            // The strain reaches 0.5: well into the nonlinear range.
-            assert!(analysis.strains[0] > 0.3, "{:?}", analysis.strains);
-            for pair in analysis.convergence.windows(2).skip(2) {
-                let ratio = pair[0].nodal / pair[1].nodal;
-                assert!(
-                    (3.5..4.5).contains(&ratio),
-                    "{model:?}: nodal errors {:?} -> {:?}",
-                    pair[0],
-                    pair[1]
-                );
-                assert!(pair[1].l2 < 0.3 * pair[0].l2);
-            }
-        }
-        // Under the end force alone the stretch is uniform: exact on every mesh, and
-        // Newton converges in a few iterations.
-        for model in [BarModel::Stvk, BarModel::NeoHookean] {
-            let params = BarParams {
-                model,
-                youngs_modulus: 1e7,
-                load: BarLoad::EndForce,
-                ..BarParams::default()
-            };
-            let analysis = analyse(&params).expect("solved");
-            let tip = analysis.displacements[params.elements];
-            assert!(
-                analysis.iterations < 20,
-                "{model:?}: {}",
-                analysis.iterations
-            );
-            for row in &analysis.convergence {
-                assert!(row.max <= 1e-10 * tip, "{model:?}: {row:?}");
-            }
-        }
-    }
-
-    #[test]
-    fn the_hermite_reference_reproduces_the_linear_closed_form() {
-        // The table reference on a linear material must equal the closed form (Simpson
-        // and cubic Hermite are exact for the quadratic u).
-        let params = linear(BarLoad::Both, 4);
-        let material = params.material().expect("material");
-        let closed = Reference::new(&params, &material).expect("reference");
-        let m = REFERENCE_INTERVALS;
-        let h = params.length / m as f64;
-        let strain = |x: f64| {
-            let (p, q) = params.loads();
-            (p + q * (params.length - x)) / (params.youngs_modulus * params.area)
-        };
-        let table = Reference::Table {
-            length: params.length,
-            displacement: (0..=m)
-                .map(|k| closed_form(&params, k as f64 * h))
-                .collect(),
-            strain: (0..=m).map(|k| strain(k as f64 * h)).collect(),
-        };
-        for k in 0..=97 {
-            let x = params.length * k as f64 / 97.0;
-            let (a, b) = (closed.displacement(x), table.displacement(x));
-            assert!((a - b).abs() < 1e-14, "u({x}): {a} vs {b}");
         }
     }
 

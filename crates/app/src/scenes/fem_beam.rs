@@ -1,15 +1,18 @@
 //! "FEM: cantilever beam": a tetrahedral beam clamped at `x = 0` sagging under gravity,
 //! solved statically with Newton's method for the chosen hyperelastic model, Young's
 //! modulus `E` and Poisson's ratio `nu`. The colour map shows `det F` (the local volume
-//! ratio, averaged from the tets to the vertices); the panel compares the tip deflection
-//! with Euler-Bernoulli beam theory, `w = q L^4 / (8 E I)`, `q = rho g A`, `I = h^4 / 12`
-//! (square section of side `h`), valid for small deflections.
+//! ratio, averaged from the tets to the vertices: [`FemSystem::vertex_det_f`]); the panel
+//! compares the tip deflection ([`FemSystem::mean_displacement`] of the free end) with
+//! Euler-Bernoulli beam theory ([`cantilever_tip_deflection`], `w = q L^4 / (8 E I)` with
+//! `q = rho g A` and `I = h^4 / 12` for the square section of side `h`), valid for small
+//! deflections, and reports the solver's strain statistics and elastic energy.
 
-use glam::{DMat3, DVec3};
+use glam::DVec3;
 use sinew_geometry::generate::tet_box;
 use sinew_geometry::{TetMesh, TriMesh};
+use sinew_solver::fem::bar::cantilever_tip_deflection;
 use sinew_solver::fem::{
-    FemParams, FemSystem, Fixed, Lame, Material, Model, Newton, NewtonOptions,
+    FemParams, FemSystem, Fixed, Lame, Material, Model, Newton, NewtonOptions, StrainStats,
 };
 
 use super::{ScalarField, Scene};
@@ -21,24 +24,6 @@ const SIDE: f64 = 0.25;
 const DENSITY: f64 = 1000.0;
 const GRAVITY: f64 = 9.81;
 
-/// `det F` of every tet: the ratio of its deformed to its rest signed volume.
-pub fn tet_det_f(mesh: &TetMesh, x: &[DVec3]) -> Vec<f64> {
-    let rest = mesh.positions();
-    mesh.tets()
-        .iter()
-        .map(|&[a, b, c, d]| {
-            let [a, b, c, d] = [a as usize, b as usize, c as usize, d as usize];
-            let edges = |p: &[DVec3]| DMat3::from_cols(p[b] - p[a], p[c] - p[a], p[d] - p[a]);
-            let rest_volume = edges(rest).determinant();
-            if rest_volume.abs() < 1e-300 {
-                1.0
-            } else {
-                edges(x).determinant() / rest_volume
-            }
-        })
-        .collect()
-}
-
 /// The scene.
 pub struct FemBeamScene {
     tets: TetMesh,
@@ -46,6 +31,13 @@ pub struct FemBeamScene {
     youngs: f64,
     poisson: f64,
     positions: Vec<DVec3>,
+    /// The system of the last good solve, for the measures of `positions`.
+    system: Option<FemSystem>,
+    /// The vertices of the free end (`x = L`).
+    tip: Vec<usize>,
+    /// Strain statistics and elastic energy of `positions`.
+    strain: Option<StrainStats>,
+    elastic_energy: Option<f64>,
     mesh: TriMesh,
     field: ScalarField,
     revision: u64,
@@ -69,8 +61,19 @@ impl FemBeamScene {
             Ok(t) => (t, None),
             Err(e) => (TetMesh::default(), Some(e.to_string())),
         };
+        let tip = tets
+            .positions()
+            .iter()
+            .enumerate()
+            .filter(|(_, p)| p.x >= LENGTH - 1e-9)
+            .map(|(v, _)| v)
+            .collect();
         let mut scene = FemBeamScene {
             positions: tets.positions().to_vec(),
+            system: None,
+            tip,
+            strain: None,
+            elastic_energy: None,
             mesh: tets.boundary_mesh(),
             tets,
             model: Model::StableNeoHookean,
@@ -85,9 +88,10 @@ impl FemBeamScene {
         scene
     }
 
-    /// Solves the static equilibrium for the current material.
+    /// Solves the static equilibrium for the current material. On an error the message
+    /// is kept and the last good solution stays.
     pub fn solve(&mut self) {
-        let result = (|| -> sinew_solver::Result<String> {
+        let result = (|| -> sinew_solver::Result<(FemSystem, Vec<DVec3>, String)> {
             let lame = Lame::from_young_poisson(self.youngs, self.poisson)?;
             let material = Material::new(self.model, lame)?;
             let fixed: Vec<Fixed> = self
@@ -113,8 +117,7 @@ impl FemBeamScene {
             )?;
             let mut x = self.tets.positions().to_vec();
             let report = newton.minimize(&mut system, &mut x, None)?;
-            self.positions = x;
-            Ok(format!(
+            let status = format!(
                 "Newton: {} iterations, {}",
                 report.iterations,
                 if report.converged {
@@ -122,10 +125,13 @@ impl FemBeamScene {
                 } else {
                     "not converged"
                 }
-            ))
+            );
+            Ok((system, x, status))
         })();
         match result {
-            Ok(status) => {
+            Ok((system, positions, status)) => {
+                self.system = Some(system);
+                self.positions = positions;
                 self.status = status;
                 self.error = None;
             }
@@ -135,32 +141,33 @@ impl FemBeamScene {
         if mesh.set_positions(&self.positions).is_ok() {
             self.mesh = mesh;
         }
-        self.update_field();
+        self.update_measures();
         self.revision += 1;
     }
 
-    fn update_field(&mut self) {
-        let per_tet = tet_det_f(&self.tets, &self.positions);
-        let n = self.tets.vertex_count();
-        let (mut sum, mut count) = (vec![0.0; n], vec![0u32; n]);
-        for (tet, det) in self.tets.tets().iter().zip(&per_tet) {
-            for &v in tet {
-                sum[v as usize] += det;
-                count[v as usize] += 1;
+    /// The solver's measures of the current positions: `det F` at the vertices for the
+    /// colour map, the strain statistics and the elastic energy for the panel.
+    fn update_measures(&mut self) {
+        let Some(system) = &self.system else {
+            return;
+        };
+        let measured = system.vertex_det_f(&self.positions).and_then(|det| {
+            Ok((
+                det,
+                system.strain_stats(&self.positions)?,
+                system.elastic_energy(&self.positions)?,
+            ))
+        });
+        let (det, strain, energy) = match measured {
+            Ok(measured) => measured,
+            Err(error) => {
+                self.error = Some(error.to_string());
+                return;
             }
-        }
-        let values: Vec<f32> = sum
-            .iter()
-            .zip(&count)
-            .map(|(s, &c)| {
-                if c > 0 {
-                    (s / f64::from(c)) as f32
-                } else {
-                    1.0
-                }
-            })
-            .collect();
-        let mut field = ScalarField::auto_range("det F", values);
+        };
+        self.strain = Some(strain);
+        self.elastic_energy = Some(energy);
+        let mut field = ScalarField::auto_range("det F", det.iter().map(|&d| d as f32).collect());
         // Symmetric about 1 so that compression and expansion read alike.
         let reach = (field.max - 1.0)
             .abs()
@@ -171,26 +178,21 @@ impl FemBeamScene {
         self.field = field;
     }
 
-    /// Mean downward deflection of the free end.
+    /// Mean downward deflection of the free end (0 before a solve).
     pub fn tip_deflection(&self) -> f64 {
-        let rest = self.tets.positions();
-        let tip: Vec<usize> = (0..rest.len())
-            .filter(|&v| rest[v].x >= LENGTH - 1e-9)
-            .collect();
-        if tip.is_empty() {
-            return 0.0;
-        }
-        tip.iter()
-            .map(|&v| rest[v].y - self.positions[v].y)
-            .sum::<f64>()
-            / tip.len() as f64
+        self.system
+            .as_ref()
+            .and_then(|system| system.mean_displacement(&self.positions, &self.tip).ok())
+            .map_or(0.0, |d| -d.y)
     }
 
-    /// Euler-Bernoulli tip deflection of the beam under its own weight.
-    pub fn euler_bernoulli_deflection(&self) -> f64 {
-        let q = DENSITY * GRAVITY * SIDE * SIDE;
-        let inertia = SIDE.powi(4) / 12.0;
-        q * LENGTH.powi(4) / (8.0 * self.youngs * inertia)
+    /// Euler-Bernoulli tip deflection of the beam under its own weight: the load per
+    /// length `q = rho g A` and the second moment `I = h^4 / 12` of the square section;
+    /// `None` when the solver rejects the values (a zero modulus, say).
+    pub fn euler_bernoulli_deflection(&self) -> Option<f64> {
+        let load = DENSITY * GRAVITY * SIDE * SIDE;
+        let second_moment = SIDE.powi(4) / 12.0;
+        cantilever_tip_deflection(load, LENGTH, self.youngs, second_moment).ok()
     }
 }
 
@@ -228,10 +230,18 @@ impl Scene for FemBeamScene {
         ));
         ui.label(&self.status);
         ui.label(format!(
-            "Tip deflection: FEM {:.4} m, Euler-Bernoulli {:.4} m",
+            "Tip deflection: FEM {:.4} m, Euler-Bernoulli {}",
             self.tip_deflection(),
             self.euler_bernoulli_deflection()
+                .map_or("-".to_owned(), |w| format!("{w:.4} m"))
         ));
+        if let (Some(strain), Some(energy)) = (&self.strain, self.elastic_energy) {
+            ui.label(format!(
+                "min det F {:.4}, max Green strain {:.3e}, {} inverted tets",
+                strain.min_det, strain.max_strain, strain.inverted
+            ));
+            ui.label(format!("Elastic energy {energy:.4e} J"));
+        }
         ui.small("(beam theory holds for small deflections; coarse linear tets are stiffer)");
         if let Some(error) = &self.error {
             ui.colored_label(ui.visuals().error_fg_color, error);
@@ -258,32 +268,27 @@ mod tests {
     use super::*;
 
     #[test]
-    fn det_f_is_one_at_rest_and_the_volume_ratio_of_a_scaling() {
-        let mesh = tet_box(DVec3::ONE, [2, 2, 2]).expect("box");
-        let rest = mesh.positions().to_vec();
-        assert!(
-            tet_det_f(&mesh, &rest)
-                .iter()
-                .all(|d| (d - 1.0).abs() < 1e-12)
+    fn the_colour_map_is_the_solvers_det_f_and_the_panel_its_measures() {
+        let scene = FemBeamScene::new();
+        assert!(scene.error.is_none(), "{:?}", scene.error);
+        let system = scene.system.as_ref().expect("solved");
+        let det = system.vertex_det_f(&scene.positions).expect("det F");
+        assert_eq!(scene.field.values.len(), scene.tets.vertex_count());
+        for (shown, exact) in scene.field.values.iter().zip(&det) {
+            assert_eq!(*shown, *exact as f32);
+        }
+        // Symmetric about 1.
+        assert!((scene.field.min + scene.field.max - 2.0).abs() < 1e-6);
+        let strain = scene.strain.expect("strain statistics");
+        assert_eq!(
+            strain,
+            system.strain_stats(&scene.positions).expect("stats")
         );
-        let scaled: Vec<DVec3> = rest
-            .iter()
-            .map(|p| *p * DVec3::new(2.0, 1.0, 0.5))
-            .collect();
-        assert!(
-            tet_det_f(&mesh, &scaled)
-                .iter()
-                .all(|d| (d - 1.0).abs() < 1e-12)
-        );
-        let stretched: Vec<DVec3> = rest
-            .iter()
-            .map(|p| *p * DVec3::new(2.0, 1.5, 1.0))
-            .collect();
-        assert!(
-            tet_det_f(&mesh, &stretched)
-                .iter()
-                .all(|d| (d - 3.0).abs() < 1e-12)
-        );
+        assert!(strain.min_det > 0.0 && strain.inverted == 0);
+        assert!(scene.elastic_energy.expect("energy") > 0.0);
+        // The tip: every vertex at x = L, and the beam sags there.
+        assert_eq!(scene.tip.len(), 9, "a 2 x 2 section has 3 x 3 tip vertices");
+        assert!(scene.tip_deflection() > 0.0);
     }
 
     #[test]
@@ -303,7 +308,7 @@ mod tests {
             "linear elasticity: {soft} / {stiff}"
         );
         // The same order as beam theory (coarse tets lock: stiffer, never softer).
-        let beam = scene.euler_bernoulli_deflection();
+        let beam = scene.euler_bernoulli_deflection().expect("beam theory");
         assert!(
             stiff < 1.05 * beam && stiff > 0.2 * beam,
             "FEM {stiff}, beam {beam}"

@@ -18,6 +18,7 @@
 use std::collections::VecDeque;
 use std::sync::{Arc, Mutex};
 
+use egui_plot::{Legend, Line};
 use glam::{DVec3, Vec3, Vec4};
 use sinew_geometry::TriMesh;
 use sinew_geometry::generate::{grid, uv_sphere};
@@ -30,7 +31,7 @@ use sinew_solver::sim::{
     StepSettings, cloth_grid, grid_corner, rope,
 };
 
-use super::{Overlay, Scene};
+use super::{Overlay, Scene, side_plot};
 use crate::render::GpuVertices;
 use crate::render::mesh_buffers::{MeshVertex, fill_mesh_vertices};
 
@@ -553,50 +554,36 @@ impl MassSpringScene {
         self.revision += 1;
     }
 
+    /// Kinetic, potential and total energy of the last [`ENERGY_HISTORY`] steps (the
+    /// solver's [`MassSpringSystem::energy`] of each step).
     fn energy_plot(&self, ui: &mut egui::Ui) {
-        let (rect, _) = ui.allocate_exact_size(
-            egui::vec2(ui.available_width(), 120.0),
-            egui::Sense::hover(),
-        );
-        let painter = ui.painter_at(rect);
-        painter.rect_filled(rect, 2.0, egui::Color32::from_gray(24));
-        if self.energy.len() < 2 {
-            return;
-        }
-        let (lo, hi) = self
-            .energy
-            .iter()
-            .flatten()
-            .filter(|v| v.is_finite())
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
-                (a.min(v), b.max(v))
-            });
-        let span = (hi - lo).max(1e-9);
         let colors = [
             egui::Color32::from_rgb(240, 120, 90),
             egui::Color32::from_rgb(110, 160, 240),
             egui::Color32::from_rgb(230, 230, 230),
         ];
-        for (k, color) in colors.iter().enumerate() {
-            let points: Vec<egui::Pos2> = self
-                .energy
-                .iter()
-                .enumerate()
-                .map(|(i, e)| {
-                    egui::pos2(
-                        rect.left() + rect.width() * i as f32 / (ENERGY_HISTORY - 1) as f32,
-                        rect.bottom() - rect.height() * ((e[k] - lo) / span) as f32,
-                    )
-                })
-                .collect();
-            painter.add(egui::Shape::line(points, egui::Stroke::new(1.5, *color)));
-        }
-        ui.horizontal(|ui| {
-            for (color, name) in colors.iter().zip(["kinetic", "potential", "total"]) {
-                ui.colored_label(*color, name);
-            }
-            ui.label(format!("[{lo:.3}, {hi:.3}] J"));
-        });
+        side_plot("mass_spring_energy", 130.0)
+            .x_axis_label(format!("step (the last {ENERGY_HISTORY})"))
+            .y_axis_label("energy, J")
+            .include_x(0.0)
+            .include_x((ENERGY_HISTORY - 1) as f64)
+            .legend(Legend::default())
+            .show(ui, |plot| {
+                for (k, (color, name)) in colors
+                    .iter()
+                    .zip(["kinetic", "potential", "total"])
+                    .enumerate()
+                {
+                    let points: Vec<[f64; 2]> = self
+                        .energy
+                        .iter()
+                        .enumerate()
+                        .filter(|(_, e)| e[k].is_finite())
+                        .map(|(i, e)| [i as f64, e[k]])
+                        .collect();
+                    plot.line(Line::new(name, points).color(*color).width(1.5));
+                }
+            });
     }
 }
 

@@ -134,6 +134,20 @@ pub trait Scene {
     }
 }
 
+/// A plot of the side panel, `height` points tall across the panel's width: a static
+/// figure (no dragging, zooming or scrolling, so the panel keeps scrolling over it;
+/// double-click still resets the view) that the scene fills with
+/// [`egui_plot::Plot::show`].
+pub fn side_plot(id: &str, height: f32) -> egui_plot::Plot<'static> {
+    egui_plot::Plot::new(id)
+        .height(height)
+        .allow_drag(false)
+        .allow_zoom(false)
+        .allow_scroll(false)
+        .allow_boxed_zoom(false)
+        .show_crosshair(false)
+}
+
 /// The lower-case extension of a file name (`"Arm.GLB"` gives `"glb"`).
 pub fn extension_of(name: &str) -> String {
     name.rsplit_once('.')

@@ -3,25 +3,25 @@
 //! knee; the hip, knee and ankle angles of the left leg over one cycle are plotted below,
 //! with the timeline's time marked.
 
+use egui_plot::{Legend, Line, VLine};
 use glam::{DVec3, Mat4, Vec3};
+use sinew_geometry::io::bvh::euler_angles;
 use sinew_geometry::{Skeleton, Transform, TriMesh};
 use sinew_solver::ik::walk::{Biped, BipedParams, WalkCycle, WalkParams};
 
 use super::default_mesh::bone_mesh;
-use super::{Overlay, Scene};
+use super::{Overlay, Scene, side_plot};
 
 /// Samples per cycle of the angle plot.
 const PLOT_SAMPLES: usize = 120;
 
 /// The signed angle about +x of a rotation, degrees (the sagittal-plane angle of a leg
-/// joint; exact for rotations about x).
+/// joint; exact for rotations about x): the geometry crate's one-axis Euler angle,
+/// `2 atan2(q_x, q_w)` wrapped to `[-180, 180]` ([`euler_angles`]).
 pub fn sagittal_degrees(rotation: glam::Quat) -> f32 {
-    let q = if rotation.w < 0.0 {
-        -rotation
-    } else {
-        rotation
-    };
-    (2.0 * q.x.atan2(q.w)).to_degrees()
+    euler_angles(rotation.as_dquat(), &[0])
+        .and_then(|angles| angles.first().copied())
+        .map_or(0.0, |degrees| degrees as f32)
 }
 
 /// The scene.
@@ -115,80 +115,42 @@ impl WalkScene {
         &self.curves
     }
 
+    /// The hip, knee and ankle angles over one cycle, with the timeline's time marked.
     fn plot(&self, ui: &mut egui::Ui) {
-        let (rect, _) = ui.allocate_exact_size(
-            egui::vec2(ui.available_width(), 150.0),
-            egui::Sense::hover(),
-        );
-        let painter = ui.painter_at(rect);
-        painter.rect_filled(rect, 2.0, egui::Color32::from_gray(24));
-        let (lo, hi) = self
-            .curves
-            .iter()
-            .flatten()
-            .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| {
-                (a.min(v), b.max(v))
-            });
-        if lo.partial_cmp(&hi) != Some(std::cmp::Ordering::Less) {
+        if self.curves.iter().all(Vec::is_empty) {
             return;
         }
-        let (lo, hi) = (lo - 5.0, hi + 5.0);
-        let to_screen = |k: usize, v: f32| {
-            egui::pos2(
-                rect.left() + rect.width() * k as f32 / PLOT_SAMPLES as f32,
-                rect.bottom() - rect.height() * (v - lo) / (hi - lo),
-            )
-        };
-        let zero = to_screen(0, 0.0).y;
-        painter.line_segment(
-            [
-                egui::pos2(rect.left(), zero),
-                egui::pos2(rect.right(), zero),
-            ],
-            egui::Stroke::new(1.0, egui::Color32::from_gray(70)),
-        );
         let colors = [
             egui::Color32::from_rgb(240, 120, 90),
             egui::Color32::from_rgb(110, 200, 120),
             egui::Color32::from_rgb(110, 160, 240),
         ];
-        for ((curve, color), name) in self.curves.iter().zip(colors).zip(["hip", "knee", "ankle"]) {
-            let points: Vec<egui::Pos2> = curve
-                .iter()
-                .enumerate()
-                .map(|(k, &v)| to_screen(k, v))
-                .collect();
-            painter.add(egui::Shape::line(points, egui::Stroke::new(1.5, color)));
-            let _ = name;
-        }
-        if let Some(cycle) = &self.cycle {
-            let phase = (f64::from(self.time) / cycle.period()).fract() as f32;
-            let x = rect.left() + rect.width() * phase;
-            painter.line_segment(
-                [egui::pos2(x, rect.top()), egui::pos2(x, rect.bottom())],
-                egui::Stroke::new(1.0, egui::Color32::WHITE),
-            );
-        }
-        painter.text(
-            rect.left_top() + egui::vec2(4.0, 2.0),
-            egui::Align2::LEFT_TOP,
-            format!("{hi:.0} deg"),
-            egui::FontId::proportional(11.0),
-            egui::Color32::GRAY,
-        );
-        painter.text(
-            rect.left_bottom() + egui::vec2(4.0, -2.0),
-            egui::Align2::LEFT_BOTTOM,
-            format!("{lo:.0} deg"),
-            egui::FontId::proportional(11.0),
-            egui::Color32::GRAY,
-        );
-        ui.horizontal(|ui| {
-            for (color, name) in colors.iter().zip(["hip", "knee", "ankle"]) {
-                ui.colored_label(*color, name);
-            }
-            ui.label("(left leg, one cycle)");
-        });
+        let phase = self
+            .cycle
+            .as_ref()
+            .map(|cycle| (f64::from(self.time) / cycle.period()).fract());
+        side_plot("walk_angles", 150.0)
+            .x_axis_label("phase of the cycle (left leg)")
+            .y_axis_label("angle, deg")
+            .include_x(0.0)
+            .include_x(1.0)
+            .include_y(0.0)
+            .legend(Legend::default())
+            .show(ui, |plot| {
+                for ((curve, color), name) in
+                    self.curves.iter().zip(colors).zip(["hip", "knee", "ankle"])
+                {
+                    let points: Vec<[f64; 2]> = curve
+                        .iter()
+                        .enumerate()
+                        .map(|(k, &v)| [k as f64 / PLOT_SAMPLES as f64, f64::from(v)])
+                        .collect();
+                    plot.line(Line::new(name, points).color(color).width(1.5));
+                }
+                if let Some(phase) = phase {
+                    plot.vline(VLine::new("now", phase).color(egui::Color32::WHITE));
+                }
+            });
     }
 }
 
