@@ -155,7 +155,7 @@ impl FemBeamScene {
             Ok((
                 det,
                 system.strain_stats(&self.positions)?,
-                system.elastic_energy(&self.positions)?,
+                system.stored_energy(&self.positions)?,
             ))
         });
         let (det, strain, energy) = match measured {
@@ -240,7 +240,7 @@ impl Scene for FemBeamScene {
                 "min det F {:.4}, max Green strain {:.3e}, {} inverted tets",
                 strain.min_det, strain.max_strain, strain.inverted
             ));
-            ui.label(format!("Elastic energy {energy:.4e} J"));
+            ui.label(format!("Stored elastic energy {energy:.4e} J"));
         }
         ui.small("(beam theory holds for small deflections; coarse linear tets are stiffer)");
         if let Some(error) = &self.error {
@@ -285,7 +285,12 @@ mod tests {
             system.strain_stats(&scene.positions).expect("stats")
         );
         assert!(strain.min_det > 0.0 && strain.inverted == 0);
-        assert!(scene.elastic_energy.expect("energy") > 0.0);
+        // The energy stored by the sag, measured from the rest shape (the stable
+        // neo-Hookean density is not zero at rest).
+        let stored = system.stored_energy(&scene.positions).expect("energy");
+        assert_eq!(scene.elastic_energy, Some(stored));
+        assert!(stored > 0.0);
+        assert_eq!(system.stored_energy(scene.tets.positions()).expect("rest"), 0.0);
         // The tip: every vertex at x = L, and the beam sags there.
         assert_eq!(scene.tip.len(), 9, "a 2 x 2 section has 3 x 3 tip vertices");
         assert!(scene.tip_deflection() > 0.0);

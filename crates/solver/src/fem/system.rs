@@ -703,6 +703,14 @@ impl FemSystem {
             .sum())
     }
 
+    /// The elastic energy stored by the deformation, measured from the rest shape:
+    /// `E(x) - E(X)`. It is zero at rest for every model, where [`Self::elastic_energy`]
+    /// is not for the stable neo-Hookean density (Smith, de Goes and Kim 2018, whose
+    /// `Psi(I)` is a non-zero constant).
+    pub fn stored_energy(&self, x: &[DVec3]) -> Result<f64> {
+        Ok(self.elastic_energy(x)? - self.elastic_energy(&self.rest)?)
+    }
+
     /// The external potential: `-f_ext . (x - X)` (measured from the rest positions `X`)
     /// plus the ground penalty.
     pub fn external_energy(&self, x: &[DVec3]) -> f64 {
