@@ -290,7 +290,10 @@ mod tests {
         let stored = system.stored_energy(&scene.positions).expect("energy");
         assert_eq!(scene.elastic_energy, Some(stored));
         assert!(stored > 0.0);
-        assert_eq!(system.stored_energy(scene.tets.positions()).expect("rest"), 0.0);
+        assert_eq!(
+            system.stored_energy(scene.tets.positions()).expect("rest"),
+            0.0
+        );
         // The tip: every vertex at x = L, and the beam sags there.
         assert_eq!(scene.tip.len(), 9, "a 2 x 2 section has 3 x 3 tip vertices");
         assert!(scene.tip_deflection() > 0.0);
