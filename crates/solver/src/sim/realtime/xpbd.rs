@@ -104,7 +104,7 @@ impl XpbdF32 {
     /// of [`Xpbd`]. Pin particles before building it (the end masses are stored).
     /// `settings.iterations` sweeps run per substep.
     ///
-    /// Errors: as [`ExplicitClothF32::new`].
+    /// Errors: as [`ExplicitClothF32::new`](super::ExplicitClothF32::new).
     pub fn new(system: &MassSpringSystem, settings: MassSpringStepOptions) -> Result<Self> {
         settings.validate()?;
         let state = StateF32::from_system(system)?;
