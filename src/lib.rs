@@ -14,6 +14,8 @@
 //! assert_eq!(l.nrows(), sphere.vertex_count());
 //! ```
 
+#![warn(missing_docs)]
+
 pub use sinew_geometry as geometry;
 pub use sinew_solver as solver;
 
