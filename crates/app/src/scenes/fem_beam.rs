@@ -5,7 +5,7 @@
 //! compares the tip deflection ([`FemSystem::mean_displacement`] of the free end) with
 //! Euler-Bernoulli beam theory ([`cantilever_tip_deflection`], `w = q L^4 / (8 E I)` with
 //! `q = rho g A` and `I = h^4 / 12` for the square section of side `h`), valid for small
-//! deflections, and reports the solver's strain statistics and elastic energy.
+//! deflections, and reports the solver's strain statistics and strain energy.
 
 use glam::DVec3;
 use sinew_geometry::generate::tet_box;
@@ -35,9 +35,9 @@ pub struct FemBeamScene {
     system: Option<FemSystem>,
     /// The vertices of the free end (`x = L`).
     tip: Vec<usize>,
-    /// Strain statistics and elastic energy of `positions`.
+    /// Strain statistics and strain energy (from rest) of `positions`.
     strain: Option<StrainStats>,
-    elastic_energy: Option<f64>,
+    strain_energy: Option<f64>,
     mesh: TriMesh,
     field: ScalarField,
     revision: u64,
@@ -73,7 +73,7 @@ impl FemBeamScene {
             system: None,
             tip,
             strain: None,
-            elastic_energy: None,
+            strain_energy: None,
             mesh: tets.boundary_mesh(),
             tets,
             model: Model::StableNeoHookean,
@@ -146,7 +146,7 @@ impl FemBeamScene {
     }
 
     /// The solver's measures of the current positions: `det F` at the vertices for the
-    /// colour map, the strain statistics and the elastic energy for the panel.
+    /// colour map, the strain statistics and the strain energy for the panel.
     fn update_measures(&mut self) {
         let Some(system) = &self.system else {
             return;
@@ -155,7 +155,7 @@ impl FemBeamScene {
             Ok((
                 det,
                 system.strain_stats(&self.positions)?,
-                system.elastic_energy(&self.positions)?,
+                system.strain_energy(&self.positions)?,
             ))
         });
         let (det, strain, energy) = match measured {
@@ -166,7 +166,7 @@ impl FemBeamScene {
             }
         };
         self.strain = Some(strain);
-        self.elastic_energy = Some(energy);
+        self.strain_energy = Some(energy);
         let mut field = ScalarField::auto_range("det F", det.iter().map(|&d| d as f32).collect());
         // Symmetric about 1 so that compression and expansion read alike.
         let reach = (field.max - 1.0)
@@ -235,12 +235,12 @@ impl Scene for FemBeamScene {
             self.euler_bernoulli_deflection()
                 .map_or("-".to_owned(), |w| format!("{w:.4} m"))
         ));
-        if let (Some(strain), Some(energy)) = (&self.strain, self.elastic_energy) {
+        if let (Some(strain), Some(energy)) = (&self.strain, self.strain_energy) {
             ui.label(format!(
                 "min det F {:.4}, max Green strain {:.3e}, {} inverted tets",
                 strain.min_det, strain.max_strain, strain.inverted
             ));
-            ui.label(format!("Elastic energy {energy:.4e} J"));
+            ui.label(format!("Strain energy {energy:.4e} J"));
         }
         ui.small("(beam theory holds for small deflections; coarse linear tets are stiffer)");
         if let Some(error) = &self.error {
@@ -285,7 +285,7 @@ mod tests {
             system.strain_stats(&scene.positions).expect("stats")
         );
         assert!(strain.min_det > 0.0 && strain.inverted == 0);
-        assert!(scene.elastic_energy.expect("energy") > 0.0);
+        assert!(scene.strain_energy.expect("energy") > 0.0);
         // The tip: every vertex at x = L, and the beam sags there.
         assert_eq!(scene.tip.len(), 9, "a 2 x 2 section has 3 x 3 tip vertices");
         assert!(scene.tip_deflection() > 0.0);

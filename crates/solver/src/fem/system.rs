@@ -1451,6 +1451,21 @@ impl FemSystem {
             .collect())
     }
 
+    /// The strain energy stored at `x`, measured from the rest shape:
+    /// `sum_e W_e (psi(F_e) - psi(I))`, the elastic part of [`FemSystem::objective`]
+    /// (zero at rest for every model, the Stable Neo-Hookean ones included, whose
+    /// `psi(I)` is not zero; `+inf` where the material is undefined).
+    pub fn strain_energy(&self, x: &[DVec3]) -> Result<f64> {
+        self.check_len("positions", x.len())?;
+        let el = &self.elements;
+        let material = &self.material;
+        let rest = self.rest_density;
+        Ok((0..el.len())
+            .into_par_iter()
+            .map(|e| el.volumes()[e] * (material.psi(el.deformation_gradient(e, x)) - rest))
+            .sum())
+    }
+
     /// Per-element values carried to the vertices: at every vertex the unweighted mean of
     /// the values of its elements (in element order, so the result does not depend on
     /// the thread count); `isolated` at a vertex in no element. `per_element` holds one
@@ -1572,6 +1587,32 @@ mod measure_tests {
         assert!(strain.iter().all(|e| (e - exact).abs() < 1e-12));
         let stats = system.strain_stats(&stretched).expect("stats");
         assert!((stats.max_strain - exact).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_strain_energy_is_zero_at_rest_for_every_model() {
+        let mesh = tet_box(DVec3::ONE, [2, 2, 2]).expect("box");
+        let rest = mesh.positions().to_vec();
+        let stretched: Vec<DVec3> = rest
+            .iter()
+            .map(|p| *p * DVec3::new(1.2, 1.0, 1.0))
+            .collect();
+        let lame = Lame::from_young_poisson(1e6, 0.3).expect("Lamé");
+        for model in Model::ALL {
+            let material = Material::new(model, lame).expect("material");
+            let system =
+                FemSystem::new(&mesh, material, &FemParams::default(), &[]).expect("system");
+            assert_eq!(
+                system.strain_energy(&rest).expect("energy"),
+                0.0,
+                "{model:?}"
+            );
+            let stored = system.strain_energy(&stretched).expect("energy");
+            let difference = system.elastic_energy(&stretched).expect("energy")
+                - system.elastic_energy(&rest).expect("energy");
+            assert!(stored > 0.0, "{model:?}: {stored}");
+            assert!((stored - difference).abs() <= 1e-12 * stored, "{model:?}");
+        }
     }
 
     #[test]
