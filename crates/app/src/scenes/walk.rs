@@ -148,7 +148,8 @@ impl WalkScene {
                     plot.line(Line::new(name, points).color(color).width(1.5));
                 }
                 if let Some(phase) = phase {
-                    plot.vline(VLine::new("now", phase).color(egui::Color32::WHITE));
+                    // Unnamed: the marker stays out of the legend.
+                    plot.vline(VLine::new("", phase).color(egui::Color32::WHITE));
                 }
             });
     }
