@@ -17,4 +17,7 @@ for name in sinew sinew-geometry sinew-solver sinew-shaders; do
   tar -xzf "$crate" -C "$here/vendor"
 done
 cd "$here"
+# Start from the workspace's lock file, so the dependencies resolve to the versions the
+# workspace (and the packaging verify) compiled, and nothing is compiled twice.
+cp "$root/Cargo.lock" Cargo.lock
 exec cargo run

@@ -48,7 +48,6 @@ impl CharacterSkinnerGpu {
     /// `None`, skinning on the GPU; the result is in `character.primitives()`. Errors:
     /// those of [`GltfCharacter::evaluate_on`] and of the GPU upload, dispatch and
     /// read-back.
-    #[cfg(not(target_arch = "wasm32"))]
     pub fn evaluate(
         &mut self,
         ctx: &GpuContext,

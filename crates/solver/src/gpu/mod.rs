@@ -23,6 +23,7 @@
 //! without blocking (the browser cannot wait for the GPU).
 
 pub mod blendshape;
+#[cfg(not(target_arch = "wasm32"))]
 pub mod character;
 mod context;
 pub mod readback;
