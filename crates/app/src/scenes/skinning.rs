@@ -468,26 +468,30 @@ impl SkinningScene {
         }
     }
 
-    /// Volume-loss measure of each copy: the mean distance of the vertices near the
-    /// elbow from the bone axis, LBS then DQS (DQS keeps about the rest radius).
+    /// Volume-loss measure of each copy, LBS then DQS: the solver's
+    /// [`sinew_solver::rig::mean_ring_radius`] of the vertices near the elbow (DQS keeps
+    /// about the rest radius).
     pub fn elbow_radii(&self) -> (f32, f32) {
         let elbow_x = self.arm.joints.get(1).map_or(1.0, |j| j.x as f32);
-        let (mut lbs, mut dqs, mut count) = (0.0, 0.0, 0);
         let matrices = self.pose_matrices();
         let elbow_world = matrices.first().map_or(Vec3::X, |m| {
             m.transform_point3(Vec3::new(elbow_x, 0.0, 0.0))
         });
-        for (v, r) in self.rest.iter().enumerate() {
-            if (r.x - elbow_x).abs() < 0.03 {
-                lbs += (self.lbs[v] - elbow_world).length();
-                dqs += (self.dqs[v] - elbow_world).length();
-                count += 1;
-            }
-        }
-        if count == 0 {
-            return (0.0, 0.0);
-        }
-        (lbs / count as f32, dqs / count as f32)
+        let ring = |posed: &[Vec3]| {
+            let plane = Vec3::new(elbow_x, 0.0, 0.0);
+            sinew_solver::rig::mean_ring_radius(
+                &self.rest,
+                posed,
+                plane,
+                Vec3::X,
+                0.03,
+                elbow_world,
+            )
+            .ok()
+            .flatten()
+            .unwrap_or(0.0)
+        };
+        (ring(&self.lbs), ring(&self.dqs))
     }
 }
 

@@ -33,6 +33,7 @@ mod influences;
 // Only the x86-64 SIMD kernels read the groups; elsewhere they are built and unused.
 #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
 mod lane_groups;
+mod measures;
 #[cfg(target_arch = "x86_64")]
 pub(crate) mod simd;
 pub mod skinning;
@@ -41,6 +42,7 @@ pub mod weights;
 pub use blendshape::Blendshapes;
 pub use character::{GltfCharacter, PosedPrimitive, SkinJob, SkinStep, SkinningMethod};
 pub use influences::{InfluenceReport, Influences, NORMALIZATION_TOLERANCE};
+pub use measures::mean_ring_radius;
 pub use skinning::{
     BonePalette, dual_quaternion_skin, dual_quaternion_skin_normals, linear_blend_skin,
     linear_blend_skin_normals,
