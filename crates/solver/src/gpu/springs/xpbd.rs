@@ -14,7 +14,7 @@ use crate::sim::model::distance::{self, Distance};
 use crate::sim::xpbd::Xpbd;
 use crate::sim::{Collider, MassSpringSystem, Shape};
 
-/// Mirror of the WGSL `XpbdParams` uniform (binding 0 of `xpbd_cloth.wgsl`), 48 bytes.
+/// Mirror of the WGSL `XpbdParams` uniform (binding 0 of `xpbd_cloth.wgsl`), 64 bytes.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct XpbdParams {
