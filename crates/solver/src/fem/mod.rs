@@ -43,21 +43,10 @@ pub use material::{Lame, Material, Model};
 pub use solve::{Lbfgs, LbfgsOptions, Newton, NewtonOptions, SolveReport};
 pub use system::{FemParams, FemSystem, Fixed, Ground, Inertia, StiffnessDamping, StrainStats};
 
-/// Renamed to [`FemSimulation`].
-#[deprecated(since = "0.2.0", note = "renamed to `FemSimulation`")]
-pub type Simulation = FemSimulation;
-
-/// Renamed to [`FemStepOptions`].
-#[deprecated(since = "0.2.0", note = "renamed to `FemStepOptions`")]
-pub type SimulationOptions = FemStepOptions;
-
-/// Renamed to [`FemStepReport`].
-#[deprecated(since = "0.2.0", note = "renamed to `FemStepReport`")]
-pub type StepReport = FemStepReport;
-
-/// Renamed to [`FemIntegrator`].
-#[deprecated(since = "0.2.0", note = "renamed to `FemIntegrator`")]
-pub type Integrator = FemIntegrator;
+// The old names, kept for one release: the deprecated aliases of `dynamics`, re-exported
+// (the aliases carry the deprecation, so users of these paths are warned too).
+#[allow(deprecated)]
+pub use dynamics::{Integrator, Simulation, SimulationOptions, StepReport};
 
 #[cfg(test)]
 mod tests;
