@@ -7,7 +7,7 @@
 //! Timings on a software driver (lavapipe, llvmpipe, SwiftShader) measure the CPU that
 //! emulates the GPU, not GPU speed.
 //!
-//! `cargo run --release --example 19_gpu_cloth`
+//! `cargo run --release --example 25_gpu_cloth`
 
 use std::time::Instant;
 
