@@ -1,5 +1,6 @@
-//! Scripted runs (native): render a number of frames, optionally save a screenshot of the
-//! window as a PNG, then close. Used by `--frames N --screenshot OUT.png`.
+//! Scripted runs (native): render a number of frames, optionally export the scene's
+//! result as glTF and save a screenshot of the window as a PNG, then close. Used by
+//! `--frames N [--export OUT.glb] [--screenshot OUT.png]`.
 
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex, PoisonError};
@@ -18,6 +19,7 @@ type ScreenshotSlot = Arc<Mutex<Option<Arc<egui::ColorImage>>>>;
 pub struct Automation {
     frames_before_capture: u32,
     screenshot_path: Option<PathBuf>,
+    export_path: Option<PathBuf>,
     frames_seen: u32,
     pending_screenshot: Option<ScreenshotSlot>,
     outcome: AutomationOutcome,
@@ -31,10 +33,41 @@ impl Automation {
         Automation {
             frames_before_capture: frames.max(1),
             screenshot_path,
+            export_path: None,
             frames_seen: 0,
             pending_screenshot: None,
             outcome,
             finished: false,
+        }
+    }
+
+    /// Also exports the scene's result as glTF to `path`: recording scenes start
+    /// recording at the first frame, and the export is written at the last frame, before
+    /// the screenshot.
+    pub fn with_export(mut self, path: Option<PathBuf>) -> Self {
+        self.export_path = path;
+        self
+    }
+
+    /// Where the export goes, when one is asked for.
+    pub fn export_path(&self) -> Option<&Path> {
+        self.export_path.as_deref()
+    }
+
+    /// Whether the coming frame is the run's first.
+    pub fn is_first_frame(&self) -> bool {
+        self.frames_seen == 0
+    }
+
+    /// Whether the coming frame is the last before the screenshot (or the exit).
+    pub fn is_last_frame(&self) -> bool {
+        self.frames_seen + 1 == self.frames_before_capture
+    }
+
+    /// Ends the run with `message` as its error.
+    pub fn fail(&mut self, ctx: &egui::Context, message: String) {
+        if !self.finished {
+            self.finish(ctx, Err(message));
         }
     }
 

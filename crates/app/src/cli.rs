@@ -15,6 +15,9 @@ pub struct StartupOptions {
     pub screenshot: Option<PathBuf>,
     /// A file to open at start (its scene is chosen by the extension).
     pub open: Option<PathBuf>,
+    /// Export the scene's result as glTF (GLB) here after `frames` frames; recording
+    /// scenes record from the first frame.
+    pub export: Option<PathBuf>,
 }
 
 /// What the command line asks for.
@@ -41,6 +44,8 @@ OPTIONS:
     --frames N             render N frames, then exit (after --screenshot, if given)
     --screenshot OUT.png   after N frames (default 10) save the window as a PNG and exit
     --open FILE            open FILE at start (.obj .off .mesh .msh .gltf .glb .bvh)
+    --export OUT.glb       after N frames (default 10) export the scene's result as glTF
+                           (simulations record every frame from the start), then exit
     -h, --help             print this help
 
 ENVIRONMENT:
@@ -96,10 +101,11 @@ where
             }
             "--screenshot" => options.screenshot = Some(PathBuf::from(value("--screenshot")?)),
             "--open" => options.open = Some(PathBuf::from(value("--open")?)),
+            "--export" => options.export = Some(PathBuf::from(value("--export")?)),
             other => return Err(format!("unknown argument {other:?} (try --help)")),
         }
     }
-    if options.screenshot.is_some() && options.frames.is_none() {
+    if (options.screenshot.is_some() || options.export.is_some()) && options.frames.is_none() {
         options.frames = Some(DEFAULT_SCREENSHOT_FRAMES);
     }
     Ok(CliCommand::Run(options))

@@ -7,6 +7,7 @@
 //! - [`render`]: orbit camera, meshes on the GPU, the viewport paint callback.
 //! - [`scenes`]: the [`scenes::Scene`] trait and one file a scene.
 //! - [`cli`]: the native command line.
+//! - [`export`]: "Export glTF": the scenes' results as GLB files or browser downloads.
 //! - [`fonts`]: fonts registered by hand (eframe runs without default features).
 //!
 //! The scene list is data: each entry names a scene, builds it, and says which files it
@@ -25,6 +26,7 @@
 #[cfg(not(target_arch = "wasm32"))]
 pub mod automation;
 pub mod cli;
+pub mod export;
 pub mod fonts;
 #[cfg(not(target_arch = "wasm32"))]
 pub mod logging;
@@ -169,6 +171,13 @@ pub struct SinewApp {
     file_path: String,
     /// What the last file open did: a summary or the error.
     file_message: Option<Result<String, String>>,
+    /// Where "Export glTF" writes (native); empty: the offered name in the working
+    /// directory.
+    #[cfg(not(target_arch = "wasm32"))]
+    export_path: String,
+    /// What the last export did: what was written (and the writer's warnings), or the
+    /// error.
+    export_message: Option<Result<String, String>>,
     /// Files the browser has finished reading, waiting to be opened.
     #[cfg(target_arch = "wasm32")]
     web_files: WebFileQueue,
@@ -220,6 +229,13 @@ pub struct AppStatus {
     pub file_summary: Option<String>,
     /// Why the last file did not open.
     pub file_error: Option<String>,
+    /// What "Export glTF" would write now ([`scenes::Scene::export_offer`]), or `None`
+    /// when the scene has nothing to export.
+    pub export_offer: Option<String>,
+    /// What the last export wrote.
+    pub export_summary: Option<String>,
+    /// Why the last export failed.
+    pub export_error: Option<String>,
 }
 
 impl SinewApp {
@@ -272,6 +288,9 @@ impl SinewApp {
             #[cfg(not(target_arch = "wasm32"))]
             file_path: String::new(),
             file_message: None,
+            #[cfg(not(target_arch = "wasm32"))]
+            export_path: String::new(),
+            export_message: None,
             #[cfg(target_arch = "wasm32")]
             web_files: WebFileQueue::default(),
             #[cfg(not(target_arch = "wasm32"))]
@@ -464,6 +483,7 @@ impl SinewApp {
             self.dragging = None;
             self.timeline.rewind();
             self.scene_frames = 0;
+            self.export_message = None;
         }
     }
 
@@ -493,6 +513,11 @@ impl SinewApp {
             Some(Err(message)) => (None, Some(message.clone())),
             None => (None, None),
         };
+        let (export_summary, export_error) = match &self.export_message {
+            Some(Ok(summary)) => (Some(summary.clone()), None),
+            Some(Err(message)) => (None, Some(message.clone())),
+            None => (None, None),
+        };
         AppStatus {
             scene: self.scene.name().to_owned(),
             scene_frames: self.scene_frames,
@@ -504,6 +529,81 @@ impl SinewApp {
             scene_compute: self.scene.compute_path().map(str::to_owned),
             file_summary,
             file_error,
+            export_offer: self.scene.export_offer(),
+            export_summary,
+            export_error,
+        }
+    }
+
+    /// The scene's result as GLB ([`scenes::Scene::export_gltf`]).
+    pub fn encode_export(&mut self) -> Result<export::EncodedExport, String> {
+        self.scene.export_gltf()?.encode()
+    }
+
+    /// Exports the scene's result to `path`, or to the offered file name in the working
+    /// directory when `path` is empty (native); the outcome shows in the panel and in
+    /// [`SinewApp::status`].
+    #[cfg(not(target_arch = "wasm32"))]
+    pub fn export_to(&mut self, path: &std::path::Path) -> Result<String, String> {
+        let result = self.encode_export().and_then(|encoded| {
+            let path = if path.as_os_str().is_empty() {
+                std::path::PathBuf::from(&encoded.file_name)
+            } else {
+                path.to_path_buf()
+            };
+            let summary = export::save(&encoded, &path)?;
+            Ok(with_warnings(summary, &encoded.warnings))
+        });
+        match &result {
+            Ok(summary) => log::info!("{summary}"),
+            Err(message) => log::warn!("export failed: {message}"),
+        }
+        self.export_message = Some(result.clone());
+        result
+    }
+
+    /// Offers the scene's result as a download (browser).
+    #[cfg(target_arch = "wasm32")]
+    pub fn export_download(&mut self) -> Result<String, String> {
+        let result = self.encode_export().and_then(|encoded| {
+            let summary = export::download(&encoded)?;
+            Ok(with_warnings(summary, &encoded.warnings))
+        });
+        self.export_message = Some(result.clone());
+        result
+    }
+
+    fn export_panel(&mut self, ui: &mut egui::Ui) {
+        let Some(offer) = self.scene.export_offer() else {
+            return;
+        };
+        ui.separator();
+        ui.label("Export");
+        ui.small(format!("glTF (GLB) of {offer}"));
+        #[cfg(not(target_arch = "wasm32"))]
+        {
+            ui.add(
+                egui::TextEdit::singleline(&mut self.export_path)
+                    .hint_text("file.glb (empty: the offered name, here)")
+                    .desired_width(190.0),
+            );
+            if ui.button("Export glTF").clicked() {
+                let path = std::path::PathBuf::from(self.export_path.trim());
+                let _ = self.export_to(&path);
+            }
+        }
+        #[cfg(target_arch = "wasm32")]
+        if ui.button("Export glTF (download)").clicked() {
+            let _ = self.export_download();
+        }
+        match &self.export_message {
+            Some(Ok(summary)) => {
+                ui.small(summary);
+            }
+            Some(Err(message)) => {
+                ui.colored_label(ui.visuals().error_fg_color, format!("Error: {message}"));
+            }
+            None => {}
         }
     }
 
@@ -578,6 +678,7 @@ impl SinewApp {
             .show(ui, |ui| self.view_panel(ui));
         ui.separator();
         self.file_panel(ui);
+        self.export_panel(ui);
         ui.separator();
         ui.small(
             "Drag a handle (a square) to move it. Drag elsewhere: orbit. Right- or \
@@ -877,8 +978,19 @@ impl eframe::App for SinewApp {
 
     fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
         #[cfg(not(target_arch = "wasm32"))]
-        if let Some(automation) = &mut self.automation {
+        if let Some(mut automation) = self.automation.take() {
+            if let Some(path) = automation.export_path().map(std::path::Path::to_path_buf) {
+                if automation.is_first_frame() {
+                    self.scene.start_recording();
+                }
+                if automation.is_last_frame()
+                    && let Err(message) = self.export_to(&path)
+                {
+                    automation.fail(ui.ctx(), message);
+                }
+            }
             automation.on_frame(ui.ctx());
+            self.automation = Some(automation);
         }
 
         self.take_dropped_files(ui.ctx());
@@ -913,6 +1025,15 @@ impl eframe::App for SinewApp {
         self.scene_frames += 1;
         // Scenes animate and the frame time should stay current: keep drawing.
         ui.ctx().request_repaint();
+    }
+}
+
+/// `summary`, followed by the writer's warnings, if any.
+fn with_warnings(summary: String, warnings: &[String]) -> String {
+    if warnings.is_empty() {
+        summary
+    } else {
+        format!("{summary} (warnings: {})", warnings.join("; "))
     }
 }
 
@@ -1045,6 +1166,37 @@ pub mod web {
                 .ok_or_else(|| JsValue::from_str("the app is not running"))?;
             app.open_file_bytes(name, bytes);
             Ok(())
+        }
+
+        /// The open scene's result as GLB bytes, as "Export glTF" would write it (the
+        /// browser test checks them); an error says why there is nothing to export.
+        pub fn export_gltf(&self) -> Result<Vec<u8>, JsValue> {
+            let mut app = self
+                .runner
+                .app_mut::<SinewApp>()
+                .ok_or_else(|| JsValue::from_str("the app is not running"))?;
+            app.encode_export()
+                .map(|encoded| encoded.bytes)
+                .map_err(|e| JsValue::from_str(&e))
+        }
+
+        /// Presses "Export glTF": the browser downloads the scene's result.
+        pub fn download_gltf(&self) -> Result<String, JsValue> {
+            let mut app = self
+                .runner
+                .app_mut::<SinewApp>()
+                .ok_or_else(|| JsValue::from_str("the app is not running"))?;
+            app.export_download().map_err(|e| JsValue::from_str(&e))
+        }
+
+        /// Starts recording the open scene for the export (simulations); returns
+        /// whether the scene records.
+        pub fn start_recording(&self) -> Result<bool, JsValue> {
+            let mut app = self
+                .runner
+                .app_mut::<SinewApp>()
+                .ok_or_else(|| JsValue::from_str("the app is not running"))?;
+            Ok(app.scene.start_recording())
         }
     }
 

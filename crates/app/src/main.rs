@@ -43,6 +43,7 @@ mod native {
         let outcome: AutomationOutcome = Arc::default();
         let automation = options.frames.map(|frames| {
             Automation::new(frames, options.screenshot.clone(), Arc::clone(&outcome))
+                .with_export(options.export.clone())
         });
         let native_options = eframe::NativeOptions {
             renderer: eframe::Renderer::Wgpu,

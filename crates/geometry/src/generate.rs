@@ -227,6 +227,62 @@ pub fn cylinder(
     TriMesh::new(positions, triangles)
 }
 
+/// The triangles of an open tube of `rings` rings of `sides` vertices each, vertex
+/// `r * sides + k` being vertex `k` of ring `r` (the layout [`tube_positions`] writes),
+/// facing outwards when the rings turn as [`tube_positions`] turns them.
+pub fn tube_triangles(rings: usize, sides: usize) -> Vec<[u32; 3]> {
+    let at = |r: usize, k: usize| (r * sides + k % sides) as u32;
+    let mut triangles = Vec::with_capacity(2 * sides * rings.saturating_sub(1));
+    for r in 1..rings {
+        for k in 0..sides {
+            triangles.push([at(r - 1, k), at(r - 1, k + 1), at(r, k + 1)]);
+            triangles.push([at(r - 1, k), at(r, k + 1), at(r, k)]);
+        }
+    }
+    triangles
+}
+
+/// The vertices of a tube of radius `radius` around the polyline `points` (a rope, a
+/// hair strand), `sides` per point, written into `out` (cleared first; no allocation
+/// once `out` has room for `points.len() * sides`).
+///
+/// Ring `r` lies in the plane through `points[r]` normal to the tangent
+/// `t_r = normalize(p_{r+1} - p_{r-1})` (one-sided at the ends), its vertex `k` at
+/// `p_r + radius (cos(phi_k) n_r + sin(phi_k) b_r)`, `phi_k = 2 pi k / sides`,
+/// `b_r = t_r x n_r`. The normals follow the curve by parallel transport, the rotation
+/// minimizing frame (Bishop 1975; Hanson and Ma 1995, "Parallel transport approach to
+/// curve framing"): `n_r` is `n_{r-1}` turned by the smallest rotation taking `t_{r-1}`
+/// onto `t_r`, so the tube does not twist where the curve does not. Coincident points
+/// keep the previous tangent; a polyline of fewer than two distinct points gives rings
+/// about +Y.
+pub fn tube_positions(points: &[glam::Vec3], radius: f32, sides: usize, out: &mut Vec<glam::Vec3>) {
+    use glam::{Quat, Vec3};
+    out.clear();
+    let n = points.len();
+    let mut tangent = Vec3::Y;
+    let mut normal = Vec3::X;
+    for r in 0..n {
+        let ahead = points[(r + 1).min(n - 1)] - points[r.saturating_sub(1)];
+        let next = ahead.normalize_or_zero();
+        if next != Vec3::ZERO {
+            if r == 0 || tangent == Vec3::ZERO {
+                // The first frame: any normal orthogonal to the tangent.
+                normal = next.any_orthonormal_vector();
+            } else {
+                normal = (Quat::from_rotation_arc(tangent, next) * normal)
+                    .reject_from_normalized(next)
+                    .normalize_or(next.any_orthonormal_vector());
+            }
+            tangent = next;
+        }
+        let binormal = tangent.cross(normal);
+        for k in 0..sides {
+            let phi = std::f32::consts::TAU * k as f32 / sides as f32;
+            out.push(points[r] + radius * (phi.cos() * normal + phi.sin() * binormal));
+        }
+    }
+}
+
 /// A torus around the Y axis: `ring_segments` around the ring of radius `major_radius`
 /// and `tube_segments` around the tube of radius `minor_radius < major_radius`; vertex
 /// `i * tube_segments + j` sits at ring angle `i` and tube angle `j`.
@@ -430,6 +486,48 @@ pub fn tet_beam(length: f64, height: f64, depth: f64, cells_along: usize) -> Res
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn tube_rings_sit_around_the_polyline_without_twist() {
+        use glam::Vec3;
+        // A quarter circle in the x-y plane, then a straight piece.
+        let mut points: Vec<Vec3> = (0..=16)
+            .map(|i| {
+                let a = std::f32::consts::FRAC_PI_2 * i as f32 / 16.0;
+                Vec3::new(a.cos(), a.sin(), 0.0)
+            })
+            .collect();
+        points.extend((1..=4).map(|i| Vec3::new(-0.25 * i as f32, 1.0, 0.0)));
+        let (radius, sides) = (0.05, 6);
+        let mut out = Vec::new();
+        tube_positions(&points, radius, sides, &mut out);
+        assert_eq!(out.len(), points.len() * sides);
+        for (r, p) in points.iter().enumerate() {
+            let n = points.len() - 1;
+            let t = (points[(r + 1).min(n)] - points[r.saturating_sub(1)]).normalize();
+            for k in 0..sides {
+                let d = out[r * sides + k] - *p;
+                assert!((d.length() - radius).abs() < 1e-6, "ring {r} vertex {k}");
+                assert!(d.dot(t).abs() < 1e-5, "ring {r} is normal to the tangent");
+            }
+        }
+        // A planar curve transports its normal within the plane's normal direction: the
+        // first normal turns with the curve, so vertex 0's offset keeps its angle to +z.
+        let first = (out[0] - points[0]).normalize().dot(Vec3::Z);
+        for r in 0..points.len() {
+            let d = (out[r * sides] - points[r]).normalize();
+            assert!((d.dot(Vec3::Z) - first).abs() < 1e-4, "ring {r} twisted");
+        }
+        let triangles = tube_triangles(points.len(), sides);
+        assert_eq!(triangles.len(), 2 * sides * (points.len() - 1));
+        let mesh = TriMesh::new(out.iter().map(|p| p.as_dvec3()).collect(), triangles).unwrap();
+        // Outward: every face normal points away from its ring's centre.
+        for (f, normal) in mesh.triangles().iter().zip(mesh.face_normals()) {
+            let r = f[0] as usize / sides;
+            let c = mesh.positions()[f[0] as usize] - points[r].as_dvec3();
+            assert!(normal.dot(c) > 0.0);
+        }
+    }
     use crate::topology::{boundary_loops, mesh_components};
 
     fn closed_and_outward(mesh: &TriMesh) {

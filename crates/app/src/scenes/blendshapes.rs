@@ -5,9 +5,11 @@
 use glam::Vec3;
 use sinew_geometry::TriMesh;
 use sinew_geometry::generate::uv_sphere;
+use sinew_geometry::io::gltf_skin::MorphTarget;
 use sinew_solver::rig::Blendshapes;
 
 use super::Scene;
+use crate::export::{self, GltfExport};
 
 /// Names of the targets, in slider order.
 pub const TARGET_NAMES: [&str; 3] = ["Squash", "Nose", "Twist"];
@@ -163,11 +165,70 @@ impl Scene for BlendshapeScene {
     fn mesh_revision(&self) -> u64 {
         self.revision
     }
+
+    fn export_offer(&self) -> Option<String> {
+        self.shapes.as_ref().map(|shapes| {
+            format!(
+                "the mesh with its {} morph targets at the current weights",
+                shapes.target_count()
+            )
+        })
+    }
+
+    fn export_gltf(&mut self) -> Result<GltfExport, String> {
+        let shapes = self
+            .shapes
+            .as_ref()
+            .ok_or("the blendshapes did not build, so there is nothing to export")?;
+        let base = TriMesh::new(
+            self.base.iter().map(|p| p.as_dvec3()).collect(),
+            self.mesh.triangles().to_vec(),
+        )
+        .map_err(|error| error.to_string())?;
+        let mut export = export::mesh_export(
+            &base,
+            "blendshapes",
+            format!(
+                "{} vertices, morph targets {} at weights {:?}",
+                self.base.len(),
+                TARGET_NAMES.join(", "),
+                self.weights
+            ),
+        )?;
+        let primitive = export
+            .document
+            .meshes
+            .first_mut()
+            .and_then(|mesh| mesh.primitives.first_mut())
+            .ok_or("the exported document has no primitive")?;
+        primitive.targets = (0..shapes.target_count())
+            .filter_map(|b| shapes.dense_target(b))
+            .map(|(positions, normals)| MorphTarget {
+                positions: Some(positions),
+                normals,
+            })
+            .collect();
+        export.document.meshes[0].weights = self.weights.to_vec();
+        Ok(export)
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::export::testing::{max_distance, positions_at, round_trip};
+
+    #[test]
+    fn the_export_keeps_the_targets_and_the_current_weights() {
+        let mut scene = BlendshapeScene::new();
+        scene.set_weights([0.7, -0.2, 1.1]);
+        let mut character = round_trip(scene.export_gltf().unwrap());
+        // The rest pose of the file applies its default weights: the blend shown.
+        let got = positions_at(&mut character, None, 0.0);
+        assert!(max_distance(&got, scene.positions()) < 1e-5);
+        let targets = &character.scene().instances[0].primitives[0].targets;
+        assert_eq!(targets.len(), 3);
+    }
 
     #[test]
     fn weights_blend_linearly_between_the_base_and_the_targets() {

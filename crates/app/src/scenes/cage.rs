@@ -8,6 +8,7 @@ use sinew_geometry::generate::icosphere;
 use sinew_solver::deform::cage::MeanValueCage;
 
 use super::{Overlay, Scene};
+use crate::export::{self, GltfExport};
 
 /// A closed box from `-half` to `half`, triangles facing outwards.
 pub fn box_cage(half: DVec3) -> sinew_geometry::Result<TriMesh> {
@@ -157,11 +158,43 @@ impl Scene for CageScene {
     fn drag_to(&mut self, handle: usize, world: Vec3) {
         self.move_corner(handle, world.as_dvec3());
     }
+
+    fn export_offer(&self) -> Option<String> {
+        Some(format!(
+            "the deformed mesh ({} vertices)",
+            self.mesh.vertex_count()
+        ))
+    }
+
+    fn export_gltf(&mut self) -> Result<GltfExport, String> {
+        export::mesh_export(
+            &self.mesh,
+            "cage-deformed",
+            format!(
+                "the mesh deformed by its cage, {} vertices",
+                self.mesh.vertex_count()
+            ),
+        )
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::export::testing::{max_distance, positions_at, round_trip};
+
+    #[test]
+    fn the_export_is_the_cage_deformed_mesh() {
+        let mut scene = CageScene::new();
+        let shown: Vec<Vec3> = scene
+            .mesh()
+            .positions()
+            .iter()
+            .map(|p| p.as_vec3())
+            .collect();
+        let mut character = round_trip(scene.export_gltf().unwrap());
+        assert!(max_distance(&positions_at(&mut character, None, 0.0), &shown) < 1e-6);
+    }
 
     #[test]
     fn the_rest_cage_reproduces_the_mesh_and_a_translated_cage_translates_it() {

@@ -16,6 +16,7 @@ use sinew_solver::fem::{
 };
 
 use super::{ScalarField, Scene};
+use crate::export::{self, GltfExport};
 
 /// Beam length and side, metres.
 const LENGTH: f64 = 2.0;
@@ -261,11 +262,43 @@ impl Scene for FemBeamScene {
     fn scalar_field(&self) -> Option<&ScalarField> {
         Some(&self.field)
     }
+
+    fn export_offer(&self) -> Option<String> {
+        Some(format!(
+            "the deformed beam's surface ({} vertices)",
+            self.mesh.vertex_count()
+        ))
+    }
+
+    fn export_gltf(&mut self) -> Result<GltfExport, String> {
+        export::mesh_export(
+            &self.mesh,
+            "fem-beam",
+            format!(
+                "the loaded beam's boundary, {} vertices",
+                self.mesh.vertex_count()
+            ),
+        )
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::export::testing::{max_distance, positions_at, round_trip};
+
+    #[test]
+    fn the_export_is_the_loaded_beam() {
+        let mut scene = FemBeamScene::new();
+        let shown: Vec<glam::Vec3> = scene
+            .mesh()
+            .positions()
+            .iter()
+            .map(|p| p.as_vec3())
+            .collect();
+        let mut character = round_trip(scene.export_gltf().unwrap());
+        assert!(max_distance(&positions_at(&mut character, None, 0.0), &shown) < 1e-6);
+    }
 
     #[test]
     fn the_colour_map_is_the_solvers_det_f_and_the_panel_its_measures() {

@@ -15,6 +15,11 @@ use sinew_solver::rig::{
 };
 
 use super::{Overlay, Scene};
+use crate::export::{GltfExport, Recorder};
+use sinew_geometry::io::gltf_write::GltfDocument;
+
+/// Frame rate of a baked (DQS) export.
+const EXPORT_FPS: u32 = 30;
 
 /// Appends `bytes` to `bin`, 4-byte aligned; returns `(offset, length)`.
 fn push_view(bin: &mut Vec<u8>, bytes: &[u8]) -> (usize, usize) {
@@ -358,11 +363,129 @@ impl Scene for GltfViewerScene {
         self.time = 0.0;
         self.load(name, bytes)
     }
+
+    fn export_offer(&self) -> Option<String> {
+        let character = self.character.as_ref()?;
+        Some(match self.method {
+            SkinningMethod::Linear => format!(
+                "the skinned character with its {} clips (viewers skin it themselves)",
+                character.scene().animation.clips.len()
+            ),
+            SkinningMethod::DualQuaternion => match self.clip {
+                Some(_) => {
+                    format!("the DQS character, the current clip baked at {EXPORT_FPS} frames/s")
+                }
+                None => "the DQS character in its rest pose".to_owned(),
+            },
+        })
+    }
+
+    fn export_gltf(&mut self) -> Result<GltfExport, String> {
+        let character = self.character.as_mut().ok_or("no character is loaded")?;
+        let stem = if self.name.is_empty() {
+            "character".to_owned()
+        } else {
+            self.name
+                .rsplit(['/', '\\'])
+                .next()
+                .and_then(|file| file.split('.').next())
+                .unwrap_or("character")
+                .to_owned()
+        };
+        if self.method == SkinningMethod::Linear {
+            // What the file holds, re-exported: viewers play linear blend skinning.
+            let document = GltfDocument::from_scene(character.scene())
+                .map_err(|error| format!("could not export the character: {error}"))?;
+            return Ok(GltfExport {
+                document,
+                file_stem: stem,
+                summary: format!(
+                    "the skinned character and its {} clips",
+                    character.scene().animation.clips.len()
+                ),
+            });
+        }
+        // Viewers do not skin with dual quaternions: the clip travels baked.
+        let duration = self
+            .clip
+            .and_then(|c| character.scene().animation.clips.get(c))
+            .map_or(0.0, |clip| clip.duration());
+        let frames = ((duration * EXPORT_FPS as f32).ceil() as usize).max(1);
+        let mut recorder = Recorder::new(frames + 1);
+        let mut frame = Vec::new();
+        let mut triangles = Vec::new();
+        for k in 0..=frames {
+            let time = duration * k as f32 / frames as f32;
+            character
+                .evaluate(self.clip, time, self.method)
+                .map_err(|error| error.to_string())?;
+            frame.clear();
+            if k == 0 {
+                triangles.clear();
+            }
+            for primitive in character.primitives() {
+                if k == 0 {
+                    let offset = frame.len() as u32;
+                    triangles.extend(primitive.triangles.iter().map(|t| t.map(|i| i + offset)));
+                }
+                frame.extend_from_slice(&primitive.positions);
+            }
+            // A clip without duration still gives a two-key file (the pose held).
+            let t = if frames == 1 && duration == 0.0 {
+                k as f64
+            } else {
+                f64::from(time)
+            };
+            if k == 0 {
+                recorder.start(t, frame.iter().copied());
+            } else {
+                recorder.capture(t, frame.iter().copied());
+            }
+        }
+        // Back to what the viewport shows.
+        character
+            .evaluate(self.clip, self.time, self.method)
+            .map_err(|error| error.to_string())?;
+        let mut export = recorder.export(&triangles, &format!("{stem}-dqs"))?;
+        export.file_stem = format!("{stem}-dqs");
+        Ok(export)
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::export::testing::{max_distance, positions_at, round_trip};
+
+    #[test]
+    fn the_export_is_the_character_for_lbs_and_a_bake_for_dqs() {
+        let mut scene = GltfViewerScene::new();
+        scene.clip = Some(0);
+        let duration = scene.duration().unwrap();
+        // Linear blend skinning: the file itself, every clip, played by the reader.
+        let mut lbs = round_trip(scene.export_gltf().unwrap());
+        scene.method = SkinningMethod::DualQuaternion;
+        scene.evaluate();
+        let mut dqs = round_trip(scene.export_gltf().unwrap());
+        // Key times of the bake (frames at EXPORT_FPS over the clip).
+        let frames = ((duration * EXPORT_FPS as f32).ceil() as usize).max(1);
+        for k in [0, frames / 2, frames] {
+            let t = duration * k as f32 / frames as f32;
+            scene.seek(t);
+            let shown: Vec<Vec3> = scene
+                .mesh()
+                .positions()
+                .iter()
+                .map(|p| p.as_vec3())
+                .collect();
+            let baked = positions_at(&mut dqs, Some(0), t);
+            assert!(max_distance(&baked, &shown) < 1e-5, "DQS at {t}");
+            let character = scene.character.as_mut().unwrap();
+            let direct = positions_at(character, Some(0), t);
+            let exported = positions_at(&mut lbs, Some(0), t);
+            assert!(max_distance(&exported, &direct) < 1e-5, "LBS at {t}");
+        }
+    }
 
     #[test]
     fn the_built_in_character_round_trips_through_the_glb_reader() {

@@ -19,6 +19,7 @@ use sinew_solver::deform::laplacian::{
 
 use super::default_mesh::wavy_sheet;
 use super::{Overlay, ScalarField, Scene};
+use crate::export::{self, GltfExport};
 
 /// Cells a side of the sheet: 140 gives 141 x 141 = 19,881 vertices.
 pub const SHEET_CELLS: usize = 140;
@@ -500,6 +501,28 @@ impl Scene for LaplacianArapScene {
     fn end_drag(&mut self) {
         self.drag = None;
     }
+
+    fn export_offer(&self) -> Option<String> {
+        Some(format!(
+            "the deformed mesh ({} vertices)",
+            self.mesh.vertex_count()
+        ))
+    }
+
+    fn export_gltf(&mut self) -> Result<GltfExport, String> {
+        export::mesh_export(
+            &self.mesh,
+            "deformed",
+            format!(
+                "the {} result, {} vertices",
+                match self.method {
+                    EditMethod::Laplacian => "Laplacian editing",
+                    EditMethod::Arap => "ARAP",
+                },
+                self.mesh.vertex_count()
+            ),
+        )
+    }
 }
 
 /// Wall-clock timing that works natively and in the browser.
@@ -550,6 +573,21 @@ fn browser_now_ms() -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::export::testing::{max_distance, positions_at, round_trip};
+
+    #[test]
+    fn the_export_is_the_deformed_mesh() {
+        let mut scene = LaplacianArapScene::new();
+        assert!(scene.export_offer().is_some());
+        let shown: Vec<Vec3> = scene
+            .mesh()
+            .positions()
+            .iter()
+            .map(|p| p.as_vec3())
+            .collect();
+        let mut character = round_trip(scene.export_gltf().unwrap());
+        assert!(max_distance(&positions_at(&mut character, None, 0.0), &shown) < 1e-6);
+    }
 
     #[test]
     fn the_default_sheet_has_about_twenty_thousand_vertices_and_three_handle_sets() {

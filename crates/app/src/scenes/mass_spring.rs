@@ -14,6 +14,10 @@
 //! to the CPU only asynchronously, a frame or more late, for the energy plot and the
 //! rope's overlay. Other integrators have no GPU kernel: they run on the CPU, and the
 //! panel says so.
+//!
+//! "Record" keeps the particles of every simulator step (on the GPU, of every readback)
+//! for "Export glTF", which writes them as a vertex animation at the simulated times:
+//! the cloth's own triangles, or a tube around the rope.
 
 use std::collections::VecDeque;
 use std::sync::{Arc, Mutex};
@@ -21,7 +25,7 @@ use std::sync::{Arc, Mutex};
 use egui_plot::{Legend, Line};
 use glam::{DVec3, Vec3, Vec4};
 use sinew_geometry::TriMesh;
-use sinew_geometry::generate::{grid, uv_sphere};
+use sinew_geometry::generate::{grid, tube_positions, tube_triangles, uv_sphere};
 use sinew_solver::gpu::GpuContext;
 use sinew_solver::gpu::readback::AsyncReadback;
 use sinew_solver::gpu::springs::{GpuHandleTarget, XpbdCloth, XpbdClothGpu};
@@ -32,6 +36,7 @@ use sinew_solver::sim::{
 };
 
 use super::{Overlay, Scene, side_plot};
+use crate::export::{GltfExport, Recorder};
 use crate::render::GpuVertices;
 use crate::render::mesh_buffers::{MeshVertex, fill_mesh_vertices};
 
@@ -263,7 +268,17 @@ pub struct MassSpringScene {
     /// Where each pin (handle) is held, shared with the system's handle targets (the
     /// user drags them).
     pin_targets: Vec<Arc<Mutex<DVec3>>>,
+    /// Frames kept for the glTF export.
+    recorder: Recorder,
+    /// The exported vertices of the frame being recorded (reused).
+    tube: Vec<Vec3>,
+    /// The rope's particles of that frame, in f32 (reused).
+    rope_points: Vec<Vec3>,
 }
+
+/// Radius (m) and sides of the tube the rope is exported as.
+const ROPE_TUBE_RADIUS: f32 = 0.012;
+const ROPE_TUBE_SIDES: usize = 8;
 
 /// The value behind a pin target (a poisoned lock still holds the last value).
 fn read_target(target: &Mutex<DVec3>) -> DVec3 {
@@ -310,6 +325,9 @@ impl MassSpringScene {
             use_gpu: true,
             gpu_status: String::new(),
             pin_targets: Vec::new(),
+            recorder: Recorder::default(),
+            tube: Vec::new(),
+            rope_points: Vec::new(),
         };
         scene.reset();
         scene
@@ -384,6 +402,7 @@ impl MassSpringScene {
 
     /// Rebuilds the system and the simulator with the current settings.
     pub fn reset(&mut self) {
+        self.recorder.clear();
         self.blow_up = None;
         self.energy.clear();
         self.pending = 0.0;
@@ -478,6 +497,8 @@ impl MassSpringScene {
                     self.energy.pop_front();
                 }
                 self.energy.push_back([e.kinetic, e.potential, e.total]);
+                let time = gpu.time;
+                self.capture(time);
             }
             Ok(false) => {}
             Err(error) => self.blow_up = Some(format!("GPU readback: {error}")),
@@ -517,6 +538,7 @@ impl MassSpringScene {
                 }
                 let e = report.energy;
                 self.energy.push_back([e.kinetic, e.potential, e.total]);
+                self.capture(report.time);
             }
             Ok(report) => {
                 self.blow_up = Some(format!(
@@ -525,6 +547,67 @@ impl MassSpringScene {
                 ));
             }
             Err(error) => self.blow_up = Some(error.to_string()),
+        }
+    }
+
+    /// Starts recording at the current state.
+    pub fn record(&mut self) {
+        let time = self.sim.as_ref().map_or(0.0, MassSpringSimulation::time);
+        self.fill_frame();
+        let frame = std::mem::take(&mut self.tube);
+        self.recorder.start(time, frame.iter().copied());
+        self.tube = frame;
+    }
+
+    /// The recorded frames.
+    pub fn recorder(&self) -> &Recorder {
+        &self.recorder
+    }
+
+    /// Keeps the state at simulated time `time`, while recording.
+    fn capture(&mut self, time: f64) {
+        if !self.recorder.is_recording() {
+            return;
+        }
+        self.fill_frame();
+        self.recorder.capture(time, self.tube.iter().copied());
+    }
+
+    /// The exported vertices of the current state into `self.tube`: the particles of
+    /// the cloth, or the tube around the rope.
+    fn fill_frame(&mut self) {
+        let Some(sim) = &self.sim else {
+            self.tube.clear();
+            return;
+        };
+        let pos = &sim.system.particles.pos;
+        match self.setup {
+            SpringSetup::Cloth => {
+                self.tube.clear();
+                self.tube.extend(pos.iter().map(|p| p.as_vec3()));
+            }
+            SpringSetup::Rope => {
+                // The particles in chain order (the rope's springs join i and i + 1).
+                self.rope_points.clear();
+                self.rope_points.extend(pos.iter().map(|p| p.as_vec3()));
+                tube_positions(
+                    &self.rope_points,
+                    ROPE_TUBE_RADIUS,
+                    ROPE_TUBE_SIDES,
+                    &mut self.tube,
+                );
+            }
+        }
+    }
+
+    /// The triangles of the exported mesh (see [`MassSpringScene::fill_frame`]).
+    fn export_triangles(&self) -> Vec<[u32; 3]> {
+        match self.setup {
+            SpringSetup::Cloth => self.cloth_triangles.clone(),
+            SpringSetup::Rope => {
+                let n = self.sim.as_ref().map_or(0, |sim| sim.system.len());
+                tube_triangles(n, ROPE_TUBE_SIDES)
+            }
         }
     }
 
@@ -647,6 +730,10 @@ impl Scene for MassSpringScene {
             self.reset();
         }
         ui.label(format!("Simulation: {}", self.gpu_status));
+        ui.label("Record for the glTF export:");
+        if self.recorder.ui(ui) {
+            self.record();
+        }
         if let Some(sim) = &self.sim {
             ui.label(format!(
                 "dt = {:.4} s, critical explicit dt about {:.4} s",
@@ -710,6 +797,30 @@ impl Scene for MassSpringScene {
         Some(&self.gpu_status)
     }
 
+    fn export_offer(&self) -> Option<String> {
+        let what = match self.setup {
+            SpringSetup::Cloth => "cloth",
+            SpringSetup::Rope => "rope",
+        };
+        Some(match self.recorder.frame_count() {
+            0 | 1 => format!("the {what}'s recording (press Record first)"),
+            n => format!("the {what}'s recording, {n} frames"),
+        })
+    }
+
+    fn export_gltf(&mut self) -> Result<GltfExport, String> {
+        let name = match self.setup {
+            SpringSetup::Cloth => "cloth",
+            SpringSetup::Rope => "rope",
+        };
+        self.recorder.export(&self.export_triangles(), name)
+    }
+
+    fn start_recording(&mut self) -> bool {
+        self.record();
+        true
+    }
+
     fn gpu_vertices(&self) -> Option<GpuVertices> {
         let gpu = self.gpu.as_ref()?;
         let (_, buffer, count) = gpu.surface.as_ref()?;
@@ -755,6 +866,35 @@ impl Scene for MassSpringScene {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::export::testing::{max_distance as max_distance_f32, positions_at, round_trip};
+
+    #[test]
+    fn a_recorded_cloth_and_rope_play_back_at_the_simulated_times() {
+        for setup in [SpringSetup::Cloth, SpringSetup::Rope] {
+            let mut scene = MassSpringScene::new();
+            scene.setup = setup;
+            scene.reset();
+            assert!(scene.export_gltf().is_err(), "nothing recorded yet");
+            scene.recorder.frames_wanted = 12;
+            assert!(scene.start_recording());
+            let mut frames = vec![scene.tube.clone()];
+            let mut times = vec![scene.sim.as_ref().unwrap().time()];
+            for _ in 0..11 {
+                scene.step_once();
+                frames.push(scene.tube.clone());
+                times.push(scene.sim.as_ref().unwrap().time());
+            }
+            assert!(scene.blew_up().is_none());
+            assert_eq!(scene.recorder().frame_count(), 12);
+            let mut character = round_trip(scene.export_gltf().unwrap());
+            for (frame, time) in frames.iter().zip(&times) {
+                let t = (time - times[0]) as f32;
+                let got = positions_at(&mut character, Some(0), t);
+                let error = max_distance_f32(&got, frame);
+                assert!(error < 1e-5, "{setup:?} at {t} s: {error}");
+            }
+        }
+    }
 
     #[test]
     fn the_cloth_falls_and_stays_above_the_sphere() {

@@ -12,6 +12,8 @@ use sinew_geometry::{Skeleton, Transform, TriMesh};
 
 use super::default_mesh::bone_mesh;
 use super::{Overlay, Scene};
+use crate::export::GltfExport;
+use sinew_geometry::io::gltf_write::GltfDocument;
 
 /// One joint of the built-in figure: name, parent (index into the list), offset (cm),
 /// and `(amplitude deg, phase)` of its X rotation over the gait cycle.
@@ -302,6 +304,41 @@ impl Scene for MocapScene {
 
     fn open_file(&mut self, name: &str, bytes: &[u8]) -> Result<String, String> {
         self.load(name, bytes)
+    }
+
+    fn export_offer(&self) -> Option<String> {
+        let clip = self.clip.as_ref()?;
+        Some(format!(
+            "the skeleton of {} ({} joints) with its clip of {} frames, and a bone mesh skinned to it",
+            clip.name,
+            clip.skeleton.joint_count(),
+            clip.bvh.frame_count()
+        ))
+    }
+
+    fn export_gltf(&mut self) -> Result<GltfExport, String> {
+        let clip = self.clip.as_ref().ok_or("no clip is loaded")?;
+        let document: GltfDocument =
+            Err::<GltfDocument, String>("BVH export lands with the glTF builders".into())?;
+        let stem = clip
+            .name
+            .rsplit(['/', '\\'])
+            .next()
+            .and_then(|file| file.split('.').next())
+            .filter(|stem| !stem.is_empty())
+            .unwrap_or("mocap")
+            .to_owned();
+        Ok(GltfExport {
+            document,
+            file_stem: stem,
+            summary: format!(
+                "{}: {} joints, {} frames at {:.1} frames/s",
+                clip.name,
+                clip.skeleton.joint_count(),
+                clip.bvh.frame_count(),
+                1.0 / clip.bvh.frame_time()
+            ),
+        })
     }
 }
 

@@ -131,6 +131,26 @@ pub trait Scene {
     fn show_ground(&self) -> bool {
         true
     }
+
+    /// What "Export glTF" writes now (shown beside the button: "the deformed mesh",
+    /// "the recording, 120 frames"), or `None` when the scene has no result to export
+    /// (then there is no button).
+    fn export_offer(&self) -> Option<String> {
+        None
+    }
+
+    /// The scene's result as a glTF document ([`crate::export`]); an error says why
+    /// there is nothing to export yet (for example, nothing recorded).
+    fn export_gltf(&mut self) -> Result<crate::export::GltfExport, String> {
+        Err(format!("{} has nothing to export", self.name()))
+    }
+
+    /// Starts recording frames for the export, in scenes that record (simulations);
+    /// returns whether the scene records. Scripted runs (`--export` with `--frames`)
+    /// call it at the first frame.
+    fn start_recording(&mut self) -> bool {
+        false
+    }
 }
 
 /// A plot of the side panel, `height` points tall across the panel's width: a static

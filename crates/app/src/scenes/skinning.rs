@@ -29,6 +29,7 @@ use sinew_solver::rig::{
 };
 
 use super::{Overlay, ScalarField, Scene};
+use crate::export::{GltfExport, Recorder};
 use crate::render::GpuVertices;
 
 /// The skinning kernels on the app's own device.
@@ -143,6 +144,11 @@ impl Default for SkinningScene {
         Self::new()
     }
 }
+
+/// Length (s) and frame rate of the exported animation: one period of the timeline's
+/// animation (the phase advances by a quarter a second).
+const EXPORT_SECONDS: f32 = 4.0;
+const EXPORT_FPS: u32 = 30;
 
 impl SkinningScene {
     /// The scene's name.
@@ -387,7 +393,13 @@ impl SkinningScene {
     /// Skinning matrices of the current pose: bone 0 bends about z at the shoulder,
     /// bone 1 twists about x and bends at the elbow.
     pub fn pose_matrices(&self) -> Vec<Mat4> {
-        let s = (std::f32::consts::TAU * self.phase).sin();
+        self.pose_matrices_at(self.phase)
+    }
+
+    /// The bone matrices at `phase` of the animation's period (see
+    /// [`SkinningScene::pose_matrices`]).
+    fn pose_matrices_at(&self, phase: f32) -> Vec<Mat4> {
+        let s = (std::f32::consts::TAU * phase).sin();
         let twist = (self.twist_degrees * s).to_radians();
         let bend = (self.bend_degrees * s.abs()).to_radians();
         let elbow = self.arm.joints.get(1).map_or(Vec3::X, |j| j.as_vec3());
@@ -621,11 +633,88 @@ impl Scene for SkinningScene {
             }
         }
     }
+
+    fn export_offer(&self) -> Option<String> {
+        self.influences.as_ref().map(|_| {
+            format!(
+                "the DQS arm over one period ({EXPORT_SECONDS} s at {EXPORT_FPS} frames/s), baked"
+            )
+        })
+    }
+
+    fn export_gltf(&mut self) -> Result<GltfExport, String> {
+        let influences = self
+            .influences
+            .as_ref()
+            .ok_or("the arm has no weights yet, so there is nothing to skin")?;
+        // Viewers play linear blend skinning only, so the dual-quaternion result travels
+        // as baked vertex animation: one period of the animation the timeline plays.
+        let frames = (EXPORT_SECONDS * EXPORT_FPS as f32).round() as usize;
+        let mut recorder = Recorder::new(frames + 1);
+        let mut palette = self.palette.clone();
+        let mut out = vec![Vec3::ZERO; self.rest.len()];
+        for k in 0..=frames {
+            let phase = k as f32 / frames as f32;
+            palette
+                .set_matrices(&self.pose_matrices_at(phase))
+                .and_then(|()| dual_quaternion_skin(&self.rest, influences, &palette, &mut out))
+                .map_err(|error| error.to_string())?;
+            let time = f64::from(EXPORT_SECONDS * phase);
+            if k == 0 {
+                recorder.start(time, out.iter().copied());
+            } else {
+                recorder.capture(time, out.iter().copied());
+            }
+        }
+        let n = self.rest.len() as u32;
+        let triangles: Vec<[u32; 3]> = self
+            .mesh
+            .triangles()
+            .iter()
+            .copied()
+            .filter(|t| t.iter().all(|&i| i < n))
+            .collect();
+        recorder.export(&triangles, "arm-dqs")
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::export::testing::{max_distance, positions_at, round_trip};
+
+    #[test]
+    fn the_export_is_the_dqs_arm_baked_over_one_period() {
+        let mut scene = SkinningScene::new();
+        scene.use_gpu = false;
+        let mut character = round_trip(scene.export_gltf().unwrap());
+        let n = scene.rest.len();
+        for phase in [0.0, 0.25, 0.4, 0.9] {
+            scene.phase = phase;
+            scene.pose();
+            let offset = Vec3::new(0.0, 0.0, SIDE_BY_SIDE);
+            let dqs: Vec<Vec3> = scene.dqs.clone();
+            assert_eq!(dqs.len(), n);
+            let shown: Vec<Vec3> = scene.mesh().positions()[n..]
+                .iter()
+                .map(|p| p.as_vec3() - offset)
+                .collect();
+            assert!(max_distance(&dqs, &shown) < 1e-6);
+            // Phases on the 30 frames/s keys are exact; between keys the bake blends.
+            let got = positions_at(&mut character, Some(0), EXPORT_SECONDS * phase);
+            let tolerance = if (phase * 120.0).fract() == 0.0 {
+                1e-5
+            } else {
+                5e-3
+            };
+            assert!(
+                max_distance(&got, &dqs) < tolerance,
+                "phase {phase}: {}",
+                max_distance(&got, &dqs)
+            );
+        }
+    }
+
     use crate::scenes::test_gpu as gpu;
 
     #[test]

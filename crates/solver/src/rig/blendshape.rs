@@ -49,6 +49,25 @@ impl Blendshapes {
         self.vertex_count
     }
 
+    /// The displacements `D_b` of target `b`, one per base vertex (zero where the target
+    /// stores none), and its normal displacements when it has any: the dense form glTF
+    /// morph targets take.
+    pub fn dense_target(&self, b: usize) -> Option<(Vec<Vec3>, Option<Vec<Vec3>>)> {
+        let target = self.targets.get(b)?;
+        let mut positions = vec![Vec3::ZERO; self.vertex_count];
+        for (&v, &d) in target.vertices.iter().zip(&target.positions) {
+            positions[v as usize] = d;
+        }
+        let normals = (!target.normals.is_empty()).then(|| {
+            let mut normals = vec![Vec3::ZERO; self.vertex_count];
+            for (&v, &d) in target.vertices.iter().zip(&target.normals) {
+                normals[v as usize] = d;
+            }
+            normals
+        });
+        Some((positions, normals))
+    }
+
     /// Number of stored (moved) vertices of target `b`.
     pub fn stored_vertices(&self, b: usize) -> Option<usize> {
         self.targets.get(b).map(|t| t.vertices.len())
@@ -291,6 +310,29 @@ mod tests {
         // Weight 1 on one target gives that shape.
         shapes.apply(&base, &[1.0, 0.0], &mut out).unwrap();
         assert_eq!(out, smile);
+    }
+
+    #[test]
+    fn dense_targets_give_back_what_was_added() {
+        let positions: Vec<Vec3> = (0..5)
+            .map(|i| {
+                if i % 2 == 0 {
+                    Vec3::new(0.0, i as f32, 0.5)
+                } else {
+                    Vec3::ZERO
+                }
+            })
+            .collect();
+        let normals: Vec<Vec3> = (0..5).map(|i| Vec3::splat(0.1 * i as f32)).collect();
+        let mut shapes = Blendshapes::new(5);
+        shapes.add_dense(Some(&positions), None).unwrap();
+        shapes.add_dense(Some(&positions), Some(&normals)).unwrap();
+        assert_eq!(shapes.dense_target(0), Some((positions.clone(), None)));
+        let (p, n) = shapes.dense_target(1).unwrap();
+        assert_eq!(p, positions);
+        // Target 0 stores vertices 0, 2 and 4 only; the dense form has zeros between.
+        assert_eq!(n, Some(normals));
+        assert_eq!(shapes.dense_target(2), None);
     }
 
     #[test]
