@@ -11,7 +11,10 @@
 // - opens a malformed OBJ through the page's file path and checks that the app reports an
 //   error and keeps drawing;
 // - checks that the scenes with a GPU path (skinning, mass-spring) say they run on the
-//   app's device on WebGPU and on the CPU on WebGL2.
+//   app's device on WebGPU and on the CPU on WebGL2;
+// - "Export glTF": every scene that offers an export gives a GLB whose JSON has a mesh
+//   (read in the page), the cloth records frames into a vertex animation, and pressing
+//   the button downloads the file under its offered name.
 //
 //   scripts/web.sh --no-serve                   # build web/pkg first
 //   (cd web && npm ci)                          # playwright-core, once
@@ -172,6 +175,34 @@ async function waitForFrames(page, name, frames, timeout) {
   }, [name, frames], { timeout, polling: 100 });
 }
 
+/// The open scene's export, summarized in the page: the GLB header and what its JSON
+/// chunk holds (glTF 2.0 section 4.4).
+async function exportSummary(page) {
+  return page.evaluate(() => {
+    let bytes;
+    try {
+      bytes = window.sinewApp.export_gltf();
+    } catch (error) {
+      return { error: String(error) };
+    }
+    const view = new DataView(bytes.buffer, bytes.byteOffset, bytes.byteLength);
+    const magic = String.fromCharCode(...bytes.slice(0, 4));
+    const jsonLength = view.getUint32(12, true);
+    const json = JSON.parse(new TextDecoder().decode(bytes.slice(20, 20 + jsonLength)));
+    const primitive = json.meshes && json.meshes[0] && json.meshes[0].primitives[0];
+    return {
+      magic,
+      version: view.getUint32(4, true),
+      length: view.getUint32(8, true),
+      size: bytes.byteLength,
+      meshes: (json.meshes || []).length,
+      targets: primitive && primitive.targets ? primitive.targets.length : 0,
+      animations: (json.animations || []).length,
+      skins: (json.skins || []).length,
+    };
+  });
+}
+
 async function runMode(mode) {
   const browser = await playwright.launch({
     executablePath: chromiumPath,
@@ -238,6 +269,17 @@ async function runMode(mode) {
           fail(`${mode}: ${name}: expected the ${expected} path, the scene says "${s.scene_compute}"`);
         }
       }
+      // Export glTF: a scene that offers an export gives a valid GLB header and a mesh
+      // (a recording scene needs a recording first: checked below).
+      if (s.export_offer && !s.export_offer.includes("Record first")) {
+        const e = await exportSummary(page);
+        if (e.error || e.magic !== "glTF" || e.version !== 2 || e.length !== e.size || e.meshes < 1) {
+          fail(`${mode}: ${name}: the glTF export is not a GLB with a mesh: ${JSON.stringify(e)}`);
+        } else {
+          console.log(`browser_test: ${mode}: ${name}: export ${e.size} bytes, ${e.meshes} mesh(es), ` +
+            `${e.targets} morph targets, ${e.animations} animation(s), ${e.skins} skin(s)`);
+        }
+      }
       if (drawn < 0.05 || colored < 0.002) {
         fail(`${mode}: ${name}: the viewport is blank or the scene drew nothing (${shot})`);
       }
@@ -250,6 +292,34 @@ async function runMode(mode) {
     // Skinning and the mass-spring scene have GPU paths: both must have reported one.
     if (!onlyScene && computeScenes.length < 2) {
       fail(`${mode}: expected the skinning and mass-spring scenes to report their compute path, got ${JSON.stringify(computeScenes)}`);
+    }
+
+    // Record the cloth, export it as a vertex animation, and download it as the button does.
+    if (!onlyScene) {
+      const cloth = names.find((n) => n.startsWith("Mass-spring"));
+      await page.evaluate((n) => window.sinewApp.set_scene(n), cloth);
+      await waitForFrames(page, cloth, 2, SCENE_TIMEOUT);
+      await page.evaluate(() => window.sinewApp.start_recording());
+      const before = await status(page);
+      await waitForFrames(page, cloth, before.scene_frames + 20, SCENE_TIMEOUT);
+      const e = await exportSummary(page);
+      if (e.error || e.magic !== "glTF" || e.targets < 2 || e.animations !== 1) {
+        fail(`${mode}: the cloth recording did not export as a vertex animation: ${JSON.stringify(e)}`);
+      } else {
+        console.log(`browser_test: ${mode}: cloth recording -> ${e.targets} morph targets, ${e.size} bytes`);
+      }
+      const [download] = await Promise.all([
+        page.waitForEvent("download", { timeout: SCENE_TIMEOUT }),
+        page.evaluate(() => window.sinewApp.download_gltf()),
+      ]);
+      const saved = join(outDir, `${mode}-${download.suggestedFilename()}`);
+      await download.saveAs(saved);
+      const size = readFileSync(saved).length;
+      if (download.suggestedFilename() !== "cloth-recording.glb" || size < e.size) {
+        fail(`${mode}: the download was ${download.suggestedFilename()} (${size} bytes), expected cloth-recording.glb`);
+      } else {
+        console.log(`browser_test: ${mode}: downloaded ${download.suggestedFilename()} (${size} bytes)`);
+      }
     }
 
     // A malformed file: an error in the UI, and the app keeps drawing (the OBJ goes to
