@@ -72,6 +72,22 @@ pub enum Error {
         /// The name given.
         name: String,
     },
+    /// A joint map names a joint that the skeleton does not have.
+    #[error("the joint map names {side} joint {name:?}, which the {side} skeleton does not have")]
+    UnknownJoint {
+        /// "source" or "target".
+        side: &'static str,
+        /// The name.
+        name: String,
+    },
+
+    /// Retargeting found nothing to carry over.
+    #[error("no joint of the target maps to a joint of the source: {reason}")]
+    NoMappedJoints {
+        /// Why, and what to do.
+        reason: String,
+    },
+
     /// A tetrahedron is inverted in the rest shape.
     #[error("tetrahedron {element} is inverted in the rest shape (signed volume {volume})")]
     InvertedRestElement {

@@ -34,6 +34,7 @@ pub mod fem;
 pub mod gpu;
 pub mod ik;
 pub mod linalg;
+pub mod motion;
 mod parallel;
 pub mod rig;
 pub mod sim;

@@ -1,0 +1,230 @@
+//! Retargeting identities on the CMU clip 01_01: onto itself, onto renamed copies, and
+//! onto a copy 1.7 times larger, with its legs and arms at other rest angles and Z up.
+
+use glam::{Mat4, Quat, Vec3};
+use sinew_geometry::io::bvh::{self, Bvh, BvhReadOptions};
+use sinew_geometry::{Skeleton, Transform};
+use sinew_solver::Error;
+use sinew_solver::motion::{Axis, JointMap, NamingScheme, RetargetOptions, Retargeter};
+use sinew_testsupport::testdata;
+
+fn clip() -> Option<Bvh> {
+    let path = testdata::file("assets/bvh/01_01.bvh")?;
+    Some(bvh::read(&path, &BvhReadOptions::default()).unwrap())
+}
+
+/// World joint positions of every `step`-th frame of the source, and of the target posed
+/// by the retargeter.
+fn positions(
+    motion: &Bvh,
+    retargeter: &mut Retargeter,
+    step: usize,
+) -> Vec<(Vec<Vec3>, Vec<Vec3>)> {
+    let source = retargeter.source().clone();
+    let target = retargeter.target().clone();
+    let mut local = source.rest_local().to_vec();
+    let mut target_local = target.rest_local().to_vec();
+    let mut world = vec![Mat4::IDENTITY; source.joint_count()];
+    let mut target_world = vec![Mat4::IDENTITY; target.joint_count()];
+    let mut out = Vec::new();
+    for f in (0..motion.frame_count()).step_by(step) {
+        motion.local_pose(f, &mut local).unwrap();
+        retargeter.retarget_pose(&local, &mut target_local).unwrap();
+        source.forward_kinematics(&local, &mut world).unwrap();
+        target
+            .forward_kinematics(&target_local, &mut target_world)
+            .unwrap();
+        out.push((
+            Skeleton::positions(&world).collect(),
+            Skeleton::positions(&target_world).collect(),
+        ));
+    }
+    out
+}
+
+/// The rest height of a skeleton: the extent of its rest joints along `up`.
+fn height(skeleton: &Skeleton, up: Vec3) -> f32 {
+    let heights: Vec<f32> = Skeleton::positions(&skeleton.rest_world())
+        .map(|p| p.dot(up))
+        .collect();
+    heights.iter().fold(f32::MIN, |a, &b| a.max(b))
+        - heights.iter().fold(f32::MAX, |a, &b| a.min(b))
+}
+
+fn renamed(skeleton: &Skeleton, rename: impl Fn(usize, &str) -> String) -> Skeleton {
+    Skeleton::new(
+        skeleton
+            .names()
+            .iter()
+            .enumerate()
+            .map(|(j, n)| rename(j, n))
+            .collect(),
+        skeleton.parents().to_vec(),
+        skeleton.rest_local().to_vec(),
+    )
+    .unwrap()
+}
+
+#[test]
+fn a_clip_onto_its_own_skeleton_and_renamed_copies_is_unchanged() {
+    let Some(motion) = clip() else {
+        return;
+    };
+    let source = motion.skeleton().unwrap();
+    let scale = height(&source, Vec3::Y);
+    let prefixed = renamed(&source, |_, n| format!("mixamorig:{n}"));
+    let scrambled = renamed(&source, |j, _| format!("bone{}", 1000 - j));
+    let map = JointMap {
+        pairs: source
+            .names()
+            .iter()
+            .zip(scrambled.names())
+            .map(|(s, t)| (s.clone(), t.clone()))
+            .collect(),
+    };
+    for (what, target, options) in [
+        ("itself", source.clone(), RetargetOptions::default()),
+        ("a mixamorig: copy", prefixed, RetargetOptions::default()),
+        (
+            "a renamed copy with a map",
+            scrambled,
+            RetargetOptions {
+                map: Some(map.clone()),
+                ..Default::default()
+            },
+        ),
+    ] {
+        let mut retargeter = Retargeter::new(&source, &target, &options).unwrap();
+        let report = retargeter.report().clone();
+        assert!(report.unmapped_target.is_empty(), "{what}: {report:?}");
+        assert_eq!(report.leg_ratio, 1.0, "{what}");
+        let mut worst = 0.0f32;
+        for (s, t) in positions(&motion, &mut retargeter, 7) {
+            for (a, b) in s.iter().zip(&t) {
+                worst = worst.max(a.distance(*b));
+            }
+        }
+        eprintln!("01_01 onto {what}: worst joint distance {worst:.2e} (height {scale:.2})");
+        assert!(worst <= 1e-6 * scale, "{what}: {worst}");
+    }
+}
+
+#[test]
+fn a_larger_z_up_copy_with_other_rest_angles_moves_the_same_way_scaled_and_turned() {
+    let Some(motion) = clip() else {
+        return;
+    };
+    let source = motion.skeleton().unwrap();
+    let find = |name: &str| source.find(name).unwrap();
+    let world = source.rest_world();
+    let at = |name: &str| world[find(name)].w_axis.truncate();
+    // The target: 1.7 times larger, Y up turned to Z up (the smallest rotation taking +Y
+    // to +Z, as the retargeter carries frames), and at other rest angles: the arms 40
+    // degrees lower (an A-pose against the source's T-pose) and the legs spread. Each
+    // limb turns about an axis normal to its bones, so the rest directions differ by
+    // exactly that rotation.
+    let factor = 1.7;
+    let turn = Quat::from_rotation_arc(Vec3::Y, Vec3::Z);
+    let leg_axis =
+        |up: &str, knee: &str, toe: &str| (at(knee) - at(up)).cross(at(toe) - at(knee)).normalize();
+    let rest_changes = [
+        ("LeftArm", Quat::from_rotation_z(-40f32.to_radians())),
+        ("RightArm", Quat::from_rotation_z(40f32.to_radians())),
+        (
+            "LeftUpLeg",
+            Quat::from_axis_angle(leg_axis("LeftLeg", "LeftFoot", "LeftToeBase"), 0.3),
+        ),
+        (
+            "RightUpLeg",
+            Quat::from_axis_angle(leg_axis("RightLeg", "RightFoot", "RightToeBase"), -0.2),
+        ),
+    ];
+    let mut rest: Vec<Transform> = source
+        .rest_local()
+        .iter()
+        .map(|t| Transform {
+            translation: factor * t.translation,
+            ..*t
+        })
+        .collect();
+    let hips = find("Hips");
+    rest[hips].rotation = turn * rest[hips].rotation;
+    rest[hips].translation = turn * rest[hips].translation;
+    for (name, q) in rest_changes {
+        let j = find(name);
+        rest[j].rotation = q * rest[j].rotation;
+    }
+    let target = Skeleton::new(source.names().to_vec(), source.parents().to_vec(), rest).unwrap();
+    let options = RetargetOptions {
+        source_up: Some(Axis::Y),
+        target_up: Some(Axis::Z),
+        ..Default::default()
+    };
+    let mut retargeter = Retargeter::new(&source, &target, &options).unwrap();
+    let report = retargeter.report().clone();
+    assert!((report.leg_ratio - factor).abs() < 1e-5, "{report:?}");
+    assert_eq!(report.schemes.0, Some(NamingScheme::Cmu));
+    let scale = factor * height(&source, Vec3::Y);
+    let frames = positions(&motion, &mut retargeter, 5);
+    let (s0, t0) = (&frames[0].0, &frames[0].1);
+    let (mut worst_body, mut worst_root) = (0.0f32, 0.0f32);
+    for (s, t) in &frames {
+        for j in 0..s.len() {
+            let expected = factor * (turn * (s[j] - s[hips]));
+            worst_body = worst_body.max((t[j] - t[hips]).distance(expected));
+        }
+        let expected = factor * (turn * (s[hips] - s0[hips]));
+        worst_root = worst_root.max((t[hips] - t0[hips]).distance(expected));
+    }
+    eprintln!(
+        "01_01 onto the 1.7x Z-up copy at other rest angles: worst joint {worst_body:.2e}, \
+         worst root path {worst_root:.2e} (height {scale:.2})"
+    );
+    assert!(worst_body <= 1e-6 * scale, "{worst_body}");
+    assert!(worst_root <= 1e-6 * scale, "{worst_root}");
+}
+
+#[test]
+fn the_up_axis_is_detected_from_the_hips_towards_the_head() {
+    let Some(motion) = clip() else {
+        return;
+    };
+    let source = motion.skeleton().unwrap();
+    assert_eq!(sinew_solver::motion::detect_up(&source), Some(Axis::Y));
+    let mut rest = source.rest_local().to_vec();
+    let hips = source.find("Hips").unwrap();
+    rest[hips].rotation = Quat::from_rotation_x(-std::f32::consts::FRAC_PI_2) * rest[hips].rotation;
+    let turned = Skeleton::new(source.names().to_vec(), source.parents().to_vec(), rest).unwrap();
+    assert_eq!(sinew_solver::motion::detect_up(&turned), Some(Axis::NegZ));
+}
+
+#[test]
+fn bad_maps_and_unrelated_skeletons_are_errors_naming_the_problem() {
+    let Some(motion) = clip() else {
+        return;
+    };
+    let source = motion.skeleton().unwrap();
+    let map = JointMap::from_json(r#"{"Hips": "Pelvis", "Nose": "Hips"}"#).unwrap();
+    let options = RetargetOptions {
+        map: Some(map),
+        ..Default::default()
+    };
+    match Retargeter::new(&source, &source, &options) {
+        Err(Error::UnknownJoint { side, name }) => {
+            assert_eq!((side, name.as_str()), ("target", "Pelvis"));
+        }
+        other => panic!("expected an unknown joint, got {other:?}"),
+    }
+    let unrelated = renamed(&source, |j, _| format!("j{j}"));
+    let options = RetargetOptions {
+        source_up: Some(Axis::Y),
+        target_up: Some(Axis::Y),
+        ..Default::default()
+    };
+    let error = Retargeter::new(&source, &unrelated, &options).unwrap_err();
+    assert!(matches!(error, Error::NoMappedJoints { .. }), "{error}");
+    assert!(error.to_string().contains("joint map"), "{error}");
+    for bad in ["[1, 2]", r#"{"Hips": 3}"#, "{"] {
+        assert!(JointMap::from_json(bad).is_err(), "{bad}");
+    }
+}
