@@ -228,3 +228,67 @@ fn bad_maps_and_unrelated_skeletons_are_errors_naming_the_problem() {
         assert!(JointMap::from_json(bad).is_err(), "{bad}");
     }
 }
+
+#[test]
+fn the_cmu_clip_drives_cesium_man_limb_for_limb() {
+    let (Some(motion), Some(path)) = (clip(), testdata::file("assets/gltf/CesiumMan.glb")) else {
+        return;
+    };
+    let scene = sinew_geometry::io::gltf_skin::read(&path).unwrap();
+    let target = scene.animation.nodes().clone();
+    // The figure faces where its toes point; with +Y up its left is up x forward.
+    let rest = target.rest_world();
+    let at = |name: &str| rest[target.find(name).unwrap()].w_axis.truncate();
+    let forward = at("node_6") - at("node_5");
+    let left = Vec3::Y.cross(forward).normalize();
+    assert!(
+        (at("node_9") - at("node_5")).dot(left) > 0.1,
+        "left foot node_9, right node_5"
+    );
+    assert!(
+        (at("node_18") - at("node_15")).dot(left) > 0.5,
+        "left hand node_18, right node_15"
+    );
+    let source = motion.skeleton().unwrap();
+    let options = RetargetOptions {
+        source_up: Some(Axis::Y),
+        target_up: Some(Axis::Y),
+        ..Default::default()
+    };
+    let mut retargeter = Retargeter::new(&source, &target, &options).unwrap();
+    let report = retargeter.report().clone();
+    assert_eq!(
+        report.schemes,
+        (
+            Some(NamingScheme::Cmu),
+            Some(NamingScheme::GltfSampleFigure)
+        )
+    );
+    assert_eq!(report.pairs.len(), 19, "{report:?}");
+    eprintln!(
+        "01_01 onto CesiumMan: leg lengths {:?}, ratio {:.4}",
+        report.leg_lengths, report.leg_ratio
+    );
+    // Each limb points the way the source's does (limb root to end: the bones match
+    // one by one, only the lengths along a limb differ), and the hips and shoulders face
+    // the same way (left joint minus right joint).
+    let segments = [
+        (("LeftArm", "LeftHand"), ("node_16", "node_18")),
+        (("RightArm", "RightHand"), ("node_13", "node_15")),
+        (("LeftUpLeg", "LeftFoot"), ("node_7", "node_9")),
+        (("RightUpLeg", "RightFoot"), ("node_3", "node_5")),
+        (("RightUpLeg", "LeftUpLeg"), ("node_3", "node_7")),
+        (("RightArm", "LeftArm"), ("node_13", "node_16")),
+    ];
+    let mut worst = 0.0f32;
+    for (s, t) in positions(&motion, &mut retargeter, 10) {
+        for ((sa, sb), (ta, tb)) in segments {
+            let vs = s[source.find(sb).unwrap()] - s[source.find(sa).unwrap()];
+            let vt = t[target.find(tb).unwrap()] - t[target.find(ta).unwrap()];
+            let cos = vs.normalize().dot(vt.normalize()).clamp(-1.0, 1.0);
+            worst = worst.max(cos.acos().to_degrees());
+        }
+    }
+    eprintln!("01_01 onto CesiumMan: worst limb direction difference {worst:.1} degrees");
+    assert!(worst < 15.0, "{worst}");
+}

@@ -9,7 +9,7 @@
 //!   with `Spine`, `Spine1`, `Spine2`, the last being the chest.
 //! - **glTF sample figures** (Khronos' CesiumMan and RiggedFigure share one rig of 19
 //!   unnamed joints): nodes named `node_N` by index, as `sinew pose` prints them. The
-//!   figure faces +Z with +Y up, as glTF specifies, so its left side is +X.
+//!   figures stand +Y up and face +X (their toes point +X), so their left is -Z.
 //!
 //! A scheme is recognised by how many of its names a skeleton has
 //! ([`NamingScheme::detect`]).
@@ -153,8 +153,8 @@ const MIXAMO: &[(HumanJoint, &str)] = &[
 
 /// CesiumMan and RiggedFigure: the hips (node 2) branch into the spine (11) and the two
 /// legs (3 and 7, each thigh, shin, foot, toes); the chest (12) into the neck (19) and
-/// the arms (13 and 16, each upper arm, forearm, hand). Nodes 7-10 and 16-18 lie on +X,
-/// the figure's left. The rig has no clavicles.
+/// the arms (13 and 16, each upper arm, forearm, hand). Nodes 7-10 and 16-18 lie on -Z,
+/// the figure's left (it faces +X). The rig has no clavicles.
 const GLTF_SAMPLE_FIGURE: &[(HumanJoint, &str)] = &[
     (H::Hips, "node_2"),
     (H::Spine, "node_11"),

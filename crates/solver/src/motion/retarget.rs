@@ -9,15 +9,21 @@
 //! target's (the smallest rotation taking the source's up axis onto the target's; the
 //! identity when both are the same).
 //!
-//! 1. **Bone directions.** The rest direction `d_j` of a joint is the direction from the
-//!    joint to the mean of its mapped children (for each child, the first joint down its
-//!    branch that is mapped and not at the joint's own position: zero-length bones such as
-//!    CMU's `LHipJoint` are looked through). A joint without mapped children takes its
-//!    parent's alignment below.
-//! 2. **Rest alignment.** For a target joint `t` mapped to a source joint `s`,
-//!    `A_t = arc(d_t, C d_s)`, the smallest rotation taking the target's rest bone
-//!    direction onto the source's, carried into the target frame. It absorbs the
-//!    difference of the two rest poses (a T-pose against an A-pose) whatever they are.
+//! 1. **Bone directions.** A joint's rest bone directions point from the joint to its
+//!    mapped children: for each child, the first joint down its branch that is mapped
+//!    and not at the joint's own position (zero-length bones such as CMU's `LHipJoint`
+//!    are looked through), paired with that joint's partner in the other skeleton. A
+//!    joint without mapped children takes its parent's alignment below.
+//! 2. **Rest alignment.** For a target joint `t` mapped to a source joint `s` with one
+//!    bone direction, `A_t = arc(d_t, C d_s)`, the smallest rotation taking the target's
+//!    rest bone direction onto the source's, carried into the target frame. It absorbs
+//!    the difference of the two rest poses (a T-pose against an A-pose) whatever they
+//!    are. A branching joint (the hips with a spine and two legs, the chest with the
+//!    arms) has several directions `d_t^i`, `d_s^i`, which fix its twist too (which way
+//!    the body faces): `A_t` is the rotation that best takes all of them onto the
+//!    source's, maximizing `sum_i (C d_s^i) . (A d_t^i)` (Wahba's problem; Kabsch 1976),
+//!    the rotation nearest to `sum_i (C d_s^i) (d_t^i)^T`. For one direction, or
+//!    directions along one line, it is the smallest rotation above.
 //! 3. **Pose.** The source bone's world rotation relative to its rest,
 //!    `Delta_s(t) = R_s(t) (R_s^0)^-1`, is carried into the target frame and applied
 //!    through the alignment:
@@ -54,11 +60,12 @@
 //! the same canonical role are paired; then joints with the same name, a `prefix:`
 //! aside, are paired too.
 
-use glam::{Quat, Vec3};
+use glam::{DMat3, Quat, Vec3};
 use sinew_geometry::{Skeleton, Transform};
 
 use super::naming::{HumanJoint, NamingScheme};
 use crate::error::{Error, Result};
+use crate::linalg::rotation::closest_rotation;
 
 /// A signed coordinate axis, as the command line writes it (`x`, `-y`, `+z`, ...).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -273,16 +280,16 @@ pub fn detect_up(skeleton: &Skeleton) -> Option<Axis> {
     axis_between(skeleton, hips, head)
 }
 
+/// The naming schemes of the source and the target, where recognised.
+type SchemePair = (Option<NamingScheme>, Option<NamingScheme>);
+
 /// Pairs of `(source joint, target joint)`: by the map, or by naming scheme and equal
 /// names. Every name of a map must exist.
 fn pair_joints(
     source: &Skeleton,
     target: &Skeleton,
     map: Option<&JointMap>,
-) -> Result<(
-    Vec<Option<usize>>,
-    (Option<NamingScheme>, Option<NamingScheme>),
-)> {
+) -> Result<(Vec<Option<usize>>, SchemePair)> {
     let mut source_of = vec![None; target.joint_count()];
     if let Some(map) = map {
         for (s, t) in &map.pairs {
@@ -351,14 +358,36 @@ fn branch_ends(
     ends
 }
 
-/// The rest direction of a joint towards the mean of `ends`, or `None`.
-fn direction(world: &[Transform], joint: usize, ends: &[usize]) -> Option<Vec3> {
-    if ends.is_empty() {
-        return None;
+/// The rest alignment `A` of a joint from its bone directions `(d_t^i, C d_s^i)` (unit
+/// vectors; see the module documentation): the smallest rotation for one direction or
+/// directions along one line, else the rotation nearest to `sum_i (C d_s^i) (d_t^i)^T`.
+fn alignment(directions: &[(Vec3, Vec3)]) -> Option<Quat> {
+    let &(first, _) = directions.first()?;
+    if directions
+        .iter()
+        .all(|(dt, _)| dt.cross(first).length() < 1e-4)
+    {
+        let (t, s) = directions
+            .iter()
+            .fold((Vec3::ZERO, Vec3::ZERO), |(t, s), (dt, ds)| {
+                let sign = dt.dot(first).signum();
+                (t + sign * *dt, s + sign * *ds)
+            });
+        return Some(Quat::from_rotation_arc(
+            t.normalize_or(first),
+            s.normalize_or(directions[0].1),
+        ));
     }
-    let mean = ends.iter().map(|&e| world[e].translation).sum::<Vec3>() / ends.len() as f32;
-    let d = mean - world[joint].translation;
-    (d.length() > 0.0).then(|| d.normalize())
+    let covariance = directions.iter().fold(DMat3::ZERO, |m, (dt, ds)| {
+        let ds = ds.as_dvec3();
+        m + DMat3::from_cols(
+            ds * f64::from(dt.x),
+            ds * f64::from(dt.y),
+            ds * f64::from(dt.z),
+        )
+    });
+    let rotation = closest_rotation(covariance);
+    Some(Quat::from_mat3(&rotation.as_mat3()).normalize())
 }
 
 /// The rest length of the bone chain from `root` to its lowest descendant along `up`.
@@ -468,32 +497,38 @@ impl Retargeter {
             })?;
 
         let n = target.joint_count();
-        let mut alignment = vec![None::<Quat>; n];
+        let mut alignments = vec![None::<Quat>; n];
         for t in 0..n {
             let Some(s) = source_of[t] else {
                 continue;
             };
-            let t_ends = branch_ends(target, &tw, t, &|j| source_of[j].is_some());
-            let s_ends: Vec<usize> = t_ends.iter().filter_map(|&e| source_of[e]).collect();
-            if let (Some(dt), Some(ds)) = (direction(&tw, t, &t_ends), direction(&sw, s, &s_ends)) {
-                alignment[t] = Some(Quat::from_rotation_arc(dt, frame * ds));
-            }
+            let directions: Vec<(Vec3, Vec3)> =
+                branch_ends(target, &tw, t, &|j| source_of[j].is_some())
+                    .into_iter()
+                    .filter_map(|e| {
+                        let dt = tw[e].translation - tw[t].translation;
+                        let ds = sw[source_of[e]?].translation - sw[s].translation;
+                        let (dt, ds) = (dt.normalize_or_zero(), ds.normalize_or_zero());
+                        (dt != Vec3::ZERO && ds != Vec3::ZERO).then(|| (dt, frame * ds))
+                    })
+                    .collect();
+            alignments[t] = alignment(&directions);
         }
         // Joints without a direction take their nearest aligned ancestor's alignment.
         for t in 0..n {
-            if alignment[t].is_none() && source_of[t].is_some() {
+            if alignments[t].is_none() && source_of[t].is_some() {
                 let mut a = target.parent(t);
                 while let Some(p) = a {
-                    if alignment[p].is_some() {
+                    if alignments[p].is_some() {
                         break;
                     }
                     a = target.parent(p);
                 }
-                alignment[t] = Some(a.and_then(|p| alignment[p]).unwrap_or(Quat::IDENTITY));
+                alignments[t] = Some(a.and_then(|p| alignments[p]).unwrap_or(Quat::IDENTITY));
             }
         }
         let aligned_rest = (0..n)
-            .map(|t| (alignment[t].unwrap_or(Quat::IDENTITY) * tw[t].rotation).normalize())
+            .map(|t| (alignments[t].unwrap_or(Quat::IDENTITY) * tw[t].rotation).normalize())
             .collect();
         let source_rest_inverse = sw.iter().map(|w| w.rotation.inverse()).collect();
         let leg_s = leg_length(source, &sw, source_root, source_up.0.vector());
