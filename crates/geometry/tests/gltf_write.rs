@@ -6,10 +6,14 @@
 //!   matrices, influences), morph targets and default weights, the node hierarchy and
 //!   every clip (each track sampled at its keys, between keys and outside them) must
 //!   agree to `1e-6 * max(1, |value|)`. Both files are also read with the mesh reader.
+//!   Every joint of a skinned mesh in the written scene lies in a tree the scene lists,
+//!   also where the input's joints were outside it (`Animation_Skin_03`).
 //! - Determinism: writing twice gives the same bytes.
 //! - A document built here (a two-bone arm, each bone in four segments: eight joints,
 //!   eight influences per vertex, a morph target, STEP, LINEAR and CUBICSPLINE channels)
 //!   reads back as written; weights that do not sum to 1 are normalized with a warning.
+//! - A scene that lists the skinned mesh but not its joints gets the joints' trees
+//!   added, through skinned meshes inside the added trees too.
 //! - Bad documents give [`Error::Gltf`] naming the culprit; unwritable paths
 //!   [`Error::Io`] naming the path.
 //!
@@ -320,6 +324,32 @@ fn check_scene(file: &str, a: &GltfScene, b: &GltfScene) {
     check_animation(file, &a.animation, &b.animation);
 }
 
+/// The root node of `node`'s tree, through the skeleton of every node.
+fn root_node(anim: &GltfAnimation, node: usize) -> usize {
+    let mut j = anim.joint_of_node(node).unwrap();
+    while let Some(p) = anim.nodes().parent(j) {
+        j = p;
+    }
+    anim.node_of_joint(j).unwrap()
+}
+
+/// Every joint of every skinned mesh in the scene lies in a tree the scene lists (the
+/// validator's `NODE_SKIN_NO_SCENE`; asset generator `Animation_Skin_03` breaks it).
+fn check_joints_in_scene(file: &str, scene: &GltfScene) {
+    for inst in &scene.instances {
+        let Some(s) = inst.skin else { continue };
+        for &j in &scene.animation.skins[s].joints {
+            let r = root_node(&scene.animation, j);
+            assert!(
+                scene.scene_roots.contains(&r),
+                "{file}: joint node {j} of skin {s} (drawn by node {}) is under root {r}, which the scene {:?} does not list",
+                inst.node,
+                scene.scene_roots
+            );
+        }
+    }
+}
+
 /// Every sample model of the round trip, relative to `$SINEW_TESTDATA`.
 fn sample_models() -> Option<Vec<String>> {
     let root = testdata::root()?;
@@ -365,11 +395,21 @@ fn round_trip_of_every_sample_model() {
         return;
     };
     let dir = out_dir("round_trip");
+    let mut names = std::collections::BTreeSet::new();
     for rel in &files {
         let path = testdata::file(rel).unwrap();
         let original = gltf_skin::read(&path).unwrap_or_else(|e| panic!("{rel}: {e}"));
         let doc = GltfDocument::read(&path).unwrap_or_else(|e| panic!("{rel}: {e}"));
-        let name = stem(rel);
+        // RiggedSimple.glb and RiggedSimple_separate/RiggedSimple.gltf share a stem.
+        let mut name = stem(rel);
+        if !names.insert(name.clone()) {
+            name = rel
+                .trim_start_matches("assets/gltf/")
+                .trim_end_matches(".gltf")
+                .trim_end_matches(".glb")
+                .replace('/', "_");
+            assert!(names.insert(name.clone()), "{rel}: {name} twice");
+        }
         let glb = dir.join(format!("{name}.glb"));
         let gltf = dir.join(format!("{name}.gltf"));
         let w1 = doc
@@ -384,6 +424,7 @@ fn round_trip_of_every_sample_model() {
             let back = gltf_skin::read(written)
                 .unwrap_or_else(|e| panic!("{rel} -> {}: {e}", written.display()));
             check_scene(rel, &original, &back);
+            check_joints_in_scene(rel, &back);
             assert!(
                 back.warnings.is_empty(),
                 "{rel} -> {}: {:?}",
@@ -1072,4 +1113,45 @@ fn repeated_joints_are_merged_and_bad_normals_warned_about() {
         src.weights[row + 1] + src.weights[row + 4]
     ));
     assert_eq!((got.joints[row + 4], got.weights[row + 4]), (0, 0.0));
+}
+
+/// A document whose scene lists only the skinned mesh node, with the joints in another
+/// tree (asset generator `Animation_Skin_03`), is written with the joints' tree in the
+/// scene, after the roots it listed; and a skinned mesh inside an added tree brings its
+/// own joints' tree.
+#[test]
+fn joints_outside_the_scene_are_added_to_it() {
+    let (mut doc, _) = arm();
+    doc.scene_roots = vec![0];
+    let back = gltf_skin::parse(&doc.to_glb().unwrap().0).unwrap();
+    assert_eq!(back.scene_roots, vec![0, 1]);
+    check_joints_in_scene("arm", &back);
+    // Node 9: a second copy of the mesh, a child of joint 8, skinned by skin 1 whose
+    // joint is node 10, a tree of its own.
+    let mut mesh = doc.meshes[0].clone();
+    let inf = mesh.primitives[0].influences.as_mut().unwrap();
+    for (k, (j, w)) in inf.joints.iter_mut().zip(&mut inf.weights).enumerate() {
+        *j = 0;
+        *w = if k % inf.slots == 0 { 1.0 } else { 0.0 };
+    }
+    doc.meshes.push(mesh);
+    doc.nodes
+        .push(DocumentNode::new("copy", Transform::IDENTITY).with_mesh(1, Some(1)));
+    doc.nodes[8].children.push(9);
+    doc.nodes
+        .push(DocumentNode::new("other_root", Transform::IDENTITY));
+    doc.skins.push(Skin {
+        name: "other".into(),
+        joints: vec![10],
+        inverse_bind: vec![Mat4::IDENTITY],
+        skeleton_root: None,
+        root: None,
+        has_inverse_bind_matrices: false,
+    });
+    let (bytes, warnings) = doc.to_glb().unwrap();
+    assert!(warnings.is_empty(), "{warnings:?}");
+    let back = gltf_skin::parse(&bytes).unwrap();
+    assert_eq!(back.scene_roots, vec![0, 1, 10]);
+    assert_eq!(back.instances.len(), 2);
+    check_joints_in_scene("arm with a copy", &back);
 }

@@ -16,7 +16,10 @@
 //! # Output
 //!
 //! - `asset.version` is `"2.0"`, `asset.generator` names Sinew ([`GENERATOR`]); one scene
-//!   lists the root nodes (section 3.5.1), and it is the document's `scene`.
+//!   lists the root nodes (section 3.5.1), and it is the document's `scene`. The scene
+//!   also lists the root of every tree holding a joint of a skinned mesh it draws, so
+//!   that the output is valid even when the input's joints were outside its scene (see
+//!   [`GltfDocument::scene_roots`]).
 //! - One buffer. Every accessor has its own buffer view, tightly packed, so no view needs
 //!   a `byteStride` (section 3.6.2.4 requires one only for views shared by several vertex
 //!   attributes); every view starts on a 4-byte boundary (section 3.6.2.4, and the GLB
@@ -52,6 +55,14 @@
 //! not finite or not strictly increasing, and sampler outputs of the wrong length are
 //! [`Error::Gltf`] naming the element; nothing is panicked on.
 //!
+//! # Builders
+//!
+//! Documents of what the other readers return are built by
+//! [`GltfDocument::from_tri_mesh`], [`GltfDocument::from_tet_boundary`] and
+//! [`GltfDocument::from_bvh`] (a BVH skeleton with its motion and an optional skinned
+//! bone mesh, [`BvhExportOptions`]); the libigl rig by the solver's
+//! `rig::tgf_rig_document`.
+//!
 //! The JSON is built with `gltf-json`'s typed document (the serialization half of the
 //! `gltf` crate the readers use), so its field names and enumerations are the crate's.
 //!
@@ -68,6 +79,10 @@ use json::buffer::Target;
 use json::mesh::Semantic;
 use json::validation::{Checked, USize64};
 use json::{Index, Value};
+
+mod build;
+
+pub use build::{BvhExportOptions, area_weighted_normals};
 
 use super::gltf_animation::{MorphWeights, Skin};
 use super::gltf_skin::{
@@ -338,7 +353,10 @@ pub struct GltfDocument {
     pub skins: Vec<Skin>,
     /// Animations.
     pub animations: Vec<DocumentAnimation>,
-    /// The nodes of the scene; empty: every node without a parent, in index order.
+    /// The nodes of the scene; empty: every node without a parent, in index order. The
+    /// writer appends the root of every tree holding a joint (or `skeleton` node) of a
+    /// skin drawn in the scene when the list misses it (glTF requires a scene drawing a
+    /// skinned mesh to contain its joints; the validator's `NODE_SKIN_NO_SCENE`).
     pub scene_roots: Vec<usize>,
 }
 
@@ -845,6 +863,59 @@ fn check_document(doc: &GltfDocument) -> Result<Vec<Option<usize>>> {
         }
     }
     Ok(parent)
+}
+
+/// The root nodes of the scene: [`GltfDocument::scene_roots`] (or every parentless node
+/// when it is empty), then the root of every tree that holds a joint (or the `skeleton`
+/// node) of a skin drawn in the scene but is not in it yet, in the order the skinned
+/// nodes and their joints are found, until no skinned node of the scene misses a joint.
+///
+/// glTF 2.0 section 3.7.3.1 poses a skinned mesh from its joints' nodes, and the
+/// validator's `NODE_SKIN_NO_SCENE` error requires the scene drawing a skinned mesh to
+/// contain its joints; a document read from a file whose joints are outside the scene
+/// (asset generator `Animation_Skin_03`) is therefore written with their trees added.
+/// Adding them changes no pose (the reader keeps nodes outside the scene and poses
+/// joints from the hierarchy either way); meshes in the added trees become part of the
+/// scene.
+fn scene_roots(doc: &GltfDocument, parent: &[Option<usize>]) -> Vec<usize> {
+    let n = doc.nodes.len();
+    let mut roots: Vec<usize> = if doc.scene_roots.is_empty() {
+        (0..n).filter(|&i| parent[i].is_none()).collect()
+    } else {
+        doc.scene_roots.clone()
+    };
+    let root_of = |mut i: usize| {
+        while let Some(p) = parent[i] {
+            i = p;
+        }
+        i
+    };
+    let mut in_scene = vec![false; n];
+    let mut stack: Vec<usize> = roots.clone();
+    loop {
+        while let Some(i) = stack.pop() {
+            if !in_scene[i] {
+                in_scene[i] = true;
+                stack.extend(&doc.nodes[i].children);
+            }
+        }
+        for node in (0..n).filter(|&k| in_scene[k]) {
+            let Some(skin) = doc.nodes[node].skin.and_then(|s| doc.skins.get(s)) else {
+                continue;
+            };
+            for &j in skin.joints.iter().chain(&skin.skeleton_root) {
+                let r = root_of(j);
+                if !in_scene[r] && !roots.contains(&r) {
+                    roots.push(r);
+                    stack.push(r);
+                }
+            }
+        }
+        if stack.is_empty() {
+            break;
+        }
+    }
+    roots
 }
 
 /// The number of morph targets of mesh `m` (checked equal across primitives).
@@ -1440,13 +1511,7 @@ fn build(doc: &GltfDocument, bin_uri: Option<&str>) -> Result<Built> {
         });
     }
 
-    let roots: Vec<usize> = if doc.scene_roots.is_empty() {
-        (0..doc.nodes.len())
-            .filter(|&i| parent[i].is_none())
-            .collect()
-    } else {
-        doc.scene_roots.clone()
-    };
+    let roots = scene_roots(doc, &parent);
     let scene = b.root.push(json::Scene {
         extensions: None,
         extras: Default::default(),
