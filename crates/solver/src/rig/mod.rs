@@ -29,6 +29,7 @@ use crate::error::{Error, Result};
 
 mod blendshape;
 mod character;
+mod gltf_rig;
 mod influences;
 // Only the x86-64 SIMD kernels read the groups; elsewhere they are built and unused.
 #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
@@ -41,6 +42,7 @@ pub mod weights;
 
 pub use blendshape::Blendshapes;
 pub use character::{GltfCharacter, PosedPrimitive, SkinJob, SkinStep, SkinningMethod};
+pub use gltf_rig::{TgfRigOptions, TgfRigReport, tgf_bone_segments, tgf_rig_document};
 pub use influences::{InfluenceReport, Influences, NORMALIZATION_TOLERANCE};
 pub use measures::mean_ring_radius;
 pub use skinning::{
