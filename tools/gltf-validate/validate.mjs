@@ -1,10 +1,11 @@
 #!/usr/bin/env node
 // Validates every .glb and .gltf file under the given folders (default: the current
-// folder) with the Khronos glTF validator, prints each file's errors and warnings
-// (and, with --all, its infos and hints), and exits with status 1 when any file has an
-// error, 2 on bad usage.
+// folder) with the Khronos glTF validator, prints a line per file with its counts and
+// its errors and warnings (with --all, its infos and hints too), then every issue code
+// that occurred with its severity, how often and in how many files, and exits with
+// status 1 when any file has an error, 2 on bad usage or when no file was found.
 //
-//   npm install && node validate.mjs [--all] FOLDER...
+//   npm ci && node validate.mjs [--all] FOLDER...
 
 import { readFile, readdir } from "node:fs/promises";
 import path from "node:path";
@@ -43,6 +44,8 @@ async function main() {
   let files = 0;
   let failed = 0;
   const totals = [0, 0, 0, 0];
+  // "severity code" -> { count, files }
+  const codes = new Map();
   for (const dir of dirs) {
     for await (const file of gltfFiles(dir)) {
       files += 1;
@@ -61,12 +64,28 @@ async function main() {
       console.log(
         `${file}: ${counts.map((c, k) => `${c} ${SEVERITY[k]}s`).join(", ")}`,
       );
+      const seen = new Set();
       for (const m of issues.messages) {
+        const key = `${SEVERITY[m.severity]} ${m.code}`;
+        const entry = codes.get(key) ?? { severity: m.severity, count: 0, files: 0 };
+        entry.count += 1;
+        if (!seen.has(key)) {
+          entry.files += 1;
+          seen.add(key);
+        }
+        codes.set(key, entry);
         if (all || m.severity <= 1) {
           console.log(`  ${SEVERITY[m.severity]} ${m.code} at ${m.pointer ?? "-"}: ${m.message}`);
         }
       }
     }
+  }
+  const sorted = [...codes.entries()].sort(
+    (a, b) => a[1].severity - b[1].severity || (a[0] < b[0] ? -1 : a[0] > b[0] ? 1 : 0),
+  );
+  if (sorted.length > 0) console.log("issues by code:");
+  for (const [key, e] of sorted) {
+    console.log(`  ${key}: ${e.count} in ${e.files} files`);
   }
   console.log(
     `${files} files, ${failed} with errors; ${totals.map((c, k) => `${c} ${SEVERITY[k]}s`).join(", ")}`,
