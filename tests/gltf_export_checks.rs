@@ -34,7 +34,7 @@ use sinew::geometry::io::gltf_write::{
     BvhExportOptions, ChannelPath, GltfDocument, KeyInterpolation, KeySampler,
 };
 use sinew::geometry::io::{self, bvh, gltf_skin};
-use sinew::geometry::{Skeleton, generate};
+use sinew::geometry::{Skeleton, Transform, generate};
 use sinew::solver::rig::{
     self, Blendshapes, BoneHeatOptions, BonePalette, GltfCharacter, Influences, SkinWeights,
     SkinningMethod, TgfRigOptions, linear_blend_skin,
@@ -282,8 +282,9 @@ fn diagonal(points: &[Vec3]) -> f32 {
     (hi - lo).length()
 }
 
-/// Writes `NAME.glb` and `NAME.expected.json` (the format `playback.mjs` reads): the
-/// clip, the times, and per time every primitive's world positions, flat.
+/// Writes `NAME.glb` and `NAME.expected.json` (see [`write_expected`]) with the
+/// document's own evaluation ([`DocumentPlayer`]) at [`check_times`] of its first clip,
+/// or of its node transforms when it has no clip.
 fn write_playback_case(dir: &Path, name: &str, doc: &GltfDocument) {
     let file = format!("{name}.glb");
     let warnings = doc.write_glb_file(&dir.join(&file)).unwrap();
@@ -294,10 +295,26 @@ fn write_playback_case(dir: &Path, name: &str, doc: &GltfDocument) {
     } else {
         (Some(0), check_times(doc, 0))
     };
+    write_expected(dir, name, &file, clip, &times, |t| player.evaluate(clip, t));
+}
+
+/// Writes `NAME.expected.json`, the format `playback.mjs` reads: the file it describes
+/// (`file`, relative to `dir`), the clip (an animation index, or `null` for the node
+/// transforms), the times, and per time every mesh primitive's world positions from
+/// `pose(t)`, flat. For files written without a [`GltfDocument`] in memory (a streamed
+/// bake), `pose` gives the positions the file was made from.
+fn write_expected(
+    dir: &Path,
+    name: &str,
+    file: &str,
+    clip: Option<usize>,
+    times: &[f32],
+    pose: impl Fn(f32) -> Vec<Posed>,
+) {
     let mut json = String::new();
     write!(
         json,
-        "{{\"file\":\"{file}\",\"generator\":\"Sinew DocumentPlayer (tests/gltf_export_checks.rs)\",\"clip\":{},\"times\":[{}],\"frames\":[",
+        "{{\"file\":\"{file}\",\"generator\":\"tests/gltf_export_checks.rs\",\"clip\":{},\"times\":[{}],\"frames\":[",
         clip.map_or("null".to_string(), |c| c.to_string()),
         times
             .iter()
@@ -308,14 +325,15 @@ fn write_playback_case(dir: &Path, name: &str, doc: &GltfDocument) {
     .unwrap();
     let mut vertices = 0;
     for (k, &t) in times.iter().enumerate() {
-        let posed = player.evaluate(clip, t);
+        let posed = pose(t);
+        assert!(!posed.is_empty(), "{name}: nothing to compare");
         json.push_str(if k == 0 { "[" } else { ",[" });
         for (p, prim) in posed.iter().enumerate() {
             assert!(
                 prim.positions.iter().all(|v| v.is_finite()),
                 "{name} at {t}: a position is not finite"
             );
-            vertices = prim.positions.len();
+            vertices += prim.positions.len();
             write!(
                 json,
                 "{}{{\"node\":{},\"primitive\":{},\"positions\":[",
@@ -342,9 +360,63 @@ fn write_playback_case(dir: &Path, name: &str, doc: &GltfDocument) {
     json.push_str("]}\n");
     std::fs::write(dir.join(format!("{name}.expected.json")), json).unwrap();
     eprintln!(
-        "{name}: {file}, {} times of clip {clip:?}, {vertices} vertices in the last primitive",
+        "{name}: {file}, {} times of clip {clip:?}, {vertices} vertex positions",
         times.len()
     );
+}
+
+/// A vertex animation in the form of Sinew's bakes: a grid with one morph target per
+/// frame (a travelling wave, frame `k`'s displacement `0.1 sin(2 pi (x - k / 4))` along
+/// z), driven by one LINEAR weights channel whose key `k` is the unit vector `e_k`.
+fn morph_per_frame_case() -> GltfDocument {
+    use sinew::geometry::io::gltf_skin::MorphTarget;
+    use sinew::geometry::io::gltf_write::{
+        DocumentAnimation, DocumentChannel, DocumentMesh, DocumentNode,
+    };
+    let grid = generate::grid(8, 4, 2.0, 1.0).unwrap();
+    let frames = 6;
+    let positions: Vec<Vec3> = grid.positions().iter().map(|p| p.as_vec3()).collect();
+    let mut mesh = DocumentMesh::new("baked", positions.clone(), grid.triangles().to_vec());
+    for k in 0..frames {
+        let phase = k as f32 / 4.0;
+        let d = positions
+            .iter()
+            .map(|p| {
+                Vec3::new(
+                    0.0,
+                    0.0,
+                    0.1 * (std::f32::consts::TAU * (p.x - phase)).sin(),
+                )
+            })
+            .collect();
+        mesh.primitives[0].targets.push(MorphTarget {
+            positions: Some(d),
+            normals: None,
+        });
+    }
+    mesh.weights = vec![0.0; frames];
+    let times: Vec<f32> = (0..frames).map(|k| k as f32 / 24.0).collect();
+    let mut values = vec![0.0; frames * frames];
+    for k in 0..frames {
+        values[k * frames + k] = 1.0;
+    }
+    GltfDocument {
+        nodes: vec![DocumentNode::new("baked", Transform::IDENTITY).with_mesh(0, None)],
+        meshes: vec![mesh],
+        animations: vec![DocumentAnimation {
+            name: "bake".into(),
+            channels: vec![DocumentChannel {
+                node: 0,
+                path: ChannelPath::Weights,
+                sampler: KeySampler {
+                    interpolation: KeyInterpolation::Linear,
+                    times,
+                    values,
+                },
+            }],
+        }],
+        ..Default::default()
+    }
 }
 
 fn read_pose(path: &Path) -> Vec<sinew::geometry::glam::DQuat> {
@@ -420,6 +492,35 @@ fn reexport_case(rel: &str) -> Option<GltfDocument> {
     Some(GltfDocument::read(&file).unwrap())
 }
 
+/// Example 19 has what its documentation says: a skin, a morph target, and channels
+/// of every interpolation and of morph weights.
+#[test]
+fn example_19_uses_every_interpolation() {
+    let doc = example_19::character().unwrap();
+    assert_eq!(doc.skins.len(), 1);
+    assert!(doc.skins[0].joints.len() >= 3);
+    assert_eq!(doc.meshes[0].primitives[0].targets.len(), 1);
+    let channels = &doc.animations[0].channels;
+    for i in [
+        KeyInterpolation::Linear,
+        KeyInterpolation::Step,
+        KeyInterpolation::CubicSpline,
+    ] {
+        assert!(
+            channels.iter().any(|c| c.sampler.interpolation == i),
+            "{i:?}"
+        );
+    }
+    for p in [
+        ChannelPath::Translation,
+        ChannelPath::Rotation,
+        ChannelPath::Scale,
+        ChannelPath::Weights,
+    ] {
+        assert!(channels.iter().any(|c| c.path == p), "{p:?}");
+    }
+}
+
 #[test]
 fn playback_cases_are_written() {
     let dir = out_dir("playback");
@@ -436,6 +537,7 @@ fn playback_cases_are_written() {
             "CesiumMan_reexport",
             reexport_case("assets/gltf/CesiumMan.glb"),
         ),
+        ("morph_per_frame", Some(morph_per_frame_case())),
     ];
     let mut written = 0;
     for (name, doc) in &cases {
