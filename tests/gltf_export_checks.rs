@@ -11,7 +11,11 @@
 //!   first clip (its keys and between them), evaluated from the in-memory document with
 //!   the solver's skinning and blendshapes ([`DocumentPlayer`]), not by reading the
 //!   written file back. The cases are built by the same library functions as
-//!   `sinew convert` uses; one case is one line of [`playback_cases_are_written`].
+//!   `sinew convert` uses; one case is one line of [`playback_cases_are_written`]. The
+//!   cases: BVH 01_01 with its bone mesh, the libigl arm rig, the arm with bone-heat
+//!   weights, example 19's character, CesiumMan re-exported, and a vertex animation with
+//!   one morph target per frame and a LINEAR weights channel (the form of Sinew's
+//!   bakes). Files made without a document in memory take [`write_expected`].
 //!
 //! `crates/geometry/tests/gltf_write.rs` writes its round-trip files beside them. With
 //! `SINEW_GLTF_OUT` set the files go there (CI sets it and then runs both scripts on the
@@ -636,7 +640,6 @@ fn convert_outputs_are_written() {
         ("assets/tet/armadillo_4k.node", "glb"),
     ] {
         let Some(f) = testdata::file(rel) else {
-            eprintln!("{rel}: skipped (SINEW_TESTDATA is not set)");
             continue;
         };
         statics.push((f, ext));
