@@ -3,7 +3,7 @@
 // implementation independent of Sinew's. Run once; the output is committed as
 // tests/data/gltf_three_reference.json and read by tests/gltf_reference.rs.
 //
-//   npm install            (in this folder)
+//   npm ci                 (in this folder)
 //   node three_reference.mjs MODELS_DIR > ../../tests/data/gltf_three_reference.json
 //
 // For each model: the rest pose and a few times inside the first clip; for each mesh
