@@ -123,7 +123,7 @@ fn mesh_document(path: &Path) -> Result<GltfDocument, Failure> {
         .map(|s| s.to_string_lossy().into_owned())
         .unwrap_or_default();
     let mesh = io::read_mesh(path)?;
-    GltfDocument::from_mesh(&name, &mesh).map_err(|e| format!("{}: {e}", path.display()).into())
+    GltfDocument::from_mesh(&mesh, &name).map_err(|e| format!("{}: {e}", path.display()).into())
 }
 
 /// A BVH's skeleton and motion, with the bone mesh when asked.

@@ -77,14 +77,14 @@ impl GltfDocument {
     /// A static mesh: node 0, called `name`, draws mesh 0 (one primitive with the mesh's
     /// positions, triangles and [`area_weighted_normals`]). A mesh without triangles is
     /// [`Error::Gltf`].
-    pub fn from_tri_mesh(name: &str, mesh: &TriMesh) -> Result<Self> {
+    pub fn from_tri_mesh(mesh: &TriMesh, name: &str) -> Result<Self> {
         Self::static_mesh(name, mesh.positions(), mesh.triangles().to_vec())
     }
 
     /// The boundary surface of a tet mesh as a static mesh (see
     /// [`GltfDocument::from_tri_mesh`]): its triangles, over the vertices they use,
     /// renumbered in their original order.
-    pub fn from_tet_boundary(name: &str, mesh: &TetMesh) -> Result<Self> {
+    pub fn from_tet_boundary(mesh: &TetMesh, name: &str) -> Result<Self> {
         let boundary = mesh.boundary_mesh();
         let mut map = vec![u32::MAX; boundary.positions().len()];
         for tri in boundary.triangles() {
@@ -109,10 +109,10 @@ impl GltfDocument {
     }
 
     /// [`GltfDocument::from_tri_mesh`] or [`GltfDocument::from_tet_boundary`].
-    pub fn from_mesh(name: &str, mesh: &Mesh) -> Result<Self> {
+    pub fn from_mesh(mesh: &Mesh, name: &str) -> Result<Self> {
         match mesh {
-            Mesh::Tri(m) => Self::from_tri_mesh(name, m),
-            Mesh::Tet(t) => Self::from_tet_boundary(name, t),
+            Mesh::Tri(m) => Self::from_tri_mesh(m, name),
+            Mesh::Tet(t) => Self::from_tet_boundary(t, name),
         }
     }
 
