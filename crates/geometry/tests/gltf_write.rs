@@ -1113,6 +1113,66 @@ fn repeated_joints_are_merged_and_bad_normals_warned_about() {
         src.weights[row + 1] + src.weights[row + 4]
     ));
     assert_eq!((got.joints[row + 4], got.weights[row + 4]), (0, 0.0));
+    // The long normal is written as a unit vector, the others as given.
+    let normals = back.instances[0].primitives[0].normals.clone().unwrap();
+    assert_eq!(normals[6], Vec3::Z);
+    assert_eq!(normals[5], Vec3::Z);
+}
+
+/// Zero normals are invalid glTF: each becomes the area-weighted normal of the triangles
+/// around its vertex, or +Y for a vertex that no triangle with area uses.
+#[test]
+fn zero_normals_are_replaced_with_a_warning() {
+    // Two triangles in the plane z = 0 (counter-clockwise seen from +z), one of them
+    // tilted out of it at vertex 3; vertex 4 is used by no triangle.
+    let positions = vec![
+        Vec3::ZERO,
+        Vec3::X,
+        Vec3::Y,
+        Vec3::new(1.0, 1.0, 1.0),
+        Vec3::new(5.0, 5.0, 5.0),
+    ];
+    let triangles = vec![[0, 1, 2], [1, 3, 2]];
+    let mut mesh = DocumentMesh::new("zero", positions.clone(), triangles.clone());
+    let given = vec![
+        Vec3::ZERO,
+        Vec3::new(0.0, 0.0, 0.5),
+        Vec3::Z,
+        Vec3::ZERO,
+        Vec3::ZERO,
+    ];
+    mesh.primitives[0].normals = Some(given.clone());
+    let doc = GltfDocument {
+        nodes: vec![DocumentNode::new("zero", Transform::IDENTITY).with_mesh(0, None)],
+        meshes: vec![mesh],
+        ..Default::default()
+    };
+    let (bytes, warnings) = doc.to_glb().unwrap();
+    std::fs::write(out_dir("normals").join("zero_normals.glb"), &bytes).unwrap();
+    assert_eq!(warnings.len(), 2, "{warnings:?}");
+    assert!(
+        warnings[0].contains("1 normals") && warnings[0].contains("vertex 1"),
+        "{}",
+        warnings[0]
+    );
+    assert!(
+        warnings[1].contains("3 normals were zero") && warnings[1].contains("vertex 0"),
+        "{}",
+        warnings[1]
+    );
+    let back = gltf_skin::parse(&bytes).unwrap();
+    let got = back.instances[0].primitives[0].normals.clone().unwrap();
+    // Vertex 0: only the first triangle, facing +z.
+    check_floats("vertex 0", &got[0].to_array(), &[0.0, 0.0, 1.0]);
+    check_floats("vertex 1", &got[1].to_array(), &[0.0, 0.0, 1.0]);
+    assert_eq!(got[2], given[2]);
+    // Vertex 3: only the second triangle, (3 - 1) x (2 - 1) = (0,1,1) x (-1,1,0) = (-1,-1,1).
+    let s = 1.0 / 3.0f32.sqrt();
+    check_floats("vertex 3", &got[3].to_array(), &[-s, -s, s]);
+    assert_eq!(got[4], Vec3::Y);
+    for n in &got {
+        assert!((n.length() - 1.0).abs() < 1e-6, "{n}");
+    }
 }
 
 /// A document whose scene lists only the skinned mesh node, with the joints in another

@@ -44,8 +44,10 @@
 //!   the worst vertex (a vertex whose weights are all zero is kept, with a warning).
 //! - Not written: materials, textures, cameras, tangents, sparse accessors, extensions
 //!   (the readers do not return them).
-//! - Normals are written as given; normals that are not unit vectors (glTF requires
-//!   them) give a warning.
+//! - Normals must be unit vectors (section 3.7.2.1): those within 1e-6 of unit length
+//!   are written as given, other non-zero ones are normalized, and a zero normal is
+//!   replaced by the area-weighted normal of the triangles around its vertex (`+Y` where
+//!   they have no area); normals off by more than 1e-3, and zero ones, give a warning.
 //! - Output is deterministic: the same document gives the same bytes (no hash-map
 //!   order, no time stamps).
 //!
@@ -453,7 +455,8 @@ impl GltfDocument {
     }
 
     /// Writes the document as GLB (glTF 2.0 section 4); returns the warnings (skin
-    /// weights that had to be normalized or merged, normals that are not unit vectors).
+    /// weights that had to be normalized or merged, normals that had to be normalized or
+    /// replaced).
     pub fn write_glb(&self, w: &mut impl Write) -> Result<Vec<String>> {
         let (bytes, warnings) = self.to_glb()?;
         w.write_all(&bytes).map_err(stream_error)?;
@@ -1036,6 +1039,61 @@ fn prepare_influences(
     Ok((padded, joints, weights))
 }
 
+/// Unit normals for the file (glTF 2.0 section 3.7.2.1: `NORMAL` is a unit vector): a
+/// normal within 1e-6 of unit length is written as given; any other non-zero normal `n`
+/// as `n / |n|`; a zero normal as the area-weighted normal of the primitive's triangles
+/// around its vertex, `normalize(sum_f (b_f - a_f) x (c_f - a_f))`, or `+Y` where they
+/// have no area (an unreferenced vertex, or one whose triangles are all degenerate: it
+/// draws nothing). Returns the flat values, the vertices whose length was off by more
+/// than 1e-3, and the zero ones. Triangles that refer to missing vertices are skipped
+/// here (the caller rejects them).
+fn unit_normals(
+    normals: &[Vec3],
+    positions: &[Vec3],
+    triangles: &[[u32; 3]],
+) -> (Vec<f32>, Vec<usize>, Vec<usize>) {
+    let mut out = Vec::with_capacity(3 * normals.len());
+    let mut off = Vec::new();
+    let mut zero = Vec::new();
+    for (v, n) in normals.iter().enumerate() {
+        let n = n.as_dvec3();
+        let len = n.length();
+        let unit = if (len - 1.0).abs() <= 1e-6 {
+            n
+        } else if len > 0.0 {
+            if (len - 1.0).abs() > 1e-3 {
+                off.push(v);
+            }
+            n / len
+        } else {
+            zero.push(v);
+            glam::DVec3::ZERO
+        };
+        out.extend_from_slice(&unit.as_vec3().to_array());
+    }
+    if !zero.is_empty() {
+        let mut face = vec![glam::DVec3::ZERO; normals.len()];
+        for tri in triangles {
+            if tri
+                .iter()
+                .any(|&i| i as usize >= positions.len().min(normals.len()))
+            {
+                continue;
+            }
+            let [a, b, c] = tri.map(|i| positions[i as usize].as_dvec3());
+            let f = (b - a).cross(c - a);
+            for &i in tri {
+                face[i as usize] += f;
+            }
+        }
+        for &v in &zero {
+            let n = face[v].try_normalize().unwrap_or(glam::DVec3::Y);
+            out[3 * v..3 * v + 3].copy_from_slice(&n.as_vec3().to_array());
+        }
+    }
+    (out, off, zero)
+}
+
 /// Writes one primitive's accessors.
 fn build_primitive(
     b: &mut Builder,
@@ -1066,14 +1124,18 @@ fn build_primitive(
         if let Some(v) = first_non_finite(&values, 3) {
             return Err(err(format!("{what}: vertex {v} has a non-finite normal")));
         }
-        let off: Vec<usize> = (0..nv)
-            .filter(|&v| (normals[v].length() - 1.0).abs() > 1e-3)
-            .collect();
+        let (values, off, zero) = unit_normals(normals, &prim.positions, &prim.triangles);
         if let Some(&v) = off.first() {
             warnings.push(format!(
-                "{what}: {} normals are not unit vectors, which glTF requires (the first is vertex {v}, of length {}); they are written as given",
+                "{what}: {} normals were not unit vectors, which glTF requires, and were normalized (the first is vertex {v}, of length {})",
                 off.len(),
                 normals[v].length()
+            ));
+        }
+        if let Some(&v) = zero.first() {
+            warnings.push(format!(
+                "{what}: {} normals were zero (the first is vertex {v}); each was replaced by the area-weighted normal of the triangles around its vertex, or +Y where they have no area",
+                zero.len()
             ));
         }
         let a = b.floats(&values, 3, Type::Vec3, Some(Target::ArrayBuffer), false);
