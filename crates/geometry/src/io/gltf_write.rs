@@ -16,7 +16,10 @@
 //! # Output
 //!
 //! - `asset.version` is `"2.0"`, `asset.generator` names Sinew ([`GENERATOR`]); one scene
-//!   lists the root nodes (section 3.5.1), and it is the document's `scene`.
+//!   lists the root nodes (section 3.5.1), and it is the document's `scene`. The scene
+//!   also lists the root of every tree holding a joint of a skinned mesh it draws, so
+//!   that the output is valid even when the input's joints were outside its scene (see
+//!   [`GltfDocument::scene_roots`]).
 //! - One buffer. Every accessor has its own buffer view, tightly packed, so no view needs
 //!   a `byteStride` (section 3.6.2.4 requires one only for views shared by several vertex
 //!   attributes); every view starts on a 4-byte boundary (section 3.6.2.4, and the GLB
@@ -41,8 +44,10 @@
 //!   the worst vertex (a vertex whose weights are all zero is kept, with a warning).
 //! - Not written: materials, textures, cameras, tangents, sparse accessors, extensions
 //!   (the readers do not return them).
-//! - Normals are written as given; normals that are not unit vectors (glTF requires
-//!   them) give a warning.
+//! - Normals must be unit vectors (section 3.7.2.1): those within 1e-6 of unit length
+//!   are written as given, other non-zero ones are normalized, and a zero normal is
+//!   replaced by the area-weighted normal of the triangles around its vertex (`+Y` where
+//!   they have no area); normals off by more than 1e-3, and zero ones, give a warning.
 //! - Output is deterministic: the same document gives the same bytes (no hash-map
 //!   order, no time stamps).
 //!
@@ -51,6 +56,14 @@
 //! attribute lengths that do not match, non-finite numbers, key times that are empty,
 //! not finite or not strictly increasing, and sampler outputs of the wrong length are
 //! [`Error::Gltf`] naming the element; nothing is panicked on.
+//!
+//! # Builders
+//!
+//! Documents of what the other readers return are built by
+//! [`GltfDocument::from_tri_mesh`], [`GltfDocument::from_tet_boundary`] and
+//! [`GltfDocument::from_bvh`] (a BVH skeleton with its motion and an optional skinned
+//! bone mesh, [`BvhExportOptions`]); the libigl rig by the solver's
+//! `rig::tgf_rig_document`.
 //!
 //! The JSON is built with `gltf-json`'s typed document (the serialization half of the
 //! `gltf` crate the readers use), so its field names and enumerations are the crate's.
@@ -68,6 +81,10 @@ use json::buffer::Target;
 use json::mesh::Semantic;
 use json::validation::{Checked, USize64};
 use json::{Index, Value};
+
+mod build;
+
+pub use build::{BvhExportOptions, area_weighted_normals};
 
 use super::gltf_animation::{MorphWeights, Skin};
 use super::gltf_skin::{
@@ -338,7 +355,10 @@ pub struct GltfDocument {
     pub skins: Vec<Skin>,
     /// Animations.
     pub animations: Vec<DocumentAnimation>,
-    /// The nodes of the scene; empty: every node without a parent, in index order.
+    /// The nodes of the scene; empty: every node without a parent, in index order. The
+    /// writer appends the root of every tree holding a joint (or `skeleton` node) of a
+    /// skin drawn in the scene when the list misses it (glTF requires a scene drawing a
+    /// skinned mesh to contain its joints; the validator's `NODE_SKIN_NO_SCENE`).
     pub scene_roots: Vec<usize>,
 }
 
@@ -435,7 +455,8 @@ impl GltfDocument {
     }
 
     /// Writes the document as GLB (glTF 2.0 section 4); returns the warnings (skin
-    /// weights that had to be normalized or merged, normals that are not unit vectors).
+    /// weights that had to be normalized or merged, normals that had to be normalized or
+    /// replaced).
     pub fn write_glb(&self, w: &mut impl Write) -> Result<Vec<String>> {
         let (bytes, warnings) = self.to_glb()?;
         w.write_all(&bytes).map_err(stream_error)?;
@@ -847,6 +868,59 @@ fn check_document(doc: &GltfDocument) -> Result<Vec<Option<usize>>> {
     Ok(parent)
 }
 
+/// The root nodes of the scene: [`GltfDocument::scene_roots`] (or every parentless node
+/// when it is empty), then the root of every tree that holds a joint (or the `skeleton`
+/// node) of a skin drawn in the scene but is not in it yet, in the order the skinned
+/// nodes and their joints are found, until no skinned node of the scene misses a joint.
+///
+/// glTF 2.0 section 3.7.3.1 poses a skinned mesh from its joints' nodes, and the
+/// validator's `NODE_SKIN_NO_SCENE` error requires the scene drawing a skinned mesh to
+/// contain its joints; a document read from a file whose joints are outside the scene
+/// (asset generator `Animation_Skin_03`) is therefore written with their trees added.
+/// Adding them changes no pose (the reader keeps nodes outside the scene and poses
+/// joints from the hierarchy either way); meshes in the added trees become part of the
+/// scene.
+fn scene_roots(doc: &GltfDocument, parent: &[Option<usize>]) -> Vec<usize> {
+    let n = doc.nodes.len();
+    let mut roots: Vec<usize> = if doc.scene_roots.is_empty() {
+        (0..n).filter(|&i| parent[i].is_none()).collect()
+    } else {
+        doc.scene_roots.clone()
+    };
+    let root_of = |mut i: usize| {
+        while let Some(p) = parent[i] {
+            i = p;
+        }
+        i
+    };
+    let mut in_scene = vec![false; n];
+    let mut stack: Vec<usize> = roots.clone();
+    loop {
+        while let Some(i) = stack.pop() {
+            if !in_scene[i] {
+                in_scene[i] = true;
+                stack.extend(&doc.nodes[i].children);
+            }
+        }
+        for node in (0..n).filter(|&k| in_scene[k]) {
+            let Some(skin) = doc.nodes[node].skin.and_then(|s| doc.skins.get(s)) else {
+                continue;
+            };
+            for &j in skin.joints.iter().chain(&skin.skeleton_root) {
+                let r = root_of(j);
+                if !in_scene[r] && !roots.contains(&r) {
+                    roots.push(r);
+                    stack.push(r);
+                }
+            }
+        }
+        if stack.is_empty() {
+            break;
+        }
+    }
+    roots
+}
+
 /// The number of morph targets of mesh `m` (checked equal across primitives).
 fn target_count(mesh: &DocumentMesh, m: usize) -> Result<usize> {
     let count = mesh.primitives.first().map_or(0, |p| p.targets.len());
@@ -965,6 +1039,61 @@ fn prepare_influences(
     Ok((padded, joints, weights))
 }
 
+/// Unit normals for the file (glTF 2.0 section 3.7.2.1: `NORMAL` is a unit vector): a
+/// normal within 1e-6 of unit length is written as given; any other non-zero normal `n`
+/// as `n / |n|`; a zero normal as the area-weighted normal of the primitive's triangles
+/// around its vertex, `normalize(sum_f (b_f - a_f) x (c_f - a_f))`, or `+Y` where they
+/// have no area (an unreferenced vertex, or one whose triangles are all degenerate: it
+/// draws nothing). Returns the flat values, the vertices whose length was off by more
+/// than 1e-3, and the zero ones. Triangles that refer to missing vertices are skipped
+/// here (the caller rejects them).
+fn unit_normals(
+    normals: &[Vec3],
+    positions: &[Vec3],
+    triangles: &[[u32; 3]],
+) -> (Vec<f32>, Vec<usize>, Vec<usize>) {
+    let mut out = Vec::with_capacity(3 * normals.len());
+    let mut off = Vec::new();
+    let mut zero = Vec::new();
+    for (v, n) in normals.iter().enumerate() {
+        let n = n.as_dvec3();
+        let len = n.length();
+        let unit = if (len - 1.0).abs() <= 1e-6 {
+            n
+        } else if len > 0.0 {
+            if (len - 1.0).abs() > 1e-3 {
+                off.push(v);
+            }
+            n / len
+        } else {
+            zero.push(v);
+            glam::DVec3::ZERO
+        };
+        out.extend_from_slice(&unit.as_vec3().to_array());
+    }
+    if !zero.is_empty() {
+        let mut face = vec![glam::DVec3::ZERO; normals.len()];
+        for tri in triangles {
+            if tri
+                .iter()
+                .any(|&i| i as usize >= positions.len().min(normals.len()))
+            {
+                continue;
+            }
+            let [a, b, c] = tri.map(|i| positions[i as usize].as_dvec3());
+            let f = (b - a).cross(c - a);
+            for &i in tri {
+                face[i as usize] += f;
+            }
+        }
+        for &v in &zero {
+            let n = face[v].try_normalize().unwrap_or(glam::DVec3::Y);
+            out[3 * v..3 * v + 3].copy_from_slice(&n.as_vec3().to_array());
+        }
+    }
+    (out, off, zero)
+}
+
 /// Writes one primitive's accessors.
 fn build_primitive(
     b: &mut Builder,
@@ -995,14 +1124,18 @@ fn build_primitive(
         if let Some(v) = first_non_finite(&values, 3) {
             return Err(err(format!("{what}: vertex {v} has a non-finite normal")));
         }
-        let off: Vec<usize> = (0..nv)
-            .filter(|&v| (normals[v].length() - 1.0).abs() > 1e-3)
-            .collect();
+        let (values, off, zero) = unit_normals(normals, &prim.positions, &prim.triangles);
         if let Some(&v) = off.first() {
             warnings.push(format!(
-                "{what}: {} normals are not unit vectors, which glTF requires (the first is vertex {v}, of length {}); they are written as given",
+                "{what}: {} normals were not unit vectors, which glTF requires, and were normalized (the first is vertex {v}, of length {})",
                 off.len(),
                 normals[v].length()
+            ));
+        }
+        if let Some(&v) = zero.first() {
+            warnings.push(format!(
+                "{what}: {} normals were zero (the first is vertex {v}); each was replaced by the area-weighted normal of the triangles around its vertex, or +Y where they have no area",
+                zero.len()
             ));
         }
         let a = b.floats(&values, 3, Type::Vec3, Some(Target::ArrayBuffer), false);
@@ -1440,13 +1573,7 @@ fn build(doc: &GltfDocument, bin_uri: Option<&str>) -> Result<Built> {
         });
     }
 
-    let roots: Vec<usize> = if doc.scene_roots.is_empty() {
-        (0..doc.nodes.len())
-            .filter(|&i| parent[i].is_none())
-            .collect()
-    } else {
-        doc.scene_roots.clone()
-    };
+    let roots = scene_roots(doc, &parent);
     let scene = b.root.push(json::Scene {
         extensions: None,
         extras: Default::default(),
