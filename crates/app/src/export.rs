@@ -41,8 +41,20 @@ impl GltfExport {
             .document
             .to_glb()
             .map_err(|error| format!("could not write glTF: {error}"))?;
+        // A file name without spaces or separators: "built-in walk" gives "built-in-walk".
+        let stem: String = self
+            .file_stem
+            .chars()
+            .map(|c| {
+                if c.is_alphanumeric() || c == '-' || c == '_' {
+                    c
+                } else {
+                    '-'
+                }
+            })
+            .collect();
         Ok(EncodedExport {
-            file_name: format!("{}.glb", self.file_stem),
+            file_name: format!("{stem}.glb"),
             bytes,
             warnings,
             summary: self.summary.clone(),
@@ -53,7 +65,7 @@ impl GltfExport {
 /// A static mesh (the deformed result of an editing or cage scene) as a document of one
 /// node with the mesh, its area-weighted normals included.
 pub fn mesh_export(mesh: &TriMesh, name: &str, summary: String) -> Result<GltfExport, String> {
-    let document = pending::from_tri_mesh(mesh, name)
+    let document = GltfDocument::from_tri_mesh(mesh, name)
         .map_err(|error| format!("could not export {name}: {error}"))?;
     Ok(GltfExport {
         document,
@@ -266,35 +278,11 @@ pub fn download(export: &EncodedExport) -> Result<String, String> {
 /// TEMPORARY: these move into `sinew_geometry::io` when the glTF builders land.
 mod pending {
     use glam::Vec3;
-    use sinew_geometry::Transform;
     use sinew_geometry::TriMesh;
-    use sinew_geometry::io::gltf_skin::{MorphTarget, Primitive};
+    use sinew_geometry::io::gltf_skin::MorphTarget;
     use sinew_geometry::io::gltf_write::{
-        ChannelPath, DocumentAnimation, DocumentChannel, DocumentMesh, DocumentNode, GltfDocument,
-        KeyInterpolation, KeySampler,
+        ChannelPath, DocumentAnimation, DocumentChannel, GltfDocument, KeyInterpolation, KeySampler,
     };
-
-    pub fn from_tri_mesh(mesh: &TriMesh, name: &str) -> sinew_geometry::Result<GltfDocument> {
-        let normals = mesh.vertex_normals().iter().map(|n| n.as_vec3()).collect();
-        let primitive = Primitive {
-            index: 0,
-            positions: mesh.positions().iter().map(|p| p.as_vec3()).collect(),
-            normals: Some(normals),
-            texcoords: Vec::new(),
-            triangles: mesh.triangles().to_vec(),
-            influences: None,
-            targets: Vec::new(),
-        };
-        Ok(GltfDocument {
-            nodes: vec![DocumentNode::new(name, Transform::IDENTITY).with_mesh(0, None)],
-            meshes: vec![DocumentMesh {
-                name: name.to_owned(),
-                primitives: vec![primitive],
-                weights: Vec::new(),
-            }],
-            ..Default::default()
-        })
-    }
 
     pub fn vertex_animation_document(
         name: &str,
@@ -307,7 +295,7 @@ mod pending {
             base.iter().map(|p| p.as_dvec3()).collect(),
             triangles.to_vec(),
         )?;
-        let mut document = from_tri_mesh(&mesh, name)?;
+        let mut document = GltfDocument::from_tri_mesh(&mesh, name)?;
         let targets = frames[1..]
             .iter()
             .map(|frame| MorphTarget {

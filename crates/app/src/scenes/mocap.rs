@@ -13,7 +13,7 @@ use sinew_geometry::{Skeleton, Transform, TriMesh};
 use super::default_mesh::bone_mesh;
 use super::{Overlay, Scene};
 use crate::export::GltfExport;
-use sinew_geometry::io::gltf_write::GltfDocument;
+use sinew_geometry::io::gltf_write::{BvhExportOptions, GltfDocument};
 
 /// One joint of the built-in figure: name, parent (index into the list), offset (cm),
 /// and `(amplitude deg, phase)` of its X rotation over the gait cycle.
@@ -318,8 +318,8 @@ impl Scene for MocapScene {
 
     fn export_gltf(&mut self) -> Result<GltfExport, String> {
         let clip = self.clip.as_ref().ok_or("no clip is loaded")?;
-        let document: GltfDocument =
-            Err::<GltfDocument, String>("BVH export lands with the glTF builders".into())?;
+        let document = GltfDocument::from_bvh(&clip.bvh, &BvhExportOptions { bone_mesh: true })
+            .map_err(|error| format!("could not export {}: {error}", clip.name))?;
         let stem = clip
             .name
             .rsplit(['/', '\\'])
@@ -345,6 +345,53 @@ impl Scene for MocapScene {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::export::testing::{max_distance, round_trip};
+
+    #[test]
+    fn the_export_is_the_skeleton_with_its_clip_and_a_bone_mesh() {
+        let mut scene = MocapScene::new();
+        let clip = scene.clip.as_ref().unwrap();
+        let (frames, dt) = (clip.bvh.frame_count(), clip.bvh.frame_time() as f32);
+        let skeleton = clip.skeleton.clone();
+        let character = round_trip(scene.export_gltf().unwrap());
+        assert_eq!(character.scene().animation.clips.len(), 1);
+        // The bone mesh is skinned rigidly to the joints: each vertex moves with its
+        // joint, so the joint origins, as the reader poses them, follow the clip.
+        let nodes = character.scene().animation.nodes().clone();
+        let mut world = vec![Mat4::IDENTITY; nodes.joint_count()];
+        let mut expected = vec![Mat4::IDENTITY; skeleton.joint_count()];
+        for f in [0, frames / 2, frames - 1] {
+            let t = f as f32 * dt;
+            let mut pose = sinew_geometry::clip::Pose::rest(&nodes, 0);
+            character
+                .scene()
+                .animation
+                .world(Some(0), t, &mut pose, &mut world)
+                .unwrap();
+            let mut local = skeleton.rest_local().to_vec();
+            scene
+                .clip
+                .as_ref()
+                .unwrap()
+                .bvh
+                .local_pose(f, &mut local)
+                .unwrap();
+            skeleton.forward_kinematics(&local, &mut expected).unwrap();
+            let got: Vec<Vec3> = (0..skeleton.joint_count())
+                .map(|j| {
+                    world[nodes.find(&skeleton.names()[j]).unwrap()]
+                        .w_axis
+                        .truncate()
+                })
+                .collect();
+            let want: Vec<Vec3> = Skeleton::positions(&expected).collect();
+            assert!(
+                max_distance(&got, &want) < 1e-4,
+                "frame {f}: {}",
+                max_distance(&got, &want)
+            );
+        }
+    }
 
     #[test]
     fn the_built_in_clip_parses_and_stands_on_the_floor() {
