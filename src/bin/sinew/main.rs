@@ -30,6 +30,7 @@ mod geodesic;
 mod info;
 mod mesh;
 mod pose;
+mod retarget;
 mod simulate;
 mod simulate_fem;
 mod simulate_springs;
@@ -56,6 +57,8 @@ enum Command {
     /// Pose a glTF character, or skin a mesh with a TGF skeleton, DMAT weights and a pose
     /// (LBS or DQS).
     Skin(skin::SkinArgs),
+    /// Play a BVH clip on another skeleton (a glTF character or a BVH) and write it as glTF.
+    Retarget(retarget::RetargetArgs),
     /// Run a mass-spring or FEM scene (JSON) for some frames.
     Simulate(simulate::SimulateArgs),
     /// Print a mesh file's format, element counts, bounds and validation warnings.
@@ -142,6 +145,7 @@ fn main() -> ExitCode {
         Command::Deform(args) => deform::run(&args),
         Command::Skin(args) => skin::run(&args),
         Command::Simulate(args) => simulate::run(&args),
+        Command::Retarget(args) => retarget::run(&args),
         Command::Info { file, json } => info::info(&file, json),
         Command::Laplacian {
             mesh,

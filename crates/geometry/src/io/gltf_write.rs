@@ -454,6 +454,31 @@ impl GltfDocument {
         })
     }
 
+    /// Appends `clip` as an animation: the tracks of joint `j` drive node
+    /// `node_of_joint[j]` (translation, rotation and scale channels; morph weights are
+    /// not carried). A clip without tracks adds nothing.
+    pub fn add_clip(&mut self, clip: &Clip, node_of_joint: &[usize]) -> Result<()> {
+        if node_of_joint.len() < clip.joint_count() {
+            return Err(Error::invalid_parameter(
+                "node_of_joint",
+                format!(
+                    "the clip has {} joints but only {} nodes are given",
+                    clip.joint_count(),
+                    node_of_joint.len()
+                ),
+            ));
+        }
+        let node_of = |j: usize| Ok(node_of_joint[j]);
+        let channels = clip_channels(clip, &node_of, &[], &self.nodes)?;
+        if !channels.is_empty() {
+            self.animations.push(DocumentAnimation {
+                name: clip.name.clone(),
+                channels,
+            });
+        }
+        Ok(())
+    }
+
     /// Writes the document as GLB (glTF 2.0 section 4); returns the warnings (skin
     /// weights that had to be normalized or merged, normals that had to be normalized or
     /// replaced).

@@ -37,13 +37,15 @@
 //!    source. Unmapped target joints keep their rest local rotation (they follow their
 //!    parent). Local rotations are `(R_parent)^-1 R_t`; local translations stay the
 //!    target's, so bone lengths stay the target's.
-//! 4. **Root motion.** The root (the target joint mapped to the source's root) moves by
-//!    the source root's displacement from its rest position, scaled by the ratio of leg
-//!    lengths `r = l_T / l_S` and carried into the target frame:
-//!    `p_root(t) = p_root^0 + r C (p_S(t) - p_S^0)`. The leg length is the rest length of
-//!    the bone chain from the root to the lowest joint along the up axis (the sole of a
-//!    foot), in each skeleton's own units, so centimetres against metres come out of the
-//!    ratio too.
+//! 4. **Root motion.** The root (the target joint mapped to the source's root) follows
+//!    the source root's world position, scaled by the ratio of leg lengths
+//!    `r = l_T / l_S` and carried into the target frame: `p_root(t) = r C p_S(t)`. The
+//!    source's world origin (the floor of a motion capture) goes to the target's, so
+//!    feet on the floor stay on the floor as far as the legs' proportions agree, and the
+//!    root's path from its first position is the source's, scaled by `r` and turned by
+//!    `C`. The leg length is the rest length of the bone chain from the root to the
+//!    lowest joint along the up axis (the sole of a foot), in each skeleton's own units,
+//!    so centimetres against metres come out of the ratio too.
 //!
 //! # Up axes
 //!
@@ -61,6 +63,8 @@
 //! aside, are paired too.
 
 use glam::{DMat3, Quat, Vec3};
+use sinew_geometry::clip::Clip;
+use sinew_geometry::curve::{Interpolation, Track};
 use sinew_geometry::{Skeleton, Transform};
 
 use super::naming::{HumanJoint, NamingScheme};
@@ -233,8 +237,6 @@ pub struct Retargeter {
     frame: Quat,
     /// The target's root (mapped to the source's root) and the source's root.
     roots: (usize, usize),
-    /// Rest world positions of the two roots.
-    root_rest: (Vec3, Vec3),
     /// The target root's ancestors, outermost first (they stay at rest).
     root_ancestors: Vec<usize>,
     report: RetargetReport,
@@ -559,7 +561,6 @@ impl Retargeter {
             source_rest_inverse,
             frame,
             roots: (target_root, source_root),
-            root_rest: (tw[target_root].translation, sw[source_root].translation),
             root_ancestors,
             report: RetargetReport {
                 pairs,
@@ -588,6 +589,53 @@ impl Retargeter {
     /// The target skeleton.
     pub fn target(&self) -> &Skeleton {
         &self.target
+    }
+
+    /// The clip of the target for source poses at `times`: `source_pose(k, local)` fills
+    /// the source's local pose of frame `k`. Mapped joints get a rotation track, the root
+    /// a translation track too, all LINEAR (rotations kept on one hemisphere from key to
+    /// key); unmapped joints get none, so they stay at rest.
+    pub fn retarget_clip(
+        &mut self,
+        name: &str,
+        times: &[f32],
+        mut source_pose: impl FnMut(usize, &mut [Transform]) -> Result<()>,
+    ) -> Result<Clip> {
+        let n = self.target.joint_count();
+        let mut source_local = self.source.rest_local().to_vec();
+        let mut target_local = self.target.rest_local().to_vec();
+        let animated: Vec<usize> = (0..n).filter(|&t| self.source_of[t].is_some()).collect();
+        let mut rotations = vec![Vec::with_capacity(times.len()); n];
+        let mut root_translations = Vec::with_capacity(times.len());
+        for k in 0..times.len() {
+            source_pose(k, &mut source_local)?;
+            self.retarget_pose(&source_local, &mut target_local)?;
+            for &t in &animated {
+                let mut q = target_local[t].rotation;
+                if let Some(&previous) = rotations[t].last()
+                    && q.dot(previous) < 0.0
+                {
+                    q = -q;
+                }
+                rotations[t].push(q);
+            }
+            root_translations.push(target_local[self.roots.0].translation);
+        }
+        let mut clip = Clip::new(name, n, 0);
+        for &t in &animated {
+            let track = Track::new(
+                times.to_vec(),
+                std::mem::take(&mut rotations[t]),
+                Interpolation::Linear,
+            )?;
+            clip.joint_mut(t)?.rotation = Some(track);
+        }
+        clip.joint_mut(self.roots.0)?.translation = Some(Track::new(
+            times.to_vec(),
+            root_translations,
+            Interpolation::Linear,
+        )?);
+        Ok(clip)
     }
 
     /// The target's local pose for the source's local pose `source_local` (one transform
@@ -627,9 +675,8 @@ impl Retargeter {
             self.target_world[t] = world;
             target_local[t].rotation = (parent_world.inverse() * world).normalize();
             if t == target_root {
-                let displacement = self.source_world[source_root].translation - self.root_rest.1;
-                root_world =
-                    Some(self.root_rest.0 + self.report.leg_ratio * (self.frame * displacement));
+                let source_position = self.source_world[source_root].translation;
+                root_world = Some(self.report.leg_ratio * (self.frame * source_position));
             }
         }
         if let Some(position) = root_world {
