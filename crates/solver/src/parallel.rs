@@ -5,8 +5,8 @@
 //! one per colour, a dozen per sweep, hundreds per frame, each a fraction of a
 //! millisecond. A rayon fork-join per phase puts the idle workers to sleep and wakes
 //! them again (a futex call each way); profiled on a 2-core machine, that was a third of
-//! the XPBD frame. [`lockstep`] instead starts one job on every worker thread
-//! (`rayon::broadcast`) for the whole chain and separates the phases with a
+//! the XPBD frame. [`lockstep_with`] instead starts one job on each of its worker
+//! threads (`rayon::broadcast`) for the whole chain and separates the phases with a
 //! [`SpinBarrier`], which costs a few hundred nanoseconds when the threads are running.
 //!
 //! The participants of a lock-step job are the pool's threads, capped by the work
@@ -44,8 +44,17 @@
 //! [`PartitionedMut`] lets the threads of a parallel pass write disjoint parts of one
 //! slice without `unsafe` at the call site: the partition is validated once, each part
 //! is claimed by one thread at a time (an atomic claim bit), and the whole slice can be
-//! viewed for reading between the write phases. All `unsafe` of the crate's thread
-//! code lives in this module.
+//! viewed for reading between the write phases.
+//!
+//! Writes that are disjoint only by a graph colouring (the XPBD colour sweeps: a
+//! colour's constraints move particles anywhere in the cloth, no two constraints of a
+//! colour the same one) go through [`ColourScatter`]: its items (constraint blocks) and
+//! their particles are validated once when it is built, it owns them read-only
+//! afterwards, and its [`ColourScatter::sweeps`] runs the colours in lock step with the
+//! barrier between colours built in, handing each thread a [`ColourShare`] through
+//! which it reads and writes exactly the particles of its own items.
+//!
+//! All `unsafe` of the crate's thread code lives in this module.
 
 #![allow(unsafe_code)]
 
@@ -61,7 +70,7 @@ use std::time::Duration;
 // Strategy: when the spinning paths run, and the switch the measurements use.
 // ---------------------------------------------------------------------------------------
 
-/// How [`lockstep`] and [`with_pair`] wait for each other's threads.
+/// How [`lockstep_with`] and [`with_pair`] wait for each other's threads.
 ///
 /// Not part of the supported API: the thread measurements (`examples/threads.rs` of the
 /// facade crate) use it to time the spinning paths against plain rayon on the same work.
@@ -75,7 +84,7 @@ pub enum Strategy {
     Auto = 0,
     /// Always the spinning paths (where the pool has two threads or more).
     Spin = 1,
-    /// Never spin: [`with_pair`]'s joins are `rayon::join`, and [`lockstep`]'s barrier
+    /// Never spin: [`with_pair`]'s joins are `rayon::join`, and [`lockstep_with`]'s barrier
     /// waits as an idle rayon worker does (a few yields, then it sleeps until woken), so
     /// every phase costs what a rayon fork-join on sleeping workers costs.
     Rayon = 2,
@@ -285,12 +294,6 @@ impl SpinBarrier {
 /// runs on: the pool size, capped by the work.
 pub(crate) fn participants(max_threads: usize) -> usize {
     rayon::current_num_threads().min(max_threads).max(1)
-}
-
-/// Runs `job(thread, threads, barrier)` once on every thread of the current rayon pool
-/// and returns when all have finished; [`lockstep_with`] without a cap.
-pub(crate) fn lockstep(job: impl Fn(usize, usize, &SpinBarrier) + Sync) {
-    lockstep_with(usize::MAX, job)
 }
 
 /// Runs `job(thread, threads, barrier)` on `threads = participants(max_threads)`
@@ -787,9 +790,6 @@ impl<'a, T> PartitionedMut<'a, T> {
     /// The whole slice for reading, until the returned handle is dropped.
     ///
     /// Panics if a part is claimed.
-    // Used by the tests now and by the real-time integrators once they move off
-    // `SharedSlice`.
-    #[allow(dead_code)]
     pub(crate) fn view(&self) -> View<'_, T> {
         self.readers.fetch_add(1, Ordering::SeqCst);
         if self.claimed.load(Ordering::SeqCst) != 0 {
@@ -912,7 +912,6 @@ impl<T> Drop for PartMut<'_, '_, T> {
 }
 
 /// The whole slice of a [`PartitionedMut`], for reading while no part is claimed.
-#[allow(dead_code)]
 pub(crate) struct View<'p, T> {
     slice: &'p [T],
     readers: &'p AtomicUsize,
@@ -931,92 +930,414 @@ impl<T> Drop for View<'_, T> {
     }
 }
 
-/// A slice that the threads of a [`lockstep`] job write in disjoint parts, with the
-/// disjointness a contract of its `unsafe` accessors. Superseded by [`PartitionedMut`];
-/// kept for the real-time integrators until they move to it (the scattered position
-/// accesses of the XPBD colour sweeps, disjoint by the colouring, still need it).
-#[derive(Clone, Copy)]
-pub(crate) struct SharedSlice<T> {
-    ptr: *mut T,
-    len: usize,
+// ---------------------------------------------------------------------------------------
+// Colour sweeps: scattered writes, disjoint by a colouring.
+// ---------------------------------------------------------------------------------------
+
+/// Why a [`ColourScatterBuilder`] refused an item.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub(crate) enum ColouringError {
+    /// Two items of one colour (or one item twice: `first == second`) touch a particle.
+    #[error("colour {colour} touches particle {particle} twice (items {first} and {second})")]
+    SharedParticle {
+        /// The colour.
+        colour: usize,
+        /// The particle both touch.
+        particle: usize,
+        /// The earlier item (global index).
+        first: usize,
+        /// The item refused.
+        second: usize,
+    },
+    /// An item names a particle past the end of the data.
+    #[error("item {item} touches particle {particle}, past the {particles} particles")]
+    OutOfRange {
+        /// The item refused.
+        item: usize,
+        /// The particle it names.
+        particle: usize,
+        /// The number of particles.
+        particles: usize,
+    },
+    /// An item has no ends, or more than fit.
+    #[error("item {item} has {ends} ends; an item has 1 to {max}")]
+    Ends {
+        /// The item refused.
+        item: usize,
+        /// How many ends it has.
+        ends: usize,
+        /// The most an item holds.
+        max: usize,
+    },
 }
 
-// SAFETY: the threads that share a `SharedSlice` only ever take disjoint ranges of it
-// through `part` (see its contract), and the slice it was made from is borrowed
-// mutably for as long as any copy is used.
-unsafe impl<T: Send> Send for SharedSlice<T> {}
-// SAFETY: as for `Send`.
-unsafe impl<T: Send> Sync for SharedSlice<T> {}
+/// One item of a [`ColourScatter`]: the `K` particles it reads and writes (its ends)
+/// and its own data `P` (reached through `Deref`). An item with fewer ends is padded
+/// by repeating its first end, so every slot names one of its own particles.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(C)]
+pub(crate) struct ScatterItem<P, const K: usize> {
+    ends: [u32; K],
+    data: P,
+}
 
-impl<T> SharedSlice<T> {
-    /// Shares `slice` (borrowed mutably by the caller for the whole parallel loop).
-    pub(crate) fn new(slice: &mut [T]) -> Self {
-        SharedSlice {
-            ptr: slice.as_mut_ptr(),
-            len: slice.len(),
+impl<P, const K: usize> ScatterItem<P, K> {
+    /// The item's particles, slot by slot (padding slots repeat slot 0).
+    #[inline(always)]
+    pub(crate) fn ends(&self) -> &[u32; K] {
+        &self.ends
+    }
+}
+
+impl<P, const K: usize> std::ops::Deref for ScatterItem<P, K> {
+    type Target = P;
+    #[inline(always)]
+    fn deref(&self) -> &P {
+        &self.data
+    }
+}
+
+/// Builds a [`ColourScatter`] colour by colour, checking each item as it comes.
+#[derive(Debug)]
+pub(crate) struct ColourScatterBuilder<P, const K: usize> {
+    particles: usize,
+    items: Vec<ScatterItem<P, K>>,
+    bounds: Vec<usize>,
+    /// Per particle, the last item that touched it (`usize::MAX`: none yet).
+    stamp: Vec<usize>,
+}
+
+impl<P, const K: usize> ColourScatterBuilder<P, K> {
+    /// A builder for items over `particles` particles; the first colour is open.
+    pub(crate) fn new(particles: usize) -> Self {
+        ColourScatterBuilder {
+            particles,
+            items: Vec::new(),
+            bounds: vec![0],
+            stamp: vec![usize::MAX; particles],
         }
     }
 
-    /// Number of elements.
-    pub(crate) fn len(&self) -> usize {
-        self.len
+    /// Appends an item with `ends` (1 to `K` particles) and `data` to the open colour.
+    ///
+    /// Refused (and not appended) when an end is out of range, repeats an end of the
+    /// same item, or is an end of an earlier item of the same colour: within a colour
+    /// every particle belongs to one item at most, the invariant that makes the threads
+    /// of a [`ColourScatter::sweeps`] colour write disjoint particles.
+    pub(crate) fn push(&mut self, ends: &[u32], data: P) -> Result<(), ColouringError> {
+        let item = self.items.len();
+        if ends.is_empty() || ends.len() > K {
+            return Err(ColouringError::Ends {
+                item,
+                ends: ends.len(),
+                max: K,
+            });
+        }
+        let colour = self.bounds.len() - 1;
+        let colour_start = self.bounds[colour];
+        for (k, &e) in ends.iter().enumerate() {
+            let p = e as usize;
+            if p >= self.particles {
+                return Err(ColouringError::OutOfRange {
+                    item,
+                    particle: p,
+                    particles: self.particles,
+                });
+            }
+            let earlier = self.stamp[p];
+            let first = if ends[..k].contains(&e) {
+                Some(item)
+            } else if earlier != usize::MAX && earlier >= colour_start {
+                Some(earlier)
+            } else {
+                None
+            };
+            if let Some(first) = first {
+                return Err(ColouringError::SharedParticle {
+                    colour,
+                    particle: p,
+                    first,
+                    second: item,
+                });
+            }
+        }
+        // Only an accepted item leaves stamps.
+        for &e in ends {
+            self.stamp[e as usize] = item;
+        }
+        let mut slots = [ends[0]; K];
+        slots[..ends.len()].copy_from_slice(ends);
+        self.items.push(ScatterItem { ends: slots, data });
+        Ok(())
     }
 
-    /// Element `i`.
+    /// Closes the open colour (it may be empty) and opens the next.
+    pub(crate) fn end_colour(&mut self) {
+        self.bounds.push(self.items.len());
+    }
+
+    /// The scatter: the closed colours, and the open one if it holds items.
+    pub(crate) fn finish(mut self) -> ColourScatter<P, K> {
+        if self.bounds.last() != Some(&self.items.len()) {
+            self.end_colour();
+        }
+        ColourScatter {
+            particles: self.particles,
+            items: self.items,
+            bounds: self.bounds,
+        }
+    }
+}
+
+/// Items that read and write scattered particles, grouped in colours whose items touch
+/// pairwise distinct particles (validated once, by [`ColourScatterBuilder`]), and the
+/// lock-step Gauss-Seidel sweep over them ([`ColourScatter::sweeps`]).
+///
+/// A colour's items write particles anywhere in the data, disjoint only by the
+/// colouring, so no contiguous partition describes them. The scatter owns the items
+/// (read-only after the build: it derefs to `[ScatterItem]`, never mutably), so their
+/// validated ends cannot change, and the threads reach the data only through a
+/// [`ColourShare`] of their own items, slot by slot: a thread can read and write
+/// exactly the particles of its own items, without a check per access.
+///
+/// The contract of a sweep: colour `c` is cut into one share per thread
+/// ([`ColourScatter::share`]); every thread works on its share, then all wait at a
+/// barrier before colour `c + 1` (which reads what `c` wrote). The barrier is part of
+/// [`ColourScatter::sweeps`], not of the caller's code.
+#[derive(Clone, Debug)]
+pub(crate) struct ColourScatter<P, const K: usize> {
+    particles: usize,
+    items: Vec<ScatterItem<P, K>>,
+    /// Colour `c` holds the items `bounds[c]..bounds[c + 1]`.
+    bounds: Vec<usize>,
+}
+
+impl<P, const K: usize> std::ops::Deref for ColourScatter<P, K> {
+    type Target = [ScatterItem<P, K>];
+    fn deref(&self) -> &[ScatterItem<P, K>] {
+        &self.items
+    }
+}
+
+/// The data pointer of a sweep, shared by its threads (see the safety argument of
+/// [`ColourScatter::sweeps`]).
+struct SweepData<T>(*mut T);
+
+// SAFETY: the threads of one sweep reach the elements only through their own
+// `ColourShare`s, whose elements are disjoint within a colour and separated by a barrier
+// between colours (see `ColourScatter::sweeps`); `T: Send + Sync` lets elements be
+// written and read on other threads.
+unsafe impl<T: Send + Sync> Sync for SweepData<T> {}
+
+impl<P, const K: usize> ColourScatter<P, K> {
+    /// Number of colours.
+    pub(crate) fn colours(&self) -> usize {
+        self.bounds.len() - 1
+    }
+
+    /// The items of colour `c`.
+    pub(crate) fn colour(&self, c: usize) -> Range<usize> {
+        self.bounds[c]..self.bounds[c + 1]
+    }
+
+    /// The items of the largest colour.
+    pub(crate) fn largest_colour(&self) -> usize {
+        (0..self.colours())
+            .map(|c| self.colour(c).len())
+            .max()
+            .unwrap_or(0)
+    }
+
+    /// The threads a sweep with `min_split` items per thread runs on: the pool, capped
+    /// by the largest colour (`largest / min_split`, at least one), so a short colour
+    /// does not keep the whole pool at its barriers.
+    pub(crate) fn sweep_threads(&self, min_split: usize) -> usize {
+        participants(self.largest_colour() / min_split.max(1))
+    }
+
+    /// The items of colour `c` that thread `thread` of `threads` takes: a colour of at
+    /// least `min_split` items per thread is cut evenly ([`share`]); a smaller one goes
+    /// to thread 0 whole (the others get an empty range at its end). The shares of a
+    /// colour are disjoint and cover it; in the order (colour, thread) they tile all
+    /// items.
+    pub(crate) fn share(
+        &self,
+        c: usize,
+        thread: usize,
+        threads: usize,
+        min_split: usize,
+    ) -> Range<usize> {
+        let colour = self.colour(c);
+        if colour.len() >= min_split.max(1) * threads {
+            share(colour, thread, threads)
+        } else if thread == 0 {
+            colour
+        } else {
+            colour.end..colour.end
+        }
+    }
+
+    /// Writes the bounds of every share into `bounds` (cleared first): share `t` of
+    /// colour `c` is `bounds[c threads + t]..bounds[c threads + t + 1]`, the range of
+    /// [`ColourScatter::share`]; `colours threads + 1` entries, from 0 to the item count.
+    /// Per-item data laid out like the items (an XPBD multiplier per constraint block)
+    /// maps onto [`PartitionedMut::owned_groups`] with these bounds, group
+    /// `c threads + t` owned by thread `t` ([`ColourShare::index`]).
+    pub(crate) fn share_bounds(&self, threads: usize, min_split: usize, bounds: &mut Vec<usize>) {
+        bounds.clear();
+        for c in 0..self.colours() {
+            for t in 0..threads {
+                bounds.push(self.share(c, t, threads, min_split).start);
+            }
+        }
+        bounds.push(self.items.len());
+    }
+
+    /// `passes` Gauss-Seidel sweeps over the colours of `data` (one element per
+    /// particle) in one [`lockstep_with`] job of at most `threads` participants:
+    /// `state = setup(thread, threads)` once per thread, then for every pass and
+    /// colour `project(&mut state, share)` with the thread's [`ColourShare`] (skipped
+    /// when it is empty), and a barrier before the next colour. One participant runs
+    /// everything inline, without barriers.
     ///
-    /// # Safety
-    /// No other thread may write element `i` during the read, and the shared slice must
-    /// still be borrowed by its creator.
-    #[inline(always)]
-    pub(crate) unsafe fn read(&self, i: usize) -> T
-    where
-        T: Copy,
+    /// Panics if `data` does not hold one element per particle.
+    ///
+    /// Safety argument (why the shares may write without locks): every end of every item
+    /// is below `particles == data.len()` (validated by the builder, checked here);
+    /// within a colour, the threads' shares hold disjoint items, and distinct items of a
+    /// colour have disjoint ends (validated), so no element is reached by two threads in
+    /// one colour; the shares of a colour are dropped before the barrier, and the next
+    /// colour's are made after it (release on arrival, acquire on departure), so the
+    /// colours' accesses are ordered; `data` is borrowed mutably for the whole job and
+    /// `ColourShare` lends out no reference to an element, only copies.
+    pub(crate) fn sweeps<T, S>(
+        &self,
+        data: &mut [T],
+        passes: usize,
+        threads: usize,
+        min_split: usize,
+        setup: impl Fn(usize, usize) -> S + Sync,
+        project: impl Fn(&mut S, &mut ColourShare<'_, P, T, K>) + Sync,
+    ) where
+        T: Copy + Send + Sync,
+        P: Sync,
     {
-        assert!(i < self.len, "shared slice index out of bounds");
-        // SAFETY: in bounds (asserted); no concurrent write by the caller's contract.
-        unsafe { *self.ptr.add(i) }
-    }
-
-    /// Writes element `i`.
-    ///
-    /// # Safety
-    /// No other thread may access element `i` during the write, and the shared slice
-    /// must still be borrowed by its creator.
-    #[inline(always)]
-    pub(crate) unsafe fn write(&self, i: usize, value: T) {
-        assert!(i < self.len, "shared slice index out of bounds");
-        // SAFETY: in bounds (asserted); exclusive by the caller's contract.
-        unsafe { *self.ptr.add(i) = value }
-    }
-
-    /// The whole slice, shared.
-    ///
-    /// # Safety
-    /// No thread may write any element while the returned slice lives, and the shared
-    /// slice must still be borrowed by its creator.
-    pub(crate) unsafe fn view(&self) -> &[T] {
-        // SAFETY: the pointer and length come from a live slice; no writes by the
-        // caller's contract.
-        unsafe { std::slice::from_raw_parts(self.ptr, self.len) }
-    }
-
-    /// The elements `range`, mutably.
-    ///
-    /// # Safety
-    /// No other thread may access any element of `range` while the returned slice
-    /// lives, and the shared slice must still be borrowed by its creator.
-    // The exclusivity that `&mut` promises comes from the contract above, not from
-    // the borrow checker: that is what makes this `unsafe`.
-    #[allow(clippy::mut_from_ref)]
-    pub(crate) unsafe fn part(&self, range: std::ops::Range<usize>) -> &mut [T] {
-        assert!(
-            range.start <= range.end && range.end <= self.len,
-            "shared slice range out of bounds"
+        assert_eq!(
+            data.len(),
+            self.particles,
+            "a colour sweep needs one element per particle"
         );
-        // SAFETY: in bounds (asserted); exclusive by the caller's contract.
-        unsafe {
-            std::slice::from_raw_parts_mut(self.ptr.add(range.start), range.end - range.start)
+        let len = data.len();
+        let shared = SweepData(data.as_mut_ptr());
+        let colours = self.colours();
+        lockstep_with(threads, |thread, threads, barrier| {
+            let shared = &shared;
+            let mut state = setup(thread, threads);
+            for pass in 0..passes {
+                for c in 0..colours {
+                    let mine = self.share(c, thread, threads, min_split);
+                    if !mine.is_empty() {
+                        let mut share = ColourShare {
+                            items: &self.items[mine.clone()],
+                            first: mine.start,
+                            colour: c,
+                            index: c * threads + thread,
+                            data: shared.0,
+                            len,
+                            _data: PhantomData,
+                        };
+                        project(&mut state, &mut share);
+                    }
+                    let last = pass + 1 == passes && c + 1 == colours;
+                    if threads > 1 && !last {
+                        barrier.wait();
+                    }
+                }
+            }
+        });
+    }
+}
+
+/// One thread's share of one colour in a [`ColourScatter::sweeps`]: its items, and the
+/// data elements of their ends, for reading and writing (by slot, see
+/// [`ColourShare::item`]).
+pub(crate) struct ColourShare<'s, P, T, const K: usize> {
+    items: &'s [ScatterItem<P, K>],
+    first: usize,
+    colour: usize,
+    index: usize,
+    data: *mut T,
+    len: usize,
+    _data: PhantomData<&'s mut [T]>,
+}
+
+impl<'s, P, T: Copy, const K: usize> ColourShare<'s, P, T, K> {
+    /// The colour.
+    pub(crate) fn colour(&self) -> usize {
+        self.colour
+    }
+
+    /// The share's items, in the scatter's numbering.
+    pub(crate) fn range(&self) -> Range<usize> {
+        self.first..self.first + self.items.len()
+    }
+
+    /// The share's number `colour threads + thread`, the group of
+    /// [`ColourScatter::share_bounds`] it covers.
+    pub(crate) fn index(&self) -> usize {
+        self.index
+    }
+
+    /// The share's items (`range()` of the scatter).
+    pub(crate) fn items(&self) -> &'s [ScatterItem<P, K>] {
+        self.items
+    }
+
+    /// The data of the ends of item `b` of the share (`items()[b]`). Panics if `b` is
+    /// past the share.
+    #[inline(always)]
+    pub(crate) fn item(&mut self, b: usize) -> ItemMut<'_, T, K> {
+        ItemMut {
+            ends: &self.items[b].ends,
+            data: self.data,
+            len: self.len,
+            _data: PhantomData,
         }
+    }
+}
+
+/// The data elements of one item's ends, slot by slot (see [`ColourShare::item`]).
+pub(crate) struct ItemMut<'a, T, const K: usize> {
+    ends: &'a [u32; K],
+    data: *mut T,
+    len: usize,
+    _data: PhantomData<&'a mut T>,
+}
+
+impl<T: Copy, const K: usize> ItemMut<'_, T, K> {
+    /// The particle of slot `slot`.
+    #[inline(always)]
+    pub(crate) fn index(&self, slot: usize) -> usize {
+        self.ends[slot] as usize
+    }
+
+    /// The element of slot `slot`'s particle.
+    #[inline(always)]
+    pub(crate) fn get(&self, slot: usize) -> T {
+        let i = self.index(slot);
+        debug_assert!(i < self.len, "a validated end is in range");
+        // SAFETY: `i` is an end of this share's item, below the data's length, and no
+        // other thread reaches it during this colour (`ColourScatter::sweeps`).
+        unsafe { *self.data.add(i) }
+    }
+
+    /// Writes the element of slot `slot`'s particle.
+    #[inline(always)]
+    pub(crate) fn set(&mut self, slot: usize, value: T) {
+        let i = self.index(slot);
+        debug_assert!(i < self.len, "a validated end is in range");
+        // SAFETY: as for `get`.
+        unsafe { *self.data.add(i) = value }
     }
 }
 
@@ -1096,7 +1417,7 @@ mod tests {
             return;
         }
         let result = std::panic::catch_unwind(|| {
-            lockstep(|thread, _, barrier| {
+            lockstep_with(usize::MAX, |thread, _, barrier| {
                 for _ in 0..10 {
                     assert!(thread != 1, "thread 1 fails");
                     barrier.wait();
@@ -1113,7 +1434,7 @@ mod tests {
         const PHASES: usize = 200;
         let counters: Vec<AtomicU64> = (0..PHASES).map(|_| AtomicU64::new(0)).collect();
         let seen_short = AtomicUsize::new(0);
-        lockstep(|_, threads, barrier| {
+        lockstep_with(usize::MAX, |_, threads, barrier| {
             for p in 0..PHASES {
                 counters[p].fetch_add(1, Ordering::Relaxed);
                 barrier.wait();
@@ -1446,5 +1767,263 @@ mod tests {
         }
         drop(p);
         assert_eq!(data[199], 129);
+    }
+
+    /// A scatter over `particles` particles from colours of items given by their ends;
+    /// each item's data is its own index.
+    fn scatter<const K: usize>(
+        particles: usize,
+        colours: &[&[&[u32]]],
+    ) -> Result<ColourScatter<usize, K>, ColouringError> {
+        let mut b = ColourScatterBuilder::new(particles);
+        let mut item = 0;
+        for colour in colours {
+            for ends in *colour {
+                b.push(ends, item)?;
+                item += 1;
+            }
+            b.end_colour();
+        }
+        Ok(b.finish())
+    }
+
+    #[test]
+    fn a_bad_colouring_is_refused() {
+        // Two items of colour 1 share particle 3.
+        let err = scatter::<2>(6, &[&[&[0, 1], &[2, 3]], &[&[1, 2], &[3, 4], &[5, 3]]]);
+        assert_eq!(
+            err.unwrap_err(),
+            ColouringError::SharedParticle {
+                colour: 1,
+                particle: 3,
+                first: 3,
+                second: 4
+            }
+        );
+        // One item naming a particle twice.
+        let err = scatter::<4>(6, &[&[&[0, 1, 2, 1]]]).unwrap_err();
+        assert!(matches!(
+            err,
+            ColouringError::SharedParticle {
+                particle: 1,
+                first: 0,
+                second: 0,
+                ..
+            }
+        ));
+        assert!(matches!(
+            scatter::<2>(4, &[&[&[0, 4]]]).unwrap_err(),
+            ColouringError::OutOfRange { particle: 4, .. }
+        ));
+        assert!(matches!(
+            scatter::<2>(4, &[&[&[0, 1, 2]]]).unwrap_err(),
+            ColouringError::Ends {
+                ends: 3,
+                max: 2,
+                ..
+            }
+        ));
+        assert!(matches!(
+            scatter::<2>(4, &[&[&[]]]).unwrap_err(),
+            ColouringError::Ends { ends: 0, .. }
+        ));
+        // A refused item leaves nothing behind: the builder goes on as if never pushed.
+        let mut b = ColourScatterBuilder::<(), 2>::new(4);
+        b.push(&[0, 1], ()).unwrap();
+        assert!(b.push(&[2, 1], ()).is_err());
+        b.push(&[2, 3], ()).unwrap();
+        assert_eq!(b.finish().len(), 2);
+        // The same particle in different colours, and an empty colour, are fine.
+        let ok = scatter::<2>(3, &[&[&[0, 1]], &[], &[&[1, 2], &[0]]]).unwrap();
+        assert_eq!(ok.colours(), 3);
+        assert_eq!(ok.colour(1), 1..1);
+        assert_eq!(ok.colour(2), 1..3);
+        // Padding slots repeat the first end.
+        assert_eq!(ok[2].ends(), &[0, 0]);
+        assert_eq!(*ok[2], 2);
+    }
+
+    /// A colouring of a ring of `n` particles: colour 0 joins (2k, 2k + 1), colour 1
+    /// joins (2k + 1, 2k + 2 mod n), so every particle is in one item of each colour and
+    /// colour 1 reads what colour 0 wrote.
+    fn ring(n: usize) -> ColourScatter<usize, 2> {
+        let mut b = ColourScatterBuilder::new(n);
+        let mut item = 0;
+        for colour in 0..2 {
+            for k in 0..n / 2 {
+                let a = 2 * k + colour;
+                b.push(&[a as u32, ((a + 1) % n) as u32], item).unwrap();
+                item += 1;
+            }
+            b.end_colour();
+        }
+        b.finish()
+    }
+
+    /// The update of one ring item: a mix of both ends that depends on their order, so
+    /// a missing barrier, a lost write or a second writer changes the result.
+    fn mix(a: u64, b: u64, item: usize) -> (u64, u64) {
+        let s = (a.wrapping_mul(31) ^ b.wrapping_add(item as u64)) % 1_000_003;
+        (s, (s + 7 * a) % 1_000_003)
+    }
+
+    #[test]
+    fn colour_sweeps_equal_a_serial_sweep_on_any_pool() {
+        const N: usize = 200;
+        const PASSES: usize = 30;
+        let ring = ring(N);
+        let mut serial: Vec<u64> = (0..N as u64).collect();
+        for _ in 0..PASSES {
+            for item in ring.iter() {
+                let [i, j] = item.ends().map(|e| e as usize);
+                (serial[i], serial[j]) = mix(serial[i], serial[j], **item);
+            }
+        }
+        for threads in [1, 2, 3, 4] {
+            for min_split in [1, 7, 1000] {
+                let mut data: Vec<u64> = (0..N as u64).collect();
+                // Which thread took each item, per pass: every item exactly once.
+                let taken: Vec<AtomicUsize> =
+                    (0..ring.len()).map(|_| AtomicUsize::new(0)).collect();
+                let used = pool(threads).install(|| {
+                    let used = ring.sweep_threads(min_split);
+                    ring.sweeps(
+                        &mut data,
+                        PASSES,
+                        used,
+                        min_split,
+                        |t, _| t,
+                        |&mut t, share| {
+                            assert_eq!(
+                                share.range(),
+                                ring.share(share.colour(), t, used, min_split)
+                            );
+                            for b in 0..share.items().len() {
+                                let item = **share.items().get(b).expect("an item");
+                                let mut ends = share.item(b);
+                                let (x, y) = mix(ends.get(0), ends.get(1), item);
+                                ends.set(0, x);
+                                ends.set(1, y);
+                                taken[item].fetch_add(1, Ordering::Relaxed);
+                            }
+                        },
+                    );
+                    used
+                });
+                assert_eq!(data, serial, "{threads} threads, split at {min_split}");
+                assert!(taken.iter().all(|t| t.load(Ordering::Relaxed) == PASSES));
+                let expected = threads.min((N / 2 / min_split).max(1));
+                assert_eq!(used, expected, "{threads} threads, split at {min_split}");
+            }
+        }
+    }
+
+    #[test]
+    fn two_threads_of_a_colour_write_only_their_particles() {
+        // Record, per colour and particle, which thread wrote it: each particle of a
+        // colour is written by the one thread whose share holds its item, and the
+        // shares of a colour cover the colour and are disjoint.
+        const N: usize = 64;
+        let ring = ring(N);
+        let mut data = vec![usize::MAX; N];
+        let writers: Vec<Vec<AtomicUsize>> = (0..2)
+            .map(|_| (0..N).map(|_| AtomicUsize::new(usize::MAX)).collect())
+            .collect();
+        pool(2).install(|| {
+            ring.sweeps(
+                &mut data,
+                1,
+                2,
+                1,
+                |t, _| t,
+                |&mut t, share| {
+                    let c = share.colour();
+                    for b in 0..share.items().len() {
+                        let mut ends = share.item(b);
+                        for slot in 0..2 {
+                            ends.set(slot, t);
+                            let p = ends.index(slot);
+                            let before = writers[c][p].swap(t, Ordering::Relaxed);
+                            assert_eq!(before, usize::MAX, "particle {p} written twice");
+                        }
+                    }
+                },
+            )
+        });
+        for c in 0..2 {
+            let items = ring.colour(c);
+            for t in 0..2 {
+                for k in ring.share(c, t, 2, 1) {
+                    assert!(items.contains(&k));
+                    for &p in ring[k].ends() {
+                        assert_eq!(writers[c][p as usize].load(Ordering::Relaxed), t);
+                    }
+                }
+            }
+        }
+        // Colour 1 ran last: its writers are in the data.
+        let last: Vec<usize> = (0..N)
+            .map(|p| writers[1][p].load(Ordering::Relaxed))
+            .collect();
+        assert_eq!(data, last);
+        assert!(last.contains(&0) && last.contains(&1));
+    }
+
+    #[test]
+    fn share_bounds_cut_per_item_data_like_the_shares() {
+        let ring = ring(40);
+        for threads in [1, 2, 3] {
+            for min_split in [1, 4, 100] {
+                let mut bounds = vec![99];
+                ring.share_bounds(threads, min_split, &mut bounds);
+                assert_eq!(bounds.len(), ring.colours() * threads + 1);
+                assert_eq!(bounds[bounds.len() - 1], ring.len());
+                for c in 0..ring.colours() {
+                    for t in 0..threads {
+                        let g = c * threads + t;
+                        let share = ring.share(c, t, threads, min_split);
+                        assert_eq!(bounds[g]..bounds[g + 1], share, "{threads} {min_split}");
+                    }
+                }
+                // Per-item data through `owned_groups`: each thread writes its groups.
+                let owner: Vec<u32> = (0..ring.colours() * threads)
+                    .map(|g| (g % threads) as u32)
+                    .collect();
+                let mut per_item = vec![0usize; ring.len()];
+                {
+                    let p =
+                        PartitionedMut::owned_groups(&mut per_item, &bounds, 1, &owner, threads);
+                    pool(threads).install(|| {
+                        ring.sweeps(
+                            &mut [0u8; 40],
+                            1,
+                            threads,
+                            min_split,
+                            |t, _| p.claim(t),
+                            |mine, share| {
+                                let first = share.range().start;
+                                for (k, v) in mine.group(share.index()).iter_mut().enumerate() {
+                                    *v = first + k + 1;
+                                }
+                            },
+                        )
+                    });
+                }
+                assert_eq!(per_item, (1..=ring.len()).collect::<Vec<_>>());
+            }
+        }
+    }
+
+    #[test]
+    fn a_sweep_refuses_data_of_another_length() {
+        let ring = ring(8);
+        assert!(panics(|| ring.sweeps(
+            &mut [0u8; 7],
+            1,
+            1,
+            1,
+            |_, _| (),
+            |_, _| ()
+        )));
     }
 }

@@ -8,7 +8,7 @@ use rayon::prelude::*;
 use super::state::{EnvironmentF32, StateF32, for_each_block, resolve_particle_contacts, to_f32};
 use super::{LANES, PARTICLES_PER_TASK};
 use crate::error::{Error, Result};
-use crate::parallel::{SharedSlice, lockstep, share};
+use crate::parallel::{PartitionedMut, lockstep_with, participants, share};
 use crate::sim::integrators::MassSpringStepOptions;
 use crate::sim::model::spring;
 use crate::sim::system::{Energy, MassSpringSystem};
@@ -191,8 +191,10 @@ impl ExplicitClothF32 {
     /// failing step made it).
     pub fn step(&mut self) -> Result<()> {
         let h = self.settings.h();
-        if self.runs.len() > 1 && rayon::current_num_threads() >= 2 {
-            self.substeps_lockstep(h as f32);
+        // One thread a run at most (a run is a block of particles).
+        let threads = participants(self.runs.len());
+        if threads >= 2 {
+            self.substeps_lockstep(h as f32, threads);
             for _ in 0..self.settings.substeps {
                 self.time += h;
             }
@@ -234,11 +236,17 @@ impl ExplicitClothF32 {
         });
     }
 
-    /// All substeps of a step in one [`lockstep`] job: each thread accumulates its share
-    /// of the spring runs, waits, updates its share of the particle blocks (and resolves
-    /// their contacts), waits; the same arithmetic as [`ExplicitClothF32::substep`]
-    /// followed by the contact pass, without a fork-join per pass.
-    fn substeps_lockstep(&mut self, h: f32) {
+    /// All substeps of a step in one [`lockstep_with`] job on `threads` threads (at most
+    /// one a run): each thread accumulates its share of the spring runs, waits, updates
+    /// its share of the particle blocks (and resolves their contacts), waits; the same
+    /// arithmetic as [`ExplicitClothF32::substep`] followed by the contact pass, without
+    /// a fork-join per pass.
+    ///
+    /// The runs, positions and velocities are [`PartitionedMut`]s of one part a thread:
+    /// thread `t` writes runs `share(0..runs, t, threads)` and the particles of blocks
+    /// `share(0..blocks, t, threads)` (the `even` partitions in chunks of one run and of
+    /// one block), and views the whole of what it only reads.
+    fn substeps_lockstep(&mut self, h: f32, threads: usize) {
         let substeps = self.settings.substeps;
         let springs = &self.springs[..];
         let env = self.state.env;
@@ -246,31 +254,31 @@ impl ExplicitClothF32 {
         let inv_mass = &self.state.inv_mass[..];
         let n = inv_mass.len();
         let blocks = n.div_ceil(PARTICLES_PER_TASK);
-        let runs = SharedSlice::new(&mut self.runs);
-        let pos = SharedSlice::new(&mut self.state.pos);
-        let vel = SharedSlice::new(&mut self.state.vel);
-        lockstep(|thread, threads, barrier| {
+        let runs = PartitionedMut::even(&mut self.runs, threads, 1);
+        let pos = PartitionedMut::even(&mut self.state.pos, threads, PARTICLES_PER_TASK);
+        let vel = PartitionedMut::even(&mut self.state.vel, threads, PARTICLES_PER_TASK);
+        lockstep_with(threads, |thread, participants, barrier| {
+            assert_eq!(participants, threads, "one part per participant");
             for _ in 0..substeps {
                 {
-                    // SAFETY: in this phase the positions and velocities are only read,
-                    // and each thread writes its own share of the runs.
-                    let (pos, vel) = unsafe { (pos.view(), vel.view()) };
-                    let mine = share(0..runs.len(), thread, threads);
-                    for run in unsafe { runs.part(mine) } {
-                        run.accumulate(springs, pos, vel);
+                    let (pos, vel) = (pos.view(), vel.view());
+                    let mut mine = runs.claim(thread);
+                    for run in mine.slice() {
+                        run.accumulate(springs, &pos, &vel);
                     }
                 }
                 barrier.wait();
                 {
-                    // SAFETY: in this phase the runs are only read, and each thread
-                    // writes the particles of its own share of the blocks.
-                    let runs = unsafe { runs.view() };
+                    let runs = runs.view();
+                    let (mut xs, mut vs) = (pos.claim(thread), vel.claim(thread));
+                    let first = xs.range().start;
+                    let (xs, vs) = (xs.slice(), vs.slice());
                     for b in share(0..blocks, thread, threads) {
                         let range = b * PARTICLES_PER_TASK..((b + 1) * PARTICLES_PER_TASK).min(n);
-                        let (xs, vs) =
-                            unsafe { (pos.part(range.clone()), vel.part(range.clone())) };
+                        let local = range.start - first..range.end - first;
+                        let (xs, vs) = (&mut xs[local.clone()], &mut vs[local]);
                         let ws = &inv_mass[range];
-                        update_block(runs, b, xs, vs, ws, &env, h);
+                        update_block(&runs, b, xs, vs, ws, &env, h);
                         for ((x, v), &w) in xs.iter_mut().zip(vs.iter_mut()).zip(ws) {
                             resolve_particle_contacts(colliders, x, v, w);
                         }

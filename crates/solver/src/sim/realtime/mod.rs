@@ -25,9 +25,15 @@
 //! paths share), `explicit` ([`ExplicitClothF32`]), `xpbd` ([`XpbdF32`]) and `lanes` (the
 //! AVX2 row transposes and eight-lane types).
 //!
-//! A step of either runs its substeps (or sweeps) in one lock-step job on all of
-//! rayon's threads, the phases (forces, update; or colour after colour) separated by a
-//! spinning barrier rather than a fork-join each.
+//! A step of either runs its substeps (or sweeps) in one lock-step job on rayon's
+//! threads, the phases (forces, update; or colour after colour) separated by a
+//! spinning barrier rather than a fork-join each. The job's threads are capped by the
+//! work: one per particle block for the explicit path, and for XPBD one per
+//! `CONSTRAINTS_PER_TASK` constraints of the largest colour, so a small system or a
+//! short colour does not wake the whole pool. The threads write through the safe
+//! partitions of the crate's `parallel` module: contiguous parts for the explicit
+//! path's force runs, positions and velocities, and a validated colouring for the XPBD
+//! sweeps, whose constraints write particles that are disjoint only by colour.
 //!
 //! # Explicit springs (symplectic Euler)
 //!

@@ -7,27 +7,39 @@ use glam::Vec3A;
 use super::LANES;
 use super::state::{StateF32, for_each_particle, to_f32};
 use crate::error::{Error, Result};
-use crate::parallel::{SharedSlice, lockstep, share};
+use crate::parallel::{ColourScatter, ColourScatterBuilder, ColourShare, ItemMut, PartitionedMut};
 use crate::sim::integrators::MassSpringStepOptions;
 use crate::sim::model::distance::{self, Distance};
 use crate::sim::system::{Energy, MassSpringSystem};
 use crate::sim::xpbd::Xpbd;
 
-/// Constraints per parallel task inside one XPBD colour; smaller colours run serially.
+/// Constraints per parallel task inside one XPBD colour; smaller colours run on one
+/// thread.
 const CONSTRAINTS_PER_TASK: usize = 2048;
+
+/// [`CONSTRAINTS_PER_TASK`] in constraint blocks: a colour of at least this many blocks
+/// per thread is split between the threads, and the largest colour caps the threads.
+const BLOCKS_PER_TASK: usize = CONSTRAINTS_PER_TASK / LANES;
+
+/// Particle slots of a constraint block: the ends `i, j` of each lane, interleaved
+/// (`i` of lane `k` in slot `2k`, `j` in slot `2k + 1`).
+const ENDS: usize = 2 * LANES;
 
 /// Eight distance constraints of one colour, field by field (32 bytes a constraint),
 /// with the per-substep constants of the projection precomputed (the substep `h` is
 /// fixed by the settings): `alpha~ = alpha / h^2`, `gamma = alpha c / h` and the
 /// reciprocal of the denominator `(1 + gamma)(w_i + w_j) + alpha~`, so a projection
-/// costs one division (the normalization) instead of two. The fields of eight
-/// constraints load as eight registers; the last block of a colour may hold fewer
-/// (padding lanes join particle 0 to itself with zero weights, and are never stored).
+/// costs one division (the normalization) instead of two. The ends are the item's slots
+/// in the colouring ([`ColourScatter`]); the fields of eight constraints load as eight
+/// registers. The last block of a colour may hold fewer: its padding lanes join the
+/// block's first particle to itself with zero weights (a projection of coincident ends
+/// moves nothing), and are never stored.
+type ConstraintBlock = crate::parallel::ScatterItem<BlockConstants, ENDS>;
+
+/// The per-lane constants of a [`ConstraintBlock`] (its data beside the ends).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 #[repr(C, align(32))]
-struct ConstraintBlock {
-    i: [u32; LANES],
-    j: [u32; LANES],
+struct BlockConstants {
     wi: [f32; LANES],
     wj: [f32; LANES],
     rest: [f32; LANES],
@@ -49,14 +61,15 @@ struct ConstraintF32 {
     inv_denominator: f32,
 }
 
-impl ConstraintBlock {
-    /// Packs up to [`LANES`] constraints.
-    fn pack(constraints: &[ConstraintF32]) -> Self {
+impl BlockConstants {
+    /// Packs up to [`LANES`] constraints: their ends, interleaved, into `ends`
+    /// (`2 constraints.len()` slots), their constants into the block.
+    fn pack(constraints: &[ConstraintF32], ends: &mut [u32; ENDS]) -> Self {
         debug_assert!(constraints.len() <= LANES);
-        let mut block = ConstraintBlock::default();
+        let mut block = BlockConstants::default();
         for (lane, c) in constraints.iter().enumerate() {
-            block.i[lane] = c.i;
-            block.j[lane] = c.j;
+            ends[2 * lane] = c.i;
+            ends[2 * lane + 1] = c.j;
             block.wi[lane] = c.wi;
             block.wj[lane] = c.wj;
             block.rest[lane] = c.rest;
@@ -84,14 +97,22 @@ impl ConstraintBlock {
 pub struct XpbdF32 {
     state: StateF32,
     prev: Vec<Vec3A>,
-    /// The constraints in blocks of [`LANES`], colour by colour.
-    blocks: Vec<ConstraintBlock>,
+    /// The constraints in blocks of [`LANES`], colour by colour (a block is one item of
+    /// the colouring).
+    blocks: ColourScatter<BlockConstants, ENDS>,
     /// Colour `c` owns `blocks[colour_offsets[c]..colour_offsets[c + 1]]`.
     colour_offsets: Vec<usize>,
     /// Constraints of colour `c` (its last block holds the remainder modulo [`LANES`]).
     colour_lens: Vec<usize>,
     /// Lagrange multipliers, per block and lane.
     lambda: Vec<[f32; LANES]>,
+    /// The threads the shares below were cut for (0: not yet).
+    share_threads: usize,
+    /// The blocks of every colour's thread shares ([`ColourScatter::share_bounds`]),
+    /// which cut `lambda` in the same groups.
+    share_bounds: Vec<usize>,
+    /// The thread that owns each share (share `c threads + t`: thread `t`).
+    share_owner: Vec<u32>,
     /// Ends, rest length and stiffness of every spring, for [`XpbdF32::energy`].
     springs: Vec<(u32, u32, f64, f64)>,
     settings: MassSpringStepOptions,
@@ -114,13 +135,12 @@ impl XpbdF32 {
         let order: Vec<usize> = xpbd.sweep_order().collect();
         let offsets = xpbd.colour_offsets();
         let inv_h = 1.0 / settings.h();
-        let mut blocks = Vec::with_capacity(order.len().div_ceil(LANES));
+        // The invariant the parallel and SIMD sweeps rely on, checked by the colouring
+        // rather than assumed: no two constraints of a colour share a particle.
+        let mut blocks = ColourScatterBuilder::new(state.pos.len());
         let mut colour_offsets = vec![0];
         let mut colour_lens = Vec::with_capacity(xpbd.colour_count());
         let mut colour = Vec::new();
-        // The invariant the parallel and SIMD sweeps rely on, checked here rather than
-        // assumed: no two constraints of a colour share a particle.
-        let mut stamp = vec![usize::MAX; state.pos.len()];
         for c in 0..xpbd.colour_count() {
             colour.clear();
             for &k in &order[offsets[c]..offsets[c + 1]] {
@@ -129,14 +149,6 @@ impl XpbdF32 {
                 let stiffness = s.stiffness[k];
                 if wi + wj == 0.0 || stiffness == 0.0 {
                     continue;
-                }
-                for p in [i as usize, j as usize] {
-                    if stamp[p] == c {
-                        return Err(Error::LinearAlgebra(format!(
-                            "XPBD colour {c} touches particle {p} twice"
-                        )));
-                    }
-                    stamp[p] = c;
                 }
                 // The constants in f64 (those of the f64 path), then rounded once.
                 let constants = Distance::new(
@@ -158,16 +170,28 @@ impl XpbdF32 {
                     inv_denominator: to_f32("stiffness", k, constants.inv_denominator)?,
                 });
             }
-            blocks.extend(colour.chunks(LANES).map(ConstraintBlock::pack));
-            colour_offsets.push(blocks.len());
+            for chunk in colour.chunks(LANES) {
+                let mut ends = [0; ENDS];
+                let constants = BlockConstants::pack(chunk, &mut ends);
+                blocks
+                    .push(&ends[..2 * chunk.len()], constants)
+                    .map_err(|e| Error::LinearAlgebra(format!("XPBD {e}")))?;
+            }
+            blocks.end_colour();
+            colour_offsets.push(colour_offsets[c] + colour.len().div_ceil(LANES));
             colour_lens.push(colour.len());
         }
+        let blocks = blocks.finish();
+        debug_assert_eq!(blocks.colours(), colour_lens.len());
         let springs = (0..s.len())
             .map(|k| (s.ends[k][0], s.ends[k][1], s.rest[k], s.stiffness[k]))
             .collect();
         Ok(XpbdF32 {
             prev: state.pos.clone(),
             lambda: vec![[0.0; LANES]; blocks.len()],
+            share_threads: 0,
+            share_bounds: Vec::new(),
+            share_owner: Vec::new(),
             state,
             blocks,
             colour_offsets,
@@ -283,100 +307,147 @@ impl XpbdF32 {
 
     /// `settings.iterations` Gauss-Seidel sweeps over the colours.
     ///
-    /// Large systems run every sweep of the substep in one [`lockstep`] job: each
-    /// thread projects its share of a colour, then waits at the barrier before the next
-    /// colour (a colour's constraints share no particle, so the shares are independent;
-    /// the next colour reads what this one wrote). Colours too small to be worth
-    /// splitting are projected by the first thread alone.
+    /// Every sweep of the substep runs in one lock-step job ([`ColourScatter::sweeps`]):
+    /// each thread projects its share of a colour, then waits at the barrier before the
+    /// next colour (a colour's constraints share no particle, so the shares are
+    /// independent; the next colour reads what this one wrote). Colours too small to be
+    /// worth splitting are projected by the first thread alone, and the job has no more
+    /// threads than the largest colour has tasks ([`BLOCKS_PER_TASK`]), so a small
+    /// system runs on the calling thread, without barriers. The multipliers are cut
+    /// like the shares, one [`PartitionedMut`] group per share.
     fn sweeps(&mut self) {
-        let iterations = self.settings.iterations;
+        let threads = self.blocks.sweep_threads(BLOCKS_PER_TASK);
+        if threads != self.share_threads {
+            // Only when the pool changes: no allocation in the steady state.
+            self.blocks
+                .share_bounds(threads, BLOCKS_PER_TASK, &mut self.share_bounds);
+            self.share_owner.clear();
+            let shares = self.blocks.colours() * threads;
+            self.share_owner
+                .extend((0..shares).map(|g| (g % threads) as u32));
+            self.share_threads = threads;
+        }
+        let lambda = PartitionedMut::owned_groups(
+            &mut self.lambda,
+            &self.share_bounds,
+            1,
+            &self.share_owner,
+            threads,
+        );
         let prev = &self.prev;
         let offsets = &self.colour_offsets;
         let lens = &self.colour_lens;
-        let blocks = &self.blocks[..];
-        let colours = lens.len();
-        // Valid lanes of the last block of colour `c`.
-        let tail = |c: usize| lens[c] - (offsets[c + 1] - offsets[c] - 1) * LANES;
-        let threads = rayon::current_num_threads();
-        if threads < 2 || blocks.len() * LANES < 2 * CONSTRAINTS_PER_TASK {
-            let mut pos = &mut self.state.pos[..];
-            for _ in 0..iterations {
-                for c in (0..colours).filter(|&c| lens[c] > 0) {
-                    let range = offsets[c]..offsets[c + 1];
-                    let lambda = &mut self.lambda[range.clone()];
-                    project(&blocks[range], lambda, tail(c), &mut pos, prev);
-                }
-            }
-            return;
-        }
-        let pos = ColourPositions(SharedSlice::new(&mut self.state.pos));
-        let lambda = SharedSlice::new(&mut self.lambda);
-        lockstep(|thread, threads, barrier| {
-            let mut pos = pos;
-            for _ in 0..iterations {
-                for c in 0..colours {
-                    let colour = offsets[c]..offsets[c + 1];
-                    let mine = if lens[c] >= CONSTRAINTS_PER_TASK * threads {
-                        share(colour.clone(), thread, threads)
-                    } else if thread == 0 {
-                        colour.clone()
-                    } else {
-                        0..0
-                    };
-                    if !mine.is_empty() {
-                        let last = if mine.end == colour.end {
-                            tail(c)
-                        } else {
-                            LANES
-                        };
-                        // SAFETY: the shares of one colour are disjoint, and every thread
-                        // waits at the barrier before touching the next colour's.
-                        let lambda = unsafe { lambda.part(mine.clone()) };
-                        project(&blocks[mine], lambda, last, &mut pos, prev);
-                    }
-                    barrier.wait();
-                }
-            }
-        });
+        self.blocks.sweeps(
+            &mut self.state.pos,
+            self.settings.iterations,
+            threads,
+            BLOCKS_PER_TASK,
+            |thread, _| lambda.claim(thread),
+            |lambda, mut share| {
+                let c = share.colour();
+                let mine = share.range();
+                // Valid lanes of the share's last block: all, unless it is the colour's
+                // last block.
+                let last = if mine.end == offsets[c + 1] {
+                    lens[c] - (offsets[c + 1] - offsets[c] - 1) * LANES
+                } else {
+                    LANES
+                };
+                let blocks = share.items();
+                let lambda = lambda.group(share.index());
+                project(blocks, lambda, last, &mut share, prev);
+            },
+        );
     }
 }
 
-/// Read and write access to the positions during one colour's projections.
+/// Read and write access to the positions of the ends of the blocks being projected:
+/// the whole position slice (serial sweeps and the tests), or a thread's share of a
+/// colour ([`ColourShare`]).
 trait Positions {
-    fn get(&self, i: usize) -> Vec3A;
-    fn set(&mut self, i: usize, value: Vec3A);
+    /// The ends of one block.
+    type Ends<'a>: EndPositions
+    where
+        Self: 'a;
+
+    /// The ends of `block`, the `b`-th of the blocks being projected.
+    fn ends<'a>(&'a mut self, b: usize, block: &'a ConstraintBlock) -> Self::Ends<'a>;
+}
+
+/// The positions of one block's ends, by slot (`i` of lane `k` in slot `2k`, `j` in
+/// slot `2k + 1`).
+trait EndPositions {
+    /// The particle of slot `slot`.
+    fn index(&self, slot: usize) -> usize;
+    /// Its position.
+    fn get(&self, slot: usize) -> Vec3A;
+    /// Writes its position.
+    fn set(&mut self, slot: usize, value: Vec3A);
 }
 
 impl Positions for &mut [Vec3A] {
+    type Ends<'a>
+        = SliceEnds<'a>
+    where
+        Self: 'a;
+
     #[inline(always)]
-    fn get(&self, i: usize) -> Vec3A {
-        self[i]
-    }
-    #[inline(always)]
-    fn set(&mut self, i: usize, value: Vec3A) {
-        self[i] = value;
+    fn ends<'a>(&'a mut self, _: usize, block: &'a ConstraintBlock) -> SliceEnds<'a> {
+        SliceEnds {
+            pos: self,
+            ends: block.ends(),
+        }
     }
 }
 
-/// The positions as the threads of one colour's projections share them: the colour's
-/// constraints touch pairwise distinct particles (checked in `XpbdF32::new`), so no two
-/// threads read or write the same element, and the next colour starts only after every
-/// thread has passed the barrier. Handed out only inside [`XpbdF32::sweeps`], while
-/// the positions are borrowed mutably.
-#[derive(Clone, Copy)]
-struct ColourPositions(SharedSlice<Vec3A>);
+/// One block's ends in the whole position slice (indexing checks the bounds).
+struct SliceEnds<'a> {
+    pos: &'a mut [Vec3A],
+    ends: &'a [u32; ENDS],
+}
 
-impl Positions for ColourPositions {
+impl EndPositions for SliceEnds<'_> {
     #[inline(always)]
-    fn get(&self, i: usize) -> Vec3A {
-        // SAFETY: element `i` belongs to one constraint of the running colour, whose
-        // thread alone touches it (see the type's documentation).
-        unsafe { self.0.read(i) }
+    fn index(&self, slot: usize) -> usize {
+        self.ends[slot] as usize
     }
     #[inline(always)]
-    fn set(&mut self, i: usize, value: Vec3A) {
-        // SAFETY: as for `get`.
-        unsafe { self.0.write(i, value) }
+    fn get(&self, slot: usize) -> Vec3A {
+        self.pos[self.index(slot)]
+    }
+    #[inline(always)]
+    fn set(&mut self, slot: usize, value: Vec3A) {
+        let i = self.index(slot);
+        self.pos[i] = value;
+    }
+}
+
+/// A thread's share of a colour: the blocks being projected must be its
+/// [`ColourShare::items`] (block `b` is item `b`; the ends come from the colouring).
+impl Positions for &mut ColourShare<'_, BlockConstants, Vec3A, ENDS> {
+    type Ends<'a>
+        = ItemMut<'a, Vec3A, ENDS>
+    where
+        Self: 'a;
+
+    #[inline(always)]
+    fn ends<'a>(&'a mut self, b: usize, _: &'a ConstraintBlock) -> ItemMut<'a, Vec3A, ENDS> {
+        self.item(b)
+    }
+}
+
+impl EndPositions for ItemMut<'_, Vec3A, ENDS> {
+    #[inline(always)]
+    fn index(&self, slot: usize) -> usize {
+        ItemMut::index(self, slot)
+    }
+    #[inline(always)]
+    fn get(&self, slot: usize) -> Vec3A {
+        ItemMut::get(self, slot)
+    }
+    #[inline(always)]
+    fn set(&mut self, slot: usize, value: Vec3A) {
+        ItemMut::set(self, slot, value)
     }
 }
 
@@ -411,8 +482,9 @@ fn project_blocks(
     let count = blocks.len();
     for (b, (block, l)) in blocks.iter().zip(lambda).enumerate() {
         let lanes = if b + 1 == count { last } else { LANES };
+        let mut ends = pos.ends(b, block);
         for lane in 0..lanes {
-            project_lane(block, lane, &mut l[lane], pos, prev);
+            project_lane(block, lane, &mut l[lane], &mut ends, prev);
         }
     }
 }
@@ -423,10 +495,11 @@ fn project_lane(
     block: &ConstraintBlock,
     lane: usize,
     l: &mut f32,
-    pos: &mut impl Positions,
+    ends: &mut impl EndPositions,
     prev: &[Vec3A],
 ) {
-    let (i, j) = (block.i[lane] as usize, block.j[lane] as usize);
+    let (si, sj) = (2 * lane, 2 * lane + 1);
+    let (i, j) = (ends.index(si), ends.index(sj));
     let constants = Distance {
         rest: block.rest[lane],
         alpha_tilde: block.alpha_tilde[lane],
@@ -434,11 +507,11 @@ fn project_lane(
         inv_denominator: block.inv_denominator[lane],
     };
     let (wi, wj) = (block.wi[lane], block.wj[lane]);
-    let (a, b) = (pos.get(i), pos.get(j));
+    let (a, b) = (ends.get(si), ends.get(sj));
     let (a, b, dl) = distance::project(a, b, prev[i], prev[j], wi, wj, *l, &constants);
     *l += dl;
-    pos.set(i, a);
-    pos.set(j, b);
+    ends.set(si, a);
+    ends.set(sj, b);
 }
 
 /// [`project_blocks`] eight lanes at a time.
@@ -468,11 +541,11 @@ unsafe fn project_blocks_avx2(
     let count = blocks.len();
     for (k, (block, l)) in blocks.iter().zip(lambda.iter_mut()).enumerate() {
         let lanes = if k + 1 == count { last } else { LANES };
-        let (ii, jj) = (&block.i, &block.j);
-        let a = lanes_of(std::array::from_fn(|k| pos.get(ii[k] as usize)));
-        let b = lanes_of(std::array::from_fn(|k| pos.get(jj[k] as usize)));
-        let pi = lanes_of(std::array::from_fn(|k| prev[ii[k] as usize]));
-        let pj = lanes_of(std::array::from_fn(|k| prev[jj[k] as usize]));
+        let mut ends = pos.ends(k, block);
+        let a = lanes_of(std::array::from_fn(|k| ends.get(2 * k)));
+        let b = lanes_of(std::array::from_fn(|k| ends.get(2 * k + 1)));
+        let pi = lanes_of(std::array::from_fn(|k| prev[ends.index(2 * k)]));
+        let pj = lanes_of(std::array::from_fn(|k| prev[ends.index(2 * k + 1)]));
         let constants = Distance {
             rest: F32x8::load(&block.rest),
             alpha_tilde: F32x8::load(&block.alpha_tilde),
@@ -485,8 +558,8 @@ unsafe fn project_blocks_avx2(
         (lam + dl).store(l);
         let (new_a, new_b) = (new_a.to_rows(), new_b.to_rows());
         for k in 0..lanes {
-            pos.set(ii[k] as usize, Vec3A::from(new_a[k]));
-            pos.set(jj[k] as usize, Vec3A::from(new_b[k]));
+            ends.set(2 * k, Vec3A::from(new_a[k]));
+            ends.set(2 * k + 1, Vec3A::from(new_b[k]));
         }
     }
 }
@@ -626,5 +699,42 @@ mod tests {
         assert_eq!(bits(&simd), bits(&lanes));
         assert_eq!(lambda_simd, lambda_lanes);
         assert!(lanes != fast.state.pos);
+    }
+
+    /// A constraint block is 256 bytes (its ends, then its constants, 32-byte aligned);
+    /// the colours of the colouring are the blocks' colours; the padding lanes of a
+    /// colour's last block join its first particle to itself with zero weights, and
+    /// every valid lane joins two distinct particles.
+    #[test]
+    fn blocks_are_the_colourings_items() {
+        assert_eq!(std::mem::size_of::<ConstraintBlock>(), 256);
+        assert_eq!(std::mem::align_of::<ConstraintBlock>(), 32);
+        let fast = XpbdF32::new(&hanging(37), settings(1.0 / 60.0, 1, 1)).unwrap();
+        assert_eq!(fast.blocks.colours(), fast.colour_count());
+        let mut padded = 0;
+        for c in 0..fast.colour_count() {
+            let r = fast.colour_offsets[c]..fast.colour_offsets[c + 1];
+            assert_eq!(fast.blocks.colour(c), r);
+            for b in r.clone() {
+                let block = &fast.blocks[b];
+                let ends = block.ends();
+                let lanes = if b + 1 == r.end {
+                    fast.colour_lens[c] - (r.len() - 1) * LANES
+                } else {
+                    LANES
+                };
+                for k in 0..LANES {
+                    if k < lanes {
+                        assert_ne!(ends[2 * k], ends[2 * k + 1]);
+                        assert!(block.wi[k] + block.wj[k] > 0.0);
+                    } else {
+                        assert_eq!([ends[2 * k], ends[2 * k + 1]], [ends[0]; 2]);
+                        assert_eq!((block.wi[k], block.wj[k]), (0.0, 0.0));
+                        padded += 1;
+                    }
+                }
+            }
+        }
+        assert!(padded > 0);
     }
 }
