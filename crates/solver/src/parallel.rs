@@ -1295,10 +1295,13 @@ impl<'s, P, T: Copy, const K: usize> ColourShare<'s, P, T, K> {
 
     /// The data of the ends of item `b` of the share (`items()[b]`). Panics if `b` is
     /// past the share.
+    ///
+    /// The handle holds a copy of the item's ends, so the compiler knows that the
+    /// writes through it do not change them (no reload of an index after each write).
     #[inline(always)]
     pub(crate) fn item(&mut self, b: usize) -> ItemMut<'_, T, K> {
         ItemMut {
-            ends: &self.items[b].ends,
+            ends: self.items[b].ends,
             data: self.data,
             len: self.len,
             _data: PhantomData,
@@ -1308,7 +1311,7 @@ impl<'s, P, T: Copy, const K: usize> ColourShare<'s, P, T, K> {
 
 /// The data elements of one item's ends, slot by slot (see [`ColourShare::item`]).
 pub(crate) struct ItemMut<'a, T, const K: usize> {
-    ends: &'a [u32; K],
+    ends: [u32; K],
     data: *mut T,
     len: usize,
     _data: PhantomData<&'a mut T>,
