@@ -81,6 +81,13 @@ pub enum Error {
         name: String,
     },
 
+    /// Foot locking needs two legs the skeleton does not have.
+    #[error("foot lock needs two legs (hip, knee and ankle each): {reason}")]
+    NoLegs {
+        /// What is missing.
+        reason: String,
+    },
+
     /// Retargeting found nothing to carry over.
     #[error("no joint of the target maps to a joint of the source: {reason}")]
     NoMappedJoints {

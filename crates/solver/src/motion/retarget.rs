@@ -591,51 +591,84 @@ impl Retargeter {
         &self.target
     }
 
-    /// The clip of the target for source poses at `times`: `source_pose(k, local)` fills
-    /// the source's local pose of frame `k`. Mapped joints get a rotation track, the root
-    /// a translation track too, all LINEAR (rotations kept on one hemisphere from key to
-    /// key); unmapped joints get none, so they stay at rest.
+    /// The target's local poses for `frames` source poses: `source_pose(k, local)`
+    /// fills the source's local pose of frame `k`.
+    pub fn retarget_frames(
+        &mut self,
+        frames: usize,
+        mut source_pose: impl FnMut(usize, &mut [Transform]) -> Result<()>,
+    ) -> Result<Vec<Vec<Transform>>> {
+        let mut source_local = self.source.rest_local().to_vec();
+        let mut out = Vec::with_capacity(frames);
+        for k in 0..frames {
+            source_pose(k, &mut source_local)?;
+            let mut target_local = self.target.rest_local().to_vec();
+            self.retarget_pose(&source_local, &mut target_local)?;
+            out.push(target_local);
+        }
+        Ok(out)
+    }
+
+    /// The clip of target poses `frames` at `times` (from [`Retargeter::retarget_frames`],
+    /// perhaps with the feet locked): mapped joints and any joint whose rotation leaves
+    /// its rest get a rotation track, the root a translation track too, all LINEAR
+    /// (rotations kept on one hemisphere from key to key); the other joints get none, so
+    /// they stay at rest.
+    pub fn clip_from_frames(
+        &self,
+        name: &str,
+        times: &[f32],
+        frames: &[Vec<Transform>],
+    ) -> Result<Clip> {
+        let n = self.target.joint_count();
+        if frames.len() != times.len() || frames.iter().any(|f| f.len() != n) {
+            return Err(Error::DimensionMismatch {
+                what: "retargeted frames",
+                expected: times.len(),
+                got: frames.len(),
+            });
+        }
+        let rest = self.target.rest_local();
+        let root = self.roots.0;
+        let mut clip = Clip::new(name, n, 0);
+        for t in 0..n {
+            let moves = self.source_of[t].is_some()
+                || frames
+                    .iter()
+                    .any(|f| f[t].rotation.dot(rest[t].rotation).abs() < 1.0 - 1e-7);
+            if moves {
+                let mut keys = Vec::with_capacity(frames.len());
+                for f in frames {
+                    let mut q = f[t].rotation;
+                    if let Some(&previous) = keys.last()
+                        && q.dot(previous) < 0.0
+                    {
+                        q = -q;
+                    }
+                    keys.push(q);
+                }
+                clip.joint_mut(t)?.rotation =
+                    Some(Track::new(times.to_vec(), keys, Interpolation::Linear)?);
+            }
+        }
+        let translations = frames.iter().map(|f| f[root].translation).collect();
+        clip.joint_mut(root)?.translation = Some(Track::new(
+            times.to_vec(),
+            translations,
+            Interpolation::Linear,
+        )?);
+        Ok(clip)
+    }
+
+    /// [`Retargeter::retarget_frames`] then [`Retargeter::clip_from_frames`].
     pub fn retarget_clip(
         &mut self,
         name: &str,
         times: &[f32],
-        mut source_pose: impl FnMut(usize, &mut [Transform]) -> Result<()>,
+        source_pose: impl FnMut(usize, &mut [Transform]) -> Result<()>,
     ) -> Result<Clip> {
-        let n = self.target.joint_count();
-        let mut source_local = self.source.rest_local().to_vec();
-        let mut target_local = self.target.rest_local().to_vec();
-        let animated: Vec<usize> = (0..n).filter(|&t| self.source_of[t].is_some()).collect();
-        let mut rotations = vec![Vec::with_capacity(times.len()); n];
-        let mut root_translations = Vec::with_capacity(times.len());
-        for k in 0..times.len() {
-            source_pose(k, &mut source_local)?;
-            self.retarget_pose(&source_local, &mut target_local)?;
-            for &t in &animated {
-                let mut q = target_local[t].rotation;
-                if let Some(&previous) = rotations[t].last()
-                    && q.dot(previous) < 0.0
-                {
-                    q = -q;
-                }
-                rotations[t].push(q);
-            }
-            root_translations.push(target_local[self.roots.0].translation);
-        }
-        let mut clip = Clip::new(name, n, 0);
-        for &t in &animated {
-            let track = Track::new(
-                times.to_vec(),
-                std::mem::take(&mut rotations[t]),
-                Interpolation::Linear,
-            )?;
-            clip.joint_mut(t)?.rotation = Some(track);
-        }
-        clip.joint_mut(self.roots.0)?.translation = Some(Track::new(
-            times.to_vec(),
-            root_translations,
-            Interpolation::Linear,
-        )?);
-        Ok(clip)
+        let frames = self.retarget_frames(times.len(), source_pose)?;
+        self.clip_from_frames(name, times, &frames)
     }
 
     /// The target's local pose for the source's local pose `source_local` (one transform
