@@ -14,6 +14,7 @@
 //! | [`dmat`] | libigl DMAT, ASCII (`.dmat`) | [`dmat::DenseMatrix`] | yes |
 //! | [`bvh`] | Biovision Hierarchy motion (`.bvh`) | [`bvh::Bvh`] (skeleton, clip) | yes |
 //! | [`gltf_animation`] | glTF 2.0 animations and skins | [`gltf_animation::GltfAnimation`] | no |
+//! | [`gltf_bake`] | glTF 2.0 baked vertex animation (morph targets, one-hot weights), streamed | no | [`gltf_bake::VertexAnimationWriter`] |
 //! | [`gltf_write`] | glTF 2.0 (`.glb`, `.gltf` + `.bin`): meshes, nodes, skins, morph targets, animations | (through [`gltf_skin`]) | [`gltf_write::GltfDocument`] |
 //!
 //! Every reader has a byte-slice entry point (`parse`) beside its file entry point
@@ -39,6 +40,7 @@ pub mod bvh;
 pub mod dmat;
 pub mod gltf;
 pub mod gltf_animation;
+pub mod gltf_bake;
 pub mod gltf_skin;
 pub mod gltf_write;
 pub mod gmsh;
