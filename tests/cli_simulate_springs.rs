@@ -58,10 +58,13 @@ fn cloth_scene_writes_positions_faces_and_stats_for_every_integrator() {
         let scene_path = write_scene(&dir, integrator, &scene);
         let out = dir.join(format!("{integrator}.obj"));
         let stats = dir.join(format!("{integrator}.stats.json"));
+        // The seven f64 integrators (the default f32 paths are compared to them below).
         let result = simulate(
             &scene_path,
             10,
             &[
+                "--precision",
+                "f64",
                 "--out",
                 out.to_str().unwrap(),
                 "--stats",
@@ -84,6 +87,7 @@ fn cloth_scene_writes_positions_faces_and_stats_for_every_integrator() {
         assert!(moved > 1e-3 && moved < 0.5, "{integrator}: {}", p[47]);
         let stats: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
+        assert_eq!(stats["path"], format!("{integrator}-f64").as_str());
         let frames = stats["frames"].as_array().unwrap();
         assert_eq!(frames.len(), 10);
         for (k, f) in frames.iter().enumerate() {
@@ -97,6 +101,72 @@ fn cloth_scene_writes_positions_faces_and_stats_for_every_integrator() {
             assert!(f["max_strain"].as_f64().unwrap() >= 0.0);
             assert_eq!(f["finite"], true);
         }
+    }
+}
+
+/// The default precision runs symplectic Euler and XPBD on the f32 real-time paths, and
+/// they follow the f64 integrators: a hanging cloth without contact (contact is a
+/// discrete event that rounding can move by a substep), 25 frames of 4 substeps. f32
+/// rounds each position update to about 6e-8 of the cloth's 1 m extent; over these 100
+/// substeps the rounding adds up as a random walk, damped by the cloth, to well below
+/// 1e-5 m, and XPBD's velocity `(p - x) / h` amplifies position rounding by about
+/// `|x| / (|v| h)` (a few hundred at the start of the fall), so 1e-4 m (the bound of the
+/// solver's own f32-against-f64 tests) separates rounding from any error in the
+/// formulas, which moves the cloth by centimetres. Implicit Euler has no f32 path and
+/// runs in f64 either way.
+#[test]
+fn default_f32_paths_agree_with_f64() {
+    let dir = scratch("precision");
+    for (integrator, substeps) in [("symplectic-euler", 40), ("xpbd", 4), ("implicit-euler", 4)] {
+        let mut scene = cloth_scene(integrator);
+        scene["colliders"] = serde_json::json!([]);
+        scene["substeps"] = substeps.into();
+        let path = write_scene(&dir, integrator, &scene);
+        let mut outs = Vec::new();
+        for precision in ["default", "f64"] {
+            let out = dir.join(format!("{integrator}-{precision}.obj"));
+            let stats = dir.join(format!("{integrator}-{precision}.json"));
+            let mut args = vec![
+                "--out",
+                out.to_str().unwrap(),
+                "--stats",
+                stats.to_str().unwrap(),
+            ];
+            if precision == "f64" {
+                args.extend(["--precision", "f64"]);
+            }
+            let result = simulate(&path, 25, &args);
+            assert!(
+                result.status.success(),
+                "{integrator} {precision}: {}",
+                String::from_utf8_lossy(&result.stderr)
+            );
+            let doc: serde_json::Value =
+                serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
+            let expected = if precision == "f64" || integrator == "implicit-euler" {
+                format!("{integrator}-f64")
+            } else {
+                format!("{integrator}-f32")
+            };
+            assert_eq!(doc["path"], expected.as_str(), "{integrator} {precision}");
+            outs.push(read_vertices(&out));
+        }
+        let worst = outs[0]
+            .iter()
+            .zip(&outs[1])
+            .map(|(a, b)| (*a - *b).length())
+            .fold(0.0, f64::max);
+        println!("{integrator}: f32 against f64, largest difference {worst:e} m");
+        assert!(
+            worst <= 1e-4,
+            "{integrator}: f32 and f64 differ by {worst:e} m"
+        );
+        // It moved: the comparison is not of two resting cloths.
+        let rest = generate::grid(8, 6, 1.0, 0.8).unwrap().positions()[47];
+        assert!(
+            (outs[1][47] - rest).length() > 1e-2,
+            "{integrator}: did not move"
+        );
     }
 }
 

@@ -39,12 +39,9 @@
 //! increment (an inverted start, or no convergence). A frame that finds no feasible path
 //! fails with an error naming the element and the fraction of the load reached.
 
-use std::io::IsTerminal;
-use std::path::Path;
-
 use serde_json::Value;
-use sinew::geometry::glam::DVec3;
-use sinew::geometry::{TetMesh, TriMesh, generate, io};
+use sinew::geometry::glam::{DVec3, Vec3};
+use sinew::geometry::{TetMesh, generate, io};
 use sinew::solver::Error as SolverError;
 use sinew::solver::fem::{
     FemIntegrator, FemParams, FemSimulation, FemStepOptions, FemSystem, Fixed, Ground, Lame,
@@ -52,7 +49,7 @@ use sinew::solver::fem::{
 };
 
 use crate::Failure;
-use crate::simulate::Run;
+use crate::simulate::{FrameStats, Run, Stepper};
 
 fn field_error(field: &str, message: impl std::fmt::Display) -> Failure {
     format!("scene: `{field}`: {message}").into()
@@ -240,14 +237,8 @@ fn mean_edge_length(mesh: &TetMesh) -> f64 {
     (6.0 * std::f64::consts::SQRT_2 * volume / mesh.tet_count().max(1) as f64).cbrt()
 }
 
-fn write_obj(path: &Path, x: &[DVec3], faces: &[[u32; 3]]) -> Result<(), Failure> {
-    let mesh = TriMesh::new(x.to_vec(), faces.to_vec())?;
-    io::obj::write_file(path, &mesh)?;
-    Ok(())
-}
-
-/// Runs an FEM scene.
-pub fn run(run: &Run) -> Result<(), Failure> {
+/// Builds an FEM scene's stepper (f64 throughout: FEM has no f32 path).
+pub fn build(run: &Run) -> Result<Box<dyn Stepper>, Failure> {
     let scene = run.scene;
     let mesh = load_mesh(run)?;
     let (material, density, youngs) = load_material(scene)?;
@@ -312,61 +303,101 @@ pub fn run(run: &Run) -> Result<(), Failure> {
     options.newton.max_iterations = iterations.unwrap_or(50);
     options.lbfgs.tolerance = tolerance;
     options.lbfgs.max_iterations = iterations.map_or(500, |n| 10 * n);
-    let mut sim = FemSimulation::new(system, integrator, options).map_err(|e| match e {
+    let sim = FemSimulation::new(system, integrator, options).map_err(|e| match e {
         SolverError::InvalidParameter { name, message } => field_error(name, message),
         other => other.into(),
     })?;
 
     let faces = mesh.boundary_triangles();
-    let args = run.args;
-    if let Some(dir) = &args.out_dir {
-        std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    Ok(Box::new(FemStepper {
+        sim,
+        integrator,
+        faces,
+        nodes: mesh.vertex_count(),
+    }))
+}
+
+/// The scene name of an integrator.
+fn integrator_name(i: FemIntegrator) -> &'static str {
+    match i {
+        FemIntegrator::Static => "static",
+        FemIntegrator::ImplicitEuler => "implicit-euler",
+        FemIntegrator::ImplicitEulerLbfgs => "lbfgs",
+        FemIntegrator::SymplecticEuler => "explicit",
     }
-    let progress = if args.quiet || !std::io::stderr().is_terminal() {
-        indicatif::ProgressBar::hidden()
-    } else {
-        indicatif::ProgressBar::new(args.frames as u64)
-    };
-    let mut frames = Vec::with_capacity(args.frames);
-    for frame in 0..args.frames {
-        let report = sim.step().map_err(|e| format!("frame {frame}: {e}"))?;
+}
+
+/// An FEM scene being simulated.
+struct FemStepper {
+    sim: FemSimulation,
+    integrator: FemIntegrator,
+    faces: Vec<[u32; 3]>,
+    nodes: usize,
+}
+
+impl Stepper for FemStepper {
+    fn vertex_count(&self) -> usize {
+        self.nodes
+    }
+    fn faces(&self) -> &[[u32; 3]] {
+        &self.faces
+    }
+    fn positions(&mut self) -> (&[DVec3], &[[u32; 3]]) {
+        (self.sim.positions(), &self.faces)
+    }
+    fn positions_f32(&self, out: &mut [Vec3]) {
+        for (o, p) in out.iter_mut().zip(self.sim.positions()) {
+            *o = p.as_vec3();
+        }
+    }
+    fn step(&mut self) -> Result<FrameStats, Failure> {
+        let sim = &mut self.sim;
+        let report = sim.step()?;
         let strain = sim.system().strain_stats(sim.positions())?;
         let kinetic = sim.kinetic_energy();
         let potential = sim.potential_energy()?;
         let finite = sim.positions().iter().all(|p| p.is_finite()) && potential.is_finite();
-        frames.push(serde_json::json!({
-            "time": sim.time(),
-            "kinetic": kinetic,
-            "potential": potential,
-            "total": kinetic + potential,
-            "max_strain": strain.max_strain,
+        let num = |x: f64| {
+            if x.is_finite() {
+                Value::from(x)
+            } else {
+                Value::Null
+            }
+        };
+        let doc = serde_json::json!({
+            "time": num(sim.time()),
+            "kinetic": num(kinetic),
+            "potential": num(potential),
+            "total": num(kinetic + potential),
+            "max_strain": num(strain.max_strain),
             "finite": finite,
             "iterations": report.iterations,
-            "residual": report.residual,
+            "residual": num(report.residual),
             "converged": report.converged,
-            "min_det_f": strain.min_det,
+            "min_det_f": num(strain.min_det),
             "inverted": strain.inverted,
             "load_steps": report.load_steps,
             "rejected_load_steps": report.rejected_load_steps,
             "extension": report.extended,
-        }));
-        if let Some(dir) = &args.out_dir {
-            write_obj(
-                &dir.join(format!("frame_{frame:04}.obj")),
-                sim.positions(),
-                &faces,
-            )?;
+        });
+        if !finite {
+            return Err("the FEM state is no longer finite".into());
         }
-        progress.inc(1);
+        match doc {
+            Value::Object(m) => Ok(m),
+            _ => Err("internal: frame statistics are not an object".into()),
+        }
     }
-    progress.finish_and_clear();
-    if let Some(out) = &args.out {
-        write_obj(out, sim.positions(), &faces)?;
+    fn dt(&self) -> f64 {
+        self.sim.options().dt
     }
-    if let Some(stats) = &args.stats {
-        let doc = serde_json::json!({ "frames": frames });
-        std::fs::write(stats, serde_json::to_string_pretty(&doc)?)
-            .map_err(|e| format!("{}: {e}", stats.display()))?;
+    fn path(&self) -> String {
+        format!("fem-{}-f64", integrator_name(self.integrator))
     }
-    Ok(())
+    fn describe(&self) -> String {
+        format!(
+            "FEM {} in f64 (FemSimulation)",
+            integrator_name(self.integrator)
+        )
+    }
 }

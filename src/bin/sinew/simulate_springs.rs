@@ -1,27 +1,28 @@
 //! Mass-spring scenes of `sinew simulate` (cloth, rope, triangle meshes, tet edges).
 //!
 //! The scene keys are documented in `docs/scenes.md`. The scene is read into a
-//! [`MassSpringSystem`], stepped `--frames` times with the chosen integrator, and written
-//! as OBJ (particle positions in vertex order, then faces) and per-frame statistics. A
-//! run whose explicit integrator blows up exits non-zero with the critical-time-step
-//! error, after writing the statistics of the frames it completed.
+//! [`MassSpringSystem`] and handed over as a [`Stepper`] that steps it with the chosen
+//! integrator: on the f32 real-time path when the precision is f32 and the integrator
+//! has one (`symplectic-euler`: [`ExplicitClothF32`]; `xpbd`: [`XpbdF32`]; scenes have
+//! no animated handles, the one thing those refuse), else with the f64
+//! [`MassSpringSimulation`]. Vertices are the particles in order; faces the cloth's or
+//! mesh's triangles, a tet body's boundary, none for a rope. A run whose explicit
+//! integrator blows up fails with the critical-time-step error (the f64 path's energy
+//! test, or a non-finite state on either path).
 
-use std::io::{IsTerminal, Write};
-use std::path::Path;
-
-use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::{Map, Value};
-use sinew::geometry::glam::DVec3;
+use sinew::geometry::glam::{DVec3, Vec3, Vec3A};
 use sinew::geometry::{generate, io};
 use sinew::solver::Error as SolverError;
+use sinew::solver::sim::realtime::{ExplicitClothF32, XpbdF32};
 use sinew::solver::sim::{
-    ClothParams, Collider, MassSpringIntegrator, MassSpringSimulation, MassSpringStepOptions,
-    MassSpringStepReport, MassSpringSystem, Shape, cloth_from_mesh, cloth_grid, grid_corner, rope,
+    ClothParams, Collider, Energy, MassSpringIntegrator, MassSpringSimulation,
+    MassSpringStepOptions, MassSpringSystem, Shape, cloth_from_mesh, cloth_grid, grid_corner, rope,
     tet_springs,
 };
 
 use crate::Failure;
-use crate::simulate::Run;
+use crate::simulate::{FrameStats, Precision, Run, Stepper};
 
 /// A built scene: the system, the faces to write, and the names pins may use.
 struct Body {
@@ -371,49 +372,8 @@ const KNOWN_KEYS: [&str; 13] = [
     "description",
 ];
 
-fn write_obj(path: &Path, positions: &[DVec3], faces: &[[u32; 3]]) -> Result<(), Failure> {
-    let file = std::fs::File::create(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let mut w = std::io::BufWriter::new(file);
-    let mut write = || -> std::io::Result<()> {
-        for p in positions {
-            writeln!(w, "v {} {} {}", p.x, p.y, p.z)?;
-        }
-        for f in faces {
-            writeln!(w, "f {} {} {}", f[0] + 1, f[1] + 1, f[2] + 1)?;
-        }
-        w.flush()
-    };
-    write().map_err(|e| format!("{}: {e}", path.display()).into())
-}
-
-fn write_stats(path: &Path, frames: &[MassSpringStepReport]) -> Result<(), Failure> {
-    let frames: Vec<Value> = frames
-        .iter()
-        .map(|r| {
-            // JSON has no NaN or infinity: non-finite values are written as null.
-            let num = |x: f64| {
-                if x.is_finite() {
-                    Value::from(x)
-                } else {
-                    Value::Null
-                }
-            };
-            serde_json::json!({
-                "time": num(r.time),
-                "kinetic": num(r.energy.kinetic),
-                "potential": num(r.energy.potential),
-                "total": num(r.energy.total),
-                "max_strain": num(r.max_strain),
-                "finite": r.finite,
-            })
-        })
-        .collect();
-    let text = serde_json::to_string_pretty(&serde_json::json!({ "frames": frames }))?;
-    std::fs::write(path, text).map_err(|e| format!("{}: {e}", path.display()).into())
-}
-
-/// Runs a mass-spring scene.
-pub fn run(run: &Run) -> Result<(), Failure> {
+/// Builds a mass-spring scene's stepper (see the module documentation).
+pub fn build(run: &Run, precision: Precision) -> Result<Box<dyn Stepper>, Failure> {
     let scene = run.scene;
     let map = scene.as_object().ok_or("scene must be a JSON object")?;
     for key in map.keys() {
@@ -428,47 +388,177 @@ pub fn run(run: &Run) -> Result<(), Failure> {
     body.system.colliders = colliders(scene)?;
     environment(scene, &mut body.system)?;
     let faces = std::mem::take(&mut body.faces);
-    let mut sim = MassSpringSimulation::new(body.system, integrator, settings)
-        .map_err(|e| format!("scene: {e}"))?;
-
-    let args = run.args;
-    if let Some(dir) = &args.out_dir {
-        std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
-    }
-    let progress = if args.quiet || !std::io::stderr().is_terminal() {
-        ProgressBar::hidden()
-    } else {
-        let bar = ProgressBar::new(args.frames as u64);
-        if let Ok(style) = ProgressStyle::with_template("{bar:40} {pos}/{len} frames {msg}") {
-            bar.set_style(style);
-        }
-        bar
+    let n = body.system.len();
+    let realtime = match (precision, integrator) {
+        (Precision::F32, MassSpringIntegrator::SymplecticEuler) => Some(RealtimeKind::Explicit(
+            ExplicitClothF32::new(&body.system, settings).map_err(|e| format!("scene: {e}"))?,
+        )),
+        (Precision::F32, MassSpringIntegrator::Xpbd) => Some(RealtimeKind::Xpbd(
+            XpbdF32::new(&body.system, settings).map_err(|e| format!("scene: {e}"))?,
+        )),
+        _ => None,
     };
-    let mut reports = Vec::with_capacity(args.frames);
-    let mut failure = None;
-    for frame in 0..args.frames {
-        match sim.step() {
-            Ok(report) => reports.push(report),
-            Err(e) => {
-                failure = Some(e);
-                break;
+    match realtime {
+        Some(kind) => {
+            let pos = body.system.particles.pos.clone();
+            Ok(Box::new(SpringsF32 {
+                kind,
+                system: body.system,
+                integrator,
+                pos,
+                faces,
+            }))
+        }
+        None => {
+            let sim = MassSpringSimulation::new(body.system, integrator, settings)
+                .map_err(|e| format!("scene: {e}"))?;
+            Ok(Box::new(SpringsF64 {
+                sim,
+                integrator,
+                faces,
+                particles: n,
+            }))
+        }
+    }
+}
+
+/// The statistics of one frame of a mass-spring scene.
+fn stats(time: f64, energy: Energy, max_strain: f64, finite: bool) -> FrameStats {
+    // JSON has no NaN or infinity: non-finite values are written as null.
+    let num = |x: f64| {
+        if x.is_finite() {
+            Value::from(x)
+        } else {
+            Value::Null
+        }
+    };
+    let mut m = Map::new();
+    m.insert("time".into(), num(time));
+    m.insert("kinetic".into(), num(energy.kinetic));
+    m.insert("potential".into(), num(energy.potential));
+    m.insert("total".into(), num(energy.total));
+    m.insert("max_strain".into(), num(max_strain));
+    m.insert("finite".into(), Value::from(finite));
+    m
+}
+
+/// A mass-spring scene on the f64 integrators.
+struct SpringsF64 {
+    sim: MassSpringSimulation,
+    integrator: MassSpringIntegrator,
+    faces: Vec<[u32; 3]>,
+    particles: usize,
+}
+
+impl Stepper for SpringsF64 {
+    fn vertex_count(&self) -> usize {
+        self.particles
+    }
+    fn faces(&self) -> &[[u32; 3]] {
+        &self.faces
+    }
+    fn positions(&mut self) -> (&[DVec3], &[[u32; 3]]) {
+        (&self.sim.system.particles.pos, &self.faces)
+    }
+    fn positions_f32(&self, out: &mut [Vec3]) {
+        for (o, p) in out.iter_mut().zip(&self.sim.system.particles.pos) {
+            *o = p.as_vec3();
+        }
+    }
+    fn step(&mut self) -> Result<FrameStats, Failure> {
+        let r = self.sim.step()?;
+        Ok(stats(r.time, r.energy, r.max_strain, r.finite))
+    }
+    fn dt(&self) -> f64 {
+        self.sim.options().dt
+    }
+    fn path(&self) -> String {
+        format!("{}-f64", self.integrator.name())
+    }
+    fn describe(&self) -> String {
+        format!("{} in f64 (MassSpringSimulation)", self.integrator.name())
+    }
+}
+
+/// The f32 real-time paths.
+enum RealtimeKind {
+    Explicit(ExplicitClothF32),
+    Xpbd(XpbdF32),
+}
+
+/// A mass-spring scene on an f32 real-time path; `system` keeps the springs for the
+/// strain statistic, `pos` the state converted to f64 after each frame.
+struct SpringsF32 {
+    kind: RealtimeKind,
+    system: MassSpringSystem,
+    integrator: MassSpringIntegrator,
+    pos: Vec<DVec3>,
+    faces: Vec<[u32; 3]>,
+}
+
+impl SpringsF32 {
+    fn state(&self) -> &[Vec3A] {
+        match &self.kind {
+            RealtimeKind::Explicit(s) => s.positions(),
+            RealtimeKind::Xpbd(s) => s.positions(),
+        }
+    }
+}
+
+impl Stepper for SpringsF32 {
+    fn vertex_count(&self) -> usize {
+        self.pos.len()
+    }
+    fn faces(&self) -> &[[u32; 3]] {
+        &self.faces
+    }
+    fn positions(&mut self) -> (&[DVec3], &[[u32; 3]]) {
+        (&self.pos, &self.faces)
+    }
+    fn positions_f32(&self, out: &mut [Vec3]) {
+        for (o, p) in out.iter_mut().zip(self.state()) {
+            *o = Vec3::from(*p);
+        }
+    }
+    fn step(&mut self) -> Result<FrameStats, Failure> {
+        let (time, energy) = match &mut self.kind {
+            RealtimeKind::Explicit(s) => {
+                s.step()?;
+                (s.time(), s.energy())
             }
+            RealtimeKind::Xpbd(s) => {
+                s.step()?;
+                (s.time(), s.energy())
+            }
+        };
+        let state = match &self.kind {
+            RealtimeKind::Explicit(s) => s.positions(),
+            RealtimeKind::Xpbd(s) => s.positions(),
+        };
+        for (o, p) in self.pos.iter_mut().zip(state) {
+            *o = p.as_dvec3();
         }
-        if let Some(dir) = &args.out_dir {
-            let path = dir.join(format!("frame_{frame:04}.obj"));
-            write_obj(&path, &sim.system.particles.pos, &faces)?;
+        let max_strain = self.system.springs.max_strain(&self.pos);
+        let finite = energy.total.is_finite() && self.pos.iter().all(|p| p.is_finite());
+        Ok(stats(time, energy, max_strain, finite))
+    }
+    fn dt(&self) -> f64 {
+        match &self.kind {
+            RealtimeKind::Explicit(s) => s.options().dt,
+            RealtimeKind::Xpbd(s) => s.options().dt,
         }
-        progress.inc(1);
     }
-    progress.finish_and_clear();
-    if let Some(path) = &args.stats {
-        write_stats(path, &reports)?;
+    fn path(&self) -> String {
+        format!("{}-f32", self.integrator.name())
     }
-    if let Some(e) = failure {
-        return Err(format!("simulation stopped: {e}").into());
+    fn describe(&self) -> String {
+        format!(
+            "{} on the f32 real-time path ({})",
+            self.integrator.name(),
+            match self.kind {
+                RealtimeKind::Explicit(_) => "ExplicitClothF32",
+                RealtimeKind::Xpbd(_) => "XpbdF32",
+            }
+        )
     }
-    if let Some(path) = &args.out {
-        write_obj(path, &sim.system.particles.pos, &faces)?;
-    }
-    Ok(())
 }
