@@ -6,15 +6,19 @@
 //! - `sinew deform MESH --method laplacian|laplacian-soft|arap|harmonic|biharmonic|triharmonic
 //!   --handles H.json --out OUT.obj [--weights cotan|uniform] [--iterations N]`.
 //! - `sinew skin FILE.glb|.gltf [--clip NAME|INDEX] [--time T | --rest] [--method lbs|dqs]
-//!   [--gpu] --out OUT.obj`: a glTF character posed (morphs, then skinning) in world space.
+//!   [--gpu] --out OUT.obj`: a glTF character posed (morphs, then skinning) in world space;
+//!   `--bake OUT.glb [--fps F]` instead bakes the whole clip to glTF vertex animation.
 //! - `sinew skin MESH --skeleton S.tgf --weights W.dmat --pose P.txt [--method lbs|dqs]
 //!   --out OUT.obj`: libigl-style skinning.
 //! - `sinew geodesic MESH --source I --out D.txt [--time T]`: heat-method geodesic
 //!   distance from vertex I, one value per line.
 //! - `sinew pose FILE(.bvh|.gltf|.glb) [--clip NAME|INDEX] (--frame N | --time T) [--json]`:
 //!   world position and rotation of every joint at a frame or time.
-//! - `sinew simulate SCENE.json --frames N [--out OUT.obj | --out-dir DIR] [--stats S.json]`:
-//!   mass-spring and FEM scenes.
+//! - `sinew simulate SCENE.json --frames N [--out OUT.obj | --out-dir DIR] [--stats S.json]
+//!   [--precision f32|f64]`: mass-spring and FEM scenes (f32 real-time paths by default
+//!   where the scene has one).
+//! - `sinew bake SCENE.json --frames N --out OUT.glb [--every K] [--precision f32|f64]`:
+//!   a scene simulated and baked to glTF vertex animation (morph targets).
 //! - `sinew convert IN --out OUT.glb|OUT.gltf`: glTF re-export, static or tet meshes
 //!   (boundary surface, normals), BVH (`--mesh bones` adds a skinned bone mesh), or a
 //!   libigl rig: `MESH --skeleton S.tgf --weights W.dmat|bone-heat [--influences K]
@@ -24,6 +28,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand, ValueEnum};
+mod bake;
 mod convert;
 mod deform;
 mod geodesic;
@@ -58,6 +63,8 @@ enum Command {
     Skin(skin::SkinArgs),
     /// Run a mass-spring or FEM scene (JSON) for some frames.
     Simulate(simulate::SimulateArgs),
+    /// Simulate a mass-spring or FEM scene and bake it to glTF vertex animation.
+    Bake(bake::BakeArgs),
     /// Print a mesh file's format, element counts, bounds and validation warnings.
     Info {
         /// A mesh file: OBJ, OFF, glTF/GLB, Medit .mesh, Gmsh .msh, TetGen .node/.ele.
@@ -142,6 +149,7 @@ fn main() -> ExitCode {
         Command::Deform(args) => deform::run(&args),
         Command::Skin(args) => skin::run(&args),
         Command::Simulate(args) => simulate::run(&args),
+        Command::Bake(args) => bake::run(&args),
         Command::Info { file, json } => info::info(&file, json),
         Command::Laplacian {
             mesh,

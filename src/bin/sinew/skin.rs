@@ -7,7 +7,10 @@
 //!   inside each primitive, as OBJ `v` lines, then the faces (offset accordingly).
 //!   Without `--clip` the first clip plays; `--rest` is the pose as loaded (node
 //!   transforms from the file, default morph weights); without `--time` or `--rest`,
-//!   `t = 0`.
+//!   `t = 0`. With `--bake OUT.glb [--fps F]` instead of `--out`, the whole clip is
+//!   baked to glTF vertex animation: one mesh holding every primitive's vertices in the
+//!   order above, in world space, one key every `1/F` s (default 30 keys/s) from 0 to
+//!   the clip's end (the last key at or just past it), each posed as `--time` poses it.
 //! - `sinew skin MESH --skeleton S.tgf --weights W.dmat --pose P.txt [--method lbs|dqs]
 //!   --out OUT.obj`: libigl-style skinning of any mesh the readers take (a tet mesh's
 //!   vertices are all skinned; its boundary triangles are written as faces).
@@ -24,8 +27,11 @@
 use std::path::{Path, PathBuf};
 
 use clap::{Args, ValueEnum};
-use sinew::geometry::glam::{DQuat, DVec3};
+use sinew::geometry::glam::{DQuat, DVec3, Vec3};
+use sinew::geometry::io::gltf_bake::{BakeMesh, BakeOptions, VertexAnimationWriter};
 use sinew::geometry::{TriMesh, io};
+use sinew::solver::gpu::GpuContext;
+use sinew::solver::gpu::character::CharacterSkinnerGpu;
 use sinew::solver::rig::{self, GltfCharacter, SkinWeights, SkinningMethod, WeightNormalization};
 
 use crate::Failure;
@@ -64,8 +70,15 @@ pub struct SkinArgs {
     #[arg(long, value_enum, default_value_t = Method::Lbs)]
     method: Method,
     /// Output OBJ.
-    #[arg(long)]
-    out: PathBuf,
+    #[arg(long, required_unless_present = "bake")]
+    out: Option<PathBuf>,
+    /// glTF: bake the whole clip to glTF vertex animation (`.glb` or `.gltf`) instead of
+    /// posing one time.
+    #[arg(long, conflicts_with_all = ["out", "time", "rest"])]
+    bake: Option<PathBuf>,
+    /// glTF with --bake: keys per second.
+    #[arg(long, default_value_t = 30.0, requires = "bake")]
+    fps: f64,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -130,9 +143,14 @@ fn is_gltf(path: &Path) -> bool {
 pub fn run(args: &SkinArgs) -> Result<(), Failure> {
     match (&args.skeleton, &args.weights, &args.pose) {
         (Some(skeleton), Some(weights), Some(pose)) => {
-            if args.clip.is_some() || args.time.is_some() || args.rest || args.gpu {
+            if args.clip.is_some()
+                || args.time.is_some()
+                || args.rest
+                || args.gpu
+                || args.bake.is_some()
+            {
                 return Err(
-                    "--clip, --time, --rest and --gpu apply to glTF input, not to --skeleton/--weights/--pose"
+                    "--clip, --time, --rest, --gpu and --bake apply to glTF input, not to --skeleton/--weights/--pose"
                         .into(),
                 );
             }
@@ -179,6 +197,13 @@ fn run_gltf(args: &SkinArgs) -> Result<(), Failure> {
     for warning in character.warnings() {
         eprintln!("warning: {warning}");
     }
+    if let Some(bake) = &args.bake {
+        return bake_clip(args, character, clip, method, bake);
+    }
+    let out = args
+        .out
+        .as_deref()
+        .ok_or("give --out OUT.obj or --bake OUT.glb")?;
     let time = args.time.unwrap_or(0.0);
     if args.gpu {
         crate::skin_gpu::evaluate(&mut character, clip, time, method)?;
@@ -193,10 +218,10 @@ fn run_gltf(args: &SkinArgs) -> Result<(), Failure> {
         triangles.extend(p.triangles.iter().map(|t| t.map(|i| i + offset)));
     }
     let posed = TriMesh::new(positions, triangles)?;
-    io::obj::write_file(&args.out, &posed)?;
+    io::obj::write_file(out, &posed)?;
     eprintln!(
         "wrote {} ({} primitives, {} vertices, {})",
-        args.out.display(),
+        out.display(),
         character.primitives().len(),
         posed.vertex_count(),
         match clip {
@@ -251,12 +276,114 @@ fn run_libigl(
         Method::Dqs => rig::dual_quaternion(mesh.positions(), &weights, &bones, &mut out)?,
     }
     let skinned = TriMesh::new(out, mesh.triangles().to_vec())?;
-    io::obj::write_file(&args.out, &skinned)?;
+    let out_path = args.out.as_deref().ok_or("give --out OUT.obj")?;
+    io::obj::write_file(out_path, &skinned)?;
     eprintln!(
         "wrote {} ({} vertices, {} bones)",
-        args.out.display(),
+        out_path.display(),
         skinned.vertex_count(),
         bones.len()
+    );
+    Ok(())
+}
+
+/// All posed primitives as one vertex list (in `--out` order) and their triangles.
+fn gather(
+    character: &GltfCharacter,
+    positions: &mut [Vec3],
+    triangles: Option<&mut Vec<[u32; 3]>>,
+) {
+    let mut at = 0;
+    let mut tris = triangles;
+    for p in character.primitives() {
+        let offset = at as u32;
+        positions[at..at + p.positions.len()].copy_from_slice(&p.positions);
+        at += p.positions.len();
+        if let Some(t) = tris.as_mut() {
+            t.extend(p.triangles.iter().map(|t| t.map(|i| i + offset)));
+        }
+    }
+}
+
+/// `--bake`: the clip from time 0 to its last key at `--fps` keys per second (the last
+/// key at or just past the end, where the clip holds its last pose), each key posed as
+/// `--time` poses it, through the streaming glTF vertex-animation writer.
+fn bake_clip(
+    args: &SkinArgs,
+    mut character: GltfCharacter,
+    clip: Option<usize>,
+    method: SkinningMethod,
+    out: &Path,
+) -> Result<(), Failure> {
+    let clip =
+        clip.ok_or_else(|| format!("{}: the file has no animation to bake", args.mesh.display()))?;
+    if !(args.fps.is_finite() && args.fps > 0.0) {
+        return Err(format!("--fps must be positive, got {}", args.fps).into());
+    }
+    // From t = 0 (glTF time) to the clip's last key.
+    let duration = f64::from(
+        character.scene().animation.clips[clip]
+            .time_range()
+            .map_or(0.0, |(_, end)| end.max(0.0)),
+    );
+    let keys = (duration * args.fps - 1e-6).ceil().max(0.0) as usize + 1;
+    let interval = 1.0 / args.fps;
+    let time = |k: usize| (k as f64 * interval) as f32;
+    let mut gpu = if args.gpu {
+        let ctx = GpuContext::headless()?;
+        let skinner = CharacterSkinnerGpu::new(&ctx, method)?;
+        eprintln!("skinning on the GPU: {}", ctx.adapter_info.name);
+        Some((ctx, skinner))
+    } else {
+        None
+    };
+    let mut pose = |character: &mut GltfCharacter, t: f32| -> Result<(), Failure> {
+        match gpu.as_mut() {
+            Some((ctx, skinner)) => skinner.evaluate(ctx, character, Some(clip), t)?,
+            None => character.evaluate(Some(clip), t, method)?,
+        }
+        Ok(())
+    };
+    pose(&mut character, time(0))?;
+    let n: usize = character
+        .primitives()
+        .iter()
+        .map(|p| p.positions.len())
+        .sum();
+    let mut frame = vec![Vec3::ZERO; n];
+    let mut triangles = Vec::new();
+    gather(&character, &mut frame, Some(&mut triangles));
+    let name = args
+        .mesh
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .unwrap_or("skin")
+        .to_string();
+    let clip_name = character.scene().animation.clips[clip].name.clone();
+    let options = BakeOptions {
+        mesh_name: name,
+        animation_name: clip_name,
+        expected_frames: keys - 1,
+    };
+    let mut writer = VertexAnimationWriter::begin(
+        out,
+        BakeMesh::new(frame.clone(), triangles),
+        interval,
+        options,
+    )?;
+    for k in 1..keys {
+        pose(&mut character, time(k))?;
+        gather(&character, &mut frame, None);
+        writer.push_frame(&frame)?;
+    }
+    let report = writer.finish()?;
+    eprintln!(
+        "baked {} keys of {} vertices (clip {clip}, {duration} s at {} keys/s) to {} ({} bytes)",
+        report.keys,
+        report.vertices,
+        args.fps,
+        report.path.display(),
+        report.bytes
     );
     Ok(())
 }

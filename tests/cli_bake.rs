@@ -1,0 +1,371 @@
+//! `sinew bake` and `sinew skin --bake`, run as a user would, read back with Sinew's glTF
+//! reader and played as `GltfCharacter` plays a file (morph weights of the clip at the
+//! key time, then `p_0 + sum_j w_j d_j`).
+//!
+//! The references are independent runs of other commands: `sinew simulate --out-dir`
+//! (the frames of the same scene, written as OBJ with every digit of the f64 value) and
+//! `sinew skin --time T --out` (the character posed at each key time). The baked file
+//! stores f32: the base rounded once and each displacement once, the sum once more, so
+//! a correct key is within about 2e-7 of the scene's size; the tolerance is
+//! `1e-6 * max(1, largest coordinate)`, while a wrong key order or a frame off by one
+//! moves the vertices by the motion of a frame (millimetres to centimetres here).
+
+use std::path::{Path, PathBuf};
+
+#[path = "common/simulate_cli.rs"]
+mod simulate_cli;
+
+use simulate_cli::{simulate, sinew};
+use sinew::geometry::glam::{DVec3, Vec3};
+use sinew::geometry::io::gltf_skin;
+use sinew::geometry::{generate, io};
+use sinew::solver::rig::{GltfCharacter, SkinningMethod};
+use sinew_testsupport::testdata;
+
+fn scratch(name: &str) -> PathBuf {
+    simulate_cli::scratch("cli-bake", name)
+}
+
+fn write_scene(dir: &Path, name: &str, scene: &serde_json::Value) -> PathBuf {
+    let path = dir.join(format!("{name}.json"));
+    std::fs::write(&path, scene.to_string()).unwrap();
+    path
+}
+
+fn cloth_scene(integrator: &str) -> serde_json::Value {
+    serde_json::json!({
+        "object": {"cloth": {"resolution": [8, 6], "size": [1.0, 0.8]}},
+        "material": {"stretch": 1000.0, "shear": 100.0, "bend": 1.0, "damping": 0.5, "mass": 0.01},
+        "pins": ["top-left", "top-right"],
+        "colliders": [{"sphere": {"center": [0.5, -0.6, 0], "radius": 0.2}, "friction": 0.3}],
+        "gravity": [0, -9.81, 0],
+        "wind": [0, 0, 1],
+        "integrator": integrator, "dt": 0.02, "substeps": 4, "iterations": 10
+    })
+}
+
+fn beam_scene() -> serde_json::Value {
+    serde_json::json!({
+        "object": {"beam": {"size": [1.0, 0.1, 0.1], "resolution": [6, 2, 2]}},
+        "material": {"model": "stable-neo-hookean", "youngs_modulus": 1e5, "poisson_ratio": 0.3, "density": 1000.0},
+        "fixed": [{"below": {"axis": "x", "value": 1e-6}}],
+        "gravity": [0.0, -9.81, 0.0],
+        "integrator": "implicit-euler", "dt": 0.01, "iterations": 50, "tolerance": 1e-8
+    })
+}
+
+fn bake(scene: &Path, frames: usize, out: &Path, extra: &[&str]) -> std::process::Output {
+    sinew()
+        .arg("bake")
+        .arg(scene)
+        .args(["--frames", &frames.to_string(), "--quiet", "--out"])
+        .arg(out)
+        .args(extra)
+        .output()
+        .unwrap()
+}
+
+/// A baked file, played.
+struct Played {
+    character: GltfCharacter,
+    keys: Vec<f32>,
+}
+
+impl Played {
+    fn read(path: &Path) -> Self {
+        let scene = gltf_skin::read(path).unwrap();
+        let keys = if scene.animation.clips.is_empty() {
+            vec![0.0]
+        } else {
+            scene.animation.key_times(0)
+        };
+        Played {
+            character: GltfCharacter::new(scene).unwrap(),
+            keys,
+        }
+    }
+
+    fn at(&mut self, t: f32) -> Vec<Vec3> {
+        let clip = (!self.character.scene().animation.clips.is_empty()).then_some(0);
+        self.character
+            .evaluate(clip, t, SkinningMethod::Linear)
+            .unwrap();
+        self.character
+            .primitives()
+            .iter()
+            .flat_map(|p| p.positions.iter().copied())
+            .collect()
+    }
+
+    fn triangles(&self) -> Vec<[u32; 3]> {
+        self.character.primitives()[0].triangles.clone()
+    }
+}
+
+fn assert_close(got: &[Vec3], want: &[DVec3], what: &str) {
+    assert_eq!(got.len(), want.len(), "{what}: vertex count");
+    let scale = want
+        .iter()
+        .map(|p| p.abs().max_element())
+        .fold(1.0, f64::max);
+    let tol = 1e-6 * scale;
+    for (v, (g, w)) in got.iter().zip(want).enumerate() {
+        let e = (g.as_dvec3() - *w).abs().max_element();
+        assert!(
+            e <= tol,
+            "{what}: vertex {v} is {g}, expected {w} (off by {e:e})"
+        );
+    }
+}
+
+fn frame_obj(dir: &Path, k: usize) -> Vec<DVec3> {
+    io::obj::read(&dir.join(format!("frame_{k:04}.obj")))
+        .unwrap()
+        .positions()
+        .to_vec()
+}
+
+fn ok(out: &std::process::Output, what: &str) {
+    assert!(
+        out.status.success(),
+        "{what}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// A bake case: scene, initial positions, faces, precision, `--every`.
+type Case<'a> = (&'a Path, &'a [DVec3], Vec<[u32; 3]>, &'a str, usize);
+
+/// Cloth (the default f32 XPBD path and the f64 reference) and FEM: key `k` is the state
+/// after `k * every` frames, as `simulate --out-dir` writes it; key 0 the initial state.
+#[test]
+fn keys_are_the_frames_simulate_writes() {
+    let dir = scratch("keys");
+    let cloth = write_scene(&dir, "cloth", &cloth_scene("xpbd"));
+    let beam = write_scene(&dir, "beam", &beam_scene());
+    let grid = generate::grid(8, 6, 1.0, 0.8).unwrap();
+    let body = generate::tet_box(DVec3::new(1.0, 0.1, 0.1), [6, 2, 2]).unwrap();
+    let cases: [Case; 4] = [
+        (
+            &cloth,
+            grid.positions(),
+            grid.triangles().to_vec(),
+            "f32",
+            1,
+        ),
+        (
+            &cloth,
+            grid.positions(),
+            grid.triangles().to_vec(),
+            "f64",
+            1,
+        ),
+        (
+            &cloth,
+            grid.positions(),
+            grid.triangles().to_vec(),
+            "f32",
+            3,
+        ),
+        (&beam, body.positions(), body.boundary_triangles(), "f64", 2),
+    ];
+    let frames = 7;
+    for (n, (scene, rest, faces, precision, every)) in cases.into_iter().enumerate() {
+        let what = format!("case {n} ({precision}, every {every})");
+        let frames_dir = dir.join(format!("frames-{n}"));
+        ok(
+            &simulate(
+                scene,
+                frames,
+                &[
+                    "--precision",
+                    precision,
+                    "--out-dir",
+                    frames_dir.to_str().unwrap(),
+                ],
+            ),
+            &what,
+        );
+        let out = dir.join(format!("bake-{n}.glb"));
+        let stats = dir.join(format!("stats-{n}.json"));
+        let every_arg = every.to_string();
+        ok(
+            &bake(
+                scene,
+                frames,
+                &out,
+                &[
+                    "--precision",
+                    precision,
+                    "--every",
+                    &every_arg,
+                    "--stats",
+                    stats.to_str().unwrap(),
+                ],
+            ),
+            &what,
+        );
+        let mut played = Played::read(&out);
+        let keys = frames / every + 1;
+        assert_eq!(played.keys.len(), keys, "{what}: keys");
+        let dt = if n == 3 { 0.01 } else { 0.02 };
+        for k in 0..keys {
+            let t = played.keys[k];
+            assert!(
+                (f64::from(t) - (k * every) as f64 * dt).abs() < 1e-6,
+                "{what}: key {k} at {t}"
+            );
+            let want = if k == 0 {
+                rest.to_vec()
+            } else {
+                frame_obj(&frames_dir, k * every - 1)
+            };
+            assert_close(&played.at(t), &want, &format!("{what} key {k}"));
+        }
+        assert_eq!(played.triangles(), faces, "{what}: faces");
+        let stats: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
+        let path = if n == 3 {
+            "fem-implicit-euler-f64".to_string()
+        } else {
+            format!("xpbd-{precision}")
+        };
+        assert_eq!(stats["path"], path.as_str(), "{what}");
+        assert_eq!(stats["frames"].as_array().unwrap().len(), frames, "{what}");
+    }
+}
+
+/// A simulation that blows up part way leaves a valid file with the frames done, and the
+/// error names the frame; `simulate` stops at the same frame.
+#[test]
+fn a_failing_simulation_leaves_the_frames_done() {
+    let dir = scratch("partial");
+    let mut scene = cloth_scene("symplectic-euler");
+    // Far beyond the critical time step (about 6 ms for these springs): it diverges.
+    scene["dt"] = 0.05.into();
+    scene["substeps"] = 1.into();
+    let scene = write_scene(&dir, "blowup", &scene);
+    let frames_dir = dir.join("frames");
+    let sim = simulate(&scene, 200, &["--out-dir", frames_dir.to_str().unwrap()]);
+    assert!(!sim.status.success());
+    let out = dir.join("partial.glb");
+    let result = bake(&scene, 200, &out, &[]);
+    assert!(!result.status.success(), "the bake should fail");
+    let stderr = String::from_utf8_lossy(&result.stderr);
+    let mut played = Played::read(&out);
+    let keys = played.keys.len();
+    assert!(keys > 1 && keys < 200, "{keys} keys; {stderr}");
+    // Key k is frame k; frame `keys` failed.
+    assert!(
+        stderr.contains(&format!("simulation stopped in frame {keys} of 200")),
+        "{stderr}"
+    );
+    assert!(stderr.contains("partial.glb"), "{stderr}");
+    assert!(
+        String::from_utf8_lossy(&sim.stderr)
+            .contains(&format!("simulation stopped in frame {keys} of 200")),
+        "{}",
+        String::from_utf8_lossy(&sim.stderr)
+    );
+    for k in 1..keys {
+        let t = played.keys[k];
+        assert_close(
+            &played.at(t),
+            &frame_obj(&frames_dir, k - 1),
+            &format!("key {k}"),
+        );
+    }
+    assert!(
+        !frames_dir
+            .join(format!("frame_{:04}.obj", keys - 1))
+            .exists()
+    );
+    let leftovers: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.ends_with(".bake"))
+        .collect();
+    assert!(leftovers.is_empty(), "temporary files left: {leftovers:?}");
+}
+
+/// An unwritable output path, a rope (no faces) and `--every 0` are errors naming them.
+#[test]
+fn bad_outputs_are_errors() {
+    let dir = scratch("errors");
+    let cloth = write_scene(&dir, "cloth", &cloth_scene("xpbd"));
+    let missing = dir.join("no-such-folder").join("out.glb");
+    let result = bake(&cloth, 2, &missing, &[]);
+    assert!(!result.status.success());
+    let stderr = String::from_utf8_lossy(&result.stderr);
+    assert!(stderr.contains(missing.to_str().unwrap()), "{stderr}");
+    let rope = write_scene(
+        &dir,
+        "rope",
+        &serde_json::json!({"object": {"rope": {"segments": 4}}}),
+    );
+    let result = bake(&rope, 2, &dir.join("rope.glb"), &[]);
+    assert!(!result.status.success());
+    assert!(String::from_utf8_lossy(&result.stderr).contains("no faces"));
+    let result = bake(&cloth, 2, &dir.join("every.glb"), &["--every", "0"]);
+    assert!(!result.status.success());
+    assert!(String::from_utf8_lossy(&result.stderr).contains("--every"));
+}
+
+/// `sinew skin --bake` with DQS: the key at `T` is what `sinew skin --time T --out` poses.
+#[test]
+fn skin_bake_keys_equal_skin_at_those_times() {
+    let Some(file) = testdata::file("assets/gltf/CesiumMan.glb") else {
+        println!("skipped: SINEW_TESTDATA is not set");
+        return;
+    };
+    let dir = scratch("skin");
+    let out = dir.join("cesium_dqs.glb");
+    let result = sinew()
+        .arg("skin")
+        .arg(&file)
+        .args(["--method", "dqs", "--fps", "8", "--bake"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    ok(&result, "skin --bake");
+    let mut played = Played::read(&out);
+    let keys = played.keys.clone();
+    let scene = gltf_skin::read(&file).unwrap();
+    let end = scene.animation.clips[0].time_range().unwrap().1;
+    assert!(
+        *keys.last().unwrap() >= end - 1e-6,
+        "the bake covers the clip"
+    );
+    assert!(keys[keys.len() - 2] < end, "one key at most past the end");
+    for k in [0, 1, keys.len() / 2, keys.len() - 1] {
+        let t = keys[k];
+        let obj = dir.join(format!("key{k}.obj"));
+        let posed = sinew()
+            .arg("skin")
+            .arg(&file)
+            .args(["--method", "dqs", "--time", &t.to_string(), "--out"])
+            .arg(&obj)
+            .output()
+            .unwrap();
+        ok(&posed, "skin --time");
+        let want = io::obj::read(&obj).unwrap();
+        assert_close(
+            &played.at(t),
+            want.positions(),
+            &format!("key {k} at {t} s"),
+        );
+        if k == 0 {
+            assert_eq!(played.triangles(), want.triangles(), "triangles");
+        }
+    }
+    // An unknown clip names it.
+    let result = sinew()
+        .arg("skin")
+        .arg(&file)
+        .args(["--clip", "dance", "--bake"])
+        .arg(dir.join("x.glb"))
+        .output()
+        .unwrap();
+    assert!(!result.status.success());
+    assert!(String::from_utf8_lossy(&result.stderr).contains("dance"));
+}
