@@ -369,3 +369,59 @@ fn skin_bake_keys_equal_skin_at_those_times() {
     assert!(!result.status.success());
     assert!(String::from_utf8_lossy(&result.stderr).contains("dance"));
 }
+
+/// `sinew skin --bake --gpu` bakes the CPU's keys (1e-5 of the model's size, as
+/// `tests/cli_skin.rs` holds the GPU skinning to), with DQS.
+#[test]
+fn skin_bake_on_the_gpu_matches_the_cpu() {
+    let Some(file) = testdata::file("assets/gltf/CesiumMan.glb") else {
+        println!("skipped: SINEW_TESTDATA is not set");
+        return;
+    };
+    let dir = scratch("skin-gpu");
+    let run = |gpu: bool| {
+        let out = dir.join(format!("dqs-{gpu}.glb"));
+        let mut command = sinew();
+        command
+            .arg("skin")
+            .arg(&file)
+            .args(["--method", "dqs", "--fps", "5", "--bake"])
+            .arg(&out);
+        if gpu {
+            command.arg("--gpu");
+        }
+        (command.output().unwrap(), out)
+    };
+    let (cpu, cpu_out) = run(false);
+    ok(&cpu, "CPU bake");
+    let (gpu, gpu_out) = run(true);
+    let message = String::from_utf8_lossy(&gpu.stderr);
+    if !gpu.status.success() && message.contains("no suitable GPU adapter") {
+        assert!(
+            std::env::var("SINEW_REQUIRE_GPU").as_deref() != Ok("1"),
+            "SINEW_REQUIRE_GPU=1 but: {message}"
+        );
+        println!("skipped: {message}");
+        return;
+    }
+    ok(&gpu, "GPU bake");
+    let (mut a, mut b) = (Played::read(&cpu_out), Played::read(&gpu_out));
+    assert_eq!(a.keys, b.keys);
+    let keys = a.keys.clone();
+    for t in keys {
+        let (p, q) = (a.at(t), b.at(t));
+        let (lo, hi) = p
+            .iter()
+            .fold((p[0], p[0]), |(lo, hi), v| (lo.min(*v), hi.max(*v)));
+        let size = (hi - lo).length();
+        let worst = p
+            .iter()
+            .zip(&q)
+            .map(|(x, y)| (*x - *y).length())
+            .fold(0.0, f32::max);
+        assert!(
+            worst <= 1e-5 * size,
+            "key at {t} s: {worst:e} (size {size})"
+        );
+    }
+}

@@ -60,7 +60,8 @@
 //! dropping an unfinished writer does the same (best effort, errors ignored), so an early
 //! return through `?` still leaves a valid file. The temporary file is removed in every
 //! case. An I/O error while writing a frame leaves the frames before it: the body is cut
-//! back to the last whole frame before finishing.
+//! back to the last whole frame before finishing. An error while finishing (the disk
+//! full, say) removes the output rather than leave it half written, and names the file.
 //!
 //! # Determinism
 //!
@@ -551,6 +552,11 @@ impl VertexAnimationWriter {
         let result = self.write_out();
         if let Container::Glb { temp_path } = &self.container {
             let _ = std::fs::remove_file(temp_path);
+        }
+        if result.is_err() {
+            // No half-written file: what could not be finished is removed.
+            self.out = None;
+            let _ = std::fs::remove_file(&self.path);
         }
         result
     }
