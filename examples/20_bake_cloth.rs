@@ -11,7 +11,8 @@
 //! and the file size. The target: writing costs at most 10% of the simulation.
 //!
 //! `cargo run --release --example 20_bake_cloth [-- OUT_DIR]` (default: the system's
-//! temporary folder)
+//! temporary folder); `BAKE_CLOTH_ONLY=1` skips the armadillo (four minutes of implicit
+//! Euler on a loaded machine).
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -37,6 +38,8 @@ struct Figures {
     simulation: f64,
     bake: f64,
     writing: f64,
+    /// Of `writing`: `finish` (the JSON, and the copy of the body behind it).
+    finish: f64,
     bytes: u64,
     keys: usize,
     vertices: usize,
@@ -45,13 +48,15 @@ struct Figures {
 impl Figures {
     fn print(&self, what: &str) {
         println!(
-            "{what}: {} keys of {} vertices; simulation alone {:.3} s ({:.2} ms a frame), bake {:.3} s, writing {:.3} s = {:.1}% of the simulation, file {:.2} MB",
+            "{what}: {} keys of {} vertices; simulation alone {:.3} s ({:.2} ms a frame), bake {:.3} s, writing {:.3} s ({:.3} ms a frame pushed, {:.3} s to finish) = {:.1}% of the simulation, file {:.2} MB",
             self.keys,
             self.vertices,
             self.simulation,
             1e3 * self.simulation / FRAMES as f64,
             self.bake,
             self.writing,
+            1e3 * (self.writing - self.finish) / FRAMES as f64,
+            self.finish,
             100.0 * self.writing / self.simulation,
             self.bytes as f64 / 1e6
         );
@@ -128,12 +133,14 @@ fn measure<F: Frames>(
     }
     let t = Instant::now();
     let report = writer.finish()?;
-    writing += t.elapsed().as_secs_f64();
+    let finish = t.elapsed().as_secs_f64();
+    writing += finish;
     let bake = start.elapsed().as_secs_f64();
     Ok(Figures {
         simulation,
         bake,
         writing,
+        finish,
         bytes: report.bytes,
         keys: report.keys,
         vertices: report.vertices,
@@ -220,6 +227,7 @@ fn main() -> Result<(), Failure> {
     println!("  wrote {}", out.display());
 
     match std::env::var_os("SINEW_TESTDATA") {
+        _ if std::env::var_os("BAKE_CLOTH_ONLY").is_some() => {}
         None => println!("armadillo: skipped (SINEW_TESTDATA is not set)"),
         Some(root) => {
             let path = PathBuf::from(root).join("assets/tet/armadillo_4k.node");
