@@ -240,6 +240,14 @@ fn push_vec3(out: &mut Vec<u8>, v: [f32; 3]) {
     }
 }
 
+/// Writes `v` as three little-endian f32 into the 12 bytes of `out`.
+#[inline]
+fn encode_vec3(out: &mut [u8], v: Vec3) {
+    out[0..4].copy_from_slice(&v.x.to_le_bytes());
+    out[4..8].copy_from_slice(&v.y.to_le_bytes());
+    out[8..12].copy_from_slice(&v.z.to_le_bytes());
+}
+
 fn pad4(out: &mut Vec<u8>) {
     while !out.len().is_multiple_of(4) {
         out.push(0);
@@ -512,16 +520,29 @@ impl VertexAnimationWriter {
                 "frame {key}: the GLB would pass 4 GiB, the format's limit (write .gltf, or fewer frames)"
             )));
         }
-        self.scratch.clear();
-        let mut bounds = Bounds::empty();
-        for (p, b) in positions.iter().zip(&self.base.positions) {
-            let d = (*p - *b).to_array();
-            bounds.add(d);
-            push_vec3(&mut self.scratch, d);
+        // Encoded in place into the reused buffer (sized once, so no allocation), with
+        // the bounds taken in the same pass.
+        self.scratch.resize(self.frame_len as usize, 0);
+        let (pos_bytes, normal_bytes) = self.scratch.split_at_mut(12 * n);
+        let mut lo = Vec3::INFINITY;
+        let mut hi = Vec3::NEG_INFINITY;
+        for ((out, p), b) in pos_bytes
+            .chunks_exact_mut(12)
+            .zip(positions)
+            .zip(&self.base.positions)
+        {
+            let d = *p - *b;
+            lo = lo.min(d);
+            hi = hi.max(d);
+            encode_vec3(out, d);
         }
+        let bounds = Bounds {
+            lo: lo.to_array(),
+            hi: hi.to_array(),
+        };
         if let (Some(normals), Some(base)) = (normals, &self.base.normals) {
-            for (v, b) in normals.iter().zip(base) {
-                push_vec3(&mut self.scratch, (*v - *b).to_array());
+            for ((out, v), b) in normal_bytes.chunks_exact_mut(12).zip(normals).zip(base) {
+                encode_vec3(out, *v - *b);
             }
         }
         let result = match self.body.as_mut() {
