@@ -12,6 +12,8 @@
 
 use std::path::{Path, PathBuf};
 
+#[path = "common/playback.rs"]
+mod playback;
 #[path = "common/simulate_cli.rs"]
 mod simulate_cli;
 
@@ -209,6 +211,33 @@ fn keys_are_the_frames_simulate_writes() {
         let keys = frames / every + 1;
         assert_eq!(played.keys.len(), keys, "{what}: keys");
         let dt = if n == 3 { 0.01 } else { 0.02 };
+        // The three.js check plays the default cloth bake and the FEM bake against the
+        // frames `simulate` wrote, at every key and halfway between keys.
+        if n == 0 || n == 3 {
+            let key_frame = |k: usize| -> Vec<Vec3> {
+                let frame = if k == 0 {
+                    rest.to_vec()
+                } else {
+                    frame_obj(&frames_dir, k * every - 1)
+                };
+                frame.iter().map(|p| p.as_vec3()).collect()
+            };
+            let (mut times, mut expected) = (Vec::new(), Vec::new());
+            for k in 0..keys {
+                times.push(played.keys[k]);
+                expected.push(key_frame(k));
+                if k + 1 < keys {
+                    times.push(0.5 * (played.keys[k] + played.keys[k + 1]));
+                    expected.push(playback::halfway(&key_frame(k), &key_frame(k + 1)));
+                }
+            }
+            let name = if n == 0 {
+                "bake_cloth_xpbd_f32"
+            } else {
+                "bake_fem_beam"
+            };
+            playback::leave_for_playback(name, &out, &times, &expected);
+        }
         for k in 0..keys {
             let t = played.keys[k];
             assert!(
@@ -337,6 +366,7 @@ fn skin_bake_keys_equal_skin_at_those_times() {
         "the bake covers the clip"
     );
     assert!(keys[keys.len() - 2] < end, "one key at most past the end");
+    let (mut times, mut expected) = (Vec::new(), Vec::new());
     for k in [0, 1, keys.len() / 2, keys.len() - 1] {
         let t = keys[k];
         let obj = dir.join(format!("key{k}.obj"));
@@ -354,10 +384,14 @@ fn skin_bake_keys_equal_skin_at_those_times() {
             want.positions(),
             &format!("key {k} at {t} s"),
         );
+        times.push(t);
+        expected.push(want.positions().iter().map(|p| p.as_vec3()).collect());
         if k == 0 {
             assert_eq!(played.triangles(), want.triangles(), "triangles");
         }
     }
+    assert_eq!(played.character.primitives().len(), 1, "one primitive");
+    playback::leave_for_playback("skin_bake_cesium_dqs", &out, &times, &expected);
     // An unknown clip names it.
     let result = sinew()
         .arg("skin")

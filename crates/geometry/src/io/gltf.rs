@@ -88,8 +88,10 @@ impl Default for GltfReadOptions {
 }
 
 /// Largest element count of an accessor without a buffer view (zeros, maybe with sparse
-/// values); larger counts are rejected rather than allocated.
-const MAX_ZERO_ACCESSOR: usize = 1 << 22;
+/// values); larger counts are rejected rather than allocated. A baked vertex animation of
+/// `K` keys has a sparse weights output of `K^2` such elements, so this admits bakes of
+/// up to 5792 keys (128 MiB of zeros at most).
+const MAX_ZERO_ACCESSOR: usize = 1 << 25;
 
 const GLB_MAGIC: &[u8; 4] = b"glTF";
 const CHUNK_JSON: u32 = 0x4E4F_534A;
