@@ -7,6 +7,7 @@
 
 use glam::Vec3;
 use sinew_geometry::TriMesh;
+use sinew_geometry::io::gltf_bake;
 use sinew_geometry::io::gltf_write::GltfDocument;
 
 /// A scene's result, ready to be written as GLB.
@@ -77,7 +78,7 @@ pub fn mesh_export(mesh: &TriMesh, name: &str, summary: String) -> Result<GltfEx
 /// Frames of a mesh whose vertices move (cloth, rope, an FEM body, a skinned
 /// character), kept in one buffer reserved when recording starts, so that capturing a
 /// frame does not allocate. Exported as a vertex animation
-/// (`vertex_animation_document`): the first frame is the mesh, each later
+/// ([`gltf_bake::vertex_animation_document`]): the first frame is the mesh, each later
 /// frame a morph target, blended linearly between the recorded times.
 #[derive(Clone, Debug)]
 pub struct Recorder {
@@ -183,7 +184,7 @@ impl Recorder {
             return Err("record at least two frames first (Record, then let it run)".into());
         }
         let frames: Vec<&[Vec3]> = self.positions.chunks_exact(self.vertex_count).collect();
-        let document = pending::vertex_animation_document(name, &frames, triangles, &self.times)
+        let document = gltf_bake::vertex_animation_document(name, &frames, triangles, &self.times)
             .map_err(|error| format!("could not export the recording: {error}"))?;
         Ok(GltfExport {
             document,
@@ -273,57 +274,6 @@ pub fn download(export: &EncodedExport) -> Result<String, String> {
         export.bytes.len(),
         export.summary
     ))
-}
-
-/// TEMPORARY: these move into `sinew_geometry::io` when the glTF builders land.
-mod pending {
-    use glam::Vec3;
-    use sinew_geometry::TriMesh;
-    use sinew_geometry::io::gltf_skin::MorphTarget;
-    use sinew_geometry::io::gltf_write::{
-        ChannelPath, DocumentAnimation, DocumentChannel, GltfDocument, KeyInterpolation, KeySampler,
-    };
-
-    pub fn vertex_animation_document(
-        name: &str,
-        frames: &[&[Vec3]],
-        triangles: &[[u32; 3]],
-        times: &[f32],
-    ) -> sinew_geometry::Result<GltfDocument> {
-        let base = frames[0];
-        let mesh = TriMesh::new(
-            base.iter().map(|p| p.as_dvec3()).collect(),
-            triangles.to_vec(),
-        )?;
-        let mut document = GltfDocument::from_tri_mesh(&mesh, name)?;
-        let targets = frames[1..]
-            .iter()
-            .map(|frame| MorphTarget {
-                positions: Some(frame.iter().zip(base).map(|(p, b)| *p - *b).collect()),
-                normals: None,
-            })
-            .collect::<Vec<_>>();
-        let m = targets.len();
-        document.meshes[0].primitives[0].targets = targets;
-        document.meshes[0].weights = vec![0.0; m];
-        let mut values = vec![0.0; times.len() * m];
-        for k in 1..times.len() {
-            values[k * m + (k - 1)] = 1.0;
-        }
-        document.animations.push(DocumentAnimation {
-            name: name.to_owned(),
-            channels: vec![DocumentChannel {
-                node: 0,
-                path: ChannelPath::Weights,
-                sampler: KeySampler {
-                    interpolation: KeyInterpolation::Linear,
-                    times: times.to_vec(),
-                    values,
-                },
-            }],
-        });
-        Ok(document)
-    }
 }
 
 /// What the scenes' export tests share: reading an export back through the project's

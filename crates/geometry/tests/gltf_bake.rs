@@ -427,3 +427,39 @@ fn bad_input_and_unwritable_paths_are_errors() {
     w.finish().unwrap();
     assert!(no_temp_files(&dir), "a temporary file was left in {dir:?}");
 }
+
+/// The in-memory form plays like the streamed file, at the same keys and midpoints, and
+/// refuses what cannot be an animation.
+#[test]
+fn the_in_memory_document_plays_like_the_stream() {
+    use sinew_geometry::io::gltf_bake::vertex_animation_document;
+    let dir = out_dir("in_memory");
+    let frames = frames();
+    let tol = 1e-6 * scale(&frames);
+    let streamed = dir.join("streamed.glb");
+    bake(&streamed, &frames);
+    let times: Vec<f32> = (0..FRAMES).map(|k| (k as f64 * INTERVAL) as f32).collect();
+    let views: Vec<&[Vec3]> = frames.iter().map(Vec::as_slice).collect();
+    let document = vertex_animation_document("wave", &views, &grid().triangles, &times).unwrap();
+    let in_memory = dir.join("in_memory.glb");
+    document.write_glb_file(&in_memory).unwrap();
+    let (a, b) = (Played::read(&streamed), Played::read(&in_memory));
+    assert_eq!(a.keys(), b.keys());
+    for k in 0..FRAMES - 1 {
+        for t in [times[k], 0.5 * (times[k] + times[k + 1])] {
+            assert_close(&b.at(t), &a.at(t), tol, &format!("t = {t}"));
+        }
+    }
+    assert_close(
+        &b.at(times[FRAMES - 1]),
+        &frames[FRAMES - 1],
+        tol,
+        "last key",
+    );
+    let tris = grid().triangles;
+    assert!(vertex_animation_document("x", &views[..1], &tris, &times[..1]).is_err());
+    assert!(vertex_animation_document("x", &views, &tris, &times[1..]).is_err());
+    let short = &frames[1][..3];
+    let uneven = [views[0], short];
+    assert!(vertex_animation_document("x", &uneven, &tris, &times[..2]).is_err());
+}

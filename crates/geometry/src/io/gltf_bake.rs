@@ -30,9 +30,17 @@
 //! of zeros, and nothing of size `K^2` is ever held or written. three.js `GLTFLoader`
 //! (`loadAccessor`) builds the zero array and applies the sparse values when
 //! `bufferView` is undefined, the Khronos glTF Validator accepts it, and Sinew's reader
-//! ([`super::gltf_skin`]) does too, for up to 2^22 output elements (about 2048 keys;
-//! beyond that its zero-initialized accessor limit refuses the file, while other
-//! players still load it).
+//! ([`super::gltf_skin`]) does too, for up to 2^25 output elements (5792 keys; beyond
+//! that its zero-initialized accessor limit refuses the file, while other players still
+//! load it).
+//!
+//! # In memory
+//!
+//! [`vertex_animation_document`] gives the same encoding as a [`GltfDocument`], for frames
+//! already in memory at any increasing key times (the app's recordings, where a browser
+//! has no file system to stream to). Its weights output is dense (`4 K^2` bytes: a
+//! document has no sparse accessors), which is fine for the few hundred frames of a
+//! recording; long bakes go through [`VertexAnimationWriter`].
 //!
 //! # Streaming and memory
 //!
@@ -95,8 +103,9 @@ use json::mesh::Semantic;
 use json::validation::{Checked, USize64};
 use json::{Index, Value};
 
-use super::gltf_write::GENERATOR;
+use super::gltf_write::{GENERATOR, GltfDocument};
 use crate::error::{Error, Result};
+use crate::mesh::TriMesh;
 
 /// The mesh whose vertices a bake animates: frame 0 of the animation.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -1015,4 +1024,78 @@ fn percent_encode(uri: &str) -> String {
         }
     }
     out
+}
+
+/// The vertex animation of `frames` at key `times` as a document (see "In memory" in
+/// the module documentation): one node `name` drawing the first frame with `triangles`
+/// (normals area-weighted), one morph target per later frame, and one LINEAR weights
+/// channel with the one-hot keys. Needs two frames or more, all of one length, and
+/// strictly increasing times, one per frame.
+pub fn vertex_animation_document(
+    name: &str,
+    frames: &[&[Vec3]],
+    triangles: &[[u32; 3]],
+    times: &[f32],
+) -> Result<GltfDocument> {
+    use super::gltf_skin::MorphTarget;
+    use super::gltf_write::{
+        ChannelPath, DocumentAnimation, DocumentChannel, KeyInterpolation, KeySampler,
+    };
+    if frames.len() < 2 || frames.len() != times.len() {
+        return Err(Error::invalid_parameter(
+            "frames",
+            format!(
+                "a vertex animation needs two frames or more and one time per frame (got {} frames, {} times)",
+                frames.len(),
+                times.len()
+            ),
+        ));
+    }
+    let base = frames[0];
+    if let Some(k) = frames.iter().position(|f| f.len() != base.len()) {
+        return Err(Error::invalid_parameter(
+            "frames",
+            format!(
+                "frame {k} has {} vertices, frame 0 has {}",
+                frames[k].len(),
+                base.len()
+            ),
+        ));
+    }
+    let mesh = TriMesh::new(
+        base.iter().map(|p| p.as_dvec3()).collect(),
+        triangles.to_vec(),
+    )?;
+    let mut document = GltfDocument::from_tri_mesh(&mesh, name)?;
+    let targets: Vec<MorphTarget> = frames[1..]
+        .iter()
+        .map(|frame| MorphTarget {
+            positions: Some(frame.iter().zip(base).map(|(p, b)| *p - *b).collect()),
+            normals: None,
+        })
+        .collect();
+    let m = targets.len();
+    let primitive = document.meshes[0]
+        .primitives
+        .first_mut()
+        .ok_or_else(|| Error::Gltf("the mesh document has no primitive".into()))?;
+    primitive.targets = targets;
+    document.meshes[0].weights = vec![0.0; m];
+    let mut values = vec![0.0; times.len() * m];
+    for k in 1..times.len() {
+        values[k * m + (k - 1)] = 1.0;
+    }
+    document.animations.push(DocumentAnimation {
+        name: name.to_owned(),
+        channels: vec![DocumentChannel {
+            node: 0,
+            path: ChannelPath::Weights,
+            sampler: KeySampler {
+                interpolation: KeyInterpolation::Linear,
+                times: times.to_vec(),
+                values,
+            },
+        }],
+    });
+    Ok(document)
 }
