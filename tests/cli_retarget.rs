@@ -138,6 +138,66 @@ fn the_cmu_walk_onto_its_own_bvh_is_the_walk() {
 }
 
 #[test]
+fn foot_lock_holds_the_feet_and_says_by_how_much() {
+    let (Some(motion_path), Some(target_path)) = (
+        testdata::file("assets/bvh/01_01.bvh"),
+        testdata::file("assets/gltf/CesiumMan.glb"),
+    ) else {
+        return;
+    };
+    let out = temp("locked.glb");
+    let printed = run_ok(&[
+        "retarget",
+        motion_path.to_str().unwrap(),
+        "--onto",
+        target_path.to_str().unwrap(),
+        "--foot-lock",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let lines: Vec<&str> = printed
+        .lines()
+        .filter(|l| l.starts_with("foot lock"))
+        .collect();
+    assert_eq!(lines.len(), 2, "{printed}");
+    for line in lines {
+        // "... worst W after; ..." in metres a frame.
+        let after = line.split(" before; ").nth(1).unwrap();
+        let worst: f32 = after
+            .split("worst ")
+            .nth(1)
+            .unwrap()
+            .split(' ')
+            .next()
+            .unwrap()
+            .parse()
+            .unwrap();
+        assert!(worst <= 5e-4, "{line}");
+    }
+    // A skeleton without legs cannot lock feet.
+    let legless = temp("legless.bvh");
+    std::fs::write(
+        &legless,
+        "HIERARCHY\nROOT Hips\n{\n OFFSET 0 0 0\n CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\n JOINT Head\n {\n  OFFSET 0 10 0\n  CHANNELS 3 Zrotation Xrotation Yrotation\n  End Site\n  {\n   OFFSET 0 2 0\n  }\n }\n}\nMOTION\nFrames: 1\nFrame Time: 0.033333\n0 0 0 0 0 0 0 0 0\n"
+    )
+    .unwrap();
+    let result = sinew(&[
+        "retarget",
+        motion_path.to_str().unwrap(),
+        "--onto",
+        legless.to_str().unwrap(),
+        "--foot-lock",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let stderr = String::from_utf8_lossy(&result.stderr);
+    assert!(
+        !result.status.success() && stderr.contains("two legs"),
+        "{stderr}"
+    );
+}
+
+#[test]
 fn bad_maps_and_targets_are_errors_naming_them() {
     let (Some(motion_path), Some(target_path)) = (
         testdata::file("assets/bvh/01_01.bvh"),

@@ -292,3 +292,105 @@ fn the_cmu_clip_drives_cesium_man_limb_for_limb() {
     eprintln!("01_01 onto CesiumMan: worst limb direction difference {worst:.1} degrees");
     assert!(worst < 15.0, "{worst}");
 }
+
+/// 01_01 onto CesiumMan with the feet locked during the contacts detected in the source:
+/// the planted feet stop sliding (at most 0.5 mm a frame) and the knees keep pointing
+/// forward.
+#[test]
+fn locked_feet_stay_planted_on_cesium_man() {
+    use sinew_solver::motion::{ContactOptions, Leg, detect_contacts, lock_feet};
+    let (Some(motion), Some(path)) = (clip(), testdata::file("assets/gltf/CesiumMan.glb")) else {
+        return;
+    };
+    let scene = sinew_geometry::io::gltf_skin::read(&path).unwrap();
+    let target = scene.animation.nodes().clone();
+    let source = motion.skeleton().unwrap();
+    let options = RetargetOptions {
+        target_up: Some(Axis::Y),
+        ..Default::default()
+    };
+    let mut retargeter = Retargeter::new(&source, &target, &options).unwrap();
+    let n = motion.frame_count();
+    let dt = motion.frame_time() as f32;
+    let mut frames = retargeter
+        .retarget_frames(n, |k, local| {
+            motion.local_pose(k, local).map_err(Into::into)
+        })
+        .unwrap();
+    // Contacts from the source's ankles.
+    let source_legs = Leg::both(&source).unwrap();
+    let contact_options = ContactOptions::default();
+    let mut local = source.rest_local().to_vec();
+    let mut world = vec![Mat4::IDENTITY; source.joint_count()];
+    let mut paths = vec![Vec::with_capacity(n); 2];
+    for k in 0..n {
+        motion.local_pose(k, &mut local).unwrap();
+        source.forward_kinematics(&local, &mut world).unwrap();
+        for (leg, path) in source_legs.iter().zip(paths.iter_mut()) {
+            path.push(world[leg.ankle].w_axis.truncate());
+        }
+    }
+    let contacts: Vec<Vec<bool>> = source_legs
+        .iter()
+        .zip(&paths)
+        .map(|(leg, path)| {
+            detect_contacts(path, dt, Vec3::Y, leg.length(&source), &contact_options)
+        })
+        .collect();
+    let target_legs = Leg::both(&target).unwrap();
+    let locks = lock_feet(
+        &target,
+        &target_legs,
+        &contacts,
+        &mut frames,
+        &contact_options,
+    )
+    .unwrap();
+    for (side, lock) in ["left", "right"].iter().zip(&locks) {
+        eprintln!(
+            "01_01 onto CesiumMan, {side} foot: {} contact frames; sliding mean {:.3} mm, worst {:.3} mm a frame without the lock, mean {:.4} mm, worst {:.4} mm with it; {} frames out of reach",
+            lock.contact_frames,
+            1e3 * lock.before.mean,
+            1e3 * lock.before.worst,
+            1e3 * lock.after.mean,
+            1e3 * lock.after.worst,
+            lock.unreachable
+        );
+        assert!(lock.contact_frames > 100, "{side}: the walk has steps");
+        assert!(lock.before.worst > 1e-3, "{side}: unlocked, the feet slide");
+        assert!(lock.after.worst <= 5e-4, "{side}: {:?}", lock.after);
+    }
+    // The knees keep pointing the way the body faces: the knee's offset from the
+    // hip-ankle line has a positive component along the hips' forward direction.
+    let mut world = vec![Transform::IDENTITY; target.joint_count()];
+    let rest = target.rest_world();
+    let rest_forward = {
+        let at = |name: &str| rest[target.find(name).unwrap()].w_axis.truncate();
+        (at("node_6") - at("node_5"))
+            .reject_from(Vec3::Y)
+            .normalize()
+    };
+    let hips = target.find("node_2").unwrap();
+    let hips_rest = Quat::from_mat4(&rest[hips]).normalize();
+    let mut flips = 0;
+    for pose in &frames {
+        target
+            .forward_kinematics_transforms(pose, &mut world)
+            .unwrap();
+        let forward = world[hips].rotation * hips_rest.inverse() * rest_forward;
+        for leg in &target_legs {
+            let (h, k, a) = (
+                world[leg.hip].translation,
+                world[leg.knee].translation,
+                world[leg.ankle].translation,
+            );
+            let line = (a - h).normalize();
+            let out = (k - h).reject_from_normalized(line);
+            if out.length() > 1e-3 && out.dot(forward) < 0.0 {
+                flips += 1;
+            }
+        }
+    }
+    eprintln!("01_01 onto CesiumMan, locked: {flips} leg frames with the knee behind");
+    assert_eq!(flips, 0);
+}

@@ -1,6 +1,9 @@
 //! `sinew retarget MOTION.bvh --onto TARGET [--map MAP.json] [--source-up AXIS]
-//! [--target-up AXIS] --out OUT.glb`: plays a BVH clip on another skeleton
+//! [--target-up AXIS] [--foot-lock] --out OUT.glb`: plays a BVH clip on another skeleton
 //! (`sinew_solver::motion::retarget`) and writes the target with the new clip as glTF.
+//! With `--foot-lock`, the feet stay where they land during the contacts found in the
+//! source (`sinew_solver::motion::foot_lock`), and the sliding before and after is
+//! printed, in the target's units per frame.
 //!
 //! - TARGET `.gltf`/`.glb`: the character (meshes, skins, its own clips) plus the new
 //!   clip, named after the motion file. glTF is +Y up, so `--target-up` defaults to `y`.
@@ -15,10 +18,14 @@ use std::path::{Path, PathBuf};
 
 use clap::Args;
 use sinew::geometry::Skeleton;
+use sinew::geometry::glam::Mat4;
 use sinew::geometry::io::bvh::{self, BvhReadOptions};
 use sinew::geometry::io::gltf_skin;
 use sinew::geometry::io::gltf_write::{BvhExportOptions, GltfDocument};
-use sinew::solver::motion::{Axis, JointMap, RetargetOptions, Retargeter, UpSource};
+use sinew::solver::motion::{
+    Axis, ContactOptions, JointMap, Leg, RetargetOptions, Retargeter, UpSource, detect_contacts,
+    lock_feet,
+};
 
 use crate::Failure;
 
@@ -40,6 +47,9 @@ pub struct RetargetArgs {
     /// The target's up axis; default: y for glTF, else detected.
     #[arg(long)]
     target_up: Option<String>,
+    /// Hold the feet during the contacts found in the source (low and slow ankles).
+    #[arg(long)]
+    foot_lock: bool,
     /// Output .glb or .gltf.
     #[arg(long)]
     out: PathBuf,
@@ -136,9 +146,45 @@ pub fn run(args: &RetargetArgs) -> Result<(), Failure> {
         .file_stem()
         .map(|s| s.to_string_lossy().into_owned())
         .unwrap_or_else(|| "retargeted".into());
-    let clip = retargeter.retarget_clip(&name, &times, |k, local| {
+    let mut frames = retargeter.retarget_frames(times.len(), |k, local| {
         motion.local_pose(k, local).map_err(Into::into)
     })?;
+    let mut lock_lines = Vec::new();
+    if args.foot_lock {
+        let source_legs = Leg::both(&source)?;
+        let target_legs = Leg::both(&target)?;
+        let options = ContactOptions::default();
+        let up = report.source_up.0.vector();
+        let mut local = source.rest_local().to_vec();
+        let mut world = vec![Mat4::IDENTITY; source.joint_count()];
+        let mut paths = vec![Vec::with_capacity(times.len()); 2];
+        for k in 0..times.len() {
+            motion.local_pose(k, &mut local)?;
+            source.forward_kinematics(&local, &mut world)?;
+            for (leg, path) in source_legs.iter().zip(paths.iter_mut()) {
+                path.push(world[leg.ankle].w_axis.truncate());
+            }
+        }
+        let dt = motion.frame_time() as f32;
+        let contacts: Vec<Vec<bool>> = source_legs
+            .iter()
+            .zip(&paths)
+            .map(|(leg, path)| detect_contacts(path, dt, up, leg.length(&source), &options))
+            .collect();
+        let locks = lock_feet(&target, &target_legs, &contacts, &mut frames, &options)?;
+        for (side, lock) in ["left", "right"].iter().zip(&locks) {
+            lock_lines.push(format!(
+                "foot lock, {side}: {} contact frames; sliding per frame mean {:.6}, worst {:.6} before; mean {:.6}, worst {:.6} after; {} frames out of reach",
+                lock.contact_frames,
+                lock.before.mean,
+                lock.before.worst,
+                lock.after.mean,
+                lock.after.worst,
+                lock.unreachable
+            ));
+        }
+    }
+    let clip = retargeter.clip_from_frames(&name, &times, &frames)?;
     document.add_clip(&clip, &node_of_joint)?;
     let warnings = document.write_file(&args.out)?;
     for w in warnings {
@@ -183,6 +229,9 @@ pub fn run(args: &RetargetArgs) -> Result<(), Failure> {
         report.leg_lengths.1,
         report.leg_ratio
     );
+    for line in lock_lines {
+        println!("{line}");
+    }
     println!("wrote {}", args.out.display());
     Ok(())
 }

@@ -120,7 +120,7 @@ pub fn detect_contacts(
     options: &ContactOptions,
 ) -> Vec<bool> {
     let n = positions.len();
-    if n < 2 || !(dt > 0.0) {
+    if n < 2 || dt.is_nan() || dt <= 0.0 {
         return vec![false; n];
     }
     let lowest = positions
