@@ -322,7 +322,7 @@ fn locked_feet_stay_planted_on_cesium_man() {
     let contact_options = ContactOptions::default();
     let mut local = source.rest_local().to_vec();
     let mut world = vec![Mat4::IDENTITY; source.joint_count()];
-    let mut paths = vec![Vec::with_capacity(n); 2];
+    let mut paths: Vec<Vec<Vec3>> = (0..2).map(|_| Vec::with_capacity(n)).collect();
     for k in 0..n {
         motion.local_pose(k, &mut local).unwrap();
         source.forward_kinematics(&local, &mut world).unwrap();

@@ -157,7 +157,7 @@ pub fn run(args: &RetargetArgs) -> Result<(), Failure> {
         let up = report.source_up.0.vector();
         let mut local = source.rest_local().to_vec();
         let mut world = vec![Mat4::IDENTITY; source.joint_count()];
-        let mut paths = vec![Vec::with_capacity(times.len()); 2];
+        let mut paths: Vec<Vec<_>> = (0..2).map(|_| Vec::with_capacity(times.len())).collect();
         for k in 0..times.len() {
             motion.local_pose(k, &mut local)?;
             source.forward_kinematics(&local, &mut world)?;
