@@ -27,6 +27,7 @@ use glam::{DQuat, DVec3};
 
 use crate::error::{Error, Result};
 
+pub mod bbw;
 mod blendshape;
 mod character;
 mod influences;
@@ -39,6 +40,10 @@ pub(crate) mod simd;
 pub mod skinning;
 pub mod weights;
 
+pub use bbw::{
+    BbwDomain, BbwHandle, BbwOptions, BbwReport, BbwWeights, BoundaryConditions, PartitionOfUnity,
+    bbw_boundary_conditions, biharmonic_weights, bounded_biharmonic_weights,
+};
 pub use blendshape::Blendshapes;
 pub use character::{GltfCharacter, PosedPrimitive, SkinJob, SkinStep, SkinningMethod};
 pub use influences::{InfluenceReport, Influences, NORMALIZATION_TOLERANCE};

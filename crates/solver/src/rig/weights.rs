@@ -134,7 +134,7 @@ fn check_bones(bones: &[BoneSegment], influences: usize) -> Result<()> {
 
 /// Keeps the `k` largest non-negative entries of each row of the dense row-major
 /// `n x m` matrix, renormalized to sum to 1, as sparse weights.
-fn sparsify(n: usize, m: usize, dense: &mut [f64], k: usize) -> Result<SkinWeights> {
+pub(super) fn sparsify(n: usize, m: usize, dense: &mut [f64], k: usize) -> Result<SkinWeights> {
     let mut order: Vec<usize> = Vec::with_capacity(m);
     for row in dense.chunks_exact_mut(m) {
         row.iter_mut().for_each(|w| *w = w.max(0.0));
