@@ -19,6 +19,8 @@
 //!   (boundary surface, normals), BVH (`--mesh bones` adds a skinned bone mesh), or a
 //!   libigl rig: `MESH --skeleton S.tgf --weights W.dmat|bone-heat [--influences K]
 //!   [--pose P.txt ...] [--fps F]`, as a skinned glTF.
+//! - `sinew weights MESH --skeleton S.tgf --method bbw|bone-heat|distance [--influences K]
+//!   [--partition-unity] --out W.dmat`: automatic skin weights, one column per bone.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -35,6 +37,7 @@ mod simulate_fem;
 mod simulate_springs;
 mod skin;
 mod skin_gpu;
+mod weights;
 
 #[derive(Parser)]
 #[command(
@@ -56,6 +59,8 @@ enum Command {
     /// Pose a glTF character, or skin a mesh with a TGF skeleton, DMAT weights and a pose
     /// (LBS or DQS).
     Skin(skin::SkinArgs),
+    /// Automatic skin weights (bounded biharmonic, bone heat or inverse distance) as DMAT.
+    Weights(weights::WeightsArgs),
     /// Run a mass-spring or FEM scene (JSON) for some frames.
     Simulate(simulate::SimulateArgs),
     /// Print a mesh file's format, element counts, bounds and validation warnings.
@@ -142,6 +147,7 @@ fn main() -> ExitCode {
         Command::Deform(args) => deform::run(&args),
         Command::Skin(args) => skin::run(&args),
         Command::Simulate(args) => simulate::run(&args),
+        Command::Weights(args) => weights::run(&args),
         Command::Info { file, json } => info::info(&file, json),
         Command::Laplacian {
             mesh,
