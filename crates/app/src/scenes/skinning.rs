@@ -2,8 +2,11 @@
 //! twists and bends: linear blend skinning (left, back) loses volume at a twist (the
 //! candy wrapper), dual quaternion skinning (right, front; Kavan et al. 2008) keeps it.
 //! The weights start as inverse-distance weights to the bone segments; the "automatic
-//! weights" button computes bone heat weights (Baran and Popovic 2007). A heat map shows
-//! the weight of the chosen bone.
+//! weights" buttons compute bone heat weights (Baran and Popovic 2007) on the surface, or
+//! bounded biharmonic weights (Jacobson et al. 2011) on a tet mesh of the arm's volume
+//! whose boundary is the skin and whose axis vertices lie on the bones (the weights of
+//! the skin's vertices are its rows), with the time each took. A heat map shows the
+//! weight of the chosen bone.
 //!
 //! When the app's wgpu device has compute shaders (native, or WebGPU in the browser), both
 //! copies are skinned by the solver's compute kernels on that device, straight into the
@@ -18,10 +21,13 @@
 //! (WebGL2) the CPU kernels run and the panel says so.
 
 use glam::{DVec3, Mat4, Quat, Vec3};
-use sinew_geometry::TriMesh;
 use sinew_geometry::generate::{Arm, capsule_arm};
+use sinew_geometry::{TetMesh, TriMesh};
 use sinew_solver::gpu::readback::AsyncReadback;
 use sinew_solver::gpu::skinning::{SkinnedMeshGpu, SkinnedVertex, SkinningPipeline};
+use sinew_solver::rig::{
+    BbwDomain, BbwHandle, BbwOptions, PartitionOfUnity, bounded_biharmonic_weights,
+};
 use sinew_solver::rig::{
     BoneHeatOptions, BonePalette, BoneSegment, Influences, InverseDistanceOptions, SkinWeights,
     SkinningMethod, bone_heat_weights, dual_quaternion_skin, inverse_distance_weights,
@@ -89,6 +95,9 @@ fn set_status(status: &mut String, text: &str) {
     }
 }
 
+/// Vertices per ring of the arm.
+const ARM_SEGMENTS: usize = 28;
+
 /// Distance between the two copies along z, metres.
 const SIDE_BY_SIDE: f32 = 0.9;
 
@@ -99,6 +108,99 @@ pub enum WeightSource {
     InverseDistance,
     /// Bone heat (automatic weights).
     BoneHeat,
+    /// Bounded biharmonic weights on the arm's volume (automatic weights).
+    Bbw,
+}
+
+/// The capsule arm's volume as tets: the skin's vertices keep their indices, and each
+/// ring of the skin gets an axis vertex at its centre (on the bones, appended after the
+/// skin's vertices). Between two rings, each pair of neighbouring skin vertices and the
+/// two axis vertices make a prism, split into three tets by the smallest-index rule
+/// (Dompierre et al. 1999, "How to subdivide pyramids, prisms and hexahedra into
+/// tetrahedra"), which makes neighbouring prisms agree on their shared faces; the end
+/// rings close on the poles. `segments` is the number of vertices per ring.
+fn arm_volume(arm: &Arm, segments: usize) -> Option<TetMesh> {
+    let skin = arm.mesh.positions();
+    let n = skin.len();
+    let rings = n.checked_sub(2)? / segments;
+    if segments < 3 || rings < 2 || rings * segments + 2 != n {
+        return None;
+    }
+    let ring = |k: usize, s: usize| (1 + k * segments + s % segments) as u32;
+    let mut positions = skin.to_vec();
+    for k in 0..rings {
+        let x = skin[ring(k, 0) as usize].x;
+        positions.push(DVec3::new(x, 0.0, 0.0));
+    }
+    let axis = |k: usize| (n + k) as u32;
+    let mut tets = Vec::new();
+    let mut push = |t: [u32; 4], positions: &[DVec3]| {
+        let p = |i: u32| positions[i as usize];
+        let volume = (p(t[1]) - p(t[0])).dot((p(t[2]) - p(t[0])).cross(p(t[3]) - p(t[0])));
+        tets.push(if volume < 0.0 {
+            [t[0], t[1], t[3], t[2]]
+        } else {
+            t
+        });
+    };
+    for k in 0..rings - 1 {
+        for s in 0..segments {
+            let prism = [
+                axis(k),
+                ring(k, s),
+                ring(k, s + 1),
+                axis(k + 1),
+                ring(k + 1, s),
+                ring(k + 1, s + 1),
+            ];
+            for t in split_prism(prism) {
+                push(t, &positions);
+            }
+        }
+    }
+    let last = (n - 1) as u32;
+    for s in 0..segments {
+        push([0, axis(0), ring(0, s), ring(0, s + 1)], &positions);
+        push(
+            [
+                last,
+                axis(rings - 1),
+                ring(rings - 1, s),
+                ring(rings - 1, s + 1),
+            ],
+            &positions,
+        );
+    }
+    TetMesh::new(positions, tets).ok()
+}
+
+/// Three tets of the prism `[a, b, c]` (bottom) x `[d, e, f]` (top, `d` over `a`) by the
+/// smallest-index rule: each quad face is cut along the diagonal from its smallest vertex.
+fn split_prism(v: [u32; 6]) -> [[u32; 4]; 3] {
+    // The rotations and reflections of the prism that bring each vertex to place 0.
+    const MAP: [[usize; 6]; 6] = [
+        [0, 1, 2, 3, 4, 5],
+        [1, 2, 0, 4, 5, 3],
+        [2, 0, 1, 5, 3, 4],
+        [3, 5, 4, 0, 2, 1],
+        [4, 3, 5, 1, 0, 2],
+        [5, 4, 3, 2, 1, 0],
+    ];
+    let smallest = (0..6).min_by_key(|&i| v[i]).unwrap_or(0);
+    let w = MAP[smallest].map(|i| v[i]);
+    if w[1].min(w[5]) < w[2].min(w[4]) {
+        [
+            [w[0], w[1], w[2], w[5]],
+            [w[0], w[1], w[5], w[4]],
+            [w[0], w[4], w[5], w[3]],
+        ]
+    } else {
+        [
+            [w[0], w[1], w[2], w[4]],
+            [w[0], w[4], w[2], w[5]],
+            [w[0], w[4], w[5], w[3]],
+        ]
+    }
 }
 
 /// The scene.
@@ -150,8 +252,8 @@ impl SkinningScene {
 
     /// A two-bone arm with inverse-distance weights, twisting.
     pub fn new() -> Self {
-        let arm = capsule_arm(2.0, 0.22, 2, 14, 28)
-            .or_else(|_| capsule_arm(2.0, 0.22, 2, 4, 8))
+        let arm = capsule_arm(2.0, 0.22, 2, 14, ARM_SEGMENTS)
+            .or_else(|_| capsule_arm(2.0, 0.22, 2, 4, ARM_SEGMENTS))
             .unwrap_or_else(|_| Arm {
                 mesh: TriMesh::default(),
                 joints: vec![DVec3::ZERO, DVec3::X, 2.0 * DVec3::X],
@@ -225,15 +327,21 @@ impl SkinningScene {
             )
             .map(|w| (w, "inverse-distance weights".to_owned())),
             WeightSource::BoneHeat => {
+                let started = crate::web_time_now();
                 bone_heat_weights(&self.arm.mesh, &self.bones, &BoneHeatOptions::default()).map(
                     |(w, report)| {
                         (
                             w,
-                            format!("bone heat weights ({} unheated vertices)", report.unheated),
+                            format!(
+                                "bone heat weights in {:.0} ms ({} unheated vertices)",
+                                crate::elapsed_seconds(started) * 1e3,
+                                report.unheated
+                            ),
                         )
                     },
                 )
             }
+            WeightSource::Bbw => self.bbw_weights(),
         };
         match result.and_then(|(w, label)| Influences::from_sparse(&w, 4).map(|i| (w, i, label))) {
             Ok((weights, influences, label)) => {
@@ -247,6 +355,30 @@ impl SkinningScene {
             }
             Err(error) => self.error = Some(error.to_string()),
         }
+    }
+
+    /// Bounded biharmonic weights on the arm's volume, normalized, the skin's rows.
+    fn bbw_weights(&self) -> sinew_solver::Result<(SkinWeights, String)> {
+        let started = crate::web_time_now();
+        let volume = arm_volume(&self.arm, ARM_SEGMENTS).ok_or_else(|| {
+            sinew_solver::Error::invalid_parameter("arm", "not a capsule arm of rings")
+        })?;
+        let handles: Vec<BbwHandle> = self.bones.iter().copied().map(BbwHandle::Bone).collect();
+        let options = BbwOptions {
+            partition_of_unity: PartitionOfUnity::Normalize,
+            ..Default::default()
+        };
+        let (w, report) =
+            bounded_biharmonic_weights(BbwDomain::Tetrahedra(&volume), &handles, &options)?;
+        let n = self.arm.mesh.vertex_count();
+        let skin = SkinWeights::from_dense(n, w.handles, &w.data[..n * w.handles])?;
+        let label = format!(
+            "bounded biharmonic weights in {:.0} ms ({} tets, {} active-set steps)",
+            crate::elapsed_seconds(started) * 1e3,
+            volume.tet_count(),
+            report.iterations.iter().sum::<usize>()
+        );
+        Ok((skin, label))
     }
 
     /// Uploads the rest mesh and weights to the GPU kernels (after a weight change).
@@ -533,6 +665,10 @@ impl Scene for SkinningScene {
                 self.compute_weights(WeightSource::BoneHeat);
                 changed = true;
             }
+            if ui.button("Bounded biharmonic").clicked() {
+                self.compute_weights(WeightSource::Bbw);
+                changed = true;
+            }
             if ui.button("Inverse distance").clicked() {
                 self.compute_weights(WeightSource::InverseDistance);
                 changed = true;
@@ -773,8 +909,46 @@ mod tests {
     }
 
     #[test]
+    fn the_arm_volume_is_a_valid_tet_mesh_bounded_by_the_skin() {
+        let scene = SkinningScene::new();
+        let volume = arm_volume(&scene.arm, ARM_SEGMENTS).expect("volume");
+        let report = volume.validate();
+        assert!(report.inverted_elements.is_empty() && report.degenerate_elements.is_empty());
+        assert!(report.unreferenced_vertices.is_empty());
+        // The tets fill the skin: their volume is the one the skin encloses.
+        let tets: f64 = volume.signed_volumes().iter().sum();
+        let skin: f64 = (0..scene.arm.mesh.triangle_count())
+            .map(|t| {
+                let [a, b, c] = scene.arm.mesh.corners(t);
+                a.dot(b.cross(c)) / 6.0
+            })
+            .sum();
+        assert!((tets - skin).abs() < 1e-9 * skin, "{tets} vs {skin}");
+        // Conforming: every interior face is shared by exactly two tets, so the boundary
+        // faces are the skin's triangles.
+        assert_eq!(
+            volume.boundary_triangles().len(),
+            scene.arm.mesh.triangle_count()
+        );
+    }
+
+    #[test]
     fn automatic_weights_give_a_partition_of_unity() {
         let mut scene = SkinningScene::new();
+        scene.compute_weights(WeightSource::Bbw);
+        assert!(scene.error.is_none(), "{:?}", scene.error);
+        assert_eq!(scene.source, WeightSource::Bbw);
+        assert!(scene.status.starts_with("bounded biharmonic weights in"));
+        for v in 0..scene.rest.len() {
+            let (_, w) = scene
+                .influences
+                .as_ref()
+                .and_then(|i| i.vertex(v))
+                .expect("vertex");
+            let sum: f32 = w.iter().sum();
+            assert!((sum - 1.0).abs() < 1e-4, "vertex {v} sums to {sum}");
+            assert!(w.iter().all(|&x| (0.0..=1.0).contains(&x)));
+        }
         scene.compute_weights(WeightSource::BoneHeat);
         assert!(scene.error.is_none(), "{:?}", scene.error);
         assert_eq!(scene.source, WeightSource::BoneHeat);
