@@ -224,16 +224,23 @@ fn cli_on_the_shared_arm_and_bad_input() {
             "{stderr}"
         );
 
-        // With a tolerance that reaches the surface, bbw binds the nearby rings to each
-        // bone and solves on the surface: bounded, the bound vertices exact.
-        let out = run_weights(&mesh, &tgf, "bbw", &["--tolerance", "0.5"], &out_path);
-        if out.status.success() {
-            let got = io::dmat::read(&out_path).unwrap();
-            assert!(got.data().iter().all(|&w| (0.0..=1.0).contains(&w)));
-        } else {
-            let stderr = String::from_utf8_lossy(&out.stderr);
-            assert!(stderr.contains("has no mesh vertex"), "{stderr}");
+        // With a tolerance that reaches the surface (the bones are 0.004-0.065 inside
+        // it), bbw binds the nearby vertices to each bone and solves on the surface:
+        // bounded, and 1 on the vertices near one bone only.
+        let out = run_weights(&mesh, &tgf, "bbw", &["--tolerance", "0.08"], &out_path);
+        assert_ok(&out);
+        let got = io::dmat::read(&out_path).unwrap();
+        assert_eq!((got.rows(), got.cols()), (tri.vertex_count(), m));
+        assert!(got.data().iter().all(|&w| (0.0..=1.0).contains(&w)));
+        let mut bound = 0;
+        for (v, &p) in tri.positions().iter().enumerate() {
+            let near: Vec<usize> = (0..m).filter(|&b| bones[b].distance(p) <= 0.08).collect();
+            if let [b] = near[..] {
+                assert_eq!(got.data()[v * m + b], 1.0, "vertex {v}");
+                bound += 1;
+            }
         }
+        assert!(bound > 0);
     }
 
     // A skeleton outside the mesh: the bone is named.

@@ -62,19 +62,22 @@
 //!    multipliers of the right sign up to round-off).
 //!
 //! Why this method: it changes many constraints per step (a semismooth Newton method,
-//! locally superlinear; a handful of steps on skinning meshes, against libigl's active set
-//! which adds and drops constraints by the same multiplier test but needs tens of
-//! iterations), each step is one sparse Cholesky of a matrix no larger than `Q_FF` (often
-//! much smaller: a handle's weight is zero on most of a many-bone mesh), and the result is
-//! exact at the bounds, so `0 <= w <= 1` holds to the last bit. A general interior-point
-//! QP crate was the alternative; it solves a larger KKT system per iteration for some
-//! tens of iterations and returns bounds satisfied only to its tolerance. The measured
-//! figures are in `BENCHMARKS.md` ("Bounded biharmonic weights").
+//! locally superlinear), and each step is one sparse Cholesky of a matrix no larger than
+//! `Q_FF`, often much smaller, since a handle's weight is zero on most of a many-bone
+//! mesh. The result is exact at the bounds, so `0 <= w <= 1` holds to the last bit, with
+//! no new dependency (it builds for wasm32 as the rest of the crate does). Measured on
+//! the 20-bone hand of `examples/23_bbw.rs` (7,169 vertices, 31,776 tets): 3-7 steps per
+//! handle, 87 in all, 3.4-3.6 s on two loaded cores, where libigl 2.6.3's `bbw` (an
+//! active-set method too, run to convergence) took 33-40 s; the weights agree to 1e-13 (`BENCHMARKS.md`, "Bounded biharmonic
+//! weights"). An interior-point QP crate (such as `clarabel`) was not measured: it would
+//! factor a KKT system of the same size as `Q_FF` (or larger) some tens of times per
+//! handle, against a handful of often smaller factorizations here, and it meets the
+//! bounds only to its tolerance.
 //!
-//! Cycling, which the method can do on matrices that are not M-matrices, is guarded: if
-//! an active set repeats one already seen, the next step only moves the constraint that
-//! is violated most (the classical one-at-a-time active set, which cannot cycle on a
-//! strictly convex QP), then the full step resumes. Vertices that no element references
+//! Cycling, which the method can do on matrices that are not M-matrices, is guarded by a
+//! heuristic: if an active set repeats one already seen, that step moves only the most
+//! violated constraint, then the full steps resume; an active set still changing after
+//! `max_iterations` steps is an error. Vertices that no element references
 //! (no row in `Q`) are outside the QP and take the weights of their nearest handle.
 
 use glam::DVec3;
@@ -609,8 +612,9 @@ impl Reduced {
         // Round-off of the solve: free values within eps_y of a bound are clamped.
         let mut kkt = 0.0f64;
         let (mut lower, mut upper) = (0, 0);
-        for i in 0..nf {
-            y[i] = y[i].clamp(0.0, 1.0);
+        for v in y.iter_mut() {
+            // `+ 0.0` turns a -0.0 into 0.0.
+            *v = v.clamp(0.0, 1.0) + 0.0;
         }
         for i in 0..nf {
             let g = self.gradient(i, &y, c);
