@@ -67,8 +67,8 @@
 //! mesh. The result is exact at the bounds, so `0 <= w <= 1` holds to the last bit, with
 //! no new dependency (it builds for wasm32 as the rest of the crate does). Measured on
 //! the 20-bone hand of `examples/23_bbw.rs` (7,169 vertices, 31,776 tets): 3-7 steps per
-//! handle, 87 in all, 3.4-3.6 s on two loaded cores, where libigl 2.6.3's `bbw` (an
-//! active-set method too, run to convergence) took 33-40 s; the weights agree to 1e-13 (`BENCHMARKS.md`, "Bounded biharmonic
+//! handle, 87 in all, 1.3-1.6 s on two cores (3.4-3.6 s under heavy load), where libigl
+//! 2.6.3's `bbw` (an active-set method too, run to convergence) took 22 s (33-40 s); the weights agree to 1e-13 (`BENCHMARKS.md`, "Bounded biharmonic
 //! weights"). An interior-point QP crate (such as `clarabel`) was not measured: it would
 //! factor a KKT system of the same size as `Q_FF` (or larger) some tens of times per
 //! handle, against a handful of often smaller factorizations here, and it meets the
