@@ -985,6 +985,30 @@ mod tests {
         assert_eq!(skin.bone_count(), 4);
     }
 
+    /// A vertex that no tet references is outside the QP and takes its nearest handle;
+    /// the other vertices get the weights of the mesh without it.
+    #[test]
+    fn an_unreferenced_vertex_takes_its_nearest_handle() {
+        let mesh = generate::tet_box(DVec3::new(2.0, 0.5, 0.5), [8, 2, 2]).unwrap();
+        let handles = [
+            bone([0.0, 0.25, 0.25], [1.0, 0.25, 0.25]),
+            bone([1.0, 0.25, 0.25], [2.0, 0.25, 0.25]),
+        ];
+        let options = BbwOptions::default();
+        let (clean, _) = bounded_biharmonic_weights((&mesh).into(), &handles, &options).unwrap();
+        let mut positions = mesh.positions().to_vec();
+        positions.push(DVec3::new(1.9, 3.0, 0.25));
+        let with_loose = TetMesh::new(positions, mesh.tets().to_vec()).unwrap();
+        let (w, report) =
+            bounded_biharmonic_weights((&with_loose).into(), &handles, &options).unwrap();
+        assert_eq!(report.loose_vertices, 1);
+        let n = mesh.vertex_count();
+        assert_eq!(w.row(n), Some(&[0.0, 1.0][..]));
+        for (a, b) in w.data[..2 * n].iter().zip(&clean.data) {
+            assert!((a - b).abs() < 1e-12);
+        }
+    }
+
     #[test]
     fn bad_input_names_the_handle() {
         let mesh = generate::tet_box(DVec3::ONE, [4, 4, 4]).unwrap();
