@@ -23,6 +23,8 @@
 //!   (boundary surface, normals), BVH (`--mesh bones` adds a skinned bone mesh), or a
 //!   libigl rig: `MESH --skeleton S.tgf --weights W.dmat|bone-heat [--influences K]
 //!   [--pose P.txt ...] [--fps F]`, as a skinned glTF.
+//! - `sinew weights MESH --skeleton S.tgf --method bbw|bone-heat|distance [--influences K]
+//!   [--partition-unity] --out W.dmat`: automatic skin weights, one column per bone.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -41,6 +43,7 @@ mod simulate_fem;
 mod simulate_springs;
 mod skin;
 mod skin_gpu;
+mod weights;
 
 #[derive(Parser)]
 #[command(
@@ -64,6 +67,8 @@ enum Command {
     Skin(skin::SkinArgs),
     /// Play a BVH clip on another skeleton (a glTF character or a BVH) and write it as glTF.
     Retarget(retarget::RetargetArgs),
+    /// Automatic skin weights (bounded biharmonic, bone heat or inverse distance) as DMAT.
+    Weights(weights::WeightsArgs),
     /// Run a mass-spring or FEM scene (JSON) for some frames.
     Simulate(simulate::SimulateArgs),
     /// Simulate a mass-spring or FEM scene and bake it to glTF vertex animation.
@@ -154,6 +159,7 @@ fn main() -> ExitCode {
         Command::Simulate(args) => simulate::run(&args),
         Command::Retarget(args) => retarget::run(&args),
         Command::Bake(args) => bake::run(&args),
+        Command::Weights(args) => weights::run(&args),
         Command::Info { file, json } => info::info(&file, json),
         Command::Laplacian {
             mesh,
