@@ -39,12 +39,19 @@
 //!
 //! [`MeanValueCage`] computes the dense `points x cage vertices` weight matrix once (in
 //! parallel) and deforms with one matrix product per frame, without allocating.
+//!
+//! Harmonic coordinates (Joshi et al. 2007), which stay non-negative in concave cages
+//! where mean value coordinates do not, are [`HarmonicCage`] (module
+//! [`super::harmonic_cage`]). Both implement [`CageCoordinates`], and [`CageDeformer`]
+//! holds either, built from a [`CageCoordinateKind`], so callers switch between them.
 
 use glam::DVec3;
 use rayon::prelude::*;
 use sinew_geometry::{Aabb, TriMesh};
 
 use crate::error::{Error, Result};
+
+pub use super::harmonic_cage::{HarmonicCage, HarmonicCageGrid, HarmonicCageOptions};
 
 /// Snap distance to cage vertices and triangles, relative to the cage's diagonal.
 const SNAP: f64 = 1e-14;
@@ -85,7 +92,8 @@ struct Scratch {
 /// Checks that `cage` is a closed, consistently oriented triangle mesh without degenerate
 /// triangles: every directed edge `(a, b)` of a triangle is matched by exactly one
 /// `(b, a)` of another, every vertex is used, and no triangle has an area below
-/// `1e-14` times its longest squared edge.
+/// `1e-14` times its longest squared edge, and no two triangles crossing each other
+/// (a self-intersecting cage: the error names the first pair).
 pub fn validate_cage(cage: &TriMesh) -> Result<()> {
     cage.check_finite()?;
     if cage.triangle_count() < 4 {
@@ -141,7 +149,92 @@ pub fn validate_cage(cage: &TriMesh) -> Result<()> {
             format!("vertex {v} is used by no triangle"),
         ));
     }
+    if let Some((a, b)) = self_intersection(cage) {
+        return Err(Error::invalid_parameter(
+            "cage",
+            format!("triangles {a} and {b} intersect: the cage is self-intersecting"),
+        ));
+    }
     Ok(())
+}
+
+/// `(b - a) x (c - a) . (d - a)`: six times the signed volume of the tetrahedron `abcd`.
+fn orient(a: DVec3, b: DVec3, c: DVec3, d: DVec3) -> f64 {
+    (b - a).cross(c - a).dot(d - a)
+}
+
+/// Whether segment `pq` crosses the interior of triangle `t` properly: `p` and `q`
+/// strictly on opposite sides of its plane, and the segment's line strictly inside its
+/// three edges (touching contacts do not count).
+fn segment_crosses_triangle(p: DVec3, q: DVec3, t: [DVec3; 3]) -> bool {
+    let sp = orient(t[0], t[1], t[2], p);
+    let sq = orient(t[0], t[1], t[2], q);
+    if !(sp > 0.0 && sq < 0.0 || sp < 0.0 && sq > 0.0) {
+        return false;
+    }
+    let e0 = orient(p, q, t[0], t[1]);
+    let e1 = orient(p, q, t[1], t[2]);
+    let e2 = orient(p, q, t[2], t[0]);
+    e0 > 0.0 && e1 > 0.0 && e2 > 0.0 || e0 < 0.0 && e1 < 0.0 && e2 < 0.0
+}
+
+/// The first pair of cage triangles (by index) that cross each other, if any: two
+/// triangles without a shared vertex cross when an edge of one crosses the other; two
+/// with one shared vertex `v`, when the edge opposite `v` in one crosses the other (their
+/// intersection is then more than `v`). Triangles sharing an edge are neighbours of a
+/// closed manifold cage and are not tested; nor are coplanar overlaps. Candidate pairs
+/// come from a sweep over the triangles' bounding boxes along x.
+fn self_intersection(cage: &TriMesh) -> Option<(usize, usize)> {
+    let p = cage.positions();
+    let tris = cage.triangles();
+    let boxes: Vec<(DVec3, DVec3)> = tris
+        .iter()
+        .map(|t| {
+            let [a, b, c] = t.map(|i| p[i as usize]);
+            (a.min(b).min(c), a.max(b).max(c))
+        })
+        .collect();
+    let mut order: Vec<usize> = (0..tris.len()).collect();
+    order.sort_unstable_by(|&a, &b| boxes[a].0.x.total_cmp(&boxes[b].0.x));
+    let mut found: Option<(usize, usize)> = None;
+    for (rank, &i) in order.iter().enumerate() {
+        for &j in &order[rank + 1..] {
+            if boxes[j].0.x > boxes[i].1.x {
+                break;
+            }
+            let (lo_i, hi_i) = boxes[i];
+            let (lo_j, hi_j) = boxes[j];
+            if lo_i.cmpgt(hi_j).any() || lo_j.cmpgt(hi_i).any() {
+                continue;
+            }
+            let (ti, tj) = (tris[i], tris[j]);
+            let shared: Vec<u32> = ti.iter().copied().filter(|v| tj.contains(v)).collect();
+            let (pi, pj) = (ti.map(|v| p[v as usize]), tj.map(|v| p[v as usize]));
+            let crossing = match shared.len() {
+                0 => (0..3).any(|k| {
+                    segment_crosses_triangle(pi[k], pi[(k + 1) % 3], pj)
+                        || segment_crosses_triangle(pj[k], pj[(k + 1) % 3], pi)
+                }),
+                1 => {
+                    let opposite = |t: [u32; 3], q: [DVec3; 3]| {
+                        let k = t.iter().position(|&v| v == shared[0]).unwrap_or(0);
+                        (q[(k + 1) % 3], q[(k + 2) % 3])
+                    };
+                    let (a, b) = opposite(ti, pi);
+                    let (c, d) = opposite(tj, pj);
+                    segment_crosses_triangle(a, b, pj) || segment_crosses_triangle(c, d, pi)
+                }
+                _ => false,
+            };
+            if crossing {
+                let pair = (i.min(j), i.max(j));
+                if found.is_none_or(|f| pair < f) {
+                    found = Some(pair);
+                }
+            }
+        }
+    }
+    found
 }
 
 impl<'a> Cage<'a> {
@@ -267,7 +360,7 @@ impl<'a> Cage<'a> {
 
 /// The closest point to `x` on triangle `p` and its barycentric coordinates (all
 /// non-negative, summing to one). Degenerate triangles are excluded by the cage check.
-fn closest_on_triangle(x: DVec3, p: [DVec3; 3]) -> (DVec3, [f64; 3]) {
+pub(crate) fn closest_on_triangle(x: DVec3, p: [DVec3; 3]) -> (DVec3, [f64; 3]) {
     let n = (p[1] - p[0]).cross(p[2] - p[0]);
     let nn = n.length_squared();
     // Barycentric coordinates of the projection: signed sub-areas over the area.
@@ -405,5 +498,166 @@ impl MeanValueCage {
                     .fold(DVec3::ZERO, |s, (&w, &c)| s + w * c);
             });
         Ok(())
+    }
+}
+
+/// What every cage deformer offers: coordinates `w_ij` of points `x_i` with respect to
+/// the cage vertices `c_j`, and the deformation `x'_i = sum_j w_ij c'_j`. Implemented by
+/// [`MeanValueCage`], [`HarmonicCage`] and [`CageDeformer`].
+pub trait CageCoordinates {
+    /// Number of points.
+    fn point_count(&self) -> usize;
+    /// Number of cage vertices.
+    fn cage_vertex_count(&self) -> usize;
+    /// Point `i`'s coordinates as a dense row of `cage_vertex_count()` values. Fails for
+    /// `i` out of range or a wrongly sized `out`.
+    fn point_weights_into(&self, i: usize, out: &mut [f64]) -> Result<()>;
+    /// The least coordinate of point `i` (negative where the coordinates are not
+    /// positive); `None` out of range.
+    fn point_min_weight(&self, i: usize) -> Option<f64>;
+    /// `out_i = sum_j w_ij c_j` for new cage vertex positions `c`. Allocation-free.
+    fn deform(&self, cage_positions: &[DVec3], out: &mut [DVec3]) -> Result<()>;
+
+    /// The least coordinate over all points and the point that has it; `None` without
+    /// points.
+    fn min_weight(&self) -> Option<(usize, f64)> {
+        (0..self.point_count())
+            .filter_map(|i| self.point_min_weight(i).map(|w| (i, w)))
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+    }
+}
+
+impl CageCoordinates for MeanValueCage {
+    fn point_count(&self) -> usize {
+        self.points
+    }
+
+    fn cage_vertex_count(&self) -> usize {
+        self.cage_vertices
+    }
+
+    fn point_weights_into(&self, i: usize, out: &mut [f64]) -> Result<()> {
+        let row = self.point_weights(i).ok_or_else(|| {
+            Error::invalid_parameter(
+                "point",
+                format!(
+                    "point {i} is out of range: there are {} points",
+                    self.points
+                ),
+            )
+        })?;
+        if out.len() != row.len() {
+            return Err(Error::DimensionMismatch {
+                what: "point weights output",
+                expected: row.len(),
+                got: out.len(),
+            });
+        }
+        out.copy_from_slice(row);
+        Ok(())
+    }
+
+    fn point_min_weight(&self, i: usize) -> Option<f64> {
+        self.point_weights(i)
+            .map(|row| row.iter().copied().fold(f64::INFINITY, f64::min))
+    }
+
+    fn deform(&self, cage_positions: &[DVec3], out: &mut [DVec3]) -> Result<()> {
+        MeanValueCage::deform(self, cage_positions, out)
+    }
+}
+
+impl CageCoordinates for HarmonicCage {
+    fn point_count(&self) -> usize {
+        HarmonicCage::point_count(self)
+    }
+
+    fn cage_vertex_count(&self) -> usize {
+        HarmonicCage::cage_vertex_count(self)
+    }
+
+    fn point_weights_into(&self, i: usize, out: &mut [f64]) -> Result<()> {
+        HarmonicCage::point_weights_into(self, i, out)
+    }
+
+    fn point_min_weight(&self, i: usize) -> Option<f64> {
+        // Dropped coordinates are zero.
+        self.point_entries(i).map(|(columns, values)| {
+            let kept = values.iter().copied().fold(f64::INFINITY, f64::min);
+            if columns.len() < self.cage_vertex_count() {
+                kept.min(0.0)
+            } else {
+                kept
+            }
+        })
+    }
+
+    fn deform(&self, cage_positions: &[DVec3], out: &mut [DVec3]) -> Result<()> {
+        HarmonicCage::deform(self, cage_positions, out)
+    }
+}
+
+/// Which cage coordinates a [`CageDeformer`] computes.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum CageCoordinateKind {
+    /// Mean value coordinates (Ju, Schaefer and Warren 2005): closed form, dense, exact
+    /// linear precision, inside and outside the cage; negative in concave cages.
+    MeanValue,
+    /// Harmonic coordinates (Joshi et al. 2007) on a grid: non-negative, local, linear
+    /// precision to the grid's accuracy, inside the cage only.
+    Harmonic(HarmonicCageOptions),
+}
+
+/// A cage deformer of either kind, for callers that switch between them (the app, the
+/// command line).
+#[derive(Clone, Debug)]
+pub enum CageDeformer {
+    /// Mean value coordinates.
+    MeanValue(MeanValueCage),
+    /// Harmonic coordinates.
+    Harmonic(HarmonicCage),
+}
+
+impl CageDeformer {
+    /// Computes the coordinates of `points` with respect to `cage` ([`MeanValueCage::new`]
+    /// or [`HarmonicCage::new`], with their errors).
+    pub fn new(kind: &CageCoordinateKind, cage: &TriMesh, points: &[DVec3]) -> Result<Self> {
+        Ok(match kind {
+            CageCoordinateKind::MeanValue => {
+                CageDeformer::MeanValue(MeanValueCage::new(cage, points)?)
+            }
+            CageCoordinateKind::Harmonic(options) => {
+                CageDeformer::Harmonic(HarmonicCage::new(cage, points, options)?)
+            }
+        })
+    }
+
+    fn inner(&self) -> &dyn CageCoordinates {
+        match self {
+            CageDeformer::MeanValue(c) => c,
+            CageDeformer::Harmonic(c) => c,
+        }
+    }
+}
+
+impl CageCoordinates for CageDeformer {
+    fn point_count(&self) -> usize {
+        self.inner().point_count()
+    }
+
+    fn cage_vertex_count(&self) -> usize {
+        self.inner().cage_vertex_count()
+    }
+
+    fn point_weights_into(&self, i: usize, out: &mut [f64]) -> Result<()> {
+        self.inner().point_weights_into(i, out)
+    }
+
+    fn point_min_weight(&self, i: usize) -> Option<f64> {
+        self.inner().point_min_weight(i)
+    }
+
+    fn deform(&self, cage_positions: &[DVec3], out: &mut [DVec3]) -> Result<()> {
+        self.inner().deform(cage_positions, out)
     }
 }

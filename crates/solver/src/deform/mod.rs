@@ -4,6 +4,8 @@
 //! - [`arap`]: as-rigid-as-possible deformation (Sorkine and Alexa 2007).
 //! - [`harmonic`]: k-harmonic displacement fields (harmonic, biharmonic, triharmonic).
 //! - [`cage`]: mean value coordinates and cage deformation (Ju, Schaefer, Warren 2005).
+//! - [`harmonic_cage`]: harmonic cage coordinates on a grid (Joshi et al. 2007),
+//!   re-exported from [`cage`].
 //! - [`heat`]: the heat method for geodesic distance (Crane et al. 2013) and heat-diffusion
 //!   weights from handles.
 //!
@@ -30,6 +32,7 @@
 pub mod arap;
 pub mod cage;
 pub mod harmonic;
+pub mod harmonic_cage;
 pub mod heat;
 pub mod laplacian;
 
