@@ -5,6 +5,9 @@
 //!   --mass-out M.mtx] [--symmetric]`: Matrix Market files of the operators.
 //! - `sinew deform MESH --method laplacian|laplacian-soft|arap|harmonic|biharmonic|triharmonic
 //!   --handles H.json --out OUT.obj [--weights cotan|uniform] [--iterations N]`.
+//! - `sinew cage MESH --cage CAGE.obj --deformed CAGE2.obj [--coordinates mvc|harmonic]
+//!   [--resolution N] --out OUT.obj`: a mesh moved by a cage (mean value or harmonic
+//!   coordinates).
 //! - `sinew skin FILE.glb|.gltf [--clip NAME|INDEX] [--time T | --rest] [--method lbs|dqs]
 //!   [--gpu] --out OUT.obj`: a glTF character posed (morphs, then skinning) in world space.
 //! - `sinew skin MESH --skeleton S.tgf --weights W.dmat --pose P.txt [--method lbs|dqs]
@@ -24,6 +27,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand, ValueEnum};
+mod cage;
 mod convert;
 mod deform;
 mod geodesic;
@@ -53,6 +57,8 @@ enum Command {
     Convert(convert::ConvertArgs),
     /// Deform a surface with handles: Laplacian editing, ARAP or k-harmonic fields.
     Deform(deform::DeformArgs),
+    /// Deform a mesh by a cage's motion: mean value or harmonic coordinates.
+    Cage(cage::CageArgs),
     /// Pose a glTF character, or skin a mesh with a TGF skeleton, DMAT weights and a pose
     /// (LBS or DQS).
     Skin(skin::SkinArgs),
@@ -140,6 +146,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Convert(args) => convert::run(&args),
         Command::Deform(args) => deform::run(&args),
+        Command::Cage(args) => cage::run(&args),
         Command::Skin(args) => skin::run(&args),
         Command::Simulate(args) => simulate::run(&args),
         Command::Info { file, json } => info::info(&file, json),
