@@ -1,7 +1,9 @@
 //! Heat-method geodesics and mean value coordinates: `HeatGeodesic::new` (operators plus
 //! the factorizations of the heat and Poisson systems) and one `distance` solve on
 //! icospheres of 10,242 and 40,962 vertices; the dense MVC weights of 10,242 points
-//! inside a 482-vertex (960-triangle) UV-sphere cage.
+//! inside a 482-vertex (960-triangle) UV-sphere cage; harmonic coordinates (Joshi et al.
+//! 2007) of the same points in the same cage on grids of 24 and 32 cells (the grid, one
+//! factorization, 482 solves, interpolation), and the per-frame deformation of each.
 //!
 //! `cargo bench --bench heat_cage`
 
@@ -10,7 +12,7 @@ use std::time::Duration;
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use sinew::geometry::generate;
-use sinew::solver::deform::cage::MeanValueCage;
+use sinew::solver::deform::cage::{HarmonicCage, HarmonicCageOptions, MeanValueCage};
 use sinew::solver::deform::heat::HeatGeodesic;
 
 fn bench_heat(c: &mut Criterion) {
@@ -61,5 +63,40 @@ fn bench_mvc(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, bench_heat, bench_mvc);
+fn bench_harmonic(c: &mut Criterion) {
+    let mut group = c.benchmark_group("harmonic_coordinates");
+    group
+        .sample_size(10)
+        .measurement_time(Duration::from_secs(20));
+    let cage = generate::uv_sphere(1.0, 32, 16).unwrap();
+    let points: Vec<_> = generate::icosphere(0.8, 5)
+        .unwrap()
+        .positions()
+        .iter()
+        .enumerate()
+        .map(|(i, &p)| p * (0.2 + 0.8 * ((i * 7919) % 1000) as f64 / 1000.0))
+        .collect();
+    for resolution in [24, 32] {
+        let options = HarmonicCageOptions {
+            resolution,
+            ..HarmonicCageOptions::default()
+        };
+        let id = format!(
+            "{}pts_{}cage_res{resolution}",
+            points.len(),
+            cage.vertex_count()
+        );
+        group.bench_function(BenchmarkId::new("precompute", &id), |b| {
+            b.iter(|| black_box(HarmonicCage::new(&cage, &points, &options).unwrap()))
+        });
+        let hc = HarmonicCage::new(&cage, &points, &options).unwrap();
+        let mut out = vec![Default::default(); points.len()];
+        group.bench_function(BenchmarkId::new("deform", &id), |b| {
+            b.iter(|| hc.deform(black_box(cage.positions()), &mut out).unwrap())
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench_heat, bench_mvc, bench_harmonic);
 criterion_main!(benches);
