@@ -111,7 +111,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let start = Instant::now();
         let hc = HarmonicCage::new(&cage, &points, &options)?;
         let time = start.elapsed().as_secs_f64();
-        let grid = *hc.grid();
+        let grid = *hc.grid().ok_or("solved on a grid")?;
         let least_kept = (0..points.len())
             .filter_map(|i| hc.point_entries(i))
             .flat_map(|(_, values)| values.iter().copied())

@@ -167,6 +167,70 @@ fn a_generated_sphere_follows_an_affine_map_of_its_cage() {
     affine_cage_map_moves_the_mesh("sphere", &path);
 }
 
+/// With `--tets`, harmonic coordinates on a tet mesh of the cage reproduce an affine map
+/// to round-off (linear elements are exact on linear functions).
+#[test]
+fn harmonic_coordinates_on_a_given_tet_mesh_reproduce_an_affine_map() {
+    let dir = scratch("tets");
+    let mesh = generate::icosphere(0.4, 2).unwrap();
+    let mut mesh = mesh;
+    mesh.map_positions(|p| p + DVec3::splat(0.5)).unwrap();
+    let mesh_path = dir.join("sphere.off");
+    io::off::write_file(&mesh_path, &mesh).unwrap();
+    let tets = generate::tet_box(DVec3::ONE, [4, 4, 4]).unwrap();
+    let tets_path = dir.join("box.mesh");
+    // Medit's text format, indices from 1.
+    let mut text = String::from("MeshVersionFormatted 1\nDimension 3\nVertices\n");
+    text += &format!("{}\n", tets.vertex_count());
+    for p in tets.positions() {
+        text += &format!("{} {} {} 0\n", p.x, p.y, p.z);
+    }
+    text += &format!("Tetrahedra\n{}\n", tets.tet_count());
+    for t in tets.tets() {
+        text += &format!("{} {} {} {} 0\n", t[0] + 1, t[1] + 1, t[2] + 1, t[3] + 1);
+    }
+    text += "End\n";
+    std::fs::write(&tets_path, text).unwrap();
+    let cage = box_cage(DVec3::ZERO, DVec3::ONE);
+    let a = DMat3::from_cols(
+        DVec3::new(1.2, 0.1, 0.0),
+        DVec3::new(0.0, 0.9, 0.2),
+        DVec3::new(0.1, 0.0, 1.3),
+    );
+    let t = DVec3::new(1.0, -2.0, 0.5);
+    let mut moved = cage.clone();
+    moved.map_positions(|p| a * p + t).unwrap();
+    let (cage_path, moved_path) = (dir.join("cage.obj"), dir.join("moved.obj"));
+    io::obj::write_file(&cage_path, &cage).unwrap();
+    io::obj::write_file(&moved_path, &moved).unwrap();
+    let out = dir.join("out.obj");
+    let tets_arg = tets_path.to_string_lossy().to_string();
+    let o = run_cage(
+        &mesh_path,
+        &cage_path,
+        &moved_path,
+        &["--coordinates", "harmonic", "--tets", &tets_arg],
+        &out,
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let result = io::obj::read(&out).unwrap();
+    let error = result
+        .positions()
+        .iter()
+        .zip(mesh.positions())
+        .map(|(p, q)| p.distance(a * *q + t))
+        .fold(0.0, f64::max);
+    assert!(error < 1e-12, "{error:.3e}");
+    let o = run_cage(
+        &mesh_path,
+        &cage_path,
+        &moved_path,
+        &["--coordinates", "mvc", "--tets", &tets_arg],
+        &out,
+    );
+    assert!(!o.status.success());
+}
+
 #[test]
 fn mismatched_open_and_too_small_cages_are_refused() {
     let dir = scratch("errors");

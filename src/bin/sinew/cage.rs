@@ -1,9 +1,11 @@
 //! `sinew cage`: deform a mesh by the motion of a closed triangle cage.
 //!
 //! `sinew cage MESH --cage CAGE.obj --deformed CAGE2.obj [--coordinates mvc|harmonic]
-//! [--resolution N] --out OUT.obj`: the coordinates of MESH's vertices are computed at the
-//! rest cage (mean value coordinates, Ju, Schaefer and Warren 2005; or harmonic
-//! coordinates on a grid of N cells along the cage's longest side, Joshi et al. 2007),
+//! [--resolution N | --tets TETS] --out OUT.obj`: the coordinates of MESH's vertices are
+//! computed at the rest cage (mean value coordinates, Ju, Schaefer and Warren 2005; or
+//! harmonic coordinates, Joshi et al. 2007, on a grid of N cells along the cage's longest
+//! side, or on the tet mesh TETS of the cage's interior: Medit .mesh, Gmsh .msh, TetGen
+//! .node/.ele),
 //! then each vertex goes to `sum_j w_j c'_j` with the deformed cage's vertices `c'`.
 //! `CAGE2` must have the cage's vertices in the same order. `OUT.obj` lists the vertices
 //! in the input order, then the faces.
@@ -14,7 +16,7 @@ use std::time::Instant;
 use clap::{Args, ValueEnum};
 use sinew::geometry::{TriMesh, io};
 use sinew::solver::deform::cage::{
-    CageCoordinateKind, CageCoordinates, CageDeformer, HarmonicCageOptions,
+    CageCoordinateKind, CageCoordinates, CageDeformer, HarmonicCage, HarmonicCageOptions,
 };
 
 use crate::Failure;
@@ -36,6 +38,10 @@ pub struct CageArgs {
     /// Harmonic coordinates: grid cells along the cage's longest side.
     #[arg(long, default_value_t = HarmonicCageOptions::default().resolution)]
     resolution: usize,
+    /// Harmonic coordinates on this tet mesh of the cage's interior instead of a grid
+    /// (its boundary must lie on the cage).
+    #[arg(long)]
+    tets: Option<PathBuf>,
     /// Output OBJ (vertices in input order, then faces).
     #[arg(long)]
     out: PathBuf,
@@ -72,8 +78,25 @@ pub fn run(args: &CageArgs) -> Result<(), Failure> {
         }),
     };
     let start = Instant::now();
-    let deformer = CageDeformer::new(&kind, &cage, mesh.positions())
-        .map_err(|e| format!("cage {}: {e}", args.cage.display()))?;
+    let deformer = match (&args.tets, args.coordinates) {
+        (Some(path), Coordinates::Harmonic) => {
+            let tets = io::read_tet_mesh(path)?;
+            CageDeformer::Harmonic(
+                HarmonicCage::from_tet_mesh(
+                    &cage,
+                    &tets,
+                    mesh.positions(),
+                    HarmonicCageOptions::default().drop_below,
+                )
+                .map_err(|e| format!("tet mesh {}: {e}", path.display()))?,
+            )
+        }
+        (Some(_), Coordinates::Mvc) => {
+            return Err("--tets is for --coordinates harmonic".into());
+        }
+        (None, _) => CageDeformer::new(&kind, &cage, mesh.positions())
+            .map_err(|e| format!("cage {}: {e}", args.cage.display()))?,
+    };
     let precompute = start.elapsed();
     let mut out = mesh.positions().to_vec();
     deformer.deform(deformed.positions(), &mut out)?;
@@ -82,9 +105,8 @@ pub fn run(args: &CageArgs) -> Result<(), Failure> {
     let least = deformer.min_weight().map_or(0.0, |(_, w)| w);
     let detail = match &deformer {
         CageDeformer::MeanValue(_) => "mean value coordinates".to_string(),
-        CageDeformer::Harmonic(h) => {
-            let grid = h.grid();
-            format!(
+        CageDeformer::Harmonic(h) => match h.grid() {
+            Some(grid) => format!(
                 "harmonic coordinates on a {}x{}x{} grid (h = {:.4e}, {} interior nodes, {} of {} coordinates kept)",
                 grid.dims[0],
                 grid.dims[1],
@@ -93,8 +115,14 @@ pub fn run(args: &CageArgs) -> Result<(), Failure> {
                 grid.interior_nodes,
                 h.stored_count(),
                 h.point_count() * h.cage_vertex_count()
-            )
-        }
+            ),
+            None => format!(
+                "harmonic coordinates on {} tets ({} interior vertices, {} negative cotangent weights)",
+                h.tet_mesh().map_or(0, |t| t.tets),
+                h.tet_mesh().map_or(0, |t| t.interior_vertices),
+                h.tet_mesh().map_or(0, |t| t.negative_weights)
+            ),
+        },
     };
     eprintln!(
         "wrote {} ({} vertices, {} cage vertices; {detail}; least coordinate {least:.4e}; precompute {:.1} ms)",

@@ -388,8 +388,10 @@ impl Scene for CageScene {
             if response.drag_stopped() || (response.changed() && !response.dragged()) {
                 self.rebuild();
             }
-            if let Some(CageDeformer::Harmonic(h)) = &self.coordinates {
-                let grid = h.grid();
+            if let Some(grid) = match &self.coordinates {
+                Some(CageDeformer::Harmonic(h)) => h.grid(),
+                _ => None,
+            } {
                 ui.label(format!(
                     "grid {}x{}x{}, h = {:.3}, {} interior nodes",
                     grid.dims[0], grid.dims[1], grid.dims[2], grid.spacing, grid.interior_nodes

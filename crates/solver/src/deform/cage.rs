@@ -51,7 +51,9 @@ use sinew_geometry::{Aabb, TriMesh};
 
 use crate::error::{Error, Result};
 
-pub use super::harmonic_cage::{HarmonicCage, HarmonicCageGrid, HarmonicCageOptions};
+pub use super::harmonic_cage::{
+    HarmonicCage, HarmonicCageGrid, HarmonicCageOptions, HarmonicCageTets,
+};
 
 /// Snap distance to cage vertices and triangles, relative to the cage's diagonal.
 const SNAP: f64 = 1e-14;

@@ -70,7 +70,7 @@
 use glam::DVec3;
 use nalgebra_sparse::CsrMatrix;
 use rayon::prelude::*;
-use sinew_geometry::TriMesh;
+use sinew_geometry::{Aabb, TetMesh, TriMesh};
 
 use super::cage::{closest_on_triangle, validate_cage};
 use crate::error::{Error, Result};
@@ -137,7 +137,32 @@ pub struct HarmonicCage {
     offsets: Vec<usize>,
     columns: Vec<u32>,
     values: Vec<f64>,
-    grid: HarmonicCageGrid,
+    domain: Domain,
+}
+
+/// Where the Laplace equation was solved.
+#[derive(Clone, Debug)]
+enum Domain {
+    Grid(HarmonicCageGrid),
+    Tets(HarmonicCageTets),
+}
+
+/// What the tet mesh of a [`HarmonicCage::from_tet_mesh`] was.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct HarmonicCageTets {
+    /// Tetrahedra.
+    pub tets: usize,
+    /// Interior vertices (the unknowns).
+    pub interior_vertices: usize,
+    /// Boundary vertices (values from the cage).
+    pub boundary_vertices: usize,
+    /// Nonzeros of the Cholesky factor.
+    pub factor_nonzeros: usize,
+    /// The largest distance from a boundary vertex to the cage.
+    pub max_boundary_offset: f64,
+    /// Negative off-diagonal entries of the stiffness matrix (cotangent weights below
+    /// zero, from obtuse dihedral angles): with none, the coordinates are non-negative.
+    pub negative_weights: usize,
 }
 
 /// Node classes.
@@ -489,81 +514,27 @@ impl HarmonicCage {
         let (a, terms, rhs_offset) = assemble(&grid, cage)?;
         let max_offset = max_offset.max(rhs_offset);
         let n = grid.interior;
-        let mut factor_nonzeros = 0;
-        if n > 0 && !corners.is_empty() {
-            let ordering = if n >= 1000 {
-                let positions = (0..grid.class.len())
-                    .filter(|&node| grid.class[node] == INTERIOR)
-                    .map(|node| grid.position(grid.coords(node)))
-                    .collect();
-                Ordering::Geometric(positions)
-            } else {
-                Ordering::Amd
-            };
-            let mut cholesky = SparseCholesky::with_options(
-                &a,
-                &CholeskyOptions {
-                    ordering,
-                    ..CholeskyOptions::default()
-                },
-            )?;
-            factor_nonzeros = cholesky.factor_nnz();
-            let block = block_columns(n, m);
-            let mut rhs = vec![0.0; n * block];
-            let mut rows = vec![0.0; n * block];
-            for first in (0..m).step_by(block) {
-                let cols = block.min(m - first);
-                let rhs = &mut rhs[..n * cols];
-                rhs.fill(0.0);
-                let start = terms.partition_point(|&(_, v, _)| (v as usize) < first);
-                let end = terms.partition_point(|&(_, v, _)| (v as usize) < first + cols);
-                for &(k, v, b) in &terms[start..end] {
-                    rhs[k as usize + (v as usize - first) * n] += b;
-                }
-                cholesky.solve_in_place(rhs, cols)?;
-                // Row-major copy, so each interior corner reads one contiguous run.
-                let rows = &mut rows[..n * cols];
-                for c in 0..cols {
-                    for k in 0..n {
-                        rows[k * cols + c] = rhs[k + c * n];
-                    }
-                }
-                let rows = &*rows;
-                dense.par_chunks_mut(m).enumerate().for_each(|(i, row)| {
-                    let out = &mut row[first..first + cols];
-                    for &(k, w) in &corners[corner_offsets[i]..corner_offsets[i + 1]] {
-                        let values = &rows[k as usize * cols..(k as usize + 1) * cols];
-                        for (o, &v) in out.iter_mut().zip(values) {
-                            *o += w * v;
-                        }
-                    }
-                });
-            }
-        }
-
-        // Compressed rows, small coordinates dropped, rows renormalized.
-        let mut offsets = Vec::with_capacity(points.len() + 1);
-        let mut columns = Vec::new();
-        let mut values = Vec::new();
-        offsets.push(0);
-        for (i, row) in dense.chunks(m.max(1)).enumerate().take(points.len()) {
-            let start = columns.len();
-            for (j, &w) in row.iter().enumerate() {
-                if w > options.drop_below && w != 0.0 {
-                    columns.push(j as u32);
-                    values.push(w);
-                }
-            }
-            let total: f64 = values[start..].iter().sum();
-            if !(total.is_finite() && total > 0.0) {
-                return Err(Error::invalid_parameter(
-                    "points",
-                    format!("the harmonic coordinates of point {i} sum to {total}"),
-                ));
-            }
-            values[start..].iter_mut().for_each(|w| *w /= total);
-            offsets.push(columns.len());
-        }
+        let ordering = if n >= 1000 {
+            let positions = (0..grid.class.len())
+                .filter(|&node| grid.class[node] == INTERIOR)
+                .map(|node| grid.position(grid.coords(node)))
+                .collect();
+            Ordering::Geometric(positions)
+        } else {
+            Ordering::Amd
+        };
+        let factor_nonzeros = solve_into_rows(
+            &a,
+            &terms,
+            ordering,
+            &Interpolation {
+                corners: &corners,
+                offsets: &corner_offsets,
+            },
+            m,
+            &mut dense,
+        )?;
+        let (offsets, columns, values) = compress(&dense, m, points.len(), options.drop_below)?;
         let boundary_nodes = grid.class.iter().filter(|&&c| c == BOUNDARY).count();
         let halo_nodes = grid.class.iter().filter(|&&c| c == HALO).count();
         Ok(HarmonicCage {
@@ -571,7 +542,7 @@ impl HarmonicCage {
             offsets,
             columns,
             values,
-            grid: HarmonicCageGrid {
+            domain: Domain::Grid(HarmonicCageGrid {
                 spacing: grid.h,
                 dims: grid.dims,
                 origin: grid.origin,
@@ -580,7 +551,205 @@ impl HarmonicCage {
                 halo_nodes,
                 factor_nonzeros,
                 max_boundary_offset: max_offset,
+            }),
+        })
+    }
+
+    /// Harmonic coordinates solved on a tet mesh of the cage's interior instead of a grid:
+    /// the cotangent tet Laplacian `L_ij = -sum_t V_t grad phi_i . grad phi_j` (linear
+    /// finite elements), Dirichlet values on the tet mesh's boundary vertices (the hat
+    /// functions at their closest cage point), `(-L)_II u_I = L_IB u_B` factorized once
+    /// and solved for every cage vertex, and each point's coordinates the barycentric
+    /// interpolation in its tetrahedron. Linear functions are reproduced to round-off
+    /// (linear elements are exact on them); the coordinates are non-negative where no
+    /// cotangent weight is negative (no obtuse dihedral angles, reported in
+    /// [`HarmonicCageTets::negative_weights`]).
+    ///
+    /// Fails when a boundary vertex of the tet mesh is farther than `1e-6` of the cage's
+    /// diagonal from the cage (the mesh must fill the cage, as a tet mesh built from it
+    /// does), when a point lies in no tetrahedron, and on `drop_below` as in
+    /// [`HarmonicCageOptions`].
+    pub fn from_tet_mesh(
+        cage: &TriMesh,
+        tets: &TetMesh,
+        points: &[DVec3],
+        drop_below: f64,
+    ) -> Result<Self> {
+        validate_cage(cage)?;
+        validate_options(&HarmonicCageOptions {
+            drop_below,
+            ..HarmonicCageOptions::default()
+        })?;
+        tets.check_finite()?;
+        if let Some(index) = points.iter().position(|p| !p.is_finite()) {
+            return Err(Error::NonFinite {
+                what: "points",
+                index,
+            });
+        }
+        if tets.tet_count() == 0 {
+            return Err(Error::invalid_parameter(
+                "tets",
+                "the tet mesh has no tetrahedra",
+            ));
+        }
+        let m = cage.vertex_count();
+        let nv = tets.vertex_count();
+        let diagonal = cage.bounds().map_or(0.0, |b| b.diagonal());
+
+        // Boundary vertices and their closest cage points.
+        let mut on_boundary = vec![false; nv];
+        for t in tets.boundary_triangles() {
+            for v in t {
+                on_boundary[v as usize] = true;
+            }
+        }
+        let mut used = vec![false; nv];
+        for t in tets.tets() {
+            for &v in t {
+                used[v as usize] = true;
+            }
+        }
+        let boundary: Vec<usize> = (0..nv).filter(|&v| on_boundary[v]).collect();
+        let cage_p = cage.positions();
+        let closest: Vec<(f64, u32, [f64; 3])> = boundary
+            .par_iter()
+            .map(|&v| {
+                let x = tets.positions()[v];
+                cage.triangles()
+                    .iter()
+                    .enumerate()
+                    .map(|(t, tri)| {
+                        let (q, bary) = closest_on_triangle(x, tri.map(|i| cage_p[i as usize]));
+                        ((q - x).length(), t as u32, bary)
+                    })
+                    .min_by(|a, b| a.0.total_cmp(&b.0))
+                    .unwrap_or((f64::INFINITY, 0, [0.0; 3]))
+            })
+            .collect();
+        let mut max_offset = 0.0f64;
+        for (&v, &(d, _, _)) in boundary.iter().zip(&closest) {
+            if d.is_nan() || d > 1e-6 * diagonal {
+                return Err(Error::invalid_parameter(
+                    "tets",
+                    format!(
+                        "boundary vertex {v} of the tet mesh is {d:.3e} from the cage: the tet mesh must fill the cage"
+                    ),
+                ));
+            }
+            max_offset = max_offset.max(d);
+        }
+        // Boundary value rows (sparse hats) by tet vertex; unknown numbers for the rest.
+        let mut hat: Vec<Option<(u32, [f64; 3])>> = vec![None; nv];
+        for (&v, &(_, t, bary)) in boundary.iter().zip(&closest) {
+            hat[v] = Some((t, bary));
+        }
+        let mut unknown = vec![u32::MAX; nv];
+        let mut n = 0u32;
+        for v in 0..nv {
+            if used[v] && !on_boundary[v] {
+                unknown[v] = n;
+                n += 1;
+            }
+        }
+        let n = n as usize;
+
+        // (-L)_II and the right-hand side terms L_IB f_B.
+        let l = sinew_geometry::operators::tet_cotangent_laplacian(tets)?;
+        let (l_offsets, l_columns, l_values) = l.csr_data();
+        let mut offsets = Vec::with_capacity(n + 1);
+        let mut columns = Vec::new();
+        let mut values = Vec::new();
+        let mut terms = Vec::new();
+        let mut negative_weights = 0;
+        // Zero weights (right dihedral angles) may round to tiny negatives.
+        let scale = l_values.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        offsets.push(0);
+        for v in 0..nv {
+            let k = unknown[v];
+            if k == u32::MAX {
+                continue;
+            }
+            for e in l_offsets[v]..l_offsets[v + 1] {
+                let (c, value) = (l_columns[e], l_values[e]);
+                if c != v && value < -1e-12 * scale {
+                    negative_weights += 1;
+                }
+                if unknown[c] != u32::MAX {
+                    columns.push(unknown[c] as usize);
+                    values.push(-value);
+                } else if let Some((t, bary)) = hat[c] {
+                    let tri = cage.triangles()[t as usize];
+                    for (&corner, &b) in tri.iter().zip(&bary) {
+                        if b != 0.0 {
+                            terms.push((k, corner, value * b));
+                        }
+                    }
+                }
+            }
+            offsets.push(columns.len());
+        }
+        terms.sort_unstable_by_key(|&(k, v, _)| (v, k));
+        let a = CsrMatrix::try_from_csr_data(n, n, offsets, columns, values)
+            .map_err(|e| Error::LinearAlgebra(format!("tet Laplacian: {e}")))?;
+
+        // Point location: tets bucketed by their boxes on a coarse grid.
+        let locator = TetLocator::new(tets);
+        let mut dense = vec![0.0; points.len() * m];
+        let mut corner_offsets = Vec::with_capacity(points.len() + 1);
+        let mut corners: Vec<(u32, f64)> = Vec::with_capacity(4 * points.len());
+        corner_offsets.push(0);
+        for (i, &x) in points.iter().enumerate() {
+            let (tet, lambda) = locator.locate(tets, x).ok_or_else(|| outside(i, x))?;
+            let row = &mut dense[i * m..(i + 1) * m];
+            for (&v, &w) in tets.tets()[tet].iter().zip(&lambda) {
+                let v = v as usize;
+                if unknown[v] != u32::MAX {
+                    corners.push((unknown[v], w));
+                } else if let Some((t, bary)) = hat[v] {
+                    let tri = cage.triangles()[t as usize];
+                    for (&c, &b) in tri.iter().zip(&bary) {
+                        row[c as usize] += w * b;
+                    }
+                }
+            }
+            corner_offsets.push(corners.len());
+        }
+        let ordering = if n >= 1000 {
+            Ordering::Geometric(
+                (0..nv)
+                    .filter(|&v| unknown[v] != u32::MAX)
+                    .map(|v| tets.positions()[v])
+                    .collect(),
+            )
+        } else {
+            Ordering::Amd
+        };
+        let factor_nonzeros = solve_into_rows(
+            &a,
+            &terms,
+            ordering,
+            &Interpolation {
+                corners: &corners,
+                offsets: &corner_offsets,
             },
+            m,
+            &mut dense,
+        )?;
+        let (offsets, columns, values) = compress(&dense, m, points.len(), drop_below)?;
+        Ok(HarmonicCage {
+            cage_vertices: m,
+            offsets,
+            columns,
+            values,
+            domain: Domain::Tets(HarmonicCageTets {
+                tets: tets.tet_count(),
+                interior_vertices: n,
+                boundary_vertices: boundary.len(),
+                factor_nonzeros,
+                max_boundary_offset: max_offset,
+                negative_weights,
+            }),
         })
     }
 
@@ -594,9 +763,20 @@ impl HarmonicCage {
         self.cage_vertices
     }
 
-    /// The grid the coordinates were solved on.
-    pub fn grid(&self) -> &HarmonicCageGrid {
-        &self.grid
+    /// The grid the coordinates were solved on; `None` for [`HarmonicCage::from_tet_mesh`].
+    pub fn grid(&self) -> Option<&HarmonicCageGrid> {
+        match &self.domain {
+            Domain::Grid(g) => Some(g),
+            Domain::Tets(_) => None,
+        }
+    }
+
+    /// The tet mesh the coordinates were solved on; `None` for [`HarmonicCage::new`].
+    pub fn tet_mesh(&self) -> Option<&HarmonicCageTets> {
+        match &self.domain {
+            Domain::Tets(t) => Some(t),
+            Domain::Grid(_) => None,
+        }
     }
 
     /// Number of stored (kept) coordinates over all points.
@@ -672,6 +852,209 @@ impl HarmonicCage {
         });
         Ok(())
     }
+}
+
+/// Tetrahedra bucketed by their bounding boxes on a coarse grid, for point location.
+struct TetLocator {
+    bounds: Aabb,
+    cell: f64,
+    dims: [usize; 3],
+    /// CSR: the tets overlapping bucket `b` are `entries[offsets[b]..offsets[b + 1]]`.
+    offsets: Vec<usize>,
+    entries: Vec<u32>,
+}
+
+impl TetLocator {
+    fn new(tets: &TetMesh) -> Self {
+        let bounds = tets.bounds().unwrap_or(Aabb {
+            min: DVec3::ZERO,
+            max: DVec3::ZERO,
+        });
+        let extent = (bounds.max - bounds.min).max(DVec3::splat(f64::MIN_POSITIVE));
+        let volume = extent.x * extent.y * extent.z;
+        // About two tets per bucket, at most 64 buckets a side.
+        let cell = (2.0 * volume / tets.tet_count().max(1) as f64)
+            .cbrt()
+            .max(extent.max_element() / 64.0);
+        let dims = [0, 1, 2].map(|a| ((extent[a] / cell).ceil() as usize).clamp(1, 64));
+        let bucket = |p: DVec3| -> [usize; 3] {
+            std::array::from_fn(|a| {
+                (((p[a] - bounds.min[a]) / cell).floor().max(0.0) as usize).min(dims[a] - 1)
+            })
+        };
+        let ranges: Vec<([usize; 3], [usize; 3])> = (0..tets.tet_count())
+            .map(|t| {
+                let c = tets.corners(t);
+                let lo = c.iter().fold(c[0], |a, &b| a.min(b));
+                let hi = c.iter().fold(c[0], |a, &b| a.max(b));
+                (bucket(lo), bucket(hi))
+            })
+            .collect();
+        let index = |b: [usize; 3]| b[0] + dims[0] * (b[1] + dims[1] * b[2]);
+        let mut counts = vec![0usize; dims[0] * dims[1] * dims[2] + 1];
+        let each = |lo: [usize; 3], hi: [usize; 3], f: &mut dyn FnMut(usize)| {
+            for z in lo[2]..=hi[2] {
+                for y in lo[1]..=hi[1] {
+                    for x in lo[0]..=hi[0] {
+                        f(index([x, y, z]));
+                    }
+                }
+            }
+        };
+        for &(lo, hi) in &ranges {
+            each(lo, hi, &mut |b| counts[b + 1] += 1);
+        }
+        for b in 1..counts.len() {
+            counts[b] += counts[b - 1];
+        }
+        let mut fill = counts.clone();
+        let mut entries = vec![0u32; counts[counts.len() - 1]];
+        for (t, &(lo, hi)) in ranges.iter().enumerate() {
+            each(lo, hi, &mut |b| {
+                entries[fill[b]] = t as u32;
+                fill[b] += 1;
+            });
+        }
+        TetLocator {
+            bounds,
+            cell,
+            dims,
+            offsets: counts,
+            entries,
+        }
+    }
+
+    /// The tetrahedron holding `x` (the one with the largest least barycentric
+    /// coordinate, accepted down to `-1e-9`) and its barycentric coordinates.
+    fn locate(&self, tets: &TetMesh, x: DVec3) -> Option<(usize, [f64; 4])> {
+        let inside = |a: usize| {
+            x[a] >= self.bounds.min[a] - 1e-9 * self.cell
+                && x[a] <= self.bounds.max[a] + 1e-9 * self.cell
+        };
+        if !(inside(0) && inside(1) && inside(2)) {
+            return None;
+        }
+        let b: [usize; 3] = std::array::from_fn(|a| {
+            (((x[a] - self.bounds.min[a]) / self.cell).floor().max(0.0) as usize)
+                .min(self.dims[a] - 1)
+        });
+        let bucket = b[0] + self.dims[0] * (b[1] + self.dims[1] * b[2]);
+        let mut best: Option<(usize, [f64; 4], f64)> = None;
+        for &t in &self.entries[self.offsets[bucket]..self.offsets[bucket + 1]] {
+            let [p0, p1, p2, p3] = tets.corners(t as usize);
+            let matrix = glam::DMat3::from_cols(p1 - p0, p2 - p0, p3 - p0);
+            let det = matrix.determinant();
+            if det == 0.0 || !det.is_finite() {
+                continue;
+            }
+            let l = matrix.inverse() * (x - p0);
+            let lambda = [1.0 - l.x - l.y - l.z, l.x, l.y, l.z];
+            let least = lambda.iter().copied().fold(f64::INFINITY, f64::min);
+            if least >= -1e-9 && best.is_none_or(|(_, _, b)| least > b) {
+                best = Some((t as usize, lambda, least));
+            }
+        }
+        best.map(|(t, lambda, _)| (t, lambda))
+    }
+}
+
+/// The interior part of each point's interpolation: `(unknown, weight)` pairs, point
+/// `i`'s at `offsets[i]..offsets[i + 1]`.
+struct Interpolation<'a> {
+    corners: &'a [(u32, f64)],
+    offsets: &'a [usize],
+}
+
+/// Factorizes `a` once and solves `a u_j = b_j` for every cage vertex `j` (the
+/// right-hand sides from `terms`, `(unknown, cage vertex, value)` sorted by cage vertex),
+/// a block of columns at a time, adding each point's interpolation of `u_j` to column
+/// `j` of its row of `dense` (`m` columns). Returns the factor's nonzeros (0 when there
+/// is nothing to solve).
+fn solve_into_rows(
+    a: &CsrMatrix<f64>,
+    terms: &[(u32, u32, f64)],
+    ordering: Ordering,
+    interpolation: &Interpolation,
+    m: usize,
+    dense: &mut [f64],
+) -> Result<usize> {
+    let n = a.nrows();
+    if n == 0 || interpolation.corners.is_empty() || m == 0 {
+        return Ok(0);
+    }
+    let mut cholesky = SparseCholesky::with_options(
+        a,
+        &CholeskyOptions {
+            ordering,
+            ..CholeskyOptions::default()
+        },
+    )?;
+    let block = block_columns(n, m);
+    let mut rhs = vec![0.0; n * block];
+    let mut rows = vec![0.0; n * block];
+    for first in (0..m).step_by(block) {
+        let cols = block.min(m - first);
+        let rhs = &mut rhs[..n * cols];
+        rhs.fill(0.0);
+        let start = terms.partition_point(|&(_, v, _)| (v as usize) < first);
+        let end = terms.partition_point(|&(_, v, _)| (v as usize) < first + cols);
+        for &(k, v, b) in &terms[start..end] {
+            rhs[k as usize + (v as usize - first) * n] += b;
+        }
+        cholesky.solve_in_place(rhs, cols)?;
+        // Row-major copy, so each interior corner reads one contiguous run.
+        let rows = &mut rows[..n * cols];
+        for c in 0..cols {
+            for k in 0..n {
+                rows[k * cols + c] = rhs[k + c * n];
+            }
+        }
+        let rows = &*rows;
+        let (corners, offsets) = (interpolation.corners, interpolation.offsets);
+        dense.par_chunks_mut(m).enumerate().for_each(|(i, row)| {
+            let out = &mut row[first..first + cols];
+            for &(k, w) in &corners[offsets[i]..offsets[i + 1]] {
+                let values = &rows[k as usize * cols..(k as usize + 1) * cols];
+                for (o, &v) in out.iter_mut().zip(values) {
+                    *o += w * v;
+                }
+            }
+        });
+    }
+    Ok(cholesky.factor_nnz())
+}
+
+/// Compressed rows of `dense` (`points x m`): entries of magnitude at most `drop_below`
+/// dropped, each row rescaled to sum to one.
+fn compress(
+    dense: &[f64],
+    m: usize,
+    points: usize,
+    drop_below: f64,
+) -> Result<(Vec<usize>, Vec<u32>, Vec<f64>)> {
+    let mut offsets = Vec::with_capacity(points + 1);
+    let mut columns = Vec::new();
+    let mut values = Vec::new();
+    offsets.push(0);
+    for (i, row) in dense.chunks(m.max(1)).enumerate().take(points) {
+        let start = columns.len();
+        for (j, &w) in row.iter().enumerate() {
+            if w.abs() > drop_below && w != 0.0 {
+                columns.push(j as u32);
+                values.push(w);
+            }
+        }
+        let total: f64 = values[start..].iter().sum();
+        if !(total.is_finite() && total > 0.0) {
+            return Err(Error::invalid_parameter(
+                "points",
+                format!("the harmonic coordinates of point {i} sum to {total}"),
+            ));
+        }
+        values[start..].iter_mut().for_each(|w| *w /= total);
+        offsets.push(columns.len());
+    }
+    Ok((offsets, columns, values))
 }
 
 fn outside(i: usize, x: DVec3) -> Error {
