@@ -6,8 +6,8 @@
 //! - `sinew deform MESH --method laplacian|laplacian-soft|arap|harmonic|biharmonic|triharmonic
 //!   --handles H.json --out OUT.obj [--weights cotan|uniform] [--iterations N]`.
 //! - `sinew cage MESH --cage CAGE.obj --deformed CAGE2.obj [--coordinates mvc|harmonic]
-//!   [--resolution N] --out OUT.obj`: a mesh moved by a cage (mean value or harmonic
-//!   coordinates).
+//!   [--resolution N | --tets TETS] --out OUT.obj`: a mesh moved by a cage (mean value
+//!   or harmonic coordinates, on a grid or a given tet mesh).
 //! - `sinew skin FILE.glb|.gltf [--clip NAME|INDEX] [--time T | --rest] [--method lbs|dqs]
 //!   [--gpu] --out OUT.obj`: a glTF character posed (morphs, then skinning) in world space.
 //! - `sinew skin MESH --skeleton S.tgf --weights W.dmat --pose P.txt [--method lbs|dqs]
