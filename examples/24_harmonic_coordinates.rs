@@ -11,7 +11,7 @@
 use std::time::Instant;
 
 use sinew::geometry::TriMesh;
-use sinew::geometry::glam::{DQuat, DVec3};
+use sinew::geometry::glam::{DQuat, DVec3, EulerRot};
 use sinew::solver::deform::cage::{
     CageCoordinates, HarmonicCage, HarmonicCageOptions, MeanValueCage,
 };
@@ -78,8 +78,14 @@ fn max_distance(a: &[DVec3], b: &[DVec3]) -> f64 {
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let depth = 0.5;
-    let cage = l_prism(depth)?;
-    let points = points_in_l(depth, 0.025, 0.01);
+    // The L is turned a little, so that the grid does not line up with its faces (an
+    // aligned cage puts boundary nodes exactly on the faces, which hides the grid error).
+    let turn_all = DQuat::from_euler(EulerRot::XYZ, 0.2, -0.3, 0.25);
+    let local_cage = l_prism(depth)?;
+    let mut cage = local_cage.clone();
+    cage.map_positions(|p| turn_all * p)?;
+    let local_points = points_in_l(depth, 0.025, 0.01);
+    let points: Vec<DVec3> = local_points.iter().map(|&p| turn_all * p).collect();
     println!(
         "L-shaped prism cage: {} vertices, {} triangles; {} points inside",
         cage.vertex_count(),
@@ -95,9 +101,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .filter(|&i| mvc.point_min_weight(i).is_some_and(|w| w < 0.0))
         .count();
     println!(
-        "mean value coordinates: {:.1} ms; least {mvc_least:.4e} at {:.3?}; {negative} of {} points have a negative coordinate",
+        "mean value coordinates: {:.1} ms; least {mvc_least:.4e} at {:.3?} (in the L's frame); {negative} of {} points have a negative coordinate",
         mvc_time * 1e3,
-        points[mvc_point],
+        local_points[mvc_point],
         points.len()
     );
 
@@ -143,15 +149,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     // inner corner's vertical edge, and compare where the short arm goes.
     let pivot = DVec3::new(1.0, 1.0, 0.0);
     let turn = DQuat::from_rotation_z(-std::f64::consts::FRAC_PI_3);
-    let bent: Vec<DVec3> = cage
+    let bent: Vec<DVec3> = local_cage
         .positions()
         .iter()
         .map(|&p| {
-            if p.x > 1.5 {
-                pivot + turn * (p - pivot)
-            } else {
-                p
-            }
+            turn_all
+                * if p.x > 1.5 {
+                    pivot + turn * (p - pivot)
+                } else {
+                    p
+                }
         })
         .collect();
     let mut by_mvc = vec![DVec3::ZERO; points.len()];
@@ -167,20 +174,26 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         hc.deform(&bent, &mut by_hc)?;
     }
     let hc_frame = start.elapsed().as_secs_f64() / frames as f64;
-    // How much the tip of the short arm (y > 1.5), which the bend does not touch,
-    // moves: the less, the more local the coordinates.
-    let short_arm: Vec<usize> = (0..points.len()).filter(|&i| points[i].y > 1.5).collect();
-    let drift = |out: &[DVec3]| {
+    // How much the short arm's tip (y > 1.5), which the bend does not touch, moves from
+    // where the rest cage puts it: the less, the more local the coordinates.
+    let mut rest_mvc = vec![DVec3::ZERO; points.len()];
+    let mut rest_hc = vec![DVec3::ZERO; points.len()];
+    mvc.deform(cage.positions(), &mut rest_mvc)?;
+    hc.deform(cage.positions(), &mut rest_hc)?;
+    let short_arm: Vec<usize> = (0..points.len())
+        .filter(|&i| local_points[i].y > 1.5)
+        .collect();
+    let drift = |out: &[DVec3], rest: &[DVec3]| {
         short_arm
             .iter()
-            .map(|&i| out[i].distance(points[i]))
+            .map(|&i| out[i].distance(rest[i]))
             .fold(0.0, f64::max)
     };
     println!(
         "bend of the long arm: the short arm's tip ({} points) moves up to {:.4} with mean value, {:.4} with harmonic coordinates",
         short_arm.len(),
-        drift(&by_mvc),
-        drift(&by_hc)
+        drift(&by_mvc, &rest_mvc),
+        drift(&by_hc, &rest_hc)
     );
     println!(
         "per-frame deformation of {} points: mean value {:.3} ms (dense), harmonic {:.3} ms ({} stored coordinates)",

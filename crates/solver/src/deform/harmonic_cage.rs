@@ -819,7 +819,8 @@ impl HarmonicCage {
     }
 
     /// `out_i = sum_j h_j(x_i) c_j` for new cage vertex positions `c`. Allocation-free;
-    /// touches only the kept coordinates.
+    /// touches only the kept coordinates (rows that kept all of them are read as dense
+    /// rows, without their column indices).
     pub fn deform(&self, cage_positions: &[DVec3], out: &mut [DVec3]) -> Result<()> {
         if cage_positions.len() != self.cage_vertices {
             return Err(Error::DimensionMismatch {
@@ -841,14 +842,24 @@ impl HarmonicCage {
                 index,
             });
         }
+        let m = self.cage_vertices;
         out.par_iter_mut().enumerate().for_each(|(i, o)| {
             let range = self.offsets[i]..self.offsets[i + 1];
-            *o = self.columns[range.clone()]
-                .iter()
-                .zip(&self.values[range])
-                .fold(DVec3::ZERO, |s, (&j, &w)| {
-                    s + w * cage_positions[j as usize]
-                });
+            let values = &self.values[range.clone()];
+            *o = if values.len() == m {
+                // A full row (columns 0..m in order): no index gather.
+                values
+                    .iter()
+                    .zip(cage_positions)
+                    .fold(DVec3::ZERO, |s, (&w, &c)| s + w * c)
+            } else {
+                self.columns[range]
+                    .iter()
+                    .zip(values)
+                    .fold(DVec3::ZERO, |s, (&j, &w)| {
+                        s + w * cage_positions[j as usize]
+                    })
+            };
         });
         Ok(())
     }
