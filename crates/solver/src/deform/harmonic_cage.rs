@@ -60,12 +60,20 @@
 //! corners. The coordinates themselves converge as `O(h)` (the closest-point boundary
 //! values are first-order accurate), which the tests measure.
 //!
+//! # On a tet mesh
+//!
+//! [`HarmonicCage::from_tet_mesh`] solves the same problem on a given tet mesh of the
+//! cage's interior with linear finite elements (the cotangent tet Laplacian), Dirichlet
+//! values at its boundary vertices and barycentric interpolation; see there.
+//!
 //! # Storage
 //!
-//! Coordinates whose value is at most [`HarmonicCageOptions::drop_below`] are dropped and
-//! each point's kept coordinates are rescaled to sum to one; they are kept in compressed
-//! rows (CSR). In cages with narrow parts (limbs) most coordinates of a point are close to
-//! zero, and the per-frame deformation touches only the kept ones.
+//! Coordinates whose magnitude is at most [`HarmonicCageOptions::drop_below`] are dropped
+//! and each point's kept coordinates are rescaled to sum to one; they are kept in
+//! compressed rows (CSR), and rows that kept every coordinate are read as dense rows.
+//! The per-frame deformation touches only the kept coordinates, which pays where many of
+//! a point's coordinates are negligible; in the convex cage of the benchmark and the L
+//! of example 24 nearly all are kept (the figures are in `BENCHMARKS.md`).
 
 use glam::DVec3;
 use nalgebra_sparse::CsrMatrix;
@@ -90,9 +98,9 @@ pub struct HarmonicCageOptions {
     /// grows about as `resolution^4` (the factorization) plus
     /// `cage vertices x resolution^3 x log` (the solves). Default 32.
     pub resolution: usize,
-    /// Coordinates at or below this value are dropped (and each point's kept ones rescaled
-    /// to sum to one). Non-negative and finite; default `1e-9`. Zero keeps every positive
-    /// coordinate.
+    /// Coordinates of magnitude at or below this are dropped (and each point's kept ones
+    /// rescaled to sum to one). Non-negative and finite; default `1e-9`. Zero keeps every
+    /// nonzero coordinate.
     pub drop_below: f64,
 }
 
