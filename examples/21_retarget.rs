@@ -10,12 +10,12 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use sinew::geometry::glam::{Mat4, Vec3};
+use sinew::geometry::glam::Vec3;
 use sinew::geometry::io::bvh::{self, BvhReadOptions};
 use sinew::geometry::io::gltf_skin;
 use sinew::geometry::io::gltf_write::GltfDocument;
 use sinew::solver::motion::{
-    Axis, ContactOptions, Leg, RetargetOptions, Retargeter, detect_contacts, lock_feet,
+    Axis, ContactOptions, Leg, RetargetOptions, Retargeter, leg_contacts, lock_feet,
 };
 
 type Failure = Box<dyn std::error::Error>;
@@ -71,24 +71,15 @@ fn main() -> Result<(), Failure> {
 
     // Contacts: where the source's ankles are low and slow.
     let contact_options = ContactOptions::default();
-    let source_legs = Leg::both(&source)?;
-    let mut local = source.rest_local().to_vec();
-    let mut world = vec![Mat4::IDENTITY; source.joint_count()];
-    let mut paths: Vec<Vec<Vec3>> = (0..2).map(|_| Vec::with_capacity(n)).collect();
-    for k in 0..n {
-        motion.local_pose(k, &mut local)?;
-        source.forward_kinematics(&local, &mut world)?;
-        for (leg, path) in source_legs.iter().zip(paths.iter_mut()) {
-            path.push(world[leg.ankle].w_axis.truncate());
-        }
-    }
-    let contacts: Vec<Vec<bool>> = source_legs
-        .iter()
-        .zip(&paths)
-        .map(|(leg, path)| {
-            detect_contacts(path, dt, Vec3::Y, leg.length(&source), &contact_options)
-        })
-        .collect();
+    let contacts = leg_contacts(
+        &source,
+        &Leg::both(&source)?,
+        n,
+        dt,
+        Vec3::Y,
+        &contact_options,
+        |k, local| motion.local_pose(k, local).map_err(Into::into),
+    )?;
     let started = Instant::now();
     let locks = lock_feet(
         &target,

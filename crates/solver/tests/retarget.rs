@@ -293,13 +293,20 @@ fn the_cmu_clip_drives_cesium_man_limb_for_limb() {
     assert!(worst < 15.0, "{worst}");
 }
 
-/// 01_01 onto CesiumMan with the feet locked during the contacts detected in the source:
-/// the planted feet stop sliding (at most 0.5 mm a frame) and the knees keep pointing
-/// forward.
+/// 01_01 onto CesiumMan and onto RiggedFigure with the feet locked during the contacts
+/// detected in the source: the planted feet stop sliding (at most 0.5 mm a frame) and the
+/// knees keep pointing forward.
 #[test]
-fn locked_feet_stay_planted_on_cesium_man() {
-    use sinew_solver::motion::{ContactOptions, Leg, detect_contacts, lock_feet};
-    let (Some(motion), Some(path)) = (clip(), testdata::file("assets/gltf/CesiumMan.glb")) else {
+fn locked_feet_stay_planted_on_the_sample_figures() {
+    for file in ["CesiumMan.glb", "RiggedFigure.glb"] {
+        locked_feet_stay_planted(file);
+    }
+}
+
+fn locked_feet_stay_planted(file: &str) {
+    use sinew_solver::motion::{ContactOptions, Leg, leg_contacts, lock_feet};
+    let (Some(motion), Some(path)) = (clip(), testdata::file(&format!("assets/gltf/{file}")))
+    else {
         return;
     };
     let scene = sinew_geometry::io::gltf_skin::read(&path).unwrap();
@@ -318,25 +325,17 @@ fn locked_feet_stay_planted_on_cesium_man() {
         })
         .unwrap();
     // Contacts from the source's ankles.
-    let source_legs = Leg::both(&source).unwrap();
     let contact_options = ContactOptions::default();
-    let mut local = source.rest_local().to_vec();
-    let mut world = vec![Mat4::IDENTITY; source.joint_count()];
-    let mut paths: Vec<Vec<Vec3>> = (0..2).map(|_| Vec::with_capacity(n)).collect();
-    for k in 0..n {
-        motion.local_pose(k, &mut local).unwrap();
-        source.forward_kinematics(&local, &mut world).unwrap();
-        for (leg, path) in source_legs.iter().zip(paths.iter_mut()) {
-            path.push(world[leg.ankle].w_axis.truncate());
-        }
-    }
-    let contacts: Vec<Vec<bool>> = source_legs
-        .iter()
-        .zip(&paths)
-        .map(|(leg, path)| {
-            detect_contacts(path, dt, Vec3::Y, leg.length(&source), &contact_options)
-        })
-        .collect();
+    let contacts = leg_contacts(
+        &source,
+        &Leg::both(&source).unwrap(),
+        n,
+        dt,
+        Vec3::Y,
+        &contact_options,
+        |k, local| motion.local_pose(k, local).map_err(Into::into),
+    )
+    .unwrap();
     let target_legs = Leg::both(&target).unwrap();
     let locks = lock_feet(
         &target,
@@ -348,7 +347,7 @@ fn locked_feet_stay_planted_on_cesium_man() {
     .unwrap();
     for (side, lock) in ["left", "right"].iter().zip(&locks) {
         eprintln!(
-            "01_01 onto CesiumMan, {side} foot: {} contact frames; sliding mean {:.3} mm, worst {:.3} mm a frame without the lock, mean {:.4} mm, worst {:.4} mm with it; {} frames out of reach",
+            "01_01 onto {file}, {side} foot: {} contact frames; sliding mean {:.3} mm, worst {:.3} mm a frame without the lock, mean {:.4} mm, worst {:.4} mm with it; {} frames out of reach",
             lock.contact_frames,
             1e3 * lock.before.mean,
             1e3 * lock.before.worst,
@@ -391,6 +390,6 @@ fn locked_feet_stay_planted_on_cesium_man() {
             }
         }
     }
-    eprintln!("01_01 onto CesiumMan, locked: {flips} leg frames with the knee behind");
+    eprintln!("01_01 onto {file}, locked: {flips} leg frames with the knee behind");
     assert_eq!(flips, 0);
 }

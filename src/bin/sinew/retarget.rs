@@ -18,12 +18,11 @@ use std::path::{Path, PathBuf};
 
 use clap::Args;
 use sinew::geometry::Skeleton;
-use sinew::geometry::glam::Mat4;
 use sinew::geometry::io::bvh::{self, BvhReadOptions};
 use sinew::geometry::io::gltf_skin;
 use sinew::geometry::io::gltf_write::{BvhExportOptions, GltfDocument};
 use sinew::solver::motion::{
-    Axis, ContactOptions, JointMap, Leg, RetargetOptions, Retargeter, UpSource, detect_contacts,
+    Axis, ContactOptions, JointMap, Leg, RetargetOptions, Retargeter, UpSource, leg_contacts,
     lock_feet,
 };
 
@@ -154,23 +153,15 @@ pub fn run(args: &RetargetArgs) -> Result<(), Failure> {
         let source_legs = Leg::both(&source)?;
         let target_legs = Leg::both(&target)?;
         let options = ContactOptions::default();
-        let up = report.source_up.0.vector();
-        let mut local = source.rest_local().to_vec();
-        let mut world = vec![Mat4::IDENTITY; source.joint_count()];
-        let mut paths: Vec<Vec<_>> = (0..2).map(|_| Vec::with_capacity(times.len())).collect();
-        for k in 0..times.len() {
-            motion.local_pose(k, &mut local)?;
-            source.forward_kinematics(&local, &mut world)?;
-            for (leg, path) in source_legs.iter().zip(paths.iter_mut()) {
-                path.push(world[leg.ankle].w_axis.truncate());
-            }
-        }
-        let dt = motion.frame_time() as f32;
-        let contacts: Vec<Vec<bool>> = source_legs
-            .iter()
-            .zip(&paths)
-            .map(|(leg, path)| detect_contacts(path, dt, up, leg.length(&source), &options))
-            .collect();
+        let contacts = leg_contacts(
+            &source,
+            &source_legs,
+            times.len(),
+            motion.frame_time() as f32,
+            report.source_up.0.vector(),
+            &options,
+            |k, local| motion.local_pose(k, local).map_err(Into::into),
+        )?;
         let locks = lock_feet(&target, &target_legs, &contacts, &mut frames, &options)?;
         for (side, lock) in ["left", "right"].iter().zip(&locks) {
             lock_lines.push(format!(

@@ -153,6 +153,35 @@ pub fn detect_contacts(
     contact
 }
 
+/// Contact frames of each of `legs` of `skeleton` over a clip of `frames` frames `dt`
+/// apart, posed by `pose(k, local)` (the local pose of frame `k`), standing along `up`:
+/// [`detect_contacts`] on each ankle's world path.
+pub fn leg_contacts(
+    skeleton: &Skeleton,
+    legs: &[Leg],
+    frames: usize,
+    dt: f32,
+    up: Vec3,
+    options: &ContactOptions,
+    mut pose: impl FnMut(usize, &mut [Transform]) -> Result<()>,
+) -> Result<Vec<Vec<bool>>> {
+    let mut local = skeleton.rest_local().to_vec();
+    let mut world = vec![Transform::IDENTITY; skeleton.joint_count()];
+    let mut paths: Vec<Vec<Vec3>> = legs.iter().map(|_| Vec::with_capacity(frames)).collect();
+    for k in 0..frames {
+        pose(k, &mut local)?;
+        world_of(skeleton, &local, &mut world)?;
+        for (leg, path) in legs.iter().zip(paths.iter_mut()) {
+            path.push(world[leg.ankle].translation);
+        }
+    }
+    Ok(legs
+        .iter()
+        .zip(&paths)
+        .map(|(leg, path)| detect_contacts(path, dt, up, leg.length(skeleton), options))
+        .collect())
+}
+
 /// How much a foot slid during its contacts: the mean and the worst distance the ankle
 /// moves from one contact frame to the next, in the skeleton's units per frame.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]

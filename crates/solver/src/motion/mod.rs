@@ -6,7 +6,9 @@ pub mod foot_lock;
 pub mod naming;
 pub mod retarget;
 
-pub use foot_lock::{ContactOptions, Leg, LegLock, Sliding, detect_contacts, lock_feet, sliding};
+pub use foot_lock::{
+    ContactOptions, Leg, LegLock, Sliding, detect_contacts, leg_contacts, lock_feet, sliding,
+};
 pub use naming::{HumanJoint, NamingScheme};
 pub use retarget::{
     Axis, JointMap, RetargetOptions, RetargetReport, Retargeter, UpSource, detect_up,

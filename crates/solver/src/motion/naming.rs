@@ -127,29 +127,8 @@ const CMU: &[(HumanJoint, &str)] = &[
     (H::RightToes, "RightToeBase"),
 ];
 
-const MIXAMO: &[(HumanJoint, &str)] = &[
-    (H::Hips, "Hips"),
-    (H::Spine, "Spine"),
-    (H::Chest, "Spine2"),
-    (H::Neck, "Neck"),
-    (H::Head, "Head"),
-    (H::LeftShoulder, "LeftShoulder"),
-    (H::LeftUpperArm, "LeftArm"),
-    (H::LeftLowerArm, "LeftForeArm"),
-    (H::LeftHand, "LeftHand"),
-    (H::LeftUpperLeg, "LeftUpLeg"),
-    (H::LeftLowerLeg, "LeftLeg"),
-    (H::LeftFoot, "LeftFoot"),
-    (H::LeftToes, "LeftToeBase"),
-    (H::RightShoulder, "RightShoulder"),
-    (H::RightUpperArm, "RightArm"),
-    (H::RightLowerArm, "RightForeArm"),
-    (H::RightHand, "RightHand"),
-    (H::RightUpperLeg, "RightUpLeg"),
-    (H::RightLowerLeg, "RightLeg"),
-    (H::RightFoot, "RightFoot"),
-    (H::RightToes, "RightToeBase"),
-];
+/// Mixamo names its joints as CMU does, but with three spine joints, the last the chest.
+const MIXAMO_CHEST: &str = "Spine2";
 
 /// CesiumMan and RiggedFigure: the hips (node 2) branch into the spine (11) and the two
 /// legs (3 and 7, each thigh, shin, foot, toes); the chest (12) into the neck (19) and
@@ -199,29 +178,42 @@ impl NamingScheme {
         }
     }
 
-    fn table(self) -> &'static [(HumanJoint, &'static str)] {
-        match self {
-            NamingScheme::Cmu => CMU,
-            NamingScheme::Mixamo => MIXAMO,
+    /// The name this scheme gives `joint`, if it names it.
+    fn name_of(self, joint: HumanJoint) -> Option<&'static str> {
+        let table = match self {
+            NamingScheme::Mixamo if joint == HumanJoint::Chest => return Some(MIXAMO_CHEST),
+            NamingScheme::Cmu | NamingScheme::Mixamo => CMU,
             NamingScheme::GltfSampleFigure => GLTF_SAMPLE_FIGURE,
-        }
+        };
+        table
+            .iter()
+            .find(|(j, _)| *j == joint)
+            .map(|(_, name)| *name)
+    }
+
+    /// How many joints the scheme names.
+    fn named(self) -> usize {
+        HumanJoint::ALL
+            .iter()
+            .filter(|&&j| self.name_of(j).is_some())
+            .count()
     }
 
     /// The joint of `skeleton` this scheme calls `joint`, if the skeleton has it.
     pub fn find(self, skeleton: &Skeleton, joint: HumanJoint) -> Option<usize> {
-        let (_, name) = self.table().iter().find(|(j, _)| *j == joint)?;
+        let name = self.name_of(joint)?;
         let names = skeleton.names();
         match self {
             NamingScheme::GltfSampleFigure => names.iter().position(|n| n == name),
-            _ => names.iter().position(|n| unprefixed(n) == *name),
+            _ => names.iter().position(|n| unprefixed(n) == name),
         }
     }
 
     /// How many of the scheme's joints `skeleton` has.
     pub fn matches(self, skeleton: &Skeleton) -> usize {
-        self.table()
+        HumanJoint::ALL
             .iter()
-            .filter(|(joint, _)| self.find(skeleton, *joint).is_some())
+            .filter(|&&joint| self.find(skeleton, joint).is_some())
             .count()
     }
 
@@ -232,8 +224,7 @@ impl NamingScheme {
             .into_iter()
             .map(|scheme| (scheme, scheme.matches(skeleton)))
             .filter(|&(scheme, count)| {
-                scheme.find(skeleton, HumanJoint::Hips).is_some()
-                    && 2 * count >= scheme.table().len()
+                scheme.find(skeleton, HumanJoint::Hips).is_some() && 2 * count >= scheme.named()
             })
             .max_by_key(|&(_, count)| count)
             .map(|(scheme, _)| scheme)
