@@ -317,7 +317,54 @@ fn a_failing_simulation_leaves_the_frames_done() {
     assert!(leftovers.is_empty(), "temporary files left: {leftovers:?}");
 }
 
-/// An unwritable output path, a rope (no faces) and `--every 0` are errors naming them.
+/// A rope, which has no faces, bakes as a tube around its particles: the centre of ring
+/// `r` (the mean of its 8 vertices) is particle `r` as `simulate --out-dir` writes it.
+#[test]
+fn a_rope_bakes_as_a_tube_around_its_particles() {
+    let dir = scratch("rope");
+    let rope = write_scene(
+        &dir,
+        "rope",
+        &serde_json::json!({
+            "object": {"rope": {"segments": 6, "length": 1.2}},
+            "pins": ["first"],
+            "gravity": [0, -9.81, 0],
+            "integrator": "xpbd", "dt": 0.02, "substeps": 4, "iterations": 10
+        }),
+    );
+    let frames = 5;
+    let frames_dir = dir.join("frames");
+    ok(
+        &simulate(&rope, frames, &["--out-dir", frames_dir.to_str().unwrap()]),
+        "rope simulate",
+    );
+    let out = dir.join("rope.glb");
+    ok(&bake(&rope, frames, &out, &[]), "rope bake");
+    let mut played = Played::read(&out);
+    assert_eq!(played.keys.len(), frames + 1);
+    let particles = |k: usize| -> Vec<DVec3> {
+        let text = std::fs::read_to_string(frames_dir.join(format!("frame_{k:04}.obj"))).unwrap();
+        text.lines()
+            .filter_map(|l| l.strip_prefix("v "))
+            .map(|l| {
+                let v: Vec<f64> = l.split_whitespace().map(|x| x.parse().unwrap()).collect();
+                DVec3::new(v[0], v[1], v[2])
+            })
+            .collect()
+    };
+    for k in 1..=frames {
+        let t = played.keys[k];
+        let rings: Vec<Vec3> = played
+            .at(t)
+            .chunks_exact(8)
+            .map(|ring| ring.iter().copied().sum::<Vec3>() / 8.0)
+            .collect();
+        assert_close(&rings, &particles(k - 1), &format!("rope key {k}"));
+    }
+    assert_eq!(played.triangles().len(), 2 * 8 * 6, "a tube of 7 rings");
+}
+
+/// An unwritable output path and `--every 0` are errors naming them.
 #[test]
 fn bad_outputs_are_errors() {
     let dir = scratch("errors");
@@ -327,14 +374,6 @@ fn bad_outputs_are_errors() {
     assert!(!result.status.success());
     let stderr = String::from_utf8_lossy(&result.stderr);
     assert!(stderr.contains(missing.to_str().unwrap()), "{stderr}");
-    let rope = write_scene(
-        &dir,
-        "rope",
-        &serde_json::json!({"object": {"rope": {"segments": 4}}}),
-    );
-    let result = bake(&rope, 2, &dir.join("rope.glb"), &[]);
-    assert!(!result.status.success());
-    assert!(String::from_utf8_lossy(&result.stderr).contains("no faces"));
     let result = bake(&cloth, 2, &dir.join("every.glb"), &["--every", "0"]);
     assert!(!result.status.success());
     assert!(String::from_utf8_lossy(&result.stderr).contains("--every"));

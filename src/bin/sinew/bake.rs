@@ -5,7 +5,9 @@
 //!
 //! The baked mesh has the vertices of `simulate --out` in the same order (the particles,
 //! or every node of a tet body) and its faces (the cloth's or mesh's triangles, the
-//! body's boundary); a rope has no faces and cannot be baked. Key `k`, at `k * dt * K`
+//! body's boundary); a rope, which has no faces, is baked as a tube of 8 sides around
+//! its particles (`sinew_geometry::generate::tube_positions`, radius 1% of its extent):
+//! vertex `8 r + s` is side `s` of the ring around particle `r`. Key `k`, at `k * dt * K`
 //! (`dt` the scene's frame time, `K` from `--every`, default 1), holds the state after
 //! `k * K` frames; key 0 is the initial state. `--frames` need not be a multiple of `K`:
 //! frames after the last whole `K` are simulated but not baked.
@@ -19,6 +21,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use clap::Args;
+use sinew::geometry::generate::{tube_positions, tube_triangles};
 use sinew::geometry::glam::Vec3;
 use sinew::geometry::io::gltf_bake::{BakeMesh, BakeOptions, VertexAnimationWriter};
 
@@ -50,6 +53,12 @@ pub struct BakeArgs {
     pub quiet: bool,
 }
 
+/// Sides of the tube a rope is baked as.
+const TUBE_SIDES: usize = 8;
+/// The tube's radius as a share of the rope's extent (its bounding-box diagonal at the
+/// start).
+const TUBE_RADIUS_SHARE: f32 = 0.01;
+
 /// Runs `sinew bake`.
 pub fn run(args: &BakeArgs) -> Result<(), Failure> {
     if args.frames == 0 {
@@ -59,17 +68,30 @@ pub fn run(args: &BakeArgs) -> Result<(), Failure> {
         return Err("--every must be at least 1".into());
     }
     let mut sim = build(&args.scene, args.precision)?;
-    if sim.faces().is_empty() {
-        return Err(format!(
-            "{}: the scene's object has no faces (a rope), and a bake draws triangles",
-            args.scene.display()
-        )
-        .into());
-    }
     let n = sim.vertex_count();
-    let mut frame = vec![Vec3::ZERO; n];
-    sim.positions_f32(&mut frame);
-    let mesh = BakeMesh::new(frame.clone(), sim.faces().to_vec());
+    let mut particles = vec![Vec3::ZERO; n];
+    sim.positions_f32(&mut particles);
+    // A rope has no faces: it is drawn as a tube around its particles, in chain order.
+    let tube = sim.faces().is_empty().then(|| {
+        let (lo, hi) = particles
+            .iter()
+            .fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), p| {
+                (lo.min(*p), hi.max(*p))
+            });
+        TUBE_RADIUS_SHARE * (hi - lo).length().max(f32::MIN_POSITIVE)
+    });
+    let mut frame = Vec::with_capacity(n * TUBE_SIDES);
+    let faces = match tube {
+        Some(radius) => {
+            tube_positions(&particles, radius, TUBE_SIDES, &mut frame);
+            tube_triangles(n, TUBE_SIDES)
+        }
+        None => {
+            frame.extend_from_slice(&particles);
+            sim.faces().to_vec()
+        }
+    };
+    let mesh = BakeMesh::new(frame.clone(), faces);
     let name = args
         .scene
         .file_stem()
@@ -101,7 +123,11 @@ pub fn run(args: &BakeArgs) -> Result<(), Failure> {
         }
         if k % args.every == 0 {
             let start = Instant::now();
-            sim.positions_f32(&mut frame);
+            sim.positions_f32(&mut particles);
+            match tube {
+                Some(radius) => tube_positions(&particles, radius, TUBE_SIDES, &mut frame),
+                None => frame.copy_from_slice(&particles),
+            }
             let pushed = writer.push_frame(&frame);
             writing += start.elapsed().as_secs_f64();
             if let Err(e) = pushed {
