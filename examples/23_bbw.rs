@@ -301,5 +301,26 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .map(|r| (r.iter().sum::<f64>() - 1.0).abs())
         .fold(0.0f64, f64::max);
     println!("partition of unity (normalized): largest |sum - 1| = {sum_error:.1e}");
+    // The partition of unity as a constraint of one QP over all twenty bones.
+    let constrained = BbwOptions {
+        partition_of_unity: PartitionOfUnity::Constrained,
+        ..Default::default()
+    };
+    let started = std::time::Instant::now();
+    let (wc, coupled) =
+        bounded_biharmonic_weights(BbwDomain::Tetrahedra(&rig.mesh), &handles, &constrained)?;
+    let coupled_seconds = started.elapsed().as_secs_f64();
+    let moved = wc
+        .data
+        .iter()
+        .zip(&w.data)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0f64, f64::max);
+    println!(
+        "partition of unity (constrained) in {coupled_seconds:.2} s: {} coupled steps, \
+         largest |sum - 1| = {:.1e}, KKT residual {:.1e}; differs from the normalized \
+         weights by up to {moved:.3}",
+        coupled.partition_iterations, coupled.partition_error, coupled.kkt_residual
+    );
     Ok(())
 }

@@ -160,19 +160,36 @@ fn cli_bbw_on_a_tet_mesh_matches_libigl() {
             assert!((g - e).abs() <= 1e-4, "vertex {v} handle {h}: {g} vs {e}");
         }
     }
-    // --partition-unity and --influences: rows sum to 1, at most K weights each.
+    // --partition-unity (a constraint) or --normalize, with --influences: rows sum to 1,
+    // at most K weights each.
+    for flag in ["--partition-unity", "--normalize"] {
+        let out = run_weights(
+            &data("bbw_arm.mesh"),
+            &data("bbw_arm.tgf"),
+            "bbw",
+            &[flag, "--influences", "2"],
+            &out_path,
+        );
+        assert_ok(&out);
+        let got = io::dmat::read(&out_path).unwrap();
+        for row in got.data().chunks(m) {
+            assert!((row.iter().sum::<f64>() - 1.0).abs() < 1e-12, "{flag}");
+            assert!(row.iter().filter(|&&w| w != 0.0).count() <= 2);
+            assert!(row.iter().all(|&w| (0.0..=1.0).contains(&w)));
+        }
+    }
+    // Without --influences, the constrained rows sum to 1 as solved.
     let out = run_weights(
         &data("bbw_arm.mesh"),
         &data("bbw_arm.tgf"),
         "bbw",
-        &["--partition-unity", "--influences", "2"],
+        &["--partition-unity"],
         &out_path,
     );
     assert_ok(&out);
     let got = io::dmat::read(&out_path).unwrap();
     for row in got.data().chunks(m) {
         assert!((row.iter().sum::<f64>() - 1.0).abs() < 1e-12);
-        assert!(row.iter().filter(|&&w| w != 0.0).count() <= 2);
         assert!(row.iter().all(|&w| (0.0..=1.0).contains(&w)));
     }
 }

@@ -1,6 +1,6 @@
-//! Procedural meshes: grids, spheres, cylinders, a capsule arm with a bone chain, tet
-//! boxes and beams. All are right-handed, Y up, in metres, with counter-clockwise
-//! (outward-facing) triangles and positively oriented tetrahedra.
+//! Procedural meshes: grids, spheres, cylinders, a capsule arm with a bone chain and its
+//! tet volume, tet boxes and beams. All are right-handed, Y up, in metres, with
+//! counter-clockwise (outward-facing) triangles and positively oriented tetrahedra.
 
 use std::collections::HashMap;
 
@@ -409,6 +409,106 @@ pub fn capsule_arm(
     })
 }
 
+/// The capsule arm's volume as tets: the skin's vertices keep their indices, and each
+/// ring of the skin gets an axis vertex at its centre (on the bones' axis, appended after the
+/// skin's vertices). Between two rings, each pair of neighbouring skin vertices and the
+/// two axis vertices make a prism, split into three tets by the smallest-index rule
+/// (Dompierre et al. 1999, "How to subdivide pyramids, prisms and hexahedra into
+/// tetrahedra"), which makes neighbouring prisms agree on their shared faces; the end
+/// rings close on the poles. `segments` is the number of vertices per ring, as given to
+/// [`capsule_arm`]. The axis vertices between the caps lie on the bones, as bounded
+/// biharmonic weights need.
+pub fn capsule_arm_volume(arm: &Arm, segments: usize) -> Result<TetMesh> {
+    let skin = arm.mesh.positions();
+    let n = skin.len();
+    at_least("segments", segments, 3)?;
+    let rings = n.saturating_sub(2) / segments;
+    if rings < 2 || rings * segments + 2 != n {
+        return Err(Error::invalid_parameter(
+            "segments",
+            format!(
+                "the skin's {n} vertices are not two poles and rings of {segments}: not a \
+                 capsule_arm skin of {segments} segments"
+            ),
+        ));
+    }
+    let ring = |k: usize, s: usize| (1 + k * segments + s % segments) as u32;
+    let mut positions = skin.to_vec();
+    for k in 0..rings {
+        let x = skin[ring(k, 0) as usize].x;
+        positions.push(DVec3::new(x, 0.0, 0.0));
+    }
+    let axis = |k: usize| (n + k) as u32;
+    let mut tets = Vec::new();
+    let mut push = |t: [u32; 4], positions: &[DVec3]| {
+        let p = |i: u32| positions[i as usize];
+        let volume = (p(t[1]) - p(t[0])).dot((p(t[2]) - p(t[0])).cross(p(t[3]) - p(t[0])));
+        tets.push(if volume < 0.0 {
+            [t[0], t[1], t[3], t[2]]
+        } else {
+            t
+        });
+    };
+    for k in 0..rings - 1 {
+        for s in 0..segments {
+            let prism = [
+                axis(k),
+                ring(k, s),
+                ring(k, s + 1),
+                axis(k + 1),
+                ring(k + 1, s),
+                ring(k + 1, s + 1),
+            ];
+            for t in split_prism(prism) {
+                push(t, &positions);
+            }
+        }
+    }
+    let last = (n - 1) as u32;
+    for s in 0..segments {
+        push([0, axis(0), ring(0, s), ring(0, s + 1)], &positions);
+        push(
+            [
+                last,
+                axis(rings - 1),
+                ring(rings - 1, s),
+                ring(rings - 1, s + 1),
+            ],
+            &positions,
+        );
+    }
+    TetMesh::new(positions, tets)
+}
+
+/// Three tets of the prism `[a, b, c]` (bottom) x `[d, e, f]` (top, `d` over `a`) by the
+/// smallest-index rule: each quad face is cut along the diagonal from its smallest vertex.
+fn split_prism(v: [u32; 6]) -> [[u32; 4]; 3] {
+    // The rotations and reflections of the prism that bring each vertex to place 0.
+    const MAP: [[usize; 6]; 6] = [
+        [0, 1, 2, 3, 4, 5],
+        [1, 2, 0, 4, 5, 3],
+        [2, 0, 1, 5, 3, 4],
+        [3, 5, 4, 0, 2, 1],
+        [4, 3, 5, 1, 0, 2],
+        [5, 4, 3, 2, 1, 0],
+    ];
+    let smallest = (0..6).min_by_key(|&i| v[i]).unwrap_or(0);
+    let w = MAP[smallest].map(|i| v[i]);
+    if w[1].min(w[5]) < w[2].min(w[4]) {
+        [
+            [w[0], w[1], w[2], w[5]],
+            [w[0], w[1], w[5], w[4]],
+            [w[0], w[4], w[5], w[3]],
+        ]
+    } else {
+        [
+            [w[0], w[1], w[2], w[4]],
+            [w[0], w[4], w[2], w[5]],
+            [w[0], w[4], w[5], w[3]],
+        ]
+    }
+}
+
 /// A box `[0, size.x] x [0, size.y] x [0, size.z]` cut into `resolution` cubes per axis,
 /// each split into six positively oriented tetrahedra along its main diagonal (the Kuhn
 /// subdivision, which is conforming: neighbouring cubes share face diagonals).
@@ -585,6 +685,42 @@ mod tests {
         assert_eq!(arm.joints.len(), 4);
         assert_eq!(arm.bones, vec![[0, 1], [1, 2], [2, 3]]);
         assert_eq!(mesh_components(&arm.mesh).1, 1);
+    }
+
+    /// The arm's volume is a valid, conforming tet mesh whose boundary is the skin, with
+    /// the axis vertices on the bones; a skin of another ring size is refused.
+    #[test]
+    fn the_capsule_arm_volume_is_bounded_by_the_skin() {
+        for (rings, segments) in [(14, 28), (4, 9)] {
+            let arm = capsule_arm(2.0, 0.22, 2, rings, segments).unwrap();
+            let volume = capsule_arm_volume(&arm, segments).unwrap();
+            let report = volume.validate();
+            assert!(report.inverted_elements.is_empty() && report.degenerate_elements.is_empty());
+            assert!(report.unreferenced_vertices.is_empty());
+            // The tets fill the skin: their volume is the one the skin encloses.
+            let tets: f64 = volume.signed_volumes().iter().sum();
+            let skin: f64 = (0..arm.mesh.triangle_count())
+                .map(|t| {
+                    let [a, b, c] = arm.mesh.corners(t);
+                    a.dot(b.cross(c)) / 6.0
+                })
+                .sum();
+            assert!((tets - skin).abs() < 1e-9 * skin, "{tets} vs {skin}");
+            // Conforming: every interior face is shared by exactly two tets, so the
+            // boundary faces are the skin's triangles.
+            assert_eq!(volume.boundary_triangles().len(), arm.mesh.triangle_count());
+            // The skin keeps its indices; the axis vertices follow, on the x axis.
+            let n = arm.mesh.vertex_count();
+            assert_eq!(&volume.positions()[..n], arm.mesh.positions());
+            assert!(
+                volume.positions()[n..]
+                    .iter()
+                    .all(|p| p.y == 0.0 && p.z == 0.0)
+            );
+            assert!(capsule_arm_volume(&arm, segments + 1).is_err());
+        }
+        let arm = capsule_arm(2.0, 0.22, 2, 4, 8).unwrap();
+        assert!(capsule_arm_volume(&arm, 2).is_err());
     }
 
     #[test]

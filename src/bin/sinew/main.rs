@@ -27,7 +27,8 @@
 //!   libigl rig: `MESH --skeleton S.tgf --weights W.dmat|bone-heat [--influences K]
 //!   [--pose P.txt ...] [--fps F]`, as a skinned glTF.
 //! - `sinew weights MESH --skeleton S.tgf --method bbw|bone-heat|distance [--influences K]
-//!   [--partition-unity] --out W.dmat`: automatic skin weights, one column per bone.
+//!   [--partition-unity | --normalize] --out W.dmat`: automatic skin weights, one column
+//!   per bone.
 
 use std::path::PathBuf;
 use std::process::ExitCode;

@@ -1,5 +1,5 @@
 //! `sinew weights MESH --skeleton S.tgf --method bbw|bone-heat|distance [--influences K]
-//! [--partition-unity] [--tolerance D] --out W.dmat`: automatic skin weights as a libigl
+//! [--partition-unity | --normalize] [--tolerance D] --out W.dmat`: automatic skin weights as a libigl
 //! DMAT, one row per mesh vertex and one column per bone in the TGF's bone order, then
 //! one per point handle: a joint that belongs to no bone (libigl's reading of a TGF), in
 //! joint order.
@@ -8,8 +8,9 @@
 //!   on a tet mesh (MEDIT `.mesh`, TetGen `.node`/`.ele`, Gmsh `.msh`) or a triangle mesh
 //!   (OBJ, OFF, ...). The mesh needs vertices on every bone (within `--tolerance`, by
 //!   default 1e-6 of the bounding box diagonal): a bone with none is an error naming it.
-//!   As solved, rows sum to 1 only approximately; `--partition-unity` divides them by
-//!   their sums.
+//!   As solved, rows sum to 1 only approximately; `--partition-unity` makes the sum a
+//!   constraint of one QP over all the bones (`PartitionOfUnity::Constrained`), and
+//!   `--normalize` divides the rows by their sums afterwards (libigl's tutorial).
 //! - `bone-heat`: Baran and Popovic's heat weights (a triangle mesh only).
 //! - `distance`: inverse squared distance to the bone segments (any mesh).
 //!
@@ -53,9 +54,13 @@ pub struct WeightsArgs {
     /// Keep the K largest weights per vertex, renormalized to sum to 1 (default: all).
     #[arg(long)]
     influences: Option<usize>,
-    /// BBW: divide each row by its sum (the other methods always sum to 1).
-    #[arg(long)]
+    /// BBW: rows sum to 1 as a constraint of one QP over all the bones (the other
+    /// methods always sum to 1).
+    #[arg(long, conflicts_with = "normalize")]
     partition_unity: bool,
+    /// BBW: divide each row by its sum afterwards (faster than --partition-unity).
+    #[arg(long)]
+    normalize: bool,
     /// BBW: distance under which a vertex is on a bone (default 1e-6 of the bounding box
     /// diagonal).
     #[arg(long)]
@@ -164,6 +169,8 @@ pub fn run(args: &WeightsArgs) -> Result<(), Failure> {
             let options = BbwOptions {
                 tolerance: Some(tolerance),
                 partition_of_unity: if args.partition_unity {
+                    PartitionOfUnity::Constrained
+                } else if args.normalize {
                     PartitionOfUnity::Normalize
                 } else {
                     PartitionOfUnity::AsSolved
@@ -178,10 +185,12 @@ pub fn run(args: &WeightsArgs) -> Result<(), Failure> {
             let (w, report) = rig::bounded_biharmonic_weights(domain, &handles, &options)?;
             eprintln!(
                 "bbw: {} boundary vertices, {} active-set steps in all (at most {} for a bone), \
-                 rows as solved sum to 1 within {:.2e}",
+                 {} coupled steps for the partition of unity, rows as solved sum to 1 within \
+                 {:.2e}",
                 report.boundary_vertices,
                 report.iterations.iter().sum::<usize>(),
                 report.iterations.iter().max().unwrap_or(&0),
+                report.partition_iterations,
                 report.partition_error
             );
             w.data

@@ -21,8 +21,8 @@
 //! (WebGL2) the CPU kernels run and the panel says so.
 
 use glam::{DVec3, Mat4, Quat, Vec3};
-use sinew_geometry::generate::{Arm, capsule_arm};
-use sinew_geometry::{TetMesh, TriMesh};
+use sinew_geometry::TriMesh;
+use sinew_geometry::generate::{Arm, capsule_arm, capsule_arm_volume};
 use sinew_solver::gpu::readback::AsyncReadback;
 use sinew_solver::gpu::skinning::{SkinnedMeshGpu, SkinnedVertex, SkinningPipeline};
 use sinew_solver::rig::{
@@ -111,97 +111,6 @@ pub enum WeightSource {
     BoneHeat,
     /// Bounded biharmonic weights on the arm's volume (automatic weights).
     Bbw,
-}
-
-/// The capsule arm's volume as tets: the skin's vertices keep their indices, and each
-/// ring of the skin gets an axis vertex at its centre (on the bones, appended after the
-/// skin's vertices). Between two rings, each pair of neighbouring skin vertices and the
-/// two axis vertices make a prism, split into three tets by the smallest-index rule
-/// (Dompierre et al. 1999, "How to subdivide pyramids, prisms and hexahedra into
-/// tetrahedra"), which makes neighbouring prisms agree on their shared faces; the end
-/// rings close on the poles. `segments` is the number of vertices per ring.
-fn arm_volume(arm: &Arm, segments: usize) -> Option<TetMesh> {
-    let skin = arm.mesh.positions();
-    let n = skin.len();
-    let rings = n.checked_sub(2)? / segments;
-    if segments < 3 || rings < 2 || rings * segments + 2 != n {
-        return None;
-    }
-    let ring = |k: usize, s: usize| (1 + k * segments + s % segments) as u32;
-    let mut positions = skin.to_vec();
-    for k in 0..rings {
-        let x = skin[ring(k, 0) as usize].x;
-        positions.push(DVec3::new(x, 0.0, 0.0));
-    }
-    let axis = |k: usize| (n + k) as u32;
-    let mut tets = Vec::new();
-    let mut push = |t: [u32; 4], positions: &[DVec3]| {
-        let p = |i: u32| positions[i as usize];
-        let volume = (p(t[1]) - p(t[0])).dot((p(t[2]) - p(t[0])).cross(p(t[3]) - p(t[0])));
-        tets.push(if volume < 0.0 {
-            [t[0], t[1], t[3], t[2]]
-        } else {
-            t
-        });
-    };
-    for k in 0..rings - 1 {
-        for s in 0..segments {
-            let prism = [
-                axis(k),
-                ring(k, s),
-                ring(k, s + 1),
-                axis(k + 1),
-                ring(k + 1, s),
-                ring(k + 1, s + 1),
-            ];
-            for t in split_prism(prism) {
-                push(t, &positions);
-            }
-        }
-    }
-    let last = (n - 1) as u32;
-    for s in 0..segments {
-        push([0, axis(0), ring(0, s), ring(0, s + 1)], &positions);
-        push(
-            [
-                last,
-                axis(rings - 1),
-                ring(rings - 1, s),
-                ring(rings - 1, s + 1),
-            ],
-            &positions,
-        );
-    }
-    TetMesh::new(positions, tets).ok()
-}
-
-/// Three tets of the prism `[a, b, c]` (bottom) x `[d, e, f]` (top, `d` over `a`) by the
-/// smallest-index rule: each quad face is cut along the diagonal from its smallest vertex.
-fn split_prism(v: [u32; 6]) -> [[u32; 4]; 3] {
-    // The rotations and reflections of the prism that bring each vertex to place 0.
-    const MAP: [[usize; 6]; 6] = [
-        [0, 1, 2, 3, 4, 5],
-        [1, 2, 0, 4, 5, 3],
-        [2, 0, 1, 5, 3, 4],
-        [3, 5, 4, 0, 2, 1],
-        [4, 3, 5, 1, 0, 2],
-        [5, 4, 3, 2, 1, 0],
-    ];
-    let smallest = (0..6).min_by_key(|&i| v[i]).unwrap_or(0);
-    let w = MAP[smallest].map(|i| v[i]);
-    if w[1].min(w[5]) < w[2].min(w[4]) {
-        [
-            [w[0], w[1], w[2], w[5]],
-            [w[0], w[1], w[5], w[4]],
-            [w[0], w[4], w[5], w[3]],
-        ]
-    } else {
-        [
-            [w[0], w[1], w[2], w[4]],
-            [w[0], w[4], w[2], w[5]],
-            [w[0], w[4], w[5], w[3]],
-        ]
-    }
 }
 
 /// The scene.
@@ -366,9 +275,7 @@ impl SkinningScene {
     /// Bounded biharmonic weights on the arm's volume, normalized, the skin's rows.
     fn bbw_weights(&self) -> sinew_solver::Result<(SkinWeights, String)> {
         let started = crate::web_time_now();
-        let volume = arm_volume(&self.arm, ARM_SEGMENTS).ok_or_else(|| {
-            sinew_solver::Error::invalid_parameter("arm", "not a capsule arm of rings")
-        })?;
+        let volume = capsule_arm_volume(&self.arm, ARM_SEGMENTS)?;
         let handles: Vec<BbwHandle> = self.bones.iter().copied().map(BbwHandle::Bone).collect();
         let options = BbwOptions {
             partition_of_unity: PartitionOfUnity::Normalize,
@@ -995,30 +902,6 @@ mod tests {
             scene.pose();
             assert!(scene.gpu_vertices().expect("GPU").revision > revision);
         }
-    }
-
-    #[test]
-    fn the_arm_volume_is_a_valid_tet_mesh_bounded_by_the_skin() {
-        let scene = SkinningScene::new();
-        let volume = arm_volume(&scene.arm, ARM_SEGMENTS).expect("volume");
-        let report = volume.validate();
-        assert!(report.inverted_elements.is_empty() && report.degenerate_elements.is_empty());
-        assert!(report.unreferenced_vertices.is_empty());
-        // The tets fill the skin: their volume is the one the skin encloses.
-        let tets: f64 = volume.signed_volumes().iter().sum();
-        let skin: f64 = (0..scene.arm.mesh.triangle_count())
-            .map(|t| {
-                let [a, b, c] = scene.arm.mesh.corners(t);
-                a.dot(b.cross(c)) / 6.0
-            })
-            .sum();
-        assert!((tets - skin).abs() < 1e-9 * skin, "{tets} vs {skin}");
-        // Conforming: every interior face is shared by exactly two tets, so the boundary
-        // faces are the skin's triangles.
-        assert_eq!(
-            volume.boundary_triangles().len(),
-            scene.arm.mesh.triangle_count()
-        );
     }
 
     #[test]

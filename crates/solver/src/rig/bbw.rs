@@ -25,9 +25,10 @@
 //! The handles' problems are independent (libigl's `bbw` solves them one after the other
 //! and, like the paper's implementation, does not couple them by a partition-of-unity
 //! constraint); here they run in parallel over rayon's pool (sequentially in the browser
-//! build). Partition of unity is a row normalization afterwards
-//! ([`PartitionOfUnity::Normalize`]); sparsification to `k` influences per vertex is that
-//! of [`super::bone_heat_weights`] (the `k` largest, renormalized).
+//! build). Partition of unity is either a row normalization afterwards
+//! ([`PartitionOfUnity::Normalize`]) or a constraint ([`PartitionOfUnity::Constrained`],
+//! below); sparsification to `k` influences per vertex is that of
+//! [`super::bone_heat_weights`] (the `k` largest, renormalized).
 //!
 //! # Boundary conditions ([`bbw_boundary_conditions`])
 //!
@@ -79,6 +80,36 @@
 //! violated constraint, then the full steps resume; an active set still changing after
 //! `max_iterations` steps is an error. Vertices that no element references
 //! (no row in `Q`) are outside the QP and take the weights of their nearest handle.
+//!
+//! # Partition of unity as a constraint ([`PartitionOfUnity::Constrained`])
+//!
+//! The paper's full problem couples the handles:
+//!
+//! ```text
+//! min  sum_h 1/2 w_h^T Q w_h   s.t.  w_h(b) = bc_h,  w_h >= 0,  sum_h w_h = 1,
+//! ```
+//!
+//! (the upper bound `w <= 1` follows). Its optimality conditions, with a multiplier
+//! `lambda_i` for vertex `i`'s sum and `g_ih = (A y_h + c_h)_i`: `g_ih = lambda_i` where
+//! `y_ih > 0`, `g_ih >= lambda_i` where `y_ih = 0`. The same primal-dual active set
+//! method solves it, over the pairs `(i, h)`: a pair with `y_ih < 0` becomes active (held
+//! at 0), an active pair with `g_ih < lambda_i` is released. It starts from the
+//! independent solutions normalized, whose zero set is close to the coupled one.
+//!
+//! Each step's equality-constrained problem is solved by elimination: every vertex keeps
+//! one of its inactive handles as its pivot `p(i)` (the largest weight), whose weight is
+//! `1 - sum` of the others', so `y = T x + t` with `x` the remaining inactive weights. The
+//! reduced Hessian `H = T^T (I ⊗ A) T` is symmetric positive definite (`T` has full column
+//! rank and `A` is positive definite), with
+//!
+//! ```text
+//! H[(i,h), (j,k)] = A_ij ([h = k] - [h = p(j)] - [p(i) = k] + [p(i) = p(j)])
+//! ```
+//!
+//! and one sparse Cholesky of it gives the step. Its size is the number of inactive pairs
+//! less one per vertex: small where each vertex has few non-zero weights, as on a
+//! many-bone skeleton. The multipliers follow from the gradients: `lambda_i` is the mean of
+//! `g_ih` over vertex `i`'s inactive handles (equal at the step's solution).
 
 use glam::DVec3;
 use rayon::prelude::*;
@@ -173,6 +204,13 @@ pub enum PartitionOfUnity {
     /// Each row divided by its sum afterwards (libigl's `normalize_row_sums`, what its
     /// tutorial does after `bbw`); bounds still hold.
     Normalize,
+    /// `sum_h w_h = 1` at every vertex as a constraint of one QP over all the handles at
+    /// once (the paper's formulation, eq. 3; libigl's `partition_unity` option, which it
+    /// leaves unimplemented): the weights of each vertex lie on the probability simplex,
+    /// and the sum of the handles' energies is the least over all such weights. Costlier
+    /// than [`PartitionOfUnity::Normalize`] (one coupled system per active-set step, see
+    /// the module documentation) and lower in energy.
+    Constrained,
 }
 
 /// Options of [`bounded_biharmonic_weights`].
@@ -181,7 +219,7 @@ pub struct BbwOptions {
     /// Distance under which a vertex is on a handle (mesh units); `None`: `1e-6` of the
     /// bounding box diagonal.
     pub tolerance: Option<f64>,
-    /// Row normalization afterwards or not.
+    /// Rows as solved, normalized afterwards, or a partition of unity by constraint.
     pub partition_of_unity: PartitionOfUnity,
     /// Keep the `k` largest weights per vertex, renormalized to sum to 1 (as bone heat
     /// does); `None` keeps every weight. Sparsifying implies normalized rows.
@@ -261,15 +299,20 @@ pub struct BbwReport {
     pub loose_vertices: usize,
     /// Active-set steps per handle (0: the unbounded solution was already within bounds).
     pub iterations: Vec<usize>,
+    /// Steps of the coupled active-set method ([`PartitionOfUnity::Constrained`]; 0
+    /// otherwise), after the handles' own steps.
+    pub partition_iterations: usize,
     /// Free vertices at the lower bound (0) per handle, at the solution.
     pub lower_active: Vec<usize>,
     /// Free vertices at the upper bound (1) per handle, at the solution.
     pub upper_active: Vec<usize>,
     /// Largest violation of the optimality conditions over all handles, relative to the
     /// largest diagonal entry of `Q`: `|g_i|` on inactive vertices, the wrong-signed
-    /// part of `g_i` on active ones (`g = Q w` restricted to the free vertices).
+    /// part of `g_i` on active ones (`g = Q w` restricted to the free vertices); with
+    /// the partition of unity constrained, `g_ih - lambda_i` in their place.
     pub kkt_residual: f64,
-    /// Largest `|sum_h w_h - 1|` over the vertices, before any normalization.
+    /// Largest `|sum_h w_h - 1|` over the vertices, before any normalization (round-off
+    /// with the partition of unity constrained).
     pub partition_error: f64,
 }
 
@@ -641,6 +684,254 @@ impl Reduced {
     }
 }
 
+/// The coupled QP's solution on the free vertices, column-major (`nf x m`).
+struct CoupledSolution {
+    y: Vec<f64>,
+    iterations: usize,
+    kkt: f64,
+}
+
+impl Reduced {
+    /// `g_h = A y_h + c_h` for every handle, column-major (`nf x m`).
+    fn gradients(&self, y: &[f64], c: &[f64]) -> Vec<f64> {
+        let nf = self.a.nrows();
+        let mut g = vec![0.0; c.len()];
+        g.par_chunks_mut(nf).enumerate().for_each(|(h, gh)| {
+            let (yh, ch) = (&y[h * nf..(h + 1) * nf], &c[h * nf..(h + 1) * nf]);
+            for (i, gi) in gh.iter_mut().enumerate() {
+                *gi = self.gradient(i, yh, ch);
+            }
+        });
+        g
+    }
+
+    /// The multiplier of each vertex's sum: the mean gradient over its inactive handles.
+    fn sum_multipliers(g: &[f64], active: &[bool], nf: usize, m: usize) -> Vec<f64> {
+        (0..nf)
+            .map(|i| {
+                let (mut sum, mut count) = (0.0, 0usize);
+                for h in 0..m {
+                    if !active[h * nf + i] {
+                        sum += g[h * nf + i];
+                        count += 1;
+                    }
+                }
+                sum / count.max(1) as f64
+            })
+            .collect()
+    }
+
+    /// One step of the coupled problem (see the module documentation): with the pairs in
+    /// `active` held at 0, minimizes `sum_h 1/2 y_h^T A y_h + c_h^T y_h` subject to
+    /// `sum_h y_ih = 1` at every free vertex, by eliminating each vertex's pivot handle
+    /// (its largest weight in `y` on entry), and writes the solution to `y`.
+    fn solve_partition_step(
+        &self,
+        active: &[bool],
+        c: &[f64],
+        m: usize,
+        y: &mut [f64],
+    ) -> Result<()> {
+        let nf = self.a.nrows();
+        let (offsets, columns, values) = self.a.csr_data();
+        // The pivots, and the unknowns `x` (the other inactive pairs) grouped by vertex.
+        let mut pivot = vec![0usize; nf];
+        let mut unknown_handle = Vec::new();
+        let mut vertex_start = Vec::with_capacity(nf + 1);
+        vertex_start.push(0);
+        for i in 0..nf {
+            let p = (0..m)
+                .filter(|&h| !active[h * nf + i])
+                .max_by(|&a, &b| y[a * nf + i].total_cmp(&y[b * nf + i]))
+                .ok_or_else(|| {
+                    Error::LinearAlgebra(format!(
+                        "partition of unity: free vertex {i} has every handle held at zero"
+                    ))
+                })?;
+            pivot[i] = p;
+            unknown_handle.extend((0..m).filter(|&h| h != p && !active[h * nf + i]));
+            vertex_start.push(unknown_handle.len());
+        }
+        // r = (I ⊗ A) t + c, with t the pivots' ones.
+        let mut r = c.to_vec();
+        for i in 0..nf {
+            for k in offsets[i]..offsets[i + 1] {
+                r[pivot[columns[k]] * nf + i] += values[k];
+            }
+        }
+        let unknowns = unknown_handle.len();
+        if unknowns > 0 {
+            // Rows of H, one per unknown; columns come out sorted and distinct because
+            // A's rows are sorted and the unknowns are grouped by vertex in order.
+            let rows: Vec<(Vec<usize>, Vec<f64>)> = (0..nf)
+                .into_par_iter()
+                .flat_map_iter(|i| {
+                    let (pi, unknown_handle, vertex_start) =
+                        (pivot[i], &unknown_handle, &vertex_start);
+                    let pivot = &pivot;
+                    (vertex_start[i]..vertex_start[i + 1]).map(move |row| {
+                        let h = unknown_handle[row];
+                        let mut cols = Vec::new();
+                        let mut vals = Vec::new();
+                        for k in offsets[i]..offsets[i + 1] {
+                            let j = columns[k];
+                            let pj = pivot[j];
+                            for col in vertex_start[j]..vertex_start[j + 1] {
+                                let kk = unknown_handle[col];
+                                let coefficient =
+                                    i32::from(h == kk) - i32::from(h == pj) - i32::from(pi == kk)
+                                        + i32::from(pi == pj);
+                                if coefficient != 0 {
+                                    cols.push(col);
+                                    vals.push(values[k] * f64::from(coefficient));
+                                }
+                            }
+                        }
+                        (cols, vals)
+                    })
+                })
+                .collect();
+            let mut h_offsets = Vec::with_capacity(unknowns + 1);
+            let mut h_columns = Vec::new();
+            let mut h_values = Vec::new();
+            h_offsets.push(0);
+            for (cols, vals) in rows {
+                h_columns.extend(cols);
+                h_values.extend(vals);
+                h_offsets.push(h_columns.len());
+            }
+            let hessian =
+                CsrMatrix::try_from_csr_data(unknowns, unknowns, h_offsets, h_columns, h_values)
+                    .map_err(|e| Error::LinearAlgebra(format!("partition-of-unity step: {e}")))?;
+            let mut x: Vec<f64> = Vec::with_capacity(unknowns);
+            for i in 0..nf {
+                let rp = r[pivot[i] * nf + i];
+                x.extend(
+                    unknown_handle[vertex_start[i]..vertex_start[i + 1]]
+                        .iter()
+                        .map(|&h| rp - r[h * nf + i]),
+                );
+            }
+            // One large factorization per step: over rayon's pool.
+            let options = CholeskyOptions {
+                threads: 0,
+                ..CholeskyOptions::default()
+            };
+            let mut cholesky = SparseCholesky::with_options(&hessian, &options)?;
+            cholesky.solve_vector_in_place(&mut x)?;
+            y.iter_mut().zip(active).for_each(|(v, &a)| {
+                if a {
+                    *v = 0.0;
+                }
+            });
+            for i in 0..nf {
+                let mut rest = 0.0;
+                for (row, &h) in unknown_handle
+                    .iter()
+                    .enumerate()
+                    .take(vertex_start[i + 1])
+                    .skip(vertex_start[i])
+                {
+                    y[h * nf + i] = x[row];
+                    rest += x[row];
+                }
+                y[pivot[i] * nf + i] = 1.0 - rest;
+            }
+        } else {
+            y.iter_mut().for_each(|v| *v = 0.0);
+            for i in 0..nf {
+                y[pivot[i] * nf + i] = 1.0;
+            }
+        }
+        Ok(())
+    }
+
+    /// The primal-dual active set iteration of the coupled problem (see the module
+    /// documentation), from `start` (column-major `nf x m`, rows summing to 1).
+    fn solve_partitioned(
+        &self,
+        c: &[f64],
+        start: Vec<f64>,
+        m: usize,
+        max_iterations: usize,
+    ) -> Result<CoupledSolution> {
+        let nf = self.a.nrows();
+        let eps_y = 1e-12;
+        let eps_g = 1e-12 * self.scale;
+        let mut y = start;
+        let mut active: Vec<bool> = y.iter().map(|&v| v <= 0.0).collect();
+        let mut seen: Vec<u64> = Vec::new();
+        let mut iterations = 0;
+        loop {
+            self.solve_partition_step(&active, c, m, &mut y)?;
+            iterations += 1;
+            let g = self.gradients(&y, c);
+            let lambda = Self::sum_multipliers(&g, &active, nf, m);
+            let mut next = active.clone();
+            let mut worst: Option<(usize, f64)> = None;
+            for (k, (a, n)) in active.iter().zip(next.iter_mut()).enumerate() {
+                let violation = if *a {
+                    (lambda[k % nf] - g[k]) / self.scale
+                } else {
+                    -y[k]
+                };
+                let threshold = if *a { eps_g / self.scale } else { eps_y };
+                if violation > threshold {
+                    *n = !*a;
+                    if worst.is_none_or(|(_, v)| violation > v) {
+                        worst = Some((k, violation));
+                    }
+                }
+            }
+            let Some((worst_index, _)) = worst else {
+                break;
+            };
+            if iterations >= max_iterations {
+                return Err(Error::invalid_parameter(
+                    "max_iterations",
+                    format!(
+                        "partition of unity: the active set still changes after {max_iterations} steps"
+                    ),
+                ));
+            }
+            let as_bytes: Vec<u8> = next.iter().map(|&a| u8::from(a)).collect();
+            let fingerprint = fingerprint(&as_bytes);
+            if seen.contains(&fingerprint) {
+                // A cycle: move only the worst violator this step.
+                next.clone_from(&active);
+                next[worst_index] = !next[worst_index];
+                seen.clear();
+            }
+            seen.push(fingerprint);
+            // A vertex keeps at least one inactive handle (its sum must be met): the one
+            // with the largest weight.
+            for i in 0..nf {
+                if (0..m).all(|h| next[h * nf + i]) {
+                    let best = (0..m)
+                        .max_by(|&a, &b| y[a * nf + i].total_cmp(&y[b * nf + i]))
+                        .unwrap_or(0);
+                    next[best * nf + i] = false;
+                }
+            }
+            active = next;
+        }
+        // Round-off of the solve: values within eps_y of zero are clamped.
+        for v in y.iter_mut() {
+            *v = v.clamp(0.0, 1.0) + 0.0;
+        }
+        let g = self.gradients(&y, c);
+        let lambda = Self::sum_multipliers(&g, &active, nf, m);
+        let kkt = (0..nf * m)
+            .map(|k| {
+                let d = g[k] - lambda[k % nf];
+                if active[k] { (-d).max(0.0) } else { d.abs() }
+            })
+            .fold(0.0f64, f64::max)
+            / self.scale;
+        Ok(CoupledSolution { y, iterations, kkt })
+    }
+}
+
 /// A hash of an active-set assignment (FNV-1a), to detect cycles.
 fn fingerprint(status: &[u8]) -> u64 {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
@@ -759,6 +1050,26 @@ fn solve(
             .collect()
     };
 
+    // Partition of unity as a constraint: the coupled problem, from the independent
+    // solutions normalized.
+    let coupled =
+        if bounded && nf > 0 && options.partition_of_unity == PartitionOfUnity::Constrained {
+            let mut start = vec![0.0; nf * m];
+            for i in 0..nf {
+                let sum: f64 = solutions.iter().map(|s| s.y[i]).sum();
+                for (h, s) in solutions.iter().enumerate() {
+                    start[h * nf + i] = if sum > 0.0 {
+                        s.y[i] / sum
+                    } else {
+                        1.0 / m as f64
+                    };
+                }
+            }
+            Some(reduced.solve_partitioned(&c, start, m, options.max_iterations)?)
+        } else {
+            None
+        };
+
     // Assemble the dense weights.
     let mut data = vec![0.0; n * m];
     for (r, &v) in bc.vertices.iter().enumerate() {
@@ -777,8 +1088,12 @@ fn solve(
         }
     }
     for (h, s) in solutions.iter().enumerate() {
+        let y = match &coupled {
+            Some(coupled) => &coupled.y[h * nf..(h + 1) * nf],
+            None => &s.y[..],
+        };
         for (r, &v) in free.iter().enumerate() {
-            data[v * m + h] = s.y[r];
+            data[v * m + h] = y[r];
         }
     }
     let partition_error = data
@@ -789,9 +1104,29 @@ fn solve(
         boundary_vertices: bc.vertices.len(),
         loose_vertices: loose_count,
         iterations: solutions.iter().map(|s| s.iterations).collect(),
-        lower_active: solutions.iter().map(|s| s.lower).collect(),
-        upper_active: solutions.iter().map(|s| s.upper).collect(),
-        kkt_residual: solutions.iter().map(|s| s.kkt).fold(0.0, f64::max),
+        partition_iterations: coupled.as_ref().map_or(0, |c| c.iterations),
+        lower_active: (0..m)
+            .map(|h| match &coupled {
+                Some(c) => c.y[h * nf..(h + 1) * nf]
+                    .iter()
+                    .filter(|&&v| v == 0.0)
+                    .count(),
+                None => solutions[h].lower,
+            })
+            .collect(),
+        upper_active: (0..m)
+            .map(|h| match &coupled {
+                Some(c) => c.y[h * nf..(h + 1) * nf]
+                    .iter()
+                    .filter(|&&v| v == 1.0)
+                    .count(),
+                None => solutions[h].upper,
+            })
+            .collect(),
+        kkt_residual: match &coupled {
+            Some(c) => c.kkt,
+            None => solutions.iter().map(|s| s.kkt).fold(0.0, f64::max),
+        },
         partition_error,
     };
     if let Some(k) = options.influences {
@@ -983,6 +1318,180 @@ mod tests {
         }
         let skin = w.to_skin_weights().unwrap();
         assert_eq!(skin.bone_count(), 4);
+    }
+
+    /// Euclidean projection onto the probability simplex (Duchi, Shalev-Shwartz, Singer
+    /// and Chandra 2008, "Efficient projections onto the l1-ball"), for the reference
+    /// solver below.
+    fn project_to_simplex(v: &mut [f64]) {
+        let mut u = v.to_vec();
+        u.sort_by(|a, b| b.total_cmp(a));
+        let (mut sum, mut theta) = (0.0, 0.0);
+        for (j, &uj) in u.iter().enumerate() {
+            sum += uj;
+            let t = (sum - 1.0) / (j + 1) as f64;
+            if uj - t > 0.0 {
+                theta = t;
+            }
+        }
+        v.iter_mut().for_each(|x| *x = (*x - theta).max(0.0));
+    }
+
+    /// The coupled problem's minimizer by another method: accelerated projected gradient
+    /// (FISTA with gradient restarts) over the free rows, each projected onto the simplex,
+    /// with step `1 / L`, `L` the largest absolute row sum of `Q` (a bound on its largest
+    /// eigenvalue). Row-major `n x m`, fixed rows as given.
+    fn projected_gradient_reference(
+        q: &CsrMatrix<f64>,
+        fixed: &[bool],
+        start: &[f64],
+        m: usize,
+    ) -> Vec<f64> {
+        let n = q.nrows();
+        let (o, c, vals) = q.csr_data();
+        let lipschitz = (0..n)
+            .map(|i| (o[i]..o[i + 1]).map(|k| vals[k].abs()).sum::<f64>())
+            .fold(0.0f64, f64::max);
+        let gradient = |w: &[f64], g: &mut [f64]| {
+            for i in 0..n {
+                for h in 0..m {
+                    g[i * m + h] = (o[i]..o[i + 1]).map(|k| vals[k] * w[c[k] * m + h]).sum();
+                }
+            }
+        };
+        let mut w = start.to_vec();
+        let mut y = w.clone();
+        let mut g = vec![0.0; n * m];
+        let mut t = 1.0f64;
+        for _ in 0..200_000 {
+            gradient(&y, &mut g);
+            let mut next = y.clone();
+            for i in (0..n).filter(|&i| !fixed[i]) {
+                let row = &mut next[i * m..(i + 1) * m];
+                for h in 0..m {
+                    row[h] -= g[i * m + h] / lipschitz;
+                }
+                project_to_simplex(row);
+            }
+            let change = next
+                .iter()
+                .zip(&w)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0f64, f64::max);
+            // Restart when the momentum points uphill (O'Donoghue and Candès 2015).
+            let uphill: f64 = (0..n * m).map(|k| g[k] * (next[k] - w[k])).sum();
+            let t_next = if uphill > 0.0 {
+                1.0
+            } else {
+                (1.0 + (1.0 + 4.0 * t * t).sqrt()) / 2.0
+            };
+            let beta = if uphill > 0.0 {
+                0.0
+            } else {
+                (t - 1.0) / t_next
+            };
+            for k in 0..n * m {
+                y[k] = next[k] + beta * (next[k] - w[k]);
+            }
+            w = next;
+            t = t_next;
+            if change < 1e-15 {
+                break;
+            }
+        }
+        w
+    }
+
+    /// The partition of unity as a constraint: rows sum to 1, the bounds and boundary
+    /// conditions hold, the coupled problem's optimality conditions hold (checked from
+    /// scratch), its energy is below the normalized weights', and it matches an
+    /// accelerated projected-gradient solution of the same problem.
+    #[test]
+    fn constrained_partition_of_unity_is_the_coupled_minimizer() {
+        let n = 8;
+        let mesh = generate::grid(n + 1, n + 1, 1.0, 1.0).unwrap();
+        let at = |i: usize, j: usize| BbwHandle::Point(mesh.positions()[j * (n + 1) + i]);
+        let handles = [at(1, 1), at(7, 2), at(4, 7)];
+        let m = handles.len();
+        let constrained = BbwOptions {
+            partition_of_unity: PartitionOfUnity::Constrained,
+            ..Default::default()
+        };
+        let normalized = BbwOptions {
+            partition_of_unity: PartitionOfUnity::Normalize,
+            ..Default::default()
+        };
+        let (w, report) =
+            bounded_biharmonic_weights((&mesh).into(), &handles, &constrained).unwrap();
+        let (wn, _) = bounded_biharmonic_weights((&mesh).into(), &handles, &normalized).unwrap();
+        assert!(report.partition_iterations > 0, "{report:?}");
+        assert!(report.partition_error < 1e-12, "{report:?}");
+        for row in w.data.chunks_exact(m) {
+            assert!((row.iter().sum::<f64>() - 1.0).abs() < 1e-12);
+            assert!(row.iter().all(|&x| (0.0..=1.0).contains(&x)));
+        }
+        let bc = bbw_boundary_conditions(mesh.positions(), &handles, 1e-9).unwrap();
+        let mut fixed = vec![false; mesh.vertex_count()];
+        for (r, &v) in bc.vertices.iter().enumerate() {
+            fixed[v] = true;
+            assert_eq!(w.row(v), Some(&bc.values[r * m..(r + 1) * m]));
+        }
+        // Optimality from scratch: g = Q w, lambda_i the mean of g over the positive
+        // weights; g = lambda where w > 0, g >= lambda where w = 0.
+        let (q, _) = biharmonic_operator((&mesh).into(), None).unwrap();
+        let scale = q.values().iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        let (o, c, vals) = q.csr_data();
+        let g = |v: usize, h: usize, w: &[f64]| -> f64 {
+            (o[v]..o[v + 1]).map(|k| vals[k] * w[c[k] * m + h]).sum()
+        };
+        let mut worst = 0.0f64;
+        for v in (0..mesh.vertex_count()).filter(|&v| !fixed[v]) {
+            let positive: Vec<usize> = (0..m).filter(|&h| w.data[v * m + h] > 0.0).collect();
+            let lambda =
+                positive.iter().map(|&h| g(v, h, &w.data)).sum::<f64>() / positive.len() as f64;
+            for h in 0..m {
+                let d = g(v, h, &w.data) - lambda;
+                let violation = if w.data[v * m + h] > 0.0 {
+                    d.abs()
+                } else {
+                    (-d).max(0.0)
+                };
+                worst = worst.max(violation / scale);
+            }
+        }
+        assert!(worst < 1e-9, "KKT violation {worst}");
+        assert!(report.kkt_residual < 1e-9, "{report:?}");
+        let energy = |w: &[f64]| -> f64 {
+            (0..mesh.vertex_count())
+                .flat_map(|v| (0..m).map(move |h| (v, h)))
+                .map(|(v, h)| 0.5 * w[v * m + h] * g(v, h, w))
+                .sum()
+        };
+        assert!(
+            energy(&w.data) < energy(&wn.data),
+            "{} vs {}",
+            energy(&w.data),
+            energy(&wn.data)
+        );
+        // The coupled constraint is active: the normalized weights are not its minimizer.
+        let moved = w
+            .data
+            .iter()
+            .zip(&wn.data)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0f64, f64::max);
+        assert!(moved > 1e-4, "{moved}");
+        let reference = projected_gradient_reference(&q, &fixed, &wn.data, m);
+        let difference = w
+            .data
+            .iter()
+            .zip(&reference)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0f64, f64::max);
+        assert!(
+            difference < 1e-6,
+            "against projected gradient: {difference}"
+        );
     }
 
     /// A vertex that no tet references is outside the QP and takes its nearest handle;
