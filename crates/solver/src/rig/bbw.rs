@@ -110,6 +110,16 @@
 //! less one per vertex: small where each vertex has few non-zero weights, as on a
 //! many-bone skeleton. The multipliers follow from the gradients: `lambda_i` is the mean of
 //! `g_ih` over vertex `i`'s inactive handles (equal at the step's solution).
+//!
+//! The cost: on the 20-bone hand of `examples/23_bbw.rs`, 8 coupled steps after the
+//! handles' own solves, 16-17 s on two cores against 0.9 s for the independent weights.
+//! The coupled weights have wider supports than the normalized ones (the last system has
+//! 33,217 unknowns: 5.8 non-zero weights per free vertex, against 2.5 at the start) and
+//! differ from them by up to 0.036; the factorizations (up to 44 M nonzeros) are most of
+//! the time.
+//! Why not a first-order method (ADMM, as OSQP uses) with one shared factorization:
+//! `Q` is a bi-Laplacian, whose conditioning grows as `h^-4`, so such methods need
+//! thousands of iterations for an accuracy the active set reaches exactly in a few.
 
 use glam::DVec3;
 use rayon::prelude::*;
@@ -482,18 +492,27 @@ fn biharmonic_operator(
             },
         )
         .collect();
-    let mut q_offsets = Vec::with_capacity(n + 1);
-    let mut q_columns = Vec::new();
-    let mut q_values = Vec::new();
-    q_offsets.push(0);
-    for (c, v) in rows {
-        q_columns.extend(c);
-        q_values.extend(v);
-        q_offsets.push(q_columns.len());
-    }
-    let q = CsrMatrix::try_from_csr_data(n, n, q_offsets, q_columns, q_values)
-        .map_err(|e| Error::LinearAlgebra(format!("biharmonic operator: {e}")))?;
+    let q = csr_from_rows(n, rows, "biharmonic operator")?;
     Ok((q, loose))
+}
+
+/// The square CSR matrix of `rows` (each its sorted, distinct columns and their values).
+fn csr_from_rows(
+    n: usize,
+    rows: Vec<(Vec<usize>, Vec<f64>)>,
+    what: &str,
+) -> Result<CsrMatrix<f64>> {
+    let mut offsets = Vec::with_capacity(n + 1);
+    let mut columns = Vec::new();
+    let mut values = Vec::new();
+    offsets.push(0);
+    for (c, v) in rows {
+        columns.extend(c);
+        values.extend(v);
+        offsets.push(columns.len());
+    }
+    CsrMatrix::try_from_csr_data(n, n, offsets, columns, values)
+        .map_err(|e| Error::LinearAlgebra(format!("{what}: {e}")))
 }
 
 const FREE: u8 = 0;
@@ -791,18 +810,7 @@ impl Reduced {
                     })
                 })
                 .collect();
-            let mut h_offsets = Vec::with_capacity(unknowns + 1);
-            let mut h_columns = Vec::new();
-            let mut h_values = Vec::new();
-            h_offsets.push(0);
-            for (cols, vals) in rows {
-                h_columns.extend(cols);
-                h_values.extend(vals);
-                h_offsets.push(h_columns.len());
-            }
-            let hessian =
-                CsrMatrix::try_from_csr_data(unknowns, unknowns, h_offsets, h_columns, h_values)
-                    .map_err(|e| Error::LinearAlgebra(format!("partition-of-unity step: {e}")))?;
+            let hessian = csr_from_rows(unknowns, rows, "partition-of-unity step")?;
             let mut x: Vec<f64> = Vec::with_capacity(unknowns);
             for i in 0..nf {
                 let rp = r[pivot[i] * nf + i];
@@ -1100,28 +1108,25 @@ fn solve(
         .chunks_exact(m)
         .map(|row| (row.iter().sum::<f64>() - 1.0).abs())
         .fold(0.0f64, f64::max);
+    // Free vertices of handle `h` at `bound` in the coupled solution, if there is one.
+    let at_bound = |h: usize, bound: f64| {
+        coupled.as_ref().map(|c| {
+            c.y[h * nf..(h + 1) * nf]
+                .iter()
+                .filter(|&&v| v == bound)
+                .count()
+        })
+    };
     let report = BbwReport {
         boundary_vertices: bc.vertices.len(),
         loose_vertices: loose_count,
         iterations: solutions.iter().map(|s| s.iterations).collect(),
         partition_iterations: coupled.as_ref().map_or(0, |c| c.iterations),
         lower_active: (0..m)
-            .map(|h| match &coupled {
-                Some(c) => c.y[h * nf..(h + 1) * nf]
-                    .iter()
-                    .filter(|&&v| v == 0.0)
-                    .count(),
-                None => solutions[h].lower,
-            })
+            .map(|h| at_bound(h, 0.0).unwrap_or(solutions[h].lower))
             .collect(),
         upper_active: (0..m)
-            .map(|h| match &coupled {
-                Some(c) => c.y[h * nf..(h + 1) * nf]
-                    .iter()
-                    .filter(|&&v| v == 1.0)
-                    .count(),
-                None => solutions[h].upper,
-            })
+            .map(|h| at_bound(h, 1.0).unwrap_or(solutions[h].upper))
             .collect(),
         kkt_residual: match &coupled {
             Some(c) => c.kkt,
