@@ -9,7 +9,7 @@ use std::process::{Command, Output};
 
 use sinew::geometry::glam::{Mat4, Vec3};
 use sinew::geometry::io::bvh::{self, BvhReadOptions};
-use sinew::geometry::io::gltf_skin;
+use sinew::geometry::io::{gltf_animation, gltf_skin};
 use sinew::solver::motion::{Axis, RetargetOptions, Retargeter};
 
 fn sinew(args: &[&str]) -> Output {
@@ -135,6 +135,192 @@ fn the_cmu_walk_onto_its_own_bvh_is_the_walk() {
             assert!(p.distance(*q) < 1e-4, "{name} at frame {frame}: {p} vs {q}");
         }
     }
+}
+
+/// 01_01 onto a TGF of its own skeleton (joints as libigl writes them: positions and
+/// bones, no names), paired by a JSON map to `joint_N`: every joint follows the walk.
+#[test]
+fn the_cmu_walk_onto_a_tgf_of_its_skeleton_is_the_walk() {
+    let Some(motion_path) = testdata::file("assets/bvh/01_01.bvh") else {
+        return;
+    };
+    let motion = bvh::read(&motion_path, &BvhReadOptions::default()).unwrap();
+    let skeleton = motion.skeleton().unwrap();
+    let world = skeleton.rest_world();
+    // The file lists the joints in the BVH's order; the bones from parent to child.
+    let mut tgf = String::new();
+    for (j, w) in world.iter().enumerate() {
+        let p = w.w_axis;
+        tgf.push_str(&format!("{} {} {} {}\n", j + 1, p.x, p.y, p.z));
+    }
+    tgf.push_str("#\n");
+    for j in 0..skeleton.joint_count() {
+        if let Some(p) = skeleton.parent(j) {
+            tgf.push_str(&format!("{} {}\n", p + 1, j + 1));
+        }
+    }
+    let tgf_path = temp("walk.tgf");
+    std::fs::write(&tgf_path, tgf).unwrap();
+    let map: serde_json::Map<String, serde_json::Value> = skeleton
+        .names()
+        .iter()
+        .enumerate()
+        .map(|(j, name)| (name.clone(), format!("joint_{}", j + 1).into()))
+        .collect();
+    let map_path = temp("walk_map.json");
+    std::fs::write(&map_path, serde_json::to_string(&map).unwrap()).unwrap();
+    let out = temp("walk_on_tgf.glb");
+    let printed = run_ok(&[
+        "retarget",
+        motion_path.to_str().unwrap(),
+        "--onto",
+        tgf_path.to_str().unwrap(),
+        "--map",
+        map_path.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(
+        printed.contains(&format!(
+            "{} joints paired, 0 left at rest",
+            skeleton.joint_count()
+        )),
+        "{printed}"
+    );
+    let dt = motion.frame_time() as f32;
+    for frame in [0usize, 10, 999] {
+        let t = frame as f32 * dt;
+        let expected = pose(&motion_path, None, t);
+        let got = pose(&out, Some("01_01"), t);
+        for (j, name) in skeleton.names().iter().enumerate() {
+            let (_, p) = expected.iter().find(|(n, _)| n == name).unwrap();
+            let tgf_name = format!("joint_{}", j + 1);
+            let (_, q) = got.iter().find(|(n, _)| *n == tgf_name).unwrap();
+            assert!(p.distance(*q) < 1e-4, "{name} at frame {frame}: {p} vs {q}");
+        }
+    }
+    // Without a map nothing pairs: the error says so.
+    let result = sinew(&[
+        "retarget",
+        motion_path.to_str().unwrap(),
+        "--onto",
+        tgf_path.to_str().unwrap(),
+        "--out",
+        out.with_extension("never.glb").to_str().unwrap(),
+    ]);
+    assert!(!result.status.success());
+}
+
+/// A glTF clip as the source: CesiumMan's walk sampled at 30 frames a second and
+/// retargeted onto CesiumMan itself is CesiumMan's walk, at every joint.
+#[test]
+fn a_gltf_clip_onto_its_own_character_is_the_clip() {
+    let Some(cesium) = testdata::file("assets/gltf/CesiumMan.glb") else {
+        return;
+    };
+    let out = temp("cesium_on_cesium.glb");
+    let printed = run_ok(&[
+        "retarget",
+        cesium.to_str().unwrap(),
+        "--clip",
+        "0",
+        "--fps",
+        "30",
+        "--onto",
+        cesium.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    // The skin's 19 joints pair; the nodes above them and the mesh node stay at rest.
+    assert!(
+        printed.contains("19 joints paired, 3 left at rest"),
+        "{printed}"
+    );
+    // The new clip (clip 1 of the output) follows CesiumMan's own at its frames: the
+    // root joint where it is, every bone pointing where it points (the lengths are the
+    // target's rest lengths, which the clip's own translation keys stretch by up to a
+    // millimetre).
+    let doc = gltf_animation::read(&cesium).unwrap();
+    let skin = doc.skin_skeleton(0).unwrap().skeleton;
+    for t in [0.0f32, 0.5, 1.0, 1.9] {
+        let expected = pose(&cesium, Some("0"), t);
+        let got = pose(&out, Some("1"), t);
+        assert_eq!(expected.len(), got.len());
+        let at =
+            |poses: &[(String, Vec3)], name: &str| poses.iter().find(|(n, _)| n == name).unwrap().1;
+        for j in 0..skin.joint_count() {
+            let name = &skin.names()[j];
+            let Some(parent) = skin.parent(j) else {
+                let (p, q) = (at(&expected, name), at(&got, name));
+                assert!(p.distance(q) < 1e-5, "root {name} at {t} s: {p} vs {q}");
+                continue;
+            };
+            // The children of a branching joint are fitted together (Kabsch), so where
+            // the clip stretches them each points only nearly where it did.
+            if skin.children(parent).len() > 1 {
+                continue;
+            }
+            let parent = &skin.names()[parent];
+            let d = at(&expected, name) - at(&expected, parent);
+            let e = at(&got, name) - at(&got, parent);
+            if d.length() > 1e-3 {
+                let angle = d.angle_between(e);
+                assert!(angle < 1e-3, "{name} at {t} s: off by {angle} rad");
+            }
+        }
+    }
+    // A glTF clip that keeps its bone lengths (01_01 converted by `sinew convert`) onto
+    // the BVH it came from: every joint where the BVH puts it.
+    if let Some(motion_path) = testdata::file("assets/bvh/01_01.bvh") {
+        let walk = temp("walk_converted.glb");
+        run_ok(&[
+            "convert",
+            motion_path.to_str().unwrap(),
+            "--mesh",
+            "bones",
+            "--out",
+            walk.to_str().unwrap(),
+        ]);
+        let motion = bvh::read(&motion_path, &BvhReadOptions::default()).unwrap();
+        let fps = (1.0 / motion.frame_time()).to_string();
+        let back = temp("walk_back.glb");
+        run_ok(&[
+            "retarget",
+            walk.to_str().unwrap(),
+            "--fps",
+            &fps,
+            "--onto",
+            motion_path.to_str().unwrap(),
+            "--out",
+            back.to_str().unwrap(),
+        ]);
+        let dt = motion.frame_time() as f32;
+        for frame in [0usize, 10, 999] {
+            let t = frame as f32 * dt;
+            let expected = pose(&motion_path, None, t);
+            let got = pose(&back, Some("0"), t);
+            for (name, p) in &expected {
+                let (_, q) = got.iter().find(|(n, _)| n == name).unwrap();
+                assert!(p.distance(*q) < 1e-4, "{name} at frame {frame}: {p} vs {q}");
+            }
+        }
+    }
+    // A clip that does not exist is named, with the ones that do.
+    let result = sinew(&[
+        "retarget",
+        cesium.to_str().unwrap(),
+        "--clip",
+        "run",
+        "--onto",
+        cesium.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let stderr = String::from_utf8_lossy(&result.stderr);
+    assert!(
+        !result.status.success() && stderr.contains("no clip 'run'"),
+        "{stderr}"
+    );
 }
 
 #[test]

@@ -1,6 +1,9 @@
-//! `sinew retarget MOTION.bvh --onto TARGET [--map MAP.json] [--source-up AXIS]
-//! [--target-up AXIS] [--foot-lock] --out OUT.glb`: plays a BVH clip on another skeleton
-//! (`sinew_solver::motion::retarget`) and writes the target with the new clip as glTF.
+//! `sinew retarget MOTION.bvh|MOTION.glb [--clip C] [--fps F] --onto TARGET [--map
+//! MAP.json] [--source-up AXIS] [--target-up AXIS] [--foot-lock] --out OUT.glb`: plays a
+//! BVH clip, or a glTF clip sampled at `--fps` (default 30, from 0 to the clip's end), on
+//! another skeleton (`sinew_solver::motion::retarget`) and writes the target with the new
+//! clip as glTF. A glTF source is +Y up; its skeleton is its first skin's joints (the
+//! nodes above them folded in), or every node when it has no skin.
 //! With `--foot-lock`, the feet stay where they land during the contacts found in the
 //! source (`sinew_solver::motion::foot_lock`), and the sliding before and after is
 //! printed, in the target's units per frame.
@@ -9,6 +12,10 @@
 //!   clip, named after the motion file. glTF is +Y up, so `--target-up` defaults to `y`.
 //! - TARGET `.bvh`: its skeleton, with a bone mesh skinned to it, and the new clip
 //!   instead of its own.
+//! - TARGET `.tgf`: a libigl skeleton as joint nodes (`Tgf::skeleton`: joint `N` of the
+//!   file is named `joint_N`, its rest pose the file's positions), with a bone mesh and
+//!   the new clip. A TGF has no joint names, so `--map` pairs the source's joints with
+//!   `joint_N`; the up axis is detected unless `--target-up` is given.
 //!
 //! Joint names of glTF nodes without names are `node_N`, as `sinew pose` prints them.
 //! The command prints what was paired, the joints left at rest, the up axes and the
@@ -17,10 +24,13 @@
 use std::path::{Path, PathBuf};
 
 use clap::Args;
-use sinew::geometry::Skeleton;
-use sinew::geometry::io::bvh::{self, BvhReadOptions};
-use sinew::geometry::io::gltf_skin;
+use sinew::geometry::clip::Pose;
+use sinew::geometry::glam::Mat4;
+use sinew::geometry::io::bvh::{self, Bvh, BvhReadOptions};
+use sinew::geometry::io::gltf_animation::{self, GltfAnimation, SkinSkeleton};
 use sinew::geometry::io::gltf_write::{BvhExportOptions, GltfDocument};
+use sinew::geometry::io::{self, gltf_skin};
+use sinew::geometry::{Skeleton, Transform};
 use sinew::solver::motion::{
     Axis, ContactOptions, JointMap, Leg, RetargetOptions, Retargeter, UpSource, leg_contacts,
     lock_feet,
@@ -31,9 +41,15 @@ use crate::Failure;
 /// Arguments of `sinew retarget`.
 #[derive(Args)]
 pub struct RetargetArgs {
-    /// The motion: a BVH file.
+    /// The motion: a BVH file, or a glTF file with animations.
     motion: PathBuf,
-    /// The skeleton to play it on: a glTF character (.gltf, .glb) or a BVH.
+    /// glTF motion: the clip, by name or index (default: the first).
+    #[arg(long)]
+    clip: Option<String>,
+    /// glTF motion: frames per second to sample the clip at (default 30).
+    #[arg(long)]
+    fps: Option<f64>,
+    /// The skeleton to play it on: a glTF character (.gltf, .glb), a BVH or a TGF.
     #[arg(long)]
     onto: PathBuf,
     /// JSON object of source joint name to target joint name; default: by naming scheme
@@ -67,15 +83,190 @@ fn axis(text: Option<&str>) -> Result<Option<Axis>, Failure> {
     })
 }
 
+/// The source motion: a BVH, or one clip of a glTF file sampled at a fixed rate.
+enum SourceMotion {
+    Bvh(Bvh),
+    Gltf {
+        doc: Box<GltfAnimation>,
+        clip: usize,
+        fps: f64,
+        frames: usize,
+        /// The first skin's joints as a skeleton (ancestors folded in), and each of its
+        /// joints' index in the document's nodes; `None` without a skin (every node).
+        skin: Option<(SkinSkeleton, Vec<usize>)>,
+        pose: Pose,
+        world: Vec<Mat4>,
+    },
+}
+
+impl SourceMotion {
+    fn read(path: &Path, clip: Option<&str>, fps: Option<f64>) -> Result<Self, Failure> {
+        match extension(path).as_str() {
+            "bvh" => {
+                if clip.is_some_and(|c| c != "0") || fps.is_some() {
+                    return Err(
+                        "--clip and --fps are for a glTF motion; a BVH has one clip at \
+                                its own frame rate"
+                            .into(),
+                    );
+                }
+                let motion = bvh::read(path, &BvhReadOptions::default())?;
+                for w in &motion.warnings {
+                    eprintln!("warning: {}: {w}", path.display());
+                }
+                Ok(SourceMotion::Bvh(motion))
+            }
+            "gltf" | "glb" => {
+                let doc = gltf_animation::read(path)?;
+                for w in &doc.warnings {
+                    eprintln!("warning: {}: {w}", path.display());
+                }
+                let names: Vec<String> = doc.clips.iter().map(|c| c.name.clone()).collect();
+                let index = match clip {
+                    Some(c) => doc.find_clip(c).ok_or_else(|| {
+                        format!(
+                            "{}: no clip '{c}'; the file has {} ({})",
+                            path.display(),
+                            names.len(),
+                            names.join(", ")
+                        )
+                    })?,
+                    None if names.is_empty() => {
+                        return Err(format!("{}: the file has no animation", path.display()).into());
+                    }
+                    None => 0,
+                };
+                let fps = fps.unwrap_or(30.0);
+                if !(fps.is_finite() && fps > 0.0) {
+                    return Err(format!("--fps must be positive, got {fps}").into());
+                }
+                let duration = f64::from(doc.clips[index].duration());
+                let frames = (duration * fps + 1e-6).floor() as usize + 1;
+                // The skin's joints are the skeleton the clip moves: the nodes above
+                // them (a Z-up root, an armature) are not joints of the character.
+                let skin = match doc.skins.first() {
+                    Some(skin) => {
+                        let skeleton = doc.skin_skeleton(0)?;
+                        let nodes = skeleton
+                            .skin_joint
+                            .iter()
+                            .map(|&k| {
+                                doc.joint_of_node(skin.joints[k])
+                                    .ok_or_else(|| format!("skin joint {k} has no node"))
+                            })
+                            .collect::<Result<Vec<_>, _>>()?;
+                        Some((skeleton, nodes))
+                    }
+                    None => None,
+                };
+                let pose = doc.rest_pose();
+                let world = vec![Mat4::IDENTITY; doc.nodes().joint_count()];
+                Ok(SourceMotion::Gltf {
+                    doc: Box::new(doc),
+                    clip: index,
+                    fps,
+                    frames,
+                    skin,
+                    pose,
+                    world,
+                })
+            }
+            other => Err(format!(
+                "{}: the motion must be a BVH or a glTF file (got .{other})",
+                path.display()
+            )
+            .into()),
+        }
+    }
+
+    fn skeleton(&self) -> Result<Skeleton, Failure> {
+        Ok(match self {
+            SourceMotion::Bvh(motion) => motion.skeleton()?,
+            SourceMotion::Gltf {
+                skin: Some((skin, _)),
+                ..
+            } => skin.skeleton.clone(),
+            SourceMotion::Gltf { doc, .. } => doc.nodes().clone(),
+        })
+    }
+
+    /// The up axis the format defines: +Y for glTF, none for BVH.
+    fn format_up(&self) -> Option<Axis> {
+        match self {
+            SourceMotion::Bvh(_) => None,
+            SourceMotion::Gltf { .. } => Some(Axis::Y),
+        }
+    }
+
+    fn frame_count(&self) -> usize {
+        match self {
+            SourceMotion::Bvh(motion) => motion.frame_count(),
+            SourceMotion::Gltf { frames, .. } => *frames,
+        }
+    }
+
+    fn frame_time(&self) -> f64 {
+        match self {
+            SourceMotion::Bvh(motion) => motion.frame_time(),
+            SourceMotion::Gltf { fps, .. } => 1.0 / fps,
+        }
+    }
+
+    /// The clip's name in the output: the BVH's file stem, or the glTF clip's name.
+    fn clip_name(&self, path: &Path) -> String {
+        let stem = path
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "retargeted".into());
+        match self {
+            SourceMotion::Gltf { doc, clip, .. } if !doc.clips[*clip].name.is_empty() => {
+                doc.clips[*clip].name.clone()
+            }
+            _ => stem,
+        }
+    }
+
+    /// The local pose of frame `k`.
+    fn local_pose(&mut self, k: usize, local: &mut [Transform]) -> sinew::solver::Result<()> {
+        match self {
+            SourceMotion::Bvh(motion) => motion.local_pose(k, local).map_err(Into::into),
+            SourceMotion::Gltf {
+                doc,
+                clip,
+                fps,
+                skin,
+                pose,
+                world,
+                ..
+            } => {
+                let t = (k as f64 / *fps) as f32;
+                doc.world(Some(*clip), t, pose, world)?;
+                let Some((skin, nodes)) = skin else {
+                    local.copy_from_slice(&pose.local);
+                    return Ok(());
+                };
+                // Each skin joint relative to its joint parent (a root: its world).
+                for (i, out) in local.iter_mut().enumerate() {
+                    let m = match skin.skeleton.parent(i) {
+                        Some(p) => world[nodes[p]].inverse() * world[nodes[i]],
+                        None => world[nodes[i]],
+                    };
+                    *out = Transform::from_mat4(&m).ok_or_else(|| {
+                        sinew::solver::Error::invalid_parameter(
+                            "motion",
+                            format!("joint {i} has a transform that is not a TRS at {t} s"),
+                        )
+                    })?;
+                }
+                Ok(())
+            }
+        }
+    }
+}
+
 /// Runs `sinew retarget`.
 pub fn run(args: &RetargetArgs) -> Result<(), Failure> {
-    if extension(&args.motion) != "bvh" {
-        return Err(format!("{}: the motion must be a BVH file", args.motion.display()).into());
-    }
-    let motion = bvh::read(&args.motion, &BvhReadOptions::default())?;
-    for w in &motion.warnings {
-        eprintln!("warning: {}: {w}", args.motion.display());
-    }
+    let mut motion = SourceMotion::read(&args.motion, args.clip.as_deref(), args.fps)?;
     let source = motion.skeleton()?;
     let target_ext = extension(&args.onto);
     let (target, mut document, node_of_joint, default_up): (Skeleton, GltfDocument, Vec<usize>, _) =
@@ -107,9 +298,19 @@ pub fn run(args: &RetargetArgs) -> Result<(), Failure> {
                 let nodes = (0..skeleton.joint_count()).collect();
                 (skeleton, document, nodes, None)
             }
+            "tgf" => {
+                let tgf = io::tgf::read(&args.onto)?;
+                let (skeleton, _) = tgf
+                    .skeleton()
+                    .map_err(|e| format!("{}: {e}", args.onto.display()))?;
+                let document = GltfDocument::from_skeleton(&skeleton, true)?;
+                let nodes = (0..skeleton.joint_count()).collect();
+                (skeleton, document, nodes, None)
+            }
             other => {
                 return Err(format!(
-                    "{}: the target must be a glTF character or a BVH (got .{other})",
+                    "{}: the target must be a glTF character, a BVH or a TGF skeleton (got \
+                     .{other})",
                     args.onto.display()
                 )
                 .into());
@@ -125,7 +326,7 @@ pub fn run(args: &RetargetArgs) -> Result<(), Failure> {
     };
     let options = RetargetOptions {
         map,
-        source_up: axis(args.source_up.as_deref())?,
+        source_up: axis(args.source_up.as_deref())?.or(motion.format_up()),
         target_up: axis(args.target_up.as_deref())?.or(default_up),
     };
     let mut retargeter = Retargeter::new(&source, &target, &options)?;
@@ -140,14 +341,9 @@ pub fn run(args: &RetargetArgs) -> Result<(), Failure> {
         )
         .into());
     }
-    let name = args
-        .motion
-        .file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "retargeted".into());
-    let mut frames = retargeter.retarget_frames(times.len(), |k, local| {
-        motion.local_pose(k, local).map_err(Into::into)
-    })?;
+    let name = motion.clip_name(&args.motion);
+    let mut frames =
+        retargeter.retarget_frames(times.len(), |k, local| motion.local_pose(k, local))?;
     let mut lock_lines = Vec::new();
     if args.foot_lock {
         let source_legs = Leg::both(&source)?;
@@ -160,7 +356,7 @@ pub fn run(args: &RetargetArgs) -> Result<(), Failure> {
             motion.frame_time() as f32,
             report.source_up.0.vector(),
             &options,
-            |k, local| motion.local_pose(k, local).map_err(Into::into),
+            |k, local| motion.local_pose(k, local),
         )?;
         let locks = lock_feet(&target, &target_legs, &contacts, &mut frames, &options)?;
         for (side, lock) in ["left", "right"].iter().zip(&locks) {

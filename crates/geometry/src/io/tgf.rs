@@ -21,7 +21,9 @@ use glam::DVec3;
 
 use super::read_bytes;
 use super::text::{self, Lines};
-use crate::error::Result;
+use crate::error::{Error, Result};
+use crate::skeleton::Skeleton;
+use crate::transform::Transform;
 
 const FORMAT: &str = "TGF";
 
@@ -41,6 +43,85 @@ impl Tgf {
             .iter()
             .map(|&[tail, _]| self.bones.iter().position(|&[_, tip]| tip == tail))
             .collect()
+    }
+
+    /// The joints as a [`Skeleton`] of joint nodes: a bone `[tail, tip]` makes `tail` the
+    /// parent of `tip`; a joint that is no bone's tip is a root. Each joint's rest local
+    /// transform is its offset from its parent (rotations identity, as TGF has none), and
+    /// skeleton joint `k` is named `joint_{i + 1}` after its TGF joint `i` (the file's
+    /// 1-based numbering). Parents come first in a skeleton, so the joints are in
+    /// breadth-first order from the roots (file order among siblings); the second value
+    /// maps each skeleton joint to its TGF joint.
+    ///
+    /// Errors: no joints, a joint that is the tip of two bones, a bone from a joint to
+    /// itself, or a cycle of bones (not a forest), naming the joints (1-based).
+    pub fn skeleton(&self) -> Result<(Skeleton, Vec<usize>)> {
+        let n = self.joints.len();
+        let mut parent: Vec<Option<usize>> = vec![None; n];
+        for (b, &[tail, tip]) in self.bones.iter().enumerate() {
+            if tail == tip {
+                return Err(Error::invalid_parameter(
+                    "bones",
+                    format!("bone {} goes from joint {} to itself", b + 1, tip + 1),
+                ));
+            }
+            if let Some(other) = parent[tip] {
+                return Err(Error::invalid_parameter(
+                    "bones",
+                    format!(
+                        "joint {} is the tip of two bones (from joints {} and {}): a \
+                         skeleton is a tree",
+                        tip + 1,
+                        other + 1,
+                        tail + 1
+                    ),
+                ));
+            }
+            parent[tip] = Some(tail);
+        }
+        let mut children = vec![Vec::new(); n];
+        for (j, p) in parent.iter().enumerate() {
+            if let Some(p) = *p {
+                children[p].push(j);
+            }
+        }
+        let mut order: Vec<usize> = (0..n).filter(|&j| parent[j].is_none()).collect();
+        let mut next = 0;
+        while next < order.len() {
+            let j = order[next];
+            order.extend(children[j].iter().copied());
+            next += 1;
+        }
+        if order.len() < n {
+            let first = (0..n).find(|j| !order.contains(j)).unwrap_or(0);
+            return Err(Error::invalid_parameter(
+                "bones",
+                format!(
+                    "the bones through joint {} make a cycle: a skeleton is a tree",
+                    first + 1
+                ),
+            ));
+        }
+        let mut slot = vec![0usize; n];
+        for (k, &j) in order.iter().enumerate() {
+            slot[j] = k;
+        }
+        let names = order.iter().map(|&j| format!("joint_{}", j + 1)).collect();
+        let parents = order.iter().map(|&j| parent[j].map(|p| slot[p])).collect();
+        let rest = order
+            .iter()
+            .map(|&j| {
+                let offset = match parent[j] {
+                    Some(p) => self.joints[j] - self.joints[p],
+                    None => self.joints[j],
+                };
+                Transform {
+                    translation: offset.as_vec3(),
+                    ..Transform::IDENTITY
+                }
+            })
+            .collect();
+        Ok((Skeleton::new(names, parents, rest)?, order))
     }
 }
 
@@ -110,6 +191,42 @@ pub fn read(path: &Path) -> Result<Tgf> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Joint skeletons: parents first whatever the file's order, offsets as rest
+    /// translations, the world positions the file's, and forests allowed; two parents,
+    /// self-bones and cycles refused, naming the joints.
+    #[test]
+    fn joints_become_a_skeleton_with_parents_first() {
+        // Joint 1 (index 0) hangs off joint 3 (index 2); joint 3 is the root; joint 4 is
+        // on its own.
+        let tgf = parse(b"1 1 2 0\n2 0 3 0\n3 0 0 1\n4 5 5 5\n#\n3 1\n1 2\n").unwrap();
+        let (skeleton, order) = tgf.skeleton().unwrap();
+        assert_eq!(order, vec![2, 3, 0, 1]);
+        assert_eq!(skeleton.names()[0], "joint_3");
+        assert_eq!(skeleton.parents(), &[None, None, Some(0), Some(2)]);
+        let world = skeleton.rest_world();
+        for (k, &j) in order.iter().enumerate() {
+            let p = world[k].w_axis.truncate().as_dvec3();
+            assert!((p - tgf.joints[j]).length() < 1e-6, "joint {j}: {p}");
+        }
+        let two_parents = parse(b"1 0 0 0\n2 1 0 0\n3 2 0 0\n#\n1 3\n2 3\n").unwrap();
+        let err = two_parents.skeleton().unwrap_err().to_string();
+        assert!(err.contains("joint 3 is the tip of two bones"), "{err}");
+        let cycle = parse(b"1 0 0 0\n2 1 0 0\n3 2 0 0\n#\n1 2\n2 1\n").unwrap();
+        let err = cycle.skeleton().unwrap_err().to_string();
+        assert!(err.contains("cycle"), "{err}");
+        // The parser refuses a self-bone; a `Tgf` built in code is checked again.
+        let own = Tgf {
+            joints: vec![DVec3::ZERO],
+            bones: vec![[0, 0]],
+        };
+        assert!(
+            own.skeleton()
+                .unwrap_err()
+                .to_string()
+                .contains("to itself")
+        );
+    }
 
     #[test]
     fn reads_joints_bones_and_parents() {

@@ -15,6 +15,8 @@
 //!   channels. With [`BvhExportOptions::bone_mesh`], a bone mesh: an octahedron from
 //!   each joint to each child joint (and end site), skinned rigidly to the parent joint
 //!   (weight 1), drawn by one more node, after the joints.
+//! - [`GltfDocument::from_skeleton`]: the same nodes and bone mesh for any
+//!   [`Skeleton`] at rest (a TGF's, say), without a clip.
 
 use glam::{DVec3, Vec3};
 
@@ -28,6 +30,7 @@ use crate::io::bvh::Bvh;
 use crate::io::gltf_animation::Skin;
 use crate::io::gltf_skin::{Primitive, RawInfluences};
 use crate::mesh::{TetMesh, TriMesh};
+use crate::skeleton::Skeleton;
 use crate::transform::Transform;
 
 /// Area-weighted unit vertex normals: `n_v = normalize(sum_f (b_f - a_f) x (c_f - a_f))`
@@ -142,13 +145,16 @@ impl GltfDocument {
     pub fn from_bvh(motion: &Bvh, options: &BvhExportOptions) -> Result<Self> {
         let skeleton = motion.skeleton()?;
         let n = skeleton.joint_count();
-        let mut nodes: Vec<DocumentNode> = (0..n)
-            .map(|j| {
-                DocumentNode::new(skeleton.names()[j].clone(), skeleton.rest_local()[j])
-                    .with_children(skeleton.children(j).to_vec())
+        let world = skeleton.rest_world();
+        let tips: Vec<(usize, DVec3)> = motion
+            .end_sites()
+            .iter()
+            .map(|e| {
+                let tip = world[e.parent].transform_point3(e.offset.as_vec3());
+                (e.parent, tip.as_dvec3())
             })
             .collect();
-        let mut doc = GltfDocument::default();
+        let mut doc = Self::skeleton_document(&skeleton, &tips, options.bone_mesh)?;
         if motion.frame_count() > 0 {
             let times: Vec<f32> = (0..motion.frame_count())
                 .map(|k| (k as f64 * motion.frame_time()) as f32)
@@ -197,20 +203,47 @@ impl GltfDocument {
                 channels,
             });
         }
-        if options.bone_mesh {
+        Ok(doc)
+    }
+
+    /// A skeleton at rest: one node per joint (node `j` is joint `j`, its rest TRS the
+    /// skeleton's) and, with `bone_mesh`, the bone mesh of [`GltfDocument::from_bvh`]
+    /// (an octahedron from each joint to each child, skinned rigidly to the parent). No
+    /// clip: [`GltfDocument::add_clip`] adds one. A TGF skeleton comes from
+    /// [`crate::io::tgf::Tgf::skeleton`].
+    ///
+    /// Errors: with the bone mesh, a skeleton whose bones all have zero length
+    /// ([`Error::Gltf`]).
+    pub fn from_skeleton(skeleton: &Skeleton, bone_mesh: bool) -> Result<Self> {
+        Self::skeleton_document(skeleton, &[], bone_mesh)
+    }
+
+    /// [`GltfDocument::from_skeleton`], with octahedra also from joints to `tips` (a
+    /// joint and a point past it: a BVH's end sites).
+    fn skeleton_document(
+        skeleton: &Skeleton,
+        tips: &[(usize, DVec3)],
+        bone_mesh: bool,
+    ) -> Result<Self> {
+        let n = skeleton.joint_count();
+        let mut nodes: Vec<DocumentNode> = (0..n)
+            .map(|j| {
+                DocumentNode::new(skeleton.names()[j].clone(), skeleton.rest_local()[j])
+                    .with_children(skeleton.children(j).to_vec())
+            })
+            .collect();
+        let mut doc = GltfDocument::default();
+        if bone_mesh {
             let world = skeleton.rest_world();
             let at = |j: usize| world[j].w_axis.truncate().as_dvec3();
             let mut bones = BoneMesh::default();
-            for (j, joint) in motion.joints().iter().enumerate() {
-                if let Some(p) = joint.parent {
+            for j in 0..n {
+                if let Some(p) = skeleton.parent(j) {
                     bones.push_octahedron(at(p), at(j), p)?;
                 }
             }
-            for e in motion.end_sites() {
-                let tip = world[e.parent]
-                    .transform_point3(e.offset.as_vec3())
-                    .as_dvec3();
-                bones.push_octahedron(at(e.parent), tip, e.parent)?;
+            for &(joint, tip) in tips {
+                bones.push_octahedron(at(joint), tip, joint)?;
             }
             if bones.triangles.is_empty() {
                 return Err(Error::Gltf("no bone has a length to draw".into()));
