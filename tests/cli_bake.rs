@@ -17,7 +17,7 @@ mod playback;
 #[path = "common/simulate_cli.rs"]
 mod simulate_cli;
 
-use simulate_cli::{simulate, sinew};
+use simulate_cli::{simulate, sinew, write_scene};
 use sinew::geometry::glam::{DVec3, Vec3};
 use sinew::geometry::io::gltf_skin;
 use sinew::geometry::{generate, io};
@@ -26,12 +26,6 @@ use sinew_testsupport::testdata;
 
 fn scratch(name: &str) -> PathBuf {
     simulate_cli::scratch("cli-bake", name)
-}
-
-fn write_scene(dir: &Path, name: &str, scene: &serde_json::Value) -> PathBuf {
-    let path = dir.join(format!("{name}.json"));
-    std::fs::write(&path, scene.to_string()).unwrap();
-    path
 }
 
 fn cloth_scene(integrator: &str) -> serde_json::Value {

@@ -6,18 +6,12 @@ use std::path::{Path, PathBuf};
 #[path = "common/simulate_cli.rs"]
 mod simulate_cli;
 
-use simulate_cli::simulate;
+use simulate_cli::{simulate, write_scene};
 use sinew::geometry::glam::DVec3;
 use sinew::geometry::{generate, io};
 
 fn scratch(name: &str) -> PathBuf {
     simulate_cli::scratch("cli-simulate-springs", name)
-}
-
-fn write_scene(dir: &Path, name: &str, scene: &serde_json::Value) -> PathBuf {
-    let path = dir.join(format!("{name}.json"));
-    std::fs::write(&path, scene.to_string()).unwrap();
-    path
 }
 
 fn cloth_scene(integrator: &str) -> serde_json::Value {

@@ -17,6 +17,13 @@ pub fn scratch(suite: &str, name: &str) -> PathBuf {
     dir
 }
 
+/// Writes `scene` as `DIR/NAME.json` and returns its path.
+pub fn write_scene(dir: &Path, name: &str, scene: &serde_json::Value) -> PathBuf {
+    let path = dir.join(format!("{name}.json"));
+    std::fs::write(&path, scene.to_string()).unwrap();
+    path
+}
+
 /// `sinew simulate SCENE --frames N --quiet EXTRA...`.
 pub fn simulate(scene: &Path, frames: usize, extra: &[&str]) -> Output {
     sinew()

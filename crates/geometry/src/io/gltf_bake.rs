@@ -103,7 +103,7 @@ use json::mesh::Semantic;
 use json::validation::{Checked, USize64};
 use json::{Index, Value};
 
-use super::gltf_write::{GENERATOR, GltfDocument};
+use super::gltf_write::{GENERATOR, GltfDocument, percent_encode};
 use crate::error::{Error, Result};
 use crate::mesh::TriMesh;
 
@@ -1011,19 +1011,6 @@ impl Drop for VertexAnimationWriter {
             let _ = self.finish_inner();
         }
     }
-}
-
-/// `uri` with every byte outside RFC 3986's unreserved set and `/` percent-encoded.
-fn percent_encode(uri: &str) -> String {
-    let mut out = String::with_capacity(uri.len());
-    for b in uri.bytes() {
-        if b.is_ascii_alphanumeric() || b"-._~/".contains(&b) {
-            out.push(b as char);
-        } else {
-            out.push_str(&format!("%{b:02X}"));
-        }
-    }
-    out
 }
 
 /// The vertex animation of `frames` at key `times` as a document (see "In memory" in

@@ -644,8 +644,9 @@ fn clip_channels(
     Ok(channels)
 }
 
-/// `uri` with every byte outside RFC 3986's unreserved set and `/` percent-encoded.
-fn percent_encode(uri: &str) -> String {
+/// `uri` with every byte outside RFC 3986's unreserved set and `/` percent-encoded (the
+/// `.bin` beside a `.gltf`, here and in the baker).
+pub(super) fn percent_encode(uri: &str) -> String {
     let mut out = String::with_capacity(uri.len());
     for b in uri.bytes() {
         if b.is_ascii_alphanumeric() || b"-._~/".contains(&b) {
