@@ -5,8 +5,11 @@
 use glam::Vec3A;
 use rayon::prelude::*;
 
+use super::PARTICLES_PER_TASK;
 use super::state::{EnvironmentF32, StateF32, for_each_block, resolve_particle_contacts, to_f32};
-use super::{LANES, PARTICLES_PER_TASK};
+// The lane width is used by the AVX2 kernel (x86-64 only) and the tests.
+#[cfg(any(target_arch = "x86_64", test))]
+use super::LANES;
 use crate::error::{Error, Result};
 use crate::parallel::{PartitionedMut, lockstep_with, participants, share};
 use crate::sim::integrators::MassSpringStepOptions;
