@@ -10,8 +10,8 @@
 
 use std::time::Instant;
 
-use sinew::geometry::TriMesh;
 use sinew::geometry::glam::{DQuat, DVec3, EulerRot};
+use sinew::geometry::{TriMesh, generate};
 use sinew::solver::deform::cage::{
     CageCoordinates, HarmonicCage, HarmonicCageOptions, MeanValueCage,
 };
@@ -26,26 +26,9 @@ const L: [(f64, f64); 6] = [
     (0.0, 2.0),
 ];
 
-/// A prism over `L` with a cap centre at `(0.5, 0.5)` (inside the L's kernel), triangles
-/// facing outwards.
+/// A prism over `L` with a cap centre at `(0.5, 0.5)` (inside the L's kernel).
 fn l_prism(depth: f64) -> Result<TriMesh, Box<dyn std::error::Error>> {
-    let k = L.len() as u32;
-    let mut p: Vec<DVec3> = L.iter().map(|&(x, y)| DVec3::new(x, y, 0.0)).collect();
-    p.extend(L.iter().map(|&(x, y)| DVec3::new(x, y, depth)));
-    p.push(DVec3::new(0.5, 0.5, 0.0));
-    p.push(DVec3::new(0.5, 0.5, depth));
-    let (bottom, top) = (2 * k, 2 * k + 1);
-    let mut t = Vec::new();
-    for i in 0..k {
-        let j = (i + 1) % k;
-        t.extend([
-            [bottom, j, i],
-            [top, k + i, k + j],
-            [i, j, k + j],
-            [i, k + j, k + i],
-        ]);
-    }
-    Ok(TriMesh::new(p, t)?)
+    Ok(generate::polygon_prism(&L, (0.5, 0.5), depth)?)
 }
 
 /// Lattice points inside the L prism, `margin` from its faces.

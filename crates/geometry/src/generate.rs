@@ -1,5 +1,5 @@
-//! Procedural meshes: grids, spheres, cylinders, a capsule arm with a bone chain and its
-//! tet volume, tet boxes and beams. All are right-handed, Y up, in metres, with
+//! Procedural meshes: grids, spheres, cylinders, polygon prisms, a capsule arm with a bone
+//! chain and its tet volume, tet boxes and beams. All are right-handed, Y up, in metres, with
 //! counter-clockwise (outward-facing) triangles and positively oriented tetrahedra.
 
 use std::collections::HashMap;
@@ -509,6 +509,44 @@ fn split_prism(v: [u32; 6]) -> [[u32; 4]; 3] {
     }
 }
 
+/// A closed prism over `polygon` (counter-clockwise in the xy plane) from `z = 0` to
+/// `z = height`, with a cap vertex at `centre` on each end, triangles facing outwards:
+/// vertices `0..k` the bottom ring, `k..2k` the top ring, then the bottom and top
+/// centres. The caps are fans from the centres, so the polygon must be star-shaped from
+/// `centre` (an L or a star around a point of its kernel), the usual concave cages.
+///
+/// Errors: fewer than 3 corners, non-finite input, or a non-positive height.
+pub fn polygon_prism(polygon: &[(f64, f64)], centre: (f64, f64), height: f64) -> Result<TriMesh> {
+    at_least("polygon", polygon.len(), 3)?;
+    positive("height", height)?;
+    let k = polygon.len() as u32;
+    let mut positions: Vec<DVec3> = polygon
+        .iter()
+        .map(|&(x, y)| DVec3::new(x, y, 0.0))
+        .collect();
+    positions.extend(polygon.iter().map(|&(x, y)| DVec3::new(x, y, height)));
+    positions.push(DVec3::new(centre.0, centre.1, 0.0));
+    positions.push(DVec3::new(centre.0, centre.1, height));
+    if let Some(i) = positions.iter().position(|p| !p.is_finite()) {
+        return Err(Error::invalid_parameter(
+            "polygon",
+            format!("corner {} is not finite", i % polygon.len()),
+        ));
+    }
+    let (bottom, top) = (2 * k, 2 * k + 1);
+    let mut triangles = Vec::with_capacity(4 * polygon.len());
+    for i in 0..k {
+        let j = (i + 1) % k;
+        triangles.extend([
+            [bottom, j, i],
+            [top, k + i, k + j],
+            [i, j, k + j],
+            [i, k + j, k + i],
+        ]);
+    }
+    TriMesh::new(positions, triangles)
+}
+
 /// A box `[0, size.x] x [0, size.y] x [0, size.z]` cut into `resolution` cubes per axis,
 /// each split into six positively oriented tetrahedra along its main diagonal (the Kuhn
 /// subdivision, which is conforming: neighbouring cubes share face diagonals).
@@ -721,6 +759,32 @@ mod tests {
         }
         let arm = capsule_arm(2.0, 0.22, 2, 4, 8).unwrap();
         assert!(capsule_arm_volume(&arm, 2).is_err());
+    }
+
+    /// An L prism is closed, outward and of the L's area times its height.
+    #[test]
+    fn polygon_prisms_are_closed_and_outward() {
+        let l = [
+            (0.0, 0.0),
+            (2.0, 0.0),
+            (2.0, 1.0),
+            (1.0, 1.0),
+            (1.0, 2.0),
+            (0.0, 2.0),
+        ];
+        let prism = polygon_prism(&l, (0.5, 0.5), 0.5).unwrap();
+        assert_eq!(prism.vertex_count(), 14);
+        let volume: f64 = (0..prism.triangle_count())
+            .map(|t| {
+                let [a, b, c] = prism.corners(t);
+                a.dot(b.cross(c)) / 6.0
+            })
+            .sum();
+        assert!((volume - 1.5).abs() < 1e-12, "{volume}");
+        assert_eq!(mesh_components(&prism).1, 1);
+        assert!(polygon_prism(&l[..2], (0.5, 0.5), 0.5).is_err());
+        assert!(polygon_prism(&l, (0.5, 0.5), 0.0).is_err());
+        assert!(polygon_prism(&l, (f64::NAN, 0.5), 1.0).is_err());
     }
 
     #[test]

@@ -16,26 +16,9 @@ use sinew_solver::deform::cage::{
 };
 
 /// A prism over a polygon that is star-shaped from the origin (counter-clockwise in xy),
-/// from `z = 0` to `z = height`, with a centre vertex on each cap, triangles outwards.
+/// from `z = 0` to `z = height`.
 fn prism(polygon: &[(f64, f64)], height: f64) -> TriMesh {
-    let k = polygon.len() as u32;
-    let mut p: Vec<DVec3> = polygon
-        .iter()
-        .map(|&(x, y)| DVec3::new(x, y, 0.0))
-        .collect();
-    p.extend(polygon.iter().map(|&(x, y)| DVec3::new(x, y, height)));
-    p.push(DVec3::ZERO);
-    p.push(DVec3::new(0.0, 0.0, height));
-    let (bottom, top) = (2 * k, 2 * k + 1);
-    let mut t = Vec::new();
-    for i in 0..k {
-        let j = (i + 1) % k;
-        t.push([bottom, j, i]);
-        t.push([top, k + i, k + j]);
-        t.push([i, j, k + j]);
-        t.push([i, k + j, k + i]);
-    }
-    TriMesh::new(p, t).unwrap()
+    generate::polygon_prism(polygon, (0.0, 0.0), height).unwrap()
 }
 
 /// A five-pointed star prism: tips at radius 1, inner corners at radius 0.35.

@@ -8,7 +8,7 @@
 
 use glam::{DVec3, Vec3};
 use sinew_geometry::TriMesh;
-use sinew_geometry::generate::icosphere;
+use sinew_geometry::generate::{self, icosphere};
 use sinew_solver::deform::cage::{
     CageCoordinateKind, CageCoordinates, CageDeformer, HarmonicCageOptions, MeanValueCage,
 };
@@ -71,25 +71,15 @@ pub fn star_prism_cage(
     inner: f64,
     half_height: f64,
 ) -> sinew_geometry::Result<TriMesh> {
-    let polygon = star_polygon(outer, inner);
-    let k = polygon.len() as u32;
-    let mut p: Vec<DVec3> = polygon
+    let prism =
+        generate::polygon_prism(&star_polygon(outer, inner), (0.0, 0.0), 2.0 * half_height)?;
+    // The prism's z axis becomes y (centred), its plane the (x, -z) plane of `lift`.
+    let positions = prism
+        .positions()
         .iter()
-        .map(|&(u, v)| lift(u, v, -half_height))
+        .map(|p| lift(p.x, p.y, p.z - half_height))
         .collect();
-    p.extend(polygon.iter().map(|&(u, v)| lift(u, v, half_height)));
-    p.push(lift(0.0, 0.0, -half_height));
-    p.push(lift(0.0, 0.0, half_height));
-    let (bottom, top) = (2 * k, 2 * k + 1);
-    let mut t = Vec::new();
-    for i in 0..k {
-        let j = (i + 1) % k;
-        t.push([bottom, j, i]);
-        t.push([top, k + i, k + j]);
-        t.push([i, j, k + j]);
-        t.push([i, k + j, k + i]);
-    }
-    TriMesh::new(p, t)
+    TriMesh::new(positions, prism.triangles().to_vec())
 }
 
 /// A flat star sheet at `y = 0` inside [`star_prism_cage`]: the star scaled by `scale`,
