@@ -22,30 +22,7 @@ fn scratch(name: &str) -> PathBuf {
 
 /// A closed box from `lo` to `hi`, two outward triangles per face.
 fn box_cage(lo: DVec3, hi: DVec3) -> TriMesh {
-    let corners = (0..8)
-        .map(|i| {
-            DVec3::new(
-                if i & 1 == 0 { lo.x } else { hi.x },
-                if i & 2 == 0 { lo.y } else { hi.y },
-                if i & 4 == 0 { lo.z } else { hi.z },
-            )
-        })
-        .collect();
-    let triangles = vec![
-        [0, 2, 3],
-        [0, 3, 1],
-        [4, 5, 7],
-        [4, 7, 6],
-        [0, 1, 5],
-        [0, 5, 4],
-        [2, 6, 7],
-        [2, 7, 3],
-        [0, 4, 6],
-        [0, 6, 2],
-        [1, 3, 7],
-        [1, 7, 5],
-    ];
-    TriMesh::new(corners, triangles).unwrap()
+    generate::box_surface(lo, hi).unwrap()
 }
 
 fn run_cage(mesh: &Path, cage: &Path, deformed: &Path, extra: &[&str], out: &Path) -> Output {

@@ -509,6 +509,47 @@ fn split_prism(v: [u32; 6]) -> [[u32; 4]; 3] {
     }
 }
 
+/// The surface of the box from `lo` to `hi`: corner `i` takes `hi` on the axes of the set
+/// bits of `i` (x = bit 0, y = bit 1, z = bit 2) and `lo` on the others; two outward
+/// triangles per face, cut along the diagonals through corner 0 or 7, the ones the Kuhn
+/// subdivision of [`tet_box`] puts on its boundary (so the box is the boundary of a
+/// `tet_box` of one cell, and a cage whose faces its tet mesh conforms to).
+///
+/// Errors: non-finite corners, or `hi` not above `lo` on every axis.
+pub fn box_surface(lo: DVec3, hi: DVec3) -> Result<TriMesh> {
+    if !(lo.is_finite() && hi.is_finite() && hi.cmpgt(lo).all()) {
+        return Err(Error::invalid_parameter(
+            "hi",
+            format!("the box needs finite corners with hi > lo on every axis, got {lo} and {hi}"),
+        ));
+    }
+    let corners = (0..8)
+        .map(|i| {
+            DVec3::new(
+                if i & 1 == 0 { lo.x } else { hi.x },
+                if i & 2 == 0 { lo.y } else { hi.y },
+                if i & 4 == 0 { lo.z } else { hi.z },
+            )
+        })
+        .collect();
+    // Counter-clockwise seen from outside: -z, +z, -y, +y, -x, +x.
+    let triangles = vec![
+        [0, 2, 3],
+        [0, 3, 1],
+        [4, 5, 7],
+        [4, 7, 6],
+        [0, 1, 5],
+        [0, 5, 4],
+        [2, 6, 7],
+        [2, 7, 3],
+        [0, 4, 6],
+        [0, 6, 2],
+        [1, 3, 7],
+        [1, 7, 5],
+    ];
+    TriMesh::new(corners, triangles)
+}
+
 /// A closed prism over `polygon` (counter-clockwise in the xy plane) from `z = 0` to
 /// `z = height`, with a cap vertex at `centre` on each end, triangles facing outwards:
 /// vertices `0..k` the bottom ring, `k..2k` the top ring, then the bottom and top
@@ -759,6 +800,46 @@ mod tests {
         }
         let arm = capsule_arm(2.0, 0.22, 2, 4, 8).unwrap();
         assert!(capsule_arm_volume(&arm, 2).is_err());
+    }
+
+    /// The box is closed, outward, of its volume, and is the boundary of a one-cell
+    /// `tet_box` (the same diagonals).
+    #[test]
+    fn box_surfaces_are_closed_outward_and_conform_to_tet_box() {
+        let size = DVec3::new(2.0, 1.0, 0.5);
+        let b = box_surface(DVec3::ZERO, size).unwrap();
+        closed_and_outward(&b);
+        let volume: f64 = (0..b.triangle_count())
+            .map(|t| {
+                let [p, q, r] = b.corners(t);
+                p.dot(q.cross(r)) / 6.0
+            })
+            .sum();
+        assert!((volume - 1.0).abs() < 1e-12);
+        let tets = tet_box(size, [1, 1, 1]).unwrap();
+        let key = |t: [u32; 3], pos: &[DVec3]| {
+            let mut c: Vec<[i64; 3]> = t
+                .iter()
+                .map(|&i| (pos[i as usize] * 4.0).round().as_i64vec3().to_array())
+                .collect();
+            c.sort();
+            c
+        };
+        let mut ours: Vec<_> = b
+            .triangles()
+            .iter()
+            .map(|&t| key(t, b.positions()))
+            .collect();
+        let mut theirs: Vec<_> = tets
+            .boundary_triangles()
+            .iter()
+            .map(|&t| key(t, tets.positions()))
+            .collect();
+        ours.sort();
+        theirs.sort();
+        assert_eq!(ours, theirs);
+        assert!(box_surface(DVec3::ONE, DVec3::ONE).is_err());
+        assert!(box_surface(DVec3::ZERO, DVec3::new(1.0, f64::NAN, 1.0)).is_err());
     }
 
     /// An L prism is closed, outward and of the L's area times its height.

@@ -464,26 +464,10 @@ fn bad_cages_options_and_points_are_refused_with_a_reason() {
 /// that the Kuhn subdivision of `generate::tet_box` also uses) and its tet mesh with `k`
 /// cells a side, both rotated by `rotation`.
 fn cube_and_tets(k: usize, rotation: DQuat) -> (TriMesh, sinew_geometry::TetMesh) {
-    let corners: Vec<DVec3> = (0..8)
-        .map(|i| {
-            rotation * DVec3::new((i & 1) as f64, ((i >> 1) & 1) as f64, ((i >> 2) & 1) as f64)
-        })
-        .collect();
-    let triangles = vec![
-        [0, 2, 3],
-        [0, 3, 1],
-        [4, 5, 7],
-        [4, 7, 6],
-        [0, 1, 5],
-        [0, 5, 4],
-        [2, 6, 7],
-        [2, 7, 3],
-        [0, 4, 6],
-        [0, 6, 2],
-        [1, 3, 7],
-        [1, 7, 5],
-    ];
-    let cage = TriMesh::new(corners, triangles).unwrap();
+    let mut cage = generate::box_surface(DVec3::ZERO, DVec3::ONE).unwrap();
+    for p in cage.positions_mut() {
+        *p = rotation * *p;
+    }
     let mut tets = generate::tet_box(DVec3::ONE, [k, k, k]).unwrap();
     for p in tets.positions_mut() {
         *p = rotation * *p;

@@ -18,31 +18,7 @@ use crate::export::{self, GltfExport};
 
 /// A closed box from `-half` to `half`, triangles facing outwards.
 pub fn box_cage(half: DVec3) -> sinew_geometry::Result<TriMesh> {
-    let corners: Vec<DVec3> = (0..8)
-        .map(|i| {
-            DVec3::new(
-                if i & 1 == 0 { -half.x } else { half.x },
-                if i & 2 == 0 { -half.y } else { half.y },
-                if i & 4 == 0 { -half.z } else { half.z },
-            )
-        })
-        .collect();
-    // Two triangles per face, counter-clockwise seen from outside.
-    let triangles = vec![
-        [0, 2, 3],
-        [0, 3, 1], // -z
-        [4, 5, 7],
-        [4, 7, 6], // +z
-        [0, 1, 5],
-        [0, 5, 4], // -y
-        [2, 6, 7],
-        [2, 7, 3], // +y
-        [0, 4, 6],
-        [0, 6, 2], // -x
-        [1, 3, 7],
-        [1, 7, 5], // +x
-    ];
-    TriMesh::new(corners, triangles)
+    generate::box_surface(-half, half)
 }
 
 /// Corners of the five-pointed star of [`star_prism_cage`], counter-clockwise in the
