@@ -522,19 +522,15 @@ impl HarmonicCage {
         let (a, terms, rhs_offset) = assemble(&grid, cage)?;
         let max_offset = max_offset.max(rhs_offset);
         let n = grid.interior;
-        let ordering = if n >= 1000 {
-            let positions = (0..grid.class.len())
-                .filter(|&node| grid.class[node] == INTERIOR)
-                .map(|node| grid.position(grid.coords(node)))
-                .collect();
-            Ordering::Geometric(positions)
-        } else {
-            Ordering::Amd
-        };
         let factor_nonzeros = solve_into_rows(
             &a,
             &terms,
-            ordering,
+            || {
+                (0..grid.class.len())
+                    .filter(|&node| grid.class[node] == INTERIOR)
+                    .map(|node| grid.position(grid.coords(node)))
+                    .collect()
+            },
             &Interpolation {
                 corners: &corners,
                 offsets: &corner_offsets,
@@ -723,20 +719,15 @@ impl HarmonicCage {
             }
             corner_offsets.push(corners.len());
         }
-        let ordering = if n >= 1000 {
-            Ordering::Geometric(
-                (0..nv)
-                    .filter(|&v| unknown[v] != u32::MAX)
-                    .map(|v| tets.positions()[v])
-                    .collect(),
-            )
-        } else {
-            Ordering::Amd
-        };
         let factor_nonzeros = solve_into_rows(
             &a,
             &terms,
-            ordering,
+            || {
+                (0..nv)
+                    .filter(|&v| unknown[v] != u32::MAX)
+                    .map(|v| tets.positions()[v])
+                    .collect()
+            },
             &Interpolation {
                 corners: &corners,
                 offsets: &corner_offsets,
@@ -984,15 +975,20 @@ struct Interpolation<'a> {
     offsets: &'a [usize],
 }
 
+/// Unknowns from which the fill-reducing ordering is geometric (nested dissection on
+/// their positions) rather than AMD.
+const GEOMETRIC_ORDERING_FROM: usize = 1000;
+
 /// Factorizes `a` once and solves `a u_j = b_j` for every cage vertex `j` (the
 /// right-hand sides from `terms`, `(unknown, cage vertex, value)` sorted by cage vertex),
 /// a block of columns at a time, adding each point's interpolation of `u_j` to column
-/// `j` of its row of `dense` (`m` columns). Returns the factor's nonzeros (0 when there
-/// is nothing to solve).
+/// `j` of its row of `dense` (`m` columns). The ordering is geometric, from
+/// `unknown_positions()`, from [`GEOMETRIC_ORDERING_FROM`] unknowns on, else AMD. Returns
+/// the factor's nonzeros (0 when there is nothing to solve).
 fn solve_into_rows(
     a: &CsrMatrix<f64>,
     terms: &[(u32, u32, f64)],
-    ordering: Ordering,
+    unknown_positions: impl FnOnce() -> Vec<DVec3>,
     interpolation: &Interpolation,
     m: usize,
     dense: &mut [f64],
@@ -1001,6 +997,11 @@ fn solve_into_rows(
     if n == 0 || interpolation.corners.is_empty() || m == 0 {
         return Ok(0);
     }
+    let ordering = if n >= GEOMETRIC_ORDERING_FROM {
+        Ordering::Geometric(unknown_positions())
+    } else {
+        Ordering::Amd
+    };
     let mut cholesky = SparseCholesky::with_options(
         a,
         &CholeskyOptions {
