@@ -393,3 +393,89 @@ fn locked_feet_stay_planted(file: &str) {
     eprintln!("01_01 onto {file}, locked: {flips} leg frames with the knee behind");
     assert_eq!(flips, 0);
 }
+
+/// With a knee limit set, the lock keeps every held leg's bend inside it, checked on
+/// every contact frame of 01_01 onto CesiumMan; the limit is the middle half of the
+/// bends the unlocked clip has during the contacts, so it bites at both ends.
+#[test]
+fn the_foot_lock_keeps_the_knee_limit() {
+    use sinew_solver::ik::Limit;
+    use sinew_solver::motion::{ContactOptions, Leg, leg_contacts, lock_feet};
+    let (Some(motion), Some(path)) = (clip(), testdata::file("assets/gltf/CesiumMan.glb")) else {
+        return;
+    };
+    let scene = sinew_geometry::io::gltf_skin::read(&path).unwrap();
+    let target = scene.animation.nodes().clone();
+    let source = motion.skeleton().unwrap();
+    let options = RetargetOptions {
+        target_up: Some(Axis::Y),
+        ..Default::default()
+    };
+    let mut retargeter = Retargeter::new(&source, &target, &options).unwrap();
+    let n = motion.frame_count();
+    let dt = motion.frame_time() as f32;
+    let mut frames = retargeter
+        .retarget_frames(n, |k, local| {
+            motion.local_pose(k, local).map_err(Into::into)
+        })
+        .unwrap();
+    let mut contact_options = ContactOptions::default();
+    let contacts = leg_contacts(
+        &source,
+        &Leg::both(&source).unwrap(),
+        n,
+        dt,
+        Vec3::Y,
+        &contact_options,
+        |k, local| motion.local_pose(k, local).map_err(Into::into),
+    )
+    .unwrap();
+    let legs = Leg::both(&target).unwrap();
+    let bend = |frames: &[Vec<Transform>], leg: &Leg, k: usize| {
+        let mut world = vec![Transform::IDENTITY; target.joint_count()];
+        target
+            .forward_kinematics_transforms(&frames[k], &mut world)
+            .unwrap();
+        let (h, kn, a) = (
+            world[leg.hip].translation,
+            world[leg.knee].translation,
+            world[leg.ankle].translation,
+        );
+        f64::from((kn - h).angle_between(a - kn))
+    };
+    // The bends the unlocked clip has while the feet are down; the limit keeps the
+    // middle half of that range, so it bites at both ends.
+    let mut bends = Vec::new();
+    for (l, leg) in legs.iter().enumerate() {
+        for k in (0..n).filter(|&k| contacts[l][k]) {
+            bends.push(bend(&frames, leg, k));
+        }
+    }
+    bends.sort_by(f64::total_cmp);
+    let (lo, hi) = (bends[0], bends[bends.len() - 1]);
+    let limit = Limit::new(lo + 0.25 * (hi - lo), hi - 0.25 * (hi - lo)).unwrap();
+    contact_options.knee_bend = limit;
+    let outside_before = bends.iter().filter(|&&b| !limit.contains(b)).count();
+    let locks = lock_feet(&target, &legs, &contacts, &mut frames, &contact_options).unwrap();
+    let mut worst_outside: f64 = 0.0;
+    for (l, leg) in legs.iter().enumerate() {
+        for k in (0..n).filter(|&k| contacts[l][k]) {
+            let theta = bend(&frames, leg, k);
+            worst_outside = worst_outside.max(limit.min - theta).max(theta - limit.max);
+        }
+    }
+    eprintln!(
+        "stance knee bends {:.1}..{:.1} degrees; limit [{:.1}, {:.1}]: {outside_before} contact frames outside before the lock; frames held short: {} and {}; worst excess after {:.2e} rad",
+        lo.to_degrees(),
+        hi.to_degrees(),
+        limit.min.to_degrees(),
+        limit.max.to_degrees(),
+        locks[0].limited,
+        locks[1].limited,
+        worst_outside
+    );
+    assert!(outside_before > 0, "the limit should bite on this clip");
+    assert!(locks[0].limited > 0 && locks[1].limited > 0);
+    // f32 joint transforms: the bend is recovered from world positions to about 1e-6 rad.
+    assert!(worst_outside <= 1e-5, "{worst_outside}");
+}

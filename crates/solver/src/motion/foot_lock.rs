@@ -31,12 +31,20 @@
 //! cannot flip). The thigh turns by the rotation carrying its old frame (bone, bending
 //! normal) onto the new one, the shin by the smallest rotation onto its new direction,
 //! and the foot keeps its world rotation from the clip.
+//!
+//! A knee limit ([`ContactOptions::knee_bend`], an IK [`Limit`] on the bend angle
+//! `theta`, 0 for a straight leg) is kept by the lock: the bend fixes the hip-to-ankle
+//! distance, `d(theta)^2 = l_1^2 + l_2^2 + 2 l_1 l_2 cos theta`, so the goal's distance
+//! from the hip is clamped to `[d(theta_max), d(theta_min)]` before solving, and the foot
+//! gets as near its spot as the knee allows (such frames are counted in
+//! [`LegLock::limited`]). Frames the lock does not touch keep the clip's knee.
 
 use glam::{Quat, Vec3};
 use sinew_geometry::{Skeleton, Transform};
 
 use super::naming::{HumanJoint, NamingScheme};
 use crate::error::{Error, Result};
+use crate::ik::Limit;
 use crate::ik::two_bone::two_bone_positions;
 
 /// The three joints of a leg the lock moves.
@@ -97,6 +105,9 @@ pub struct ContactOptions {
     pub min_frames: usize,
     /// Frames of blending before and after a contact.
     pub blend_frames: usize,
+    /// The knee's bend (radians, 0 for a straight leg) the lock keeps within. Default
+    /// free (only the anatomy of the two-bone solve: `[0, pi]`).
+    pub knee_bend: Limit,
 }
 
 impl Default for ContactOptions {
@@ -106,6 +117,7 @@ impl Default for ContactOptions {
             speed_fraction: 0.6,
             min_frames: 3,
             blend_frames: 4,
+            knee_bend: Limit::FREE,
         }
     }
 }
@@ -286,6 +298,8 @@ pub struct LegLock {
     pub after: Sliding,
     /// Frames where the goal was out of the leg's reach (the leg stretched towards it).
     pub unreachable: usize,
+    /// Frames where the knee limit held the foot short of its goal.
+    pub limited: usize,
 }
 
 /// Holds the feet of `skeleton` posed by `frames` (local poses, one per frame) at their
@@ -336,6 +350,7 @@ pub fn lock_feet(
         let weights = lock_weights(contact, options.blend_frames);
         let anchors = lock_anchor(contact, options.blend_frames);
         let mut unreachable = 0;
+        let mut limited = 0;
         for (k, local) in frames.iter_mut().enumerate() {
             let (Some(anchor), w) = (anchors[k], weights[k]) else {
                 continue;
@@ -356,6 +371,31 @@ pub fn lock_feet(
                 continue;
             }
             let old_normal = (kn - h).cross(a - h);
+            // The knee limit as a range of hip-to-goal distances.
+            let bend = options.knee_bend;
+            let goal = if bend.is_free() {
+                goal
+            } else {
+                let (l1d, l2d) = (f64::from(l1), f64::from(l2));
+                let distance = |theta: f64| {
+                    let theta = theta.clamp(0.0, std::f64::consts::PI);
+                    (l1d * l1d + l2d * l2d + 2.0 * l1d * l2d * theta.cos())
+                        .max(0.0)
+                        .sqrt()
+                };
+                let (near, far) = (distance(bend.max), distance(bend.min));
+                let to_goal = (goal - h).as_dvec3();
+                let length = to_goal.length();
+                let kept = length.clamp(near, far);
+                if (kept - length).abs() > 1e-9 * (l1d + l2d) {
+                    limited += 1;
+                }
+                if length > 0.0 {
+                    h + (to_goal * (kept / length)).as_vec3()
+                } else {
+                    goal
+                }
+            };
             let solved = two_bone_positions(
                 h.as_dvec3(),
                 f64::from(l1),
@@ -413,6 +453,7 @@ pub fn lock_feet(
             before: sliding(&before_path, contact),
             after: sliding(&after_path, contact),
             unreachable,
+            limited,
         });
     }
     Ok(reports)

@@ -5,6 +5,7 @@
 pub mod foot_lock;
 pub mod naming;
 pub mod retarget;
+pub mod skinned_cloth;
 
 pub use foot_lock::{
     ContactOptions, Leg, LegLock, Sliding, detect_contacts, leg_contacts, lock_feet, sliding,

@@ -248,6 +248,27 @@ impl GltfCharacter {
         &self.posed
     }
 
+    /// World matrices of the scene's nodes after the last evaluation, indexed like the
+    /// joints of `scene().animation.nodes()` (see `GltfAnimation::joint_of_node`).
+    pub fn joint_world(&self) -> &[Mat4] {
+        &self.world
+    }
+
+    /// The skinning matrices `M_j = W(joint j) * IBM_j` of skin `skin` after the last
+    /// evaluation, one per joint of the skin; `None` for a skin that does not exist.
+    pub fn skinning_matrices(&self, skin: usize) -> Option<&[Mat4]> {
+        self.skins.get(skin).map(|s| s.matrices.as_slice())
+    }
+
+    /// The skin that deforms primitive `primitive` (an index into
+    /// [`GltfCharacter::primitives`]) and its normalized influences; `None` for a rigid
+    /// primitive or an index out of range.
+    pub fn skin_influences(&self, primitive: usize) -> Option<(usize, &Influences)> {
+        let state = self.states.get(primitive)?;
+        let skin = self.scene.instances[state.instance].skin?;
+        Some((skin, state.influences.as_ref()?))
+    }
+
     /// The local pose and morph weights of the last evaluation.
     pub fn pose(&self) -> &Pose {
         &self.pose

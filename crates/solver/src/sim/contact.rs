@@ -15,6 +15,10 @@
 //! stops the sliding entirely when that is enough (static friction): the velocity-level
 //! friction model of Bridson, Fedkiw and Anderson 2002 ("Robust treatment of collisions,
 //! contact and friction for cloth animation", section 7.2).
+//!
+//! Shapes may overlap (the capsules of a body meet at its joints), and pushing a
+//! particle out of one can push it into the next; [`resolve_all`] therefore sweeps the
+//! colliders again while a sweep moved the particle, up to [`CONTACT_PASSES`] sweeps.
 
 use glam::DVec3;
 
@@ -120,6 +124,16 @@ impl Collider {
         Ok(self)
     }
 
+    /// Axis-aligned bounds `(min, max)` of the shape; `None` for a plane, which is
+    /// unbounded.
+    pub fn bounds(&self) -> Option<(DVec3, DVec3)> {
+        match self.shape {
+            Shape::Plane { .. } => None,
+            Shape::Sphere { center, radius } => Some((center - radius, center + radius)),
+            Shape::Capsule { a, b, radius } => Some((a.min(b) - radius, a.max(b) + radius)),
+        }
+    }
+
     /// Signed distance of `x` to the shape's surface and the outward normal there.
     pub fn signed_distance(&self, x: DVec3) -> (f64, DVec3) {
         match self.shape {
@@ -163,9 +177,103 @@ impl Collider {
     }
 }
 
+/// The most sweeps [`resolve_all`] makes over the colliders for one particle.
+pub const CONTACT_PASSES: usize = 4;
+
+/// Resolves one particle against every collider ([`Collider::resolve`]), sweeping the
+/// list again while the last sweep found a contact, at most [`CONTACT_PASSES`] times, so
+/// a particle pushed from one shape into an overlapping one is pushed out again.
+/// Returns whether any collider touched it.
+pub fn resolve_all(colliders: &[Collider], x: &mut DVec3, v: &mut DVec3) -> bool {
+    let mut any = false;
+    for _ in 0..CONTACT_PASSES {
+        let mut hit = false;
+        for c in colliders {
+            hit |= c.resolve(x, v);
+        }
+        any |= hit;
+        if !hit || colliders.len() == 1 {
+            break;
+        }
+    }
+    any
+}
+
+/// [`resolve_all`] for a particle that only the colliders of bit set `near` (bit `k`:
+/// `colliders[k]`, the first 64) can touch where it stands: a first sweep over those,
+/// and only when one of them moved it, the sweeps of [`resolve_all`] over every
+/// collider (the push may have carried it towards others). A particle outside all the
+/// near ones is left untouched, as [`resolve_all`] would leave it.
+pub fn resolve_near(colliders: &[Collider], near: u64, x: &mut DVec3, v: &mut DVec3) -> bool {
+    let mut hit = false;
+    for (k, c) in colliders.iter().enumerate().take(64) {
+        if near & (1 << k) != 0 {
+            hit |= c.resolve(x, v);
+        }
+    }
+    if hit && colliders.len() > 1 {
+        resolve_all(colliders, x, v);
+    }
+    hit
+}
+
 fn ball(x: DVec3, center: DVec3, radius: f64) -> (f64, DVec3) {
     let r = x - center;
     let len = r.length();
     let n = if len > 0.0 { r / len } else { DVec3::Y };
     (len - radius, n)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn capsule(a: DVec3, b: DVec3, radius: f64) -> Collider {
+        Collider::new(Shape::Capsule { a, b, radius }).unwrap()
+    }
+
+    /// Two capsules meeting at a right angle, as at a knee: a particle pushed out of one
+    /// into the other ends outside both.
+    #[test]
+    fn overlapping_shapes_are_resolved_together() {
+        let colliders = [
+            capsule(DVec3::ZERO, DVec3::X, 0.2),
+            capsule(DVec3::new(0.1, 0.0, 0.0), DVec3::new(0.1, 1.0, 0.0), 0.2),
+        ];
+        let mut worst: f64 = 0.0;
+        for i in 0..20 {
+            for j in 0..20 {
+                let mut x = DVec3::new(-0.1 + 0.02 * i as f64, -0.1 + 0.02 * j as f64, 0.05);
+                let mut v = DVec3::new(0.0, 0.0, -1.0);
+                let mut near_x = x;
+                let mut near_v = v;
+                resolve_all(&colliders, &mut x, &mut v);
+                resolve_near(&colliders, 0b11, &mut near_x, &mut near_v);
+                for c in &colliders {
+                    worst = worst.min(c.signed_distance(x).0);
+                    worst = worst.min(c.signed_distance(near_x).0);
+                }
+            }
+        }
+        assert!(worst > -1e-9, "left {worst} inside");
+    }
+
+    #[test]
+    fn bounds_hold_the_shapes() {
+        let c = capsule(DVec3::new(1.0, 2.0, 3.0), DVec3::new(-1.0, 0.0, 3.5), 0.5);
+        let (lo, hi) = c.bounds().unwrap();
+        assert_eq!(lo, DVec3::new(-1.5, -0.5, 2.5));
+        assert_eq!(hi, DVec3::new(1.5, 2.5, 4.0));
+        let plane = Collider::new(Shape::Plane {
+            point: DVec3::ZERO,
+            normal: DVec3::Y,
+        })
+        .unwrap();
+        assert!(plane.bounds().is_none());
+        // A particle outside the near set's shapes is untouched.
+        let mut x = DVec3::new(5.0, 5.0, 5.0);
+        let mut v = DVec3::ONE;
+        assert!(!resolve_near(&[c], 0b1, &mut x, &mut v));
+        assert_eq!((x, v), (DVec3::new(5.0, 5.0, 5.0), DVec3::ONE));
+    }
 }

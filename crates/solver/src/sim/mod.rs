@@ -47,7 +47,7 @@ pub mod xpbd;
 pub use builders::{
     ClothParams, cloth_from_mesh, cloth_grid, grid_corner, pin_grid_corners, rope, tet_springs,
 };
-pub use contact::{Collider, Shape};
+pub use contact::{CONTACT_PASSES, Collider, Shape, resolve_all};
 pub use integrators::{
     MassSpringIntegrator, MassSpringSimulation, MassSpringStepOptions, MassSpringStepReport,
 };

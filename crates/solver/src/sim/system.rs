@@ -347,7 +347,8 @@ impl MassSpringSystem {
         self.springs.max_strain(&self.particles.pos)
     }
 
-    /// Resolves collisions of every particle against every collider.
+    /// Resolves collisions of every particle against every collider
+    /// ([`super::contact::resolve_all`]).
     pub fn resolve_contacts(&mut self) {
         if self.colliders.is_empty() {
             return;
@@ -357,9 +358,7 @@ impl MassSpringSystem {
             if p.inv_mass[i] == 0.0 {
                 continue;
             }
-            for c in &self.colliders {
-                c.resolve(&mut p.pos[i], &mut p.vel[i]);
-            }
+            super::contact::resolve_all(&self.colliders, &mut p.pos[i], &mut p.vel[i]);
         }
     }
 }

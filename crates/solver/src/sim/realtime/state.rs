@@ -6,6 +6,9 @@ use glam::{DVec3, Vec3A};
 use rayon::prelude::*;
 
 use super::PARTICLES_PER_TASK;
+
+/// Particles per group of the contact broad phase ([`StateF32::resolve_contacts`]).
+const CONTACT_GROUP: usize = 32;
 use crate::error::{Error, Result};
 use crate::sim::contact::Collider;
 use crate::sim::model::spring;
@@ -91,17 +94,73 @@ impl StateF32 {
     }
 
     /// Resolves every free particle against every collider, in f64 (the one contact
-    /// model, [`Collider::resolve`]); a particle not in contact is left bit for bit.
+    /// model, [`Collider::resolve`] through [`crate::sim::contact::resolve_all`]); a
+    /// particle not in contact is left bit for bit.
+    ///
+    /// A broad phase first: the particles go in groups of [`CONTACT_GROUP`], and a group
+    /// is tested only against the colliders whose bounds reach the group's bounds (every
+    /// plane; all colliders when there are more than 64), so a cloth beside a body of
+    /// capsules pays for the few capsules near each part of it.
     pub(super) fn resolve_contacts(&mut self) {
         if self.colliders.is_empty() {
             return;
         }
         let colliders = &self.colliders;
-        for_each_particle(
+        if colliders.len() > 64 {
+            for_each_particle(
+                &mut self.pos,
+                &mut self.vel,
+                &self.inv_mass,
+                |_, x, v, w| resolve_particle_contacts(colliders, x, v, w),
+            );
+            return;
+        }
+        for_each_block(
             &mut self.pos,
             &mut self.vel,
             &self.inv_mass,
-            |_, x, v, w| resolve_particle_contacts(colliders, x, v, w),
+            |_, xs, vs, ws| {
+                for ((xs, vs), ws) in xs
+                    .chunks_mut(CONTACT_GROUP)
+                    .zip(vs.chunks_mut(CONTACT_GROUP))
+                    .zip(ws.chunks(CONTACT_GROUP))
+                {
+                    let (mut lo, mut hi) =
+                        (Vec3A::splat(f32::INFINITY), Vec3A::splat(f32::NEG_INFINITY));
+                    for (x, &w) in xs.iter().zip(ws) {
+                        if w > 0.0 {
+                            lo = lo.min(*x);
+                            hi = hi.max(*x);
+                        }
+                    }
+                    if lo.x > hi.x {
+                        continue; // all pinned
+                    }
+                    let (lo, hi) = (lo.as_dvec3(), hi.as_dvec3());
+                    let mut near = 0u64;
+                    for (k, c) in colliders.iter().enumerate() {
+                        let reaches = c
+                            .bounds()
+                            .is_none_or(|(a, b)| a.cmple(hi).all() && b.cmpge(lo).all());
+                        if reaches {
+                            near |= 1 << k;
+                        }
+                    }
+                    if near == 0 {
+                        continue;
+                    }
+                    for ((x, v), &w) in xs.iter_mut().zip(vs.iter_mut()).zip(ws) {
+                        if w == 0.0 {
+                            continue;
+                        }
+                        let (mut xd, mut vd) = (x.as_dvec3(), v.as_dvec3());
+                        if crate::sim::contact::resolve_near(colliders, near, &mut xd, &mut vd) {
+                            *x = xd.as_vec3a();
+                            *v = vd.as_vec3a();
+                        }
+                    }
+                }
+            },
         );
     }
 
@@ -144,11 +203,7 @@ pub(super) fn resolve_particle_contacts(
         return;
     }
     let (mut xd, mut vd) = (x.as_dvec3(), v.as_dvec3());
-    let mut hit = false;
-    for c in colliders {
-        hit |= c.resolve(&mut xd, &mut vd);
-    }
-    if hit {
+    if crate::sim::contact::resolve_all(colliders, &mut xd, &mut vd) {
         *x = xd.as_vec3a();
         *v = vd.as_vec3a();
     }

@@ -8,6 +8,7 @@ use super::LANES;
 use super::state::{StateF32, for_each_particle, to_f32};
 use crate::error::{Error, Result};
 use crate::parallel::{ColourScatter, ColourScatterBuilder, ColourShare, ItemMut, PartitionedMut};
+use crate::sim::contact::Collider;
 use crate::sim::integrators::MassSpringStepOptions;
 use crate::sim::model::distance::{self, Distance};
 use crate::sim::system::{Energy, MassSpringSystem};
@@ -247,6 +248,44 @@ impl XpbdF32 {
     #[deprecated(since = "0.2.0", note = "renamed to `options`")]
     pub fn settings(&self) -> &MassSpringStepOptions {
         &self.settings
+    }
+
+    /// Inverse masses (`0`: pinned).
+    pub fn inverse_masses(&self) -> &[f32] {
+        &self.state.inv_mass
+    }
+
+    /// The colliders, to move between steps (a body's capsules follow its bones). Their
+    /// count is the system's; the shapes are not re-checked, so keep radii positive.
+    pub fn colliders_mut(&mut self) -> &mut [Collider] {
+        &mut self.state.colliders
+    }
+
+    /// Drives pinned particle `i`: it is put at `position` now and moves with `velocity`
+    /// through the coming substeps (a pinned particle is advanced by `x += h v` and
+    /// never projected), which is how an animated attachment is followed between steps.
+    ///
+    /// Errors: `i` out of range or not pinned, non-finite values.
+    pub fn set_pinned(&mut self, i: usize, position: Vec3A, velocity: Vec3A) -> Result<()> {
+        match self.state.inv_mass.get(i) {
+            None => Err(Error::invalid_parameter(
+                "particle",
+                format!("particle {i} does not exist ({} particles)", self.len()),
+            )),
+            Some(&w) if w != 0.0 => Err(Error::invalid_parameter(
+                "particle",
+                format!("particle {i} is not pinned; only pinned particles are driven"),
+            )),
+            _ if !(position.is_finite() && velocity.is_finite()) => Err(Error::invalid_parameter(
+                "particle",
+                format!("particle {i}: target not finite"),
+            )),
+            _ => {
+                self.state.pos[i] = position;
+                self.state.vel[i] = velocity;
+                Ok(())
+            }
+        }
     }
 
     /// Kinetic, potential and total energy of the current state (in f64).

@@ -1,0 +1,100 @@
+//! A cape on CesiumMan walking for 10 s: finite, never deeper than 1 mm inside a body
+//! capsule after any substep, its top row on the skin; and the capsules fitted to the
+//! skin.
+
+use glam::Vec3;
+use sinew_geometry::io::gltf_skin;
+use sinew_solver::motion::skinned_cloth::{
+    Attachment, BodyCapsules, CapeOptions, CapsuleFitOptions, cape,
+};
+use sinew_solver::rig::{GltfCharacter, SkinningMethod};
+use sinew_testsupport::testdata;
+
+fn cesium_man() -> Option<GltfCharacter> {
+    let path = testdata::file("assets/gltf/CesiumMan.glb")?;
+    Some(GltfCharacter::new(gltf_skin::read(&path).unwrap()).unwrap())
+}
+
+#[test]
+fn capsules_fit_inside_the_skin() {
+    let Some(mut character) = cesium_man() else {
+        return;
+    };
+    let body = BodyCapsules::fit(&mut character, &CapsuleFitOptions::default()).unwrap();
+    let world = character.joint_world().to_vec();
+    let mut segments = vec![[Vec3::ZERO; 2]; body.len()];
+    body.segments(&world, &mut segments);
+    // CesiumMan's 19 joints: 18 bones, and the leaves (head, hands, toes).
+    assert!(body.len() >= 15, "{} capsules", body.len());
+    let mut inside = 0usize;
+    let posed = &character.primitives()[0].positions;
+    for &x in posed {
+        if body.penetration(&segments, 0.0, x) > 0.0 {
+            inside += 1;
+        }
+    }
+    for (c, [a, b]) in body.capsules().iter().zip(&segments) {
+        println!(
+            "capsule {:>2} -> {:>2}: length {:.3} m, radius {:.3} m from {} vertices",
+            c.a.joint,
+            c.b.joint,
+            a.distance(*b),
+            c.radius,
+            c.vertices
+        );
+        assert!(c.radius > 0.005 && c.radius < 0.2, "radius {}", c.radius);
+    }
+    let fraction = inside as f64 / posed.len() as f64;
+    println!(
+        "skin vertices inside a capsule: {inside} of {} ({:.1}%)",
+        posed.len(),
+        100.0 * fraction
+    );
+    // The lower quartile of each bone's distances: most of the skin stays outside.
+    assert!(fraction < 0.35, "{fraction}");
+}
+
+#[test]
+fn cape_on_walking_cesium_man() {
+    let Some(mut character) = cesium_man() else {
+        return;
+    };
+    let body = BodyCapsules::fit(&mut character, &CapsuleFitOptions::default()).unwrap();
+    let options = CapeOptions::default();
+    let mut cloth = cape(&mut character, body, &options).unwrap();
+    assert_eq!(cloth.len(), options.columns * options.rows);
+    cloth.set_measure_penetration(true);
+    let duration = character.scene().animation.clips[0].duration();
+    let dt = options.stepping.frame_dt;
+    let frames = (10.0 / dt).round() as usize;
+    let mut lowest = f32::INFINITY;
+    for f in 1..=frames {
+        let t = (f as f64 * dt) as f32 % duration;
+        character
+            .evaluate(Some(0), t, SkinningMethod::Linear)
+            .unwrap();
+        cloth.step(&character).unwrap();
+        assert!(
+            cloth.positions().iter().all(|x| x.is_finite()),
+            "NaN at frame {f}"
+        );
+        lowest = cloth.positions().iter().map(|x| x.y).fold(lowest, f32::min);
+        if f % 60 == 0 {
+            // The pinned row is where its attachments are.
+            for &(i, a) in cloth.attachments() {
+                let Attachment::Skin(_) = a else {
+                    panic!("the cape hangs from the skin")
+                };
+                let x: Vec3 = cloth.positions()[i].into();
+                assert!(x.distance(a.position(&character)) < 1e-4, "pin {i}");
+            }
+        }
+    }
+    println!(
+        "{frames} frames, deepest penetration {:.3} mm, lowest particle at {lowest:.3} m",
+        1e3 * cloth.deepest_penetration()
+    );
+    assert!(cloth.deepest_penetration() <= 1e-3);
+    // It hangs: the cape reaches down below the hips.
+    assert!(lowest < 0.5, "{lowest}");
+}
