@@ -492,3 +492,151 @@ fn skin_bake_on_the_gpu_matches_the_cpu() {
         );
     }
 }
+
+/// `sinew bake cape.json --character CesiumMan.glb`: the file plays CesiumMan's walk,
+/// looped over the bake, and the cape as the library simulates it. The reference is
+/// an independent run of the library in this test: the character posed on the input
+/// file at the looped clip time, and the same cape stepped frame by frame.
+#[test]
+fn a_character_bakes_with_its_cape() {
+    use sinew::solver::motion::skinned_cloth::{
+        BodyCapsules, CapeOptions, CapsuleFitOptions, cape,
+    };
+    let Some(input) = testdata::file("assets/gltf/CesiumMan.glb") else {
+        return;
+    };
+    let dir = scratch("character");
+    let scene = dir.join("cape.json");
+    std::fs::write(
+        &scene,
+        r#"{"cape": {"columns": 20, "rows": 24}, "fps": 60}"#,
+    )
+    .unwrap();
+    let out = dir.join("cape.glb");
+    let (frames, every) = (150, 3);
+    let result = sinew()
+        .arg("bake")
+        .arg(&scene)
+        .arg("--character")
+        .arg(&input)
+        .args([
+            "--frames",
+            &frames.to_string(),
+            "--every",
+            &every.to_string(),
+            "--quiet",
+            "--out",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
+    ok(&result, "bake --character");
+
+    // The library's run.
+    let mut character = GltfCharacter::new(gltf_skin::read(&input).unwrap()).unwrap();
+    let duration = character.scene().animation.clips[0].duration();
+    let body = BodyCapsules::fit(&mut character, &CapsuleFitOptions::default()).unwrap();
+    let options = CapeOptions {
+        columns: 20,
+        rows: 24,
+        ..Default::default()
+    };
+    let mut cloth = cape(&mut character, body, &options).unwrap();
+    let dt = 1.0 / 60.0;
+    let time_of = |f: usize| ((f as f64 * dt) as f32) % duration;
+    character
+        .evaluate(Some(0), time_of(0), SkinningMethod::Linear)
+        .unwrap();
+    let mut want_body = Vec::new();
+    let mut want_cape = Vec::new();
+    for f in 0..=frames {
+        if f > 0 {
+            character
+                .evaluate(Some(0), time_of(f), SkinningMethod::Linear)
+                .unwrap();
+            cloth.step(&character).unwrap();
+        }
+        if f % every == 0 {
+            want_body.push(character.primitives()[0].positions.clone());
+            want_cape.push(
+                cloth
+                    .positions()
+                    .iter()
+                    .map(|&p| p.into())
+                    .collect::<Vec<Vec3>>(),
+            );
+        }
+    }
+
+    // The file, played.
+    let mut played = Played::read(&out);
+    assert_eq!(played.keys.len(), frames / every + 1);
+    assert!(
+        (played.keys[played.keys.len() - 1] - (frames as f64 * dt) as f32).abs() < 1e-4,
+        "the animation covers the whole bake, looping the 2 s walk"
+    );
+    let cape_node = played
+        .character
+        .primitives()
+        .iter()
+        .position(|p| p.positions.len() == 20 * 24)
+        .expect("a cape primitive");
+    let body_node = 1 - cape_node;
+    let keys = played.keys.clone();
+    for (k, &t) in keys.iter().enumerate() {
+        played.at(t);
+        let prims = played.character.primitives();
+        let want_b: Vec<DVec3> = want_body[k].iter().map(|p| p.as_dvec3()).collect();
+        let want_c: Vec<DVec3> = want_cape[k].iter().map(|p| p.as_dvec3()).collect();
+        assert_close(
+            &prims[body_node].positions,
+            &want_b,
+            &format!("body at key {k}"),
+        );
+        assert_close(
+            &prims[cape_node].positions,
+            &want_c,
+            &format!("cape at key {k}"),
+        );
+    }
+    // Three.js plays the same file (CI).
+    let nodes: Vec<usize> = played
+        .character
+        .primitives()
+        .iter()
+        .map(|p| p.node)
+        .collect();
+    let expected: Vec<Vec<(usize, usize, &[Vec3])>> = (0..keys.len())
+        .map(|k| {
+            vec![
+                (nodes[body_node], 0, want_body[k].as_slice()),
+                (nodes[cape_node], 0, want_cape[k].as_slice()),
+            ]
+        })
+        .collect();
+    playback::leave_primitives_for_playback("character_cape", &out, &keys, &expected);
+
+    // Bad input: a scene without secondary motion, a clip that does not exist, a
+    // misspelt field, a character that is no humanoid (a cape needs shoulders).
+    std::fs::write(&scene, r#"{"fps": 60}"#).unwrap();
+    let result = bake(&scene, 10, &out, &["--character", input.to_str().unwrap()]);
+    assert!(!result.status.success());
+    assert!(String::from_utf8_lossy(&result.stderr).contains("names no secondary motion"));
+    std::fs::write(&scene, r#"{"cape": {}}"#).unwrap();
+    let result = bake(
+        &scene,
+        10,
+        &out,
+        &["--character", input.to_str().unwrap(), "--clip", "run"],
+    );
+    assert!(String::from_utf8_lossy(&result.stderr).contains("no clip 'run'"));
+    std::fs::write(&scene, r#"{"cape": {"colums": 3}}"#).unwrap();
+    let result = bake(&scene, 10, &out, &["--character", input.to_str().unwrap()]);
+    assert!(String::from_utf8_lossy(&result.stderr).contains("unknown field `colums`"));
+    std::fs::write(&scene, r#"{"cape": {}}"#).unwrap();
+    let simple = testdata::file("assets/gltf/RiggedSimple.glb").unwrap();
+    let result = bake(&scene, 10, &out, &["--character", simple.to_str().unwrap()]);
+    let message = String::from_utf8_lossy(&result.stderr);
+    assert!(!result.status.success());
+    assert!(message.contains("follow no known scheme"), "{message}");
+}

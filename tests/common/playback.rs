@@ -18,6 +18,19 @@ pub fn playback_dir() -> Option<PathBuf> {
 /// expected world positions of that primitive at `times` of clip 0: `frames[k]` at
 /// `times[k]`. Does nothing when `SINEW_GLTF_OUT` is unset.
 pub fn leave_for_playback(name: &str, file: &Path, times: &[f32], frames: &[Vec<Vec3>]) {
+    let frames: Vec<Vec<(usize, usize, &[Vec3])>> =
+        frames.iter().map(|f| vec![(0, 0, f.as_slice())]).collect();
+    leave_primitives_for_playback(name, file, times, &frames);
+}
+
+/// [`leave_for_playback`] for several primitives: `frames[k]` lists, at `times[k]`, the
+/// expected world positions of primitive `p` drawn by node `n` as `(n, p, positions)`.
+pub fn leave_primitives_for_playback(
+    name: &str,
+    file: &Path,
+    times: &[f32],
+    frames: &[Vec<(usize, usize, &[Vec3])>],
+) {
     let Some(dir) = playback_dir() else {
         return;
     };
@@ -34,24 +47,32 @@ pub fn leave_for_playback(name: &str, file: &Path, times: &[f32], frames: &[Vec<
     );
     for (k, frame) in frames.iter().enumerate() {
         json.push_str(if k == 0 { "[" } else { ",[" });
-        json.push_str("{\"node\":0,\"primitive\":0,\"positions\":[");
-        for (v, p) in frame.iter().enumerate() {
-            assert!(
-                p.is_finite(),
-                "{name}: vertex {v} at {} is not finite",
-                times[k]
-            );
+        for (i, (node, primitive, positions)) in frame.iter().enumerate() {
             write!(
                 json,
-                "{}{},{},{}",
-                if v == 0 { "" } else { "," },
-                p.x,
-                p.y,
-                p.z
+                "{}{{\"node\":{node},\"primitive\":{primitive},\"positions\":[",
+                if i == 0 { "" } else { "," }
             )
             .unwrap();
+            for (v, p) in positions.iter().enumerate() {
+                assert!(
+                    p.is_finite(),
+                    "{name}: vertex {v} at {} is not finite",
+                    times[k]
+                );
+                write!(
+                    json,
+                    "{}{},{},{}",
+                    if v == 0 { "" } else { "," },
+                    p.x,
+                    p.y,
+                    p.z
+                )
+                .unwrap();
+            }
+            json.push_str("]}");
         }
-        json.push_str("]}]");
+        json.push(']');
     }
     json.push_str("]}\n");
     std::fs::write(dir.join(format!("{name}.expected.json")), json).unwrap();

@@ -255,6 +255,73 @@ impl Clip {
         }
     }
 
+    /// A clip that plays back sampled poses: `poses[k]` at `times[k]` (strictly
+    /// increasing), LINEAR between keys. A joint gets a translation, rotation or scale
+    /// track only where that part of its transform changes between the poses (rotations
+    /// kept on one hemisphere from key to key); a morph weight likewise. The joint and
+    /// weight counts are the first pose's.
+    ///
+    /// Errors: no pose, a count of times other than of poses, poses of different
+    /// sizes, times not strictly increasing.
+    pub fn from_poses(name: impl Into<String>, times: &[f32], poses: &[Pose]) -> Result<Self> {
+        let first = poses
+            .first()
+            .ok_or_else(|| Error::invalid_parameter("poses", "a clip needs at least one pose"))?;
+        if times.len() != poses.len() {
+            return Err(Error::invalid_parameter(
+                "times",
+                format!("{} times for {} poses", times.len(), poses.len()),
+            ));
+        }
+        let (joints, weights) = (first.local.len(), first.weights.len());
+        if let Some(k) = poses
+            .iter()
+            .position(|p| p.local.len() != joints || p.weights.len() != weights)
+        {
+            return Err(Error::invalid_parameter(
+                "poses",
+                format!("pose {k} has another joint or weight count than pose 0"),
+            ));
+        }
+        let mut clip = Clip::new(name, joints, weights);
+        for j in 0..joints {
+            let at = |k: usize| poses[k].local[j];
+            let t0 = at(0);
+            if poses
+                .iter()
+                .any(|p| p.local[j].translation != t0.translation)
+            {
+                let values = (0..poses.len()).map(|k| at(k).translation).collect();
+                clip.joints[j].translation =
+                    Some(Track::new(times.to_vec(), values, Interpolation::Linear)?);
+            }
+            if poses.iter().any(|p| p.local[j].rotation != t0.rotation) {
+                let mut values: Vec<Quat> = Vec::with_capacity(poses.len());
+                for k in 0..poses.len() {
+                    let mut q = at(k).rotation;
+                    if values.last().is_some_and(|p| p.dot(q) < 0.0) {
+                        q = -q;
+                    }
+                    values.push(q);
+                }
+                clip.joints[j].rotation =
+                    Some(Track::new(times.to_vec(), values, Interpolation::Linear)?);
+            }
+            if poses.iter().any(|p| p.local[j].scale != t0.scale) {
+                let values = (0..poses.len()).map(|k| at(k).scale).collect();
+                clip.joints[j].scale =
+                    Some(Track::new(times.to_vec(), values, Interpolation::Linear)?);
+            }
+        }
+        for w in 0..weights {
+            if poses.iter().any(|p| p.weights[w] != first.weights[w]) {
+                let values = poses.iter().map(|p| p.weights[w]).collect();
+                clip.weights[w] = Some(Track::new(times.to_vec(), values, Interpolation::Linear)?);
+            }
+        }
+        Ok(clip)
+    }
+
     /// Number of joints the clip binds.
     pub fn joint_count(&self) -> usize {
         self.joints.len()

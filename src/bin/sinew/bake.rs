@@ -16,6 +16,9 @@
 //! error) leaves a valid file holding the keys of the frames done before the failure,
 //! and the command fails with an error naming the frame that failed and the keys
 //! written. The statistics (`--stats`) hold the frames done, as in `simulate`.
+//!
+//! With `--character CHARACTER.glb [--clip C]` the scene is a secondary-motion scene
+//! instead (a cape on the character), baked by [`crate::bake_character`].
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -51,6 +54,13 @@ pub struct BakeArgs {
     /// No progress bar and no summary.
     #[arg(long)]
     pub quiet: bool,
+    /// A glTF character to play, with the secondary motion SCENE describes (a cape)
+    /// riding on it; see `bake_character`.
+    #[arg(long)]
+    pub character: Option<PathBuf>,
+    /// The character's clip to play, by name or index (default the first).
+    #[arg(long, requires = "character")]
+    pub clip: Option<String>,
 }
 
 /// Sides of the tube a rope is baked as.
@@ -66,6 +76,20 @@ pub fn run(args: &BakeArgs) -> Result<(), Failure> {
     }
     if args.every == 0 {
         return Err("--every must be at least 1".into());
+    }
+    if let Some(character) = &args.character {
+        if args.stats.is_some() {
+            return Err("--stats is for simulation scenes, not for a character".into());
+        }
+        return crate::bake_character::run(&crate::bake_character::CharacterBake {
+            scene: &args.scene,
+            character,
+            clip: args.clip.as_deref(),
+            frames: args.frames,
+            every: args.every,
+            out: &args.out,
+            quiet: args.quiet,
+        });
     }
     let mut sim = build(&args.scene, args.precision)?;
     let n = sim.vertex_count();

@@ -35,6 +35,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand, ValueEnum};
 mod bake;
+mod bake_character;
 mod cage;
 mod convert;
 mod deform;

@@ -454,6 +454,42 @@ impl GltfDocument {
         })
     }
 
+    /// Appends the nodes, meshes, skins and animations of `other`, renumbered after
+    /// this document's, and its scene roots (every parentless node of `other` when it
+    /// lists none) to this scene's. Returns the index `other`'s node 0 now has.
+    pub fn append(&mut self, other: GltfDocument) -> usize {
+        let (nodes, meshes, skins) = (self.nodes.len(), self.meshes.len(), self.skins.len());
+        if self.scene_roots.is_empty() {
+            self.scene_roots = roots_of(&self.nodes);
+        }
+        let other_roots = if other.scene_roots.is_empty() {
+            roots_of(&other.nodes)
+        } else {
+            other.scene_roots.clone()
+        };
+        self.scene_roots
+            .extend(other_roots.iter().map(|r| r + nodes));
+        self.nodes.extend(other.nodes.into_iter().map(|mut n| {
+            n.children.iter_mut().for_each(|c| *c += nodes);
+            n.mesh = n.mesh.map(|m| m + meshes);
+            n.skin = n.skin.map(|s| s + skins);
+            n
+        }));
+        self.meshes.extend(other.meshes);
+        self.skins.extend(other.skins.into_iter().map(|mut s| {
+            s.joints.iter_mut().for_each(|j| *j += nodes);
+            s.skeleton_root = s.skeleton_root.map(|r| r + nodes);
+            s.root = s.root.map(|r| r + nodes);
+            s
+        }));
+        self.animations
+            .extend(other.animations.into_iter().map(|mut a| {
+                a.channels.iter_mut().for_each(|c| c.node += nodes);
+                a
+            }));
+        nodes
+    }
+
     /// Appends `clip` as an animation: the tracks of joint `j` drive node
     /// `node_of_joint[j]` (translation, rotation and scale channels; morph weights are
     /// not carried). A clip without tracks adds nothing.
@@ -1629,4 +1665,17 @@ fn build(doc: &GltfDocument, bin_uri: Option<&str>) -> Result<Built> {
         bin: b.bin,
         warnings,
     })
+}
+
+/// The nodes no node lists as a child, in index order.
+fn roots_of(nodes: &[DocumentNode]) -> Vec<usize> {
+    let mut child = vec![false; nodes.len()];
+    for n in nodes {
+        for &c in &n.children {
+            if let Some(slot) = child.get_mut(c) {
+                *slot = true;
+            }
+        }
+    }
+    (0..nodes.len()).filter(|&n| !child[n]).collect()
 }
