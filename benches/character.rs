@@ -23,7 +23,10 @@ fn cape_frame(c: &mut Criterion) {
     let mut character = GltfCharacter::new(scene).expect("character");
     let body = BodyCapsules::fit(&mut character, &CapsuleFitOptions::default()).expect("capsules");
     let options = CapeOptions::default();
-    let mut cloth = cape(&mut character, body, &options).expect("cape");
+    character
+        .evaluate(Some(0), 0.0, SkinningMethod::Linear)
+        .expect("pose");
+    let mut cloth = cape(&character, body, &options).expect("cape");
     let duration = character.scene().animation.clips[0].duration();
     let dt = options.stepping.frame_dt as f32;
     // Settle the cape into the walk first.

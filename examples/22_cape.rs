@@ -36,7 +36,8 @@ fn main() -> Result<(), Failure> {
     let started = Instant::now();
     let body = BodyCapsules::fit(&mut character, &CapsuleFitOptions::default())?;
     let options = CapeOptions::default();
-    let mut cloth = cape(&mut character, body, &options)?;
+    character.evaluate(Some(0), 0.0, SkinningMethod::Linear)?;
+    let mut cloth = cape(&character, body, &options)?;
     println!(
         "cape: {} particles ({} x {}), {} attached to the skin, {} body capsules (radii {:.3}..{:.3} m), built in {:.1} ms",
         cloth.len(),

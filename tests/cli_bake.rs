@@ -541,12 +541,12 @@ fn a_character_bakes_with_its_cape() {
         rows: 24,
         ..Default::default()
     };
-    let mut cloth = cape(&mut character, body, &options).unwrap();
     let dt = 1.0 / 60.0;
     let time_of = |f: usize| ((f as f64 * dt) as f32) % duration;
     character
         .evaluate(Some(0), time_of(0), SkinningMethod::Linear)
         .unwrap();
+    let mut cloth = cape(&character, body, &options).unwrap();
     let mut want_body = Vec::new();
     let mut want_cape = Vec::new();
     for f in 0..=frames {

@@ -13,8 +13,12 @@ pub struct StartupOptions {
     pub frames: Option<u32>,
     /// Where to write a PNG of the window after `frames` frames.
     pub screenshot: Option<PathBuf>,
-    /// A file to open at start (its scene is chosen by the extension).
-    pub open: Option<PathBuf>,
+    /// Files to open at start, in order (each goes to the current scene when it takes
+    /// it, else to the scene its extension chooses).
+    pub open: Vec<PathBuf>,
+    /// Write the app's status (as the page's `status()` reports it) here as JSON when
+    /// the window closes (after `--frames N` in a scripted run).
+    pub status: Option<PathBuf>,
     /// Export the scene's result as glTF (GLB) here after `frames` frames; recording
     /// scenes record from the first frame.
     pub export: Option<PathBuf>,
@@ -43,7 +47,10 @@ OPTIONS:
     --scene NAME           start with the scene NAME (see --list-scenes)
     --frames N             render N frames, then exit (after --screenshot, if given)
     --screenshot OUT.png   after N frames (default 10) save the window as a PNG and exit
-    --open FILE            open FILE at start (.obj .off .mesh .msh .gltf .glb .bvh)
+    --open FILE            open FILE at start (.obj .off .mesh .msh .gltf .glb .bvh); may be
+                           given more than once (a character and a BVH for the Character lab)
+    --status OUT.json      write the app's status (scene, files, errors, timings) as JSON
+                           when the window closes
     --export OUT.glb       after N frames (default 10) export the scene's result as glTF
                            (simulations record every frame from the start), then exit
     -h, --help             print this help
@@ -100,7 +107,8 @@ where
                 options.frames = Some(frames);
             }
             "--screenshot" => options.screenshot = Some(PathBuf::from(value("--screenshot")?)),
-            "--open" => options.open = Some(PathBuf::from(value("--open")?)),
+            "--open" => options.open.push(PathBuf::from(value("--open")?)),
+            "--status" => options.status = Some(PathBuf::from(value("--status")?)),
             "--export" => options.export = Some(PathBuf::from(value("--export")?)),
             other => return Err(format!("unknown argument {other:?} (try --help)")),
         }

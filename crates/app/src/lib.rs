@@ -183,6 +183,9 @@ pub struct SinewApp {
     web_files: WebFileQueue,
     #[cfg(not(target_arch = "wasm32"))]
     automation: Option<automation::Automation>,
+    /// Where `--status` writes the status when the window closes (native).
+    #[cfg(not(target_arch = "wasm32"))]
+    status_path: Option<std::path::PathBuf>,
 }
 
 /// Dropped files read by the browser: name and bytes (or the read error).
@@ -260,6 +263,8 @@ impl SinewApp {
             0
         };
         let open = options.open.clone();
+        #[cfg(not(target_arch = "wasm32"))]
+        let status_path = options.status.clone();
         let mut scene = (SCENES[scene_index].create)();
         if let Ok(GpuSummary {
             compute: Some(compute),
@@ -295,9 +300,11 @@ impl SinewApp {
             web_files: WebFileQueue::default(),
             #[cfg(not(target_arch = "wasm32"))]
             automation: None,
+            #[cfg(not(target_arch = "wasm32"))]
+            status_path,
         };
         #[cfg(not(target_arch = "wasm32"))]
-        if let Some(path) = open {
+        for path in open {
             app.open_path(&path.display().to_string());
         }
         #[cfg(target_arch = "wasm32")]
@@ -970,6 +977,19 @@ impl SinewApp {
 }
 
 impl eframe::App for SinewApp {
+    /// Writes `--status` (native).
+    #[cfg(not(target_arch = "wasm32"))]
+    fn on_exit(&mut self) {
+        if let Some(path) = &self.status_path {
+            let written = serde_json::to_string_pretty(&self.status())
+                .map_err(|e| e.to_string())
+                .and_then(|json| std::fs::write(path, json).map_err(|e| e.to_string()));
+            if let Err(error) = written {
+                log::error!("could not write the status {}: {error}", path.display());
+            }
+        }
+    }
+
     /// Lets the web handle reach the app (`eframe::WebRunner::app_mut`).
     #[cfg(target_arch = "wasm32")]
     fn as_any_mut(&mut self) -> Option<&mut dyn std::any::Any> {
@@ -1040,24 +1060,24 @@ fn with_warnings(summary: String, warnings: &[String]) -> String {
 /// A clock for timing the scene update (the browser's `performance.now()` on the web,
 /// where `std::time::Instant` is unavailable).
 #[cfg(not(target_arch = "wasm32"))]
-fn web_time_now() -> std::time::Instant {
+pub(crate) fn web_time_now() -> std::time::Instant {
     std::time::Instant::now()
 }
 
 #[cfg(not(target_arch = "wasm32"))]
-fn elapsed_seconds(start: std::time::Instant) -> f32 {
+pub(crate) fn elapsed_seconds(start: std::time::Instant) -> f32 {
     start.elapsed().as_secs_f32()
 }
 
 #[cfg(target_arch = "wasm32")]
-fn web_time_now() -> f64 {
+pub(crate) fn web_time_now() -> f64 {
     web_sys::window()
         .and_then(|window| window.performance())
         .map_or(0.0, |performance| performance.now())
 }
 
 #[cfg(target_arch = "wasm32")]
-fn elapsed_seconds(start: f64) -> f32 {
+pub(crate) fn elapsed_seconds(start: f64) -> f32 {
     ((web_time_now() - start) / 1000.0) as f32
 }
 

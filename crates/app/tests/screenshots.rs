@@ -250,3 +250,74 @@ fn a_malformed_file_shows_an_error_and_the_app_keeps_running() {
     let (differ, colored) = viewport_statistics(&image);
     assert!(differ > 0.05 && colored > 0.002, "{differ} {colored}");
 }
+
+/// The Character lab on the user's files, as a user starts it:
+/// `--scene "Character lab" --open CesiumMan.glb --open 01_01.bvh --status ST.json`.
+/// The status names what was put on what and no error; the picture shows the
+/// character (and its cape). A BVH that is not one keeps the scene and reports why.
+#[test]
+fn the_character_lab_puts_a_bvh_on_a_gltf_character() {
+    if !display_available() {
+        return;
+    }
+    let (Some(character), Some(motion)) = (
+        sinew_testsupport::testdata::file("assets/gltf/CesiumMan.glb"),
+        sinew_testsupport::testdata::file("assets/bvh/01_01.bvh"),
+    ) else {
+        return;
+    };
+    let dir = output_dir();
+    let out = dir.join("character_lab_cesium_man.png");
+    let status = dir.join("character_lab_cesium_man.json");
+    let _ = std::fs::remove_file(&out);
+    let _ = std::fs::remove_file(&status);
+    let output = app()
+        .args(["--scene", "Character lab", "--frames", "30", "--screenshot"])
+        .arg(&out)
+        .arg("--open")
+        .arg(&character)
+        .arg("--open")
+        .arg(&motion)
+        .arg("--status")
+        .arg(&status)
+        .output()
+        .expect("run sinew-app");
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "{stderr}");
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&status).expect("the status file"))
+            .expect("JSON");
+    eprintln!("{json:#}");
+    assert_eq!(json["scene"], "Character lab");
+    assert!(json["file_error"].is_null(), "{}", json["file_error"]);
+    let summary = json["file_summary"].as_str().expect("a summary");
+    assert!(
+        summary.starts_with("01_01.bvh on CesiumMan.glb"),
+        "{summary}"
+    );
+    let image = read_png(&out);
+    let (differ, colored) = viewport_statistics(&image);
+    assert!(differ > 0.05 && colored > 0.002, "{differ} {colored}");
+
+    // A broken BVH: the error is reported, the lab keeps CesiumMan.
+    let bad = dir.join("broken.bvh");
+    std::fs::write(&bad, "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0\n").expect("write");
+    let output = app()
+        .args(["--scene", "Character lab", "--frames", "3", "--status"])
+        .arg(&status)
+        .arg("--open")
+        .arg(&character)
+        .arg("--open")
+        .arg(&bad)
+        .output()
+        .expect("run sinew-app");
+    assert!(output.status.success());
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&status).expect("status")).expect("JSON");
+    assert!(
+        json["file_error"]
+            .as_str()
+            .is_some_and(|e| e.contains("broken.bvh")),
+        "{json:#}"
+    );
+}

@@ -899,3 +899,101 @@ mod tests {
         assert_eq!(b.tet_count(), 6 * 20 * 2 * 2);
     }
 }
+
+/// A jointed mannequin: a humanoid skeleton with the CMU motion-capture joint names
+/// (`Hips`, `Spine`, `Spine1`, `Neck`, `Head`, `LeftShoulder`, `LeftArm`, `LeftForeArm`,
+/// `LeftHand`, `LeftUpLeg`, `LeftLeg`, `LeftFoot`, `LeftToeBase` and the right side), and a
+/// body of rigid segments, one capped cylinder per bone and a ball for the head, each
+/// vertex moving with one joint. It stands on `y = 0`, `+Y` up, facing `+Z` (its left on
+/// `+X`), in a T-pose, 1.75 m tall; every joint's rest rotation is the identity.
+#[derive(Clone, Debug)]
+pub struct Mannequin {
+    /// The joints (root `Hips`).
+    pub skeleton: crate::skeleton::Skeleton,
+    /// The body at the rest pose (world coordinates).
+    pub mesh: TriMesh,
+    /// The joint every vertex follows.
+    pub joint_of_vertex: Vec<u32>,
+}
+
+/// The mannequin of [`Mannequin`].
+pub fn mannequin() -> Result<Mannequin> {
+    use crate::transform::Transform;
+    let mut names: Vec<String> = Vec::new();
+    let mut parents: Vec<Option<usize>> = Vec::new();
+    let mut offsets: Vec<DVec3> = Vec::new();
+    let mut add = |name: &str, parent: Option<usize>, offset: DVec3| {
+        names.push(name.to_owned());
+        parents.push(parent);
+        offsets.push(offset);
+        names.len() - 1
+    };
+    let v = DVec3::new;
+    let hips = add("Hips", None, v(0.0, 0.95, 0.0));
+    let spine = add("Spine", Some(hips), v(0.0, 0.12, 0.0));
+    let chest = add("Spine1", Some(spine), v(0.0, 0.2, 0.0));
+    let neck = add("Neck", Some(chest), v(0.0, 0.2, 0.0));
+    let head = add("Head", Some(neck), v(0.0, 0.1, 0.0));
+    // (joint, end of its segment relative to it, radius): the body's segments.
+    let mut segments: Vec<(usize, DVec3, f64)> = vec![
+        (hips, v(0.0, 0.12, 0.0), 0.13),
+        (spine, v(0.0, 0.2, 0.0), 0.14),
+        (chest, v(0.0, 0.2, 0.0), 0.15),
+        (neck, v(0.0, 0.1, 0.0), 0.05),
+    ];
+    for (side, x) in [("Left", 1.0), ("Right", -1.0)] {
+        let shoulder = add(
+            &format!("{side}Shoulder"),
+            Some(chest),
+            v(0.04 * x, 0.15, 0.0),
+        );
+        let arm = add(&format!("{side}Arm"), Some(shoulder), v(0.14 * x, 0.0, 0.0));
+        let forearm = add(&format!("{side}ForeArm"), Some(arm), v(0.28 * x, 0.0, 0.0));
+        let hand = add(&format!("{side}Hand"), Some(forearm), v(0.26 * x, 0.0, 0.0));
+        let up_leg = add(&format!("{side}UpLeg"), Some(hips), v(0.1 * x, -0.05, 0.0));
+        let leg = add(&format!("{side}Leg"), Some(up_leg), v(0.0, -0.42, 0.0));
+        let foot = add(&format!("{side}Foot"), Some(leg), v(0.0, -0.41, 0.0));
+        let toe = add(&format!("{side}ToeBase"), Some(foot), v(0.0, -0.05, 0.13));
+        segments.extend([
+            (shoulder, v(0.14 * x, 0.0, 0.0), 0.055),
+            (arm, v(0.28 * x, 0.0, 0.0), 0.045),
+            (forearm, v(0.26 * x, 0.0, 0.0), 0.038),
+            (hand, v(0.1 * x, 0.0, 0.0), 0.035),
+            (up_leg, v(0.0, -0.42, 0.0), 0.075),
+            (leg, v(0.0, -0.41, 0.0), 0.055),
+            (foot, v(0.0, -0.04, 0.13), 0.04),
+            (toe, v(0.0, 0.0, 0.06), 0.035),
+        ]);
+    }
+    let rest: Vec<Transform> = offsets
+        .iter()
+        .map(|o| Transform::from_translation(o.as_vec3()))
+        .collect();
+    let skeleton = crate::skeleton::Skeleton::new(names, parents, rest)?;
+    let world = skeleton.rest_world();
+    let at = |j: usize| world[j].w_axis.truncate().as_dvec3();
+    let mut positions = Vec::new();
+    let mut triangles = Vec::new();
+    let mut joint_of_vertex = Vec::new();
+    let mut push = |part: TriMesh, place: &dyn Fn(DVec3) -> DVec3, joint: usize| {
+        let first = positions.len() as u32;
+        positions.extend(part.positions().iter().map(|&p| place(p)));
+        triangles.extend(part.triangles().iter().map(|t| t.map(|i| i + first)));
+        joint_of_vertex.extend(std::iter::repeat_n(joint as u32, part.vertex_count()));
+    };
+    for &(joint, end, radius) in &segments {
+        let length = end.length();
+        let part = cylinder(radius, length, 16, 2, true)?;
+        let rotation = glam::DQuat::from_rotation_arc(DVec3::Y, end / length);
+        let origin = at(joint);
+        push(part, &|p| origin + rotation * p, joint);
+    }
+    let ball = uv_sphere(0.11, 16, 10)?;
+    let centre = at(head) + v(0.0, 0.1, 0.0);
+    push(ball, &|p| centre + p, head);
+    Ok(Mannequin {
+        skeleton,
+        mesh: TriMesh::new(positions, triangles)?,
+        joint_of_vertex,
+    })
+}

@@ -61,7 +61,10 @@ fn cape_on_walking_cesium_man() {
     };
     let body = BodyCapsules::fit(&mut character, &CapsuleFitOptions::default()).unwrap();
     let options = CapeOptions::default();
-    let mut cloth = cape(&mut character, body, &options).unwrap();
+    character
+        .evaluate(Some(0), 0.0, SkinningMethod::Linear)
+        .unwrap();
+    let mut cloth = cape(&character, body, &options).unwrap();
     assert_eq!(cloth.len(), options.columns * options.rows);
     cloth.set_measure_penetration(true);
     let duration = character.scene().animation.clips[0].duration();

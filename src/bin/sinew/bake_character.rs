@@ -16,7 +16,7 @@
 //! `"cape": {}` takes its defaults). The output holds the character as its file has it
 //! (nodes, meshes, skins) with one animation, the clip resampled at every baked frame
 //! over the whole bake (so a clip shorter than the bake loops in the file too), and the
-//! cape as a mesh node whose morph weights, in the same animation, play its baked
+//! cape as a mesh node (`cloth`) whose morph weights, in the same animation, play its baked
 //! frames (`sinew_geometry::io::gltf_bake::vertex_animation_document`). A run that
 //! fails part way writes the frames done before the failure and names the frame.
 
@@ -24,13 +24,11 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use serde::Deserialize;
-use sinew::geometry::clip::{Clip, Pose};
+use sinew::geometry::clip::Pose;
 use sinew::geometry::glam::Vec3;
-use sinew::geometry::io::gltf_bake::vertex_animation_document;
 use sinew::geometry::io::gltf_skin;
-use sinew::geometry::io::gltf_write::GltfDocument;
 use sinew::solver::motion::skinned_cloth::{
-    BodyCapsules, CapeOptions, CapsuleFitOptions, SkinnedCloth, cape,
+    BodyCapsules, CapeOptions, CapsuleFitOptions, SkinnedCloth, cape, character_bake_document,
 };
 use sinew::solver::rig::{GltfCharacter, SkinningMethod};
 use sinew::solver::sim::ClothParams;
@@ -157,14 +155,9 @@ pub fn run(args: &CharacterBake<'_>) -> Result<(), Failure> {
         None => 0,
     };
     let duration = scene.animation.clips[clip].duration();
-    let mut document = GltfDocument::from_scene(&scene)?;
-    let node_of_joint: Vec<usize> = (0..scene.animation.nodes().joint_count())
-        .map(|j| scene.animation.node_of_joint(j).unwrap_or(j))
-        .collect();
     let mut character = GltfCharacter::new(scene)?;
     let started = Instant::now();
     let body = BodyCapsules::fit(&mut character, &CapsuleFitOptions::default())?;
-    let mut cloth: SkinnedCloth = cape(&mut character, body, &cape_options)?;
     let dt = cape_options.stepping.frame_dt;
     let time_of = |f: usize| -> f32 {
         let t = (f as f64 * dt) as f32;
@@ -172,6 +165,7 @@ pub fn run(args: &CharacterBake<'_>) -> Result<(), Failure> {
     };
     // The cape hangs from the clip's first pose, not the rest pose.
     character.evaluate(Some(clip), time_of(0), SkinningMethod::Linear)?;
+    let mut cloth: SkinnedCloth = cape(&character, body, &cape_options)?;
     let mut poses: Vec<Pose> = Vec::new();
     let mut frames: Vec<Vec<Vec3>> = Vec::new();
     let mut failure = None;
@@ -202,22 +196,14 @@ pub fn run(args: &CharacterBake<'_>) -> Result<(), Failure> {
             .and_then(|s| s.to_str())
             .unwrap_or("bake")
             .to_owned();
-        document.animations.clear();
-        let motion = Clip::from_poses(&name, &times, &poses)?;
-        document.add_clip(&motion, &node_of_joint)?;
-        let views: Vec<&[Vec3]> = frames.iter().map(Vec::as_slice).collect();
-        let baked = vertex_animation_document("cape", &views, cloth.triangles(), &times)?;
-        let first = document.append(baked);
-        // One animation: the character's channels and the cape's weights together.
-        if document.animations.len() == 2 {
-            let cape_animation = document.animations.pop().expect("two animations");
-            document.animations[0]
-                .channels
-                .extend(cape_animation.channels);
-        } else if let Some(a) = document.animations.last_mut() {
-            a.name = name;
-        }
-        debug_assert!(first > 0);
+        let document = character_bake_document(
+            character.scene(),
+            &name,
+            &times,
+            &poses,
+            &frames,
+            cloth.triangles(),
+        )?;
         document.write_file(args.out)?;
     }
     if let Some(e) = failure {

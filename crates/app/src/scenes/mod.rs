@@ -3,6 +3,7 @@
 
 pub mod blendshapes;
 pub mod cage;
+pub mod character_lab;
 pub mod default_mesh;
 pub mod fem_bar;
 pub mod fem_beam;
@@ -255,6 +256,11 @@ pub const SCENES: &[SceneEntry] = &[
         name: ik::IkScene::NAME,
         create: || Box::new(ik::IkScene::new()),
         extensions: &[],
+    },
+    SceneEntry {
+        name: character_lab::CharacterLabScene::NAME,
+        create: || Box::new(character_lab::CharacterLabScene::new()),
+        extensions: &["gltf", "glb", "bvh"],
     },
 ];
 

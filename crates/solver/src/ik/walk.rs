@@ -186,6 +186,41 @@ impl Biped {
     }
 }
 
+impl Biped {
+    /// The biped's skeleton with the CMU motion-capture names
+    /// ([`crate::motion::NamingScheme::Cmu`]): `Hips`, `Spine`, `Spine1` (the chest),
+    /// `Head`, and `LeftUpLeg`, `LeftLeg`, `LeftFoot`, `LeftToeBase` and the right side,
+    /// so that its walk can be retargeted onto humanoids without a joint map.
+    pub fn cmu_skeleton(&self) -> Result<Skeleton> {
+        let rename = |name: &str| -> String {
+            let (side, part) = match name.split_once('_') {
+                Some(("l", part)) => ("Left", part),
+                Some(("r", part)) => ("Right", part),
+                _ => ("", name),
+            };
+            let base = match part {
+                "pelvis" => "Hips",
+                "spine" => "Spine",
+                "chest" => "Spine1",
+                "head" => "Head",
+                "hip" => "UpLeg",
+                "knee" => "Leg",
+                "ankle" => "Foot",
+                "toe" => "ToeBase",
+                other => other,
+            };
+            format!("{side}{base}")
+        };
+        let s = &self.skeleton;
+        Skeleton::new(
+            s.names().iter().map(|n| rename(n)).collect(),
+            s.parents().to_vec(),
+            s.rest_local().to_vec(),
+        )
+        .map_err(Into::into)
+    }
+}
+
 /// A periodic scalar curve over the phase `[0, 1)`: a geometry-crate cubic Hermite
 /// [`Track`] through the keys and a copy of the first key at phase 1, with periodic
 /// Catmull-Rom tangents `m_i = (v_{i+1} - v_{i-1}) / (t_{i+1} - t_{i-1})` (neighbours

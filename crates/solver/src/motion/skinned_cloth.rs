@@ -854,16 +854,17 @@ fn humanoid(character: &GltfCharacter) -> Result<(usize, usize, usize, usize, Ve
     ))
 }
 
-/// A cape on `character`'s back: a `columns x rows` grid hung from the shoulders, a gap
-/// behind the back, its top row attached to the skin of the torso and the rest free,
-/// colliding with `body`. The character must be a humanoid whose names a
+/// A cape on `character`'s back, as it is posed now: a `columns x rows` grid hung from
+/// the shoulders, a gap behind the back, its top row attached to the skin of the torso
+/// and the rest free, colliding with `body`. Pose the character where its motion starts
+/// (the clip's first frame) before hanging the cape, so the first step does not jerk
+/// the pins from another pose. The character must be a humanoid whose names a
 /// [`NamingScheme`] knows, standing +Y up (glTF's convention); it faces the way its
-/// feet point (its left cross up, without feet). The character is left at its rest
-/// pose.
+/// feet point (its left cross up, without feet).
 ///
 /// Errors: no recognisable hips, chest or upper arms, invalid options.
 pub fn cape(
-    character: &mut GltfCharacter,
+    character: &GltfCharacter,
     body: BodyCapsules,
     options: &CapeOptions,
 ) -> Result<SkinnedCloth> {
@@ -892,7 +893,6 @@ pub fn cape(
         ));
     }
     let (hips, chest, left, right, feet) = humanoid(character)?;
-    character.evaluate(None, 0.0, SkinningMethod::Linear)?;
     let world = character.joint_world();
     let at = |j: usize| world[j].w_axis.truncate();
     let up = Vec3::Y;
@@ -983,6 +983,62 @@ pub fn cape(
         character,
         options.stepping,
     )
+}
+
+/// The character of `scene` with a baked cloth, as one glTF document: the character's
+/// nodes, meshes and skins as the file has them, one animation `name` of its sampled
+/// `poses` (LINEAR, `poses[k]` at `times[k]`, [`Clip::from_poses`]) that replaces the
+/// file's, and the cloth as a mesh node `cloth` whose morph weights in that same
+/// animation play `cloth_frames` at the same times
+/// ([`sinew_geometry::io::gltf_bake::vertex_animation_document`]).
+///
+/// Errors: fewer than two keys, counts that differ, and the writer's errors.
+///
+/// [`Clip::from_poses`]: sinew_geometry::clip::Clip::from_poses
+pub fn character_bake_document(
+    scene: &sinew_geometry::io::gltf_skin::GltfScene,
+    name: &str,
+    times: &[f32],
+    poses: &[sinew_geometry::clip::Pose],
+    cloth_frames: &[Vec<Vec3>],
+    cloth_triangles: &[[u32; 3]],
+) -> Result<sinew_geometry::io::gltf_write::GltfDocument> {
+    use sinew_geometry::clip::Clip;
+    use sinew_geometry::io::gltf_bake::vertex_animation_document;
+    use sinew_geometry::io::gltf_write::GltfDocument;
+    if times.len() < 2 || poses.len() != times.len() || cloth_frames.len() != times.len() {
+        return Err(Error::invalid_parameter(
+            "times",
+            format!(
+                "a bake needs two keys or more, with one pose and one cloth frame each (got {} times, {} poses, {} cloth frames)",
+                times.len(),
+                poses.len(),
+                cloth_frames.len()
+            ),
+        ));
+    }
+    let animation = &scene.animation;
+    let node_of_joint: Vec<usize> = (0..animation.nodes().joint_count())
+        .map(|j| animation.node_of_joint(j).unwrap_or(j))
+        .collect();
+    let mut document = GltfDocument::from_scene(scene)?;
+    document.animations.clear();
+    let motion = Clip::from_poses(name, times, poses)?;
+    document.add_clip(&motion, &node_of_joint)?;
+    let views: Vec<&[Vec3]> = cloth_frames.iter().map(Vec::as_slice).collect();
+    let baked = vertex_animation_document("cloth", &views, cloth_triangles, times)?;
+    document.append(baked);
+    // One animation: the character's channels and the cloth's weights together.
+    if document.animations.len() == 2 {
+        let cloth = document.animations.pop().map(|a| a.channels);
+        document.animations[0]
+            .channels
+            .extend(cloth.unwrap_or_default());
+    }
+    if let Some(a) = document.animations.first_mut() {
+        a.name = name.to_owned();
+    }
+    Ok(document)
 }
 
 #[cfg(test)]

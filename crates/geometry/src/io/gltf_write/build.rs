@@ -218,6 +218,59 @@ impl GltfDocument {
         Self::skeleton_document(skeleton, &[], bone_mesh)
     }
 
+    /// A skeleton at rest (as [`GltfDocument::from_skeleton`]) skinning `mesh` rigidly:
+    /// vertex `v` follows joint `joint_of_vertex[v]` with weight 1, the inverse bind
+    /// matrices are the inverse rest world matrices (so the mesh is given at the rest
+    /// pose, in world coordinates). The mesh node is the last, named `name`.
+    ///
+    /// Errors: a joint index per vertex missing or out of range.
+    pub fn from_rigid_skin(
+        skeleton: &Skeleton,
+        mesh: &TriMesh,
+        joint_of_vertex: &[u32],
+        name: &str,
+    ) -> Result<Self> {
+        let n = skeleton.joint_count();
+        if joint_of_vertex.len() != mesh.vertex_count() {
+            return Err(Error::invalid_parameter(
+                "joint_of_vertex",
+                format!(
+                    "{} joints for {} vertices",
+                    joint_of_vertex.len(),
+                    mesh.vertex_count()
+                ),
+            ));
+        }
+        if let Some(v) = joint_of_vertex.iter().position(|&j| j as usize >= n) {
+            return Err(Error::invalid_parameter(
+                "joint_of_vertex",
+                format!(
+                    "vertex {v} follows joint {}, but the skeleton has {n}",
+                    joint_of_vertex[v]
+                ),
+            ));
+        }
+        let mut doc = Self::skeleton_document(skeleton, &[], false)?;
+        let mut prim = primitive(mesh.positions(), mesh.triangles().to_vec())?;
+        prim.influences = Some(rigid_influences(joint_of_vertex));
+        doc.meshes.push(DocumentMesh {
+            name: name.to_owned(),
+            primitives: vec![prim],
+            weights: Vec::new(),
+        });
+        doc.nodes
+            .push(DocumentNode::new(name, Transform::IDENTITY).with_mesh(0, Some(0)));
+        doc.skins.push(Skin {
+            name: "skeleton".into(),
+            joints: (0..n).collect(),
+            inverse_bind: skeleton.inverse_bind().to_vec(),
+            skeleton_root: None,
+            root: None,
+            has_inverse_bind_matrices: true,
+        });
+        Ok(doc)
+    }
+
     /// [`GltfDocument::from_skeleton`], with octahedra also from joints to `tips` (a
     /// joint and a point past it: a BVH's end sites).
     fn skeleton_document(
