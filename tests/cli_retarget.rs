@@ -442,3 +442,71 @@ fn bad_maps_and_targets_are_errors_naming_them() {
         "{stderr}"
     );
 }
+
+/// `--reach node_15=X,Y,Z@T0:T1`: CesiumMan's right hand is on the point through the
+/// hold, read back with `sinew pose`, and the feet stay locked; a joint that does not
+/// exist is an error naming it.
+#[test]
+fn reach_holds_a_hand_on_a_point() {
+    let (Some(motion_path), Some(target_path)) = (
+        testdata::file("assets/bvh/01_01.bvh"),
+        testdata::file("assets/gltf/CesiumMan.glb"),
+    ) else {
+        return;
+    };
+    let plain = temp("plain.glb");
+    let args = |out: &Path, extra: &[String]| -> Vec<String> {
+        let mut a: Vec<String> = [
+            "retarget",
+            motion_path.to_str().unwrap(),
+            "--onto",
+            target_path.to_str().unwrap(),
+            "--foot-lock",
+            "--out",
+            out.to_str().unwrap(),
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+        a.extend(extra.iter().cloned());
+        a
+    };
+    let run = |v: Vec<String>| run_ok(&v.iter().map(String::as_str).collect::<Vec<_>>());
+    run(args(&plain, &[]));
+    let at = |file: &Path, t: f32, name: &str| {
+        pose(file, Some("01_01"), t)
+            .into_iter()
+            .find(|(n, _)| n == name)
+            .unwrap()
+            .1
+    };
+    let chest = at(&plain, 11.5, "node_12");
+    let point = chest + Vec3::new(0.3, 0.05, 0.05);
+    let reached = temp("reached.glb");
+    let spec = format!("node_15={},{},{}@11:12", point.x, point.y, point.z);
+    let printed = run(args(&reached, &["--reach".into(), spec.clone()]));
+    assert!(printed.contains(&format!("reach {spec}")), "{printed}");
+    for t in [11.25f32, 11.5, 11.75] {
+        let hand = at(&reached, t, "node_15");
+        assert!(
+            hand.distance(point) <= 2e-3,
+            "t = {t}: hand {hand}, target {point}"
+        );
+        // The legs are outside the chain: the feet are where the foot lock put them.
+        for foot in ["node_5", "node_9"] {
+            let moved = at(&reached, t, foot).distance(at(&plain, t, foot));
+            assert!(moved <= 1e-5, "t = {t}: {foot} moved {moved}");
+        }
+    }
+    let result = sinew(
+        &args(&reached, &["--reach".into(), "Hand=0,0,0@1:2".into()])
+            .iter()
+            .map(String::as_str)
+            .collect::<Vec<_>>(),
+    );
+    let stderr = String::from_utf8_lossy(&result.stderr);
+    assert!(
+        !result.status.success() && stderr.contains("no joint 'Hand'"),
+        "{stderr}"
+    );
+}

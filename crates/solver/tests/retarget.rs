@@ -479,3 +479,95 @@ fn the_foot_lock_keeps_the_knee_limit() {
     // f32 joint transforms: the bend is recovered from world positions to about 1e-6 rad.
     assert!(worst_outside <= 1e-5, "{worst_outside}");
 }
+
+/// A user's hand target on 01_01 onto CesiumMan, solved by the IK module's Jacobian
+/// solver on the chain from the spine to the right hand: the hand is on its target
+/// (1 mm) through the held frames, the frames outside the hold and its blends are
+/// untouched, and the legs (outside the chain) do not move at all.
+#[test]
+fn a_hand_target_is_reached_and_leaves_the_rest_alone() {
+    use sinew_solver::ik::JointKind;
+    use sinew_solver::motion::{ReachGoal, SourceFrames, reach, retarget_clip};
+    let (Some(motion), Some(path)) = (clip(), testdata::file("assets/gltf/CesiumMan.glb")) else {
+        return;
+    };
+    let scene = sinew_geometry::io::gltf_skin::read(&path).unwrap();
+    let target = scene.animation.nodes().clone();
+    let source = motion.skeleton().unwrap();
+    let mut local = source.rest_local().to_vec();
+    let source_frames: Vec<Vec<Transform>> = (0..motion.frame_count())
+        .map(|k| {
+            motion.local_pose(k, &mut local).unwrap();
+            local.clone()
+        })
+        .collect();
+    let options = RetargetOptions {
+        target_up: Some(Axis::Y),
+        ..Default::default()
+    };
+    let made = retarget_clip(
+        SourceFrames {
+            skeleton: &source,
+            frames: &source_frames,
+            dt: motion.frame_time() as f32,
+        },
+        &target,
+        &options,
+        None,
+        "01_01",
+    )
+    .unwrap();
+    let before = made.frames.clone();
+    let mut frames = made.frames;
+    let (hand, spine) = (
+        target.find("node_15").unwrap(),
+        target.find("node_11").unwrap(),
+    );
+    // A point in front of the chest at frame 300, within reach.
+    let mut world = vec![Transform::IDENTITY; target.joint_count()];
+    target
+        .forward_kinematics_transforms(&frames[300], &mut world)
+        .unwrap();
+    let chest = world[target.find("node_12").unwrap()].translation;
+    let goal_position = chest + Vec3::new(0.3, 0.05, 0.05);
+    let goal = ReachGoal {
+        effector: hand,
+        root: spine,
+        position: goal_position,
+        frames: 300..400,
+        blend_frames: 8,
+    };
+    let report = reach(&target, &mut frames, &goal, |j, _| {
+        if j == hand {
+            JointKind::Fixed
+        } else {
+            JointKind::ball()
+        }
+    })
+    .unwrap();
+    eprintln!(
+        "reach: {} frames solved, worst distance {:.3e} m",
+        report.frames, report.worst_distance
+    );
+    assert_eq!(report.frames, 100 + 2 * 8);
+    assert!(report.worst_distance <= 1e-3, "{report:?}");
+    let legs: Vec<usize> = ["node_3", "node_4", "node_5", "node_7", "node_8", "node_9"]
+        .iter()
+        .map(|n| target.find(n).unwrap())
+        .collect();
+    for (k, (a, b)) in before.iter().zip(&frames).enumerate() {
+        if !(292..408).contains(&k) {
+            assert_eq!(a, b, "frame {k} is outside the reach");
+        }
+        for &j in &legs {
+            assert_eq!(a[j], b[j], "frame {k}: a leg joint moved");
+        }
+        if (300..400).contains(&k) {
+            target.forward_kinematics_transforms(b, &mut world).unwrap();
+            assert!(
+                world[hand].translation.distance(goal_position) <= 1e-3,
+                "frame {k}"
+            );
+        }
+    }
+}

@@ -71,6 +71,9 @@ fn cape_on_walking_cesium_man() {
     let dt = options.stepping.frame_dt;
     let frames = (10.0 / dt).round() as usize;
     let mut lowest = f32::INFINITY;
+    // Frames where some free particle rests on a capsule (within 0.5 mm of its
+    // inflated surface): the check below is about a cape that does touch the body.
+    let mut touching = 0usize;
     for f in 1..=frames {
         let t = (f as f64 * dt) as f32 % duration;
         character
@@ -82,6 +85,16 @@ fn cape_on_walking_cesium_man() {
             "NaN at frame {f}"
         );
         lowest = cloth.positions().iter().map(|x| x.y).fold(lowest, f32::min);
+        let thickness = options.stepping.thickness;
+        let pinned: Vec<usize> = cloth.attachments().iter().map(|&(i, _)| i).collect();
+        let touches = cloth.positions().iter().enumerate().any(|(i, x)| {
+            !pinned.contains(&i)
+                && cloth
+                    .body()
+                    .penetration(cloth.capsule_segments(), thickness + 5e-4, (*x).into())
+                    > 0.0
+        });
+        touching += usize::from(touches);
         if f % 60 == 0 {
             // The pinned row is where its attachments are.
             for &(i, a) in cloth.attachments() {
@@ -94,9 +107,10 @@ fn cape_on_walking_cesium_man() {
         }
     }
     println!(
-        "{frames} frames, deepest penetration {:.3} mm, lowest particle at {lowest:.3} m",
+        "{frames} frames, {touching} with the cape touching the body, deepest penetration {:.4} mm, lowest particle at {lowest:.3} m",
         1e3 * cloth.deepest_penetration()
     );
+    assert!(touching > frames / 2, "the cape rests on the body");
     assert!(cloth.deepest_penetration() <= 1e-3);
     // It hangs: the cape reaches down below the hips.
     assert!(lowest < 0.5, "{lowest}");

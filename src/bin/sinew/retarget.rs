@@ -6,7 +6,8 @@
 //! nodes above them folded in), or every node when it has no skin.
 //! With `--foot-lock`, the feet stay where they land during the contacts found in the
 //! source (`sinew_solver::motion::foot_lock`), and the sliding before and after is
-//! printed, in the target's units per frame.
+//! printed, in the target's units per frame. `--reach JOINT=X,Y,Z@T0:T1` (repeatable)
+//! holds a hand or a foot on a point for a while (`sinew_solver::motion::reach`).
 //!
 //! - TARGET `.gltf`/`.glb`: the character (meshes, skins, its own clips) plus the new
 //!   clip, named after the motion file. glTF is +Y up, so `--target-up` defaults to `y`.
@@ -31,9 +32,10 @@ use sinew::geometry::io::gltf_animation::{self, GltfAnimation, SkinSkeleton};
 use sinew::geometry::io::gltf_write::{BvhExportOptions, GltfDocument};
 use sinew::geometry::io::{self, gltf_skin};
 use sinew::geometry::{Skeleton, Transform};
+use sinew::solver::ik::JointKind;
 use sinew::solver::motion::{
-    Axis, ContactOptions, JointMap, Leg, RetargetOptions, Retargeter, UpSource, leg_contacts,
-    lock_feet,
+    Axis, ContactOptions, HumanJoint, JointMap, Leg, NamingScheme, ReachGoal, RetargetOptions,
+    Retargeter, UpSource, leg_contacts, lock_feet, reach,
 };
 
 use crate::Failure;
@@ -65,9 +67,90 @@ pub struct RetargetArgs {
     /// Hold the feet during the contacts found in the source (low and slow ankles).
     #[arg(long)]
     foot_lock: bool,
+    /// A hand or foot target, `JOINT=X,Y,Z@T0:T1`: the target joint JOINT is brought to
+    /// the world point (X, Y, Z) (the target's units) from T0 to T1 seconds, blending
+    /// over 8 frames on each side, by the IK module's Jacobian solver on the chain
+    /// from below the hips (or below the nearest joint with two children: the chain
+    /// starts at the spine for a hand, the thigh for a foot) down to it. Repeatable; applied after
+    /// the foot lock.
+    #[arg(long, value_name = "JOINT=X,Y,Z@T0:T1")]
+    reach: Vec<String>,
     /// Output .glb or .gltf.
     #[arg(long)]
     out: PathBuf,
+}
+
+/// Frames of blending on each side of a `--reach` hold.
+const REACH_BLEND_FRAMES: usize = 8;
+
+/// A `--reach JOINT=X,Y,Z@T0:T1` on `target`, whose frames are at `times`.
+fn reach_goal(text: &str, target: &Skeleton, times: &[f32]) -> Result<ReachGoal, Failure> {
+    let bad = || format!("--reach {text}: expected JOINT=X,Y,Z@T0:T1 (seconds)");
+    let (joint, rest) = text.split_once('=').ok_or_else(bad)?;
+    let (point, span) = rest.split_once('@').ok_or_else(bad)?;
+    let xyz: Vec<f32> = point
+        .split(',')
+        .map(|v| v.trim().parse::<f32>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| bad())?;
+    let (t0, t1) = span.split_once(':').ok_or_else(bad)?;
+    let (t0, t1): (f32, f32) = (
+        t0.trim().parse().map_err(|_| bad())?,
+        t1.trim().parse().map_err(|_| bad())?,
+    );
+    let [x, y, z] = xyz[..] else {
+        return Err(bad().into());
+    };
+    let effector = target.find(joint.trim()).ok_or_else(|| {
+        format!(
+            "--reach {text}: the target has no joint '{}' (its joints: {})",
+            joint.trim(),
+            target.names().join(", ")
+        )
+    })?;
+    // The chain starts below the hips (found by the naming schemes), or else below
+    // the nearest joint with two children: the spine for a hand, the thigh for a foot,
+    // so the hips and the other limbs keep the clip's rotations and the feet stay
+    // locked.
+    let mut path = vec![effector];
+    while let Some(p) = target.parent(path[path.len() - 1]) {
+        path.push(p);
+    }
+    let hips = NamingScheme::detect(target).and_then(|s| s.find(target, HumanJoint::Hips));
+    let stop = hips
+        .and_then(|h| path.iter().position(|&j| j == h))
+        .or_else(|| {
+            path.iter()
+                .skip(1)
+                .position(|&j| target.children(j).len() >= 2)
+                .map(|i| i + 1)
+        });
+    let below = match stop {
+        Some(i) if i > 0 => path[i - 1],
+        _ => path[path.len().saturating_sub(2)],
+    };
+    if below == effector {
+        return Err(format!(
+            "--reach {text}: '{}' has no joint above it to move",
+            joint.trim()
+        )
+        .into());
+    }
+    let first = times.iter().position(|&t| t >= t0);
+    let end = times.iter().rposition(|&t| t <= t1).map(|k| k + 1);
+    let (Some(first), Some(end)) = (first, end) else {
+        return Err(format!("--reach {text}: {t0}..{t1} s holds no frame of the clip").into());
+    };
+    if first >= end {
+        return Err(format!("--reach {text}: {t0}..{t1} s holds no frame of the clip").into());
+    }
+    Ok(ReachGoal {
+        effector,
+        root: below,
+        position: sinew::geometry::glam::Vec3::new(x, y, z),
+        frames: first..end,
+        blend_frames: REACH_BLEND_FRAMES,
+    })
 }
 
 fn extension(path: &Path) -> String {
@@ -370,6 +453,21 @@ pub fn run(args: &RetargetArgs) -> Result<(), Failure> {
                 lock.unreachable
             ));
         }
+    }
+    for text in &args.reach {
+        let goal = reach_goal(text, &target, &times)?;
+        let effector = goal.effector;
+        let report = reach(&target, &mut frames, &goal, |j, _| {
+            if j == effector {
+                JointKind::Fixed
+            } else {
+                JointKind::ball()
+            }
+        })?;
+        lock_lines.push(format!(
+            "reach {text}: {} frames solved, the joint at most {:.6} from its target while held",
+            report.frames, report.worst_distance
+        ));
     }
     let clip = retargeter.clip_from_frames(&name, &times, &frames)?;
     document.add_clip(&clip, &node_of_joint)?;

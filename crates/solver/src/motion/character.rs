@@ -109,3 +109,89 @@ pub fn retarget_clip(
         locks,
     })
 }
+
+/// A user's target for one joint of a retargeted clip: during `frames`, the joint
+/// (a hand, a foot) is brought to `position` (world, the target's units) by the Jacobian
+/// IK of the chain from `root` down to it ([`DlsSolver`]: damped least squares with
+/// joint limits, Newton near the reach limit), blending in and out over `blend_frames`
+/// frames as the foot lock does (`goal = lerp(clip, position, w)`, `w` a smoothstep).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ReachGoal {
+    /// The joint to move (an index into the skeleton).
+    pub effector: usize,
+    /// The first joint of the chain that moves (an ancestor of `effector`); joints above
+    /// it keep the clip's rotations, so choose the spine for a hand and the thigh for a
+    /// foot to leave the feet and the hips alone.
+    pub root: usize,
+    /// Where the effector goes.
+    pub position: Vec3,
+    /// The frames it is held there.
+    pub frames: std::ops::Range<usize>,
+    /// Frames of blending before and after.
+    pub blend_frames: usize,
+}
+
+/// What [`reach`] did.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ReachReport {
+    /// Frames the IK ran on (the held ones and the blends).
+    pub frames: usize,
+    /// The farthest the effector stayed from its goal over the held frames (0 when the
+    /// target is reachable; the distance left when it is not).
+    pub worst_distance: f32,
+}
+
+/// Brings `goal.effector` to `goal.position` in `frames` (local poses of `skeleton`)
+/// as [`ReachGoal`] says; `kind(joint, name)` gives each chain joint's degrees of
+/// freedom and limits (the effector's own rotation does not move it: give it
+/// [`crate::ik::JointKind::Fixed`]). Frames outside the goal's frames and blends are left
+/// as they were; so are the joints outside the chain.
+///
+/// Errors: `root` not an ancestor of `effector`, an empty or out-of-range frame range, a
+/// non-finite position, and the IK's errors.
+pub fn reach(
+    skeleton: &Skeleton,
+    frames: &mut [Vec<Transform>],
+    goal: &ReachGoal,
+    kind: impl FnMut(usize, &str) -> crate::ik::JointKind,
+) -> Result<ReachReport> {
+    use crate::ik::{Chain, DlsParams, DlsSolver, Target};
+    if goal.frames.is_empty() || goal.frames.end > frames.len() {
+        return Err(Error::invalid_parameter(
+            "frames",
+            format!(
+                "the reach holds frames {:?}, the clip has {}",
+                goal.frames,
+                frames.len()
+            ),
+        ));
+    }
+    if !goal.position.is_finite() {
+        return Err(Error::invalid_parameter("position", "is not finite"));
+    }
+    let mut chain = Chain::from_skeleton(skeleton, goal.root, goal.effector, kind)?;
+    let mut solver = DlsSolver::new(&chain, DlsParams::default())?;
+    let held: Vec<bool> = (0..frames.len())
+        .map(|k| goal.frames.contains(&k))
+        .collect();
+    let weights = super::foot_lock::lock_weights(&held, goal.blend_frames);
+    let target = goal.position.as_dvec3();
+    let mut report = ReachReport::default();
+    for (k, local) in frames.iter_mut().enumerate() {
+        let w = f64::from(weights[k]);
+        if w <= 0.0 {
+            continue;
+        }
+        chain.read_skeleton_pose(skeleton, local)?;
+        let now = chain.effector_position(0);
+        solver.reset();
+        solver.solve(&mut chain, &[Target::new(now.lerp(target, w))])?;
+        chain.write_skeleton_pose(skeleton, local)?;
+        report.frames += 1;
+        if held[k] {
+            let d = chain.effector_position(0).distance(target) as f32;
+            report.worst_distance = report.worst_distance.max(d);
+        }
+    }
+    Ok(report)
+}

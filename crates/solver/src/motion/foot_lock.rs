@@ -234,7 +234,7 @@ fn world_of(skeleton: &Skeleton, local: &[Transform], world: &mut [Transform]) -
 
 /// The weight of the lock at each frame: 1 during a contact, a smoothstep over
 /// `blend` frames before and after it, 0 elsewhere.
-fn lock_weights(contact: &[bool], blend: usize) -> Vec<f32> {
+pub(crate) fn lock_weights(contact: &[bool], blend: usize) -> Vec<f32> {
     let n = contact.len();
     let mut w: Vec<f32> = contact.iter().map(|&c| if c { 1.0 } else { 0.0 }).collect();
     let smooth = |x: f32| x * x * (3.0 - 2.0 * x);

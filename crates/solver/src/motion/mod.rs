@@ -12,7 +12,7 @@ pub mod retarget;
 pub mod skinned_cloth;
 pub mod soft_tissue;
 
-pub use character::{RetargetedClip, SourceFrames, retarget_clip};
+pub use character::{ReachGoal, ReachReport, RetargetedClip, SourceFrames, reach, retarget_clip};
 pub use foot_lock::{
     ContactOptions, Leg, LegLock, Sliding, detect_contacts, leg_contacts, lock_feet, sliding,
 };

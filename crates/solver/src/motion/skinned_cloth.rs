@@ -777,11 +777,13 @@ pub struct CapeOptions {
     pub columns: usize,
     /// Particles down. Default 50.
     pub rows: usize,
-    /// Width as a multiple of the distance between the shoulder joints. Default 1.2.
+    /// Width as a multiple of the distance between the shoulder joints. Default 1.4 (the
+    /// swinging arms brush its edges).
     pub width: f32,
-    /// Length as a multiple of the hips' height above the feet. Default 0.9.
+    /// Length as a multiple of the hips' height above the feet. Default 1.25 (down to the
+    /// calves, so the legs swinging back push it).
     pub length: f32,
-    /// Gap between the back and the cape (m). Default 0.02.
+    /// Gap between the back and the cape (m). Default 0.01.
     pub gap: f32,
     /// Total mass (kg). Default 0.5.
     pub mass: f64,
@@ -798,9 +800,9 @@ impl Default for CapeOptions {
         CapeOptions {
             columns: 40,
             rows: 50,
-            width: 1.2,
-            length: 0.9,
-            gap: 0.02,
+            width: 1.4,
+            length: 1.25,
+            gap: 0.01,
             mass: 0.5,
             material: ClothParams {
                 stretch: 2000.0,
