@@ -293,6 +293,25 @@ fn the_cmu_clip_drives_cesium_man_limb_for_limb() {
     assert!(worst < 15.0, "{worst}");
 }
 
+/// 01_01 retargeted onto the glTF figure at `path` (+Y up): the source and target
+/// skeletons and the target's local poses, one per frame.
+fn onto_figure(motion: &Bvh, path: &std::path::Path) -> (Skeleton, Skeleton, Vec<Vec<Transform>>) {
+    let scene = sinew_geometry::io::gltf_skin::read(path).unwrap();
+    let target = scene.animation.nodes().clone();
+    let source = motion.skeleton().unwrap();
+    let options = RetargetOptions {
+        target_up: Some(Axis::Y),
+        ..Default::default()
+    };
+    let mut retargeter = Retargeter::new(&source, &target, &options).unwrap();
+    let frames = retargeter
+        .retarget_frames(motion.frame_count(), |k, local| {
+            motion.local_pose(k, local).map_err(Into::into)
+        })
+        .unwrap();
+    (source, target, frames)
+}
+
 /// 01_01 onto CesiumMan and onto RiggedFigure with the feet locked during the contacts
 /// detected in the source: the planted feet stop sliding (at most 0.5 mm a frame) and the
 /// knees keep pointing forward.
@@ -309,21 +328,9 @@ fn locked_feet_stay_planted(file: &str) {
     else {
         return;
     };
-    let scene = sinew_geometry::io::gltf_skin::read(&path).unwrap();
-    let target = scene.animation.nodes().clone();
-    let source = motion.skeleton().unwrap();
-    let options = RetargetOptions {
-        target_up: Some(Axis::Y),
-        ..Default::default()
-    };
-    let mut retargeter = Retargeter::new(&source, &target, &options).unwrap();
+    let (source, target, mut frames) = onto_figure(&motion, &path);
     let n = motion.frame_count();
     let dt = motion.frame_time() as f32;
-    let mut frames = retargeter
-        .retarget_frames(n, |k, local| {
-            motion.local_pose(k, local).map_err(Into::into)
-        })
-        .unwrap();
     // Contacts from the source's ankles.
     let contact_options = ContactOptions::default();
     let contacts = leg_contacts(
@@ -404,21 +411,9 @@ fn the_foot_lock_keeps_the_knee_limit() {
     let (Some(motion), Some(path)) = (clip(), testdata::file("assets/gltf/CesiumMan.glb")) else {
         return;
     };
-    let scene = sinew_geometry::io::gltf_skin::read(&path).unwrap();
-    let target = scene.animation.nodes().clone();
-    let source = motion.skeleton().unwrap();
-    let options = RetargetOptions {
-        target_up: Some(Axis::Y),
-        ..Default::default()
-    };
-    let mut retargeter = Retargeter::new(&source, &target, &options).unwrap();
+    let (source, target, mut frames) = onto_figure(&motion, &path);
     let n = motion.frame_count();
     let dt = motion.frame_time() as f32;
-    let mut frames = retargeter
-        .retarget_frames(n, |k, local| {
-            motion.local_pose(k, local).map_err(Into::into)
-        })
-        .unwrap();
     let mut contact_options = ContactOptions::default();
     let contacts = leg_contacts(
         &source,

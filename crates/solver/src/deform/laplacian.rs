@@ -105,17 +105,6 @@ impl std::fmt::Debug for LaplacianEditor {
     }
 }
 
-/// `y = A x` for 3-vectors.
-fn multiply_vec3(a: &CsrMatrix<f64>, x: &[DVec3], y: &mut [DVec3]) {
-    let (offsets, columns, values) = a.csr_data();
-    for (i, yi) in y.iter_mut().enumerate() {
-        let mut acc = DVec3::ZERO;
-        for e in offsets[i]..offsets[i + 1] {
-            acc += values[e] * x[columns[e]];
-        }
-        *yi = acc;
-    }
-}
 
 impl LaplacianEditor {
     /// Builds the Laplacian and the differential coordinates of `mesh`, and factorizes
@@ -138,7 +127,7 @@ impl LaplacianEditor {
         };
         let rest = mesh.positions().to_vec();
         let mut delta = vec![DVec3::ZERO; n];
-        multiply_vec3(&laplacian, &rest, &mut delta);
+        crate::linalg::multiply_vec3(&laplacian, &rest, &mut delta);
         let loose = loose_vertices(&laplacian, handles);
         let mut known = handles.to_vec();
         known.extend_from_slice(&loose);
@@ -271,7 +260,7 @@ impl LaplacianEditor {
         out: &mut [DVec3],
     ) -> Result<()> {
         if include_delta {
-            multiply_vec3(&self.laplacian, delta, &mut self.rhs);
+            crate::linalg::multiply_vec3(&self.laplacian, delta, &mut self.rhs);
         } else {
             self.rhs.iter_mut().for_each(|r| *r = DVec3::ZERO);
         }
@@ -386,14 +375,14 @@ mod tests {
         // Gradient of ||L x - delta||^2 on the free rows: L^T (L x - delta) = 0.
         let l = operators::cotangent_laplacian(&mesh).unwrap();
         let mut lx = vec![DVec3::ZERO; n];
-        multiply_vec3(&l, &x, &mut lx);
+        crate::linalg::multiply_vec3(&l, &x, &mut lx);
         let residual: Vec<DVec3> = lx
             .iter()
             .zip(editor.differential_coordinates())
             .map(|(a, b)| *a - *b)
             .collect();
         let mut gradient = vec![DVec3::ZERO; n];
-        multiply_vec3(&l, &residual, &mut gradient);
+        crate::linalg::multiply_vec3(&l, &residual, &mut gradient);
         for i in 0..n {
             if !handles.contains(&i) {
                 assert!(gradient[i].length() < 1e-10, "vertex {i}: {}", gradient[i]);

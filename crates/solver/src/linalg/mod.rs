@@ -15,3 +15,20 @@ pub use fixed::{FixedSolver, NullSpace};
 pub use ordering::nested_dissection;
 pub use pcg::{Pcg, PcgOptions, PcgReport};
 pub use rotation::{Svd3, closest_rotation, svd3, svd3_from};
+
+/// `y = A x` for a sparse `A` acting on 3-vectors (each coordinate alike), without
+/// allocating.
+pub(crate) fn multiply_vec3(
+    a: &nalgebra_sparse::CsrMatrix<f64>,
+    x: &[glam::DVec3],
+    y: &mut [glam::DVec3],
+) {
+    let (offsets, columns, values) = a.csr_data();
+    for (i, yi) in y.iter_mut().enumerate() {
+        let mut acc = glam::DVec3::ZERO;
+        for e in offsets[i]..offsets[i + 1] {
+            acc += values[e] * x[columns[e]];
+        }
+        *yi = acc;
+    }
+}

@@ -457,17 +457,6 @@ impl std::fmt::Debug for LatticeDynamics {
     }
 }
 
-/// `y = A x` for 3-vectors.
-fn multiply_vec3(a: &CsrMatrix<f64>, x: &[DVec3], y: &mut [DVec3]) {
-    let (offsets, columns, values) = a.csr_data();
-    for (i, yi) in y.iter_mut().enumerate() {
-        let mut acc = DVec3::ZERO;
-        for e in offsets[i]..offsets[i + 1] {
-            acc += values[e] * x[columns[e]];
-        }
-        *yi = acc;
-    }
-}
 
 fn edge_det(p: [DVec3; 4]) -> f64 {
     (p[1] - p[0]).dot((p[2] - p[0]).cross(p[3] - p[0]))
@@ -675,7 +664,7 @@ impl LatticeDynamics {
         for i in 0..self.d.len() {
             self.predicted[i] = self.d[i] + h * self.v[i] + 0.25 * h * h * self.a[i];
         }
-        multiply_vec3(&self.stiffness, &self.predicted, &mut self.rhs);
+        crate::linalg::multiply_vec3(&self.stiffness, &self.predicted, &mut self.rhs);
         for i in 0..self.d.len() {
             let skin = self.skin_acc_prev[i].lerp(self.skin_acc[i], theta);
             let m = self.mass[i];

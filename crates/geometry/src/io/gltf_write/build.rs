@@ -251,23 +251,13 @@ impl GltfDocument {
             ));
         }
         let mut doc = Self::skeleton_document(skeleton, &[], false)?;
-        let mut prim = primitive(mesh.positions(), mesh.triangles().to_vec())?;
-        prim.influences = Some(rigid_influences(joint_of_vertex));
-        doc.meshes.push(DocumentMesh {
-            name: name.to_owned(),
-            primitives: vec![prim],
-            weights: Vec::new(),
-        });
-        doc.nodes
-            .push(DocumentNode::new(name, Transform::IDENTITY).with_mesh(0, Some(0)));
-        doc.skins.push(Skin {
-            name: "skeleton".into(),
-            joints: (0..n).collect(),
-            inverse_bind: skeleton.inverse_bind().to_vec(),
-            skeleton_root: None,
-            root: None,
-            has_inverse_bind_matrices: true,
-        });
+        doc.push_rigid_skin(
+            skeleton,
+            mesh.positions(),
+            mesh.triangles().to_vec(),
+            joint_of_vertex,
+            name,
+        )?;
         Ok(doc)
     }
 
@@ -279,7 +269,7 @@ impl GltfDocument {
         bone_mesh: bool,
     ) -> Result<Self> {
         let n = skeleton.joint_count();
-        let mut nodes: Vec<DocumentNode> = (0..n)
+        let nodes: Vec<DocumentNode> = (0..n)
             .map(|j| {
                 DocumentNode::new(skeleton.names()[j].clone(), skeleton.rest_local()[j])
                     .with_children(skeleton.children(j).to_vec())
@@ -301,25 +291,50 @@ impl GltfDocument {
             if bones.triangles.is_empty() {
                 return Err(Error::Gltf("no bone has a length to draw".into()));
             }
-            let mut prim = primitive(&bones.positions, bones.triangles)?;
-            prim.influences = Some(rigid_influences(&bones.joints));
-            doc.meshes.push(DocumentMesh {
-                name: "bones".into(),
-                primitives: vec![prim],
-                weights: Vec::new(),
-            });
-            nodes.push(DocumentNode::new("bones", Transform::IDENTITY).with_mesh(0, Some(0)));
-            doc.skins.push(Skin {
-                name: "skeleton".into(),
-                joints: (0..n).collect(),
-                inverse_bind: skeleton.inverse_bind().to_vec(),
-                skeleton_root: None,
-                root: None,
-                has_inverse_bind_matrices: true,
-            });
+            doc.nodes = nodes;
+            doc.push_rigid_skin(
+                skeleton,
+                &bones.positions,
+                bones.triangles,
+                &bones.joints,
+                "bones",
+            )?;
+            return Ok(doc);
         }
         doc.nodes = nodes;
         Ok(doc)
+    }
+
+    /// Appends a mesh `name` skinned rigidly to every joint of `skeleton` (vertex `v`
+    /// follows joint `joints[v]`, weight 1; the inverse bind matrices the inverse rest
+    /// world matrices), the node that draws it and the skin.
+    fn push_rigid_skin(
+        &mut self,
+        skeleton: &Skeleton,
+        positions: &[DVec3],
+        triangles: Vec<[u32; 3]>,
+        joints: &[u32],
+        name: &str,
+    ) -> Result<()> {
+        let mut prim = primitive(positions, triangles)?;
+        prim.influences = Some(rigid_influences(joints));
+        let (mesh, skin) = (self.meshes.len(), self.skins.len());
+        self.meshes.push(DocumentMesh {
+            name: name.to_owned(),
+            primitives: vec![prim],
+            weights: Vec::new(),
+        });
+        self.nodes
+            .push(DocumentNode::new(name, Transform::IDENTITY).with_mesh(mesh, Some(skin)));
+        self.skins.push(Skin {
+            name: "skeleton".into(),
+            joints: (0..skeleton.joint_count()).collect(),
+            inverse_bind: skeleton.inverse_bind().to_vec(),
+            skeleton_root: None,
+            root: None,
+            has_inverse_bind_matrices: true,
+        });
+        Ok(())
     }
 }
 
