@@ -504,11 +504,12 @@ fn a_hand_target_is_reached_and_leaves_the_rest_alone() {
         SourceFrames {
             skeleton: &source,
             frames: &source_frames,
-            dt: motion.frame_time() as f32,
+            dt: motion.frame_time(),
         },
         &target,
         &options,
         None,
+        &[],
         "01_01",
     )
     .unwrap();

@@ -32,10 +32,9 @@ use sinew::geometry::io::gltf_animation::{self, GltfAnimation, SkinSkeleton};
 use sinew::geometry::io::gltf_write::{BvhExportOptions, GltfDocument};
 use sinew::geometry::io::{self, gltf_skin};
 use sinew::geometry::{Skeleton, Transform};
-use sinew::solver::ik::JointKind;
 use sinew::solver::motion::{
-    Axis, ContactOptions, HumanJoint, JointMap, Leg, NamingScheme, ReachGoal, RetargetOptions,
-    Retargeter, UpSource, leg_contacts, lock_feet, reach,
+    Axis, ContactOptions, HumanJoint, JointMap, NamingScheme, ReachGoal, RetargetOptions,
+    SourceFrames, UpSource, retarget_clip,
 };
 
 use crate::Failure;
@@ -412,8 +411,6 @@ pub fn run(args: &RetargetArgs) -> Result<(), Failure> {
         source_up: axis(args.source_up.as_deref())?.or(motion.format_up()),
         target_up: axis(args.target_up.as_deref())?.or(default_up),
     };
-    let mut retargeter = Retargeter::new(&source, &target, &options)?;
-    let report = retargeter.report().clone();
     let times: Vec<f32> = (0..motion.frame_count())
         .map(|k| (k as f64 * motion.frame_time()) as f32)
         .collect();
@@ -425,51 +422,50 @@ pub fn run(args: &RetargetArgs) -> Result<(), Failure> {
         .into());
     }
     let name = motion.clip_name(&args.motion);
-    let mut frames =
-        retargeter.retarget_frames(times.len(), |k, local| motion.local_pose(k, local))?;
-    let mut lock_lines = Vec::new();
-    if args.foot_lock {
-        let source_legs = Leg::both(&source)?;
-        let target_legs = Leg::both(&target)?;
-        let options = ContactOptions::default();
-        let contacts = leg_contacts(
-            &source,
-            &source_legs,
-            times.len(),
-            motion.frame_time() as f32,
-            report.source_up.0.vector(),
-            &options,
-            |k, local| motion.local_pose(k, local),
-        )?;
-        let locks = lock_feet(&target, &target_legs, &contacts, &mut frames, &options)?;
-        for (side, lock) in ["left", "right"].iter().zip(&locks) {
-            lock_lines.push(format!(
-                "foot lock, {side}: {} contact frames; sliding per frame mean {:.6}, worst {:.6} before; mean {:.6}, worst {:.6} after; {} frames out of reach",
-                lock.contact_frames,
-                lock.before.mean,
-                lock.before.worst,
-                lock.after.mean,
-                lock.after.worst,
-                lock.unreachable
-            ));
-        }
+    let mut source_frames = Vec::with_capacity(times.len());
+    let mut local = source.rest_local().to_vec();
+    for k in 0..times.len() {
+        motion.local_pose(k, &mut local)?;
+        source_frames.push(local.clone());
     }
-    for text in &args.reach {
-        let goal = reach_goal(text, &target, &times)?;
-        let effector = goal.effector;
-        let report = reach(&target, &mut frames, &goal, |j, _| {
-            if j == effector {
-                JointKind::Fixed
-            } else {
-                JointKind::ball()
-            }
-        })?;
+    let reaches = args
+        .reach
+        .iter()
+        .map(|text| reach_goal(text, &target, &times))
+        .collect::<Result<Vec<_>, _>>()?;
+    let contact_options = ContactOptions::default();
+    let made = retarget_clip(
+        SourceFrames {
+            skeleton: &source,
+            frames: &source_frames,
+            dt: motion.frame_time(),
+        },
+        &target,
+        &options,
+        args.foot_lock.then_some(&contact_options),
+        &reaches,
+        &name,
+    )?;
+    let report = made.report;
+    let mut lock_lines = Vec::new();
+    for (side, lock) in ["left", "right"].iter().zip(&made.locks) {
         lock_lines.push(format!(
-            "reach {text}: {} frames solved, the joint at most {:.6} from its target while held",
-            report.frames, report.worst_distance
+            "foot lock, {side}: {} contact frames; sliding per frame mean {:.6}, worst {:.6} before; mean {:.6}, worst {:.6} after; {} frames out of reach",
+            lock.contact_frames,
+            lock.before.mean,
+            lock.before.worst,
+            lock.after.mean,
+            lock.after.worst,
+            lock.unreachable
         ));
     }
-    let clip = retargeter.clip_from_frames(&name, &times, &frames)?;
+    for (text, r) in args.reach.iter().zip(&made.reaches) {
+        lock_lines.push(format!(
+            "reach {text}: {} frames solved, the joint at most {:.6} from its target while held",
+            r.frames, r.worst_distance
+        ));
+    }
+    let clip = made.clip;
     document.add_clip(&clip, &node_of_joint)?;
     let warnings = document.write_file(&args.out)?;
     for w in warnings {

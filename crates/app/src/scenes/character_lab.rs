@@ -169,11 +169,12 @@ fn retarget(source: &Source, target: &Target, foot_lock: bool) -> Result<Retarge
         SourceFrames {
             skeleton: &source.skeleton,
             frames: &source.frames,
-            dt: source.dt,
+            dt: f64::from(source.dt),
         },
         &skeleton,
         &options,
         foot_lock.then_some(&contact_options),
+        &[],
         &source.name,
     )
     .map_err(|e| format!("{} onto {}: {e}", source.name, target.name))?;

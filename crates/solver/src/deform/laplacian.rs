@@ -105,7 +105,6 @@ impl std::fmt::Debug for LaplacianEditor {
     }
 }
 
-
 impl LaplacianEditor {
     /// Builds the Laplacian and the differential coordinates of `mesh`, and factorizes
     /// the normal equations for the vertex indices in `handles`.

@@ -1,7 +1,8 @@
 //! A clip onto a character in one call: retargeting ([`super::retarget`]), then, when
-//! asked, the feet held during the source's contacts ([`super::foot_lock`]), then the
-//! clip the character plays ([`Retargeter::clip_from_frames`]). This is what
-//! `sinew retarget` and the app's character lab run.
+//! asked, the feet held during the source's contacts ([`super::foot_lock`]) and the
+//! user's hand or foot targets ([`reach`]), then the clip the character plays
+//! ([`Retargeter::clip_from_frames`]). This is what `sinew retarget` and the app's
+//! character lab run.
 
 use glam::Vec3;
 use sinew_geometry::clip::Clip;
@@ -20,7 +21,7 @@ pub struct SourceFrames<'a> {
     /// Its local poses, one per frame.
     pub frames: &'a [Vec<Transform>],
     /// Time between frames (s).
-    pub dt: f32,
+    pub dt: f64,
 }
 
 /// What [`retarget_clip`] made.
@@ -34,11 +35,14 @@ pub struct RetargetedClip {
     pub report: RetargetReport,
     /// What the foot lock did, per leg (left, right); empty without it.
     pub locks: Vec<LegLock>,
+    /// What each reach goal did, in order.
+    pub reaches: Vec<ReachReport>,
 }
 
 /// Retargets `source` onto `target` with `options`, holds the feet with `foot_lock`
 /// (contacts detected on the source's ankles, along the source's up axis) when given,
-/// and makes the clip `name`.
+/// then applies the `reaches` in order ([`reach`], every chain joint a free ball joint
+/// but the effector), and makes the clip `name`.
 ///
 /// Errors: fewer than two frames, frames of another joint count than the source, a
 /// non-positive `dt`; the errors of [`Retargeter::new`]; with the foot lock, a source or
@@ -48,6 +52,7 @@ pub fn retarget_clip(
     target: &Skeleton,
     options: &RetargetOptions,
     foot_lock: Option<&ContactOptions>,
+    reaches: &[ReachGoal],
     name: &str,
 ) -> Result<RetargetedClip> {
     let n = source.frames.len();
@@ -87,7 +92,7 @@ pub fn retarget_clip(
             source.skeleton,
             &source_legs,
             n,
-            source.dt,
+            source.dt as f32,
             up,
             contact_options,
             pose,
@@ -100,19 +105,31 @@ pub fn retarget_clip(
             contact_options,
         )?;
     }
-    let times: Vec<f32> = (0..n).map(|k| k as f32 * source.dt).collect();
+    let mut reach_reports = Vec::with_capacity(reaches.len());
+    for goal in reaches {
+        let effector = goal.effector;
+        reach_reports.push(reach(target, &mut frames, goal, |j, _| {
+            if j == effector {
+                crate::ik::JointKind::Fixed
+            } else {
+                crate::ik::JointKind::ball()
+            }
+        })?);
+    }
+    let times: Vec<f32> = (0..n).map(|k| (k as f64 * source.dt) as f32).collect();
     let clip = retargeter.clip_from_frames(name, &times, &frames)?;
     Ok(RetargetedClip {
         clip,
         frames,
         report,
         locks,
+        reaches: reach_reports,
     })
 }
 
 /// A user's target for one joint of a retargeted clip: during `frames`, the joint
 /// (a hand, a foot) is brought to `position` (world, the target's units) by the Jacobian
-/// IK of the chain from `root` down to it ([`DlsSolver`]: damped least squares with
+/// IK of the chain from `root` down to it ([`crate::ik::DlsSolver`]: damped least squares with
 /// joint limits, Newton near the reach limit), blending in and out over `blend_frames`
 /// frames as the foot lock does (`goal = lerp(clip, position, w)`, `w` a smoothstep).
 #[derive(Clone, Debug, PartialEq)]

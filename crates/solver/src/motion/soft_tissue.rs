@@ -457,7 +457,6 @@ impl std::fmt::Debug for LatticeDynamics {
     }
 }
 
-
 fn edge_det(p: [DVec3; 4]) -> f64 {
     (p[1] - p[0]).dot((p[2] - p[0]).cross(p[3] - p[0]))
 }
