@@ -224,7 +224,15 @@ pub struct AppStatus {
     /// The running average of the frame interval, milliseconds.
     pub frame_ms: Option<f32>,
     /// Time the scene's update took last frame, milliseconds.
-    pub scene_update_ms: f32,
+    pub update_ms: f32,
+    /// Time the scene's last precompute took (factorization, weights, fitting),
+    /// milliseconds, for scenes that precompute.
+    pub precompute_ms: Option<f32>,
+    /// What the scene holds now: each model's file name (or `built-in ...`) and size.
+    pub files: Vec<scenes::HeldModel>,
+    /// The last error shown: the scene's own, else the last file's, else the last
+    /// export's; `None` when there is none.
+    pub error: Option<String>,
     /// Where the open scene's solver runs, for scenes with a GPU path
     /// ([`scenes::Scene::compute_path`]): "GPU compute ..." or "CPU ..." with the reason.
     pub scene_compute: Option<String>,
@@ -532,7 +540,15 @@ impl SinewApp {
             adapter,
             compute_available,
             frame_ms: self.frame_timer.average_seconds.map(|s| 1000.0 * s),
-            scene_update_ms: 1000.0 * self.scene_step_seconds,
+            update_ms: 1000.0 * self.scene_step_seconds,
+            precompute_ms: self.scene.precompute_ms(),
+            files: self.scene.held(),
+            error: self
+                .scene
+                .error()
+                .map(str::to_owned)
+                .or_else(|| file_error.clone())
+                .or_else(|| export_error.clone()),
             scene_compute: self.scene.compute_path().map(str::to_owned),
             file_summary,
             file_error,

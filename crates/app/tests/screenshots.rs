@@ -232,11 +232,14 @@ fn a_malformed_file_shows_an_error_and_the_app_keeps_running() {
     std::fs::write(&bad, "v 0 0 0\nv 1 0 0\nf 1 2 7\nthis is not obj\n").expect("write");
     let out = dir.join("malformed_file.png");
     let _ = std::fs::remove_file(&out);
+    let status = dir.join("malformed_file.json");
     let output = app()
         .args(["--frames", "3", "--screenshot"])
         .arg(&out)
         .arg("--open")
         .arg(&bad)
+        .arg("--status")
+        .arg(&status)
         .output()
         .expect("run sinew-app");
     let stderr = String::from_utf8_lossy(&output.stderr);
@@ -249,6 +252,21 @@ fn a_malformed_file_shows_an_error_and_the_app_keeps_running() {
     let image = read_png(&out);
     let (differ, colored) = viewport_statistics(&image);
     assert!(differ > 0.05 && colored > 0.002, "{differ} {colored}");
+    // The status says so, and the scene still holds its built-in model.
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&status).expect("status")).expect("JSON");
+    assert!(
+        json["error"].as_str().is_some_and(|e| e.contains("line 3")),
+        "{json:#}"
+    );
+    let held = &json["files"][0];
+    assert!(
+        held["name"]
+            .as_str()
+            .is_some_and(|n| n.starts_with("built-in")),
+        "{json:#}"
+    );
+    assert!(held["vertices"].as_u64().is_some_and(|v| v > 0), "{json:#}");
 }
 
 /// The Character lab on the user's files, as a user starts it:
@@ -295,6 +313,16 @@ fn the_character_lab_puts_a_bvh_on_a_gltf_character() {
         summary.starts_with("01_01.bvh on CesiumMan.glb"),
         "{summary}"
     );
+    assert!(json["error"].is_null(), "{}", json["error"]);
+    let files = json["files"].as_array().expect("files");
+    assert_eq!(files[0]["name"], "CesiumMan.glb");
+    assert_eq!(files[0]["vertices"], 3273);
+    assert_eq!(files[0]["triangles"], 4672);
+    assert_eq!(files[0]["joints"], 19);
+    assert_eq!(files[1]["name"], "01_01.bvh");
+    assert_eq!(files[1]["joints"], 31);
+    assert_eq!(files[2]["vertices"], 2000, "the cape");
+    assert!(json["precompute_ms"].as_f64().is_some_and(|ms| ms > 0.0));
     let image = read_png(&out);
     let (differ, colored) = viewport_statistics(&image);
     assert!(differ > 0.05 && colored > 0.002, "{differ} {colored}");

@@ -120,6 +120,10 @@ impl Scene for BlendshapeScene {
         Self::NAME
     }
 
+    fn error(&self) -> Option<&str> {
+        self.error.as_deref()
+    }
+
     fn ui(&mut self, ui: &mut egui::Ui) {
         let mut changed = false;
         for (weight, name) in self.weights.iter_mut().zip(TARGET_NAMES) {

@@ -336,6 +336,10 @@ impl Scene for CageScene {
         Self::NAME
     }
 
+    fn error(&self) -> Option<&str> {
+        self.error.as_deref()
+    }
+
     fn ui(&mut self, ui: &mut egui::Ui) {
         let (mut shape, mut choice) = (self.shape, self.choice);
         ui.horizontal(|ui| {

@@ -94,6 +94,8 @@ pub struct CharacterLabScene {
     in_place: bool,
     /// The hips' horizontal travel since the clip's start.
     travel: Vec3,
+    /// Time of the last retargeting, capsule fit and cape (ms).
+    precompute_ms: f32,
 }
 
 /// The mannequin as a glTF scene, through the GLB writer and reader (the path of a
@@ -210,6 +212,7 @@ impl CharacterLabScene {
 
     /// The mannequin walking, the feet locked, with a cape.
     pub fn new() -> Self {
+        let started = crate::web_time_now();
         let built = (|| -> Result<CharacterLabScene, String> {
             let source = walk_source()?;
             let target = Target {
@@ -237,6 +240,7 @@ impl CharacterLabScene {
                 scratch: Vec::new(),
                 in_place: true,
                 travel: Vec3::ZERO,
+                precompute_ms: 0.0,
             })
         })();
         let mut scene = match built {
@@ -246,6 +250,7 @@ impl CharacterLabScene {
         };
         scene.rebuild_cape();
         scene.pose();
+        scene.precompute_ms = 1e3 * crate::elapsed_seconds(started);
         scene
     }
 
@@ -333,11 +338,13 @@ impl CharacterLabScene {
     /// Retargets again (a new source, target or foot-lock setting); keeps the previous
     /// result on error.
     fn redo(&mut self) -> Result<(), String> {
+        let started = crate::web_time_now();
         let retargeted = retarget(&self.source, &self.target, self.foot_lock)?;
         self.retargeted = retargeted;
         self.error = None;
         self.rebuild_cape();
         self.pose();
+        self.precompute_ms = 1e3 * crate::elapsed_seconds(started);
         Ok(())
     }
 
@@ -374,6 +381,10 @@ impl CharacterLabScene {
 impl Scene for CharacterLabScene {
     fn name(&self) -> &'static str {
         Self::NAME
+    }
+
+    fn error(&self) -> Option<&str> {
+        self.error.as_deref()
     }
 
     fn ui(&mut self, ui: &mut egui::Ui) {
@@ -513,6 +524,44 @@ impl Scene for CharacterLabScene {
 
     fn extensions(&self) -> &'static [&'static str] {
         &["gltf", "glb", "bvh"]
+    }
+
+    fn held(&self) -> Vec<super::HeldModel> {
+        let character = &self.retargeted.character;
+        let (vertices, triangles) = character.primitives().iter().fold((0, 0), |(v, t), p| {
+            (v + p.positions.len(), t + p.triangles.len())
+        });
+        let skins = &character.scene().animation.skins;
+        let mut held = vec![
+            super::HeldModel {
+                name: self.target.name.clone(),
+                vertices,
+                triangles: Some(triangles),
+                tetrahedra: None,
+                joints: Some(skins.iter().map(|s| s.joints.len()).sum()),
+            },
+            super::HeldModel {
+                name: self.source.name.clone(),
+                vertices: 0,
+                triangles: None,
+                tetrahedra: None,
+                joints: Some(self.source.skeleton.joint_count()),
+            },
+        ];
+        if let Some(cloth) = &self.cloth {
+            held.push(super::HeldModel {
+                name: "built-in cape".into(),
+                vertices: cloth.len(),
+                triangles: Some(cloth.triangles().len()),
+                tetrahedra: None,
+                joints: None,
+            });
+        }
+        held
+    }
+
+    fn precompute_ms(&self) -> Option<f32> {
+        Some(self.precompute_ms)
     }
 
     fn open_file(&mut self, name: &str, bytes: &[u8]) -> Result<String, String> {

@@ -598,6 +598,10 @@ impl Scene for FemBarScene {
         Self::NAME
     }
 
+    fn error(&self) -> Option<&str> {
+        self.error.as_deref()
+    }
+
     fn ui(&mut self, ui: &mut egui::Ui) {
         let mut params = self.params;
         egui::ComboBox::from_label("Load")

@@ -202,6 +202,10 @@ impl Scene for FemBeamScene {
         Self::NAME
     }
 
+    fn error(&self) -> Option<&str> {
+        self.error.as_deref()
+    }
+
     fn ui(&mut self, ui: &mut egui::Ui) {
         let mut solve = false;
         egui::ComboBox::from_label("Material model")

@@ -150,6 +150,10 @@ impl Scene for GeodesicScene {
         Self::NAME
     }
 
+    fn error(&self) -> Option<&str> {
+        self.error.as_deref()
+    }
+
     fn ui(&mut self, ui: &mut egui::Ui) {
         let mut view = self.view;
         ui.horizontal(|ui| {

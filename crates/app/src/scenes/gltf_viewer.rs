@@ -283,6 +283,10 @@ impl Scene for GltfViewerScene {
         Self::NAME
     }
 
+    fn error(&self) -> Option<&str> {
+        self.error.as_deref()
+    }
+
     fn ui(&mut self, ui: &mut egui::Ui) {
         ui.label(format!("Showing: {}", self.name));
         let names = self.clip_names();
@@ -354,6 +358,22 @@ impl Scene for GltfViewerScene {
     }
 
     fn overlay(&self, _overlay: &mut Overlay) {}
+
+    fn held(&self) -> Vec<super::HeldModel> {
+        let Some(character) = &self.character else {
+            return Vec::new();
+        };
+        let joints: usize = (character.scene().animation.skins.iter())
+            .map(|s| s.joints.len())
+            .sum();
+        vec![super::HeldModel {
+            name: self.name.clone(),
+            vertices: self.mesh.vertex_count(),
+            triangles: Some(self.mesh.triangle_count()),
+            tetrahedra: None,
+            joints: Some(joints),
+        }]
+    }
 
     fn extensions(&self) -> &'static [&'static str] {
         &["gltf", "glb"]

@@ -191,6 +191,10 @@ impl Scene for IkScene {
         Self::NAME
     }
 
+    fn error(&self) -> Option<&str> {
+        self.error.as_deref()
+    }
+
     fn ui(&mut self, ui: &mut egui::Ui) {
         let mut method = self.method;
         ui.horizontal(|ui| {

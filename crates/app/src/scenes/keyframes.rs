@@ -292,6 +292,10 @@ impl Scene for KeyframeScene {
         Self::NAME
     }
 
+    fn error(&self) -> Option<&str> {
+        self.error.as_deref()
+    }
+
     fn ui(&mut self, ui: &mut egui::Ui) {
         ui.label("Drag the keys (squares) in the viewport; the ball shows the value.");
         let count = self.curve.key_count();

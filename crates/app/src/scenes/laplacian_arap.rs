@@ -363,6 +363,10 @@ impl Scene for LaplacianArapScene {
         Self::NAME
     }
 
+    fn error(&self) -> Option<&str> {
+        self.error.as_deref()
+    }
+
     fn ui(&mut self, ui: &mut egui::Ui) {
         let mut rebuild = false;
         ui.horizontal(|ui| {

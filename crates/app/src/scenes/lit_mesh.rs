@@ -80,6 +80,8 @@ pub struct LitMeshScene {
     mesh: TriMesh,
     revision: u64,
     build_error: Option<String>,
+    /// The file shown, when one was opened.
+    file: Option<String>,
 }
 
 impl Default for LitMeshScene {
@@ -107,6 +109,7 @@ impl LitMeshScene {
             mesh: TriMesh::default(),
             revision: 0,
             build_error: None,
+            file: None,
         };
         scene.rebuild();
         scene
@@ -154,6 +157,10 @@ impl LitMeshScene {
 impl Scene for LitMeshScene {
     fn name(&self) -> &'static str {
         Self::NAME
+    }
+
+    fn error(&self) -> Option<&str> {
+        self.build_error.as_deref()
     }
 
     fn ui(&mut self, ui: &mut egui::Ui) {
@@ -234,12 +241,21 @@ impl Scene for LitMeshScene {
         self.mesh = mesh;
         self.breathe_time = 0.0;
         self.build_error = None;
+        self.file = Some(name.to_owned());
         self.revision += 1;
         Ok(summary)
     }
 
     fn model_matrix(&self) -> Mat4 {
         Mat4::from_rotation_y(self.spin_angle) * Mat4::from_rotation_x(0.35)
+    }
+
+    fn held(&self) -> Vec<super::HeldModel> {
+        let name = match &self.file {
+            Some(file) => file.clone(),
+            None => format!("built-in {}", self.shape.label()),
+        };
+        vec![super::HeldModel::surface(name, &self.mesh)]
     }
 }
 

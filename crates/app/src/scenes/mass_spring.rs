@@ -679,6 +679,10 @@ impl Scene for MassSpringScene {
         Self::NAME
     }
 
+    fn error(&self) -> Option<&str> {
+        self.error.as_deref()
+    }
+
     fn ui(&mut self, ui: &mut egui::Ui) {
         let mut reset = false;
         ui.horizontal(|ui| {

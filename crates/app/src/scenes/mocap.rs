@@ -234,6 +234,10 @@ impl Scene for MocapScene {
         Self::NAME
     }
 
+    fn error(&self) -> Option<&str> {
+        self.error.as_deref()
+    }
+
     fn ui(&mut self, ui: &mut egui::Ui) {
         match &self.clip {
             Some(clip) => {
@@ -283,6 +287,19 @@ impl Scene for MocapScene {
 
     fn mesh_revision(&self) -> u64 {
         self.revision
+    }
+
+    fn held(&self) -> Vec<super::HeldModel> {
+        let Some(clip) = &self.clip else {
+            return Vec::new();
+        };
+        vec![super::HeldModel {
+            name: clip.name.clone(),
+            vertices: self.bones.vertex_count(),
+            triangles: Some(self.bones.triangle_count()),
+            tetrahedra: None,
+            joints: Some(clip.skeleton.joint_count()),
+        }]
     }
 
     fn overlay(&self, overlay: &mut Overlay) {

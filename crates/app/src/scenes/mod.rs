@@ -28,6 +28,38 @@ use sinew_geometry::TriMesh;
 
 pub use crate::render::overlay::{Overlay, ScalarField};
 
+/// A model a scene holds, as the status reports it (`--status`, the page's `status()`):
+/// the file it came from (or what built it), and its size.
+#[derive(Clone, Debug, PartialEq, Eq, serde::Serialize)]
+pub struct HeldModel {
+    /// The file name, or `built-in ...` for a model the scene made.
+    pub name: String,
+    /// Vertices (joints for a motion without a mesh).
+    pub vertices: usize,
+    /// Triangles of a surface.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub triangles: Option<usize>,
+    /// Tetrahedra of a volume.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tetrahedra: Option<usize>,
+    /// Joints of a skeleton.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub joints: Option<usize>,
+}
+
+impl HeldModel {
+    /// A surface mesh called `name`.
+    pub fn surface(name: impl Into<String>, mesh: &TriMesh) -> Self {
+        HeldModel {
+            name: name.into(),
+            vertices: mesh.vertex_count(),
+            triangles: Some(mesh.triangle_count()),
+            tetrahedra: None,
+            joints: None,
+        }
+    }
+}
+
 /// A scene the app can show: a mesh to draw, its own controls, and a time step.
 pub trait Scene {
     /// The name shown in the scene list and accepted by `--scene`.
@@ -151,6 +183,25 @@ pub trait Scene {
     /// call it at the first frame.
     fn start_recording(&mut self) -> bool {
         false
+    }
+
+    /// What the scene holds now, for the status; by default the drawn mesh, built in.
+    fn held(&self) -> Vec<HeldModel> {
+        vec![HeldModel::surface(
+            format!("built-in ({})", self.name()),
+            self.mesh(),
+        )]
+    }
+
+    /// The error the scene shows now, if any.
+    fn error(&self) -> Option<&str> {
+        None
+    }
+
+    /// How long the scene's last precompute took (factorization, weights, fitting), in
+    /// milliseconds, for scenes that precompute.
+    fn precompute_ms(&self) -> Option<f32> {
+        None
     }
 }
 

@@ -551,6 +551,10 @@ impl Scene for SkinningScene {
         Self::NAME
     }
 
+    fn error(&self) -> Option<&str> {
+        self.error.as_deref()
+    }
+
     fn ui(&mut self, ui: &mut egui::Ui) {
         ui.label("Back: linear blend skinning. Front: dual quaternion skinning.");
         let mut changed = false;

@@ -160,6 +160,10 @@ impl Scene for WalkScene {
         Self::NAME
     }
 
+    fn error(&self) -> Option<&str> {
+        self.error.as_deref()
+    }
+
     fn ui(&mut self, ui: &mut egui::Ui) {
         ui.checkbox(&mut self.treadmill, "Treadmill (keep the pelvis in place)");
         if let Some(cycle) = &self.cycle {
