@@ -567,3 +567,49 @@ fn a_hand_target_is_reached_and_leaves_the_rest_alone() {
         }
     }
 }
+
+/// A source that faces another way at rest, and has no arms: the walk cycle's biped
+/// (facing +Z) onto CesiumMan (facing +X). The hips turn to face the biped's way, and
+/// the spine, chest and the arms left at rest turn with them: CesiumMan's shoulder line
+/// stays across the walking direction, as its hip line does.
+#[test]
+fn a_source_facing_another_way_turns_the_whole_body() {
+    use sinew_solver::ik::walk::{Biped, BipedParams, WalkCycle, WalkParams};
+    let Some(path) = testdata::file("assets/gltf/CesiumMan.glb") else {
+        return;
+    };
+    let scene = sinew_geometry::io::gltf_skin::read(&path).unwrap();
+    let target = scene.animation.nodes().clone();
+    let biped = Biped::new(BipedParams::default()).unwrap();
+    let source = biped.cmu_skeleton().unwrap();
+    let mut walk = WalkCycle::new(biped, WalkParams::default()).unwrap();
+    let options = RetargetOptions {
+        source_up: Some(Axis::Y),
+        target_up: Some(Axis::Y),
+        ..Default::default()
+    };
+    let mut retargeter = Retargeter::new(&source, &target, &options).unwrap();
+    let mut local = source.rest_local().to_vec();
+    let mut target_local = target.rest_local().to_vec();
+    let mut world = vec![Transform::IDENTITY; target.joint_count()];
+    let at = |world: &[Transform], name: &str| world[target.find(name).unwrap()].translation;
+    let mut worst: f32 = 0.0;
+    for k in 0..30 {
+        walk.pose(k as f64 / 30.0, &mut local).unwrap();
+        retargeter.retarget_pose(&local, &mut target_local).unwrap();
+        target
+            .forward_kinematics_transforms(&target_local, &mut world)
+            .unwrap();
+        // Across the walk (+Z): the hip line and the shoulder line lie along X.
+        for (a, b) in [("node_3", "node_7"), ("node_13", "node_16")] {
+            let line = (at(&world, a) - at(&world, b))
+                .reject_from(Vec3::Y)
+                .normalize();
+            worst = worst.max(line.dot(Vec3::Z).abs().asin().to_degrees());
+        }
+    }
+    eprintln!(
+        "biped onto CesiumMan: hip and shoulder lines at most {worst:.1} degrees off across the walk"
+    );
+    assert!(worst < 15.0, "{worst}");
+}

@@ -15,10 +15,12 @@
 //!    are looked through), paired with that joint's partner in the other skeleton. A
 //!    joint without mapped children takes its parent's alignment below.
 //! 2. **Rest alignment.** For a target joint `t` mapped to a source joint `s` with one
-//!    bone direction, `A_t = arc(d_t, C d_s)`, the smallest rotation taking the target's
-//!    rest bone direction onto the source's, carried into the target frame. It absorbs
+//!    bone direction, `A_t = arc(A_p d_t, C d_s) A_p`: the alignment `A_p` of its nearest
+//!    aligned ancestor, then the smallest rotation taking the target's rest bone
+//!    direction so turned onto the source's, carried into the target frame. It absorbs
 //!    the difference of the two rest poses (a T-pose against an A-pose) whatever they
-//!    are. A branching joint (the hips with a spine and two legs, the chest with the
+//!    are, and a spine above hips that turned to face the source's way turns with them
+//!    (with `A_p = I`, the plain smallest rotation `arc(d_t, C d_s)`). A branching joint (the hips with a spine and two legs, the chest with the
 //!    arms) has several directions `d_t^i`, `d_s^i`, which fix its twist too (which way
 //!    the body faces): `A_t` is the rotation that best takes all of them onto the
 //!    source's, maximizing `sum_i (C d_s^i) . (A d_t^i)` (Wahba's problem; Kabsch 1976),
@@ -361,9 +363,11 @@ fn branch_ends(
 }
 
 /// The rest alignment `A` of a joint from its bone directions `(d_t^i, C d_s^i)` (unit
-/// vectors; see the module documentation): the smallest rotation for one direction or
-/// directions along one line, else the rotation nearest to `sum_i (C d_s^i) (d_t^i)^T`.
-fn alignment(directions: &[(Vec3, Vec3)]) -> Option<Quat> {
+/// vectors; see the module documentation): for one direction or directions along one
+/// line, the parent's alignment `inherited` followed by the smallest rotation from
+/// there, `arc(A_p d_t, C d_s) A_p`; else the rotation nearest to
+/// `sum_i (C d_s^i) (d_t^i)^T`.
+fn alignment(directions: &[(Vec3, Vec3)], inherited: Quat) -> Option<Quat> {
     let &(first, _) = directions.first()?;
     if directions
         .iter()
@@ -375,10 +379,10 @@ fn alignment(directions: &[(Vec3, Vec3)]) -> Option<Quat> {
                 let sign = dt.dot(first).signum();
                 (t + sign * *dt, s + sign * *ds)
             });
-        return Some(Quat::from_rotation_arc(
-            t.normalize_or(first),
-            s.normalize_or(directions[0].1),
-        ));
+        let turned = inherited * t.normalize_or(first);
+        let arc =
+            Quat::from_rotation_arc(turned.normalize_or(first), s.normalize_or(directions[0].1));
+        return Some((arc * inherited).normalize());
     }
     let covariance = directions.iter().fold(DMat3::ZERO, |m, (dt, ds)| {
         let ds = ds.as_dvec3();
@@ -514,7 +518,16 @@ impl Retargeter {
                         (dt != Vec3::ZERO && ds != Vec3::ZERO).then(|| (dt, frame * ds))
                     })
                     .collect();
-            alignments[t] = alignment(&directions);
+            // The nearest aligned ancestor's alignment (parents come before children).
+            let mut a = target.parent(t);
+            let inherited = loop {
+                match a {
+                    Some(p) if alignments[p].is_some() => break alignments[p].unwrap_or_default(),
+                    Some(p) => a = target.parent(p),
+                    None => break Quat::IDENTITY,
+                }
+            };
+            alignments[t] = alignment(&directions, inherited);
         }
         // Joints without a direction take their nearest aligned ancestor's alignment.
         for t in 0..n {
