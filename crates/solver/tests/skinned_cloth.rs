@@ -115,3 +115,99 @@ fn cape_on_walking_cesium_man() {
     // It hangs: the cape reaches down below the hips.
     assert!(lowest < 0.5, "{lowest}");
 }
+
+/// A small flag pinned to CesiumMan's chest bone (`Attachment::Bone`) above a floor the
+/// system brings itself: the pins ride with the bone, and the floor, kept beside the
+/// body's capsules, holds the flag up while the capsules move.
+#[test]
+fn bone_pins_ride_with_the_bone_and_the_systems_floor_stays() {
+    use glam::DVec3;
+    use sinew_solver::motion::skinned_cloth::{JointPoint, SkinnedCloth, SkinnedClothOptions};
+    use sinew_solver::sim::{ClothParams, Collider, Shape, cloth_grid};
+    let Some(mut character) = cesium_man() else {
+        return;
+    };
+    let body = BodyCapsules::fit(&mut character, &CapsuleFitOptions::default()).unwrap();
+    character
+        .evaluate(Some(0), 0.0, SkinningMethod::Linear)
+        .unwrap();
+    let nodes = character.scene().animation.nodes();
+    let chest = nodes.find("node_12").unwrap();
+    let world = character.joint_world()[chest];
+    let at = world.w_axis.truncate();
+    // A 6 x 6 flag, 0.3 m square, in a vertical plane 0.25 m behind the chest (-X),
+    // its top row on the chest bone.
+    let params = ClothParams {
+        mass: 0.002,
+        ..Default::default()
+    };
+    let mut system = cloth_grid(6, 6, 0.3, 0.3, &params).unwrap();
+    let origin = at + Vec3::new(-0.25, 0.0, -0.15);
+    for p in system.particles.pos.iter_mut() {
+        *p = (origin + Vec3::new(0.0, p.y as f32, p.x as f32)).as_dvec3();
+    }
+    let floor = at.y - 0.2;
+    system.colliders.push(
+        Collider::new(Shape::Plane {
+            point: DVec3::new(0.0, f64::from(floor), 0.0),
+            normal: DVec3::Y,
+        })
+        .unwrap(),
+    );
+    let inverse = world.inverse();
+    let pins: Vec<(usize, Attachment)> = (0..6)
+        .map(|c| {
+            let x: Vec3 = system.particles.pos[c].as_vec3();
+            (
+                c,
+                Attachment::Bone(JointPoint {
+                    joint: chest,
+                    local: inverse.transform_point3(x),
+                }),
+            )
+        })
+        .collect();
+    let triangles = sinew_geometry::generate::grid(6, 6, 1.0, 1.0)
+        .unwrap()
+        .triangles()
+        .to_vec();
+    let mut flag = SkinnedCloth::new(
+        system,
+        triangles,
+        pins,
+        body,
+        &character,
+        SkinnedClothOptions::default(),
+    )
+    .unwrap();
+    let duration = character.scene().animation.clips[0].duration();
+    let mut lowest = f32::INFINITY;
+    for f in 1..=240 {
+        character
+            .evaluate(
+                Some(0),
+                (f as f32 / 60.0) % duration,
+                SkinningMethod::Linear,
+            )
+            .unwrap();
+        flag.step(&character).unwrap();
+        for &(i, a) in flag.attachments() {
+            let x: Vec3 = flag.positions()[i].into();
+            assert!(
+                x.distance(a.position(&character)) < 1e-4,
+                "pin {i} at frame {f}"
+            );
+        }
+        lowest = flag.positions().iter().map(|x| x.y).fold(lowest, f32::min);
+    }
+    println!(
+        "flag: lowest particle {:.4} m above the floor",
+        lowest - floor
+    );
+    // The flag is 0.3 m long and the floor 0.2 m below its top: it rests on the floor.
+    assert!(
+        lowest >= floor - 1e-4,
+        "{lowest} below the floor at {floor}"
+    );
+    assert!(lowest < floor + 0.02, "the flag reaches the floor");
+}

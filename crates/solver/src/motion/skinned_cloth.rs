@@ -19,8 +19,8 @@
 //!
 //! A pinned particle follows either a bone (a point fixed in the joint's frame) or the
 //! skin ([`SkinAttachment`]): the nearest point `q = sum_k beta_k v_k` of a skinned
-//! triangle, found at the rest pose, plus the particle's offset from it in the
-//! triangle's frame `(e, n x e, n)` (`e` the first edge's direction, `n` the unit
+//! triangle, found in the pose the cloth is hung in, plus the particle's offset from it
+//! in the triangle's frame `(e, n x e, n)` (`e` the first edge's direction, `n` the unit
 //! normal), so the offset turns with the skin:
 //!
 //! ```text
@@ -43,7 +43,9 @@
 //! the cloth's `thickness`.
 //!
 //! The cost of a frame is the character's evaluation (not counted here) plus the
-//! substeps: `n (iterations * constraints + particles * capsules)`, allocation-free.
+//! substeps: `n (iterations * constraints + particles * nearby capsules)` (the f32
+//! contact pass tests each group of 32 particles only against the capsules whose bounds
+//! reach it); the step allocates nothing itself.
 
 use glam::{Mat4, Vec3, Vec3A};
 use sinew_geometry::Skeleton;
@@ -549,7 +551,8 @@ pub struct SkinnedCloth {
 impl SkinnedCloth {
     /// Builds the cloth: `system` at the character's current pose (its rest lengths are
     /// its current lengths), the particles of `attachments` pinned to what they follow
-    /// (and put there), `body`'s capsules as colliders.
+    /// (and put there), `body`'s capsules as colliders besides the system's own (a
+    /// floor stays where it is; the capsules follow the bones).
     ///
     /// Errors: invalid options, an attachment index out of range or twice, an
     /// attachment whose point is not finite in the current pose, and the errors of
@@ -599,7 +602,9 @@ impl SkinnedCloth {
         }
         let mut segments = vec![[Vec3::ZERO; 2]; body.len()];
         body.segments(character.joint_world(), &mut segments);
-        system.colliders.clear();
+        // The body's capsules first (the steps move them), then the system's own
+        // colliders (a floor, a wall), which stay where they are.
+        let still = std::mem::take(&mut system.colliders);
         for (c, &[a, b]) in body.capsules().iter().zip(&segments) {
             system.colliders.push(
                 Collider::new(Shape::Capsule {
@@ -610,6 +615,7 @@ impl SkinnedCloth {
                 .with_material(0.0, options.friction)?,
             );
         }
+        system.colliders.extend(still);
         let settings = MassSpringStepOptions {
             dt: options.frame_dt / options.substeps as f64,
             substeps: 1,
