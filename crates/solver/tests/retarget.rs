@@ -489,13 +489,7 @@ fn a_hand_target_is_reached_and_leaves_the_rest_alone() {
     let scene = sinew_geometry::io::gltf_skin::read(&path).unwrap();
     let target = scene.animation.nodes().clone();
     let source = motion.skeleton().unwrap();
-    let mut local = source.rest_local().to_vec();
-    let source_frames: Vec<Vec<Transform>> = (0..motion.frame_count())
-        .map(|k| {
-            motion.local_pose(k, &mut local).unwrap();
-            local.clone()
-        })
-        .collect();
+    let source_frames = motion.local_poses().unwrap();
     let options = RetargetOptions {
         target_up: Some(Axis::Y),
         ..Default::default()

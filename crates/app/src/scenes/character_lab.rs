@@ -141,14 +141,7 @@ fn bvh_source(name: &str, bytes: &[u8]) -> Result<Source, String> {
     let motion =
         bvh::parse(bytes, &BvhReadOptions::default()).map_err(|e| format!("{name}: {e}"))?;
     let skeleton = motion.skeleton().map_err(|e| e.to_string())?;
-    let mut local = skeleton.rest_local().to_vec();
-    let mut frames = Vec::with_capacity(motion.frame_count());
-    for k in 0..motion.frame_count() {
-        motion
-            .local_pose(k, &mut local)
-            .map_err(|e| e.to_string())?;
-        frames.push(local.clone());
-    }
+    let frames = motion.local_poses().map_err(|e| e.to_string())?;
     Ok(Source {
         name: file_name(name).to_owned(),
         skeleton,

@@ -378,6 +378,18 @@ impl Bvh {
         (p, r.normalize())
     }
 
+    /// The local transforms of every joint at every frame ([`Bvh::local_pose`] of each
+    /// frame): `poses[k][j]` is joint `j` at frame `k`.
+    pub fn local_poses(&self) -> Result<Vec<Vec<Transform>>> {
+        let mut local = vec![Transform::IDENTITY; self.joints.len()];
+        (0..self.frame_count)
+            .map(|k| {
+                self.local_pose(k, &mut local)?;
+                Ok(local.clone())
+            })
+            .collect()
+    }
+
     /// Writes the local transforms of every joint at `frame` into `local` (one per
     /// joint). Allocation-free.
     pub fn local_pose(&self, frame: usize, local: &mut [Transform]) -> Result<()> {
