@@ -82,7 +82,10 @@ pub struct CharacterLabScene {
     cloth_clock: f32,
     cloth_ms: f32,
     /// Recorded poses, cape frames and times for the export (cleared on every change).
+    /// Once full, a ring: `recording_next` is its oldest entry, overwritten in place
+    /// (reusing its buffers) by the next frame.
     recording: Vec<(f32, Pose, Vec<Vec3>)>,
+    recording_next: usize,
     recorded_time: f32,
     mesh: TriMesh,
     body_triangles: Vec<[u32; 3]>,
@@ -225,6 +228,7 @@ impl CharacterLabScene {
                 cloth_clock: 0.0,
                 cloth_ms: 0.0,
                 recording: Vec::new(),
+                recording_next: 0,
                 recorded_time: 0.0,
                 mesh: TriMesh::default(),
                 body_triangles: Vec::new(),
@@ -251,6 +255,7 @@ impl CharacterLabScene {
     fn rebuild_cape(&mut self) {
         self.cloth = None;
         self.recording.clear();
+        self.recording_next = 0;
         self.recorded_time = 0.0;
         self.time = 0.0;
         self.cloth_clock = 0.0;
@@ -470,16 +475,20 @@ impl Scene for CharacterLabScene {
             }
             if let Some(cloth) = &self.cloth {
                 self.recorded_time += CLOTH_DT;
-                let frame: Vec<Vec3> = cloth
-                    .positions()
-                    .iter()
-                    .map(|&p: &Vec3A| p.into())
-                    .collect();
-                self.recording
-                    .push((self.recorded_time, character.pose().clone(), frame));
+                let t = self.recorded_time;
+                let positions = cloth.positions().iter().map(|&p: &Vec3A| Vec3::from(p));
+                let pose = character.pose();
                 let keep = (RECORD_SECONDS / CLOTH_DT) as usize;
-                if self.recording.len() > keep {
-                    self.recording.drain(..self.recording.len() - keep);
+                if self.recording.len() < keep {
+                    self.recording.push((t, pose.clone(), positions.collect()));
+                } else {
+                    let slot = &mut self.recording[self.recording_next];
+                    slot.0 = t;
+                    slot.1.local.clone_from(&pose.local);
+                    slot.1.weights.clone_from(&pose.weights);
+                    slot.2.clear();
+                    slot.2.extend(positions);
+                    self.recording_next = (self.recording_next + 1) % keep;
                 }
             }
         }
@@ -618,10 +627,13 @@ impl Scene for CharacterLabScene {
         if self.recording.len() < 2 {
             return Err("play the scene first: the export holds what was played".into());
         }
-        let t0 = self.recording[0].0;
-        let times: Vec<f32> = self.recording.iter().map(|(t, _, _)| t - t0).collect();
-        let poses: Vec<Pose> = self.recording.iter().map(|(_, p, _)| p.clone()).collect();
-        let frames: Vec<Vec<Vec3>> = self.recording.iter().map(|(_, _, f)| f.clone()).collect();
+        // Oldest first.
+        let (newer, older) = self.recording.split_at(self.recording_next);
+        let ordered: Vec<&(f32, Pose, Vec<Vec3>)> = older.iter().chain(newer).collect();
+        let t0 = ordered[0].0;
+        let times: Vec<f32> = ordered.iter().map(|(t, _, _)| t - t0).collect();
+        let poses: Vec<Pose> = ordered.iter().map(|(_, p, _)| p.clone()).collect();
+        let frames: Vec<Vec<Vec3>> = ordered.iter().map(|(_, _, f)| f.clone()).collect();
         let document = character_bake_document(
             character.scene(),
             &stem,
@@ -645,6 +657,7 @@ impl Scene for CharacterLabScene {
 
     fn start_recording(&mut self) -> bool {
         self.recording.clear();
+        self.recording_next = 0;
         self.recorded_time = 0.0;
         true
     }
@@ -681,6 +694,24 @@ mod tests {
         let back = gltf_skin::parse(&glb).expect("reads back");
         assert_eq!(back.instances.len(), 2, "the body and the cape");
         assert_eq!(back.animation.clips.len(), 1);
+        // Past the ten seconds kept, the oldest frames are overwritten in place, and
+        // the export still runs oldest first.
+        let keep = (RECORD_SECONDS / CLOTH_DT) as usize;
+        for _ in 0..keep {
+            scene.step(CLOTH_DT);
+        }
+        assert_eq!(scene.recording.len(), keep);
+        assert_eq!(scene.recording_next, 60);
+        let clip = &gltf_skin::parse(&scene.export_gltf().unwrap().document.to_glb().unwrap().0)
+            .unwrap()
+            .animation
+            .clips[0];
+        let expected = (keep - 1) as f32 * CLOTH_DT;
+        assert!(
+            (clip.duration() - expected).abs() < 1e-3,
+            "{}",
+            clip.duration()
+        );
     }
 
     #[test]
